@@ -1,0 +1,271 @@
+"""Control allocation: effectiveness from geometry, hover trim, saturation-aware mixing.
+
+The flight stack's mixer. Everything is computed from the (belief) airframe's geometry; no
+matrix is typed in. Tilting rotors use the vertical/lateral force decomposition of thesis
+(1.61): a rotor of thrust f at tilt alpha produces ``f cos(alpha)`` along its nominal thrust
+axis t0 and ``f sin(alpha)`` along ``e = tilt_axis x t0``, both constant directions, so the map
+from the *virtual inputs* (those components) to the body wrench is a constant matrix E and its
+pseudo-inverse is computed once (thesis §1.6, last paragraph). Thrust and tilt come back with
+``hypot``/``atan2`` (1.67)-(1.69).
+
+Wrench rows: ``Fx Fy Fz L M N`` in body FRD (N, N*m), about the centre of mass.
+Virtual inputs: the vertical component of every rotor in rotor order, then the lateral
+component of every tilting rotor in rotor order (the f_u of (1.64)).
+
+Pure maths: no I/O, no clocks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from params import Airframe
+
+WRENCH_AXES = ("Fx", "Fy", "Fz", "L", "M", "N")
+
+
+class AllocationError(ValueError):
+    """The airframe or the request cannot be allocated (the message says why)."""
+
+
+@dataclass(frozen=True, eq=False)
+class Effectiveness:
+    """Constant control-effectiveness matrix of an airframe, thesis (1.61)/(1.64).
+
+    ``matrix`` is 6xK: wrench = matrix @ virtual, rows Fx Fy Fz L M N (body FRD, SI).
+    ``vertical_index[i]`` / ``lateral_index[i]`` are the columns of rotor i (-1: no lateral).
+    """
+
+    matrix: np.ndarray
+    inputs: tuple[str, ...]
+    vertical_index: np.ndarray
+    lateral_index: np.ndarray
+
+
+def force_column(position: np.ndarray, direction: np.ndarray, spin: int, sigma: float) -> np.ndarray:
+    """Wrench of a unit thrust along ``direction`` from a rotor at ``position``.
+
+    Force ``d``; moment ``p x d`` (the thrust moment of (1.47)) plus the drag reaction
+    ``s * sigma * d`` (thesis (1.51) with sigma = Kq/Kt of (1.62): the body feels
+    ``-Kq Omega^2`` about the spin vector ``-s * t``).
+    """
+    return np.concatenate([direction, np.cross(position, direction) + spin * sigma * direction])
+
+
+def effectiveness(airframe: Airframe) -> Effectiveness:
+    """Effectiveness matrix from geometry: thesis W of (1.61) (and (1.53)-(1.58)), paper F, tau (11)."""
+    cols: list[np.ndarray] = []
+    names: list[str] = []
+    vertical = np.empty(airframe.n_rotors, dtype=int)
+    lateral = np.full(airframe.n_rotors, -1, dtype=int)
+    for i, r in enumerate(airframe.rotors):
+        vertical[i] = len(cols)
+        cols.append(force_column(r.position_m, r.thrust_axis, r.spin, r.torque_ratio_m))
+        names.append(f"{r.name}.vertical")
+    for i, r in enumerate(airframe.rotors):
+        if r.tilt is not None:
+            lateral[i] = len(cols)
+            cols.append(force_column(r.position_m, r.lateral_axis, r.spin, r.torque_ratio_m))
+            names.append(f"{r.name}.lateral")
+    matrix = np.array(cols).T
+    matrix.flags.writeable = False
+    return Effectiveness(matrix=matrix, inputs=tuple(names), vertical_index=vertical,
+                         lateral_index=lateral)
+
+
+@dataclass(frozen=True, eq=False)
+class HoverTrim:
+    """Level hover with zero velocity: the actuator values and the virtual inputs that hold it."""
+
+    rotor_speed_rad_s: np.ndarray
+    throttle_pct: np.ndarray
+    tilt_rad: np.ndarray
+    virtual: np.ndarray
+    wrench: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class Allocation:
+    """Actuator setpoints for a wrench request and the wrench they actually produce.
+
+    ``wrench`` differs from ``requested`` when a rotor speed or a tilt hit its limit (or the
+    request has a component the airframe cannot produce, e.g. the tandem's lateral force);
+    controllers see saturation through it and through the per-actuator flags.
+    """
+
+    rotor_speed_rad_s: np.ndarray
+    throttle_pct: np.ndarray
+    tilt_rad: np.ndarray
+    wrench: np.ndarray
+    requested: np.ndarray
+    rotor_saturated: np.ndarray
+    tilt_saturated: np.ndarray
+
+    @property
+    def saturated(self) -> bool:
+        return bool(self.rotor_saturated.any() or self.tilt_saturated.any())
+
+
+class Allocator:
+    """Saturation-aware allocation for one airframe; the pseudo-inverse is computed once.
+
+    ``allocate`` solves ``virtual = v0 + pinv(E) (w - E v0)`` around the hover trim v0 (the
+    minimum-norm *change* from trim; for an airframe without pinned hover speeds v0 = pinv(E) w0
+    and this is the plain pinv of (1.65)), then per rotor: the tilt ``atan2`` (1.69) clamped to
+    the servo limits, the thrust as the projection of the requested force on the clamped
+    direction (never negative), the speed sqrt(f/Kt) (1.67)-(1.68) clamped to the motor's armed
+    range, and the achieved wrench from those clamped values.
+    """
+
+    def __init__(self, airframe: Airframe):
+        self.airframe = airframe
+        self.eff = effectiveness(airframe)
+        e = self.eff.matrix
+        self.matrix = e
+        self.pinv = np.linalg.pinv(e, rcond=1e-10)
+        self.rank = int(np.linalg.matrix_rank(e, tol=1e-10 * np.abs(e).max()))
+        sv = np.linalg.svd(e, compute_uv=False)
+        self.condition = float(sv[0] / sv[self.rank - 1])
+        rotors = airframe.rotors
+        self._kt = np.array([r.thrust_coef_n_s2 for r in rotors])
+        self._speed_lo = np.array([r.motor.speed_min_rad_s for r in rotors])
+        self._speed_hi = np.array([r.motor.speed_max_rad_s for r in rotors])
+        self._slope = np.array([r.motor.map_slope_rad_s_per_pct for r in rotors])
+        self._offset = np.array([r.motor.map_offset_rad_s for r in rotors])
+        self._tilting = np.array(airframe.tilting_rotors, dtype=int)
+        self._tilt_lo = np.array([rotors[i].tilt.min_rad for i in self._tilting])
+        self._tilt_hi = np.array([rotors[i].tilt.max_rad for i in self._tilting])
+        self._vi = self.eff.vertical_index
+        self._li = self.eff.lateral_index[self._tilting]
+        self.trim = self._hover_trim()
+        self._v0 = self.trim.virtual
+        self._w0 = self.trim.wrench
+
+    # -- trim ----------------------------------------------------------------------------
+    def _hover_trim(self) -> HoverTrim:
+        """Level hover: wrench (0, 0, -m g, 0, 0, 0); rotors with ``hover_speed_rad_s`` pinned.
+
+        The free virtual inputs are the least-squares (minimum-norm) solution; a residual above
+        1e-9 of the weight means the airframe cannot hover level and is an error. For the
+        tandem, pinning w_eq2 = w_eq4 = 110^2 gives w_eq1 = w_eq3 from the thrust balance.
+        """
+        af = self.airframe
+        e = self.matrix
+        w0 = np.array([0.0, 0.0, -af.weight_n, 0.0, 0.0, 0.0])
+        v = np.zeros(e.shape[1])
+        pinned = [i for i, r in enumerate(af.rotors) if r.hover_speed_rad_s is not None]
+        for i in pinned:
+            v[self._vi[i]] = self._kt[i] * af.rotors[i].hover_speed_rad_s ** 2
+        free = np.setdiff1d(np.arange(e.shape[1]), self._vi[pinned])
+        rhs = w0 - e @ v
+        v[free] = np.linalg.lstsq(e[:, free], rhs, rcond=None)[0]
+        residual = float(np.linalg.norm(e @ v - w0))
+        if residual > 1e-9 * af.weight_n:
+            raise AllocationError(f"airframe {af.name!r} cannot hover level: wrench residual "
+                                  f"{residual:.3g} N with the pinned hover speeds")
+        speed, tilt, f = self._virtual_to_actuators(v)
+        if np.any(speed < self._speed_lo - 1e-9) or np.any(speed > self._speed_hi + 1e-9):
+            raise AllocationError(f"airframe {af.name!r}: hover rotor speeds {np.round(speed, 2)} rad/s "
+                                  f"are outside the motors' range")
+        for arr in (speed, tilt, v, w0):
+            arr.flags.writeable = False
+        thr = (speed - self._offset) / self._slope
+        thr.flags.writeable = False
+        return HoverTrim(rotor_speed_rad_s=speed, throttle_pct=thr, tilt_rad=tilt, virtual=v, wrench=w0)
+
+    def _virtual_to_actuators(self, v: np.ndarray):
+        """Unclamped (1.67)-(1.69): speeds, tilts and thrusts from virtual inputs."""
+        vert = v[self._vi]
+        lat = np.zeros_like(vert)
+        lat[self._tilting] = v[self._li]
+        f = np.hypot(vert, lat)
+        tilt = np.arctan2(lat[self._tilting], vert[self._tilting])
+        return np.sqrt(f / self._kt), tilt, f
+
+    # -- allocation ----------------------------------------------------------------------
+    def allocate(self, wrench: np.ndarray) -> Allocation:
+        """Mixer (1.65)-(1.69) with saturation; ``wrench`` = (Fx, Fy, Fz, L, M, N) body FRD."""
+        w = np.asarray(wrench, dtype=float)
+        if w.shape != (6,) or not np.all(np.isfinite(w)):
+            raise AllocationError(f"wrench request must be 6 finite numbers (Fx Fy Fz L M N), got {w!r}")
+        v = self._v0 + self.pinv @ (w - self._w0)
+        vert = v[self._vi]
+        lat_t = v[self._li]
+        vert_t = vert[self._tilting]
+        tilt_req = np.arctan2(lat_t, vert_t)
+        tilt = np.clip(tilt_req, self._tilt_lo, self._tilt_hi)
+        c = np.cos(tilt)
+        s = np.sin(tilt)
+        f = vert.copy()
+        f[self._tilting] = vert_t * c + lat_t * s          # projection on the clamped direction
+        np.maximum(f, 0.0, out=f)
+        speed_req = np.sqrt(f / self._kt)
+        speed = np.clip(speed_req, self._speed_lo, self._speed_hi)
+        f = self._kt * speed * speed
+        va = np.empty_like(v)
+        va[self._vi] = f
+        ft = f[self._tilting]
+        va[self._vi[self._tilting]] = ft * c
+        va[self._li] = ft * s
+        return Allocation(
+            rotor_speed_rad_s=speed,
+            throttle_pct=(speed - self._offset) / self._slope,
+            tilt_rad=tilt,
+            wrench=self.matrix @ va,
+            requested=w,
+            rotor_saturated=speed != speed_req,
+            tilt_saturated=tilt != tilt_req,
+        )
+
+    def wrench_from_actuators(self, rotor_speed_rad_s: np.ndarray, tilt_rad: np.ndarray) -> np.ndarray:
+        """Forward model: the body wrench of given rotor speeds and tilts, (1.53)-(1.58)."""
+        f = self._kt * np.asarray(rotor_speed_rad_s, dtype=float) ** 2
+        v = np.empty(self.matrix.shape[1])
+        v[self._vi] = f
+        t = np.asarray(tilt_rad, dtype=float)
+        v[self._vi[self._tilting]] = f[self._tilting] * np.cos(t)
+        v[self._li] = f[self._tilting] * np.sin(t)
+        return self.matrix @ v
+
+    # -- linearization about trim ----------------------------------------------------------
+    def input_jacobian(self, rotor_speed_rad_s: np.ndarray | None = None,
+                       tilt_rad: np.ndarray | None = None) -> np.ndarray:
+        """d(wrench)/d(Omega_1^2..Omega_R^2, alpha_tilt...) at an operating point (trim by default).
+
+        6 x (R + T); with rows (L, M, N, Fz) at the tandem's hover it is the paper's B1 of
+        (17)/(21) written in FRD (pitch, yaw and z rows change sign from the paper's z-up).
+        """
+        om = self.trim.rotor_speed_rad_s if rotor_speed_rad_s is None else np.asarray(rotor_speed_rad_s)
+        al = self.trim.tilt_rad if tilt_rad is None else np.asarray(tilt_rad)
+        e = self.matrix
+        n_r = self.airframe.n_rotors
+        jac = np.zeros((6, n_r + len(self._tilting)))
+        for i in range(n_r):
+            jac[:, i] = self._kt[i] * e[:, self._vi[i]]
+        for j, i in enumerate(self._tilting):
+            ev, el = e[:, self._vi[i]], e[:, self._li[j]]
+            ca, sa = np.cos(al[j]), np.sin(al[j])
+            jac[:, i] = self._kt[i] * (ev * ca + el * sa)
+            jac[:, n_r + j] = self._kt[i] * om[i] ** 2 * (-ev * sa + el * ca)
+        return jac
+
+
+def input_decoupling_matrix(b1: np.ndarray) -> np.ndarray:
+    """Rotor mixing matrix T_u = B1^T (B1 B1^T)^-1 of the paper (§4.4), so that B1 T_u = I.
+
+    ``b1`` must have full row rank (an error names the rank otherwise).
+    """
+    b1 = np.asarray(b1, dtype=float)
+    gram = b1 @ b1.T
+    rank = np.linalg.matrix_rank(b1)
+    if rank < b1.shape[0]:
+        raise AllocationError(f"B1 ({b1.shape[0]}x{b1.shape[1]}) has rank {rank}: no right inverse")
+    return b1.T @ np.linalg.inv(gram)
+
+
+def hover_wrench_at_attitude(airframe: Airframe, rotation_body_to_ned: np.ndarray) -> np.ndarray:
+    """Body wrench holding a hover at attitude R: F = -m g R^T e3, zero moment, from (1.43)."""
+    f = -airframe.weight_n * np.asarray(rotation_body_to_ned)[2, :]
+    return np.concatenate([f, np.zeros(3)])

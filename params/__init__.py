@@ -1,0 +1,19 @@
+"""Parameters as data: airframe files and their validating loader (depends on nothing else here)."""
+
+from params.airframe import (
+    AIRFRAME_DIR,
+    Airframe,
+    AirframeError,
+    MotorModel,
+    RotorGroup,
+    ServoModel,
+    TiltSpec,
+    list_airframes,
+    load_airframe,
+    parse_airframe,
+)
+
+__all__ = [
+    "AIRFRAME_DIR", "Airframe", "AirframeError", "MotorModel", "RotorGroup", "ServoModel",
+    "TiltSpec", "list_airframes", "load_airframe", "parse_airframe",
+]

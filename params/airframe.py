@@ -1,0 +1,479 @@
+"""Airframes as data: the TOML schema, its validating loader and the frozen dataclasses.
+
+An airframe is a rigid body plus a list of *rotor groups* (motor + propeller, thesis §1.1.1),
+each with a position in body FRD, a nominal thrust axis, a spin direction, thrust and drag
+coefficients, a motor model and, optionally, a tilt axis with limits and a servo model. Nothing
+here knows how many rotors there are or that thrust is "along z": the effectiveness matrices
+are computed from this geometry elsewhere (``autopilot.allocation``), and the physics
+(``sim.dynamics``) reads the same fields.
+
+Units are carried by the key names (``mass_kg``, ``position_m``, ``min_deg`` ...). The loader
+knows the unit of every key; a key it does not know is an error (with a hint when only the unit
+suffix differs), as are a missing key, a wrong type, NaN/inf and an out-of-range value. Every
+message names the file, the key and the allowed range. Angles are written in degrees in the
+files (people write airframe files) and are held in radians in the dataclasses.
+
+Conventions (see ``shared/design.md`` §3):
+
+- body frame FRD, world NED, SI units;
+- ``thrust_axis`` is the unit direction of the thrust force at zero tilt (``[0, 0, -1]`` for a
+  rotor pushing the vehicle up);
+- ``spin = "cw"`` means the propeller turns clockwise seen from above, i.e. its angular velocity
+  is along ``-thrust_axis`` (along +z_P of the thesis' propeller frame, spin sign s = +1);
+  ``"ccw"`` is s = -1. The drag reaction torque on the body is then ``s * Kq * Omega**2 *
+  thrust_axis`` (thesis (1.51), paper Gamma_D).
+- a tilt rotates the thrust axis about ``tilt.axis`` (right hand, perpendicular to the thrust
+  axis) by the servo angle alpha: ``t(alpha) = cos(alpha) t0 + sin(alpha) (axis x t0)``,
+  thesis (1.32)-(1.33), paper (2).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+AIRFRAME_DIR = Path(__file__).resolve().parent / "airframes"
+
+
+class AirframeError(ValueError):
+    """A bad airframe file: the message names the file, the key and the allowed range."""
+
+
+# --------------------------------------------------------------------------------------------
+# Dataclasses
+# --------------------------------------------------------------------------------------------
+
+
+def _frozen_array(values: Any, shape: tuple[int, ...]) -> np.ndarray:
+    arr = np.array(values, dtype=float).reshape(shape)
+    arr.flags.writeable = False
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class MotorModel:
+    """ESC + brushless motor: static throttle map (1.1) then a unit-DC-gain first-order lag.
+
+    Thesis (1.1): ``Omega_ss = map_slope * Th% + map_offset`` (m_hat = 6.031, q_hat = 80.49),
+    followed by the lag of (1.2) with time constant tau = 55 ms. The mu_hat = 5.2 of (1.2) is
+    *not* used as the DC gain: read as the map's slope it would leave hover thrust at 79 % of
+    the weight (design.md §3); the lag therefore has unit DC gain on the static map. Throttle
+    saturates to [throttle_min_pct, throttle_max_pct]; a disarmed motor's target speed is 0.
+    """
+
+    name: str
+    map_slope_rad_s_per_pct: float
+    map_offset_rad_s: float
+    time_constant_s: float
+    throttle_min_pct: float
+    throttle_max_pct: float
+
+    @property
+    def speed_min_rad_s(self) -> float:
+        """Steady speed at the lowest throttle while armed (rad/s)."""
+        return self.speed_from_throttle(self.throttle_min_pct)
+
+    @property
+    def speed_max_rad_s(self) -> float:
+        """Steady speed at full throttle (rad/s)."""
+        return self.speed_from_throttle(self.throttle_max_pct)
+
+    def speed_from_throttle(self, throttle_pct: Any) -> Any:
+        """Static map (1.1), throttle in % (not clamped)."""
+        return self.map_slope_rad_s_per_pct * throttle_pct + self.map_offset_rad_s
+
+    def throttle_from_speed(self, speed_rad_s: Any) -> Any:
+        """Inverse of (1.1): throttle % giving this steady speed (not clamped)."""
+        return (speed_rad_s - self.map_offset_rad_s) / self.map_slope_rad_s_per_pct
+
+
+@dataclass(frozen=True, eq=False)
+class ServoModel:
+    """Tilt servo with internal position loop, identified as the transfer function (1.3).
+
+    ``phi/phi_ref = numerator(s) / denominator(s)``, coefficients in descending powers of s;
+    for the thesis' HS-485HB: b0 / (b1 s^3 + b2 s^2 + b3 s + b4), Table 1.1.
+    """
+
+    name: str
+    numerator: tuple[float, ...]
+    denominator: tuple[float, ...]
+
+    @property
+    def order(self) -> int:
+        return len(self.denominator) - 1
+
+    @property
+    def dc_gain(self) -> float:
+        return self.numerator[-1] / self.denominator[-1]
+
+    def poles(self) -> np.ndarray:
+        return np.roots(self.denominator)
+
+
+@dataclass(frozen=True, eq=False)
+class TiltSpec:
+    """A tilt servo: rotation axis (body FRD, unit, perpendicular to the thrust axis), limits."""
+
+    axis: np.ndarray
+    min_rad: float
+    max_rad: float
+    servo: ServoModel
+
+
+@dataclass(frozen=True, eq=False)
+class RotorGroup:
+    """One propeller group (motor + propeller), optionally on a tilting arm."""
+
+    name: str
+    position_m: np.ndarray
+    thrust_axis: np.ndarray
+    spin: int
+    thrust_coef_n_s2: float
+    drag_coef_n_m_s2: float
+    prop_inertia_kg_m2: float
+    motor: MotorModel
+    tilt: TiltSpec | None = None
+    hover_speed_rad_s: float | None = None
+
+    @property
+    def lateral_axis(self) -> np.ndarray | None:
+        """Direction the thrust gains for a small positive tilt: ``tilt.axis x thrust_axis``."""
+        if self.tilt is None:
+            return None
+        return np.cross(self.tilt.axis, self.thrust_axis)
+
+    @property
+    def torque_ratio_m(self) -> float:
+        """sigma = Kq / Kt (1.62), in metres."""
+        return self.drag_coef_n_m_s2 / self.thrust_coef_n_s2
+
+    def thrust_direction(self, tilt_rad: float = 0.0) -> np.ndarray:
+        """Unit thrust direction in body FRD at tilt angle alpha, thesis (1.32)-(1.33)."""
+        if self.tilt is None:
+            return np.array(self.thrust_axis)
+        return math.cos(tilt_rad) * self.thrust_axis + math.sin(tilt_rad) * self.lateral_axis
+
+
+@dataclass(frozen=True, eq=False)
+class Airframe:
+    """A multirotor: rigid body (mass, inertia, rate damping) and its rotor groups."""
+
+    name: str
+    description: str
+    source: str
+    mass_kg: float
+    inertia_kg_m2: np.ndarray
+    rate_damping_n_m_s: np.ndarray
+    gravity_m_s2: float
+    gyroscopic: bool
+    rotors: tuple[RotorGroup, ...]
+    motors: dict[str, MotorModel] = field(default_factory=dict)
+    servos: dict[str, ServoModel] = field(default_factory=dict)
+
+    @property
+    def n_rotors(self) -> int:
+        return len(self.rotors)
+
+    @property
+    def tilting_rotors(self) -> tuple[int, ...]:
+        """Indices of the rotors that have a tilt servo, in file order."""
+        return tuple(i for i, r in enumerate(self.rotors) if r.tilt is not None)
+
+    @property
+    def n_tilts(self) -> int:
+        return len(self.tilting_rotors)
+
+    @property
+    def weight_n(self) -> float:
+        return self.mass_kg * self.gravity_m_s2
+
+
+# --------------------------------------------------------------------------------------------
+# Loader
+# --------------------------------------------------------------------------------------------
+
+_UNIT_SUFFIXES = ("_kg_m2", "_n_m_s2", "_n_m_s", "_n_s2", "_rad_s_per_pct", "_rad_s", "_m_s2",
+                  "_kg", "_m", "_s", "_pct", "_deg", "_rad", "_g", "_mm", "_cm", "_ms")
+
+
+def _strip_unit(key: str) -> str:
+    for suffix in _UNIT_SUFFIXES:
+        if key.endswith(suffix):
+            return key[: -len(suffix)]
+    return key
+
+
+def _fmt_range(lo: float, hi: float, lo_open: bool, hi_open: bool, unit: str) -> str:
+    left = "(" if lo_open else "["
+    right = ")" if hi_open else "]"
+    return f"{left}{lo:g}, {hi:g}{right}{(' ' + unit) if unit else ''}"
+
+
+class _Table:
+    """Typed, range-checked reads from one TOML table; unknown keys are an error at ``done``."""
+
+    def __init__(self, data: Any, where: str, file: str):
+        self.file = file
+        self.where = where
+        if not isinstance(data, dict):
+            raise self._err("", f"must be a table, got {type(data).__name__}")
+        self.data = data
+        self.used: set[str] = set()
+
+    def _path(self, key: str) -> str:
+        return f"{self.where}.{key}" if self.where and key else (self.where or key)
+
+    def _err(self, key: str, msg: str) -> AirframeError:
+        return AirframeError(f"{self.file}: key '{self._path(key)}': {msg}")
+
+    def has(self, key: str) -> bool:
+        return key in self.data
+
+    def _get(self, key: str, required: bool = True) -> Any:
+        self.used.add(key)
+        if key not in self.data:
+            if required:
+                raise self._err(key, "missing (required)")
+            return None
+        return self.data[key]
+
+    def _number(self, key: str, value: Any, unit: str, lo: float, hi: float,
+                lo_open: bool = False, hi_open: bool = False) -> float:
+        rng = _fmt_range(lo, hi, lo_open, hi_open, unit)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self._err(key, f"must be a number in {rng}, got {value!r}")
+        x = float(value)
+        if not math.isfinite(x):
+            raise self._err(key, f"must be a finite number in {rng}, got {x}")
+        if x < lo or x > hi or (lo_open and x == lo) or (hi_open and x == hi):
+            raise self._err(key, f"out of range: {x:g} not in {rng}")
+        return x
+
+    def number(self, key: str, unit: str, lo: float, hi: float, lo_open: bool = False,
+               hi_open: bool = False, required: bool = True) -> float | None:
+        value = self._get(key, required)
+        if value is None:
+            return None
+        return self._number(key, value, unit, lo, hi, lo_open, hi_open)
+
+    def vector(self, key: str, n: int, unit: str, lo: float, hi: float) -> np.ndarray:
+        value = self._get(key)
+        if not isinstance(value, list) or len(value) != n:
+            raise self._err(key, f"must be a list of {n} numbers in {_fmt_range(lo, hi, False, False, unit)}, got {value!r}")
+        return np.array([self._number(f"{key}[{i}]", v, unit, lo, hi) for i, v in enumerate(value)])
+
+    def matrix3(self, key: str, unit: str, lo: float, hi: float) -> np.ndarray:
+        value = self._get(key)
+        if not isinstance(value, list) or len(value) != 3 or not all(
+                isinstance(row, list) and len(row) == 3 for row in value):
+            raise self._err(key, f"must be a 3x3 list of lists in {unit}, got {value!r}")
+        return np.array([[self._number(f"{key}[{i}][{j}]", v, unit, lo, hi)
+                          for j, v in enumerate(row)] for i, row in enumerate(value)])
+
+    def coeffs(self, key: str, unit: str) -> tuple[float, ...]:
+        value = self._get(key)
+        if not isinstance(value, list) or not value:
+            raise self._err(key, f"must be a non-empty list of numbers ({unit}), got {value!r}")
+        big = 1e12
+        return tuple(self._number(f"{key}[{i}]", v, unit, -big, big) for i, v in enumerate(value))
+
+    def string(self, key: str, choices: tuple[str, ...] | None = None,
+               required: bool = True) -> str | None:
+        value = self._get(key, required)
+        if value is None:
+            return None
+        if not isinstance(value, str):
+            raise self._err(key, f"must be a string, got {value!r}")
+        if choices is not None and value not in choices:
+            raise self._err(key, f"must be one of {', '.join(repr(c) for c in choices)}, got {value!r}")
+        return value
+
+    def boolean(self, key: str) -> bool:
+        value = self._get(key)
+        if not isinstance(value, bool):
+            raise self._err(key, f"must be true or false, got {value!r}")
+        return value
+
+    def table(self, key: str, required: bool = True) -> Any:
+        value = self._get(key, required)
+        if value is None:
+            return None
+        if not isinstance(value, dict):
+            raise self._err(key, f"must be a table, got {type(value).__name__}")
+        return value
+
+    def done(self) -> None:
+        unknown = [k for k in self.data if k not in self.used]
+        if not unknown:
+            return
+        key = unknown[0]
+        hint = ""
+        for known in sorted(self.used):
+            if _strip_unit(known) == _strip_unit(key):
+                hint = f" (did you mean '{known}'? units are fixed by the key name)"
+                break
+        allowed = ", ".join(sorted(self.used))
+        raise self._err(key, f"unknown key{hint}; allowed here: {allowed}")
+
+
+def _unit_vector(t: _Table, key: str) -> np.ndarray:
+    v = t.vector(key, 3, "", -1.0, 1.0)
+    norm = float(np.linalg.norm(v))
+    if abs(norm - 1.0) > 1e-9:
+        raise t._err(key, f"must be a unit vector (norm 1 within 1e-9), got norm {norm:.12g}")
+    return v
+
+
+def _load_motor(name: str, data: Any, file: str) -> MotorModel:
+    t = _Table(data, f"motors.{name}", file)
+    motor = MotorModel(
+        name=name,
+        map_slope_rad_s_per_pct=t.number("map_slope_rad_s_per_pct", "rad/s per %", 0.0, 1e3, lo_open=True),
+        map_offset_rad_s=t.number("map_offset_rad_s", "rad/s", 0.0, 1e4),
+        time_constant_s=t.number("time_constant_s", "s", 0.0, 10.0, lo_open=True),
+        throttle_min_pct=t.number("throttle_min_pct", "%", 0.0, 100.0, hi_open=True),
+        throttle_max_pct=t.number("throttle_max_pct", "%", 0.0, 100.0, lo_open=True),
+    )
+    if motor.throttle_max_pct <= motor.throttle_min_pct:
+        raise t._err("throttle_max_pct", f"must exceed throttle_min_pct = {motor.throttle_min_pct:g} %, "
+                                         f"got {motor.throttle_max_pct:g} %")
+    t.done()
+    return motor
+
+
+def _load_servo(name: str, data: Any, file: str) -> ServoModel:
+    t = _Table(data, f"servos.{name}", file)
+    num = t.coeffs("numerator", "coefficients of s^k, descending")
+    den = t.coeffs("denominator", "coefficients of s^k, descending")
+    t.done()
+    if den[0] == 0.0:
+        raise t._err("denominator", "leading coefficient must be non-zero")
+    if len(num) >= len(den):
+        raise t._err("numerator", f"the transfer function must be strictly proper: numerator degree "
+                                  f"{len(num) - 1} must be below the denominator degree {len(den) - 1}")
+    servo = ServoModel(name=name, numerator=num, denominator=den)
+    if np.any(servo.poles().real >= 0.0):
+        raise t._err("denominator", f"servo must be stable (all poles with real part < 0), poles {servo.poles()}")
+    if not 0.5 <= servo.dc_gain <= 2.0:
+        raise t._err("numerator", f"DC gain numerator[-1]/denominator[-1] must be in [0.5, 2], got {servo.dc_gain:g}")
+    return servo
+
+
+def _load_tilt(data: Any, where: str, file: str, thrust_axis: np.ndarray,
+               servos: dict[str, ServoModel]) -> TiltSpec:
+    t = _Table(data, where, file)
+    axis = _unit_vector(t, "axis")
+    if abs(float(axis @ thrust_axis)) > 1e-9:
+        raise t._err("axis", "must be perpendicular to the rotor's thrust_axis (|dot| <= 1e-9): "
+                             "the vertical/lateral force decomposition of (1.61) needs it")
+    lo = t.number("min_deg", "deg", -90.0, 0.0)
+    hi = t.number("max_deg", "deg", 0.0, 90.0)
+    if hi <= lo:
+        raise t._err("max_deg", f"must exceed min_deg = {lo:g} deg")
+    servo_name = t.string("servo")
+    if servo_name not in servos:
+        raise t._err("servo", f"unknown servo {servo_name!r}; defined: {', '.join(sorted(servos)) or 'none'}")
+    t.done()
+    return TiltSpec(axis=_frozen_array(axis, (3,)), min_rad=math.radians(lo), max_rad=math.radians(hi),
+                    servo=servos[servo_name])
+
+
+def _load_rotor(i: int, data: Any, file: str, motors: dict[str, MotorModel],
+                servos: dict[str, ServoModel]) -> RotorGroup:
+    where = f"rotors[{i}]"
+    t = _Table(data, where, file)
+    name = t.string("name")
+    position = t.vector("position_m", 3, "m", -20.0, 20.0)
+    thrust_axis = _unit_vector(t, "thrust_axis")
+    spin = t.string("spin", ("cw", "ccw"))
+    kt = t.number("thrust_coef_n_s2", "N/(rad/s)^2", 0.0, 1.0, lo_open=True)
+    kq = t.number("drag_coef_n_m_s2", "N*m/(rad/s)^2", 0.0, 1.0)
+    prop_inertia = t.number("prop_inertia_kg_m2", "kg*m^2", 0.0, 1.0)
+    motor_name = t.string("motor")
+    if motor_name not in motors:
+        raise t._err("motor", f"unknown motor {motor_name!r}; defined: {', '.join(sorted(motors)) or 'none'}")
+    motor = motors[motor_name]
+    hover = t.number("hover_speed_rad_s", "rad/s", motor.speed_min_rad_s, motor.speed_max_rad_s,
+                     required=False)
+    tilt_data = t.table("tilt", required=False)
+    tilt = None if tilt_data is None else _load_tilt(tilt_data, f"{where}.tilt", file, thrust_axis, servos)
+    t.done()
+    return RotorGroup(name=name, position_m=_frozen_array(position, (3,)),
+                      thrust_axis=_frozen_array(thrust_axis, (3,)), spin=+1 if spin == "cw" else -1,
+                      thrust_coef_n_s2=kt, drag_coef_n_m_s2=kq, prop_inertia_kg_m2=prop_inertia,
+                      motor=motor, tilt=tilt, hover_speed_rad_s=hover)
+
+
+def parse_airframe(data: dict[str, Any], file: str) -> Airframe:
+    """Validate a parsed TOML document and build the :class:`Airframe` (no I/O)."""
+    top = _Table(data, "", file)
+    name = top.string("name")
+    description = top.string("description")
+    body = _Table(top.table("body"), "body", file)
+    mass = body.number("mass_kg", "kg", 0.0, 1000.0, lo_open=True)
+    inertia = body.matrix3("inertia_kg_m2", "kg*m^2", -100.0, 100.0)
+    if not np.allclose(inertia, inertia.T, rtol=0.0, atol=1e-12):
+        raise body._err("inertia_kg_m2", "must be symmetric")
+    eig = np.linalg.eigvalsh(inertia)
+    if eig[0] <= 0.0:
+        raise body._err("inertia_kg_m2", f"must be positive definite, eigenvalues {eig}")
+    # No triangle-inequality check: the thesis' Table 1.3 (0.0074, 0.0074, 0.05) violates it
+    # (I_xx + I_yy < I_zz, physically impossible for a rigid body) and is the seed's data.
+    damping = body.vector("rate_damping_n_m_s", 3, "N*m*s", -100.0, 0.0)
+    gravity = body.number("gravity_m_s2", "m/s^2", 0.0, 30.0, lo_open=True)
+    gyroscopic = body.boolean("gyroscopic")
+    body.done()
+
+    motors_t = _Table(top.table("motors"), "motors", file)
+    motors = {k: _load_motor(k, motors_t._get(k), file) for k in list(motors_t.data)}
+    servos_t = _Table(top.table("servos", required=False) or {}, "servos", file)
+    servos = {k: _load_servo(k, servos_t._get(k), file) for k in list(servos_t.data)}
+
+    rotors_data = top._get("rotors")
+    if not isinstance(rotors_data, list) or not rotors_data:
+        raise top._err("rotors", "must be a non-empty array of tables ([[rotors]])")
+    rotors = tuple(_load_rotor(i, d, file, motors, servos) for i, d in enumerate(rotors_data))
+    names = [r.name for r in rotors]
+    dupes = sorted({n for n in names if names.count(n) > 1})
+    if dupes:
+        raise top._err("rotors", f"rotor names must be unique, repeated: {', '.join(dupes)}")
+    top.done()
+    return Airframe(name=name, description=description, source=file, mass_kg=mass,
+                    inertia_kg_m2=_frozen_array(inertia, (3, 3)),
+                    rate_damping_n_m_s=_frozen_array(damping, (3,)), gravity_m_s2=gravity,
+                    gyroscopic=gyroscopic, rotors=rotors, motors=motors, servos=servos)
+
+
+def list_airframes() -> list[str]:
+    """Names of the airframes shipped in ``params/airframes``."""
+    return sorted(p.stem for p in AIRFRAME_DIR.glob("*.toml"))
+
+
+def load_airframe(name_or_path: str | Path) -> Airframe:
+    """Load a shipped airframe by name (``"tiltarm"``) or any airframe file by path.
+
+    Raises :class:`AirframeError` for an unknown name, an unreadable or malformed file, and for
+    every schema violation (the message names the file and the key).
+    """
+    text = str(name_or_path)
+    if text.endswith(".toml") or "/" in text or "\\" in text:
+        path = Path(text)
+    else:
+        path = AIRFRAME_DIR / f"{text}.toml"
+        if not path.is_file():
+            raise AirframeError(f"unknown airframe {text!r}; known airframes: {', '.join(list_airframes())}")
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise AirframeError(f"{path}: cannot read airframe file: {exc.strerror}") from exc
+    try:
+        data = tomllib.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise AirframeError(f"{path}: not a valid TOML file: {exc}") from exc
+    return parse_airframe(data, str(path))

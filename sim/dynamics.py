@@ -1,0 +1,244 @@
+"""Nonlinear multirotor physics, pure: ``xdot = f(t, x, u, p)`` and a fixed-step RK4.
+
+Equations (state and input layouts in ``sim.model``):
+
+- translation in the world frame, thesis (1.43) / paper (6)-(7):
+  ``m pddot = m g e3 + R F_prop + F_ext`` (NED, gravity along +z);
+- rotation, thesis (1.45)/(1.52) / paper (5), (8) with the gyroscopic term kept:
+  ``J wdot = M - w x J w``, ``M = sum(p_i x F_i + s_i Kq_i Omega_i^2 t_i) + D w - Gamma_G + tau_ext``
+  where ``F_i = Kt_i Omega_i^2 t_i`` (1.50), the drag reaction is (1.51) (paper Gamma_D), D is
+  the rate damping (1.49) added to the propeller moments as (1.48) intends, and
+  ``Gamma_G = sum I_R,i (w x W_i)`` with the spin vector ``W_i = -s_i Omega_i t_i`` (paper
+  Gamma_G; the reaction to spin acceleration and to tilt rate are neglected, as in the paper);
+- each rotor's thrust direction through its current tilt, ``t_i = cos(a) t0 + sin(a) e``,
+  thesis (1.32)-(1.33), paper (2);
+- attitude: ``qdot = q (x) (0, w) / 2``, renormalised after every step (never Euler angles);
+- motors: ``Omega_dot = (Omega_ss - Omega) / tau``, ``Omega_ss = m_hat clip(Th%) + q_hat`` when
+  armed, 0 when disarmed, thesis (1.1)-(1.2);
+- servos: ``xs_dot = A xs + B clip(alpha_ref)``, ``alpha = clip(C xs)`` (mechanical stops),
+  thesis (1.3) with Table 1.1;
+- flat ground at z = 0: while the vehicle touches it (z >= 0, not moving up) and the net force
+  pushes it down, the ground holds it (no motion: normal force and friction); after each step a
+  state below the ground is put back on it with its velocity removed (an inelastic touchdown).
+  A disarmed vehicle therefore rests at z = 0 without sinking or bouncing; take-off lifts off.
+
+The kernels are compiled with numba (the hot path of the SITL: a step must cost a few
+microseconds, a Python/numpy RK4 would cost ~100 us).
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+from sim.model import (BASE, R_AXIS, R_IPROP, R_KQ, R_KT, R_LAT, R_OFFSET, R_POS, R_SLOPE,
+                       R_SPIN, R_TAU, R_THR_MAX, R_THR_MIN, R_TILT, S_DAMP, S_G, S_GYRO, S_MASS,
+                       S_NR, S_NT, S_SERVO_OFF, SV_MAX, SV_MIN, SV_N, SV_OFF, PlantParams)
+
+_JIT = dict(cache=True, fastmath=False, nogil=True)
+
+
+@nb.njit(**_JIT)
+def _deriv(x, u, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, out, contact):
+    """Write xdot into ``out``; returns the world-frame acceleration's z component before contact."""
+    n_r = int(scal[S_NR])
+    n_t = int(scal[S_NT])
+    mass = scal[S_MASS]
+    g = scal[S_G]
+    gyro = scal[S_GYRO] != 0.0
+    soff = int(scal[S_SERVO_OFF])
+    armed = u[n_r + n_t] > 0.5
+
+    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
+    wx, wy, wz = x[10], x[11], x[12]
+    # body -> world rotation
+    r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
+    r01 = 2.0 * (qx * qy - qw * qz)
+    r02 = 2.0 * (qx * qz + qw * qy)
+    r10 = 2.0 * (qx * qy + qw * qz)
+    r11 = 1.0 - 2.0 * (qx * qx + qz * qz)
+    r12 = 2.0 * (qy * qz - qw * qx)
+    r20 = 2.0 * (qx * qz - qw * qy)
+    r21 = 2.0 * (qy * qz + qw * qx)
+    r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+
+    fx = 0.0
+    fy = 0.0
+    fz = 0.0
+    mx = scal[S_DAMP] * wx
+    my = scal[S_DAMP + 1] * wy
+    mz = scal[S_DAMP + 2] * wz
+    hx = 0.0
+    hy = 0.0
+    hz = 0.0
+    for i in range(n_r):
+        om = x[BASE + i]
+        j = int(rot[i, R_TILT])
+        tx = rot[i, R_AXIS]
+        ty = rot[i, R_AXIS + 1]
+        tz = rot[i, R_AXIS + 2]
+        if j >= 0:
+            off = soff + int(smeta[j, SV_OFF])
+            alpha = 0.0
+            for k in range(int(smeta[j, SV_N])):
+                alpha += sc[j, k] * x[off + k]
+            if alpha < smeta[j, SV_MIN]:
+                alpha = smeta[j, SV_MIN]
+            elif alpha > smeta[j, SV_MAX]:
+                alpha = smeta[j, SV_MAX]
+            ca = np.cos(alpha)
+            sn = np.sin(alpha)
+            tx = ca * tx + sn * rot[i, R_LAT]
+            ty = ca * ty + sn * rot[i, R_LAT + 1]
+            tz = ca * tz + sn * rot[i, R_LAT + 2]
+        om2 = om * abs(om)
+        f = rot[i, R_KT] * om2
+        px = rot[i, R_POS]
+        py = rot[i, R_POS + 1]
+        pz = rot[i, R_POS + 2]
+        fx += f * tx
+        fy += f * ty
+        fz += f * tz
+        dq = rot[i, R_SPIN] * rot[i, R_KQ] * om2
+        mx += py * f * tz - pz * f * ty + dq * tx
+        my += pz * f * tx - px * f * tz + dq * ty
+        mz += px * f * ty - py * f * tx + dq * tz
+        if gyro:
+            ir = -rot[i, R_SPIN] * rot[i, R_IPROP] * om
+            hx += ir * tx
+            hy += ir * ty
+            hz += ir * tz
+        # motor lag (1.1)-(1.2)
+        if armed:
+            th = u[i]
+            if th < rot[i, R_THR_MIN]:
+                th = rot[i, R_THR_MIN]
+            elif th > rot[i, R_THR_MAX]:
+                th = rot[i, R_THR_MAX]
+            target = rot[i, R_SLOPE] * th + rot[i, R_OFFSET]
+        else:
+            target = 0.0
+        out[BASE + i] = (target - om) / rot[i, R_TAU]
+
+    # servos (1.3)
+    for j in range(n_t):
+        off = soff + int(smeta[j, SV_OFF])
+        n = int(smeta[j, SV_N])
+        ref = u[n_r + j]
+        if ref < smeta[j, SV_MIN]:
+            ref = smeta[j, SV_MIN]
+        elif ref > smeta[j, SV_MAX]:
+            ref = smeta[j, SV_MAX]
+        for k in range(n):
+            acc = sb[j, k] * ref
+            for m in range(n):
+                acc += sa[j, k, m] * x[off + m]
+            out[off + k] = acc
+
+    e = n_r + n_t + 1
+    # external torque (body) and gyroscopic torque -w x h (paper Gamma_G)
+    mx += u[e + 3] - (wy * hz - wz * hy)
+    my += u[e + 4] - (wz * hx - wx * hz)
+    mz += u[e + 5] - (wx * hy - wy * hx)
+    # J wdot = M - w x J w
+    jwx = inertia[0, 0] * wx + inertia[0, 1] * wy + inertia[0, 2] * wz
+    jwy = inertia[1, 0] * wx + inertia[1, 1] * wy + inertia[1, 2] * wz
+    jwz = inertia[2, 0] * wx + inertia[2, 1] * wy + inertia[2, 2] * wz
+    tx = mx - (wy * jwz - wz * jwy)
+    ty = my - (wz * jwx - wx * jwz)
+    tz = mz - (wx * jwy - wy * jwx)
+    ax = (r00 * fx + r01 * fy + r02 * fz + u[e]) / mass
+    ay = (r10 * fx + r11 * fy + r12 * fz + u[e + 1]) / mass
+    az = (r20 * fx + r21 * fy + r22 * fz + u[e + 2]) / mass + g
+
+    if contact and x[2] >= 0.0 and x[5] >= 0.0 and az >= 0.0:
+        # held by the ground: no motion of the rigid body (actuators still evolve)
+        for k in range(BASE):
+            out[k] = 0.0
+        return az
+    out[0] = x[3]
+    out[1] = x[4]
+    out[2] = x[5]
+    out[3] = ax
+    out[4] = ay
+    out[5] = az
+    out[6] = 0.5 * (-qx * wx - qy * wy - qz * wz)
+    out[7] = 0.5 * (qw * wx + qy * wz - qz * wy)
+    out[8] = 0.5 * (qw * wy - qx * wz + qz * wx)
+    out[9] = 0.5 * (qw * wz + qx * wy - qy * wx)
+    out[10] = inertia_inv[0, 0] * tx + inertia_inv[0, 1] * ty + inertia_inv[0, 2] * tz
+    out[11] = inertia_inv[1, 0] * tx + inertia_inv[1, 1] * ty + inertia_inv[1, 2] * tz
+    out[12] = inertia_inv[2, 0] * tx + inertia_inv[2, 1] * ty + inertia_inv[2, 2] * tz
+    return az
+
+
+@nb.njit(**_JIT)
+def _rk4(x, u, dt, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, ground):
+    n = x.shape[0]
+    k1 = np.empty(n)
+    k2 = np.empty(n)
+    k3 = np.empty(n)
+    k4 = np.empty(n)
+    tmp = np.empty(n)
+    _deriv(x, u, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, k1, ground)
+    for i in range(n):
+        tmp[i] = x[i] + 0.5 * dt * k1[i]
+    _deriv(tmp, u, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, k2, ground)
+    for i in range(n):
+        tmp[i] = x[i] + 0.5 * dt * k2[i]
+    _deriv(tmp, u, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, k3, ground)
+    for i in range(n):
+        tmp[i] = x[i] + dt * k3[i]
+    _deriv(tmp, u, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, k4, ground)
+    xn = np.empty(n)
+    for i in range(n):
+        xn[i] = x[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    qn = np.sqrt(xn[6] * xn[6] + xn[7] * xn[7] + xn[8] * xn[8] + xn[9] * xn[9])
+    for i in range(6, 10):
+        xn[i] /= qn
+    if ground and xn[2] >= 0.0:
+        # touchdown (inelastic) or resting: put back on the ground; held if pushed into it
+        xn[2] = 0.0
+        if xn[5] > 0.0:
+            xn[5] = 0.0
+        az = _deriv(xn, u, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, tmp, False)
+        if az >= 0.0:
+            for i in range(3, 6):
+                xn[i] = 0.0
+            for i in range(10, 13):
+                xn[i] = 0.0
+    return xn
+
+
+@nb.njit(**_JIT)
+def _integrate(x, u, dt, n_steps, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, ground,
+               record):
+    """``n_steps`` RK4 steps with u held (zero-order hold); optionally records every state."""
+    hist = np.empty((n_steps if record else 0, x.shape[0]))
+    for k in range(n_steps):
+        x = _rk4(x, u, dt, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, ground)
+        if record:
+            hist[k] = x
+    return x, hist
+
+
+def f(t: float, x: np.ndarray, u: np.ndarray, p: PlantParams, ground: bool = True) -> np.ndarray:
+    """State derivative ``xdot = f(t, x, u, p)`` (time-invariant: ``t`` is accepted, unused)."""
+    out = np.empty_like(x)
+    _deriv(np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(u, dtype=float), p.scalars,
+           p.rotor, p.inertia, p.inertia_inv, p.servo_a, p.servo_b, p.servo_c, p.servo_meta, out,
+           ground)
+    return out
+
+
+def rk4_step(x: np.ndarray, u: np.ndarray, dt: float, p: PlantParams, ground: bool = True) -> np.ndarray:
+    """One classical RK4 step of length ``dt`` (s) with ``u`` held; returns the new state."""
+    return _rk4(x, u, dt, p.scalars, p.rotor, p.inertia, p.inertia_inv, p.servo_a, p.servo_b,
+                p.servo_c, p.servo_meta, ground)
+
+
+def integrate(x: np.ndarray, u: np.ndarray, dt: float, n_steps: int, p: PlantParams,
+              ground: bool = True, record: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """``n_steps`` RK4 steps with ``u`` held; returns (final state, recorded states or empty)."""
+    return _integrate(x, u, dt, n_steps, p.scalars, p.rotor, p.inertia, p.inertia_inv,
+                      p.servo_a, p.servo_b, p.servo_c, p.servo_meta, ground, record)

@@ -1,0 +1,263 @@
+"""Truth-model parameters packed for the physics kernels, the state layout and a typed view.
+
+The physics state is one float64 array whose size comes from the airframe::
+
+    [0:3]    position, world NED (m)
+    [3:6]    velocity, world NED (m/s)
+    [6:10]   attitude quaternion (w, x, y, z), body FRD -> world NED, unit norm
+    [10:13]  angular velocity, body FRD (rad/s)
+    [13:13+R]            rotor speeds Omega_i (rad/s, >= 0), motor lag states of (1.2)
+    [13+R:13+R+sum n_j]  servo states, n_j per tilt servo (controllable canonical form of (1.3))
+
+The input vector ``u`` is::
+
+    [0:R]        throttle commands (%), clamped in the motor model
+    [R:R+T]      tilt commands (rad), clamped to the servo limits
+    [R+T]        armed flag (1.0 armed, 0.0 disarmed: motors spin down to 0)
+    [R+T+1:+3]   external force, world NED (N)
+    [R+T+4:+3]   external torque, body FRD (N*m)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.signal import tf2ss
+
+from params import Airframe
+
+# columns of PlantParams.rotor
+R_POS, R_AXIS, R_LAT = 0, 3, 6
+R_KT, R_KQ, R_SPIN, R_IPROP, R_SLOPE, R_OFFSET, R_TAU, R_THR_MIN, R_THR_MAX, R_TILT = range(9, 19)
+ROTOR_COLS = 19
+# entries of PlantParams.scalars
+S_MASS, S_G, S_GYRO, S_NR, S_NT, S_DAMP, S_ROTOR_OFF, S_SERVO_OFF = 0, 1, 2, 3, 4, 5, 8, 9
+N_SCALARS = 10
+# columns of PlantParams.servo_meta
+SV_OFF, SV_N, SV_MIN, SV_MAX = 0, 1, 2, 3
+
+BASE = 13  # position, velocity, quaternion, angular velocity
+
+
+@dataclass(frozen=True, eq=False)
+class ServoStateSpace:
+    """State-space realisation (A, B, C) of one servo transfer function (1.3), D = 0."""
+
+    a: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+
+    @property
+    def order(self) -> int:
+        return self.a.shape[0]
+
+    def steady_state(self, output: float) -> np.ndarray:
+        """State at rest with output ``output`` (reference = output / DC gain)."""
+        x_per_ref = -np.linalg.solve(self.a, self.b)
+        return x_per_ref * (output / float(self.c @ x_per_ref))
+
+
+def servo_state_space(numerator, denominator) -> ServoStateSpace:
+    """Controllable canonical realisation of num/den (scipy ``tf2ss``), strictly proper."""
+    a, b, c, d = tf2ss(np.asarray(numerator, float), np.asarray(denominator, float))
+    if np.any(np.abs(d) > 0.0):
+        raise ValueError("servo transfer function must be strictly proper")
+    return ServoStateSpace(a=np.ascontiguousarray(a), b=np.ascontiguousarray(b[:, 0]),
+                           c=np.ascontiguousarray(c[0]))
+
+
+@dataclass(frozen=True, eq=False)
+class PlantParams:
+    """The ``p`` of ``xdot = f(t, x, u, p)``: an airframe packed into arrays for the kernels."""
+
+    airframe: Airframe
+    scalars: np.ndarray
+    rotor: np.ndarray
+    inertia: np.ndarray
+    inertia_inv: np.ndarray
+    servo_a: np.ndarray
+    servo_b: np.ndarray
+    servo_c: np.ndarray
+    servo_meta: np.ndarray
+    servos: tuple[ServoStateSpace, ...]
+    n_state: int
+    n_input: int
+
+    @property
+    def n_rotors(self) -> int:
+        return self.airframe.n_rotors
+
+    @property
+    def n_tilts(self) -> int:
+        return self.airframe.n_tilts
+
+    @property
+    def rotor_offset(self) -> int:
+        return BASE
+
+    @property
+    def servo_offset(self) -> int:
+        return BASE + self.n_rotors
+
+
+def pack_params(airframe: Airframe, gyroscopic: bool | None = None) -> PlantParams:
+    """Pack an airframe (the *truth*) for the physics; ``gyroscopic`` overrides the file's flag."""
+    n_r, n_t = airframe.n_rotors, airframe.n_tilts
+    rot = np.zeros((n_r, ROTOR_COLS))
+    tilt_index = {i: j for j, i in enumerate(airframe.tilting_rotors)}
+    for i, r in enumerate(airframe.rotors):
+        rot[i, R_POS:R_POS + 3] = r.position_m
+        rot[i, R_AXIS:R_AXIS + 3] = r.thrust_axis
+        if r.tilt is not None:
+            rot[i, R_LAT:R_LAT + 3] = r.lateral_axis
+        rot[i, R_KT] = r.thrust_coef_n_s2
+        rot[i, R_KQ] = r.drag_coef_n_m_s2
+        rot[i, R_SPIN] = r.spin
+        rot[i, R_IPROP] = r.prop_inertia_kg_m2
+        rot[i, R_SLOPE] = r.motor.map_slope_rad_s_per_pct
+        rot[i, R_OFFSET] = r.motor.map_offset_rad_s
+        rot[i, R_TAU] = r.motor.time_constant_s
+        rot[i, R_THR_MIN] = r.motor.throttle_min_pct
+        rot[i, R_THR_MAX] = r.motor.throttle_max_pct
+        rot[i, R_TILT] = tilt_index.get(i, -1)
+    servos = tuple(servo_state_space(airframe.rotors[i].tilt.servo.numerator,
+                                     airframe.rotors[i].tilt.servo.denominator)
+                   for i in airframe.tilting_rotors)
+    n_max = max((s.order for s in servos), default=1)
+    sa = np.zeros((max(n_t, 1), n_max, n_max))
+    sb = np.zeros((max(n_t, 1), n_max))
+    sc = np.zeros((max(n_t, 1), n_max))
+    meta = np.zeros((max(n_t, 1), 4))
+    off = 0
+    for j, (i, s) in enumerate(zip(airframe.tilting_rotors, servos)):
+        n = s.order
+        sa[j, :n, :n] = s.a
+        sb[j, :n] = s.b
+        sc[j, :n] = s.c
+        meta[j] = (off, n, airframe.rotors[i].tilt.min_rad, airframe.rotors[i].tilt.max_rad)
+        off += n
+    gyro = airframe.gyroscopic if gyroscopic is None else gyroscopic
+    scal = np.zeros(N_SCALARS)
+    scal[S_MASS] = airframe.mass_kg
+    scal[S_G] = airframe.gravity_m_s2
+    scal[S_GYRO] = 1.0 if gyro else 0.0
+    scal[S_NR] = n_r
+    scal[S_NT] = n_t
+    scal[S_DAMP:S_DAMP + 3] = airframe.rate_damping_n_m_s
+    scal[S_ROTOR_OFF] = BASE
+    scal[S_SERVO_OFF] = BASE + n_r
+    inertia = np.array(airframe.inertia_kg_m2)
+    return PlantParams(airframe=airframe, scalars=scal, rotor=rot, inertia=inertia,
+                       inertia_inv=np.linalg.inv(inertia), servo_a=sa, servo_b=sb, servo_c=sc,
+                       servo_meta=meta, servos=servos, n_state=BASE + n_r + off,
+                       n_input=n_r + n_t + 7)
+
+
+def pack_input(p: PlantParams, throttle_pct, tilt_cmd_rad=(), armed: bool = True,
+               force_ned=(0.0, 0.0, 0.0), torque_frd=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """Build the input vector ``u`` (layout in the module docstring)."""
+    n_r, n_t = p.n_rotors, p.n_tilts
+    u = np.zeros(p.n_input)
+    u[:n_r] = throttle_pct
+    u[n_r:n_r + n_t] = tilt_cmd_rad
+    u[n_r + n_t] = 1.0 if armed else 0.0
+    u[n_r + n_t + 1:n_r + n_t + 4] = force_ned
+    u[n_r + n_t + 4:n_r + n_t + 7] = torque_frd
+    return u
+
+
+def quat_to_rot(q: np.ndarray) -> np.ndarray:
+    """Rotation matrix body FRD -> world NED of the unit quaternion (w, x, y, z)."""
+    w, x, y, z = q
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def euler_to_quat(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """Quaternion (w, x, y, z) of R = Rz(yaw) Ry(pitch) Rx(roll), the thesis' (1.10)-(1.12)."""
+    cr, sr = np.cos(roll / 2), np.sin(roll / 2)
+    cp, sp = np.cos(pitch / 2), np.sin(pitch / 2)
+    cy, sy = np.cos(yaw / 2), np.sin(yaw / 2)
+    return np.array([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+                     cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy])
+
+
+class StateView:
+    """Typed, read-only-by-convention view over one physics state array."""
+
+    def __init__(self, p: PlantParams, x: np.ndarray):
+        self.p = p
+        self.x = x
+
+    @property
+    def position(self) -> np.ndarray:
+        """World NED position (m)."""
+        return self.x[0:3]
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """World NED velocity (m/s)."""
+        return self.x[3:6]
+
+    @property
+    def quaternion(self) -> np.ndarray:
+        """Attitude (w, x, y, z), body FRD -> world NED."""
+        return self.x[6:10]
+
+    @property
+    def rotation(self) -> np.ndarray:
+        """Rotation matrix body FRD -> world NED."""
+        return quat_to_rot(self.x[6:10])
+
+    @property
+    def angular_velocity(self) -> np.ndarray:
+        """Body FRD angular velocity (rad/s)."""
+        return self.x[10:13]
+
+    @property
+    def rotor_speed(self) -> np.ndarray:
+        """Rotor speeds Omega_i (rad/s)."""
+        return self.x[BASE:BASE + self.p.n_rotors]
+
+    @property
+    def tilt(self) -> np.ndarray:
+        """Tilt angles alpha_j (rad): servo outputs clamped to the mechanical limits."""
+        out = np.empty(self.p.n_tilts)
+        base = self.p.servo_offset
+        for j, s in enumerate(self.p.servos):
+            off, n, lo, hi = self.p.servo_meta[j]
+            y = float(s.c @ self.x[base + int(off):base + int(off) + s.order])
+            out[j] = min(max(y, lo), hi)
+        return out
+
+
+def initial_state(p: PlantParams, position=(0.0, 0.0, 0.0), quaternion=(1.0, 0.0, 0.0, 0.0),
+                  velocity=(0.0, 0.0, 0.0), angular_velocity=(0.0, 0.0, 0.0),
+                  rotor_speed=None, tilt=None) -> np.ndarray:
+    """A state array; servos at rest at ``tilt`` (default 0), rotors at ``rotor_speed`` (default 0).
+
+    Raises ValueError for a position below the ground (z > 0 in NED) or a non-unit quaternion.
+    """
+    x = np.zeros(p.n_state)
+    pos = np.asarray(position, float)
+    if pos[2] > 0.0:
+        raise ValueError(f"initial position z = {pos[2]:g} m is below the ground (NED: z <= 0)")
+    q = np.asarray(quaternion, float)
+    if abs(np.linalg.norm(q) - 1.0) > 1e-9:
+        raise ValueError(f"initial quaternion must have unit norm, got norm {np.linalg.norm(q):.12g}")
+    x[0:3] = pos
+    x[3:6] = velocity
+    x[6:10] = q
+    x[10:13] = angular_velocity
+    if rotor_speed is not None:
+        x[BASE:BASE + p.n_rotors] = rotor_speed
+    tilts = np.zeros(p.n_tilts) if tilt is None else np.asarray(tilt, float)
+    base = p.servo_offset
+    for j, s in enumerate(p.servos):
+        off = int(p.servo_meta[j, SV_OFF])
+        x[base + off:base + off + s.order] = s.steady_state(float(tilts[j]))
+    return x
