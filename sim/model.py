@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import tf2ss
 
+from autopilot.rotation import quat_to_rot
 from params import Airframe
 
 # columns of PlantParams.rotor
@@ -165,25 +166,6 @@ def pack_input(p: PlantParams, throttle_pct, tilt_cmd_rad=(), armed: bool = True
     u[n_r + n_t + 1:n_r + n_t + 4] = force_ned
     u[n_r + n_t + 4:n_r + n_t + 7] = torque_frd
     return u
-
-
-def quat_to_rot(q: np.ndarray) -> np.ndarray:
-    """Rotation matrix body FRD -> world NED of the unit quaternion (w, x, y, z)."""
-    w, x, y, z = q
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
-
-
-def euler_to_quat(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    """Quaternion (w, x, y, z) of R = Rz(yaw) Ry(pitch) Rx(roll), the thesis' (1.10)-(1.12)."""
-    cr, sr = np.cos(roll / 2), np.sin(roll / 2)
-    cp, sp = np.cos(pitch / 2), np.sin(pitch / 2)
-    cy, sy = np.cos(yaw / 2), np.sin(yaw / 2)
-    return np.array([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-                     cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy])
 
 
 class StateView:

@@ -1,0 +1,1 @@
+"""Flight controllers: pure laws from (state, setpoint) to a wrench request."""

@@ -1,0 +1,61 @@
+"""Typed messages between flight-stack modules (frozen, timestamped, SI, frames in the docs).
+
+Like PX4's ``msg/*.msg``: every field documents its unit and frame. Time ``t`` is simulation
+time in seconds, never the wall clock.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from autopilot.rotation import quat_to_rot
+
+
+@dataclass(frozen=True, eq=False)
+class VehicleState:
+    """The state the controllers feed back (truth in-process, the estimate in the SITL)."""
+
+    t: float                        #: s, simulation time of the sample
+    position: np.ndarray            #: m, world NED
+    velocity: np.ndarray            #: m/s, world NED
+    quaternion: np.ndarray          #: (w, x, y, z), body FRD -> world NED
+    angular_velocity: np.ndarray    #: rad/s, body FRD
+
+    @property
+    def rotation(self) -> np.ndarray:
+        """Rotation matrix body FRD -> world NED."""
+        return quat_to_rot(self.quaternion)
+
+
+def _zeros3() -> np.ndarray:
+    return np.zeros(3)
+
+
+@dataclass(frozen=True, eq=False)
+class Setpoint:
+    """A pose trajectory sample: where the vehicle should be, and its derivatives."""
+
+    t: float                                                  #: s, simulation time
+    position: np.ndarray                                      #: m, world NED
+    rotation: np.ndarray = field(default_factory=lambda: np.eye(3))  #: body FRD -> NED
+    velocity: np.ndarray = field(default_factory=_zeros3)     #: m/s, world NED
+    acceleration: np.ndarray = field(default_factory=_zeros3)  #: m/s^2, world NED
+    angular_velocity: np.ndarray = field(default_factory=_zeros3)      #: rad/s, body FRD
+    angular_acceleration: np.ndarray = field(default_factory=_zeros3)  #: rad/s^2, body FRD
+    armed: bool = True                                        #: motors may spin
+
+
+@dataclass(frozen=True, eq=False)
+class WrenchSetpoint:
+    """A wrench request for the allocation: body FRD force (N) and moment (N*m) at the CG."""
+
+    t: float
+    force: np.ndarray
+    torque: np.ndarray
+
+    @property
+    def vector(self) -> np.ndarray:
+        """(Fx, Fy, Fz, L, M, N), the allocation's row order."""
+        return np.concatenate([self.force, self.torque])

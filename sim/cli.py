@@ -1,0 +1,166 @@
+"""``tiltsitl``: the launcher, scenarios and analysis command line.
+
+Thin: argument parsing and printing only; the work is done by the pure modules.
+Exit codes: 0 success, 1 a flight that failed its own checks, 2 bad usage or bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from typing import Sequence
+
+import numpy as np
+
+from autopilot.allocation import Allocator, AllocationError
+from params import AirframeError, list_airframes, load_airframe
+
+
+def _matrix_text(m: np.ndarray, row_names: Sequence[str], col_names: Sequence[str], fmt: str = "{:>11.5g}") -> str:
+    width = max(len(n) for n in row_names)
+    head = " " * (width + 1) + "".join(f"{c[:11]:>12}" for c in col_names)
+    m = np.where(np.abs(m) < 1e-12, 0.0, m)  # print round-off as 0
+    rows = [f"{n:<{width}} " + "".join(" " + fmt.format(v) for v in row) for n, row in zip(row_names, m)]
+    return "\n".join([head] + rows)
+
+
+def airframe_report(name: str) -> dict:
+    """The ``airframe show`` figures as a JSON-ready dict (keys fixed by the CLI contract)."""
+    af = load_airframe(name)
+    al = Allocator(af)
+    return {
+        "name": af.name,
+        "source": af.source,
+        "mass_kg": af.mass_kg,
+        "inertia_kg_m2": np.asarray(af.inertia_kg_m2).tolist(),
+        "hover": {
+            "rotor_speed_rad_s": al.trim.rotor_speed_rad_s.tolist(),
+            "throttle_pct": al.trim.throttle_pct.tolist(),
+            "tilt_rad": [0.0 if abs(a) < 1e-12 else a for a in al.trim.tilt_rad.tolist()],
+        },
+        "effectiveness": al.matrix.tolist(),
+        "allocation": al.pinv.tolist(),
+        "virtual_inputs": list(al.eff.inputs),
+        "rank": al.rank,
+        "condition": al.condition,
+    }
+
+
+def _cmd_airframe_show(args: argparse.Namespace) -> int:
+    rep = airframe_report(args.name)
+    if args.json:
+        print(json.dumps(rep, indent=2))
+        return 0
+    af = load_airframe(args.name)
+    print(f"airframe {rep['name']}  ({rep['source']})")
+    print(f"  {af.description}")
+    print(f"  mass {rep['mass_kg']:g} kg, weight {af.weight_n:.4f} N")
+    print("  inertia (kg m^2):")
+    for row in rep["inertia_kg_m2"]:
+        print("    " + "  ".join(f"{v:10.5g}" for v in row))
+    names = [r.name for r in af.rotors]
+    print("  hover trim:")
+    for i, n in enumerate(names):
+        print(f"    {n:<12} {rep['hover']['rotor_speed_rad_s'][i]:9.3f} rad/s  "
+              f"{rep['hover']['throttle_pct'][i]:7.3f} %")
+    for j, i in enumerate(af.tilting_rotors):
+        print(f"    {names[i]:<12} tilt {math.degrees(rep['hover']['tilt_rad'][j]):.3f} deg")
+    cols = rep["virtual_inputs"]
+    print("  effectiveness E (rows Fx Fy Fz L M N, body FRD, SI; wrench = E @ virtual):")
+    print("    " + _matrix_text(np.array(rep["effectiveness"]), ["Fx", "Fy", "Fz", "L", "M", "N"],
+                                cols).replace("\n", "\n    "))
+    print("  allocation pinv(E):")
+    print("    " + _matrix_text(np.array(rep["allocation"]), cols,
+                                ["Fx", "Fy", "Fz", "L", "M", "N"]).replace("\n", "\n    "))
+    print(f"  rank {rep['rank']} of 6, condition number {rep['condition']:.4g}")
+    if rep["rank"] < 6:
+        print("  under-actuated: some wrench directions cannot be produced")
+    return 0
+
+
+def _cmd_airframe_list(args: argparse.Namespace) -> int:
+    for name in list_airframes():
+        print(f"{name:<10} {load_airframe(name).description}")
+    return 0
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from autopilot.control.hover_hold import HoverHold
+    from autopilot.trajectory import TakeoffHoldLand
+    from sim.harness import fly
+    from sim.model import initial_state, pack_params
+
+    af = load_airframe(args.airframe)
+    al = Allocator(af)
+    controller = HoverHold(af, al.rank)
+    truth = pack_params(af)
+    ref = TakeoffHoldLand()
+    wall0 = time.perf_counter()
+    log = fly(truth, controller, al, ref, 40.0, initial_state(truth))
+    wall = time.perf_counter() - wall0
+    idx = log.control_indices()
+    err = np.linalg.norm(log.position[idx] - log.setpoint_position, axis=1)
+    hold = (log.t_ctrl >= 20.0) & (log.t_ctrl < 30.0)
+    speeds = log.x[idx][:, truth.rotor_offset:truth.rotor_offset + truth.n_rotors][log.armed & (log.t_ctrl > 1.0)]
+    final = log.position[-1]
+    result = {
+        "airframe": af.name, "controller": "hover-hold", "sim_time_s": float(log.t[-1]),
+        "wall_time_s": wall, "realtime_factor": float(log.t[-1] / wall),
+        "pos_err_max_m": float(err.max()), "hold_pos_err_max_m": float(err[hold].max()),
+        "rotor_speed_min_rad_s": float(speeds.min()), "rotor_speed_max_rad_s": float(speeds.max()),
+        "saturated_ticks": int(log.saturated.sum()), "final_position_m": final.tolist(),
+        "final_z_m": float(final[2]),
+    }
+    ok = result["pos_err_max_m"] < 0.05 and abs(final[2]) < 1e-9 and result["saturated_ticks"] == 0
+    result["ok"] = bool(ok)
+    print(f"demo flight: {af.name}, hover-hold PD, take-off to 2.5 m (0-8 s), hold, land (30-38 s)")
+    print(f"  tracking error max {err.max() * 100:.2f} cm, during hold {err[hold].max() * 1000:.4f} mm")
+    print(f"  rotor speeds {speeds.min():.1f}..{speeds.max():.1f} rad/s, saturated ticks {result['saturated_ticks']}")
+    print(f"  landed at ({final[0]:.4f}, {final[1]:.4f}, {final[2]:.4f}) m NED, disarmed")
+    print(f"  {log.t[-1]:.0f} s simulated in {wall:.2f} s wall ({result['realtime_factor']:.0f}x real time)")
+    print("  result:", "OK" if ok else "FAILED")
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as fh:
+            json.dump(result, fh, indent=2)
+    return 0 if ok else 1
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="tiltsitl", description="Tilt-rotor SITL: airframes, flights, analysis.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    p_af = sub.add_parser("airframe", help="inspect airframes", description="Inspect airframe files.")
+    af_sub = p_af.add_subparsers(dest="airframe_command", metavar="ACTION", required=True)
+    p_show = af_sub.add_parser("show", help="mass, inertia, hover trim, effectiveness, allocation",
+                               description="Print an airframe's mass, inertia, hover trim, effectiveness "
+                                           "matrix, its pseudo-inverse, rank and condition number.")
+    p_show.add_argument("name", metavar="NAME", help="a shipped airframe name or a path to a .toml file")
+    p_show.add_argument("--json", action="store_true", help="machine-readable output")
+    p_show.set_defaults(func=_cmd_airframe_show)
+    p_list = af_sub.add_parser("list", help="the shipped airframes", description="List the shipped airframes.")
+    p_list.set_defaults(func=_cmd_airframe_list)
+
+    p_demo = sub.add_parser("demo", help="fly the demo flight in-process",
+                            description="Take off to 2.5 m, hold, land and disarm, in-process on the "
+                                        "1 kHz physics with a 100 Hz controller; prints the figures.")
+    p_demo.add_argument("--airframe", default="tiltarm", help="airframe name or file (default: tiltarm)")
+    p_demo.add_argument("--json", metavar="FILE", help="also write the figures as JSON to FILE")
+    p_demo.set_defaults(func=_cmd_demo)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except (AirframeError, AllocationError, ValueError) as exc:
+        print(f"tiltsitl: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,128 @@
+"""In-process closed loop: truth physics at 1 kHz, a controller at 100 Hz, a recorded history.
+
+The controller sees the true state sampled at each control tick (zero-order hold, as the
+thesis' 100 Hz "Measurements" block, §1.4) and its command is held until the next tick. The
+physics is the truth airframe; the controller and the allocation carry their own *belief*
+airframe, so model mismatch is a matter of passing two different airframes.
+
+This module composes the flight stack with the physics (design-time use), so it may import
+both; the physics modules themselves never import the flight stack's logic.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Protocol
+
+import numpy as np
+
+from autopilot.allocation import Allocator
+from autopilot.messages import Setpoint, VehicleState, WrenchSetpoint
+from sim.dynamics import integrate
+from sim.model import PlantParams, StateView, pack_input
+
+
+class WrenchController(Protocol):
+    def update(self, state: VehicleState, sp: Setpoint) -> WrenchSetpoint: ...
+
+
+Disturbance = Callable[[float], tuple[np.ndarray, np.ndarray]]
+
+
+@dataclass(frozen=True, eq=False)
+class FlightLog:
+    """A recorded closed-loop flight.
+
+    Physics-rate arrays: ``t`` (N+1,) s and ``x`` (N+1, n_state) (layout in ``sim.model``).
+    Control-rate arrays (one row per tick, M rows): the setpoint, the wrench requested and the
+    wrench the allocation achieved, actuator commands and the saturation flag.
+    """
+
+    params: PlantParams
+    dt: float
+    t: np.ndarray
+    x: np.ndarray
+    t_ctrl: np.ndarray
+    setpoint_position: np.ndarray
+    setpoint_rotation: np.ndarray
+    wrench_requested: np.ndarray
+    wrench_allocated: np.ndarray
+    throttle_pct: np.ndarray
+    tilt_cmd_rad: np.ndarray
+    armed: np.ndarray
+    saturated: np.ndarray
+
+    def state(self, k: int) -> StateView:
+        """Typed view of the k-th recorded physics state."""
+        return StateView(self.params, self.x[k])
+
+    @property
+    def position(self) -> np.ndarray:
+        return self.x[:, 0:3]
+
+    def control_indices(self) -> np.ndarray:
+        """Physics-sample index of each control tick."""
+        return np.rint((self.t_ctrl - self.t[0]) / self.dt).astype(int)
+
+
+def vehicle_state(t: float, x: np.ndarray) -> VehicleState:
+    """The true state as the flight stack's message (copies: the message is immutable)."""
+    return VehicleState(t=t, position=x[0:3].copy(), velocity=x[3:6].copy(),
+                        quaternion=x[6:10].copy(), angular_velocity=x[10:13].copy())
+
+
+def fly(truth: PlantParams, controller: WrenchController, allocator: Allocator,
+        reference: Callable[[float], Setpoint], duration: float, x0: np.ndarray,
+        dt: float = 1e-3, control_rate_hz: float = 100.0,
+        disturbance: Disturbance | None = None) -> FlightLog:
+    """Fly ``reference`` for ``duration`` seconds from ``x0``; returns the :class:`FlightLog`."""
+    if not (np.isfinite(duration) and duration > 0.0):
+        raise ValueError(f"duration must be a positive number of seconds, got {duration!r}")
+    if not (np.isfinite(dt) and dt > 0.0):
+        raise ValueError(f"physics step must be positive, got {dt!r}")
+    ratio = 1.0 / (control_rate_hz * dt)
+    sub = int(round(ratio))
+    if sub < 1 or abs(ratio - sub) > 1e-9:
+        raise ValueError(f"control period 1/{control_rate_hz:g} s must be a whole number of "
+                         f"physics steps of {dt:g} s")
+    x0 = np.asarray(x0, dtype=float)
+    if x0.shape != (truth.n_state,):
+        raise ValueError(f"x0 must have {truth.n_state} entries for airframe "
+                         f"{truth.airframe.name!r}, got shape {x0.shape}")
+    n_ticks = int(round(duration * control_rate_hz))
+    n_r, n_t = truth.n_rotors, truth.n_tilts
+    xs = np.empty((n_ticks * sub + 1, truth.n_state))
+    xs[0] = x0
+    t_ctrl = np.arange(n_ticks) * (sub * dt)
+    sp_pos = np.empty((n_ticks, 3))
+    sp_rot = np.empty((n_ticks, 3, 3))
+    w_req = np.empty((n_ticks, 6))
+    w_ach = np.empty((n_ticks, 6))
+    thr = np.empty((n_ticks, n_r))
+    tilt = np.empty((n_ticks, n_t))
+    armed = np.empty(n_ticks, dtype=bool)
+    sat = np.empty(n_ticks, dtype=bool)
+    x = x0
+    zeros3 = np.zeros(3)
+    for k in range(n_ticks):
+        t = t_ctrl[k]
+        sp = reference(t)
+        wrench = controller.update(vehicle_state(t, x), sp)
+        alloc = allocator.allocate(wrench.vector)
+        force, torque = disturbance(t) if disturbance is not None else (zeros3, zeros3)
+        throttle = alloc.throttle_pct if sp.armed else np.zeros(n_r)
+        u = pack_input(truth, throttle, alloc.tilt_rad, sp.armed, force, torque)
+        x, hist = integrate(x, u, dt, sub, truth, True, True)
+        xs[k * sub + 1:(k + 1) * sub + 1] = hist
+        sp_pos[k] = sp.position
+        sp_rot[k] = sp.rotation
+        w_req[k] = wrench.vector
+        w_ach[k] = alloc.wrench
+        thr[k] = throttle
+        tilt[k] = alloc.tilt_rad
+        armed[k] = sp.armed
+        sat[k] = alloc.saturated
+    t_phys = np.arange(n_ticks * sub + 1) * dt
+    return FlightLog(params=truth, dt=dt, t=t_phys, x=xs, t_ctrl=t_ctrl, setpoint_position=sp_pos,
+                     setpoint_rotation=sp_rot, wrench_requested=w_req, wrench_allocated=w_ach,
+                     throttle_pct=thr, tilt_cmd_rad=tilt, armed=armed, saturated=sat)
