@@ -255,14 +255,15 @@ class Allocator:
 def input_decoupling_matrix(b1: np.ndarray) -> np.ndarray:
     """Rotor mixing matrix T_u = B1^T (B1 B1^T)^-1 of the paper (§4.4), so that B1 T_u = I.
 
-    ``b1`` must have full row rank (an error names the rank otherwise).
+    ``b1`` must have full row rank (an error names the rank otherwise). For full row rank the
+    Moore-Penrose pseudo-inverse *is* B1^T (B1 B1^T)^-1 (thesis (1.19)); it is computed by SVD
+    because forming B1 B1^T squares the condition number (about 1.5e8 for the tandem's B1).
     """
     b1 = np.asarray(b1, dtype=float)
-    gram = b1 @ b1.T
     rank = np.linalg.matrix_rank(b1)
     if rank < b1.shape[0]:
         raise AllocationError(f"B1 ({b1.shape[0]}x{b1.shape[1]}) has rank {rank}: no right inverse")
-    return b1.T @ np.linalg.inv(gram)
+    return np.linalg.pinv(b1)
 
 
 def hover_wrench_at_attitude(airframe: Airframe, rotation_body_to_ned: np.ndarray) -> np.ndarray:
