@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
 from params import Airframe
@@ -137,8 +138,13 @@ class Allocator:
         self._tilting = np.array(airframe.tilting_rotors, dtype=int)
         self._tilt_lo = np.array([rotors[i].tilt.min_rad for i in self._tilting])
         self._tilt_hi = np.array([rotors[i].tilt.max_rad for i in self._tilting])
-        self._vi = self.eff.vertical_index
-        self._li = self.eff.lateral_index[self._tilting]
+        self._vi = np.ascontiguousarray(self.eff.vertical_index)
+        self._li = np.ascontiguousarray(self.eff.lateral_index[self._tilting])
+        self.matrix = np.ascontiguousarray(e)
+        self._tilt_idx = np.ascontiguousarray(np.vstack([self._tilting, self._li]).astype(np.int64))
+        self._rotor_f = np.ascontiguousarray(np.vstack([self._kt, self._speed_lo, self._speed_hi,
+                                                        self._slope, self._offset]))
+        self._tilt_f = np.ascontiguousarray(np.vstack([self._tilt_lo, self._tilt_hi]).reshape(2, -1))
         self.trim = self._hover_trim()
         self._v0 = self.trim.virtual
         self._w0 = self.trim.wrench
@@ -187,37 +193,16 @@ class Allocator:
     # -- allocation ----------------------------------------------------------------------
     def allocate(self, wrench: np.ndarray) -> Allocation:
         """Mixer (1.65)-(1.69) with saturation; ``wrench`` = (Fx, Fy, Fz, L, M, N) body FRD."""
-        w = np.asarray(wrench, dtype=float)
-        if w.shape != (6,) or not np.all(np.isfinite(w)):
+        w = wrench if type(wrench) is np.ndarray and wrench.dtype == np.float64 else np.asarray(wrench, dtype=float)
+        if w.shape != (6,):
             raise AllocationError(f"wrench request must be 6 finite numbers (Fx Fy Fz L M N), got {w!r}")
-        v = self._v0 + self.pinv @ (w - self._w0)
-        vert = v[self._vi]
-        lat_t = v[self._li]
-        vert_t = vert[self._tilting]
-        tilt_req = np.arctan2(lat_t, vert_t)
-        tilt = np.clip(tilt_req, self._tilt_lo, self._tilt_hi)
-        c = np.cos(tilt)
-        s = np.sin(tilt)
-        f = vert.copy()
-        f[self._tilting] = vert_t * c + lat_t * s          # projection on the clamped direction
-        np.maximum(f, 0.0, out=f)
-        speed_req = np.sqrt(f / self._kt)
-        speed = np.clip(speed_req, self._speed_lo, self._speed_hi)
-        f = self._kt * speed * speed
-        va = np.empty_like(v)
-        va[self._vi] = f
-        ft = f[self._tilting]
-        va[self._vi[self._tilting]] = ft * c
-        va[self._li] = ft * s
-        return Allocation(
-            rotor_speed_rad_s=speed,
-            throttle_pct=(speed - self._offset) / self._slope,
-            tilt_rad=tilt,
-            wrench=self.matrix @ va,
-            requested=w,
-            rotor_saturated=speed != speed_req,
-            tilt_saturated=tilt != tilt_req,
-        )
+        ok, speed, thr, tilt, ach, rsat, tsat = _allocate(
+            w, self._v0, self._w0, self.pinv, self.matrix, self._vi, self._tilt_idx, self._rotor_f,
+            self._tilt_f)
+        if not ok:
+            raise AllocationError(f"wrench request must be 6 finite numbers (Fx Fy Fz L M N), got {w!r}")
+        return Allocation(rotor_speed_rad_s=speed, throttle_pct=thr, tilt_rad=tilt, wrench=ach,
+                          requested=w, rotor_saturated=rsat, tilt_saturated=tsat)
 
     def wrench_from_actuators(self, rotor_speed_rad_s: np.ndarray, tilt_rad: np.ndarray) -> np.ndarray:
         """Forward model: the body wrench of given rotor speeds and tilts, (1.53)-(1.58)."""
@@ -250,6 +235,77 @@ class Allocator:
             jac[:, i] = self._kt[i] * (ev * ca + el * sa)
             jac[:, n_r + j] = self._kt[i] * om[i] ** 2 * (-ev * sa + el * ca)
         return jac
+
+
+@nb.njit(cache=True, nogil=True)
+def _allocate(w, v0, w0, pinv, e, vi, tilt_idx, rotor_f, tilt_f):
+    """Compiled core of :meth:`Allocator.allocate`; returns ok=False for a non-finite request.
+
+    ``tilt_idx`` rows: tilting rotor index, its lateral column. ``rotor_f`` rows: Kt, speed
+    min, speed max, map slope, map offset. ``tilt_f`` rows: tilt min, tilt max.
+    """
+    for m in range(6):
+        if not np.isfinite(w[m]):
+            return False, v0[:0], v0[:0], v0[:0], v0[:0], vi[:0] > 0, vi[:0] > 0
+    tilting = tilt_idx[0]
+    li = tilt_idx[1]
+    kt = rotor_f[0]
+    slo = rotor_f[1]
+    shi = rotor_f[2]
+    slope = rotor_f[3]
+    offset = rotor_f[4]
+    tlo = tilt_f[0]
+    thi = tilt_f[1]
+    n_k = v0.shape[0]
+    n_r = vi.shape[0]
+    n_t = tilting.shape[0]
+    v = np.empty(n_k)
+    for k in range(n_k):
+        acc = v0[k]
+        for m in range(6):
+            acc += pinv[k, m] * (w[m] - w0[m])
+        v[k] = acc
+    f = np.empty(n_r)
+    for i in range(n_r):
+        f[i] = v[vi[i]]
+    tilt = np.empty(n_t)
+    tsat = np.zeros(n_t, dtype=np.bool_)
+    cs = np.empty(n_t)
+    sn = np.empty(n_t)
+    for j in range(n_t):
+        i = tilting[j]
+        vert = v[vi[i]]
+        lat = v[li[j]]
+        req = np.arctan2(lat, vert)
+        a = min(max(req, tlo[j]), thi[j])
+        tsat[j] = a != req
+        tilt[j] = a
+        cs[j] = np.cos(a)
+        sn[j] = np.sin(a)
+        f[i] = vert * cs[j] + lat * sn[j]      # projection on the clamped direction
+    speed = np.empty(n_r)
+    thr = np.empty(n_r)
+    rsat = np.zeros(n_r, dtype=np.bool_)
+    va = np.zeros(n_k)
+    for i in range(n_r):
+        req = np.sqrt(max(f[i], 0.0) / kt[i])
+        om = min(max(req, slo[i]), shi[i])
+        rsat[i] = om != req
+        speed[i] = om
+        thr[i] = (om - offset[i]) / slope[i]
+        f[i] = kt[i] * om * om
+        va[vi[i]] = f[i]
+    for j in range(n_t):
+        i = tilting[j]
+        va[vi[i]] = f[i] * cs[j]
+        va[li[j]] = f[i] * sn[j]
+    ach = np.zeros(6)
+    for m in range(6):
+        acc = 0.0
+        for k in range(n_k):
+            acc += e[m, k] * va[k]
+        ach[m] = acc
+    return True, speed, thr, tilt, ach, rsat, tsat
 
 
 def input_decoupling_matrix(b1: np.ndarray) -> np.ndarray:
