@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
 from typing import Sequence
@@ -160,6 +161,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (AirframeError, AllocationError, ValueError) as exc:
         print(f"tiltsitl: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:          # e.g. `tiltsitl airframe show tiltarm | head`
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":

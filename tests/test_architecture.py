@@ -80,3 +80,16 @@ def test_readme_quick_start_has_two_commands_and_ci_runs_the_second():
     assert "pytest" in lines[1]
     ci = (ROOT / ".ci" / "run").read_text()
     assert lines[1] in ci, "README's test command must be the one .ci/run runs"
+
+
+def test_every_module_is_installed():
+    """Run against the installed package (CI does), a subpackage left out of the wheel fails here."""
+    import importlib
+
+    for pkg in sorted(PROJECT):
+        for path in sources(pkg):
+            rel = path.relative_to(ROOT).with_suffix("")
+            parts = rel.parts[:-1] if rel.name == "__init__" else rel.parts
+            mod = importlib.import_module(".".join(parts))
+            assert mod.__file__ is not None
+    assert (Path(importlib.import_module("params").__file__).parent / "airframes" / "tiltarm.toml").is_file()
