@@ -126,6 +126,11 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump(result, fh, indent=2)
+    if args.log:
+        from sim.flightlog import write_flight_log
+
+        write_flight_log(log, args.log)
+        print(f"  flight log written to {args.log} (view it: tiltgcs replay {args.log})")
     return 0 if ok else 1
 
 
@@ -149,6 +154,7 @@ def build_parser() -> argparse.ArgumentParser:
                                         "1 kHz physics with a 100 Hz controller; prints the figures.")
     p_demo.add_argument("--airframe", default="tiltarm", help="airframe name or file (default: tiltarm)")
     p_demo.add_argument("--json", metavar="FILE", help="also write the figures as JSON to FILE")
+    p_demo.add_argument("--log", metavar="FILE.npz", help="also write the flight log (100 Hz) to FILE.npz")
     p_demo.set_defaults(func=_cmd_demo)
     return parser
 

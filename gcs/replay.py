@@ -1,0 +1,54 @@
+"""Replay a recorded flight into a Rerun recording (``.rrd``), column-wise.
+
+Entities (timeline ``sim_time``, a duration in seconds):
+
+- ``world`` (static): NED view coordinates; ``world/path`` and ``world/setpoint_path`` (static
+  line strips of the flown and the commanded path);
+- ``world/vehicle``: the body pose (translation + quaternion) per sample, with a static
+  ``world/vehicle/body`` box in FRD view coordinates;
+- ``telemetry/position/{n,e,d}``, ``telemetry/position_error_m``,
+  ``telemetry/rotor_speed/<rotor>`` (rad/s), ``telemetry/throttle_pct/<rotor>``,
+  ``telemetry/tilt_deg/<rotor>``: scalar time series.
+
+Everything is sent with ``send_columns`` (one call per entity, not one ``log`` per sample).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+
+
+def flight_to_rrd(log: dict[str, np.ndarray], out: str | Path, application_id: str = "tiltsitl") -> None:
+    """Write the flight log ``log`` (as read by ``sim.flightlog.read_flight_log``) to ``out``."""
+    rec = rr.RecordingStream(application_id)
+    rec.save(str(out))
+    times = [rr.TimeColumn("sim_time", duration=log["t"])]
+
+    def series(path: str, values: np.ndarray) -> None:
+        rr.send_columns(path, indexes=times, columns=rr.Scalars.columns(scalars=values), recording=rec)
+
+    rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_DOWN, static=True)     # x N, y E, z D
+    rec.log("world/path", rr.LineStrips3D([log["position"]], colors=[(80, 160, 255)]), static=True)
+    rec.log("world/setpoint_path", rr.LineStrips3D([log["setpoint_position"]], colors=[(255, 160, 0)]),
+            static=True)
+    q = log["quaternion"]
+    rr.send_columns("world/vehicle", indexes=times,
+                    columns=rr.Transform3D.columns(translation=log["position"],
+                                                   quaternion=np.column_stack([q[:, 1:4], q[:, 0]])),
+                    recording=rec)
+    rec.log("world/vehicle/body", rr.ViewCoordinates.FRD, static=True)
+    rec.log("world/vehicle/body", rr.Boxes3D(half_sizes=[[0.3, 0.3, 0.05]], colors=[(200, 200, 200)]),
+            static=True)
+    for k, axis in enumerate("ned"):
+        series(f"telemetry/position/{axis}", log["position"][:, k])
+    series("telemetry/position_error_m", np.linalg.norm(log["position"] - log["setpoint_position"], axis=1))
+    for i, name in enumerate(log["rotor_names"]):
+        series(f"telemetry/rotor_speed/{name}", log["rotor_speed"][:, i])
+        series(f"telemetry/throttle_pct/{name}", log["throttle_pct"][:, i])
+    for j, name in enumerate(log["tilt_names"]):
+        series(f"telemetry/tilt_deg/{name}", np.degrees(log["tilt"][:, j]))
+    rec.flush()
+    rec.disconnect()
