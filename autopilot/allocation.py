@@ -124,8 +124,9 @@ class Allocator:
         self.airframe = airframe
         self.eff = effectiveness(airframe)
         e = self.eff.matrix
-        self.matrix = e
-        self.pinv = np.linalg.pinv(e, rcond=1e-10)
+        self.matrix = np.ascontiguousarray(e)          # read-only, shared with ``eff``
+        self.pinv = np.ascontiguousarray(np.linalg.pinv(e, rcond=1e-10))   # once per airframe
+        self.pinv.flags.writeable = False
         self.rank = int(np.linalg.matrix_rank(e, tol=1e-10 * np.abs(e).max()))
         sv = np.linalg.svd(e, compute_uv=False)
         self.condition = float(sv[0] / sv[self.rank - 1])
@@ -140,7 +141,6 @@ class Allocator:
         self._tilt_hi = np.array([rotors[i].tilt.max_rad for i in self._tilting])
         self._vi = np.ascontiguousarray(self.eff.vertical_index)
         self._li = np.ascontiguousarray(self.eff.lateral_index[self._tilting])
-        self.matrix = np.ascontiguousarray(e)
         self._tilt_idx = np.ascontiguousarray(np.vstack([self._tilting, self._li]).astype(np.int64))
         self._rotor_f = np.ascontiguousarray(np.vstack([self._kt, self._speed_lo, self._speed_hi,
                                                         self._slope, self._offset]))

@@ -235,11 +235,11 @@ class _Table:
     def has(self, key: str) -> bool:
         return key in self.data
 
-    def _get(self, key: str, required: bool = True) -> Any:
+    def _get(self, key: str, required: bool = True, expect: str = "a value") -> Any:
         self.used.add(key)
         if key not in self.data:
             if required:
-                raise self._err(key, "missing (required)")
+                raise self._err(key, f"missing (required: {expect})")
             return None
         return self.data[key]
 
@@ -257,19 +257,20 @@ class _Table:
 
     def number(self, key: str, unit: str, lo: float, hi: float, lo_open: bool = False,
                hi_open: bool = False, required: bool = True) -> float | None:
-        value = self._get(key, required)
+        rng = _fmt_range(lo, hi, lo_open, hi_open, unit)
+        value = self._get(key, required, f"a number in {rng}")
         if value is None:
             return None
         return self._number(key, value, unit, lo, hi, lo_open, hi_open)
 
     def vector(self, key: str, n: int, unit: str, lo: float, hi: float) -> np.ndarray:
-        value = self._get(key)
+        value = self._get(key, True, f"a list of {n} numbers in {_fmt_range(lo, hi, False, False, unit)}")
         if not isinstance(value, list) or len(value) != n:
             raise self._err(key, f"must be a list of {n} numbers in {_fmt_range(lo, hi, False, False, unit)}, got {value!r}")
         return np.array([self._number(f"{key}[{i}]", v, unit, lo, hi) for i, v in enumerate(value)])
 
     def matrix3(self, key: str, unit: str, lo: float, hi: float) -> np.ndarray:
-        value = self._get(key)
+        value = self._get(key, True, f"a 3x3 list of lists in {unit}")
         if not isinstance(value, list) or len(value) != 3 or not all(
                 isinstance(row, list) and len(row) == 3 for row in value):
             raise self._err(key, f"must be a 3x3 list of lists in {unit}, got {value!r}")
@@ -277,7 +278,7 @@ class _Table:
                           for j, v in enumerate(row)] for i, row in enumerate(value)])
 
     def coeffs(self, key: str, unit: str) -> tuple[float, ...]:
-        value = self._get(key)
+        value = self._get(key, True, f"a non-empty list of numbers ({unit})")
         if not isinstance(value, list) or not value:
             raise self._err(key, f"must be a non-empty list of numbers ({unit}), got {value!r}")
         big = 1e12
@@ -285,7 +286,8 @@ class _Table:
 
     def string(self, key: str, choices: tuple[str, ...] | None = None,
                required: bool = True) -> str | None:
-        value = self._get(key, required)
+        expect = "a string" if choices is None else "one of " + ", ".join(repr(c) for c in choices)
+        value = self._get(key, required, expect)
         if value is None:
             return None
         if not isinstance(value, str):
@@ -295,13 +297,13 @@ class _Table:
         return value
 
     def boolean(self, key: str) -> bool:
-        value = self._get(key)
+        value = self._get(key, True, "true or false")
         if not isinstance(value, bool):
             raise self._err(key, f"must be true or false, got {value!r}")
         return value
 
     def table(self, key: str, required: bool = True) -> Any:
-        value = self._get(key, required)
+        value = self._get(key, required, "a table")
         if value is None:
             return None
         if not isinstance(value, dict):
@@ -435,7 +437,7 @@ def parse_airframe(data: dict[str, Any], file: str) -> Airframe:
     servos_t = _Table(top.table("servos", required=False) or {}, "servos", file)
     servos = {k: _load_servo(k, servos_t._get(k), file) for k in list(servos_t.data)}
 
-    rotors_data = top._get("rotors")
+    rotors_data = top._get("rotors", True, "an array of tables [[rotors]]")
     if not isinstance(rotors_data, list) or not rotors_data:
         raise top._err("rotors", "must be a non-empty array of tables ([[rotors]])")
     rotors = tuple(_load_rotor(i, d, file, motors, servos) for i, d in enumerate(rotors_data))

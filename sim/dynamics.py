@@ -2,7 +2,7 @@
 
 Equations (state and input layouts in ``sim.model``):
 
-- translation in the world frame, thesis (1.43) / paper (6)-(7):
+- translation in the world frame, thesis (1.43) (the world-frame form of (1.38)) / paper (4), (6)-(7):
   ``m pddot = m g e3 + R F_prop + F_ext`` (NED, gravity along +z);
 - rotation, thesis (1.45)/(1.52) / paper (5), (8) with the gyroscopic term kept:
   ``J wdot = M - w x J w``, ``M = sum(p_i x F_i + s_i Kq_i Omega_i^2 t_i) + D w - Gamma_G + tau_ext``

@@ -56,7 +56,8 @@ def _write(tmp_path: Path, text: str) -> Path:
 
 
 @pytest.mark.parametrize("old,new,key,fragment", [
-    ("mass_kg = 1.9", "", "body.mass_kg", "missing"),
+    ("mass_kg = 1.9", "", "body.mass_kg", "missing (required: a number in (0, 1000] kg)"),
+    ('spin = "cw"', "", "rotors[0].spin", "missing (required: one of 'cw', 'ccw')"),
     ("mass_kg = 1.9", "mass_kg = 1.9\nmass_g = 1900", "body.mass_g", "did you mean 'mass_kg'"),
     ("mass_kg = 1.9", "mass_kg = -1.9", "body.mass_kg", "(0, 1000] kg"),
     ("mass_kg = 1.9", "mass_kg = nan", "body.mass_kg", "finite"),
