@@ -172,6 +172,7 @@ class Airframe:
     rate_damping_n_m_s: np.ndarray
     gravity_m_s2: float
     gyroscopic: bool
+    rotor_reaction: bool
     rotors: tuple[RotorGroup, ...]
     motors: dict[str, MotorModel] = field(default_factory=dict)
     servos: dict[str, ServoModel] = field(default_factory=dict)
@@ -430,6 +431,7 @@ def parse_airframe(data: dict[str, Any], file: str) -> Airframe:
     damping = body.vector("rate_damping_n_m_s", 3, "N*m*s", -100.0, 0.0)
     gravity = body.number("gravity_m_s2", "m/s^2", 0.0, 30.0, lo_open=True)
     gyroscopic = body.boolean("gyroscopic")
+    rotor_reaction = body.boolean("rotor_reaction")
     body.done()
 
     motors_t = _Table(top.table("motors"), "motors", file)
@@ -449,7 +451,7 @@ def parse_airframe(data: dict[str, Any], file: str) -> Airframe:
     return Airframe(name=name, description=description, source=file, mass_kg=mass,
                     inertia_kg_m2=_frozen_array(inertia, (3, 3)),
                     rate_damping_n_m_s=_frozen_array(damping, (3,)), gravity_m_s2=gravity,
-                    gyroscopic=gyroscopic, rotors=rotors, motors=motors, servos=servos)
+                    gyroscopic=gyroscopic, rotor_reaction=rotor_reaction, rotors=rotors, motors=motors, servos=servos)
 
 
 def list_airframes() -> list[str]:

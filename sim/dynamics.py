@@ -9,7 +9,13 @@ Equations (state and input layouts in ``sim.model``):
   where ``F_i = Kt_i Omega_i^2 t_i`` (1.50), the drag reaction is (1.51) (paper Gamma_D), D is
   the rate damping (1.49) added to the propeller moments as (1.48) intends, and
   ``Gamma_G = sum I_R,i (w x W_i)`` with the spin vector ``W_i = -s_i Omega_i t_i`` (paper
-  Gamma_G; the reaction to spin acceleration and to tilt rate are neglected, as in the paper);
+  Gamma_G), plus the reaction ``-d/dt(I_R W_i)`` to spin acceleration and to the tilt rate
+  turning the spin axis (the propeller groups' I_P w_P terms of thesis (1.44)-(1.45), with the
+  rotor's inertia about its spin axis only). ``gyroscopic`` switches the first, ``rotor_reaction``
+  the second; with both on, the total angular momentum R (J w + sum h_i) is conserved when no
+  external torque acts. The reaction is off in the shipped airframes: with the assumed
+  propeller inertias it couples every tilt rate into a large roll/pitch torque (holding the
+  thrust level while the body pitches by theta needs tilts of about 2 theta), a stress case;
 - each rotor's thrust direction through its current tilt, ``t_i = cos(a) t0 + sin(a) e``,
   thesis (1.32)-(1.33), paper (2);
 - attitude: ``qdot = q (x) (0, w) / 2``, renormalised after every step (never Euler angles);
@@ -32,7 +38,7 @@ import numba as nb
 import numpy as np
 
 from sim.model import (BASE, R_AXIS, R_IPROP, R_KQ, R_KT, R_LAT, R_OFFSET, R_POS, R_SLOPE,
-                       R_SPIN, R_TAU, R_THR_MAX, R_THR_MIN, R_TILT, S_DAMP, S_G, S_GYRO, S_MASS,
+                       R_SPIN, R_TAU, R_THR_MAX, R_THR_MIN, R_TILT, S_DAMP, S_G, S_GYRO, S_MASS, S_REACT,
                        S_NR, S_NT, S_SERVO_OFF, SV_MAX, SV_MIN, SV_N, SV_OFF, PlantParams)
 
 _JIT = dict(cache=True, fastmath=False, nogil=True)
@@ -46,6 +52,7 @@ def _deriv(x, u, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, out, contac
     mass = scal[S_MASS]
     g = scal[S_G]
     gyro = scal[S_GYRO] != 0.0
+    react = scal[S_REACT] != 0.0
     soff = int(scal[S_SERVO_OFF])
     armed = u[n_r + n_t] > 0.5
 
@@ -68,29 +75,72 @@ def _deriv(x, u, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, out, contac
     mx = scal[S_DAMP] * wx
     my = scal[S_DAMP + 1] * wy
     mz = scal[S_DAMP + 2] * wz
+    # servos (1.3): state derivative, output angle alpha (mechanical stops) and its rate
+    alphas = np.zeros(max(n_t, 1))
+    alpha_rates = np.zeros(max(n_t, 1))
+    for j in range(n_t):
+        off = soff + int(smeta[j, SV_OFF])
+        n = int(smeta[j, SV_N])
+        ref = u[n_r + j]
+        if ref < smeta[j, SV_MIN]:
+            ref = smeta[j, SV_MIN]
+        elif ref > smeta[j, SV_MAX]:
+            ref = smeta[j, SV_MAX]
+        alpha = 0.0
+        rate = 0.0
+        for k in range(n):
+            acc = sb[j, k] * ref
+            for m in range(n):
+                acc += sa[j, k, m] * x[off + m]
+            out[off + k] = acc
+            alpha += sc[j, k] * x[off + k]
+            rate += sc[j, k] * acc
+        if alpha <= smeta[j, SV_MIN]:
+            alpha = smeta[j, SV_MIN]
+            rate = 0.0
+        elif alpha >= smeta[j, SV_MAX]:
+            alpha = smeta[j, SV_MAX]
+            rate = 0.0
+        alphas[j] = alpha
+        alpha_rates[j] = rate
+
     hx = 0.0
     hy = 0.0
     hz = 0.0
     for i in range(n_r):
         om = x[BASE + i]
+        # motor lag (1.1)-(1.2)
+        if armed:
+            th = u[i]
+            if th < rot[i, R_THR_MIN]:
+                th = rot[i, R_THR_MIN]
+            elif th > rot[i, R_THR_MAX]:
+                th = rot[i, R_THR_MAX]
+            target = rot[i, R_SLOPE] * th + rot[i, R_OFFSET]
+        else:
+            target = 0.0
+        om_dot = (target - om) / rot[i, R_TAU]
+        out[BASE + i] = om_dot
         j = int(rot[i, R_TILT])
         tx = rot[i, R_AXIS]
         ty = rot[i, R_AXIS + 1]
         tz = rot[i, R_AXIS + 2]
+        tdx = 0.0
+        tdy = 0.0
+        tdz = 0.0
         if j >= 0:
-            off = soff + int(smeta[j, SV_OFF])
-            alpha = 0.0
-            for k in range(int(smeta[j, SV_N])):
-                alpha += sc[j, k] * x[off + k]
-            if alpha < smeta[j, SV_MIN]:
-                alpha = smeta[j, SV_MIN]
-            elif alpha > smeta[j, SV_MAX]:
-                alpha = smeta[j, SV_MAX]
-            ca = np.cos(alpha)
-            sn = np.sin(alpha)
-            tx = ca * tx + sn * rot[i, R_LAT]
-            ty = ca * ty + sn * rot[i, R_LAT + 1]
-            tz = ca * tz + sn * rot[i, R_LAT + 2]
+            ca = np.cos(alphas[j])
+            sn = np.sin(alphas[j])
+            ex = rot[i, R_LAT]
+            ey = rot[i, R_LAT + 1]
+            ez = rot[i, R_LAT + 2]
+            ad = alpha_rates[j]
+            tdx = ad * (ca * ex - sn * tx)
+            tdy = ad * (ca * ey - sn * ty)
+            tdz = ad * (ca * ez - sn * tz)
+            tx = ca * tx + sn * ex
+            ty = ca * ty + sn * ey
+            tz = ca * tz + sn * ez
         om2 = om * abs(om)
         f = rot[i, R_KT] * om2
         px = rot[i, R_POS]
@@ -103,37 +153,17 @@ def _deriv(x, u, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, out, contac
         mx += py * f * tz - pz * f * ty + dq * tx
         my += pz * f * tx - px * f * tz + dq * ty
         mz += px * f * ty - py * f * tx + dq * tz
+        # spin angular momentum h_i = -s I_R Omega t; the body feels -w x h (gyroscopic)
+        # and -dh/dt (reaction to spin acceleration and to the tilt turning the spin axis)
+        ir = -rot[i, R_SPIN] * rot[i, R_IPROP]
         if gyro:
-            ir = -rot[i, R_SPIN] * rot[i, R_IPROP] * om
-            hx += ir * tx
-            hy += ir * ty
-            hz += ir * tz
-        # motor lag (1.1)-(1.2)
-        if armed:
-            th = u[i]
-            if th < rot[i, R_THR_MIN]:
-                th = rot[i, R_THR_MIN]
-            elif th > rot[i, R_THR_MAX]:
-                th = rot[i, R_THR_MAX]
-            target = rot[i, R_SLOPE] * th + rot[i, R_OFFSET]
-        else:
-            target = 0.0
-        out[BASE + i] = (target - om) / rot[i, R_TAU]
-
-    # servos (1.3)
-    for j in range(n_t):
-        off = soff + int(smeta[j, SV_OFF])
-        n = int(smeta[j, SV_N])
-        ref = u[n_r + j]
-        if ref < smeta[j, SV_MIN]:
-            ref = smeta[j, SV_MIN]
-        elif ref > smeta[j, SV_MAX]:
-            ref = smeta[j, SV_MAX]
-        for k in range(n):
-            acc = sb[j, k] * ref
-            for m in range(n):
-                acc += sa[j, k, m] * x[off + m]
-            out[off + k] = acc
+            hx += ir * om * tx
+            hy += ir * om * ty
+            hz += ir * om * tz
+        if react:
+            mx -= ir * (om_dot * tx + om * tdx)
+            my -= ir * (om_dot * ty + om * tdy)
+            mz -= ir * (om_dot * tz + om * tdz)
 
     e = n_r + n_t + 1
     # external torque (body) and gyroscopic torque -w x h (paper Gamma_G)

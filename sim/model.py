@@ -33,7 +33,7 @@ R_POS, R_AXIS, R_LAT = 0, 3, 6
 R_KT, R_KQ, R_SPIN, R_IPROP, R_SLOPE, R_OFFSET, R_TAU, R_THR_MIN, R_THR_MAX, R_TILT = range(9, 19)
 ROTOR_COLS = 19
 # entries of PlantParams.scalars
-S_MASS, S_G, S_GYRO, S_NR, S_NT, S_DAMP, S_ROTOR_OFF, S_SERVO_OFF = 0, 1, 2, 3, 4, 5, 8, 9
+S_MASS, S_G, S_GYRO, S_NR, S_NT, S_DAMP, S_REACT, S_SERVO_OFF = 0, 1, 2, 3, 4, 5, 8, 9
 N_SCALARS = 10
 # columns of PlantParams.servo_meta
 SV_OFF, SV_N, SV_MIN, SV_MAX = 0, 1, 2, 3
@@ -102,8 +102,9 @@ class PlantParams:
         return BASE + self.n_rotors
 
 
-def pack_params(airframe: Airframe, gyroscopic: bool | None = None) -> PlantParams:
-    """Pack an airframe (the *truth*) for the physics; ``gyroscopic`` overrides the file's flag."""
+def pack_params(airframe: Airframe, gyroscopic: bool | None = None,
+                rotor_reaction: bool | None = None) -> PlantParams:
+    """Pack an airframe (the *truth*) for the physics; the flags override the file's ones."""
     n_r, n_t = airframe.n_rotors, airframe.n_tilts
     rot = np.zeros((n_r, ROTOR_COLS))
     tilt_index = {i: j for j, i in enumerate(airframe.tilting_rotors)}
@@ -139,6 +140,7 @@ def pack_params(airframe: Airframe, gyroscopic: bool | None = None) -> PlantPara
         meta[j] = (off, n, airframe.rotors[i].tilt.min_rad, airframe.rotors[i].tilt.max_rad)
         off += n
     gyro = airframe.gyroscopic if gyroscopic is None else gyroscopic
+    react = airframe.rotor_reaction if rotor_reaction is None else rotor_reaction
     scal = np.zeros(N_SCALARS)
     scal[S_MASS] = airframe.mass_kg
     scal[S_G] = airframe.gravity_m_s2
@@ -146,7 +148,7 @@ def pack_params(airframe: Airframe, gyroscopic: bool | None = None) -> PlantPara
     scal[S_NR] = n_r
     scal[S_NT] = n_t
     scal[S_DAMP:S_DAMP + 3] = airframe.rate_damping_n_m_s
-    scal[S_ROTOR_OFF] = BASE
+    scal[S_REACT] = 1.0 if react else 0.0
     scal[S_SERVO_OFF] = BASE + n_r
     inertia = np.array(airframe.inertia_kg_m2)
     return PlantParams(airframe=airframe, scalars=scal, rotor=rot, inertia=inertia,
