@@ -25,6 +25,7 @@ import numpy as np
 from params import Airframe
 
 WRENCH_AXES = ("Fx", "Fy", "Fz", "L", "M", "N")
+_RCOND = 1e-10   # relative singular-value cut-off for the effectiveness' rank and pinv
 
 
 class AllocationError(ValueError):
@@ -93,12 +94,19 @@ class Allocation:
 
     ``wrench`` differs from ``requested`` when a rotor speed or a tilt hit its limit (or the
     request has a component the airframe cannot produce, e.g. the tandem's lateral force);
-    controllers see saturation through it and through the per-actuator flags.
+    controllers see saturation through it and through the per-actuator flags. Clamping is per
+    actuator, with no redistribution between axes: a clamped tilt or speed can produce moments
+    that were not requested, and ``wrench`` shows them.
+
+    ``tilt_rad`` is the tilt angle wanted; ``servo_command_rad`` the reference to send to the
+    servo for it, ``tilt_rad / dc_gain`` of the (belief) servo model (1.3) (DC gain 1.0043 for
+    the thesis' HS-485HB), as a calibrated servo output would.
     """
 
     rotor_speed_rad_s: np.ndarray
     throttle_pct: np.ndarray
     tilt_rad: np.ndarray
+    servo_command_rad: np.ndarray
     wrench: np.ndarray
     requested: np.ndarray
     rotor_saturated: np.ndarray
@@ -125,11 +133,11 @@ class Allocator:
         self.eff = effectiveness(airframe)
         e = self.eff.matrix
         self.matrix = np.ascontiguousarray(e)          # read-only, shared with ``eff``
-        self.pinv = np.ascontiguousarray(np.linalg.pinv(e, rcond=1e-10))   # once per airframe
-        self.pinv.flags.writeable = False
-        self.rank = int(np.linalg.matrix_rank(e, tol=1e-10 * np.abs(e).max()))
         sv = np.linalg.svd(e, compute_uv=False)
+        self.rank = int(np.sum(sv > _RCOND * sv[0]))     # one tolerance for rank and pinv
         self.condition = float(sv[0] / sv[self.rank - 1])
+        self.pinv = np.ascontiguousarray(np.linalg.pinv(e, rcond=_RCOND))   # once per airframe
+        self.pinv.flags.writeable = False
         rotors = airframe.rotors
         self._kt = np.array([r.thrust_coef_n_s2 for r in rotors])
         self._speed_lo = np.array([r.motor.speed_min_rad_s for r in rotors])
@@ -144,37 +152,60 @@ class Allocator:
         self._tilt_idx = np.ascontiguousarray(np.vstack([self._tilting, self._li]).astype(np.int64))
         self._rotor_f = np.ascontiguousarray(np.vstack([self._kt, self._speed_lo, self._speed_hi,
                                                         self._slope, self._offset]))
-        self._tilt_f = np.ascontiguousarray(np.vstack([self._tilt_lo, self._tilt_hi]).reshape(2, -1))
+        self._servo_dc = np.array([rotors[i].tilt.servo.dc_gain for i in self._tilting])
         self.trim = self._hover_trim()
         self._v0 = self.trim.virtual
         self._w0 = self.trim.wrench
+        self._tilt_f = np.ascontiguousarray(
+            np.vstack([self._tilt_lo, self._tilt_hi, self.trim.tilt_rad]).reshape(3, -1))
 
     # -- trim ----------------------------------------------------------------------------
     def _hover_trim(self) -> HoverTrim:
         """Level hover: wrench (0, 0, -m g, 0, 0, 0); rotors with ``hover_speed_rad_s`` pinned.
 
-        The free virtual inputs are the least-squares (minimum-norm) solution; a residual above
-        1e-9 of the weight means the airframe cannot hover level and is an error. For the
-        tandem, pinning w_eq2 = w_eq4 = 110^2 gives w_eq1 = w_eq3 from the thrust balance.
+        A pinned rotor hovers at that speed and at zero tilt. The free virtual inputs are the
+        least-squares (minimum-norm) solution. Errors (:class:`AllocationError`): a wrench
+        residual above 1e-9 of the weight, a rotor that would have to push downwards, a speed
+        outside the motor's range or a tilt outside the servo's limits, i.e. an airframe that
+        cannot hover level. For the tandem, pinning w_eq2 = w_eq4 = 110^2 gives w_eq1 = w_eq3
+        from the thrust balance.
         """
         af = self.airframe
         e = self.matrix
         w0 = np.array([0.0, 0.0, -af.weight_n, 0.0, 0.0, 0.0])
         v = np.zeros(e.shape[1])
         pinned = [i for i, r in enumerate(af.rotors) if r.hover_speed_rad_s is not None]
+        fixed_cols = list(self._vi[pinned])
         for i in pinned:
             v[self._vi[i]] = self._kt[i] * af.rotors[i].hover_speed_rad_s ** 2
-        free = np.setdiff1d(np.arange(e.shape[1]), self._vi[pinned])
+            if af.rotors[i].tilt is not None:
+                fixed_cols.append(self.eff.lateral_index[i])      # pinned rotors hover untilted
+        free = np.setdiff1d(np.arange(e.shape[1]), fixed_cols)
         rhs = w0 - e @ v
         v[free] = np.linalg.lstsq(e[:, free], rhs, rcond=None)[0]
+        v[np.abs(v) < 1e-12 * af.weight_n] = 0.0          # round-off of the solve, not a force
         residual = float(np.linalg.norm(e @ v - w0))
         if residual > 1e-9 * af.weight_n:
             raise AllocationError(f"airframe {af.name!r} cannot hover level: wrench residual "
                                   f"{residual:.3g} N with the pinned hover speeds")
         speed, tilt, f = self._virtual_to_actuators(v)
+        names = [r.name for r in af.rotors]
+        vert = v[self._vi]
+        fixed = np.setdiff1d(np.arange(af.n_rotors), self._tilting)
+        down = [names[i] for i in fixed if vert[i] < -1e-12 * af.weight_n]
+        if down:
+            raise AllocationError(f"airframe {af.name!r} cannot hover level: rotor(s) {', '.join(down)} "
+                                  f"would have to push downwards")
         if np.any(speed < self._speed_lo - 1e-9) or np.any(speed > self._speed_hi + 1e-9):
             raise AllocationError(f"airframe {af.name!r}: hover rotor speeds {np.round(speed, 2)} rad/s "
                                   f"are outside the motors' range")
+        if np.any(tilt < self._tilt_lo - 1e-12) or np.any(tilt > self._tilt_hi + 1e-12):
+            raise AllocationError(f"airframe {af.name!r}: hover tilts {np.round(np.degrees(tilt), 3)} deg "
+                                  f"are outside the servo limits")
+        residual = float(np.linalg.norm(self.wrench_from_actuators(speed, tilt) - w0))
+        if residual > 1e-9 * af.weight_n:
+            raise AllocationError(f"airframe {af.name!r} cannot hover level: the actuators miss the "
+                                  f"hover wrench by {residual:.3g}")
         for arr in (speed, tilt, v, w0):
             arr.flags.writeable = False
         thr = (speed - self._offset) / self._slope
@@ -201,8 +232,9 @@ class Allocator:
             self._tilt_f)
         if not ok:
             raise AllocationError(f"wrench request must be 6 finite numbers (Fx Fy Fz L M N), got {w!r}")
-        return Allocation(rotor_speed_rad_s=speed, throttle_pct=thr, tilt_rad=tilt, wrench=ach,
-                          requested=w, rotor_saturated=rsat, tilt_saturated=tsat)
+        return Allocation(rotor_speed_rad_s=speed, throttle_pct=thr, tilt_rad=tilt,
+                          servo_command_rad=tilt / self._servo_dc, wrench=ach, requested=w.copy(),
+                          rotor_saturated=rsat, tilt_saturated=tsat)
 
     def wrench_from_actuators(self, rotor_speed_rad_s: np.ndarray, tilt_rad: np.ndarray) -> np.ndarray:
         """Forward model: the body wrench of given rotor speeds and tilts, (1.53)-(1.58)."""
@@ -242,7 +274,11 @@ def _allocate(w, v0, w0, pinv, e, vi, tilt_idx, rotor_f, tilt_f):
     """Compiled core of :meth:`Allocator.allocate`; returns ok=False for a non-finite request.
 
     ``tilt_idx`` rows: tilting rotor index, its lateral column. ``rotor_f`` rows: Kt, speed
-    min, speed max, map slope, map offset. ``tilt_f`` rows: tilt min, tilt max.
+    min, speed max, map slope, map offset. ``tilt_f`` rows: tilt min, tilt max, trim tilt.
+
+    A tilting rotor whose requested force has no positive component along any reachable
+    direction (e.g. a downward request, whose atan2 is near +-180 deg and would flip sign with
+    round-off) keeps its trim tilt and idles: it never slams between its limits.
     """
     for m in range(6):
         if not np.isfinite(w[m]):
@@ -256,6 +292,7 @@ def _allocate(w, v0, w0, pinv, e, vi, tilt_idx, rotor_f, tilt_f):
     offset = rotor_f[4]
     tlo = tilt_f[0]
     thi = tilt_f[1]
+    ttrim = tilt_f[2]
     n_k = v0.shape[0]
     n_r = vi.shape[0]
     n_t = tilting.shape[0]
@@ -278,11 +315,15 @@ def _allocate(w, v0, w0, pinv, e, vi, tilt_idx, rotor_f, tilt_f):
         lat = v[li[j]]
         req = np.arctan2(lat, vert)
         a = min(max(req, tlo[j]), thi[j])
+        proj = vert * np.cos(a) + lat * np.sin(a)     # projection on the clamped direction
+        if proj <= 0.0:
+            a = ttrim[j]
+            proj = 0.0
         tsat[j] = a != req
         tilt[j] = a
         cs[j] = np.cos(a)
         sn[j] = np.sin(a)
-        f[i] = vert * cs[j] + lat * sn[j]      # projection on the clamped direction
+        f[i] = proj
     speed = np.empty(n_r)
     thr = np.empty(n_r)
     rsat = np.zeros(n_r, dtype=np.bool_)

@@ -325,12 +325,16 @@ class _Table:
         raise self._err(key, f"unknown key{hint}; allowed here: {allowed}")
 
 
+UNIT_TOL = 1e-6   # how far from unit norm / perpendicular a written axis may be
+
+
 def _unit_vector(t: _Table, key: str) -> np.ndarray:
+    """A unit 3-vector: norm 1 within UNIT_TOL (so 0.70710678 can be written), then normalised."""
     v = t.vector(key, 3, "", -1.0, 1.0)
     norm = float(np.linalg.norm(v))
-    if abs(norm - 1.0) > 1e-9:
-        raise t._err(key, f"must be a unit vector (norm 1 within 1e-9), got norm {norm:.12g}")
-    return v
+    if abs(norm - 1.0) > UNIT_TOL:
+        raise t._err(key, f"must be a unit vector (norm 1 within {UNIT_TOL:g}), got norm {norm:.12g}")
+    return v / norm
 
 
 def _load_motor(name: str, data: Any, file: str) -> MotorModel:
@@ -355,6 +359,7 @@ def _load_servo(name: str, data: Any, file: str) -> ServoModel:
     num = t.coeffs("numerator", "coefficients of s^k, descending")
     den = t.coeffs("denominator", "coefficients of s^k, descending")
     t.done()
+    num = tuple(np.trim_zeros(np.array(num), "f")) or (0.0,)
     if den[0] == 0.0:
         raise t._err("denominator", "leading coefficient must be non-zero")
     if len(num) >= len(den):
@@ -372,9 +377,13 @@ def _load_tilt(data: Any, where: str, file: str, thrust_axis: np.ndarray,
                servos: dict[str, ServoModel]) -> TiltSpec:
     t = _Table(data, where, file)
     axis = _unit_vector(t, "axis")
-    if abs(float(axis @ thrust_axis)) > 1e-9:
-        raise t._err("axis", "must be perpendicular to the rotor's thrust_axis (|dot| <= 1e-9): "
-                             "the vertical/lateral force decomposition of (1.61) needs it")
+    dot = float(axis @ thrust_axis)
+    if abs(dot) > UNIT_TOL:
+        raise t._err("axis", f"must be perpendicular to the rotor's thrust_axis (|dot| <= {UNIT_TOL:g}, "
+                             f"got {dot:.3g}): the vertical/lateral force decomposition of (1.61) needs it")
+    axis = axis - dot * thrust_axis              # remove the written round-off exactly
+    axis /= np.linalg.norm(axis)
+    # the limits must contain 0 (the rotor's nominal, hover-capable direction)
     lo = t.number("min_deg", "deg", -90.0, 0.0)
     hi = t.number("max_deg", "deg", 0.0, 90.0)
     if hi <= lo:
@@ -392,6 +401,8 @@ def _load_rotor(i: int, data: Any, file: str, motors: dict[str, MotorModel],
     where = f"rotors[{i}]"
     t = _Table(data, where, file)
     name = t.string("name")
+    if not name.strip():
+        raise t._err("name", "must be a non-empty name")
     position = t.vector("position_m", 3, "m", -20.0, 20.0)
     thrust_axis = _unit_vector(t, "thrust_axis")
     spin = t.string("spin", ("cw", "ccw"))
@@ -424,8 +435,9 @@ def parse_airframe(data: dict[str, Any], file: str) -> Airframe:
     if not np.allclose(inertia, inertia.T, rtol=0.0, atol=1e-12):
         raise body._err("inertia_kg_m2", "must be symmetric")
     eig = np.linalg.eigvalsh(inertia)
-    if eig[0] <= 0.0:
-        raise body._err("inertia_kg_m2", f"must be positive definite, eigenvalues {eig}")
+    if eig[0] < 1e-8:
+        raise body._err("inertia_kg_m2", f"must be positive definite with principal moments >= 1e-8 "
+                                         f"kg*m^2, eigenvalues {eig}")
     # No triangle-inequality check: the thesis' Table 1.3 (0.0074, 0.0074, 0.05) violates it
     # (I_xx + I_yy < I_zz, physically impossible for a rigid body) and is the seed's data.
     damping = body.vector("rate_damping_n_m_s", 3, "N*m*s", -100.0, 0.0)
@@ -448,6 +460,12 @@ def parse_airframe(data: dict[str, Any], file: str) -> Airframe:
     if dupes:
         raise top._err("rotors", f"rotor names must be unique, repeated: {', '.join(dupes)}")
     top.done()
+    for kind, defined, used in (("motors", motors, {r.motor.name for r in rotors}),
+                                ("servos", servos, {r.tilt.servo.name for r in rotors if r.tilt})):
+        unused = sorted(set(defined) - used)
+        if unused:
+            raise AirframeError(f"{file}: key '{kind}.{unused[0]}': defined but used by no rotor "
+                                f"(remove it or reference it)")
     return Airframe(name=name, description=description, source=file, mass_kg=mass,
                     inertia_kg_m2=_frozen_array(inertia, (3, 3)),
                     rate_damping_n_m_s=_frozen_array(damping, (3,)), gravity_m_s2=gravity,
@@ -466,7 +484,7 @@ def load_airframe(name_or_path: str | Path) -> Airframe:
     every schema violation (the message names the file and the key).
     """
     text = str(name_or_path)
-    if text.endswith(".toml") or "/" in text or "\\" in text:
+    if text.lower().endswith(".toml") or "/" in text or "\\" in text:
         path = Path(text)
     else:
         path = AIRFRAME_DIR / f"{text}.toml"

@@ -34,13 +34,16 @@ def airframe_report(name: str) -> dict:
     al = Allocator(af)
     return {
         "name": af.name,
+        "description": af.description,
         "source": af.source,
+        "rotor_names": [r.name for r in af.rotors],
+        "tilting_rotors": [af.rotors[i].name for i in af.tilting_rotors],
         "mass_kg": af.mass_kg,
         "inertia_kg_m2": np.asarray(af.inertia_kg_m2).tolist(),
         "hover": {
             "rotor_speed_rad_s": al.trim.rotor_speed_rad_s.tolist(),
             "throttle_pct": al.trim.throttle_pct.tolist(),
-            "tilt_rad": [0.0 if abs(a) < 1e-12 else a for a in al.trim.tilt_rad.tolist()],
+            "tilt_rad": al.trim.tilt_rad.tolist(),
         },
         "effectiveness": al.matrix.tolist(),
         "allocation": al.pinv.tolist(),
@@ -55,20 +58,18 @@ def _cmd_airframe_show(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(rep, indent=2))
         return 0
-    af = load_airframe(args.name)
     print(f"airframe {rep['name']}  ({rep['source']})")
-    print(f"  {af.description}")
-    print(f"  mass {rep['mass_kg']:g} kg, weight {af.weight_n:.4f} N")
+    print(f"  {rep['description']}")
+    print(f"  mass {rep['mass_kg']:g} kg")
     print("  inertia (kg m^2):")
     for row in rep["inertia_kg_m2"]:
         print("    " + "  ".join(f"{v:10.5g}" for v in row))
-    names = [r.name for r in af.rotors]
     print("  hover trim:")
-    for i, n in enumerate(names):
+    for i, n in enumerate(rep["rotor_names"]):
         print(f"    {n:<12} {rep['hover']['rotor_speed_rad_s'][i]:9.3f} rad/s  "
               f"{rep['hover']['throttle_pct'][i]:7.3f} %")
-    for j, i in enumerate(af.tilting_rotors):
-        print(f"    {names[i]:<12} tilt {math.degrees(rep['hover']['tilt_rad'][j]):.3f} deg")
+    for j, n in enumerate(rep["tilting_rotors"]):
+        print(f"    {n:<12} tilt {math.degrees(rep['hover']['tilt_rad'][j]):.3f} deg")
     cols = rep["virtual_inputs"]
     print("  effectiveness E (rows Fx Fy Fz L M N, body FRD, SI; wrench = E @ virtual):")
     print("    " + _matrix_text(np.array(rep["effectiveness"]), ["Fx", "Fy", "Fz", "L", "M", "N"],

@@ -252,10 +252,21 @@ def _integrate(x, u, dt, n_steps, scal, rot, inertia, inertia_inv, sa, sb, sc, s
     return x, hist
 
 
+def _checked(x, u, p: PlantParams) -> tuple[np.ndarray, np.ndarray]:
+    """Float64, contiguous state and input of the airframe's sizes (ValueError otherwise)."""
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    u = np.ascontiguousarray(u, dtype=np.float64)
+    if x.shape != (p.n_state,) or u.shape != (p.n_input,):
+        raise ValueError(f"airframe {p.airframe.name!r} needs a state of {p.n_state} and an input of "
+                         f"{p.n_input} numbers, got shapes {x.shape} and {u.shape}")
+    return x, u
+
+
 def f(t: float, x: np.ndarray, u: np.ndarray, p: PlantParams, ground: bool = True) -> np.ndarray:
     """State derivative ``xdot = f(t, x, u, p)`` (time-invariant: ``t`` is accepted, unused)."""
-    out = np.empty_like(x)
-    _deriv(np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(u, dtype=float), p.scalars,
+    x, u = _checked(x, u, p)
+    out = np.empty(x.shape)
+    _deriv(x, u, p.scalars,
            p.rotor, p.inertia, p.inertia_inv, p.servo_a, p.servo_b, p.servo_c, p.servo_meta, out,
            ground)
     return out
@@ -263,12 +274,14 @@ def f(t: float, x: np.ndarray, u: np.ndarray, p: PlantParams, ground: bool = Tru
 
 def rk4_step(x: np.ndarray, u: np.ndarray, dt: float, p: PlantParams, ground: bool = True) -> np.ndarray:
     """One classical RK4 step of length ``dt`` (s) with ``u`` held; returns the new state."""
-    return _rk4(x, u, dt, p.scalars, p.rotor, p.inertia, p.inertia_inv, p.servo_a, p.servo_b,
+    x, u = _checked(x, u, p)
+    return _rk4(x, u, float(dt), p.scalars, p.rotor, p.inertia, p.inertia_inv, p.servo_a, p.servo_b,
                 p.servo_c, p.servo_meta, ground)
 
 
 def integrate(x: np.ndarray, u: np.ndarray, dt: float, n_steps: int, p: PlantParams,
               ground: bool = True, record: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """``n_steps`` RK4 steps with ``u`` held; returns (final state, recorded states or empty)."""
-    return _integrate(x, u, dt, n_steps, p.scalars, p.rotor, p.inertia, p.inertia_inv,
+    x, u = _checked(x, u, p)
+    return _integrate(x, u, float(dt), int(n_steps), p.scalars, p.rotor, p.inertia, p.inertia_inv,
                       p.servo_a, p.servo_b, p.servo_c, p.servo_meta, ground, record)

@@ -35,7 +35,8 @@ class FlightLog:
 
     Physics-rate arrays: ``t`` (N+1,) s and ``x`` (N+1, n_state) (layout in ``sim.model``).
     Control-rate arrays (one row per tick, M rows): the setpoint, the wrench requested and the
-    wrench the allocation achieved, actuator commands and the saturation flag.
+    wrench the allocation achieved, actuator commands (throttle %, servo references in rad)
+    and the saturation flag.
     """
 
     params: PlantParams
@@ -80,6 +81,8 @@ def fly(truth: PlantParams, controller: WrenchController, allocator: Allocator,
         raise ValueError(f"duration must be a positive number of seconds, got {duration!r}")
     if not (np.isfinite(dt) and dt > 0.0):
         raise ValueError(f"physics step must be positive, got {dt!r}")
+    if not (np.isfinite(control_rate_hz) and control_rate_hz > 0.0):
+        raise ValueError(f"control rate must be a positive number of Hz, got {control_rate_hz!r}")
     ratio = 1.0 / (control_rate_hz * dt)
     sub = int(round(ratio))
     if sub < 1 or abs(ratio - sub) > 1e-9:
@@ -90,6 +93,9 @@ def fly(truth: PlantParams, controller: WrenchController, allocator: Allocator,
         raise ValueError(f"x0 must have {truth.n_state} entries for airframe "
                          f"{truth.airframe.name!r}, got shape {x0.shape}")
     n_ticks = int(round(duration * control_rate_hz))
+    if abs(n_ticks - duration * control_rate_hz) > 1e-6 or n_ticks < 1:
+        raise ValueError(f"duration {duration:g} s must be a whole number of control periods "
+                         f"(1/{control_rate_hz:g} s)")
     n_r, n_t = truth.n_rotors, truth.n_tilts
     xs = np.empty((n_ticks * sub + 1, truth.n_state))
     xs[0] = x0
@@ -111,7 +117,7 @@ def fly(truth: PlantParams, controller: WrenchController, allocator: Allocator,
         alloc = allocator.allocate(wrench.vector)
         force, torque = disturbance(t) if disturbance is not None else (zeros3, zeros3)
         throttle = alloc.throttle_pct if sp.armed else np.zeros(n_r)
-        u = pack_input(truth, throttle, alloc.tilt_rad, sp.armed, force, torque)
+        u = pack_input(truth, throttle, alloc.servo_command_rad, sp.armed, force, torque)
         x, hist = integrate(x, u, dt, sub, truth, True, True)
         xs[k * sub + 1:(k + 1) * sub + 1] = hist
         sp_pos[k] = sp.position
@@ -119,7 +125,7 @@ def fly(truth: PlantParams, controller: WrenchController, allocator: Allocator,
         w_req[k] = wrench.vector
         w_ach[k] = alloc.wrench
         thr[k] = throttle
-        tilt[k] = alloc.tilt_rad
+        tilt[k] = alloc.servo_command_rad
         armed[k] = sp.armed
         sat[k] = alloc.saturated
     t_phys = np.arange(n_ticks * sub + 1) * dt

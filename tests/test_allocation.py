@@ -140,11 +140,54 @@ def test_saturation_clamps_and_reports(tiltarm, tiltarm_alloc):
     assert np.linalg.norm(a.wrench - w) > 1.0
 
 
-def test_tilt_saturation(tiltarm_alloc):
+def test_tilt_saturation_projects_the_request(tiltarm_alloc):
     # a large lateral force at low thrust needs tilts beyond 80 deg
-    a = tiltarm_alloc.allocate(np.array([0.0, 15.0, -1.0, 0.0, 0.0, 0.0]))
-    assert a.tilt_saturated.any()
-    assert np.max(np.abs(a.tilt_rad)) == pytest.approx(math.radians(80))
+    w = np.array([0.0, 15.0, -1.0, 0.0, 0.0, 0.0])
+    a = tiltarm_alloc.allocate(w)
+    assert list(a.tilt_saturated) == [True, False, True, False]
+    np.testing.assert_allclose(np.degrees(a.tilt_rad[[0, 2]]), [80.0, -80.0])
+    # the thrust of a clamped rotor is the projection of its requested force on the reachable
+    # direction (1.67)-(1.69): recompute it from the unclamped virtual inputs
+    v = tiltarm_alloc.pinv @ w
+    for i, j in ((0, 4), (2, 6)):
+        proj = v[i] * math.cos(a.tilt_rad[i]) + v[j] * math.sin(a.tilt_rad[i])
+        f = max(proj, 0.0)
+        om = min(max(math.sqrt(f / KT), 80.49), 683.59)
+        assert a.rotor_speed_rad_s[i] == pytest.approx(om, rel=1e-12)
+    np.testing.assert_allclose(a.wrench, tiltarm_alloc.wrench_from_actuators(a.rotor_speed_rad_s, a.tilt_rad),
+                               atol=1e-12)
+    # clamping is per actuator: the achieved wrench has moments that were not asked for
+    assert np.abs(a.wrench[3:]).max() > 0.05
+
+
+def test_downward_demand_keeps_trim_tilt_deterministically(tiltarm_alloc):
+    """A rotor asked to push down idles at its trim tilt; round-off cannot flip it +-80 deg."""
+    base = tiltarm_alloc.trim.wrench + np.array([0.0, 0.0, 0.0, 3.0, 0.0, 0.0])
+    results = []
+    for fx in (1e-9, -1e-9, 0.0):
+        a = tiltarm_alloc.allocate(base + np.array([fx, 0, 0, 0, 0, 0]))
+        results.append(a)
+        assert a.tilt_rad[1] == 0.0                     # m2 would need to push downwards
+        assert a.rotor_speed_rad_s[1] == pytest.approx(80.49)   # idle
+    np.testing.assert_allclose(results[0].wrench, results[1].wrench, atol=1e-6)
+
+
+def test_input_jacobian_at_a_tilted_point(tiltarm_alloc, rng):
+    om = rng.uniform(380, 500, 4)
+    al = rng.uniform(-0.6, 0.6, 4)
+    jac = tiltarm_alloc.input_jacobian(om, al)
+    num = np.zeros_like(jac)
+    for i in range(4):
+        h = 1e-4 * om[i] ** 2
+        d = np.zeros(4)
+        d[i] = h
+        num[:, i] = (tiltarm_alloc.wrench_from_actuators(np.sqrt(om ** 2 + d), al)
+                     - tiltarm_alloc.wrench_from_actuators(np.sqrt(om ** 2 - d), al)) / (2 * h)
+        d = np.zeros(4)
+        d[i] = 1e-6
+        num[:, 4 + i] = (tiltarm_alloc.wrench_from_actuators(om, al + d)
+                         - tiltarm_alloc.wrench_from_actuators(om, al - d)) / 2e-6
+    np.testing.assert_allclose(jac, num, rtol=1e-6, atol=1e-9)
 
 
 def test_bad_wrench_rejected(tiltarm_alloc):
@@ -203,15 +246,33 @@ def test_tandem_decoupling_tu(tandem_alloc):
 def test_tandem_missing_lateral_force(tandem_alloc):
     assert tandem_alloc.rank == 5
     np.testing.assert_array_equal(tandem_alloc.matrix[1], 0.0)   # no Fy from any input
-    w = tandem_alloc.trim.wrench + np.array([0.0, 0.5, 0.0, 0.0, 0.0, 0.0])
+    extra = np.array([0.2, 0.0, -0.3, 0.01, -0.02, 0.005])
+    w = tandem_alloc.trim.wrench + extra
     a = tandem_alloc.allocate(w)
-    assert a.wrench[1] == 0.0
-    np.testing.assert_allclose(a.wrench[[0, 2, 3, 4, 5]], w[[0, 2, 3, 4, 5]], atol=1e-9)
+    assert not a.saturated
+    np.testing.assert_allclose(a.wrench, w, atol=1e-9)      # every producible axis is met
+    b = tandem_alloc.allocate(w + np.array([0.0, 0.5, 0.0, 0.0, 0.0, 0.0]))
+    np.testing.assert_allclose(b.rotor_speed_rad_s, a.rotor_speed_rad_s, rtol=1e-12)  # Fy ignored
+    np.testing.assert_allclose(b.tilt_rad, a.tilt_rad, atol=1e-12)
+    assert b.wrench[1] == 0.0 and b.requested[1] == 0.5
 
 
-def test_unhoverable_airframe_rejected(tandem):
+def test_unhoverable_airframes_rejected(tandem, tiltarm):
     import dataclasses
-    rotors = list(tandem.rotors)
-    rotors[1] = dataclasses.replace(rotors[1], hover_speed_rad_s=300.0)   # unbalances roll
-    with pytest.raises(AllocationError, match="cannot hover level"):
-        Allocator(dataclasses.replace(tandem, rotors=tuple(rotors)))
+
+    def with_rotor(af, i, **changes):
+        rotors = list(af.rotors)
+        rotors[i] = dataclasses.replace(rotors[i], **changes)
+        return dataclasses.replace(af, rotors=tuple(rotors))
+
+    with pytest.raises(AllocationError, match="cannot hover level: wrench residual"):
+        Allocator(with_rotor(tandem, 1, hover_speed_rad_s=300.0))       # unbalances roll
+    both = with_rotor(with_rotor(tandem, 1, hover_speed_rad_s=460.0), 3, hover_speed_rad_s=460.0)
+    with pytest.raises(AllocationError, match="big_front, big_rear would have to push downwards"):
+        Allocator(both)                                                  # small rotors out-lift the weight
+    with pytest.raises(AllocationError, match="outside the motors' range"):
+        Allocator(dataclasses.replace(tiltarm, mass_kg=8.0))             # 683 rad/s is not enough
+    tilt = dataclasses.replace(tiltarm.rotors[0].tilt, min_rad=math.radians(-5), max_rad=math.radians(5))
+    canted = with_rotor(tiltarm, 0, thrust_axis=np.array([0.0, math.sin(0.35), -math.cos(0.35)]), tilt=tilt)
+    with pytest.raises(AllocationError, match="outside the servo limits"):
+        Allocator(canted)

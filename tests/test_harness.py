@@ -55,10 +55,38 @@ def test_disturbance_force_shows_as_pd_offset(tiltarm, tiltarm_alloc, tiltarm_pl
     force = np.array([1.0, 0.0, 0.0])
     log = fly(tiltarm_plant, ctrl, tiltarm_alloc, hold, 15.0, x0,
               disturbance=lambda t: (force, np.zeros(3)))
-    # a PD law without integral action settles at F / (m Kp), Kp = 4 1/s^2; the servos' DC
-    # gain (1.3) of 1.0043 makes each tilt, hence the lateral force, 0.43 % larger than asked
-    dc = tiltarm.rotors[0].tilt.servo.dc_gain
-    assert log.position[-1, 0] == pytest.approx(1.0 / (1.9 * 4.0 * dc), rel=2e-4)
+    # a PD law without integral action settles at F / (m Kp), Kp = 4 1/s^2; the servo
+    # references are divided by the servo's DC gain (1.0043), so the tilts are the ones asked for
+    assert log.position[-1, 0] == pytest.approx(1.0 / (1.9 * 4.0), rel=1e-6)
+    np.testing.assert_allclose(log.position[-1, 1:], [0.0, -2.0], atol=1e-6)
+
+
+def test_belief_mass_error_shows_as_height_offset(tiltarm, tiltarm_plant):
+    """Truth and belief differ: the controller and mixer believe the vehicle is 10 % heavier."""
+    import dataclasses
+
+    from autopilot.allocation import Allocator
+
+    belief = dataclasses.replace(tiltarm, mass_kg=1.1 * tiltarm.mass_kg)
+    alloc = Allocator(belief)
+    ctrl = HoverHold(belief, alloc.rank)
+    hold = lambda t: Setpoint(t=t, position=np.array([0.0, 0.0, -2.0]))
+    x0 = initial_state(tiltarm_plant, position=(0, 0, -2.0), rotor_speed=alloc.trim.rotor_speed_rad_s)
+    log = fly(tiltarm_plant, ctrl, alloc, hold, 15.0, x0)
+    # equilibrium: m_b (g - Kp dz) = m_t g  ->  dz = g (1 - m_t / m_b) / Kp above the setpoint
+    dz = 9.81 * (1 - 1 / 1.1) / 4.0
+    assert log.position[-1, 2] == pytest.approx(-2.0 - dz, rel=1e-6)
+
+
+def test_disarm_in_flight_falls_and_rests(tiltarm, tiltarm_alloc, tiltarm_plant):
+    ctrl = HoverHold(tiltarm, tiltarm_alloc.rank)
+    ref = lambda t: Setpoint(t=t, position=np.array([0.0, 0.0, -1.0]), armed=t < 1.0)
+    x0 = initial_state(tiltarm_plant, position=(0, 0, -1.0), rotor_speed=tiltarm_alloc.trim.rotor_speed_rad_s)
+    log = fly(tiltarm_plant, ctrl, tiltarm_alloc, ref, 4.0, x0)
+    z = log.position[:, 2]
+    assert np.all(np.isfinite(log.x)) and np.all(z <= 0.0)
+    assert z[-1] == 0.0 and np.all(log.x[-1, 3:6] == 0.0)
+    assert np.all(log.x[-1, 13:17] < 1.0)                      # motors spun down (55 ms lag)
 
 
 def test_hover_hold_refuses_underactuated(tandem, tandem_alloc):
@@ -76,6 +104,10 @@ def test_fly_input_validation(tiltarm, tiltarm_alloc, tiltarm_plant):
         fly(tiltarm_plant, ctrl, tiltarm_alloc, ref, float("nan"), x0)
     with pytest.raises(ValueError, match="x0 must have"):
         fly(tiltarm_plant, ctrl, tiltarm_alloc, ref, 1.0, x0[:-1])
+    with pytest.raises(ValueError, match="control rate must be a positive"):
+        fly(tiltarm_plant, ctrl, tiltarm_alloc, ref, 1.0, x0, control_rate_hz=0.0)
+    with pytest.raises(ValueError, match="whole number of control periods"):
+        fly(tiltarm_plant, ctrl, tiltarm_alloc, ref, 0.015, x0)
     with pytest.raises(ValueError, match="below the ground"):
         initial_state(tiltarm_plant, position=(0, 0, 0.1))
 

@@ -78,6 +78,11 @@ def _write(tmp_path: Path, text: str) -> Path:
     ("denominator = [1.0, 28.355992, 598.45913, 4650.2325]", "denominator = [1.0, -28.3, 598.4, 4650.2]",
      "servos.hs485hb.denominator", "stable"),
     ("[0.0, 0.0, 0.05]]", "[0.0, 0.0, -0.05]]", "body.inertia_kg_m2", "positive definite"),
+    ("[0.0, 0.0, 0.05]]", "[0.0, 0.0, 1e-30]]", "body.inertia_kg_m2", ">= 1e-8"),
+    ('name = "m2"', 'name = " "', "rotors[1].name", "non-empty"),
+    ("throttle_max_pct = 100.0\n", "throttle_max_pct = 100.0\n\n[motors.spare]\nmap_slope_rad_s_per_pct = 6.0\n"
+     "map_offset_rad_s = 80.0\ntime_constant_s = 0.05\nthrottle_min_pct = 0.0\nthrottle_max_pct = 100.0\n",
+     "motors.spare", "used by no rotor"),
     ('name = "m2"', 'name = "m1"', "rotors", "unique"),
 ])
 def test_bad_airframe_rejected_with_file_and_key(tmp_path, old, new, key, fragment):
@@ -114,3 +119,26 @@ def test_loaded_arrays_are_read_only(tiltarm):
         tiltarm.rotors[0].position_m[0] = 1.0
     with pytest.raises(AttributeError):
         tiltarm.mass_kg = 2.0
+
+
+def test_axes_written_to_8_digits_are_accepted_and_normalised(tmp_path):
+    r = 0.70710678
+    text = GOOD.replace("thrust_axis = [0.0, 0.0, -1.0]", f"thrust_axis = [0.0, {r}, -{r}]", 1)
+    text = text.replace("tilt = { axis = [1.0, 0.0, 0.0]", "tilt = { axis = [1.0, 0.0, 1e-7]", 1)
+    af = load_airframe(_write(tmp_path, text))
+    rotor = af.rotors[0]
+    assert np.linalg.norm(rotor.thrust_axis) == pytest.approx(1.0, abs=1e-15)
+    assert abs(rotor.tilt.axis @ rotor.thrust_axis) < 1e-15
+    assert np.linalg.norm(rotor.tilt.axis) == pytest.approx(1.0, abs=1e-15)
+
+
+def test_uppercase_suffix_is_a_path(tmp_path):
+    path = tmp_path / "UPPER.TOML"
+    path.write_text(GOOD)
+    assert load_airframe(str(path)).name == "tiltarm"
+
+
+def test_numerator_leading_zeros(tmp_path):
+    text = GOOD.replace("numerator = [4670.2519]", "numerator = [0.0, 0.0, 0.0, 4670.2519]")
+    af = load_airframe(_write(tmp_path, text))
+    assert af.rotors[0].tilt.servo.numerator == (4670.2519,)

@@ -45,8 +45,8 @@ def test_torque_free_body_conserves_momentum_and_energy(request, name):
     assert np.linalg.norm(h1 - h0) / np.linalg.norm(h0) < 1e-9
     assert abs(e1 - e0) / e0 < 1e-9
     assert abs(np.linalg.norm(xf[6:10]) - 1.0) < 1e-15
-    # the body really tumbles (not a trivial spin about a principal axis)
-    assert np.linalg.norm(xf[10:13] - w0) > 0.1 or name == "tiltarm"
+    # the body really tumbles or precesses (not a trivial spin about a principal axis)
+    assert np.linalg.norm(xf[10:13] - w0) > 0.1
 
 
 def test_free_fall(tiltarm_plant):
@@ -167,7 +167,7 @@ def _hover_state(p, trim, quaternion=(1.0, 0, 0, 0), tilt=None):
 
 def test_tandem_hover_jacobian_equals_paper_17(tandem, tandem_alloc, tandem_plant):
     from test_allocation import PAPER_B1, ZUP_TO_FRD
-    p = tandem_plant
+    p = pack_params(tandem, gyroscopic=False, rotor_reaction=False)   # the paper's simplified (10)
     trim = tandem_alloc.trim
     om2 = trim.rotor_speed_rad_s ** 2
     u = pack_input(p, trim.throttle_pct, np.zeros(2))
@@ -233,12 +233,48 @@ def test_disturbances_damping_and_gyroscopic_torque(tiltarm):
     xd = f(0.0, x, _disarmed(p), p)
     expect = np.linalg.solve(j, af.rate_damping_n_m_s * w - np.cross(w, j @ w))
     np.testing.assert_allclose(xd[10:13], expect, rtol=1e-12)
-    # gyroscopic torque of one spinning rotor, -w x h with h = I_R * (-s Omega t)
-    af0 = _no_damping(af)
-    p0 = pack_params(af0)
-    om = np.array([400.0, 0, 0, 0])
-    x = initial_state(p0, position=(0, 0, -10.0), angular_velocity=w, rotor_speed=om)
-    xd_on = f(0.0, x, _disarmed(p0), p0)
-    xd_off = f(0.0, x, _disarmed(p0), pack_params(af0, gyroscopic=False))
-    h = 9.0e-5 * (-1) * 400.0 * np.array([0, 0, -1.0])
-    np.testing.assert_allclose(j @ (xd_on[10:13] - xd_off[10:13]), -np.cross(w, h), rtol=1e-12)
+
+
+def _total_angular_momentum(p, x):
+    """World-frame R (J w + sum_i h_i), h_i = -s_i I_R,i Omega_i t_i(alpha_i)."""
+    af = p.airframe
+    v = StateView(p, x)
+    tilts = dict(zip(af.tilting_rotors, v.tilt))
+    h = sum(-r.spin * r.prop_inertia_kg_m2 * v.rotor_speed[i] * r.thrust_direction(tilts.get(i, 0.0))
+            for i, r in enumerate(af.rotors))
+    return v.rotation @ (np.asarray(af.inertia_kg_m2) @ v.angular_velocity + h)
+
+
+def test_rotor_momentum_with_spin_up_and_tilting_is_conserved(tiltarm):
+    """With gyroscopic and reaction torques on, no thrust/drag/damping: total momentum is constant
+    while the motors accelerate and the servos turn; without the reaction it is not."""
+    rotors = tuple(dataclasses.replace(r, thrust_coef_n_s2=0.0, drag_coef_n_m_s2=0.0) for r in tiltarm.rotors)
+    af = dataclasses.replace(tiltarm, rotors=rotors, rate_damping_n_m_s=np.zeros(3))
+    p = pack_params(af, gyroscopic=True, rotor_reaction=True)
+    x = initial_state(p, position=(0, 0, -1000.0), angular_velocity=(0.5, -0.3, 0.8),
+                      rotor_speed=[300, 200, 400, 100], quaternion=euler_to_quat(0.2, 0.1, 0.3))
+    u = pack_input(p, [80, 20, 60, 10], np.radians([30, -20, 10, 40]))
+    h0 = _total_angular_momentum(p, x)
+    xf, _ = integrate(x, u, DT, 3000, p)
+    assert np.linalg.norm(_total_angular_momentum(p, xf) - h0) / np.linalg.norm(h0) < 1e-9
+    v = StateView(p, xf)
+    assert v.rotor_speed[0] > 500 and abs(v.tilt[3] - math.radians(40) * 1.0043) < 1e-3  # they moved
+    p_off = pack_params(af, gyroscopic=True, rotor_reaction=False)
+    xf, _ = integrate(x, u, DT, 3000, p_off)
+    assert np.linalg.norm(_total_angular_momentum(p_off, xf) - h0) / np.linalg.norm(h0) > 0.1
+    # gyroscopic off: a spinning rotor does not affect the body at all
+    x = initial_state(p, position=(0, 0, -10.0), angular_velocity=(0.3, -0.2, 0.5), rotor_speed=[400, 0, 0, 0])
+    u = _disarmed(p)
+    xd_on = f(0.0, x, u, pack_params(af, gyroscopic=True, rotor_reaction=False))
+    xd_off = f(0.0, x, u, pack_params(af, gyroscopic=False, rotor_reaction=False))
+    assert np.linalg.norm(xd_on[10:13] - xd_off[10:13]) > 1.0
+
+
+def test_inputs_are_converted_and_checked(tiltarm_plant):
+    p = tiltarm_plant
+    x = initial_state(p, position=(0, 0, -10.0)).astype(int)   # an integer state
+    xd = f(0.0, x, _disarmed(p).tolist(), p)
+    assert xd[5] == pytest.approx(9.81)
+    assert rk4_step(list(x), _disarmed(p), DT, p)[5] == pytest.approx(9.81e-3)
+    with pytest.raises(ValueError, match="needs a state of"):
+        f(0.0, x[:-1], _disarmed(p), p)
