@@ -27,6 +27,9 @@ Equations (state and input layouts in ``sim.model``):
   pushes it down, the ground holds it (no motion: normal force and friction); after each step a
   state below the ground is put back on it with its velocity removed (an inelastic touchdown).
   A disarmed vehicle therefore rests at z = 0 without sinking or bouncing; take-off lifts off.
+  The contact acts at the CG with unlimited friction and no levelling torque (no landing-gear
+  model): a vehicle that touches down tilted rests tilted, does not slide under a side force,
+  and stays held until its thrust's vertical component exceeds its weight.
 
 The kernels are compiled with numba (the hot path of the SITL: a step must cost a few
 microseconds, a Python/numpy RK4 would cost ~100 us).
