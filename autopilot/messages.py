@@ -42,8 +42,11 @@ class Setpoint:
     rotation: np.ndarray = field(default_factory=lambda: np.eye(3))  #: body FRD -> NED
     velocity: np.ndarray = field(default_factory=_zeros3)     #: m/s, world NED
     acceleration: np.ndarray = field(default_factory=_zeros3)  #: m/s^2, world NED
-    angular_velocity: np.ndarray = field(default_factory=_zeros3)      #: rad/s, body FRD
+    jerk: np.ndarray = field(default_factory=_zeros3)         #: m/s^3, world NED
+    snap: np.ndarray = field(default_factory=_zeros3)         #: m/s^4, world NED
+    angular_velocity: np.ndarray = field(default_factory=_zeros3)      #: rad/s, body FRD (desired body)
     angular_acceleration: np.ndarray = field(default_factory=_zeros3)  #: rad/s^2, body FRD
+    angular_jerk: np.ndarray = field(default_factory=_zeros3)          #: rad/s^3, body FRD
     armed: bool = True                                        #: motors may spin
 
 

@@ -1,16 +1,31 @@
-"""Reference trajectories (pure functions of simulation time).
+"""Reference trajectories: pure functions of simulation time returning a full :class:`Setpoint`.
 
-So far: quintic rest-to-rest segments (continuous acceleration) and the take-off / hold / land
-profile of the demo flight. Later work adds the thesis' lemniscate (2.40) and attitude segments.
+A trajectory is a position part and an attitude part:
+
+- position: :class:`QuinticPath` (rest-to-rest quintic segments between waypoints, continuous
+  acceleration; take-off and landing are such segments) or :class:`Lemniscate` (thesis (2.40)
+  with a smoothly ramped phase rate);
+- attitude: :class:`AttitudeSegments` (quintic rotations about a body axis, so e.g. "-180 deg
+  about z_b" of the thesis' §2.2.3 is exactly that) or :class:`EulerAttitude` (Z-Y-X Euler angles
+  given as jets, e.g. a yaw along the lemniscate's tangent plus a roll sinusoid).
+
+Each returns position, velocity, acceleration, jerk and snap, and attitude, body rate, angular
+acceleration and angular jerk, all analytic (closed forms or :mod:`autopilot.jet`).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from typing import Callable, Sequence
 
 import numpy as np
 
+from autopilot import jet as J
 from autopilot.messages import Setpoint
+from autopilot.rotation import euler_to_rot, hat, rot_to_quat
+
+# -- scalar profiles --------------------------------------------------------------------------
 
 
 def quintic_blend(t: float, t0: float, t1: float) -> tuple[float, float, float]:
@@ -19,18 +34,253 @@ def quintic_blend(t: float, t0: float, t1: float) -> tuple[float, float, float]:
     Returns (s, ds/dt, d2s/dt2); s = 0 before t0 and 1 after t1, with zero velocity and
     acceleration at both ends.
     """
-    if t1 <= t0:
+    return quintic_profile(t, t0, t1)[:3]
+
+
+def quintic_profile(t: float, t0: float, t1: float) -> tuple[float, float, float, float, float]:
+    """(s, s', s'', s''', s'''') in time of the rest-to-rest quintic on [t0, t1]."""
+    if not t1 > t0:
         raise ValueError(f"quintic segment needs t1 > t0, got [{t0}, {t1}]")
     if t <= t0:
-        return 0.0, 0.0, 0.0
+        return 0.0, 0.0, 0.0, 0.0, 0.0
     if t >= t1:
-        return 1.0, 0.0, 0.0
+        return 1.0, 0.0, 0.0, 0.0, 0.0
     d = t1 - t0
     x = (t - t0) / d
-    s = x ** 3 * (10.0 - 15.0 * x + 6.0 * x * x)
-    ds = 30.0 * x * x * (1.0 - x) ** 2 / d
-    dds = 60.0 * x * (1.0 - x) * (1.0 - 2.0 * x) / (d * d)
-    return s, ds, dds
+    return (x ** 3 * (10.0 - 15.0 * x + 6.0 * x * x),
+            30.0 * x * x * (1.0 - x) ** 2 / d,
+            60.0 * x * (1.0 - x) * (1.0 - 2.0 * x) / d ** 2,
+            60.0 * (1.0 - 6.0 * x + 6.0 * x * x) / d ** 3,
+            (-360.0 + 720.0 * x) / d ** 4)
+
+
+def quintic_integral(t: float, t0: float, t1: float) -> float:
+    """Integral of the quintic blend from t0 to t (it is t - t0 - (t1 - t0)/2 after t1)."""
+    if t <= t0:
+        return 0.0
+    d = t1 - t0
+    if t >= t1:
+        return t - t1 + 0.5 * d
+    x = (t - t0) / d
+    return d * x ** 4 * (2.5 - 3.0 * x + x * x)
+
+
+# -- position ---------------------------------------------------------------------------------
+
+PositionSample = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+@dataclass(frozen=True)
+class QuinticPath:
+    """Rest-to-rest quintic segments: ``waypoints`` = [(t, (n, e, d)), ...], times increasing.
+
+    Before the first time the vehicle holds the first point, after the last the last point.
+    """
+
+    waypoints: tuple[tuple[float, tuple[float, float, float]], ...]
+
+    def __post_init__(self):
+        times = [w[0] for w in self.waypoints]
+        if len(times) < 1 or any(b <= a for a, b in zip(times, times[1:])):
+            raise ValueError(f"waypoint times must be strictly increasing, got {times}")
+
+    def __call__(self, t: float) -> PositionSample:
+        wps = self.waypoints
+        k = 0
+        while k + 1 < len(wps) and t >= wps[k + 1][0]:
+            k += 1
+        p0 = np.asarray(wps[k][1], float)
+        if k + 1 == len(wps):
+            z = np.zeros(3)
+            return p0, z, z, z, z
+        p1 = np.asarray(wps[k + 1][1], float)
+        prof = quintic_profile(t, wps[k][0], wps[k + 1][0])
+        d = p1 - p0
+        return p0 + prof[0] * d, prof[1] * d, prof[2] * d, prof[3] * d, prof[4] * d
+
+
+@dataclass(frozen=True)
+class Lemniscate:
+    """Lemniscate of Bernoulli, thesis (2.40), with phase phi(t) and a smooth start and stop.
+
+    ``p = [sin(2 phi) / (3 - cos(2 phi)), 2 cos(phi) / (3 - cos(2 phi)), height]`` (+ centre).
+    The phase rate ramps from 0 to ``omega`` over ``ramp`` seconds from ``t_start`` (quintic),
+    runs until the phase has advanced by ``laps * 2 pi`` and ramps back to 0 symmetrically; the
+    vehicle then holds. ``phase0 = pi/2`` starts at the crossing point (0, 0).
+    """
+
+    omega: float = 0.5
+    laps: float = 3.0
+    ramp: float = 5.0
+    t_start: float = 0.0
+    height: float = -2.5
+    phase0: float = math.pi / 2
+    centre: tuple[float, float] = (0.0, 0.0)
+
+    @property
+    def cruise_time(self) -> float:
+        """Seconds at full phase rate, between the two ramps."""
+        return (self.laps * 2.0 * math.pi - self.omega * self.ramp) / self.omega
+
+    @property
+    def t_end(self) -> float:
+        return self.t_start + 2.0 * self.ramp + self.cruise_time
+
+    def phase(self, t: float) -> J.Jet:
+        """phi(t) as a jet: the integral of omega * (ramp up - ramp down)."""
+        if self.cruise_time < 0.0:
+            raise ValueError("laps too short for the ramps")
+        t1 = self.t_start + self.ramp + self.cruise_time
+        up = quintic_profile(t, self.t_start, self.t_start + self.ramp)
+        down = quintic_profile(t, t1, t1 + self.ramp)
+        rate = [self.omega * (a - b) for a, b in zip(up, down)]
+        value = self.phase0 + self.omega * (quintic_integral(t, self.t_start, self.t_start + self.ramp)
+                                            - quintic_integral(t, t1, t1 + self.ramp))
+        return J.Jet.from_derivatives([value] + rate[:J.ORDER - 1])
+
+    def position_jets(self, phi: J.Jet) -> tuple[J.Jet, J.Jet]:
+        """(n, e) as jets, (2.40)."""
+        s2, c2 = J.sincos(2.0 * phi)
+        s1, c1 = J.sincos(phi)
+        den = 3.0 - c2
+        return s2 / den + self.centre[0], 2.0 * c1 / den + self.centre[1]
+
+    def tangent_yaw(self, t: float) -> J.Jet:
+        """Yaw along the path tangent dp/dphi (defined at zero speed, unlike (2.41)-(2.42))."""
+        phi = self.phase(t)
+        s2, c2 = J.sincos(2.0 * phi)
+        s1, c1 = J.sincos(phi)
+        tx = 6.0 * c2 - 2.0                              # numerators of dx/dphi, dy/dphi
+        ty = -2.0 * s1 * (3.0 - c2) - 4.0 * c1 * s2
+        return J.atan2(ty, tx, branch=0.0)
+
+    def __call__(self, t: float) -> PositionSample:
+        n, e = self.position_jets(self.phase(t))
+        dn, de = n.derivatives(), e.derivatives()
+        out = [np.array([dn[k], de[k], 0.0]) for k in range(J.ORDER)]
+        out[0][2] = self.height
+        return tuple(out)
+
+
+# -- attitude ---------------------------------------------------------------------------------
+
+AttitudeSample = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+def _axis_angle(r: np.ndarray) -> tuple[np.ndarray, float]:
+    """Axis and angle (in [0, pi]) of a rotation matrix; refuses angles within 1e-6 of pi."""
+    q = rot_to_quat(r)
+    s = np.linalg.norm(q[1:])
+    angle = 2.0 * math.atan2(s, q[0])
+    if angle < 1e-12:
+        return np.array([0.0, 0.0, 1.0]), 0.0
+    if abs(angle - math.pi) < 1e-6:
+        raise ValueError("a rotation of 180 deg has no unique axis: give the segment as (axis, angle)")
+    return q[1:] / s, angle
+
+
+def _exp(axis: np.ndarray, angle: float) -> np.ndarray:
+    k = hat(axis)
+    return np.eye(3) + math.sin(angle) * k + (1.0 - math.cos(angle)) * (k @ k)
+
+
+@dataclass(frozen=True)
+class AttitudeSegments:
+    """Quintic rotations about body axes: R(t) = R_k exp(s(t) angle hat(axis)) on [t0, t1].
+
+    ``segments`` = [(t0, t1, spec), ...] with ``spec`` either ("body", axis, angle_rad), a
+    rotation about a body axis, or ("to", R_target), the shortest rotation to an attitude.
+    The body rate is ``s' angle axis``, its derivatives ``s'' angle axis`` and ``s''' angle axis``.
+    """
+
+    start: np.ndarray
+    segments: tuple = ()
+
+    def _plan(self):
+        r = np.asarray(self.start, float)
+        plan = []
+        last = -math.inf
+        for t0, t1, spec in self.segments:
+            if not (t1 > t0 >= last):
+                raise ValueError(f"attitude segments must be ordered and non-overlapping, got [{t0}, {t1}]")
+            if spec[0] == "body":
+                axis = np.asarray(spec[1], float)
+                axis = axis / np.linalg.norm(axis)
+                angle = float(spec[2])
+            elif spec[0] == "to":
+                axis, angle = _axis_angle(r.T @ np.asarray(spec[1], float))
+            else:
+                raise ValueError(f"unknown attitude segment kind {spec[0]!r}")
+            plan.append((t0, t1, r, axis, angle))
+            r = r @ _exp(axis, angle)
+            last = t1
+        return plan, r
+
+    def __call__(self, t: float) -> AttitudeSample:
+        plan, r_end = self._plan()
+        z = np.zeros(3)
+        r_prev = np.asarray(self.start, float)
+        for t0, t1, r0, axis, angle in plan:
+            if t < t0:
+                return r0, z, z, z
+            if t < t1:
+                s = quintic_profile(t, t0, t1)
+                return (r0 @ _exp(axis, s[0] * angle), s[1] * angle * axis, s[2] * angle * axis,
+                        s[3] * angle * axis)
+            r_prev = r0 @ _exp(axis, angle)
+        return r_prev if plan else r_end, z, z, z
+
+
+@dataclass(frozen=True)
+class EulerAttitude:
+    """Attitude from Z-Y-X Euler-angle jets (roll, pitch, yaw) = ``angles(t)``.
+
+    Body rate by the thesis' (1.26), ``w = G(phi, theta) [phi', theta', psi']``, evaluated on
+    jets, so its first and second derivatives come exactly.
+    """
+
+    angles: Callable[[float], tuple[J.Jet, J.Jet, J.Jet]]
+
+    def __call__(self, t: float) -> AttitudeSample:
+        phi, theta, psi = self.angles(t)
+        sp, cp = J.sincos(phi)
+        st, ct = J.sincos(theta)
+        dphi, dth, dpsi = phi.diff(), theta.diff(), psi.diff()
+        w = (dphi - st * dpsi, cp * dth + sp * ct * dpsi, -sp * dth + cp * ct * dpsi)
+        r = euler_to_rot(phi.value, theta.value, psi.value)
+        ws = [np.array([c.derivative(k) for c in w]) for k in range(3)]
+        return r, ws[0], ws[1], ws[2]
+
+
+def constant_attitude(r: np.ndarray) -> Callable[[float], AttitudeSample]:
+    z = np.zeros(3)
+    r = np.asarray(r, float)
+    return lambda t: (r, z, z, z)
+
+
+# -- composition ------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Position part + attitude part (+ when the motors may spin) -> :class:`Setpoint`."""
+
+    position: Callable[[float], PositionSample]
+    attitude: Callable[[float], AttitudeSample]
+    armed: Callable[[float], bool] = lambda t: True
+
+    def __call__(self, t: float) -> Setpoint:
+        p, v, a, j, s = self.position(t)
+        r, w, wd, wdd = self.attitude(t)
+        return Setpoint(t=t, position=p, rotation=r, velocity=v, acceleration=a, jerk=j, snap=s,
+                        angular_velocity=w, angular_acceleration=wd, angular_jerk=wdd,
+                        armed=bool(self.armed(t)))
+
+
+def hold(position: Sequence[float], rotation: np.ndarray | None = None) -> Trajectory:
+    """Hold a pose."""
+    return Trajectory(QuinticPath(((0.0, tuple(position)),)),
+                      constant_attitude(np.eye(3) if rotation is None else rotation))
 
 
 @dataclass(frozen=True)
@@ -48,14 +298,7 @@ class TakeoffHoldLand:
     disarm_delay: float = 1.0
 
     def __call__(self, t: float) -> Setpoint:
-        a = np.asarray(self.start, float)
-        b = np.asarray(self.hover, float)
-        if t < self.t_down:
-            s, ds, dds = quintic_blend(t, 0.0, self.t_up)
-            p0, p1 = a, b
-        else:
-            s, ds, dds = quintic_blend(t, self.t_down, self.t_land)
-            p0, p1 = b, a
-        d = p1 - p0
-        return Setpoint(t=t, position=p0 + s * d, velocity=ds * d, acceleration=dds * d,
-                        armed=t < self.t_land + self.disarm_delay)
+        path = QuinticPath(((0.0, self.start), (self.t_up, self.hover), (self.t_down, self.hover),
+                            (self.t_land, self.start)))
+        return Trajectory(path, constant_attitude(np.eye(3)),
+                          lambda tt: tt < self.t_land + self.disarm_delay)(t)

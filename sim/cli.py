@@ -135,6 +135,64 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return 0 if ok else 1
 
 
+FLY_KEYS = ("scenario", "airframe", "controller", "seed", "stable", "pos_err_max_m", "pos_err_rms_m",
+            "att_err_max_deg", "att_err_rms_deg", "tilt_max_deg", "rotor_speed_min_rad_s",
+            "rotor_speed_max_rad_s", "throttle_saturated", "final_pos_err_m", "final_att_err_deg",
+            "sim_time_s", "wall_time_s")
+
+
+def fly_scenario(scenario: str, airframe: str, controller: str, noise: str | None = None,
+                 seed: int = 0, gyroscopic: bool | None = None):
+    """Fly a scenario in-process; returns (metrics dict with the FLY_KEYS, flight log)."""
+    from autopilot.control import make_controller
+    from sim.harness import fly
+    from sim.metrics import flight_metrics
+    from sim.model import pack_params
+    from sim.noise import ThesisNoise
+    from sim.scenarios import build_scenario
+
+    sc = build_scenario(scenario)
+    af = load_airframe(airframe)
+    al = Allocator(af)
+    ctrl = make_controller(controller, af, al)
+    truth = pack_params(af, gyroscopic=gyroscopic)
+    sense = None
+    if noise is not None:
+        if noise != "thesis":
+            raise ValueError(f"unknown noise model {noise!r}; known: thesis")
+        sense = ThesisNoise(np.random.default_rng(seed))
+    wall0 = time.perf_counter()
+    log = fly(truth, ctrl, al, sc.reference, sc.duration, sc.initial_state(truth, al),
+              disturbance=sc.disturbance, sense=sense)
+    wall = time.perf_counter() - wall0
+    m = flight_metrics(log, wall)
+    m.update(scenario=scenario, airframe=af.name, controller=controller, seed=seed)
+    return {k: m[k] for k in FLY_KEYS}, log
+
+
+def _cmd_fly(args: argparse.Namespace) -> int:
+    gyro = None if args.gyroscopic is None else args.gyroscopic == "on"
+    res, log = fly_scenario(args.scenario, args.airframe, args.controller, args.noise, args.seed, gyro)
+    print(f"{res['scenario']} on {res['airframe']} with {res['controller']}"
+          f"{' (noise: ' + args.noise + f', seed {args.seed})' if args.noise else ''}: "
+          f"{'stable' if res['stable'] else 'NOT STABLE'}")
+    print(f"  position error max {res['pos_err_max_m']:.4f} m, rms {res['pos_err_rms_m']:.4f} m, "
+          f"final {res['final_pos_err_m']:.4f} m")
+    print(f"  attitude error max {res['att_err_max_deg']:.3f} deg, rms {res['att_err_rms_deg']:.3f} deg, "
+          f"final {res['final_att_err_deg']:.3f} deg")
+    print(f"  tilt max {res['tilt_max_deg']:.2f} deg, rotor speeds {res['rotor_speed_min_rad_s']:.1f}.."
+          f"{res['rotor_speed_max_rad_s']:.1f} rad/s, throttle saturated: {res['throttle_saturated']}")
+    print(f"  {res['sim_time_s']:.0f} s simulated in {res['wall_time_s']:.2f} s wall")
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as fh:
+            json.dump(res, fh, indent=2)
+    if args.plot:
+        from sim.plot import plot_flight
+
+        plot_flight(log, args.plot, f"{res['scenario']}: {res['airframe']}, {res['controller']}")
+    return 0 if res["stable"] else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="tiltsitl", description="Tilt-rotor SITL: airframes, flights, analysis.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
@@ -157,6 +215,26 @@ def build_parser() -> argparse.ArgumentParser:
     p_demo.add_argument("--json", metavar="FILE", help="also write the figures as JSON to FILE")
     p_demo.add_argument("--log", metavar="FILE.npz", help="also write the flight log (100 Hz) to FILE.npz")
     p_demo.set_defaults(func=_cmd_demo)
+
+    from autopilot.control import CONTROLLERS
+    from sim.scenarios import SCENARIOS
+
+    p_fly = sub.add_parser("fly", help="fly a scenario in-process and report its metrics",
+                           description="Fly SCENARIO in-process (1 kHz physics, 100 Hz controller fed the "
+                                       "true state, or the state with the thesis' Table 4.1 noise). "
+                                       "Exit 0 if the flight is stable, 1 if not, 2 for bad input. "
+                                       f"Scenarios: {', '.join(SCENARIOS)}. Controllers: "
+                                       + "; ".join(f"{k}: {v[2]}" for k, v in CONTROLLERS.items()) + ".")
+    p_fly.add_argument("scenario", metavar="SCENARIO", help=", ".join(SCENARIOS))
+    p_fly.add_argument("--airframe", default="tiltarm", help="airframe name or file (default: tiltarm)")
+    p_fly.add_argument("--controller", default="geometric", help=f"{', '.join(CONTROLLERS)} (default: geometric)")
+    p_fly.add_argument("--noise", choices=["thesis"], help="measurement noise on the fed-back state (Table 4.1)")
+    p_fly.add_argument("--seed", type=int, default=0, help="seed of the noise generator (default: 0)")
+    p_fly.add_argument("--gyroscopic", choices=["on", "off"],
+                       help="override the airframe file's rotor gyroscopic torque switch (truth model)")
+    p_fly.add_argument("--json", metavar="FILE", help="write the metrics as JSON to FILE")
+    p_fly.add_argument("--plot", metavar="FILE.png", help="write the thesis-style figure to FILE.png")
+    p_fly.set_defaults(func=_cmd_fly)
     return parser
 
 

@@ -75,8 +75,13 @@ def vehicle_state(t: float, x: np.ndarray) -> VehicleState:
 def fly(truth: PlantParams, controller: WrenchController, allocator: Allocator,
         reference: Callable[[float], Setpoint], duration: float, x0: np.ndarray,
         dt: float = 1e-3, control_rate_hz: float = 100.0,
-        disturbance: Disturbance | None = None) -> FlightLog:
-    """Fly ``reference`` for ``duration`` seconds from ``x0``; returns the :class:`FlightLog`."""
+        disturbance: Disturbance | None = None,
+        sense: Callable[[VehicleState], VehicleState] | None = None) -> FlightLog:
+    """Fly ``reference`` for ``duration`` seconds from ``x0``; returns the :class:`FlightLog`.
+
+    ``sense`` maps the true sampled state to what the controller is fed (e.g. measurement
+    noise, ``sim.noise.ThesisNoise``); by default the controller sees the truth.
+    """
     if not (np.isfinite(duration) and duration > 0.0):
         raise ValueError(f"duration must be a positive number of seconds, got {duration!r}")
     if not (np.isfinite(dt) and dt > 0.0):
@@ -113,7 +118,8 @@ def fly(truth: PlantParams, controller: WrenchController, allocator: Allocator,
     for k in range(n_ticks):
         t = t_ctrl[k]
         sp = reference(t)
-        wrench = controller.update(vehicle_state(t, x), sp)
+        fed = vehicle_state(t, x) if sense is None else sense(vehicle_state(t, x))
+        wrench = controller.update(fed, sp)
         alloc = allocator.allocate(wrench.vector)
         force, torque = disturbance(t) if disturbance is not None else (zeros3, zeros3)
         throttle = alloc.throttle_pct if sp.armed else np.zeros(n_r)

@@ -1,1 +1,43 @@
-"""Flight controllers: pure laws from (state, setpoint) to a wrench request."""
+"""Flight controllers, selectable by name: pure laws from (state, setpoint) to a wrench request.
+
+``make_controller(name, airframe, allocator)`` builds one from the *belief* airframe. Laws that
+need a full wrench (6 independent axes) refuse an under-actuated airframe with a message that
+says why.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+from autopilot.allocation import Allocator
+from autopilot.control.base import Controller, gains_from_roots
+from autopilot.control.fl import FeedbackLinearization
+from autopilot.control.geometric import Geometric, GeometricIntegral
+from autopilot.control.hover_hold import HoverHold
+from params import Airframe
+
+#: name -> (factory, needs full actuation, one-line description)
+CONTROLLERS: dict[str, tuple[Callable[[Airframe, Allocator], Controller], bool, str]] = {
+    "geometric": (lambda af, al: Geometric(af), True,
+                  "geometric control, fully actuated case, thesis §3.1 (3.1)-(3.18), Table 3.1"),
+    "geometric-int": (lambda af, al: GeometricIntegral(af), True,
+                      "geometric control with integral action (thesis future work 1)"),
+    "fl": (lambda af, al: FeedbackLinearization(af), True,
+           "feedback linearization with integral action, thesis §2.2 (2.45)-(2.58)"),
+    "hover-hold": (lambda af, al: HoverHold(af, al.rank), True, "simple PD pose hold (demo)"),
+}
+
+
+def make_controller(name: str, airframe: Airframe, allocator: Allocator) -> Controller:
+    """Build controller ``name`` for ``airframe`` (ValueError for an unknown name or a pair
+    that cannot work)."""
+    if name not in CONTROLLERS:
+        raise ValueError(f"unknown controller {name!r}; known controllers: {', '.join(CONTROLLERS)}")
+    factory, full, _ = CONTROLLERS[name]
+    if full and allocator.rank < 6:
+        raise ValueError(f"controller {name!r} needs a fully actuated airframe (a full 6-axis wrench); "
+                         f"{airframe.name!r} has effectiveness rank {allocator.rank}")
+    return factory(airframe, allocator)
+
+
+__all__ = ["CONTROLLERS", "Controller", "make_controller", "gains_from_roots"]

@@ -19,6 +19,8 @@ from params import Airframe
 class HoverHold:
     """PD pose hold; ``update`` is pure apart from its construction-time constants."""
 
+    name = "hover-hold"
+
     def __init__(self, airframe: Airframe, rank: int, pos_wn: float = 2.0, pos_zeta: float = 1.0,
                  att_wn: float = 5.0, att_zeta: float = 1.0):
         if rank < 6:
@@ -31,6 +33,9 @@ class HoverHold:
         self.kd = 2.0 * pos_zeta * pos_wn
         self.kr = self.inertia * att_wn ** 2
         self.kw = self.inertia * 2.0 * att_zeta * att_wn
+
+    def reset(self) -> None:
+        pass
 
     def update(self, state: VehicleState, sp: Setpoint) -> WrenchSetpoint:
         r = state.rotation

@@ -1,0 +1,62 @@
+"""Static feedback linearization with integral action (thesis §2.2).
+
+With the constant mixer W of (1.61) the reduced model (1.52) reads
+``[pddot; wdot] = f + J_R W f_u`` (2.43)-(2.44); the law (2.45) inverts it:
+
+    f_u = W^+ J_R^-1 ([pddot_r; wdot_r] - f),   J_R = blkdiag(R / m, J^-1)
+
+i.e. the wrench request ``F = m R^T (pddot_r - g e3)``, ``M = J wdot_r + w x J w`` for the
+allocation (the ``w x J w`` of (1.52) that (2.43) drops is kept, design.md §3). Errors are
+desired - actual (design.md §3):
+
+    pddot_r = pddot_d + K_p1 (v_d - v) + K_p2 (p_d - p) + K_p3 int(p_d - p)          (2.47)
+    wdot_r  = wdot_d + K_w1 (w_d - w) + K_w2 e_R + K_w3 int(e_R)                    (2.48)
+    e_R = 1/2 [R^T R_d - R_d^T R]^v                                                 (2.23)
+
+Gains from the closed-loop roots (2.57) p = -0.3, -0.5, -1.5 and (2.58) r = -0.1, -3, -7:
+K_p = (2.3, 1.35, 0.225), K_w = (10.1, 22.0, 2.1).
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from autopilot.control.base import Integrator, gains_from_roots
+from autopilot.messages import Setpoint, VehicleState, WrenchSetpoint
+from autopilot.rotation import vee
+from params import Airframe
+
+
+class FeedbackLinearization:
+    name = "fl"
+
+    def __init__(self, airframe: Airframe, position_roots: Sequence[float] = (-0.3, -0.5, -1.5),
+                 attitude_roots: Sequence[float] = (-0.1, -3.0, -7.0), limit_p: float = 20.0,
+                 limit_r: float = 20.0):
+        self.mass = airframe.mass_kg
+        self.g = airframe.gravity_m_s2
+        self.inertia = np.array(airframe.inertia_kg_m2)
+        self.kp = gains_from_roots(position_roots)
+        self.kw = gains_from_roots(attitude_roots)
+        self._ip = Integrator(limit=limit_p)
+        self._ir = Integrator(limit=limit_r)
+
+    def reset(self) -> None:
+        self._ip.reset()
+        self._ir.reset()
+
+    def update(self, state: VehicleState, sp: Setpoint) -> WrenchSetpoint:
+        r = state.rotation
+        w = state.angular_velocity
+        e_p = sp.position - state.position
+        e_r = 0.5 * vee(r.T @ sp.rotation - sp.rotation.T @ r)     # (2.23), desired - actual
+        k1, k2, k3 = self.kp
+        acc_r = sp.acceleration + k1 * (sp.velocity - state.velocity) + k2 * e_p + k3 * self._ip.step(state.t, e_p)
+        c1, c2, c3 = self.kw
+        wdot_r = (sp.angular_acceleration + c1 * (sp.angular_velocity - w) + c2 * e_r
+                  + c3 * self._ir.step(state.t, e_r))
+        force = self.mass * (r.T @ (acc_r - np.array([0.0, 0.0, self.g])))
+        torque = self.inertia @ wdot_r + np.cross(w, self.inertia @ w)
+        return WrenchSetpoint(t=state.t, force=force, torque=torque)

@@ -1,0 +1,39 @@
+"""Measurement noise on the fed-back state, thesis Table 4.1 (white, zero mean, seeded).
+
+Standard deviations: position n, e, d = 0.0011, 0.0009, 0.0013 m; velocity 0.001, 0.001,
+0.01 m/s; attitude roll, pitch, yaw = 0.0076, 0.0118, 0.0115 rad (added to the Z-Y-X Euler angles
+of the true attitude); body rates p, q, r = 0.1 rad/s. Every draw comes from the
+``numpy.random.Generator`` passed in.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from autopilot.messages import VehicleState
+from autopilot.rotation import euler_to_quat, quat_to_rot, rot_to_euler
+
+TABLE_4_1 = {
+    "position_m": np.array([0.0011, 0.0009, 0.0013]),
+    "velocity_m_s": np.array([0.001, 0.001, 0.01]),
+    "euler_rad": np.array([0.0076, 0.0118, 0.0115]),
+    "rate_rad_s": np.array([0.1, 0.1, 0.1]),
+}
+
+
+class ThesisNoise:
+    """Adds Table 4.1 noise to a :class:`VehicleState`."""
+
+    def __init__(self, rng: np.random.Generator, sigma: dict[str, np.ndarray] = TABLE_4_1):
+        if not isinstance(rng, np.random.Generator):
+            raise TypeError("ThesisNoise needs a numpy.random.Generator (seeded by the caller)")
+        self.rng = rng
+        self.sigma = sigma
+
+    def __call__(self, s: VehicleState) -> VehicleState:
+        n = self.rng.standard_normal(12)
+        eul = rot_to_euler(quat_to_rot(s.quaternion)) + self.sigma["euler_rad"] * n[6:9]
+        return VehicleState(t=s.t, position=s.position + self.sigma["position_m"] * n[0:3],
+                            velocity=s.velocity + self.sigma["velocity_m_s"] * n[3:6],
+                            quaternion=euler_to_quat(*eul),
+                            angular_velocity=s.angular_velocity + self.sigma["rate_rad_s"] * n[9:12])
