@@ -1,0 +1,117 @@
+"""Every law against hand-computed values at chosen states (not only closed loops)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from autopilot.control import CONTROLLERS, make_controller
+from autopilot.control.base import Integrator, gains_from_roots
+from autopilot.control.fl import FeedbackLinearization
+from autopilot.control.geometric import Geometric, GeometricIntegral
+from autopilot.messages import Setpoint, VehicleState
+from autopilot.rotation import euler_to_quat, euler_to_rot, rot_to_quat
+
+M, G = 1.9, 9.81
+IXX, IZZ = 0.0074, 0.05
+
+
+def state(t=0.0, p=(0, 0, -1.0), v=(0, 0, 0), rpy=(0, 0, 0), w=(0, 0, 0)):
+    return VehicleState(t=t, position=np.array(p, float), velocity=np.array(v, float),
+                        quaternion=euler_to_quat(*rpy), angular_velocity=np.array(w, float))
+
+
+def sp(p=(0, 0, -1.0), **kw):
+    return Setpoint(t=0.0, position=np.array(p, float), **kw)
+
+
+def test_gains_from_roots_of_the_thesis():
+    assert gains_from_roots((-0.3, -0.5, -1.5)) == pytest.approx((2.3, 1.35, 0.225))      # (2.57)
+    assert gains_from_roots((-0.1, -3.0, -7.0)) == pytest.approx((10.1, 22.0, 2.1))       # (2.58)
+    assert gains_from_roots((-0.5, -1.0, -1.2)) == pytest.approx((2.7, 2.3, 0.6))         # (2.38)
+    with pytest.raises(ValueError, match="negative"):
+        gains_from_roots((-1.0, 0.3))
+
+
+def test_geometric_hover_is_weight_compensation(tiltarm):
+    w = Geometric(tiltarm).update(state(), sp())
+    np.testing.assert_allclose(w.vector, [0, 0, -M * G, 0, 0, 0], atol=1e-12)
+
+
+def test_geometric_position_and_velocity_terms(tiltarm):
+    # e_p = p - p_d = (0.1, 0, 0), e_v = (0, -0.2, 0): f_d = -12 e_p - 8 e_v - m g e3 (3.18)
+    w = Geometric(tiltarm).update(state(p=(0.1, 0, -1), v=(0, -0.2, 0)), sp())
+    np.testing.assert_allclose(w.force, [-1.2, 1.6, -M * G], atol=1e-12)
+    # the same in a yawed body: f_c = R^T f_d (3.16)
+    yaw = 0.5
+    w = Geometric(tiltarm).update(state(p=(0.1, 0, -1), v=(0, -0.2, 0), rpy=(0, 0, yaw)),
+                                  sp(rotation=euler_to_rot(0, 0, yaw)))
+    np.testing.assert_allclose(w.force, euler_to_rot(0, 0, yaw).T @ [-1.2, 1.6, -M * G], atol=1e-12)
+
+
+def test_geometric_attitude_terms(tiltarm):
+    th = 0.1
+    # body pitched by 0.1 rad from level: R_e = Ry(0.1), e_R = 0.4 (0, sin 0.1, 0), tau = -e_R (3.17)
+    w = Geometric(tiltarm).update(state(rpy=(0, th, 0)), sp())
+    np.testing.assert_allclose(w.torque, [0, -0.4 * math.sin(th), 0], atol=1e-12)
+    # rate error: -K_w e_w; with w_d = 0 the w_d x J w term vanishes
+    w = Geometric(tiltarm).update(state(w=(0.2, 0, -0.4)), sp())
+    np.testing.assert_allclose(w.torque, [-0.03, 0, 0.06], atol=1e-12)
+    # feed-forward J wdot_d + w_d x J w
+    wd = np.array([0.0, 0.0, 1.0])
+    w = Geometric(tiltarm).update(state(w=(0.3, 0, 1.0)), sp(angular_velocity=wd,
+                                                             angular_acceleration=np.array([0.5, 0, 0])))
+    expect = -0.15 * np.array([0.3, 0, 0]) + np.array([IXX * 0.5, 0, 0]) + np.cross(wd, [IXX * 0.3, 0, IZZ])
+    np.testing.assert_allclose(w.torque, expect, atol=1e-12)
+
+
+def test_geometric_integral_accumulates_in_sim_time(tiltarm):
+    ctrl = GeometricIntegral(tiltarm)
+    s0 = state(t=0.0, p=(0.1, 0, -1))
+    ctrl.update(s0, sp())
+    w = ctrl.update(state(t=0.01, p=(0.1, 0, -1)), sp())
+    # int e_p = 0.1 * 0.01 -> extra force -6 * 0.001 along x
+    np.testing.assert_allclose(w.force[0], -1.2 - 6.0 * 0.001, atol=1e-12)
+    ctrl.reset()
+    w = ctrl.update(state(t=5.0, p=(0.1, 0, -1)), sp())
+    np.testing.assert_allclose(w.force[0], -1.2, atol=1e-12)
+
+
+def test_fl_values(tiltarm):
+    ctrl = FeedbackLinearization(tiltarm)
+    # desired - actual: p_d - p = (0.1, 0, 0) -> pddot_r = 1.35 * 0.1 (2.47), F = m R^T (pddot_r - g e3)
+    w = ctrl.update(state(p=(-0.1, 0, -1)), sp())
+    np.testing.assert_allclose(w.force, [M * 0.135, 0, -M * G], atol=1e-12)
+    # attitude: pitched 0.1 rad, e_R = -sin(0.1) about y (2.23), wdot_r = 22.0 e_R (2.48)
+    ctrl.reset()
+    w = ctrl.update(state(rpy=(0, 0.1, 0)), sp(rotation=np.eye(3)))
+    np.testing.assert_allclose(w.torque, [0, IXX * 22.0 * -math.sin(0.1), 0], atol=1e-12)
+    # rates: wdot_r = 10.1 (w_d - w); M = J wdot_r + w x J w
+    ctrl.reset()
+    om = np.array([0.2, 0.0, 0.3])
+    w = ctrl.update(state(w=om), sp())
+    expect = np.diag([IXX, IXX, IZZ]) @ (-10.1 * om) + np.cross(om, np.diag([IXX, IXX, IZZ]) @ om)
+    np.testing.assert_allclose(w.torque, expect, atol=1e-12)
+    # integral: second sample 0.01 s later adds K_p3 * 0.1 * 0.01
+    ctrl.reset()
+    ctrl.update(state(t=1.0, p=(-0.1, 0, -1)), sp())
+    w = ctrl.update(state(t=1.01, p=(-0.1, 0, -1)), sp())
+    np.testing.assert_allclose(w.force[0], M * (0.135 + 0.225 * 0.001), atol=1e-12)
+
+
+def test_integrator_clamp_and_restart():
+    i = Integrator(limit=0.5)
+    i.step(0.0, np.ones(3))
+    assert np.all(i.step(10.0, np.ones(3)) == 0.5)
+    assert np.all(i.step(5.0, np.ones(3)) == 0.0)          # time went backwards: restart
+
+
+def test_registry_and_refusals(tiltarm, tiltarm_alloc, tandem, tandem_alloc):
+    for name in CONTROLLERS:
+        ctrl = make_controller(name, tiltarm, tiltarm_alloc)
+        w = ctrl.update(state(), sp())
+        np.testing.assert_allclose(w.vector, [0, 0, -M * G, 0, 0, 0], atol=1e-9)
+    with pytest.raises(ValueError, match="unknown controller 'pid'; known controllers: geometric"):
+        make_controller("pid", tiltarm, tiltarm_alloc)
+    with pytest.raises(ValueError, match="needs a fully actuated airframe.*'tandem' has effectiveness rank 5"):
+        make_controller("geometric", tandem, tandem_alloc)
