@@ -14,6 +14,7 @@ from autopilot.control.base import Controller, gains_from_roots
 from autopilot.control.fl import FeedbackLinearization
 from autopilot.control.geometric import Geometric, GeometricIntegral
 from autopilot.control.hover_hold import HoverHold
+from autopilot.control.loopshaping import LoopShaping
 from params import Airframe
 
 #: name -> (factory, needs full actuation, one-line description)
@@ -24,6 +25,8 @@ CONTROLLERS: dict[str, tuple[Callable[[Airframe, Allocator], Controller], bool, 
                       "geometric control with integral action (thesis future work 1)"),
     "fl": (lambda af, al: FeedbackLinearization(af), True,
            "feedback linearization with integral action, thesis §2.2 (2.45)-(2.58)"),
+    "loopshaping": (lambda af, al: LoopShaping(af), False,
+                    "paper §4.5 PI + lead per axis with T_u decoupling, outer position loop (tandem)"),
     "hover-hold": (lambda af, al: HoverHold(af, al.rank), True, "simple PD pose hold (demo)"),
 }
 
