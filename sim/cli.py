@@ -154,7 +154,7 @@ def fly_scenario(scenario: str, airframe: str, controller: str, noise: str | Non
     sc = build_scenario(scenario)
     af = load_airframe(airframe)
     al = Allocator(af)
-    ctrl = make_controller(controller, af, al)
+    ctrl = make_controller(controller, af, al, **sc.options_for(controller))
     truth = pack_params(af, gyroscopic=gyroscopic)
     sense = None
     if noise is not None:

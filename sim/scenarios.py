@@ -11,7 +11,8 @@ scenarios that start in the air). Times in seconds, positions in metres NED, ang
   over the last 5 s), 3 laps, yaw along the path tangent, roll 15 deg sin(2 omega t) with its
   amplitude ramped in and out with the phase rate; starts hovering at the crossing point.
 - ``eight-level``: ``eight`` at 0.3 rad/s without the roll sinusoid.
-- ``eight-cone``: ``eight`` with a roll of +-30 deg (thesis §3.2.5).
+- ``eight-cone``: ``eight`` with a roll of +-30 deg and, for ``geometric-cone``, a thrust cone
+  theta_M = 15 deg (thesis §3.2.5).
 - ``poly``: thesis §2.2.3: take off from [0.5, 1, 0] at yaw 70 deg to [0, 0, -2.5] level over
   0-10 s; yaw +90 deg over 20-25 s; pitch +25 deg over 25-35 s; -180 deg about z_b over 45-55 s;
   back to level over 75-85 s; land at the origin over 85-95 s; 97 s.
@@ -47,6 +48,11 @@ class Scenario:
     start_rotation: np.ndarray
     airborne: bool
     disturbance: Disturbance | None = None
+    #: per-controller constructor options this scenario needs (e.g. the cone of eight-cone)
+    controller_options: dict | None = None
+
+    def options_for(self, controller: str) -> dict:
+        return dict((self.controller_options or {}).get(controller, {}))
 
     def initial_state(self, truth: PlantParams, allocator: Allocator) -> np.ndarray:
         """On the ground with motors stopped, or in the air at the (belief) hover trim."""
@@ -57,7 +63,8 @@ class Scenario:
         return initial_state(truth, position=self.start_position, quaternion=q)
 
 
-def _eight(name: str, omega: float, roll_amp_deg: float, description: str) -> Scenario:
+def _eight(name: str, omega: float, roll_amp_deg: float, description: str,
+           controller_options: dict | None = None) -> Scenario:
     lem = Lemniscate(omega=omega, laps=3.0, ramp=5.0, t_start=0.0, height=-2.5)
     amp = math.radians(roll_amp_deg)
     t1 = lem.t_start + lem.ramp + lem.cruise_time
@@ -75,7 +82,8 @@ def _eight(name: str, omega: float, roll_amp_deg: float, description: str) -> Sc
     ref = Trajectory(lem, att)
     r0 = att(0.0)[0]
     return Scenario(name, description, ref, duration=math.ceil(lem.t_end) + 2.0,
-                    start_position=(0.0, 0.0, -2.5), start_rotation=r0, airborne=True)
+                    start_position=(0.0, 0.0, -2.5), start_rotation=r0, airborne=True,
+                    controller_options=controller_options)
 
 
 def _hover() -> Scenario:
@@ -127,7 +135,9 @@ SCENARIOS: dict[str, Callable[[], Scenario]] = {
     "hover-attitude": _hover_attitude,
     "eight": lambda: _eight("eight", 0.5, 15.0, "lemniscate at 0.5 rad/s with roll 15 deg sin(2 w t)"),
     "eight-level": lambda: _eight("eight-level", 0.3, 0.0, "lemniscate at 0.3 rad/s, level"),
-    "eight-cone": lambda: _eight("eight-cone", 0.5, 30.0, "lemniscate at 0.5 rad/s with roll 30 deg sin(2 w t)"),
+    "eight-cone": lambda: _eight("eight-cone", 0.5, 30.0,
+                                 "lemniscate at 0.5 rad/s with roll 30 deg sin(2 w t), thrust cone 15 deg",
+                                 {"geometric-cone": {"theta_m": math.radians(15.0)}}),
     "poly": _poly,
     "disturbance": _disturbance,
 }

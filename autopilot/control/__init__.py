@@ -13,16 +13,19 @@ from autopilot.allocation import Allocator
 from autopilot.control.base import Controller, gains_from_roots
 from autopilot.control.fl import FeedbackLinearization
 from autopilot.control.geometric import Geometric, GeometricIntegral
+from autopilot.control.geometric_cone import GeometricCone
 from autopilot.control.hover_hold import HoverHold
 from autopilot.control.loopshaping import LoopShaping
 from params import Airframe
 
-#: name -> (factory, needs full actuation, one-line description)
-CONTROLLERS: dict[str, tuple[Callable[[Airframe, Allocator], Controller], bool, str]] = {
+#: name -> (factory(airframe, allocator, **options), needs full actuation, one-line description)
+CONTROLLERS: dict[str, tuple[Callable[..., Controller], bool, str]] = {
     "geometric": (lambda af, al: Geometric(af), True,
                   "geometric control, fully actuated case, thesis §3.1 (3.1)-(3.18), Table 3.1"),
     "geometric-int": (lambda af, al: GeometricIntegral(af), True,
                       "geometric control with integral action (thesis future work 1)"),
+    "geometric-cone": (lambda af, al, **o: GeometricCone(af, **o), True,
+                       "geometric control with dynamic reference attitude and thrust cone, thesis §3.2"),
     "fl": (lambda af, al: FeedbackLinearization(af), True,
            "feedback linearization with integral action, thesis §2.2 (2.45)-(2.58)"),
     "loopshaping": (lambda af, al: LoopShaping(af), False,
@@ -31,16 +34,20 @@ CONTROLLERS: dict[str, tuple[Callable[[Airframe, Allocator], Controller], bool, 
 }
 
 
-def make_controller(name: str, airframe: Airframe, allocator: Allocator) -> Controller:
+def make_controller(name: str, airframe: Airframe, allocator: Allocator, **options) -> Controller:
     """Build controller ``name`` for ``airframe`` (ValueError for an unknown name or a pair
-    that cannot work)."""
+    that cannot work). ``options`` go to the law's constructor (e.g. ``theta_m`` of
+    ``geometric-cone``); a law that takes none refuses them."""
     if name not in CONTROLLERS:
         raise ValueError(f"unknown controller {name!r}; known controllers: {', '.join(CONTROLLERS)}")
     factory, full, _ = CONTROLLERS[name]
     if full and allocator.rank < 6:
         raise ValueError(f"controller {name!r} needs a fully actuated airframe (a full 6-axis wrench); "
                          f"{airframe.name!r} has effectiveness rank {allocator.rank}")
-    return factory(airframe, allocator)
+    try:
+        return factory(airframe, allocator, **options)
+    except TypeError as exc:
+        raise ValueError(f"controller {name!r} does not take options {sorted(options)}") from exc
 
 
 __all__ = ["CONTROLLERS", "Controller", "make_controller", "gains_from_roots"]
