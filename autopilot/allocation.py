@@ -236,6 +236,27 @@ class Allocator:
                           servo_command_rad=tilt / self._servo_dc, wrench=ach, requested=w.copy(),
                           rotor_saturated=rsat, tilt_saturated=tsat)
 
+    def from_actuators(self, rotor_speed_rad_s: np.ndarray, tilt_rad: np.ndarray) -> Allocation:
+        """An actuator-level command (e.g. of fl-dynext) through the same limits and outputs.
+
+        Speeds are clamped to the motors' armed range and tilts to the servo limits; the
+        returned ``requested`` is the wrench of the command as given, ``wrench`` that of the
+        clamped values.
+        """
+        om = np.asarray(rotor_speed_rad_s, dtype=float)
+        al = np.asarray(tilt_rad, dtype=float)
+        if om.shape != self._kt.shape or al.shape != self._tilt_lo.shape or not (
+                np.all(np.isfinite(om)) and np.all(np.isfinite(al))):
+            raise AllocationError(f"actuator command must be {len(self._kt)} finite speeds and "
+                                  f"{len(self._tilt_lo)} finite tilts")
+        speed = np.clip(om, self._speed_lo, self._speed_hi)
+        tilt = np.clip(al, self._tilt_lo, self._tilt_hi)
+        return Allocation(rotor_speed_rad_s=speed, throttle_pct=(speed - self._offset) / self._slope,
+                          tilt_rad=tilt, servo_command_rad=tilt / self._servo_dc,
+                          wrench=self.wrench_from_actuators(speed, tilt),
+                          requested=self.wrench_from_actuators(om, al),
+                          rotor_saturated=speed != om, tilt_saturated=tilt != al)
+
     def wrench_from_actuators(self, rotor_speed_rad_s: np.ndarray, tilt_rad: np.ndarray) -> np.ndarray:
         """Forward model: the body wrench of given rotor speeds and tilts, (1.53)-(1.58)."""
         f = self._kt * np.asarray(rotor_speed_rad_s, dtype=float) ** 2

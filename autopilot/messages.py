@@ -22,6 +22,8 @@ class VehicleState:
     velocity: np.ndarray            #: m/s, world NED
     quaternion: np.ndarray          #: (w, x, y, z), body FRD -> world NED
     angular_velocity: np.ndarray    #: rad/s, body FRD
+    acceleration: np.ndarray | None = None          #: m/s^2, world NED, if measured
+    angular_acceleration: np.ndarray | None = None  #: rad/s^2, body FRD, if measured
 
     @property
     def rotation(self) -> np.ndarray:

@@ -18,7 +18,7 @@ import numpy as np
 
 from autopilot.allocation import Allocator
 from autopilot.messages import Setpoint, VehicleState, WrenchSetpoint
-from sim.dynamics import integrate
+from sim.dynamics import f, integrate
 from sim.model import PlantParams, StateView, pack_input
 
 
@@ -66,10 +66,14 @@ class FlightLog:
         return np.rint((self.t_ctrl - self.t[0]) / self.dt).astype(int)
 
 
-def vehicle_state(t: float, x: np.ndarray) -> VehicleState:
-    """The true state as the flight stack's message (copies: the message is immutable)."""
+def vehicle_state(t: float, x: np.ndarray, xdot: np.ndarray | None = None) -> VehicleState:
+    """The true state as the flight stack's message (copies: the message is immutable); with
+    ``xdot`` also the true linear and angular accelerations (what an accelerometer and a
+    differentiated gyro would give, noise-free)."""
     return VehicleState(t=t, position=x[0:3].copy(), velocity=x[3:6].copy(),
-                        quaternion=x[6:10].copy(), angular_velocity=x[10:13].copy())
+                        quaternion=x[6:10].copy(), angular_velocity=x[10:13].copy(),
+                        acceleration=None if xdot is None else xdot[3:6].copy(),
+                        angular_acceleration=None if xdot is None else xdot[10:13].copy())
 
 
 def fly(truth: PlantParams, controller: WrenchController, allocator: Allocator,
@@ -115,12 +119,18 @@ def fly(truth: PlantParams, controller: WrenchController, allocator: Allocator,
     sat = np.empty(n_ticks, dtype=bool)
     x = x0
     zeros3 = np.zeros(3)
+    u = None
     for k in range(n_ticks):
         t = t_ctrl[k]
         sp = reference(t)
-        fed = vehicle_state(t, x) if sense is None else sense(vehicle_state(t, x))
-        wrench = controller.update(fed, sp)
-        alloc = allocator.allocate(wrench.vector)
+        xdot = f(t, x, u, truth) if u is not None else None       # accelerations under the held input
+        truth_now = vehicle_state(t, x, xdot)
+        fed = truth_now if sense is None else sense(truth_now)
+        out = controller.update(fed, sp)
+        if isinstance(out, WrenchSetpoint):
+            alloc = allocator.allocate(out.vector)
+        else:                                  # an actuator-level law (fl-dynext)
+            alloc = allocator.from_actuators(out.rotor_speed_rad_s, out.tilt_rad)
         force, torque = disturbance(t) if disturbance is not None else (zeros3, zeros3)
         throttle = alloc.throttle_pct if sp.armed else np.zeros(n_r)
         u = pack_input(truth, throttle, alloc.servo_command_rad, sp.armed, force, torque)
@@ -128,7 +138,7 @@ def fly(truth: PlantParams, controller: WrenchController, allocator: Allocator,
         xs[k * sub + 1:(k + 1) * sub + 1] = hist
         sp_pos[k] = sp.position
         sp_rot[k] = sp.rotation
-        w_req[k] = wrench.vector
+        w_req[k] = alloc.requested
         w_ach[k] = alloc.wrench
         thr[k] = throttle
         tilt[k] = alloc.servo_command_rad

@@ -33,7 +33,9 @@ class ThesisNoise:
     def __call__(self, s: VehicleState) -> VehicleState:
         n = self.rng.standard_normal(12)
         eul = rot_to_euler(quat_to_rot(s.quaternion)) + self.sigma["euler_rad"] * n[6:9]
+        # Table 4.1 has no acceleration noise; the accelerations pass unchanged
         return VehicleState(t=s.t, position=s.position + self.sigma["position_m"] * n[0:3],
                             velocity=s.velocity + self.sigma["velocity_m_s"] * n[3:6],
                             quaternion=euler_to_quat(*eul),
-                            angular_velocity=s.angular_velocity + self.sigma["rate_rad_s"] * n[9:12])
+                            angular_velocity=s.angular_velocity + self.sigma["rate_rad_s"] * n[9:12],
+                            acceleration=s.acceleration, angular_acceleration=s.angular_acceleration)

@@ -8,6 +8,7 @@ import pytest
 from autopilot.control import CONTROLLERS, make_controller
 from autopilot.control.base import Integrator, gains_from_roots
 from autopilot.control.fl import FeedbackLinearization
+from autopilot.control.fl_dynext import ActuatorSetpoint, FeedbackLinearizationDynExt, energy_gradient
 from autopilot.control.geometric import Geometric, GeometricIntegral
 from autopilot.messages import Setpoint, VehicleState
 from autopilot.rotation import euler_to_quat, euler_to_rot, rot_to_quat
@@ -109,9 +110,45 @@ def test_integrator_clamp_and_restart():
 def test_registry_and_refusals(tiltarm, tiltarm_alloc, tandem, tandem_alloc):
     for name in CONTROLLERS:
         ctrl = make_controller(name, tiltarm, tiltarm_alloc)
-        w = ctrl.update(state(), sp())
-        np.testing.assert_allclose(w.vector, [0, 0, -M * G, 0, 0, 0], atol=1e-9)
+        out = ctrl.update(state(), sp())
+        if isinstance(out, ActuatorSetpoint):      # fl-dynext works at actuator level
+            vec = tiltarm_alloc.wrench_from_actuators(out.rotor_speed_rad_s, out.tilt_rad)
+        else:
+            vec = out.vector
+        np.testing.assert_allclose(vec, [0, 0, -M * G, 0, 0, 0], atol=1e-9)
     with pytest.raises(ValueError, match="unknown controller 'pid'; known controllers: geometric"):
         make_controller("pid", tiltarm, tiltarm_alloc)
     with pytest.raises(ValueError, match="needs a fully actuated airframe.*'tandem' has effectiveness rank 5"):
         make_controller("geometric", tandem, tandem_alloc)
+
+
+def test_fl_dynext_values(tiltarm, tiltarm_alloc):
+    ctrl = FeedbackLinearizationDynExt(tiltarm, tiltarm_alloc)
+    assert ctrl.kp == pytest.approx((2.7, 2.3, 0.6)) and ctrl.kw == pytest.approx((8.5, 19.0, 7.5))
+    trim = tiltarm_alloc.trim
+    # at the hover trim with zero errors nothing moves: udot = A^+ (0 - d) + null-space term = 0
+    out = ctrl.update(state(t=0.0), sp())
+    np.testing.assert_allclose(out.rotor_speed_rad_s, trim.rotor_speed_rad_s, rtol=1e-12)
+    out = ctrl.update(state(t=0.01), sp())
+    np.testing.assert_allclose(out.rotor_speed_rad_s, trim.rotor_speed_rad_s, rtol=1e-9)
+    np.testing.assert_allclose(out.tilt_rad, 0.0, atol=1e-9)
+    # a position error (p_d - p = +0.1 m north) commands a jerk K_p3 * 0.1 = 0.06 m/s^3 north:
+    # the rates of u that (2.17) picks produce exactly that jerk through A (2.16)
+    ctrl.reset()
+    ctrl.update(state(t=0.0, p=(-0.1, 0, -1)), sp())
+    om, al = trim.rotor_speed_rad_s, trim.tilt_rad
+    jac = tiltarm_alloc.input_jacobian(om, al)
+    a = np.vstack([jac[:3] / M, np.diag(1 / np.array([IXX, IXX, IZZ])) @ jac[3:]])
+    np.testing.assert_allclose(a @ ctrl._udot, [0.06, 0, 0, 0, 0, 0], atol=1e-9)
+
+
+def test_energy_gradient_2_24_2_27():
+    h2 = 435.0 ** 2
+    m2 = 120.0 ** 2
+    g = energy_gradient(np.array([h2, h2 + 1000.0, h2 - 1000.0, -(h2 + 1000.0)]), m2, h2, 1e10, 4.5)
+    assert g[0] == pytest.approx(0.0, abs=1e-9)
+    assert g[1] == pytest.approx(2 * 4.5 * 1000.0)                    # quadratic above hover
+    g1 = math.pi / (2 * (h2 - m2))
+    x = g1 * (h2 - 1000.0) - g1 * h2
+    assert g[2] == pytest.approx(1e10 * 2 * math.tan(x) / math.cos(x) ** 2 * g1)   # tan^2 barrier
+    assert g[2] < 0 and g[3] == pytest.approx(-g[1])                  # signed squared speeds

@@ -12,6 +12,7 @@ from typing import Callable
 from autopilot.allocation import Allocator
 from autopilot.control.base import Controller, gains_from_roots
 from autopilot.control.fl import FeedbackLinearization
+from autopilot.control.fl_dynext import FeedbackLinearizationDynExt
 from autopilot.control.geometric import Geometric, GeometricIntegral
 from autopilot.control.geometric_cone import GeometricCone
 from autopilot.control.hover_hold import HoverHold
@@ -26,6 +27,8 @@ CONTROLLERS: dict[str, tuple[Callable[..., Controller], bool, str]] = {
                       "geometric control with integral action (thesis future work 1)"),
     "geometric-cone": (lambda af, al, **o: GeometricCone(af, **o), True,
                        "geometric control with dynamic reference attitude and thrust cone, thesis §3.2"),
+    "fl-dynext": (lambda af, al, **o: FeedbackLinearizationDynExt(af, al, **o), True,
+                  "feedback linearization with dynamic extension and energy optimisation, thesis §2.1"),
     "fl": (lambda af, al: FeedbackLinearization(af), True,
            "feedback linearization with integral action, thesis §2.2 (2.45)-(2.58)"),
     "loopshaping": (lambda af, al: LoopShaping(af), False,
