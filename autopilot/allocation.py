@@ -257,15 +257,14 @@ class Allocator:
                           requested=self.wrench_from_actuators(om, al),
                           rotor_saturated=speed != om, tilt_saturated=tilt != al)
 
+    def _u(self, rotor_speed_rad_s, tilt_rad) -> np.ndarray:
+        om = np.asarray(rotor_speed_rad_s, dtype=float)
+        return np.concatenate([om * om, np.asarray(tilt_rad, dtype=float)])
+
     def wrench_from_actuators(self, rotor_speed_rad_s: np.ndarray, tilt_rad: np.ndarray) -> np.ndarray:
         """Forward model: the body wrench of given rotor speeds and tilts, (1.53)-(1.58)."""
-        f = self._kt * np.asarray(rotor_speed_rad_s, dtype=float) ** 2
-        v = np.empty(self.matrix.shape[1])
-        v[self._vi] = f
-        t = np.asarray(tilt_rad, dtype=float)
-        v[self._vi[self._tilting]] = f[self._tilting] * np.cos(t)
-        v[self._li] = f[self._tilting] * np.sin(t)
-        return self.matrix @ v
+        return wrench_and_jacobian(self._u(rotor_speed_rad_s, tilt_rad), self.matrix, self._vi,
+                                   self._tilt_idx[0], self._li, self._kt)[0]
 
     # -- linearization about trim ----------------------------------------------------------
     def input_jacobian(self, rotor_speed_rad_s: np.ndarray | None = None,
@@ -275,19 +274,10 @@ class Allocator:
         6 x (R + T); with rows (L, M, N, Fz) at the tandem's hover it is the paper's B1 of
         (17)/(21) written in FRD (pitch, yaw and z rows change sign from the paper's z-up).
         """
-        om = self.trim.rotor_speed_rad_s if rotor_speed_rad_s is None else np.asarray(rotor_speed_rad_s)
-        al = self.trim.tilt_rad if tilt_rad is None else np.asarray(tilt_rad)
-        e = self.matrix
-        n_r = self.airframe.n_rotors
-        jac = np.zeros((6, n_r + len(self._tilting)))
-        for i in range(n_r):
-            jac[:, i] = self._kt[i] * e[:, self._vi[i]]
-        for j, i in enumerate(self._tilting):
-            ev, el = e[:, self._vi[i]], e[:, self._li[j]]
-            ca, sa = np.cos(al[j]), np.sin(al[j])
-            jac[:, i] = self._kt[i] * (ev * ca + el * sa)
-            jac[:, n_r + j] = self._kt[i] * om[i] ** 2 * (-ev * sa + el * ca)
-        return jac
+        om = self.trim.rotor_speed_rad_s if rotor_speed_rad_s is None else rotor_speed_rad_s
+        al = self.trim.tilt_rad if tilt_rad is None else tilt_rad
+        return wrench_and_jacobian(self._u(om, al), self.matrix, self._vi, self._tilt_idx[0],
+                                   self._li, self._kt)[1]
 
 
 @nb.njit(cache=True, nogil=True)
@@ -368,6 +358,34 @@ def _allocate(w, v0, w0, pinv, e, vi, tilt_idx, rotor_f, tilt_f):
             acc += e[m, k] * va[k]
         ach[m] = acc
     return True, speed, thr, tilt, ach, rsat, tsat
+
+
+@nb.njit(cache=True)
+def wrench_and_jacobian(u, e, vi, tilt_rotor, li, kt):
+    """Body wrench of u = (Omega_1^2..Omega_R^2, alpha_1..alpha_T), (1.53)-(1.58) in general
+    form (the vertical/lateral decomposition of (1.61)), and d wrench / d u (at the tandem's
+    hover, rows L M N Fz, the paper's B1 of (17))."""
+    n_r = vi.shape[0]
+    n_t = tilt_rotor.shape[0]
+    wrench = np.zeros(6)
+    jac = np.zeros((6, n_r + n_t))
+    for i in range(n_r):
+        f = kt[i] * u[i]
+        for k in range(6):
+            wrench[k] += e[k, vi[i]] * f
+            jac[k, i] = kt[i] * e[k, vi[i]]
+    for j in range(n_t):
+        i = tilt_rotor[j]
+        f = kt[i] * u[i]
+        ca = np.cos(u[n_r + j])
+        sa = np.sin(u[n_r + j])
+        for k in range(6):
+            ev = e[k, vi[i]]
+            el = e[k, li[j]]
+            wrench[k] += f * (ev * ca + el * sa) - ev * f        # replace the untilted column
+            jac[k, i] = kt[i] * (ev * ca + el * sa)
+            jac[k, n_r + j] = f * (-ev * sa + el * ca)
+    return wrench, jac
 
 
 def input_decoupling_matrix(b1: np.ndarray) -> np.ndarray:

@@ -10,27 +10,62 @@ from __future__ import annotations
 
 import math
 
+import numba as nb
 import numpy as np
 
 
+@nb.njit(cache=True)
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b for 3-vectors (compiled: ``np.cross`` costs ~28 us per call on small arrays)."""
+    out = np.empty(3)
+    out[0] = a[1] * b[2] - a[2] * b[1]
+    out[1] = a[2] * b[0] - a[0] * b[2]
+    out[2] = a[0] * b[1] - a[1] * b[0]
+    return out
+
+
+@nb.njit(cache=True)
+def _quat_to_rot(q: np.ndarray) -> np.ndarray:
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    r = np.empty((3, 3))
+    r[0, 0] = 1 - 2 * (y * y + z * z)
+    r[0, 1] = 2 * (x * y - w * z)
+    r[0, 2] = 2 * (x * z + w * y)
+    r[1, 0] = 2 * (x * y + w * z)
+    r[1, 1] = 1 - 2 * (x * x + z * z)
+    r[1, 2] = 2 * (y * z - w * x)
+    r[2, 0] = 2 * (x * z - w * y)
+    r[2, 1] = 2 * (y * z + w * x)
+    r[2, 2] = 1 - 2 * (x * x + y * y)
+    return r
+
+
+@nb.njit(cache=True)
 def hat(a: np.ndarray) -> np.ndarray:
     """Skew-symmetric matrix of a 3-vector, thesis (1.16): ``hat(a) @ b == a x b``."""
-    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+    m = np.zeros((3, 3))
+    m[0, 1] = -a[2]
+    m[0, 2] = a[1]
+    m[1, 0] = a[2]
+    m[1, 2] = -a[0]
+    m[2, 0] = -a[1]
+    m[2, 1] = a[0]
+    return m
 
 
+@nb.njit(cache=True)
 def vee(m: np.ndarray) -> np.ndarray:
     """Inverse of :func:`hat` (takes the skew part of ``m``)."""
-    return 0.5 * np.array([m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1]])
+    out = np.empty(3)
+    out[0] = 0.5 * (m[2, 1] - m[1, 2])
+    out[1] = 0.5 * (m[0, 2] - m[2, 0])
+    out[2] = 0.5 * (m[1, 0] - m[0, 1])
+    return out
 
 
 def quat_to_rot(q: np.ndarray) -> np.ndarray:
     """Rotation matrix of the unit quaternion (w, x, y, z)."""
-    w, x, y, z = q
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
+    return _quat_to_rot(np.ascontiguousarray(q, dtype=np.float64))
 
 
 def rot_to_quat(r: np.ndarray) -> np.ndarray:

@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Protocol, Sequence
 
+import numba as nb
 import numpy as np
 
 from autopilot.messages import Setpoint, VehicleState, WrenchSetpoint
@@ -39,6 +40,14 @@ def gains_from_roots(roots: Sequence[float]) -> tuple[float, ...]:
     return tuple(float(c) for c in coeffs[1:])
 
 
+@nb.njit(cache=True)
+def _integrate_clamped(value, x, dt, limit):
+    out = np.empty(3)
+    for i in range(3):
+        out[i] = min(max(value[i] + x[i] * dt, -limit), limit)
+    return out
+
+
 @dataclass
 class Integrator:
     """Forward-Euler integral of a 3-vector in simulation time, with a symmetric clamp."""
@@ -56,6 +65,6 @@ class Integrator:
         if self.value is None or self.t_last is None or t < self.t_last:
             self.value = np.zeros(3)
         else:
-            self.value = np.clip(self.value + x * (t - self.t_last), -self.limit, self.limit)
+            self.value = _integrate_clamped(self.value, x, t - self.t_last, self.limit)
         self.t_last = t
         return self.value

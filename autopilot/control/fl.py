@@ -21,12 +21,24 @@ from __future__ import annotations
 
 from typing import Sequence
 
+import numba as nb
 import numpy as np
 
 from autopilot.control.base import Integrator, gains_from_roots
 from autopilot.messages import Setpoint, VehicleState, WrenchSetpoint
 from autopilot.rotation import vee
 from params import Airframe
+
+
+@nb.njit(cache=True)
+def _fl(r, w, e_p, e_v, acc_d, rd, wd, wdd, int_p, int_r, kp, kw, m, g, inertia):
+    """(2.45)-(2.48): the wrench request; returns (F, M, e_R)."""
+    e_r = 0.5 * vee(r.T @ rd - rd.T @ r)                            # (2.23), desired - actual
+    acc_r = acc_d + kp[0] * e_v + kp[1] * e_p + kp[2] * int_p       # (2.47)
+    wdot_r = wdd + kw[0] * (wd - w) + kw[1] * e_r + kw[2] * int_r   # (2.48)
+    force = m * (r.T @ (acc_r - np.array([0.0, 0.0, g])))
+    torque = inertia @ wdot_r + np.cross(w, inertia @ w)
+    return force, torque, e_r
 
 
 class FeedbackLinearization:
@@ -42,21 +54,22 @@ class FeedbackLinearization:
         self.kw = gains_from_roots(attitude_roots)
         self._ip = Integrator(limit=limit_p)
         self._ir = Integrator(limit=limit_r)
+        self._kp = np.array(self.kp)
+        self._kw = np.array(self.kw)
+        self._last_er = np.zeros(3)
 
     def reset(self) -> None:
         self._ip.reset()
         self._ir.reset()
+        self._last_er = np.zeros(3)
 
     def update(self, state: VehicleState, sp: Setpoint) -> WrenchSetpoint:
-        r = state.rotation
-        w = state.angular_velocity
         e_p = sp.position - state.position
-        e_r = 0.5 * vee(r.T @ sp.rotation - sp.rotation.T @ r)     # (2.23), desired - actual
-        k1, k2, k3 = self.kp
-        acc_r = sp.acceleration + k1 * (sp.velocity - state.velocity) + k2 * e_p + k3 * self._ip.step(state.t, e_p)
-        c1, c2, c3 = self.kw
-        wdot_r = (sp.angular_acceleration + c1 * (sp.angular_velocity - w) + c2 * e_r
-                  + c3 * self._ir.step(state.t, e_r))
-        force = self.mass * (r.T @ (acc_r - np.array([0.0, 0.0, self.g])))
-        torque = self.inertia @ wdot_r + np.cross(w, self.inertia @ w)
+        int_p = self._ip.step(state.t, e_p)
+        int_r = self._ir.step(state.t, self._last_er)
+        force, torque, self._last_er = _fl(
+            state.rotation, np.ascontiguousarray(state.angular_velocity, dtype=float), e_p,
+            sp.velocity - state.velocity, sp.acceleration, np.ascontiguousarray(sp.rotation, dtype=float),
+            sp.angular_velocity, sp.angular_acceleration, int_p, int_r, self._kp, self._kw,
+            self.mass, self.g, self.inertia)
         return WrenchSetpoint(t=state.t, force=force, torque=torque)

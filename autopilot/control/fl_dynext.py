@@ -34,12 +34,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
-from autopilot.allocation import Allocator
+from autopilot.allocation import Allocator, wrench_and_jacobian
 from autopilot.control.base import gains_from_roots
 from autopilot.messages import Setpoint, VehicleState
-from autopilot.rotation import hat, vee
+from autopilot.rotation import vee
 from params import Airframe
 
 
@@ -52,20 +53,48 @@ class ActuatorSetpoint:
     tilt_rad: np.ndarray
 
 
+@nb.njit(cache=True)
 def energy_gradient(w: np.ndarray, om_min2: float, om_hover2: float, kh1: float, kh2: float) -> np.ndarray:
     """d/dw of H(w) = sum h(|w_i|), (2.24)-(2.27); below Omega_min^2 the barrier is capped."""
     g1 = math.pi / (2.0 * (om_hover2 - om_min2))          # (2.26)
     g2 = -g1 * om_hover2                                   # (2.27)
     out = np.zeros_like(w)
-    for i, wi in enumerate(w):
-        a = abs(wi)
+    for i in range(w.shape[0]):
+        a = abs(w[i])
         if a > om_hover2:
             d = 2.0 * kh2 * (a - om_hover2)
         else:
             x = max(g1 * a + g2, -0.49 * math.pi)          # tan^2 barrier, finite at the floor
             d = kh1 * 2.0 * math.tan(x) / math.cos(x) ** 2 * g1
-        out[i] = d * math.copysign(1.0, wi)
+        out[i] = d if w[i] >= 0.0 else -d
     return out
+
+
+@nb.njit(cache=True)
+def _rates(u, r, w, acc, wdot, have_acc, p_err, v_err, acc_d, jerk_d, e_r, w_err, wd_d, wdd_d,
+           e, vi, tilt_rotor, li, kt, mass, g, inertia_inv, kp, kw, kh, om_min2, om_hover2, kh1, kh2):
+    """udot of (2.17) with (2.21)-(2.22) and the null-space term (2.29)."""
+    n_r = vi.shape[0]
+    wrench, jac = wrench_and_jacobian(u, e, vi, tilt_rotor, li, kt)
+    f_b = wrench[:3].copy()
+    m_b = wrench[3:].copy()
+    if not have_acc:
+        acc = np.array([0.0, 0.0, g]) + r @ f_b / mass           # pddot from the model (2.6)
+        wdot = inertia_inv @ m_b                                  # wdot from the model (2.6)
+    jerk_r = jerk_d + kp[0] * (acc_d - acc) + kp[1] * v_err + kp[2] * p_err             # (2.21)
+    wddot_r = wdd_d + kw[0] * (wd_d - wdot) + kw[1] * w_err + kw[2] * e_r              # (2.22)
+    n = u.shape[0]
+    a = np.empty((6, n))
+    a[:3] = r @ jac[:3] / mass                                    # A of (2.16)
+    a[3:] = inertia_inv @ jac[3:]
+    d = np.zeros(6)
+    d[:3] = r @ np.cross(w, f_b) / mass
+    rhs = np.concatenate((jerk_r, wddot_r)) - d
+    a_pinv = a.T @ np.linalg.inv(a @ a.T)                         # rank 6 (2.16)
+    z = np.zeros(n)
+    if kh > 0.0:
+        z[:n_r] = -kh * energy_gradient(u[:n_r], om_min2, om_hover2, kh1, kh2)      # (2.29)
+    return a_pinv @ rhs + z - a_pinv @ (a @ z)                    # (2.17)
 
 
 class FeedbackLinearizationDynExt:
@@ -88,6 +117,14 @@ class FeedbackLinearizationDynExt:
         self.om_min2 = omega_min ** 2
         self.om_hover2 = float(np.mean(allocator.trim.rotor_speed_rad_s ** 2))    # (2.28)
         self.kh1, self.kh2, self.kh = kh1, kh2, kh
+        self._e = np.ascontiguousarray(allocator.matrix)
+        self._vi = np.ascontiguousarray(allocator.eff.vertical_index, dtype=np.int64)
+        self._tr = np.array(airframe.tilting_rotors, dtype=np.int64)
+        self._li = np.ascontiguousarray(allocator.eff.lateral_index[self._tr], dtype=np.int64)
+        self._kt = np.array([r.thrust_coef_n_s2 for r in airframe.rotors])
+        self._kp = np.array(self.kp)
+        self._kw = np.array(self.kw)
+        self._zero3 = np.zeros(3)
         self._lo = np.concatenate([[r.motor.speed_min_rad_s ** 2 for r in airframe.rotors],
                                    [airframe.rotors[i].tilt.min_rad for i in airframe.tilting_rotors]])
         self._hi = np.concatenate([[r.motor.speed_max_rad_s ** 2 for r in airframe.rotors],
@@ -107,30 +144,19 @@ class FeedbackLinearizationDynExt:
         if self._t_last is not None and state.t > self._t_last:
             self.u = np.clip(self.u + self._udot * (state.t - self._t_last), self._lo, self._hi)
         self._t_last = state.t
-        om, al = self._speeds_tilts()
         r = state.rotation
-        w = state.angular_velocity
-        wrench = self.alloc.wrench_from_actuators(om, al)
-        f_b, m_b = wrench[:3], wrench[3:]
-        e3 = np.array([0.0, 0.0, self.g])
+        w = np.ascontiguousarray(state.angular_velocity, dtype=float)
         # pddot and wdot: measured when the state carries them, else from the model (2.6) at u
-        acc = state.acceleration if state.acceleration is not None else e3 + r @ f_b / self.mass
-        wdot = (state.angular_acceleration if state.angular_acceleration is not None
-                else self.inertia_inv @ m_b)
-        k1, k2, k3 = self.kp
-        jerk_r = (sp.jerk + k1 * (sp.acceleration - acc) + k2 * (sp.velocity - state.velocity)
-                  + k3 * (sp.position - state.position))                              # (2.21)
-        e_r = 0.5 * vee(r.T @ sp.rotation - sp.rotation.T @ r)                        # (2.23)
-        c1, c2, c3 = self.kw
-        wddot_r = (sp.angular_jerk + c1 * (sp.angular_acceleration - wdot)
-                   + c2 * (sp.angular_velocity - w) + c3 * e_r)                        # (2.22)
-        jac = self.alloc.input_jacobian(om, al)                                        # d wrench / d u
-        a = np.vstack([r @ jac[:3] / self.mass, self.inertia_inv @ jac[3:]])           # A of (2.16)
-        d = np.concatenate([r @ (hat(w) @ f_b) / self.mass, np.zeros(3)])
-        a_pinv = a.T @ np.linalg.solve(a @ a.T, np.eye(6))                            # rank 6 (2.16)
-        z = np.zeros_like(self.u)
-        if self.kh > 0.0:
-            z[:self.n_r] = -self.kh * energy_gradient(self.u[:self.n_r], self.om_min2, self.om_hover2,
-                                                      self.kh1, self.kh2)              # (2.29)
-        self._udot = a_pinv @ (np.concatenate([jerk_r, wddot_r]) - d) + z - a_pinv @ (a @ z)   # (2.17)
+        have = state.acceleration is not None and state.angular_acceleration is not None
+        acc = state.acceleration if have else self._zero3
+        wdot = state.angular_acceleration if have else self._zero3
+        rd = np.ascontiguousarray(sp.rotation, dtype=float)
+        e_r = 0.5 * vee(r.T @ rd - rd.T @ r)                                           # (2.23)
+        self._udot = _rates(self.u, r, w, acc, wdot, have, sp.position - state.position,
+                            sp.velocity - state.velocity, sp.acceleration, sp.jerk, e_r,
+                            sp.angular_velocity - w, sp.angular_acceleration, sp.angular_jerk,
+                            self._e, self._vi, self._tr, self._li, self._kt, self.mass, self.g,
+                            self.inertia_inv, self._kp, self._kw, self.kh, self.om_min2,
+                            self.om_hover2, self.kh1, self.kh2)
+        om, al = self._speeds_tilts()
         return ActuatorSetpoint(t=state.t, rotor_speed_rad_s=om, tilt_rad=al.copy())

@@ -21,12 +21,23 @@ as they are.
 
 from __future__ import annotations
 
+import numba as nb
 import numpy as np
 
 from autopilot.control.base import Integrator
 from autopilot.messages import Setpoint, VehicleState, WrenchSetpoint
 from autopilot.rotation import vee
 from params import Airframe
+
+
+@nb.njit(cache=True)
+def _geometric(r, e_p, e_v, w, acc_d, rd, wd, wdd, m, g, kp, kv, kr, kw, inertia, int_p, int_r, ki_p, ki_r):
+    """(3.16)-(3.18) (+ the integral terms of geometric-int); returns (f_c, tau_c, R_d^T e_R)."""
+    f_d = -kp * e_p - kv * e_v + m * (acc_d - np.array([0.0, 0.0, g])) - ki_p * int_p   # (3.18)
+    e_r = vee(kr @ (r @ rd.T))                                      # (3.3), (3.9)
+    e_rb = rd.T @ e_r
+    tau = -e_rb - kw @ (w - wd) + inertia @ wdd + np.cross(wd, inertia @ w) - ki_r * int_r   # (3.17)
+    return r.T @ f_d, tau, e_rb                                      # (3.16)
 
 
 class Geometric:
@@ -42,31 +53,21 @@ class Geometric:
         self.kp, self.kv = kp, kv
         self.kr = np.eye(3) * kr
         self.kw = np.eye(3) * kw
+        self._zero = np.zeros(3)
 
     def reset(self) -> None:
         pass
 
-    def errors(self, state: VehicleState, sp: Setpoint):
-        r = state.rotation
-        e_p = state.position - sp.position
-        e_v = state.velocity - sp.velocity
-        e_r = vee(self.kr @ (r @ sp.rotation.T))          # (3.3), (3.9): skew part via vee
-        e_w = state.angular_velocity - sp.angular_velocity
-        return r, e_p, e_v, e_r, e_w
-
-    def _wrench(self, state: VehicleState, sp: Setpoint, extra_force, extra_torque) -> WrenchSetpoint:
-        r, e_p, e_v, e_r, e_w = self.errors(state, sp)
-        f_d = -self.kp * e_p - self.kv * e_v + self.mass * (sp.acceleration - np.array([0.0, 0.0, self.g]))
-        f_d = f_d + extra_force(e_p)
-        w = state.angular_velocity
-        tau = (-sp.rotation.T @ e_r - self.kw @ e_w + self.inertia @ sp.angular_acceleration
-               + np.cross(sp.angular_velocity, self.inertia @ w))
-        tau = tau + extra_torque(sp.rotation.T @ e_r)
-        return WrenchSetpoint(t=state.t, force=r.T @ f_d, torque=tau)
+    def _wrench(self, state: VehicleState, sp: Setpoint, int_p, int_r, ki_p: float, ki_r: float):
+        f, tau, e_rb = _geometric(
+            state.rotation, state.position - sp.position, state.velocity - sp.velocity,
+            np.ascontiguousarray(state.angular_velocity, dtype=float), sp.acceleration,
+            np.ascontiguousarray(sp.rotation, dtype=float), sp.angular_velocity, sp.angular_acceleration,
+            self.mass, self.g, self.kp, self.kv, self.kr, self.kw, self.inertia, int_p, int_r, ki_p, ki_r)
+        return WrenchSetpoint(t=state.t, force=f, torque=tau), e_rb
 
     def update(self, state: VehicleState, sp: Setpoint) -> WrenchSetpoint:
-        zero = lambda e: 0.0
-        return self._wrench(state, sp, zero, zero)
+        return self._wrench(state, sp, self._zero, self._zero, 0.0, 0.0)[0]
 
 
 class GeometricIntegral(Geometric):
@@ -80,13 +81,17 @@ class GeometricIntegral(Geometric):
         self.ki_p, self.ki_r = ki_p, ki_r
         self._ip = Integrator(limit=limit_p)
         self._ir = Integrator(limit=limit_r)
-        self._t = 0.0
+        self._last_erb = np.zeros(3)
 
     def reset(self) -> None:
         self._ip.reset()
         self._ir.reset()
+        self._last_erb = np.zeros(3)
 
     def update(self, state: VehicleState, sp: Setpoint) -> WrenchSetpoint:
-        t = state.t
-        return self._wrench(state, sp, lambda e: -self.ki_p * self._ip.step(t, e),
-                            lambda e: -self.ki_r * self._ir.step(t, e))
+        # integrals advance with the errors of this sample (e_p, and R_d^T e_R from the last one)
+        int_p = self._ip.step(state.t, state.position - sp.position)
+        int_r = self._ir.step(state.t, self._last_erb)
+        w, e_rb = self._wrench(state, sp, int_p, int_r, self.ki_p, self.ki_r)
+        self._last_erb = e_rb
+        return w

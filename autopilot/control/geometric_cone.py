@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import math
 
+import numba as nb
 import numpy as np
 
 from autopilot.messages import Setpoint, VehicleState, WrenchSetpoint
@@ -44,9 +45,10 @@ from autopilot.rotation import hat, vee
 from params import Airframe
 
 
+@nb.njit(cache=True)
 def _unit_derivs(x, xd, xdd):
     """n = x/|x| and its first two derivatives, (A.3)/(A.6) (also (A.4)/(A.7))."""
-    nx = np.linalg.norm(x)
+    nx = np.sqrt(x @ x)
     xdx = x @ xd
     n = x / nx
     nd = xd / nx - xdx * x / nx ** 3
@@ -55,26 +57,120 @@ def _unit_derivs(x, xd, xdd):
     return n, nd, ndd
 
 
+@nb.njit(cache=True)
 def projection(theta: np.ndarray, y: np.ndarray, delta: float, eps: float, gamma: np.ndarray) -> np.ndarray:
     """Projection operator (3.60) with f of (3.61): removes the outward part of y near the bound."""
     f = ((1.0 + eps) * (theta @ theta) - delta ** 2) / (eps * delta ** 2)
     grad = 2.0 * (1.0 + eps) * theta / (eps * delta ** 2)
     if f > 0.0 and y @ grad > 0.0:
         return y - f * (gamma @ np.outer(grad, grad) @ y) / (grad @ gamma @ grad)
-    return y
+    return y.copy()
 
 
+@nb.njit(cache=True)
 def _exp(w: np.ndarray) -> np.ndarray:
-    th = np.linalg.norm(w)
+    th = np.sqrt(w @ w)
     k = hat(w)
     if th < 1e-12:
         return np.eye(3) + k
-    return np.eye(3) + math.sin(th) / th * k + (1.0 - math.cos(th)) / th ** 2 * (k @ k)
+    return np.eye(3) + np.sin(th) / th * k + (1.0 - np.cos(th)) / th ** 2 * (k @ k)
 
 
+@nb.njit(cache=True)
 def _orthonormalize(r: np.ndarray) -> np.ndarray:
     u, _, vt = np.linalg.svd(r)
     return u @ vt
+
+
+@nb.njit(cache=True)
+def _clamp_cone(r_r: np.ndarray, delta: float, theta_m: float) -> np.ndarray:
+    """Rotate R_r minimally so that its third axis is within theta_M of e3."""
+    b = r_r[:, 2].copy()
+    bp = np.sqrt(b[0] ** 2 + b[1] ** 2)
+    if bp <= delta and b[2] > 0.0:
+        return r_r
+    if bp > 0.0:
+        target = np.array([b[0] / bp * delta, b[1] / bp * delta, np.cos(theta_m)])
+    else:
+        target = np.array([0.0, 0.0, 1.0])
+    axis = np.cross(b, target)
+    s = np.sqrt(axis @ axis)
+    if s <= 1e-12:
+        return r_r
+    ang = np.arctan2(s, b @ target)
+    return _exp(axis / s * ang) @ r_r
+
+
+@nb.njit(cache=True)
+def _reference(e_x, e_v, acc_d, jerk_d, snap_d, rd, wd, wdd, m, g, kx, kv):
+    """f_c^d (3.41), R_c (3.39)-(3.43) and omega_c, omega_c' (3.49)-(3.50) via (A.3)-(A.14)."""
+    e3 = np.array([0.0, 0.0, 1.0])
+    f_d = -kx * e_x - kv * e_v + m * (acc_d - g * e3)
+    a = -f_d                                                        # (A.9)
+    ad = -((kx * kv / m) * e_x + (kv ** 2 / m - kx) * e_v + m * jerk_d)             # (A.10), Df = 0
+    ev_dot = (-kx * e_x - kv * e_v) / m
+    add = -((kx * kv / m) * e_v + (kv ** 2 / m - kx) * ev_dot + m * snap_d)         # (A.11), Df = 0
+    b3, b3d, b3dd = _unit_derivs(a, ad, add)
+    e1 = np.array([1.0, 0.0, 0.0])
+    bd1 = rd @ e1
+    bd1d = rd @ np.cross(wd, e1)
+    bd1dd = rd @ (np.cross(wdd, e1) + np.cross(wd, np.cross(wd, e1)))
+    c = np.cross(b3, bd1)                                           # (A.12)-(A.14)
+    cd = np.cross(b3d, bd1) + np.cross(b3, bd1d)
+    cdd = np.cross(b3dd, bd1) + 2.0 * np.cross(b3d, bd1d) + np.cross(b3, bd1dd)
+    b2, b2d, b2dd = _unit_derivs(c, cd, cdd)
+    b1 = np.cross(b2, b3)
+    b1d = np.cross(b2d, b3) + np.cross(b2, b3d)                     # (A.5)
+    b1dd = np.cross(b2dd, b3) + 2.0 * np.cross(b2d, b3d) + np.cross(b2, b3dd)   # (A.8)
+    r_c = np.empty((3, 3))
+    r_cd = np.empty((3, 3))
+    r_cdd = np.empty((3, 3))
+    for i in range(3):
+        r_c[i, 0], r_c[i, 1], r_c[i, 2] = b1[i], b2[i], b3[i]
+        r_cd[i, 0], r_cd[i, 1], r_cd[i, 2] = b1d[i], b2d[i], b3d[i]
+        r_cdd[i, 0], r_cdd[i, 1], r_cdd[i, 2] = b1dd[i], b2dd[i], b3dd[i]
+    w_c = vee(r_c.T @ r_cd)                                         # (3.49)
+    hw = hat(w_c)
+    w_cd = vee(r_c.T @ r_cdd - hw @ hw)                             # (3.50)
+    return f_d, r_c, w_c, w_cd
+
+
+@nb.njit(cache=True)
+def _step(r, e_x, e_v, w, acc_d, jerk_d, snap_d, rd, wd, wdd, r_dc_prev, w_rel_prev, dt, first,
+          m, g, kx, kv, kr, krdc, kw, inertia, psi_m, eps, theta_m, delta, gamma):
+    """One control tick: returns (f_c, tau_c, R_dc, omega_dc)."""
+    f_d, r_c, w_c, w_cd = _reference(e_x, e_v, acc_d, jerk_d, snap_d, rd, wd, wdd, m, g, kx, kv)
+    if first:
+        r_r = _clamp_cone(_orthonormalize(r_c.T @ rd), delta, theta_m)
+    else:
+        # propagate R_dc with the previous tick's rate (3.46), re-expressed in the current R_c
+        r_r = _clamp_cone(_orthonormalize(r_c.T @ (r_dc_prev @ _exp(w_rel_prev * dt))), delta, theta_m)
+    r_dc = r_c @ r_r
+    # reference shaping error (3.33)-(3.35) and the desired relative rate (3.54)
+    e_rdc = vee(krdc @ (r_dc @ rd.T))
+    w_rd = r_r @ wd - w_c - r_r @ (rd.T @ e_rdc)
+    b = r_r[:, 2].copy()
+    bdot_d = np.cross(w_rd, b)                                      # (3.58)
+    bp_dot = projection(b[:2].copy(), bdot_d[:2].copy(), delta, eps, gamma)   # (3.55), (3.60)
+    b3_dot = -(b[0] * bp_dot[0] + b[1] * bp_dot[1]) / b[2]          # (3.56), sign derived
+    bdot = np.array([bp_dot[0], bp_dot[1], b3_dot])
+    w_r = np.cross(b, bdot) + (b @ w_rd) * b                         # (3.53)
+    w_dc = r_r.T @ (w_c + w_r)                                       # (3.47)
+    if bp_dot[0] == bdot_d[0] and bp_dot[1] == bdot_d[1]:
+        # projection inactive: w_r = w_r^d and w_dc = w_d - R_d^T e_R^dc (3.47), whose
+        # derivative is w_d' up to the (neglected) derivative of the shaping error
+        w_dcd = wdd.copy()
+    else:
+        w_dcd = -r_r.T @ (hat(w_r) @ (w_c + w_r)) + r_r.T @ w_cd     # (3.48) with w_r' = 0
+    # control law (3.67)-(3.70) on the modified reference
+    r_e = r @ r_dc.T
+    e_r = vee(kr @ r_e)
+    psi = 0.5 * np.trace(kr @ (np.eye(3) - r_e))
+    c = (psi_m - psi) / psi_m
+    f_c = c * (r_dc.T @ f_d)
+    e_w = w - w_dc
+    tau = -r_dc.T @ e_r - kw @ e_w + inertia @ w_dcd + np.cross(w_dc, inertia @ w)
+    return f_c, tau, r_dc, w_dc
 
 
 class GeometricCone:
@@ -102,98 +198,23 @@ class GeometricCone:
         self.reset()
 
     def reset(self) -> None:
-        self._r_r: np.ndarray | None = None
         self._r_dc: np.ndarray | None = None
         self._w_rel = np.zeros(3)
         self._t_last: float | None = None
         self.last_rdc: np.ndarray | None = None
 
-    def _reference(self, state: VehicleState, sp: Setpoint):
-        m, kx, kv = self.mass, self.kx, self.kv
-        e3 = np.array([0.0, 0.0, 1.0])
-        e_x = state.position - sp.position
-        e_v = state.velocity - sp.velocity
-        f_d = -kx * e_x - kv * e_v + m * (sp.acceleration - self.g * e3)
-        a = -f_d                                                        # (A.9)
-        ad = -((kx * kv / m) * e_x + (kv ** 2 / m - kx) * e_v + m * sp.jerk)            # (A.10), Df = 0
-        ev_dot = (-kx * e_x - kv * e_v) / m
-        add = -((kx * kv / m) * e_v + (kv ** 2 / m - kx) * ev_dot + m * sp.snap)        # (A.11), Df = 0
-        b3, b3d, b3dd = _unit_derivs(a, ad, add)
-        rd, wd, wdd = sp.rotation, sp.angular_velocity, sp.angular_acceleration
-        e1 = np.array([1.0, 0.0, 0.0])
-        bd1 = rd @ e1
-        bd1d = rd @ np.cross(wd, e1)
-        bd1dd = rd @ (np.cross(wdd, e1) + np.cross(wd, np.cross(wd, e1)))
-        c = np.cross(b3, bd1)                                           # (A.12)-(A.14)
-        cd = np.cross(b3d, bd1) + np.cross(b3, bd1d)
-        cdd = np.cross(b3dd, bd1) + 2.0 * np.cross(b3d, bd1d) + np.cross(b3, bd1dd)
-        b2, b2d, b2dd = _unit_derivs(c, cd, cdd)
-        b1 = np.cross(b2, b3)
-        b1d = np.cross(b2d, b3) + np.cross(b2, b3d)                     # (A.5)
-        b1dd = np.cross(b2dd, b3) + 2.0 * np.cross(b2d, b3d) + np.cross(b2, b3dd)   # (A.8)
-        r_c = np.column_stack([b1, b2, b3])
-        r_cd = np.column_stack([b1d, b2d, b3d])
-        r_cdd = np.column_stack([b1dd, b2dd, b3dd])
-        w_c = vee(r_c.T @ r_cd)                                         # (3.49)
-        w_cd = vee(r_c.T @ r_cdd - hat(w_c) @ hat(w_c))                 # (3.50)
-        return f_d, r_c, w_c, w_cd
-
-    def _clamp_cone(self, r_r: np.ndarray) -> np.ndarray:
-        """Rotate R_r minimally so that its third axis is within theta_M of e3."""
-        b = r_r[:, 2]
-        bp = np.linalg.norm(b[:2])
-        if bp <= self.delta and b[2] > 0.0:
-            return r_r
-        target = np.array([b[0] / bp * self.delta, b[1] / bp * self.delta, math.cos(self.theta_m)]) if bp > 0 \
-            else np.array([0.0, 0.0, 1.0])
-        axis = np.cross(b, target)
-        s = np.linalg.norm(axis)
-        ang = math.atan2(s, b @ target)
-        return _exp(axis / s * ang) @ r_r if s > 1e-12 else r_r
-
     def update(self, state: VehicleState, sp: Setpoint) -> WrenchSetpoint:
-        f_d, r_c, w_c, w_cd = self._reference(state, sp)
         first = self._r_dc is None or self._t_last is None or state.t <= self._t_last
-        if first:
-            self._r_r = self._clamp_cone(_orthonormalize(r_c.T @ sp.rotation))
-        else:
-            # propagate the modified reference R_dc with the previous tick's relative rate,
-            # (3.46): R_dc+ = R_dc exp(hat(w_dc) dt), and re-express it in the current R_c frame.
-            # The motion of R_c between ticks is thereby compensated exactly (the -w_c term of
-            # (3.54) does that in continuous time, from the model-based derivatives of App. A).
-            dt = state.t - self._t_last
-            r_dc_prop = self._r_dc @ _exp(self._w_rel * dt)
-            self._r_r = self._clamp_cone(_orthonormalize(r_c.T @ r_dc_prop))
+        dt = 0.0 if first else state.t - self._t_last
         self._t_last = state.t
-        r_r = self._r_r
-        r_dc = r_c @ r_r
-        # reference shaping error (3.33)-(3.35) and the desired relative rate (3.54)
-        e_rdc = vee(self.krdc @ (r_dc @ sp.rotation.T))
-        w_rd = r_r @ sp.angular_velocity - w_c - r_r @ sp.rotation.T @ e_rdc
-        b = r_r[:, 2]
-        bdot_d = np.cross(w_rd, b)                                      # (3.58)
-        bp_dot = projection(b[:2], bdot_d[:2], self.delta, self.eps, self.gamma)   # (3.55), (3.60)
-        b3_dot = -(b[0] * bp_dot[0] + b[1] * bp_dot[1]) / b[2]          # (3.56), sign derived
-        bdot = np.array([bp_dot[0], bp_dot[1], b3_dot])
-        w_r = np.cross(b, bdot) + (b @ w_rd) * b                         # (3.53)
-        w_dc = r_r.T @ (w_c + w_r)                                       # (3.47)
-        if np.array_equal(bp_dot, bdot_d[:2]):
-            # projection inactive: w_r = w_r^d and w_dc = w_d - R_d^T e_R^dc (3.47), whose
-            # derivative is w_d' up to the (neglected) derivative of the shaping error
-            w_dcd = sp.angular_acceleration
-        else:
-            w_dcd = -r_r.T @ hat(w_r) @ (w_c + w_r) + r_r.T @ w_cd       # (3.48) with w_r' = 0
-        self.last_rdc = r_dc
+        f_c, tau, r_dc, w_dc = _step(
+            state.rotation, state.position - sp.position, state.velocity - sp.velocity,
+            np.ascontiguousarray(state.angular_velocity, dtype=float), sp.acceleration, sp.jerk, sp.snap,
+            np.ascontiguousarray(sp.rotation, dtype=float), sp.angular_velocity, sp.angular_acceleration,
+            self._r_dc if self._r_dc is not None else np.eye(3), self._w_rel, dt, first,
+            self.mass, self.g, self.kx, self.kv, self.kr, self.krdc, self.kw, self.inertia,
+            self.psi_m, self.eps, self.theta_m, self.delta, self.gamma)
         self._r_dc = r_dc
         self._w_rel = w_dc
-        # control law (3.67)-(3.70) on the modified reference
-        r = state.rotation
-        r_e = r @ r_dc.T
-        e_r = vee(self.kr @ r_e)
-        psi = 0.5 * np.trace(self.kr @ (np.eye(3) - r_e))
-        c = (self.psi_m - psi) / self.psi_m
-        f_c = c * (r_dc.T @ f_d)
-        w = state.angular_velocity
-        e_w = w - w_dc
-        tau = -r_dc.T @ e_r - self.kw @ e_w + self.inertia @ w_dcd + np.cross(w_dc, self.inertia @ w)
+        self.last_rdc = r_dc
         return WrenchSetpoint(t=state.t, force=f_c, torque=tau)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from autopilot.messages import Setpoint, VehicleState, WrenchSetpoint
-from autopilot.rotation import vee
+from autopilot.rotation import cross, vee
 from params import Airframe
 
 
@@ -45,5 +45,5 @@ class HoverHold:
         e_r = 0.5 * vee(sp.rotation.T @ r - r.T @ sp.rotation)
         w = state.angular_velocity
         e_w = w - r.T @ sp.rotation @ sp.angular_velocity
-        torque = -self.kr @ e_r - self.kw @ e_w + np.cross(w, self.inertia @ w)
+        torque = -self.kr @ e_r - self.kw @ e_w + cross(w, self.inertia @ w)
         return WrenchSetpoint(t=state.t, force=force, torque=torque)
