@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Callable, Sequence
 
 import numpy as np
@@ -196,7 +197,9 @@ class AttitudeSegments:
     start: np.ndarray
     segments: tuple = ()
 
+    @cached_property
     def _plan(self):
+        """The segments resolved once: (t0, t1, R at t0, body axis, angle) and the final R."""
         r = np.asarray(self.start, float)
         plan = []
         last = -math.inf
@@ -217,7 +220,7 @@ class AttitudeSegments:
         return plan, r
 
     def __call__(self, t: float) -> AttitudeSample:
-        plan, r_end = self._plan()
+        plan, r_end = self._plan
         z = np.zeros(3)
         r_prev = np.asarray(self.start, float)
         for t0, t1, r0, axis, angle in plan:

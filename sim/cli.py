@@ -193,6 +193,19 @@ def _cmd_fly(args: argparse.Namespace) -> int:
     return 0 if res["stable"] else 1
 
 
+def _cmd_results(args: argparse.Namespace) -> int:
+    from sim.results import build_results
+
+    text = build_results(lambda sc, af, law, noise, seed: fly_scenario(sc, af, law, noise, seed))
+    if args.output:
+        with open(args.output, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        print(f"wrote {args.output}")
+    else:
+        print(text)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="tiltsitl", description="Tilt-rotor SITL: airframes, flights, analysis.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
@@ -235,6 +248,13 @@ def build_parser() -> argparse.ArgumentParser:
     p_fly.add_argument("--json", metavar="FILE", help="write the metrics as JSON to FILE")
     p_fly.add_argument("--plot", metavar="FILE.png", help="write the thesis-style figure to FILE.png")
     p_fly.set_defaults(func=_cmd_fly)
+
+    p_res = sub.add_parser("results", help="fly every controller on every scenario, write docs/results.md",
+                           description="Fly every tilt-arm law on every scenario (and the eight with the "
+                                       "thesis noise), the loop-shaping law on the tandem, and write the "
+                                       "markdown report beside the seeds' claims (about two minutes).")
+    p_res.add_argument("-o", "--output", metavar="FILE.md", help="write the report here (default: stdout)")
+    p_res.set_defaults(func=_cmd_results)
     return parser
 
 

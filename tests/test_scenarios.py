@@ -12,21 +12,12 @@ import pytest
 
 from autopilot.rotation import quat_to_rot, rot_to_euler
 from sim.cli import FLY_KEYS, fly_scenario, main
+from sim.results import errors_after
 
 
 @lru_cache(maxsize=None)
 def flight(scenario, controller, noise=None, seed=0):
     return fly_scenario(scenario, "tiltarm", controller, noise, seed)
-
-
-def errors_after(log, t0):
-    idx = log.control_indices()
-    sel = log.t_ctrl >= t0
-    xs = log.x[idx][sel]
-    pos = np.linalg.norm(xs[:, 0:3] - log.setpoint_position[sel], axis=1)
-    att = [math.degrees(math.acos(min(1.0, 0.5 * (np.trace(rd.T @ quat_to_rot(x[6:10])) - 1.0))))
-           for rd, x in zip(log.setpoint_rotation[sel], xs)]
-    return pos.max(), max(att)
 
 
 def test_eight_geometric_and_fl():
