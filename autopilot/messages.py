@@ -25,6 +25,10 @@ class VehicleState:
     acceleration: np.ndarray | None = None          #: m/s^2, world NED, if measured
     angular_acceleration: np.ndarray | None = None  #: rad/s^2, body FRD, if measured
 
+    def __post_init__(self):
+        _as_float_fields(self, ("position", "velocity", "quaternion", "angular_velocity",
+                                "acceleration", "angular_acceleration"))
+
     @property
     def rotation(self) -> np.ndarray:
         """Rotation matrix body FRD -> world NED."""
@@ -33,6 +37,20 @@ class VehicleState:
 
 def _zeros3() -> np.ndarray:
     return np.zeros(3)
+
+
+def _f64(a):
+    """A C-contiguous float64 array (the compiled laws need exactly that), cheaply."""
+    if type(a) is np.ndarray and a.dtype == np.float64 and a.flags.c_contiguous:
+        return a
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
+def _as_float_fields(obj, names) -> None:
+    for n in names:
+        v = getattr(obj, n)
+        if v is not None:
+            object.__setattr__(obj, n, _f64(v))
 
 
 @dataclass(frozen=True, eq=False)
@@ -50,6 +68,10 @@ class Setpoint:
     angular_acceleration: np.ndarray = field(default_factory=_zeros3)  #: rad/s^2, body FRD
     angular_jerk: np.ndarray = field(default_factory=_zeros3)          #: rad/s^3, body FRD
     armed: bool = True                                        #: motors may spin
+
+    def __post_init__(self):
+        _as_float_fields(self, ("position", "rotation", "velocity", "acceleration", "jerk", "snap",
+                                "angular_velocity", "angular_acceleration", "angular_jerk"))
 
 
 @dataclass(frozen=True, eq=False)

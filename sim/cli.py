@@ -155,6 +155,10 @@ def fly_scenario(scenario: str, airframe: str, controller: str, noise: str | Non
     af = load_airframe(airframe)
     al = Allocator(af)
     ctrl = make_controller(controller, af, al, **sc.options_for(controller))
+    if getattr(ctrl, "needs_airborne_start", False) and not sc.airborne:
+        raise ValueError(f"controller {controller!r} needs an airborne start and scenario {scenario!r} "
+                         f"starts on the ground (its integrated actuator states wind up while the "
+                         f"ground holds the vehicle; the thesis flies it from hover)")
     truth = pack_params(af, gyroscopic=gyroscopic)
     sense = None
     if noise is not None:

@@ -27,13 +27,13 @@ def errors_after(log, t0: float) -> tuple[float, float]:
     sel = log.t_ctrl >= t0
     xs = log.x[idx][sel]
     pos = np.linalg.norm(xs[:, 0:3] - log.setpoint_position[sel], axis=1)
-    att = [math.degrees(math.acos(min(1.0, 0.5 * (np.trace(rd.T @ quat_to_rot(x[6:10])) - 1.0))))
+    att = [math.degrees(math.acos(min(1.0, max(-1.0, 0.5 * (np.trace(rd.T @ quat_to_rot(x[6:10])) - 1.0)))))
            for rd, x in zip(log.setpoint_rotation[sel], xs)]
     return float(pos.max()), float(max(att))
 
 
 def thrust_cone_max_deg(log) -> float:
-    f = log.wrench_requested[:, :3]
+    f = log.wrench_allocated[:, :3]
     return float(np.degrees(np.arccos(np.clip(-f[:, 2] / np.linalg.norm(f, axis=1), -1.0, 1.0))).max())
 
 
@@ -58,9 +58,13 @@ def build_results(fly: Callable, tiltarm_laws: Iterable[str] = TILTARM_LAWS,
     wall0 = time.perf_counter()
     runs: dict[tuple, tuple] = {}
     lines = []
+    refused = []
     for law in tiltarm_laws:
         for sc in scenarios:
-            runs[("tiltarm", law, sc, None)] = fly(sc, "tiltarm", law, None, 0)
+            try:
+                runs[("tiltarm", law, sc, None)] = fly(sc, "tiltarm", law, None, 0)
+            except ValueError as exc:
+                refused.append(f"- `{law}` on `{sc}`: refused, {exc}")
     for law in noise_laws:
         runs[("tiltarm", law, "eight", "thesis")] = fly("eight", "tiltarm", law, "thesis", 1)
     for law, scs in tandem:
@@ -82,6 +86,9 @@ def build_results(fly: Callable, tiltarm_laws: Iterable[str] = TILTARM_LAWS,
     for (af, law, sc, noise), (met, _) in runs.items():
         if af == "tiltarm" and noise is None:
             lines.append(_row(met))
+    if refused:
+        lines.append("\nPairs the runner refuses:\n")
+        lines.extend(refused)
     lines.append("\n## Tilt-arm on `eight` with the thesis' Table 4.1 measurement noise (seed 1)\n")
     lines.append(HEADER)
     for (af, law, sc, noise), (met, _) in runs.items():
@@ -195,11 +202,14 @@ def build_results(fly: Callable, tiltarm_laws: Iterable[str] = TILTARM_LAWS,
   and the eight's position error grows to 0.75 m. Started at the minimum-norm hover trim, its
   null-space energy optimisation has almost nothing to gain (mean rotor speed lower by
   ~0.01 rad/s over the eight); the thesis reports ~0.5 % in 60 s from a non-optimal start.
-- `fl-dynext` does not take off from the ground (`hover` above): its rotor-speed and tilt
+- `fl-dynext` is refused on the scenarios that start on the ground: its rotor-speed and tilt
   commands are integrator states driven by the jerk and angular-jerk errors, and while the
   ground holds the vehicle the measured accelerations stay zero, so the tilts wind up into a
-  wrench-free "pinch" (+a, -a, +a, -a) at the 80 deg limit. The thesis flies it from hover only
-  and calls it "sensitive to initial conditions" (§2.1.7); `poly` happens to lift off.
+  wrench-free "pinch" (+a, -a, +a, -a) at the 80 deg limit (seen on `hover` before the refusal
+  was added). The thesis flies it from hover only and calls it "sensitive to initial
+  conditions" (§2.1.7).
+- The Table 4.1 noise has no acceleration entries, so the accelerations `fl-dynext` feeds back
+  are noise-free: its noise row is optimistic.
 - `geometric-cone` uses the thesis' Table 3.2 gains (K_v = 4, less damped than Table 3.1's 8):
   on the plain `eight` it is close to `geometric`; on `eight-cone` the cone is active and its
   position error is larger than the geometric law's on `eight`, though inside the same band.

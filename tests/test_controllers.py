@@ -152,3 +152,48 @@ def test_energy_gradient_2_24_2_27():
     x = g1 * (h2 - 1000.0) - g1 * h2
     assert g[2] == pytest.approx(1e10 * 2 * math.tan(x) / math.cos(x) ** 2 * g1)   # tan^2 barrier
     assert g[2] < 0 and g[3] == pytest.approx(-g[1])                  # signed squared speeds
+
+
+def test_integer_arrays_are_accepted(tiltarm):
+    w = Geometric(tiltarm).update(state(), sp(angular_velocity=np.array([0, 0, 1]),
+                                                angular_acceleration=np.array([0, 0, 0])))
+    assert np.all(np.isfinite(w.vector))
+
+
+def test_integrators_do_not_wind_up_while_disarmed(tiltarm):
+    ctrl = FeedbackLinearization(tiltarm)
+    off = Setpoint(t=0.0, position=np.array([0, 0, -1.0]), armed=False)
+    for k in range(100):                       # 1 s on the ground with a 0.1 m error, disarmed
+        ctrl.update(state(t=0.01 * k, p=(-0.1, 0, -1)), off)
+    w = ctrl.update(state(t=1.0, p=(-0.1, 0, -1)), sp())
+    np.testing.assert_allclose(w.force[0], M * (0.135 + 0.225 * 0.001), atol=1e-9)   # one tick, not 1 s
+
+
+def test_fl_dynext_refused_on_ground_starts(capsys):
+    from sim.cli import main
+    assert main(["fly", "hover", "--controller", "fl-dynext"]) == 2
+    assert "needs an airborne start" in capsys.readouterr().err
+
+
+def test_flight_metrics_definitions(tiltarm_plant):
+    from sim.harness import FlightLog
+    from sim.metrics import flight_metrics
+    from sim.model import initial_state
+    p = tiltarm_plant
+    n = 300                                    # 3 s at 100 Hz, physics at 1 kHz
+    xs = np.tile(initial_state(p, position=(0, 0, -1.0)), (n * 10 + 1, 1))
+    xs[:, 0] = np.linspace(0, 0.3, n * 10 + 1)  # drifting north: error 0.1 m/s * t
+    rot = np.tile(np.eye(3), (n, 1, 1))
+    rot[-50:] = euler_to_rot(0.0, 0.0, math.radians(10.0))   # a 10 deg yaw set-point at the end
+    log = FlightLog(params=p, dt=1e-3, t=np.arange(n * 10 + 1) * 1e-3, x=xs, t_ctrl=np.arange(n) * 0.01,
+                    setpoint_position=np.tile([0, 0, -1.0], (n, 1)), setpoint_rotation=rot,
+                    wrench_requested=np.zeros((n, 6)), wrench_allocated=np.zeros((n, 6)),
+                    throttle_pct=np.full((n, 4), 50.0), tilt_cmd_rad=np.zeros((n, 4)),
+                    armed=np.ones(n, bool), saturated=np.zeros(n, bool))
+    m = flight_metrics(log)
+    assert m["pos_err_max_m"] == pytest.approx(0.1 * 2.99, rel=1e-9)
+    assert m["final_pos_err_m"] == pytest.approx(0.299, rel=1e-9)          # largest over the last second
+    assert m["att_err_max_deg"] == pytest.approx(10.0, rel=1e-9)           # angle of R_d^T R
+    assert m["final_att_err_deg"] == pytest.approx(10.0, rel=1e-9)
+    assert m["stable"] and not m["throttle_saturated"]
+    assert m["rotor_speed_max_rad_s"] == 0.0 and m["tilt_max_deg"] == 0.0

@@ -71,7 +71,7 @@ def test_cone_limits_the_reference_tilt(tiltarm):
 
 def test_eight_cone_flight():
     m, log = fly_scenario("eight-cone", "tiltarm", "geometric-cone")
-    f = log.wrench_requested[:, :3]
+    f = log.wrench_allocated[:, :3]      # what the allocation really asks of the rotors
     ang = np.degrees(np.arccos(-f[:, 2] / np.linalg.norm(f, axis=1)))
     assert ang.max() <= 15.0 + 1e-6                    # inside the theta_M cone (3.24)
     assert ang.max() > 14.9                            # and the constraint was active
@@ -84,3 +84,21 @@ def test_eight_and_poly_like_geometric():
     p, _ = fly_scenario("poly", "tiltarm", "geometric-cone")
     assert e["pos_err_max_m"] <= 0.08 and e["att_err_max_deg"] <= 6.0
     assert p["pos_err_max_m"] <= 0.08 and p["att_err_max_deg"] <= 3.0
+
+
+def test_modified_reference_follows_the_desired_attitude_over_time(tiltarm):
+    """Unconstrained, over many ticks: R_dc stays on R_d while the set-point rotates."""
+    from autopilot.rotation import rot_to_quat
+    cone = GeometricCone(tiltarm)
+    rate = np.array([0.0, 0.0, 0.5])
+    worst = 0.0
+    for k in range(300):
+        t = 0.01 * k
+        rd = euler_to_rot(0.0, 0.0, 0.5 * t)
+        sp = Setpoint(t=t, position=np.array([0, 0, -1.0]), rotation=rd, angular_velocity=rate)
+        st = VehicleState(t=t, position=np.array([0, 0, -1.0]), velocity=np.zeros(3),
+                          quaternion=rot_to_quat(rd), angular_velocity=rate)
+        cone.update(st, sp)
+        c = 0.5 * (np.trace(rd.T @ cone.last_rdc) - 1.0)
+        worst = max(worst, math.degrees(math.acos(min(1.0, c))))
+    assert worst < 0.5

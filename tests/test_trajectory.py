@@ -108,6 +108,8 @@ def test_eight_scenario_reference():
     np.testing.assert_allclose(sp0.rotation, sc.start_rotation)
     rolls = [rot_to_euler(sc.reference(t).rotation)[0] for t in np.linspace(6, 35, 600)]
     assert max(rolls) == pytest.approx(math.radians(15), abs=math.radians(0.2))
-    assert build_scenario("eight-cone").reference(7.85).rotation is not None
+    cone_rolls = [rot_to_euler(build_scenario("eight-cone").reference(t).rotation)[0] for t in np.linspace(6, 35, 600)]
+    assert max(cone_rolls) == pytest.approx(math.radians(30), abs=math.radians(0.3))
+    assert abs(rot_to_euler(sc.reference(0.5).rotation)[0]) < math.radians(0.1)   # amplitude ramps in
     lvl = build_scenario("eight-level")
     assert max(abs(rot_to_euler(lvl.reference(t).rotation)[0]) for t in np.linspace(0, 60, 200)) < 1e-12

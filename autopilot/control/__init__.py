@@ -7,6 +7,7 @@ says why.
 
 from __future__ import annotations
 
+import inspect
 from typing import Callable
 
 from autopilot.allocation import Allocator
@@ -47,10 +48,11 @@ def make_controller(name: str, airframe: Airframe, allocator: Allocator, **optio
     if full and allocator.rank < 6:
         raise ValueError(f"controller {name!r} needs a fully actuated airframe (a full 6-axis wrench); "
                          f"{airframe.name!r} has effectiveness rank {allocator.rank}")
-    try:
-        return factory(airframe, allocator, **options)
-    except TypeError as exc:
-        raise ValueError(f"controller {name!r} does not take options {sorted(options)}") from exc
+    if options:
+        params = inspect.signature(factory).parameters
+        if not any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+            raise ValueError(f"controller {name!r} does not take options {sorted(options)}")
+    return factory(airframe, allocator, **options)
 
 
 __all__ = ["CONTROLLERS", "Controller", "make_controller", "gains_from_roots"]

@@ -50,7 +50,8 @@ def _integrate_clamped(value, x, dt, limit):
 
 @dataclass
 class Integrator:
-    """Forward-Euler integral of a 3-vector in simulation time, with a symmetric clamp."""
+    """Rectangle-rule integral of a 3-vector in simulation time (the sample given times the time
+    since the previous one), with a symmetric clamp."""
 
     limit: float = np.inf
     value: np.ndarray | None = None

@@ -64,6 +64,8 @@ class FeedbackLinearization:
         self._last_er = np.zeros(3)
 
     def update(self, state: VehicleState, sp: Setpoint) -> WrenchSetpoint:
+        if not sp.armed:
+            self.reset()                 # no integral wind-up while the motors are off
         e_p = sp.position - state.position
         int_p = self._ip.step(state.t, e_p)
         int_r = self._ir.step(state.t, self._last_er)

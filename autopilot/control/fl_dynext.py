@@ -90,7 +90,7 @@ def _rates(u, r, w, acc, wdot, have_acc, p_err, v_err, acc_d, jerk_d, e_r, w_err
     d = np.zeros(6)
     d[:3] = r @ np.cross(w, f_b) / mass
     rhs = np.concatenate((jerk_r, wddot_r)) - d
-    a_pinv = a.T @ np.linalg.inv(a @ a.T)                         # rank 6 (2.16)
+    a_pinv = np.linalg.pinv(a)       # rank 6 in (2.16); the SVD form cannot blow up if A loses rank
     z = np.zeros(n)
     if kh > 0.0:
         z[:n_r] = -kh * energy_gradient(u[:n_r], om_min2, om_hover2, kh1, kh2)      # (2.29)
@@ -98,7 +98,12 @@ def _rates(u, r, w, acc, wdot, have_acc, p_err, v_err, acc_d, jerk_d, e_r, w_err
 
 
 class FeedbackLinearizationDynExt:
+    """Thesis §2.1. Needs an airborne start (``needs_airborne_start``): from the ground its
+    integrated actuator states wind up while the ground holds the vehicle (the measured
+    accelerations stay zero), so the scenario runner refuses that pairing."""
+
     name = "fl-dynext"
+    needs_airborne_start = True
 
     def __init__(self, airframe: Airframe, allocator: Allocator,
                  position_roots=(-0.5, -1.0, -1.2), attitude_roots=(-0.5, -3.0, -5.0),
@@ -140,6 +145,8 @@ class FeedbackLinearizationDynExt:
         return np.sqrt(self.u[:self.n_r]), self.u[self.n_r:]
 
     def update(self, state: VehicleState, sp: Setpoint) -> ActuatorSetpoint:
+        if not sp.armed:
+            self.reset()
         # (2.19)-(2.20): forward Euler over the elapsed simulation time, with the actuators' limits
         if self._t_last is not None and state.t > self._t_last:
             self.u = np.clip(self.u + self._udot * (state.t - self._t_last), self._lo, self._hi)

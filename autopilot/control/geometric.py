@@ -89,6 +89,8 @@ class GeometricIntegral(Geometric):
         self._last_erb = np.zeros(3)
 
     def update(self, state: VehicleState, sp: Setpoint) -> WrenchSetpoint:
+        if not sp.armed:
+            self.reset()                 # no integral wind-up while the motors are off
         # integrals advance with the errors of this sample (e_p, and R_d^T e_R from the last one)
         int_p = self._ip.step(state.t, state.position - sp.position)
         int_r = self._ir.step(state.t, self._last_erb)

@@ -26,7 +26,9 @@ forward, but their thrust is 6 % of the weight (2 x 0.23 N at hover), so they ma
 rad/s, damping 0.9, well below the 2 Hz attitude loops) plus the reference acceleration gives a
 desired horizontal acceleration a; the small-angle map from a thrust tilted by (roll, pitch) at
 yaw psi, ``pitch_d = -(a_n cos psi + a_e sin psi) / g``, ``roll_d = (-a_n sin psi + a_e cos psi) / g``
-(NED, FRD), gives the attitude set-point, limited to 25 deg. Errors are set-point - measured
+(NED, FRD), with psi the measured yaw, gives the attitude set-point, limited to 25 deg; its yaw
+is the set-point's. The set-point's own roll and pitch are not used (the airframe cannot hold
+them while keeping position). Errors are set-point - measured
 Z-Y-X Euler angles (the paper's linear model is in Euler angles, (15)-(17)).
 
 The compensators are discretised with the bilinear (Tustin) transform at the controller rate.
@@ -133,8 +135,9 @@ class LoopShaping:
     def attitude_setpoint(self, state: VehicleState, sp: Setpoint) -> np.ndarray:
         """(roll, pitch, yaw) wanted: the outer position loop plus the set-point's yaw."""
         yaw = rot_to_euler(sp.rotation)[2]
+        yaw_now = rot_to_euler(state.rotation)[2]      # the thrust tilts in the body's heading
         a = sp.acceleration + self.kp * (sp.position - state.position) + self.kd * (sp.velocity - state.velocity)
-        c, s = math.cos(yaw), math.sin(yaw)
+        c, s = math.cos(yaw_now), math.sin(yaw_now)
         pitch = -(a[0] * c + a[1] * s) / self.g
         roll = (-a[0] * s + a[1] * c) / self.g
         lim = self.max_tilt
@@ -145,6 +148,9 @@ class LoopShaping:
             raise ValueError(f"loopshaping was discretised for {1 / self.dt:g} Hz; samples came "
                              f"{state.t - self._t_last:g} s apart")
         self._t_last = state.t
+        if not sp.armed:
+            for k in self._k:           # no integral wind-up while the motors are off
+                k.reset()
         eta = rot_to_euler(state.rotation)
         eta_d = self.attitude_setpoint(state, sp)
         e = eta_d - eta
