@@ -197,6 +197,25 @@ def _cmd_fly(args: argparse.Namespace) -> int:
     return 0 if res["stable"] else 1
 
 
+def _cmd_design(args: argparse.Namespace) -> int:
+    from autopilot.control.loopshaping import LoopShaping
+
+    af = load_airframe(args.airframe)
+    ctrl = LoopShaping(af)
+    rows = [{"channel": d.name, "f_bw_hz": d.f_bw_hz, "p_lead": d.p_lead, "crossover_hz": d.crossover_hz,
+             "phase_margin_deg": d.phase_margin_deg, "num": d.num.tolist(), "den": d.den.tolist()}
+            for d in ctrl.designs]
+    if args.json:
+        print(json.dumps({"airframe": af.name, "channels": rows}, indent=2))
+        return 0
+    print(f"loop-shaping design for {af.name} (paper §4.5, (25)): K = p_lead (s/(w/3)+1)/(s/(3w)+1) * (s+w/5)/s")
+    print(f"  {'channel':<8}{'f_bw (Hz)':>10}{'p_lead':>12}{'crossover (Hz)':>16}{'phase margin':>14}")
+    for r in rows:
+        print(f"  {r['channel']:<8}{r['f_bw_hz']:>10.2f}{r['p_lead']:>12.5g}{r['crossover_hz']:>16.4f}"
+              f"{r['phase_margin_deg']:>12.2f} deg")
+    return 0
+
+
 def _cmd_results(args: argparse.Namespace) -> int:
     from sim.results import build_results
 
@@ -252,6 +271,15 @@ def build_parser() -> argparse.ArgumentParser:
     p_fly.add_argument("--json", metavar="FILE", help="write the metrics as JSON to FILE")
     p_fly.add_argument("--plot", metavar="FILE.png", help="write the thesis-style figure to FILE.png")
     p_fly.set_defaults(func=_cmd_fly)
+
+    p_des = sub.add_parser("design", help="print the loop-shaping design of an airframe",
+                           description="Design the paper's per-channel PI + lead compensators for the "
+                                       "airframe (as the loopshaping controller does at start-up) and print "
+                                       "p_lead, crossover and phase margin per channel.")
+    p_des.add_argument("law", choices=["loopshaping"], help="the law to design (loopshaping)")
+    p_des.add_argument("--airframe", default="tandem", help="airframe name or file (default: tandem)")
+    p_des.add_argument("--json", action="store_true", help="machine-readable output")
+    p_des.set_defaults(func=_cmd_design)
 
     p_res = sub.add_parser("results", help="fly every controller on every scenario, write docs/results.md",
                            description="Fly every tilt-arm law on every scenario (and the eight with the "

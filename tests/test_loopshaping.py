@@ -76,3 +76,14 @@ def test_thesis_motor_lag_breaks_the_2hz_design(tandem):
     sc = build_scenario("eight-level")
     log = fly(truth, LoopShaping(tandem), al, sc.reference, 20.0, sc.initial_state(truth, al))
     assert flight_metrics(log)["pos_err_max_m"] > 1.0
+
+
+def test_design_cli(capsys):
+    import json
+    from sim.cli import main
+    assert main(["design", "loopshaping", "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert [c["channel"] for c in rep["channels"]] == ["roll", "pitch", "yaw", "z"]
+    assert all(abs(c["phase_margin_deg"] - 42.0) <= 1.0 for c in rep["channels"])
+    assert main(["design", "loopshaping"]) == 0
+    assert "phase margin" in capsys.readouterr().out

@@ -115,3 +115,25 @@ def test_fly_cli_json_and_plot(tmp_path, capsys):
 def test_fly_refusals_exit_2(argv, fragment, capsys):
     assert main(argv) == 2
     assert fragment in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("scale", [0.8, 1.2])
+def test_geometric_laws_keep_robustness_to_inertia_error(tiltarm, scale):
+    """Thesis §4.2: the geometric laws tolerate +-20 % of I_b; the integral version keeps that."""
+    import dataclasses
+    from autopilot.allocation import Allocator
+    from autopilot.control import make_controller
+    from sim.harness import fly
+    from sim.metrics import flight_metrics
+    from sim.model import pack_params
+    from sim.scenarios import build_scenario
+    truth = pack_params(dataclasses.replace(tiltarm, inertia_kg_m2=np.asarray(tiltarm.inertia_kg_m2) * scale))
+    al = Allocator(tiltarm)
+    sc = build_scenario("eight")
+    for law in ("geometric", "geometric-int"):
+        nominal, _ = flight("eight", law)
+        log = fly(truth, make_controller(law, tiltarm, al), al, sc.reference, sc.duration, sc.initial_state(truth, al))
+        m = flight_metrics(log)
+        assert m["stable"], (law, scale)
+        assert m["pos_err_max_m"] < 1.5 * nominal["pos_err_max_m"], (law, scale, m["pos_err_max_m"])
+        assert m["att_err_max_deg"] < nominal["att_err_max_deg"] + 2.0, (law, scale)
