@@ -1,38 +1,21 @@
-"""The flight scenarios of the thesis and the paper, as (reference, initial state, disturbance).
+"""In-process scenarios: a reference flight (``autopilot.references``) plus what the physics adds,
+the initial state and the disturbances.
 
-Each scenario is built for an airframe (its hover trim gives the initial rotor speeds of the
-scenarios that start in the air). Times in seconds, positions in metres NED, angles in radians.
-
-- ``hover``: take off from the ground at the origin to [0, 0, -2.5] over 0-8 s, hold to 30 s,
-  land over 30-38 s, disarm at 39 s; 40 s.
-- ``hover-attitude``: hold [0, 0, -2.5]; roll 0 -> 15 deg and pitch 0 -> 25 deg over 2-7 s (one
-  quintic rotation to Rz(0) Ry(25) Rx(15)), held to 30 s.
-- ``eight``: the lemniscate (2.40) at -2.5 m, phase rate 0.5 rad/s ramped in over 5 s (and out
-  over the last 5 s), 3 laps, yaw along the path tangent, roll 15 deg sin(2 omega t) with its
-  amplitude ramped in and out with the phase rate; starts hovering at the crossing point.
-- ``eight-level``: ``eight`` at 0.3 rad/s without the roll sinusoid.
-- ``eight-cone``: ``eight`` with a roll of +-30 deg and, for ``geometric-cone``, a thrust cone
-  theta_M = 15 deg (thesis §3.2.5).
-- ``poly``: thesis §2.2.3: take off from [0.5, 1, 0] at yaw 70 deg to [0, 0, -2.5] level over
-  0-10 s; yaw +90 deg over 20-25 s; pitch +25 deg over 25-35 s; -180 deg about z_b over 45-55 s;
-  back to level over 75-85 s; land at the origin over 85-95 s; 97 s.
-- ``disturbance``: hover at [0.5, 1, -1]; F = [1, 1, 0] N (world) from 30 s and
-  tau = [0, 0.1, 0] N m (body) from 60 s; 120 s.
+``disturbance``: F = [1, 1, 0] N (world) from 30 s and tau = [0, 0.1, 0] N m (body) from 60 s
+(thesis §4.3). The other scenarios have none. See ``autopilot.references`` for the flights.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 
-from autopilot import jet as J
 from autopilot.allocation import Allocator
-from autopilot.rotation import euler_to_rot, rot_to_quat
-from autopilot.trajectory import (AttitudeSegments, EulerAttitude, Lemniscate, QuinticPath, Trajectory,
-                                  constant_attitude, quintic_profile)
+from autopilot.references import REFERENCES, Reference, build_reference
+from autopilot.rotation import rot_to_quat
+from autopilot.trajectory import Trajectory
 from sim.model import PlantParams, initial_state
 
 Disturbance = Callable[[float], tuple[np.ndarray, np.ndarray]]
@@ -40,110 +23,50 @@ Disturbance = Callable[[float], tuple[np.ndarray, np.ndarray]]
 
 @dataclass(frozen=True)
 class Scenario:
-    name: str
-    description: str
-    reference: Trajectory
-    duration: float
-    start_position: tuple[float, float, float]
-    start_rotation: np.ndarray
-    airborne: bool
+    ref: Reference
     disturbance: Disturbance | None = None
-    #: per-controller constructor options this scenario needs (e.g. the cone of eight-cone)
-    controller_options: dict | None = None
+
+    @property
+    def name(self) -> str:
+        return self.ref.name
+
+    @property
+    def reference(self) -> Trajectory:
+        return self.ref.trajectory
+
+    @property
+    def duration(self) -> float:
+        return self.ref.duration
+
+    @property
+    def airborne(self) -> bool:
+        return self.ref.airborne
+
+    @property
+    def start_rotation(self) -> np.ndarray:
+        return self.ref.start_rotation
 
     def options_for(self, controller: str) -> dict:
-        return dict((self.controller_options or {}).get(controller, {}))
+        return self.ref.options_for(controller)
 
     def initial_state(self, truth: PlantParams, allocator: Allocator) -> np.ndarray:
         """On the ground with motors stopped, or in the air at the (belief) hover trim."""
-        q = rot_to_quat(self.start_rotation)
-        if self.airborne:
-            return initial_state(truth, position=self.start_position, quaternion=q,
+        q = rot_to_quat(self.ref.start_rotation)
+        if self.ref.airborne:
+            return initial_state(truth, position=self.ref.start_position, quaternion=q,
                                  rotor_speed=allocator.trim.rotor_speed_rad_s, tilt=allocator.trim.tilt_rad)
-        return initial_state(truth, position=self.start_position, quaternion=q)
+        return initial_state(truth, position=self.ref.start_position, quaternion=q)
 
 
-def _eight(name: str, omega: float, roll_amp_deg: float, description: str,
-           controller_options: dict | None = None) -> Scenario:
-    lem = Lemniscate(omega=omega, laps=3.0, ramp=5.0, t_start=0.0, height=-2.5)
-    amp = math.radians(roll_amp_deg)
-    t1 = lem.t_start + lem.ramp + lem.cruise_time
-
-    def angles(t: float):
-        # roll amplitude follows the phase rate: A(t) = amp (ramp up - ramp down)
-        up = quintic_profile(t, lem.t_start, lem.t_start + lem.ramp)
-        down = quintic_profile(t, t1, t1 + lem.ramp)
-        a = J.Jet.from_derivatives([amp * (u - d) for u, d in zip(up, down)])
-        tt = J.Jet([t, 1.0])
-        roll = a * J.sin(2.0 * omega * tt)
-        return roll, J.Jet.const(0.0), lem.tangent_yaw(t)
-
-    att = EulerAttitude(angles)
-    ref = Trajectory(lem, att)
-    r0 = att(0.0)[0]
-    return Scenario(name, description, ref, duration=math.ceil(lem.t_end) + 2.0,
-                    start_position=(0.0, 0.0, -2.5), start_rotation=r0, airborne=True,
-                    controller_options=controller_options)
-
-
-def _hover() -> Scenario:
-    path = QuinticPath(((0.0, (0.0, 0.0, 0.0)), (8.0, (0.0, 0.0, -2.5)), (30.0, (0.0, 0.0, -2.5)),
-                        (38.0, (0.0, 0.0, 0.0))))
-    ref = Trajectory(path, constant_attitude(np.eye(3)), armed=lambda t: t < 39.0)
-    return Scenario("hover", "take off to 2.5 m, hold, land", ref, 40.0, (0.0, 0.0, 0.0), np.eye(3), False)
-
-
-def _hover_attitude() -> Scenario:
-    target = euler_to_rot(math.radians(15.0), math.radians(25.0), 0.0)
-    att = AttitudeSegments(np.eye(3), ((2.0, 7.0, ("to", target)),))
-    ref = Trajectory(QuinticPath(((0.0, (0.0, 0.0, -2.5)),)), att)
-    return Scenario("hover-attitude", "hover holding roll 15 deg, pitch 25 deg", ref, 30.0,
-                    (0.0, 0.0, -2.5), np.eye(3), True)
-
-
-def _poly() -> Scenario:
-    path = QuinticPath(((0.0, (0.5, 1.0, 0.0)), (10.0, (0.0, 0.0, -2.5)), (85.0, (0.0, 0.0, -2.5)),
-                        (95.0, (0.0, 0.0, 0.0))))
-    r0 = euler_to_rot(0.0, 0.0, math.radians(70.0))
-    d = math.radians
-    att = AttitudeSegments(r0, (
-        (0.0, 10.0, ("to", np.eye(3))),
-        (20.0, 25.0, ("body", (0, 0, 1), d(90.0))),
-        (25.0, 35.0, ("body", (0, 1, 0), d(25.0))),
-        (45.0, 55.0, ("body", (0, 0, 1), d(-180.0))),
-        (75.0, 85.0, ("to", np.eye(3))),
-    ))
-    ref = Trajectory(path, att, armed=lambda t: t < 96.0)
-    return Scenario("poly", "thesis §2.2.3 polynomial trajectory", ref, 97.0, (0.5, 1.0, 0.0), r0, False)
-
-
-def _disturbance() -> Scenario:
-    ref = Trajectory(QuinticPath(((0.0, (0.5, 1.0, -1.0)),)), constant_attitude(np.eye(3)))
-    force = np.array([1.0, 1.0, 0.0])
-    torque = np.array([0.0, 0.1, 0.0])
+def thesis_disturbance(t: float) -> tuple[np.ndarray, np.ndarray]:
+    """Thesis §4.3: F = [1, 1, 0] N in the world frame from 30 s, tau = [0, 0.1, 0] N m body from 60 s."""
     zero = np.zeros(3)
-
-    def dist(t: float):
-        return (force if t >= 30.0 else zero), (torque if t >= 60.0 else zero)
-
-    return Scenario("disturbance", "hover with a 1 N + 1 N force from 30 s and 0.1 N m pitch torque from 60 s",
-                    ref, 120.0, (0.5, 1.0, -1.0), np.eye(3), True, dist)
+    return (np.array([1.0, 1.0, 0.0]) if t >= 30.0 else zero), (np.array([0.0, 0.1, 0.0]) if t >= 60.0 else zero)
 
 
-SCENARIOS: dict[str, Callable[[], Scenario]] = {
-    "hover": _hover,
-    "hover-attitude": _hover_attitude,
-    "eight": lambda: _eight("eight", 0.5, 15.0, "lemniscate at 0.5 rad/s with roll 15 deg sin(2 w t)"),
-    "eight-level": lambda: _eight("eight-level", 0.3, 0.0, "lemniscate at 0.3 rad/s, level"),
-    "eight-cone": lambda: _eight("eight-cone", 0.5, 30.0,
-                                 "lemniscate at 0.5 rad/s with roll 30 deg sin(2 w t), thrust cone 15 deg",
-                                 {"geometric-cone": {"theta_m": math.radians(15.0)}}),
-    "poly": _poly,
-    "disturbance": _disturbance,
-}
+DISTURBANCES: dict[str, Disturbance] = {"disturbance": thesis_disturbance}
+SCENARIOS = REFERENCES
 
 
 def build_scenario(name: str) -> Scenario:
-    if name not in SCENARIOS:
-        raise ValueError(f"unknown scenario {name!r}; known scenarios: {', '.join(SCENARIOS)}")
-    return SCENARIOS[name]()
+    return Scenario(build_reference(name), DISTURBANCES.get(name))

@@ -1,0 +1,127 @@
+"""The reference flights of the thesis and the paper: what the vehicle is asked to fly.
+
+Shared by the in-process scenarios (``sim.scenarios``, which add the initial state and the
+disturbances) and by the SITL flight-control process (which flies the same references behind
+MAVLink). Times in seconds, positions in metres NED, angles in radians.
+
+- ``hover``: take off from the ground at the origin to [0, 0, -2.5] over 0-8 s, hold to 30 s,
+  land over 30-38 s, disarm at 39 s; 40 s.
+- ``hover-attitude``: hold [0, 0, -2.5]; roll 0 -> 15 deg and pitch 0 -> 25 deg over 2-7 s (one
+  quintic rotation to Rz(0) Ry(25) Rx(15)), held to 30 s.
+- ``eight``: the lemniscate (2.40) at -2.5 m, phase rate 0.5 rad/s ramped in over 5 s (and out
+  over the last 5 s), 3 laps, yaw along the path tangent, roll 15 deg sin(2 omega t) with its
+  amplitude ramped in and out with the phase rate; starts hovering at the crossing point.
+- ``eight-level``: ``eight`` at 0.3 rad/s without the roll sinusoid.
+- ``eight-cone``: ``eight`` with a roll of +-30 deg and, for ``geometric-cone``, a thrust cone
+  theta_M = 15 deg (thesis §3.2.5).
+- ``poly``: thesis §2.2.3: take off from [0.5, 1, 0] at yaw 70 deg to [0, 0, -2.5] level over
+  0-10 s; yaw +90 deg over 20-25 s; pitch +25 deg over 25-35 s; -180 deg about z_b over 45-55 s;
+  back to level over 75-85 s; land at the origin over 85-95 s; 97 s.
+- ``disturbance``: hover at [0.5, 1, -1] for 120 s (the physics adds F = [1, 1, 0] N from 30 s
+  and tau = [0, 0.1, 0] N m from 60 s).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from autopilot import jet as J
+from autopilot.rotation import euler_to_rot
+from autopilot.trajectory import (AttitudeSegments, EulerAttitude, Lemniscate, QuinticPath, Trajectory,
+                                  constant_attitude, quintic_profile)
+
+
+@dataclass(frozen=True)
+class Reference:
+    name: str
+    description: str
+    trajectory: Trajectory
+    duration: float
+    start_position: tuple[float, float, float]
+    start_rotation: np.ndarray
+    airborne: bool
+    #: per-controller constructor options this reference needs (e.g. the cone of eight-cone)
+    controller_options: dict = field(default_factory=dict)
+
+    def options_for(self, controller: str) -> dict:
+        return dict(self.controller_options.get(controller, {}))
+
+
+def _eight(name: str, omega: float, roll_amp_deg: float, description: str,
+           controller_options: dict | None = None) -> Reference:
+    lem = Lemniscate(omega=omega, laps=3.0, ramp=5.0, t_start=0.0, height=-2.5)
+    amp = math.radians(roll_amp_deg)
+    t1 = lem.t_start + lem.ramp + lem.cruise_time
+
+    def angles(t: float):
+        # roll amplitude follows the phase rate: A(t) = amp (ramp up - ramp down)
+        up = quintic_profile(t, lem.t_start, lem.t_start + lem.ramp)
+        down = quintic_profile(t, t1, t1 + lem.ramp)
+        a = J.Jet.from_derivatives([amp * (u - d) for u, d in zip(up, down)])
+        roll = a * J.sin(2.0 * omega * J.Jet([t, 1.0]))
+        return roll, J.Jet.const(0.0), lem.tangent_yaw(t)
+
+    att = EulerAttitude(angles)
+    return Reference(name, description, Trajectory(lem, att), duration=math.ceil(lem.t_end) + 2.0,
+                     start_position=(0.0, 0.0, -2.5), start_rotation=att(0.0)[0], airborne=True,
+                     controller_options=controller_options or {})
+
+
+def _hover() -> Reference:
+    path = QuinticPath(((0.0, (0.0, 0.0, 0.0)), (8.0, (0.0, 0.0, -2.5)), (30.0, (0.0, 0.0, -2.5)),
+                        (38.0, (0.0, 0.0, 0.0))))
+    ref = Trajectory(path, constant_attitude(np.eye(3)), armed=lambda t: t < 39.0)
+    return Reference("hover", "take off to 2.5 m, hold, land", ref, 40.0, (0.0, 0.0, 0.0), np.eye(3), False)
+
+
+def _hover_attitude() -> Reference:
+    target = euler_to_rot(math.radians(15.0), math.radians(25.0), 0.0)
+    att = AttitudeSegments(np.eye(3), ((2.0, 7.0, ("to", target)),))
+    ref = Trajectory(QuinticPath(((0.0, (0.0, 0.0, -2.5)),)), att)
+    return Reference("hover-attitude", "hover holding roll 15 deg, pitch 25 deg", ref, 30.0,
+                     (0.0, 0.0, -2.5), np.eye(3), True)
+
+
+def _poly() -> Reference:
+    path = QuinticPath(((0.0, (0.5, 1.0, 0.0)), (10.0, (0.0, 0.0, -2.5)), (85.0, (0.0, 0.0, -2.5)),
+                        (95.0, (0.0, 0.0, 0.0))))
+    r0 = euler_to_rot(0.0, 0.0, math.radians(70.0))
+    d = math.radians
+    att = AttitudeSegments(r0, (
+        (0.0, 10.0, ("to", np.eye(3))),
+        (20.0, 25.0, ("body", (0, 0, 1), d(90.0))),
+        (25.0, 35.0, ("body", (0, 1, 0), d(25.0))),
+        (45.0, 55.0, ("body", (0, 0, 1), d(-180.0))),
+        (75.0, 85.0, ("to", np.eye(3))),
+    ))
+    ref = Trajectory(path, att, armed=lambda t: t < 96.0)
+    return Reference("poly", "thesis §2.2.3 polynomial trajectory", ref, 97.0, (0.5, 1.0, 0.0), r0, False)
+
+
+def _disturbance() -> Reference:
+    ref = Trajectory(QuinticPath(((0.0, (0.5, 1.0, -1.0)),)), constant_attitude(np.eye(3)))
+    return Reference("disturbance", "hover with a 1 N + 1 N force from 30 s and 0.1 N m pitch torque from 60 s",
+                     ref, 120.0, (0.5, 1.0, -1.0), np.eye(3), True)
+
+
+REFERENCES: dict[str, Callable[[], Reference]] = {
+    "hover": _hover,
+    "hover-attitude": _hover_attitude,
+    "eight": lambda: _eight("eight", 0.5, 15.0, "lemniscate at 0.5 rad/s with roll 15 deg sin(2 w t)"),
+    "eight-level": lambda: _eight("eight-level", 0.3, 0.0, "lemniscate at 0.3 rad/s, level"),
+    "eight-cone": lambda: _eight("eight-cone", 0.5, 30.0,
+                                 "lemniscate at 0.5 rad/s with roll 30 deg sin(2 w t), thrust cone 15 deg",
+                                 {"geometric-cone": {"theta_m": math.radians(15.0)}}),
+    "poly": _poly,
+    "disturbance": _disturbance,
+}
+
+
+def build_reference(name: str) -> Reference:
+    if name not in REFERENCES:
+        raise ValueError(f"unknown scenario {name!r}; known scenarios: {', '.join(REFERENCES)}")
+    return REFERENCES[name]()

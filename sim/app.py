@@ -1,0 +1,212 @@
+"""``python -m sim``: the physics process of the SITL.
+
+It owns simulation time. Lockstep (default): for each sensor sample at time t it sends
+HIL_SENSOR and the ground-truth ODOMETRY to the flight stack, waits for the HIL_ACTUATOR_CONTROLS
+stamped t, then integrates the physics to the next sample. A reply that does not come within
+``--resend-ms`` makes it send the sample again (a lost datagram never stalls the loop silently;
+resends are counted). With ``--speed X`` it paces itself to the wall clock times X instead and
+keeps the last actuator command when a reply is late.
+
+Datagrams that are not MAVLink, fail the CRC, carry other messages, or hold NaN / out-of-range
+actuator values are dropped and counted; the counters are printed at exit and written in the log.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import socket
+import sys
+import time
+from typing import Sequence
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink
+
+from params import AirframeError, load_airframe
+from sim.dynamics import f, integrate
+from sim.hil import ActuatorMap, HilError, sensor_message, truth_message
+from sim.model import initial_state, pack_input, pack_params
+
+
+def parse_endpoint(url: str, kinds=("udpin", "udpout")) -> tuple[str, str, int]:
+    """``udpin:HOST:PORT`` / ``udpout:HOST:PORT`` -> (kind, host, port); ValueError otherwise."""
+    parts = url.split(":")
+    if len(parts) != 3 or parts[0] not in kinds:
+        raise ValueError(f"endpoint {url!r}: expected {' or '.join(k + ':HOST:PORT' for k in kinds)}")
+    try:
+        port = int(parts[2])
+    except ValueError:
+        raise ValueError(f"endpoint {url!r}: port must be a number") from None
+    if not 0 < port < 65536:
+        raise ValueError(f"endpoint {url!r}: port out of range")
+    return parts[0], parts[1], port
+
+
+class PhysicsServer:
+    """The lockstep / real-time loop around the pure physics."""
+
+    def __init__(self, airframe: str, hil: str, physics_rate: float = 1000.0, sensor_rate: float = 250.0,
+                 speed: float | None = None, resend_ms: float = 200.0, start=(0.0, 0.0, 0.0)):
+        self.af = load_airframe(airframe)
+        self.p = pack_params(self.af)
+        self.amap = ActuatorMap.of(self.af)
+        ratio = physics_rate / sensor_rate
+        self.sub = int(round(ratio))
+        if self.sub < 1 or abs(ratio - self.sub) > 1e-9:
+            raise ValueError(f"physics rate {physics_rate:g} Hz must be a whole multiple of the sensor "
+                             f"rate {sensor_rate:g} Hz")
+        if speed is not None and not 0.1 <= speed <= 50.0:
+            raise ValueError(f"--speed must be in [0.1, 50], got {speed:g}")
+        self.dt = 1.0 / physics_rate
+        self.period_us = int(round(1e6 / sensor_rate))
+        self.speed = speed
+        self.resend = resend_ms / 1000.0
+        kind, host, port = parse_endpoint(hil, ("udpin",))
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self.sock.bind((host, port))
+        except OSError as exc:
+            raise ValueError(f"cannot bind {hil}: {exc.strerror} (port {port} in use?)") from None
+        self.mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=mavlink.MAV_COMP_ID_SIM if hasattr(
+            mavlink, "MAV_COMP_ID_SIM") else 200)
+        self.rx = mavlink.MAVLink(None)
+        self.rx.robust_parsing = True
+        self.peer = None
+        self.x = initial_state(self.p, position=start)
+        n_t = self.af.n_tilts
+        self.u = pack_input(self.p, np.zeros(self.af.n_rotors), np.zeros(n_t), armed=False)
+        self.dropped = 0
+        self.resends = 0
+        self.samples = 0
+        self.log_t: list[float] = []
+        self.log_x: list[np.ndarray] = []
+
+    def _datagrams(self, timeout: float):
+        self.sock.settimeout(max(timeout, 1e-4))
+        try:
+            data, addr = self.sock.recvfrom(4096)
+        except socket.timeout:
+            return None, None
+        return data, addr
+
+    def _parse(self, data: bytes):
+        try:
+            return self.rx.parse_buffer(data) or []
+        except Exception:          # pymavlink raises on malformed frames
+            self.dropped += 1
+            return []
+
+    def wait_for_peer(self, timeout: float) -> None:
+        t_end = time.monotonic() + timeout       # wall clock: only for the link timeout, not for logic
+        while time.monotonic() < t_end:
+            data, addr = self._datagrams(0.5)
+            if data is None:
+                continue
+            for m in self._parse(data):
+                if m.get_type() == "HEARTBEAT":
+                    self.peer = addr
+                    return
+            self.dropped += 1
+        raise TimeoutError(f"no flight stack said HEARTBEAT within {timeout:g} s")
+
+    def _send_sample(self, t_us: int) -> None:
+        xdot = f(0.0, self.x, self.u, self.p)
+        for m in (sensor_message(self.mav, t_us, self.x, xdot, self.af.gravity_m_s2),
+                  truth_message(self.mav, t_us, self.x)):
+            self.sock.sendto(m.pack(self.mav), self.peer)
+
+    def _apply(self, msg) -> bool:
+        try:
+            thr, tilt, armed = self.amap.decode(msg)
+        except HilError:
+            self.dropped += 1
+            return False
+        self.u = pack_input(self.p, thr, tilt, armed)
+        return True
+
+    def run(self, duration: float) -> None:
+        n_samples = int(math.floor(duration * 1e6 / self.period_us + 1e-9))
+        wall0 = time.monotonic()
+        for k in range(n_samples):
+            t_us = k * self.period_us
+            if self.speed is not None:
+                delay = wall0 + t_us * 1e-6 / self.speed - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+            self._send_sample(t_us)
+            self.log_t.append(t_us * 1e-6)
+            self.log_x.append(self.x.copy())
+            got = False
+            deadline = (self.resend if self.speed is None else
+                        max(0.0, wall0 + (t_us + self.period_us) * 1e-6 / self.speed - time.monotonic()))
+            t_wait = time.monotonic() + deadline
+            while not got:
+                data, addr = self._datagrams(t_wait - time.monotonic())
+                if data is None:
+                    if self.speed is not None:
+                        break                      # real time: keep the last command
+                    self.resends += 1
+                    self._send_sample(t_us)
+                    t_wait = time.monotonic() + self.resend
+                    continue
+                if addr != self.peer:
+                    self.dropped += 1
+                    continue
+                for m in self._parse(data):
+                    if m.get_type() == "HIL_ACTUATOR_CONTROLS" and m.time_usec == t_us:
+                        got = self._apply(m) or got
+                    elif m.get_type() not in ("HEARTBEAT", "HIL_ACTUATOR_CONTROLS"):
+                        self.dropped += 1
+            self.x, _ = integrate(self.x, self.u, self.dt, self.sub, self.p)
+            self.samples += 1
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="python -m sim", description="tiltsitl physics process (HIL over MAVLink/UDP).")
+    ap.add_argument("--airframe", default="tiltarm", help="truth airframe name or file (default: tiltarm)")
+    ap.add_argument("--hil", default="udpin:127.0.0.1:4560", help="HIL endpoint (default: udpin:127.0.0.1:4560)")
+    ap.add_argument("--physics-rate", type=float, default=1000.0, help="Hz (default 1000)")
+    ap.add_argument("--sensor-rate", type=float, default=250.0, help="Hz (default 250)")
+    mode = ap.add_mutually_exclusive_group()
+    mode.add_argument("--lockstep", action="store_true", help="wait for each actuator reply (default)")
+    mode.add_argument("--speed", type=float, help="real time times SPEED (0.1-50) instead of lockstep")
+    ap.add_argument("--duration", type=float, default=60.0, help="simulated seconds (default 60)")
+    ap.add_argument("--start", type=float, nargs=3, default=(0.0, 0.0, 0.0), metavar=("N", "E", "D"),
+                    help="start position on the ground, NED m (default 0 0 0)")
+    ap.add_argument("--link-timeout", type=float, default=30.0, help="s to wait for the flight stack (default 30)")
+    ap.add_argument("--log", metavar="FILE.npz", help="write the truth states (sensor rate) to FILE.npz")
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        if not (math.isfinite(args.duration) and args.duration > 0):
+            raise ValueError(f"--duration must be positive, got {args.duration!r}")
+        srv = PhysicsServer(args.airframe, args.hil, args.physics_rate, args.sensor_rate, args.speed,
+                            start=tuple(args.start))
+    except (ValueError, AirframeError) as exc:
+        print(f"sim: error: {exc}", file=sys.stderr)
+        return 2
+    try:
+        print(f"sim: {srv.af.name}, HIL on {args.hil}, waiting for the flight stack", flush=True)
+        srv.wait_for_peer(args.link_timeout)
+        print(f"sim: linked to {srv.peer[0]}:{srv.peer[1]}", flush=True)
+        srv.run(args.duration)
+    except TimeoutError as exc:
+        print(f"sim: error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        pass
+    finally:
+        srv.sock.close()
+        if args.log and srv.log_x:
+            np.savez_compressed(args.log, t=np.array(srv.log_t), x=np.array(srv.log_x),
+                                airframe=np.array(srv.af.name), dropped=srv.dropped, resends=srv.resends)
+    print(f"sim: {srv.samples} samples, {srv.resends} resends, {srv.dropped} datagrams dropped", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
