@@ -25,7 +25,8 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from params import AirframeError, load_airframe
 from sim.dynamics import f, integrate
-from sim.hil import ActuatorMap, HilError, sensor_message, truth_message
+from autopilot.hil_link import ActuatorMap, HilError
+from sim.hil import sensor_message, truth_message
 from sim.model import initial_state, pack_input, pack_params
 
 

@@ -216,6 +216,14 @@ def _cmd_design(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_run(args: argparse.Namespace) -> int:
+    from sim.launcher import launch
+
+    return launch(airframe=args.airframe, controller=args.controller, scenario=args.scenario,
+                  hil_port=args.hil_port, sensor_rate=args.sensor_rate, control_rate=args.rate,
+                  speed=args.speed, duration=args.duration, log=args.log)
+
+
 def _cmd_results(args: argparse.Namespace) -> int:
     from sim.results import build_results
 
@@ -271,6 +279,24 @@ def build_parser() -> argparse.ArgumentParser:
     p_fly.add_argument("--json", metavar="FILE", help="write the metrics as JSON to FILE")
     p_fly.add_argument("--plot", metavar="FILE.png", help="write the thesis-style figure to FILE.png")
     p_fly.set_defaults(func=_cmd_fly)
+
+    p_run = sub.add_parser("run", help="start the SITL: physics and flight-control processes over MAVLink",
+                           description="Start `python -m sim` (physics, owns time) and `python -m autopilot` "
+                                       "(flight control) linked by MAVLink HIL messages over UDP on 127.0.0.1, "
+                                       "fly SCENARIO, stop both. Lockstep by default; --speed X paces the "
+                                       "physics to the wall clock times X. Ctrl-C stops and reaps both.")
+    p_run.add_argument("--airframe", default="tiltarm", help="airframe (truth and belief; default: tiltarm)")
+    p_run.add_argument("--controller", default="geometric", help="flight controller (default: geometric)")
+    p_run.add_argument("--scenario", default="hover", help="reference flight (default: hover)")
+    mode = p_run.add_mutually_exclusive_group()
+    mode.add_argument("--lockstep", action="store_true", help="lockstep (the default)")
+    mode.add_argument("--speed", type=float, help="real time times SPEED (0.1-50)")
+    p_run.add_argument("--hil-port", type=int, default=4560, help="UDP port of the HIL link (default 4560)")
+    p_run.add_argument("--sensor-rate", type=float, default=250.0, help="sensor samples per second (default 250)")
+    p_run.add_argument("--rate", type=float, default=250.0, help="control rate in Hz (default 250)")
+    p_run.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
+    p_run.add_argument("--log", metavar="FILE.npz", help="the physics writes its truth states here")
+    p_run.set_defaults(func=_cmd_run)
 
     p_des = sub.add_parser("design", help="print the loop-shaping design of an airframe",
                            description="Design the paper's per-channel PI + lead compensators for the "

@@ -88,6 +88,8 @@ def test_every_module_is_installed():
 
     for pkg in sorted(PROJECT):
         for path in sources(pkg):
+            if path.name == "__main__.py":       # importing it would run the process
+                continue
             rel = path.relative_to(ROOT).with_suffix("")
             parts = rel.parts[:-1] if rel.name == "__init__" else rel.parts
             mod = importlib.import_module(".".join(parts))

@@ -8,7 +8,8 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.rotation import euler_to_quat
 from sim.dynamics import f
-from sim.hil import ActuatorMap, HilError, isa, sensor_message, truth_message
+from autopilot.hil_link import ActuatorMap, HilError
+from sim.hil import isa, sensor_message, truth_message
 from sim.model import initial_state, pack_input
 
 

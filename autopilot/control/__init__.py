@@ -32,7 +32,7 @@ CONTROLLERS: dict[str, tuple[Callable[..., Controller], bool, str]] = {
                   "feedback linearization with dynamic extension and energy optimisation, thesis §2.1"),
     "fl": (lambda af, al: FeedbackLinearization(af), True,
            "feedback linearization with integral action, thesis §2.2 (2.45)-(2.58)"),
-    "loopshaping": (lambda af, al: LoopShaping(af), False,
+    "loopshaping": (lambda af, al, **o: LoopShaping(af, **o), False,
                     "paper §4.5 PI + lead per axis with T_u decoupling, outer position loop (tandem)"),
     "hover-hold": (lambda af, al: HoverHold(af, al.rank), True, "simple PD pose hold (demo)"),
 }

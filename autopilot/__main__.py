@@ -1,0 +1,5 @@
+import sys
+
+from autopilot.app import main
+
+sys.exit(main())

@@ -1,0 +1,67 @@
+"""The flight stack's side of the HIL link: actuator outputs as HIL_ACTUATOR_CONTROLS.
+
+``HIL_ACTUATOR_CONTROLS`` is stamped with the ``time_usec`` of the sensor sample it answers:
+``controls[0:R]`` motor throttles in [0, 1], ``controls[R:R+T]`` tilt commands in [-1, 1] mapped
+linearly onto each servo's [min, max]; ``mode`` has MAV_MODE_FLAG_SAFETY_ARMED when armed;
+``flags`` bit 0 = lockstep. The physics decodes with the same map (``sim.hil``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink
+
+from params import Airframe
+
+LOCKSTEP_FLAG = 1
+
+
+class HilError(ValueError):
+    """A HIL message that cannot be used (wrong sizes, NaN, out-of-range values)."""
+
+
+@dataclass(frozen=True)
+class ActuatorMap:
+    """How an airframe's actuators sit in HIL_ACTUATOR_CONTROLS.controls."""
+
+    n_rotors: int
+    tilt_min: np.ndarray
+    tilt_max: np.ndarray
+    throttle_min: np.ndarray
+    throttle_max: np.ndarray
+
+    @classmethod
+    def of(cls, airframe: Airframe) -> "ActuatorMap":
+        if airframe.n_rotors + airframe.n_tilts > 16:
+            raise HilError(f"{airframe.name!r}: {airframe.n_rotors} motors + {airframe.n_tilts} servos "
+                           "do not fit the 16 HIL controls")
+        tilts = [airframe.rotors[i].tilt for i in airframe.tilting_rotors]
+        return cls(airframe.n_rotors, np.array([t.min_rad for t in tilts]), np.array([t.max_rad for t in tilts]),
+                   np.array([r.motor.throttle_min_pct for r in airframe.rotors]),
+                   np.array([r.motor.throttle_max_pct for r in airframe.rotors]))
+
+    def encode(self, mav: mavlink.MAVLink, time_usec: int, throttle_pct: np.ndarray,
+               servo_cmd_rad: np.ndarray, armed: bool, lockstep: bool = True):
+        controls = np.zeros(16)
+        n = self.n_rotors
+        controls[:n] = np.clip(np.asarray(throttle_pct) / 100.0, 0.0, 1.0)
+        span = self.tilt_max - self.tilt_min
+        controls[n:n + len(span)] = np.clip(2.0 * (np.asarray(servo_cmd_rad) - self.tilt_min) / span - 1.0, -1.0, 1.0)
+        mode = mavlink.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0
+        return mav.hil_actuator_controls_encode(time_usec, list(controls), mode,
+                                                LOCKSTEP_FLAG if lockstep else 0)
+
+    def decode(self, msg) -> tuple[np.ndarray, np.ndarray, bool]:
+        """(throttle %, servo commands rad, armed) from a HIL_ACTUATOR_CONTROLS; HilError if bad."""
+        c = np.asarray(msg.controls, dtype=float)
+        n = self.n_rotors
+        k = len(self.tilt_min)
+        if c.shape != (16,) or not np.all(np.isfinite(c[:n + k])):
+            raise HilError("HIL_ACTUATOR_CONTROLS with non-finite controls")
+        if np.any(c[:n] < -1e-6) or np.any(c[:n] > 1 + 1e-6) or np.any(np.abs(c[n:n + k]) > 1 + 1e-6):
+            raise HilError("HIL_ACTUATOR_CONTROLS with controls out of range")
+        throttle = np.clip(c[:n], 0.0, 1.0) * 100.0
+        tilt = self.tilt_min + (np.clip(c[n:n + k], -1.0, 1.0) + 1.0) / 2.0 * (self.tilt_max - self.tilt_min)
+        return throttle, tilt, bool(msg.mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)

@@ -1,0 +1,101 @@
+"""The SITL launcher: start the physics and the flight-control processes, link, fly, reap.
+
+The physics starts first and binds the HIL port (a port already in use is an error that names
+it); the flight stack then connects. Both children's output is relayed with their prefixes.
+SIGINT/SIGTERM stop both; a child that fails makes the launcher exit with its code and its
+error. No child outlives the launcher.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+from autopilot.references import build_reference
+
+
+def _relay(proc: subprocess.Popen, lines: list[str]) -> None:
+    for line in proc.stdout:
+        lines.append(line.rstrip("\n"))
+        print(line, end="", flush=True)
+
+
+def launch(airframe: str, controller: str, scenario: str, hil_port: int = 4560, sensor_rate: float = 250.0,
+           control_rate: float = 250.0, speed: float | None = None, duration: float | None = None,
+           log: str | None = None, python: str = sys.executable) -> int:
+    ref = build_reference(scenario)                # an unknown scenario fails here, before any process
+    dur = ref.duration if duration is None else duration
+    hil = f"127.0.0.1:{hil_port}"
+    sim_cmd = [python, "-m", "sim", "--airframe", airframe, "--hil", f"udpin:{hil}", "--duration", str(dur),
+               "--sensor-rate", str(sensor_rate), "--start", *map(str, ref.start_position)]
+    if ref.airborne:
+        print(f"tiltsitl: error: scenario {scenario!r} starts in the air; the SITL starts on the ground "
+              f"(take-off and mission modes come with the flight-mode work)", file=sys.stderr)
+        return 2
+    if speed is not None:
+        sim_cmd += ["--speed", str(speed)]
+    if log:
+        sim_cmd += ["--log", log]
+    ap_cmd = [python, "-m", "autopilot", "--airframe", airframe, "--controller", controller,
+              "--scenario", scenario, "--hil", f"udpout:{hil}", "--rate", str(control_rate)]
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    procs: list[subprocess.Popen] = []
+    outputs: list[list[str]] = []
+    stopping = threading.Event()
+
+    def stop(*_):
+        stopping.set()
+        for p in procs:
+            if p.poll() is None:
+                p.terminate()
+
+    old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    wall0 = time.monotonic()
+    try:
+        for cmd in (sim_cmd, ap_cmd):
+            p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+            procs.append(p)
+            out: list[str] = []
+            outputs.append(out)
+            threading.Thread(target=_relay, args=(p, out), daemon=True).start()
+            if cmd is sim_cmd:
+                # wait until the physics is bound (or has failed) before starting the flight stack
+                t_end = time.monotonic() + 60.0
+                while p.poll() is None and not any("waiting for the flight stack" in ln for ln in out):
+                    if time.monotonic() > t_end:
+                        stop()
+                        print("tiltsitl: error: the physics did not start within 60 s", file=sys.stderr)
+                        return 1
+                    time.sleep(0.01)
+                if p.poll() is not None:
+                    p.wait()
+                    time.sleep(0.05)
+                    print(f"tiltsitl: error: the physics process failed (exit {p.returncode}) on HIL port "
+                          f"{hil_port}", file=sys.stderr)
+                    return p.returncode or 1
+        print(f"tiltsitl: SITL running: physics on udp {hil}, {airframe}, {controller}, {scenario}, "
+              f"{'lockstep' if speed is None else f'real time x{speed:g}'}", flush=True)
+        codes = [p.wait() for p in procs]
+    finally:
+        stop()
+        for p in procs:
+            try:
+                p.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+        for s, h in old.items():
+            signal.signal(s, h)
+    wall = time.monotonic() - wall0
+    if stopping.is_set() and any(c != 0 for c in codes):
+        return 130
+    for name, code in zip(("physics", "flight stack"), codes):
+        if code != 0:
+            print(f"tiltsitl: error: the {name} process exited with {code}", file=sys.stderr)
+            return code
+    print(f"tiltsitl: {dur:g} s simulated in {wall:.2f} s wall ({dur / wall:.1f}x real time)", flush=True)
+    return 0

@@ -1,0 +1,77 @@
+"""End to end: the physics and flight-control processes over MAVLink/UDP on 127.0.0.1, lockstep.
+
+These start real processes (`python -m sim`, `python -m autopilot`) through the launcher and wait
+on simulated time (the run ends when the physics has simulated the scenario), never on sleeps.
+"""
+
+import socket
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from sim.cli import fly_scenario, main
+from sim.launcher import launch
+
+
+def free_udp_port() -> int:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+def children_of_this_process() -> list[str]:
+    out = subprocess.run(["ps", "-o", "pid=,args=", "--ppid", str(__import__("os").getpid())],
+                         capture_output=True, text=True).stdout
+    return [ln for ln in out.splitlines() if "-m sim" in ln or "-m autopilot" in ln]
+
+
+def test_lockstep_hover_reproduces_the_in_process_flight(tmp_path, capsys):
+    log = tmp_path / "sitl.npz"
+    rc = launch("tiltarm", "geometric", "hover", hil_port=free_udp_port(), sensor_rate=100.0,
+                control_rate=100.0, log=str(log))
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    assert "4000 samples, 0 resends, 0 datagrams dropped" in out
+    assert "4000 samples answered, 4000 control ticks" in out
+    d = np.load(log)
+    assert d["x"].shape[0] == 4000
+    # the same flight in-process: 100 Hz control on the truth, zero-order hold
+    _, ref = fly_scenario("hover", "tiltarm", "geometric")
+    idx = np.rint(d["t"] / 1e-3).astype(int)
+    np.testing.assert_allclose(d["x"][:, 0:3], ref.x[idx, 0:3], atol=1e-5)   # float32 truth on the wire
+    assert d["x"][-1, 2] == 0.0                                               # landed
+    np.testing.assert_allclose(d["x"][2000, 2], -2.5, atol=1e-4)              # hovering at 2.5 m
+    assert children_of_this_process() == []
+
+
+def test_port_in_use_is_a_clear_error(capsys):
+    busy = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    busy.bind(("127.0.0.1", 0))
+    port = busy.getsockname()[1]
+    try:
+        rc = launch("tiltarm", "geometric", "hover", hil_port=port, duration=1.0)
+    finally:
+        busy.close()
+    captured = capsys.readouterr()
+    assert rc == 2
+    assert f"cannot bind udpin:127.0.0.1:{port}" in captured.out
+    assert f"HIL port {port}" in captured.err
+    assert children_of_this_process() == []
+
+
+def test_bad_input_exits_2_without_processes(capsys):
+    with pytest.raises(ValueError, match="unknown scenario"):
+        launch("tiltarm", "geometric", "loop", hil_port=free_udp_port())
+    assert main(["run", "--scenario", "eight"]) == 2          # starts airborne: not for the SITL yet
+    assert "starts in the air" in capsys.readouterr().err
+    assert children_of_this_process() == []
+
+
+def test_process_help():
+    for mod in ("sim", "autopilot"):
+        r = subprocess.run([sys.executable, "-m", mod, "--help"], capture_output=True, text=True, timeout=60)
+        assert r.returncode == 0 and "usage: python -m " + mod in r.stdout
