@@ -14,6 +14,7 @@ import subprocess
 import sys
 import threading
 import time
+from typing import Callable
 
 from autopilot.references import build_reference
 
@@ -26,7 +27,12 @@ def _relay(proc: subprocess.Popen, lines: list[str]) -> None:
 
 def launch(airframe: str, controller: str, scenario: str, hil_port: int = 4560, sensor_rate: float = 250.0,
            control_rate: float = 250.0, speed: float | None = None, duration: float | None = None,
-           log: str | None = None, python: str = sys.executable) -> int:
+           log: str | None = None, python: str = sys.executable,
+           on_running: Callable[[], None] | None = None) -> int:
+    """Run the SITL until the physics has simulated ``duration`` (default: the scenario's).
+
+    ``on_running`` is called once both processes are started (tests use it to act during a run).
+    """
     ref = build_reference(scenario)                # an unknown scenario fails here, before any process
     dur = ref.duration if duration is None else duration
     hil = f"127.0.0.1:{hil_port}"
@@ -79,6 +85,8 @@ def launch(airframe: str, controller: str, scenario: str, hil_port: int = 4560, 
                     return p.returncode or 1
         print(f"tiltsitl: SITL running: physics on udp {hil}, {airframe}, {controller}, {scenario}, "
               f"{'lockstep' if speed is None else f'real time x{speed:g}'}", flush=True)
+        if on_running is not None:
+            on_running()
         codes = [p.wait() for p in procs]
     finally:
         stop()

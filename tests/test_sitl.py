@@ -75,3 +75,82 @@ def test_process_help():
     for mod in ("sim", "autopilot"):
         r = subprocess.run([sys.executable, "-m", mod, "--help"], capture_output=True, text=True, timeout=60)
         assert r.returncode == 0 and "usage: python -m " + mod in r.stdout
+
+
+def _processes_with(token: str) -> list[str]:
+    out = subprocess.run(["ps", "-eo", "pid=,args="], capture_output=True, text=True).stdout
+    return [ln for ln in out.splitlines() if token in ln and "ps -eo" not in ln]
+
+
+def test_sigint_stops_and_reaps_both_processes():
+    import signal
+    port = free_udp_port()
+    proc = subprocess.Popen([sys.executable, "-m", "sim.cli", "run", "--scenario", "poly", "--hil-port", str(port)],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        for line in proc.stdout:                 # wait on the launcher's own message, not on time
+            if "SITL running" in line:
+                break
+        assert _processes_with(f"127.0.0.1:{port}"), "children should be running"
+        proc.send_signal(signal.SIGINT)
+        rest = proc.communicate(timeout=60)[0]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode in (0, 130), rest
+    assert _processes_with(f"127.0.0.1:{port}") == []
+
+
+def test_foreign_and_malformed_datagrams_are_dropped_and_the_flight_unchanged(tmp_path, capsys):
+    """10k junk datagrams (random bytes, truncated and CRC-broken frames, NaN and out-of-range
+    actuator values, other messages) sent to the physics' HIL port during a lockstep hover."""
+    import threading
+    from pymavlink.dialects.v20 import common as mavlink
+    port = free_udp_port()
+    rng = np.random.default_rng(3)
+    mav = mavlink.MAVLink(None, srcSystem=7, srcComponent=1)
+    good = mav.hil_actuator_controls_encode(0, [0.6] * 16, 128, 1).pack(mav)
+    junk = []
+    for k in range(10_000):
+        kind = k % 5
+        if kind == 0:
+            junk.append(rng.bytes(int(rng.integers(1, 120))))
+        elif kind == 1:
+            junk.append(good[: int(rng.integers(1, len(good) - 1))])
+        elif kind == 2:
+            b = bytearray(good)
+            b[-1] ^= 0xFF
+            junk.append(bytes(b))
+        elif kind == 3:
+            junk.append(mav.hil_actuator_controls_encode(0, [float("nan")] * 16, 128, 1).pack(mav))
+        else:
+            junk.append(mav.command_long_encode(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0).pack(mav))
+    stop = threading.Event()
+
+    def spray():
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        i = 0
+        while not stop.is_set() and i < len(junk):
+            try:
+                s.sendto(junk[i], ("127.0.0.1", port))
+            except OSError:
+                pass
+            i += 1
+        s.close()
+
+    log = tmp_path / "sitl.npz"
+    t = threading.Thread(target=spray, daemon=True)
+    try:
+        rc = launch("tiltarm", "geometric", "hover", hil_port=port, sensor_rate=100.0, control_rate=100.0,
+                    log=str(log), on_running=t.start)
+    finally:
+        stop.set()
+        if t.is_alive():
+            t.join()
+    assert rc == 0, capsys.readouterr().out
+    d = np.load(log)
+    assert 1000 < int(d["dropped"]) <= 10_000          # received, counted, dropped
+    _, ref = fly_scenario("hover", "tiltarm", "geometric")
+    idx = np.rint(d["t"] / 1e-3).astype(int)
+    np.testing.assert_allclose(d["x"][:, 0:3], ref.x[idx, 0:3], atol=1e-5)   # the flight did not change
