@@ -29,24 +29,11 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.allocation import Allocator, AllocationError
 from autopilot.control import CONTROLLERS, make_controller
-from autopilot.hil_link import ActuatorMap
+from autopilot.hil_link import ActuatorMap, parse_endpoint
 from autopilot.messages import VehicleState, WrenchSetpoint
 from autopilot.references import REFERENCES, build_reference
 from autopilot.rotation import quat_to_rot
 from params import AirframeError, load_airframe
-
-
-def parse_udpout(url: str) -> tuple[str, int]:
-    parts = url.split(":")
-    if len(parts) != 3 or parts[0] != "udpout":
-        raise ValueError(f"endpoint {url!r}: expected udpout:HOST:PORT")
-    try:
-        port = int(parts[2])
-    except ValueError:
-        raise ValueError(f"endpoint {url!r}: port must be a number") from None
-    if not 0 < port < 65536:
-        raise ValueError(f"endpoint {url!r}: port out of range")
-    return parts[1], port
 
 
 class FlightStack:
@@ -65,7 +52,8 @@ class FlightStack:
                              "starts on the ground")
         self.amap = ActuatorMap.of(self.af)
         self.period_us = int(round(1e6 / rate_hz))
-        self.peer = parse_udpout(hil)
+        _, host, port = parse_endpoint(hil, ("udpout",))
+        self.peer = (host, port)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1" if self.peer[0] in ("127.0.0.1", "localhost") else "0.0.0.0", 0))
         self.mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)

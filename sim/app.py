@@ -25,23 +25,9 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from params import AirframeError, load_airframe
 from sim.dynamics import f, integrate
-from autopilot.hil_link import ActuatorMap, HilError
+from autopilot.hil_link import ActuatorMap, HilError, parse_endpoint
 from sim.hil import sensor_message, truth_message
 from sim.model import initial_state, pack_input, pack_params
-
-
-def parse_endpoint(url: str, kinds=("udpin", "udpout")) -> tuple[str, str, int]:
-    """``udpin:HOST:PORT`` / ``udpout:HOST:PORT`` -> (kind, host, port); ValueError otherwise."""
-    parts = url.split(":")
-    if len(parts) != 3 or parts[0] not in kinds:
-        raise ValueError(f"endpoint {url!r}: expected {' or '.join(k + ':HOST:PORT' for k in kinds)}")
-    try:
-        port = int(parts[2])
-    except ValueError:
-        raise ValueError(f"endpoint {url!r}: port must be a number") from None
-    if not 0 < port < 65536:
-        raise ValueError(f"endpoint {url!r}: port out of range")
-    return parts[0], parts[1], port
 
 
 class PhysicsServer:

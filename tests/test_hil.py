@@ -74,3 +74,12 @@ def test_bad_actuator_values_are_rejected(tiltarm, bad):
     msg = mav.hil_actuator_controls_encode(0, controls, 128, 1)
     with pytest.raises(HilError):
         amap.decode(msg)
+
+
+@pytest.mark.parametrize("url,msg", [("udp:127.0.0.1:4560", "expected udpin"), ("udpin:127.0.0.1:x", "number"),
+                                     ("udpin:127.0.0.1:70000", "out of range"), ("udpin:4560", "expected")])
+def test_bad_endpoints(url, msg):
+    from autopilot.hil_link import parse_endpoint
+    with pytest.raises(ValueError, match=msg):
+        parse_endpoint(url, ("udpin",))
+    assert parse_endpoint("udpin:127.0.0.1:4560", ("udpin",)) == ("udpin", "127.0.0.1", 4560)
