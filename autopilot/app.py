@@ -67,6 +67,21 @@ class FlightStack:
         self.ticks = 0
         self.answered = 0
         self.g = self.af.gravity_m_s2
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        """Compile (or load from cache) the controller's and the allocation's kernels before the
+        link exists: a first sample must not wait on the compiler."""
+        state = VehicleState(t=0.0, position=np.zeros(3), velocity=np.zeros(3),
+                             quaternion=np.array([1.0, 0.0, 0.0, 0.0]), angular_velocity=np.zeros(3))
+        out = self.ctrl.update(state, self.ref.trajectory(0.0))
+        if isinstance(out, WrenchSetpoint):
+            self.alloc.allocate(out.vector)
+        else:
+            self.alloc.from_actuators(out.rotor_speed_rad_s, out.tilt_rad)
+        self.alloc.wrench_from_actuators(self.alloc.trim.rotor_speed_rad_s, self.alloc.trim.tilt_rad)
+        self.amap.encode(self.mav, 0, np.zeros(self.af.n_rotors), np.zeros(self.af.n_tilts), False)
+        self.ctrl.reset()
 
     def heartbeat(self) -> None:
         hb = self.mav.heartbeat_encode(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4,
@@ -166,7 +181,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--rate", type=float, default=250.0, help="control rate in Hz of simulation time (default 250)")
     ap.add_argument("--feedback", choices=["truth"], default="truth", help="state fed back (default: truth)")
     ap.add_argument("--link-timeout", type=float, default=30.0, help="s to wait for the physics (default 30)")
-    ap.add_argument("--idle-timeout", type=float, default=2.0, help="s of silence that ends the run (default 2)")
+    ap.add_argument("--idle-timeout", type=float, default=10.0,
+                    help="s of silence after the link is up that ends the run (default 10)")
     return ap
 
 

@@ -34,7 +34,8 @@ class PhysicsServer:
     """The lockstep / real-time loop around the pure physics."""
 
     def __init__(self, airframe: str, hil: str, physics_rate: float = 1000.0, sensor_rate: float = 250.0,
-                 speed: float | None = None, resend_ms: float = 200.0, start=(0.0, 0.0, 0.0)):
+                 speed: float | None = None, resend_ms: float = 200.0, start=(0.0, 0.0, 0.0),
+                 reply_timeout: float = 10.0):
         self.af = load_airframe(airframe)
         self.p = pack_params(self.af)
         self.amap = ActuatorMap.of(self.af)
@@ -49,6 +50,7 @@ class PhysicsServer:
         self.period_us = int(round(1e6 / sensor_rate))
         self.speed = speed
         self.resend = resend_ms / 1000.0
+        self.reply_timeout = reply_timeout
         kind, host, port = parse_endpoint(hil, ("udpin",))
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
@@ -68,6 +70,15 @@ class PhysicsServer:
         self.samples = 0
         self.log_t: list[float] = []
         self.log_x: list[np.ndarray] = []
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        """Compile (or load from cache) every kernel before the link exists, so that no sample
+        waits on the compiler while the flight stack is counting its timeouts."""
+        xdot = f(0.0, self.x, self.u, self.p)
+        integrate(self.x, self.u, self.dt, 1, self.p)
+        sensor_message(self.mav, 0, self.x, xdot, self.af.gravity_m_s2).pack(self.mav)
+        truth_message(self.mav, 0, self.x).pack(self.mav)
 
     def _datagrams(self, timeout: float):
         self.sock.settimeout(max(timeout, 1e-4))
@@ -128,11 +139,15 @@ class PhysicsServer:
             deadline = (self.resend if self.speed is None else
                         max(0.0, wall0 + (t_us + self.period_us) * 1e-6 / self.speed - time.monotonic()))
             t_wait = time.monotonic() + deadline
+            t_give_up = time.monotonic() + self.reply_timeout
             while not got:
                 data, addr = self._datagrams(t_wait - time.monotonic())
                 if data is None:
                     if self.speed is not None:
                         break                      # real time: keep the last command
+                    if time.monotonic() > t_give_up:
+                        raise TimeoutError(f"the flight stack stopped answering at t = {t_us * 1e-6:.3f} s "
+                                           f"({self.reply_timeout:g} s without a reply)")
                     self.resends += 1
                     self._send_sample(t_us)
                     t_wait = time.monotonic() + self.resend

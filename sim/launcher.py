@@ -87,6 +87,12 @@ def launch(airframe: str, controller: str, scenario: str, hil_port: int = 4560, 
               f"{'lockstep' if speed is None else f'real time x{speed:g}'}", flush=True)
         if on_running is not None:
             on_running()
+        # wait for both; a child that fails stops the other at once (polling process exit)
+        while any(p.poll() is None for p in procs):
+            if any(p.poll() not in (None, 0) for p in procs):
+                stop()
+                break
+            time.sleep(0.05)
         codes = [p.wait() for p in procs]
     finally:
         stop()
