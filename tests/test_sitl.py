@@ -23,10 +23,29 @@ def free_udp_port() -> int:
     return port
 
 
+def _processes() -> list[tuple[int, int, str]]:
+    """(pid, parent pid, command line) of every process, read from /proc (no `ps`: its output
+    width depends on the environment)."""
+    import os
+    out = []
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            with open(f"/proc/{d}/cmdline", "rb") as fh:
+                cmd = fh.read().replace(b"\0", b" ").decode(errors="replace").strip()
+            with open(f"/proc/{d}/stat") as fh:
+                ppid = int(fh.read().rsplit(")", 1)[1].split()[1])
+        except (OSError, ValueError, IndexError):
+            continue
+        out.append((int(d), ppid, cmd))
+    return out
+
+
 def children_of_this_process() -> list[str]:
-    out = subprocess.run(["ps", "-o", "pid=,args=", "--ppid", str(__import__("os").getpid())],
-                         capture_output=True, text=True).stdout
-    return [ln for ln in out.splitlines() if "-m sim" in ln or "-m autopilot" in ln]
+    import os
+    me = os.getpid()
+    return [cmd for pid, ppid, cmd in _processes() if ppid == me and ("-m sim" in cmd or "-m autopilot" in cmd)]
 
 
 def test_lockstep_hover_reproduces_the_in_process_flight(tmp_path, capsys):
@@ -78,8 +97,7 @@ def test_process_help():
 
 
 def _processes_with(token: str) -> list[str]:
-    out = subprocess.run(["ps", "-eo", "pid=,args="], capture_output=True, text=True).stdout
-    return [ln for ln in out.splitlines() if token in ln and "ps -eo" not in ln]
+    return [cmd for _, _, cmd in _processes() if token in cmd and ("-m sim" in cmd or "-m autopilot" in cmd)]
 
 
 def test_sigint_stops_and_reaps_both_processes():
