@@ -1,18 +1,33 @@
 """``python -m autopilot``: the flight-control process of the SITL.
 
-It knows only its *belief* airframe and what arrives over the HIL link. For every sensor sample
-(HIL_SENSOR with the ground-truth ODOMETRY of the same ``time_usec``) it answers one
-HIL_ACTUATOR_CONTROLS stamped with that time: the physics owns time, and this process follows
-it (its logic never reads the wall clock; only the link timeout does). The controller runs at
-``--rate`` on simulation time; between its ticks the last command is repeated.
+It knows only its *belief* airframe and what arrives over its links; its logic never reads the
+wall clock (only the link timeouts do). One UDP socket serves every link, told apart by the
+sender's address:
 
-Feedback: ``--feedback truth`` flies on the ground-truth ODOMETRY (the linear acceleration from
-the accelerometer's specific force, R f + g e3). It is the only source so far; the estimator
-(attitude from the IMU, position from a position source) comes with the rest of the SITL work.
+- **HIL** (``--hil udpout:127.0.0.1:4560``, the physics): each datagram is one sensor sample
+  (``sim.hil``: the position source ODOMETRY on position samples, the ground-truth
+  HIL_STATE_QUATERNION, the HIL_SENSOR). The estimator (``autopilot.estimator``) fuses it; at
+  the control rate (``--rate``, on simulation time) the flight modes (``autopilot.modes``) give
+  a setpoint, the controller a wrench, the allocation the actuators. Every sample is answered
+  with one HIL_ACTUATOR_CONTROLS stamped with its ``time_usec`` (between control ticks the last
+  command is repeated). A sample received twice (the physics re-sent it) gets the same answer
+  again and changes nothing.
+- **GCS and API** (``--gcs udpout:127.0.0.1:14550``, ``--api udpout:127.0.0.1:14540``, PX4's
+  ports: QGroundControl/MAVProxy listen on 14550, MAVSDK on 14540): HEARTBEAT at 1 Hz with
+  PX4 custom modes; LOCAL_POSITION_NED and ATTITUDE (the estimate) at 50 Hz of simulation time;
+  STATUSTEXT for every event and rejection. COMMAND_LONG / COMMAND_INT (COMPONENT_ARM_DISARM,
+  NAV_TAKEOFF, NAV_LAND, DO_SET_MODE) are answered with COMMAND_ACK; SET_POSITION_TARGET_LOCAL_NED
+  and SET_ATTITUDE_TARGET feed OFFBOARD. Target system/component 0 (broadcast) is accepted.
+  NAV_TAKEOFF's param7 is the altitude above home, or (PX4 / QGroundControl / MAVSDK semantics)
+  an AMSL altitude when it lies above the home's AMSL altitude; NaN -> the take-off altitude.
 
-What it flies: ``--scenario NAME``, one of the reference flights of ``autopilot.references``,
-armed from t = 0 and disarmed when the reference says so. Datagrams that are not MAVLink, fail
-their CRC, or are not for this link are dropped and counted.
+Feedback: the estimate (default), or ``--truth``: the ground truth HIL_STATE_QUATERNION (for
+A/B checks; its ~1 cm and 1 cm/s quantization moves the `eight` metrics by < 0.5 %).
+
+``--scenario NAME`` flies one of ``autopilot.references`` from the first sample (armed at once,
+disarmed by the reference's schedule): batch runs and benchmarks. Without it the vehicle waits
+disarmed for a GCS. Datagrams that are not MAVLink, fail their CRC, come from an unknown
+address, are for another system, or carry NaN or unknown messages are dropped and counted.
 """
 
 from __future__ import annotations
@@ -29,129 +44,350 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.allocation import Allocator, AllocationError
 from autopilot.control import CONTROLLERS, make_controller
-from autopilot.hil_link import ActuatorMap, parse_endpoint
+from autopilot.estimator import Estimator, ImuSample, PositionSample
+from autopilot.hil_link import ORIGIN, ActuatorMap, geodetic_to_local, parse_endpoint
 from autopilot.messages import VehicleState, WrenchSetpoint
+from autopilot.modes import (ACCEPTED, DENIED, SELECTABLE, TEMPORARILY_REJECTED, UNSUPPORTED, Commander,
+                             CommanderConfig, Mode, Result, px4_custom_mode)
 from autopilot.references import REFERENCES, build_reference
-from autopilot.rotation import quat_to_rot
+from autopilot.rotation import quat_to_rot, rot_to_euler
 from params import AirframeError, load_airframe
+
+TELEMETRY_PERIOD_US = 20_000        # 50 Hz of simulation time
+HEARTBEAT_PERIOD_US = 1_000_000
+FORCE_DISARM = 21196                # COMPONENT_ARM_DISARM param2 magic (PX4/ArduPilot)
+_HIL_KINDS = ("HIL_SENSOR", "HIL_STATE_QUATERNION", "ODOMETRY", "HEARTBEAT")
+_G0 = 9.80665
+
+
+def _finite(*values) -> bool:
+    return all(math.isfinite(v) for v in values)
 
 
 class FlightStack:
-    def __init__(self, airframe: str, controller: str, scenario: str, hil: str, rate_hz: float = 250.0):
+    def __init__(self, airframe: str, controller: str, hil: str, rate_hz: float = 250.0,
+                 scenario: str | None = None, feedback: str = "estimator", gcs: Sequence[str] = (),
+                 config: CommanderConfig = CommanderConfig(), log: bool = False, local_port: int = 0):
         if not (math.isfinite(rate_hz) and rate_hz > 0):
             raise ValueError(f"--rate must be positive, got {rate_hz!r}")
+        if feedback not in ("estimator", "truth"):
+            raise ValueError(f"feedback must be 'estimator' or 'truth', got {feedback!r}")
         self.af = load_airframe(airframe)
         self.alloc = Allocator(self.af)
-        self.ref = build_reference(scenario)
-        opts = self.ref.options_for(controller)
+        self.ref = build_reference(scenario) if scenario is not None else None
+        opts = self.ref.options_for(controller) if self.ref is not None else {}
         if controller == "loopshaping":
             opts["rate_hz"] = rate_hz
         self.ctrl = make_controller(controller, self.af, self.alloc, **opts)
-        if getattr(self.ctrl, "needs_airborne_start", False) and not self.ref.airborne:
-            raise ValueError(f"controller {controller!r} needs an airborne start; scenario {scenario!r} "
-                             "starts on the ground")
+        if getattr(self.ctrl, "needs_airborne_start", False) and not (self.ref is not None and self.ref.airborne):
+            raise ValueError(f"controller {controller!r} needs an airborne start (a scenario that starts "
+                             "in the air)")
+        self.feedback = feedback
         self.amap = ActuatorMap.of(self.af)
         self.period_us = int(round(1e6 / rate_hz))
+        self.g = self.af.gravity_m_s2
+        self.estimator = Estimator(gravity=self.g)
+        self.commander = Commander(config, self.ref)
         _, host, port = parse_endpoint(hil, ("udpout",))
-        self.peer = (host, port)
+        self.peer = (socket.gethostbyname(host), port)
+        self.gcs_peers = []
+        for url in gcs:
+            _, h, p = parse_endpoint(url, ("udpout",))
+            self.gcs_peers.append((socket.gethostbyname(h), p))
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1" if self.peer[0] in ("127.0.0.1", "localhost") else "0.0.0.0", 0))
+        local = all(a[0].startswith("127.") for a in [self.peer, *self.gcs_peers])
+        try:
+            self.sock.bind(("127.0.0.1" if local else "0.0.0.0", local_port))
+        except OSError as exc:
+            raise ValueError(f"cannot bind the MAVLink port {local_port}: {exc.strerror}") from None
         self.mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
         self.rx = mavlink.MAVLink(None)
         self.rx.robust_parsing = True
         self.next_control_us = 0
-        n_r, n_t = self.af.n_rotors, self.af.n_tilts
-        self.cmd = (np.zeros(n_r), np.zeros(n_t), False)
-        self.pending: dict[int, dict] = {}
+        self.next_telemetry_us = 0
+        self.next_heartbeat_us = 0
+        self.last_t_us = -1
+        self.last_answer = b""
+        self.cmd = (np.zeros(self.af.n_rotors), np.zeros(self.af.n_tilts), False)
+        self.state: VehicleState | None = None
+        self.truth: VehicleState | None = None
+        self._arming_seen = 0
         self.dropped = 0
         self.ticks = 0
         self.answered = 0
-        self.g = self.af.gravity_m_s2
+        self.duplicates = 0
+        self.log = [] if log else None
         self._warm_up()
 
+    # -- set-up -------------------------------------------------------------------------------
     def _warm_up(self) -> None:
-        """Compile (or load from cache) the controller's and the allocation's kernels before the
-        link exists: a first sample must not wait on the compiler."""
+        """Compile (or load from cache) every kernel before the link exists: a first sample
+        must not wait on the compiler while the physics counts its timeouts."""
         state = VehicleState(t=0.0, position=np.zeros(3), velocity=np.zeros(3),
                              quaternion=np.array([1.0, 0.0, 0.0, 0.0]), angular_velocity=np.zeros(3))
-        out = self.ctrl.update(state, self.ref.trajectory(0.0))
+        from autopilot.trajectory import hold
+        out = self.ctrl.update(state, self.ref.trajectory(0.0) if self.ref is not None else hold((0, 0, 0))(0.0))
         if isinstance(out, WrenchSetpoint):
             self.alloc.allocate(out.vector)
         else:
             self.alloc.from_actuators(out.rotor_speed_rad_s, out.tilt_rad)
         self.alloc.wrench_from_actuators(self.alloc.trim.rotor_speed_rad_s, self.alloc.trim.tilt_rad)
         self.amap.encode(self.mav, 0, np.zeros(self.af.n_rotors), np.zeros(self.af.n_tilts), False)
+        est = Estimator(gravity=self.g)
+        imu = ImuSample(0.0, np.array([0.0, 0.0, -self.g]), np.zeros(3), np.array([0.2, 0.0, 0.4]))
+        est.update(imu, PositionSample(0.0, np.zeros(3), np.zeros(3)))
+        est.update(ImuSample(0.004, imu.accel, imu.gyro, imu.mag), PositionSample(0.004, np.zeros(3), np.zeros(3)))
+        est.state()
         self.ctrl.reset()
 
-    def heartbeat(self) -> None:
-        hb = self.mav.heartbeat_encode(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4,
-                                       mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 0, mavlink.MAV_STATE_ACTIVE)
-        self.sock.sendto(hb.pack(self.mav), self.peer)
+    # -- outgoing -----------------------------------------------------------------------------
+    def _to_gcs(self, msg) -> None:
+        if self.gcs_peers:
+            b = msg.pack(self.mav)
+            for p in self.gcs_peers:
+                self.sock.sendto(b, p)
 
-    def _state(self, sensor, odo) -> VehicleState:
-        q = np.array(odo.q, dtype=float)
+    def heartbeat(self, peers) -> None:
+        armed = self.commander.armed
+        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (mavlink.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
+        status = mavlink.MAV_STATE_ACTIVE if armed else mavlink.MAV_STATE_STANDBY
+        b = self.mav.heartbeat_encode(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, base,
+                                      px4_custom_mode(self.commander.mode), status).pack(self.mav)
+        for p in peers:
+            self.sock.sendto(b, p)
+
+    def _telemetry(self, t_us: int) -> None:
+        s = self.state
+        ms = t_us // 1000
+        if t_us >= self.next_heartbeat_us:
+            self.heartbeat(self.gcs_peers)
+            self.next_heartbeat_us = t_us + HEARTBEAT_PERIOD_US
+        if s is not None and t_us >= self.next_telemetry_us:
+            self.next_telemetry_us = t_us + TELEMETRY_PERIOD_US
+            p, v, w = s.position, s.velocity, s.angular_velocity
+            eul = rot_to_euler(quat_to_rot(s.quaternion))
+            self._to_gcs(self.mav.local_position_ned_encode(ms, p[0], p[1], p[2], v[0], v[1], v[2]))
+            self._to_gcs(self.mav.attitude_encode(ms, eul[0], eul[1], eul[2], w[0], w[1], w[2]))
+        self._statustexts()
+
+    def _statustexts(self) -> None:
+        msgs = self.commander.messages
+        while msgs:
+            sev, text = msgs.pop(0)
+            self._to_gcs(self.mav.statustext_encode(sev, text.encode()[:50]))
+
+    # -- the HIL link ----------------------------------------------------------------------------
+    def _truth_state(self, m, sensor) -> VehicleState:
+        q = np.array(m.attitude_quaternion, dtype=float)
         q /= np.linalg.norm(q)
-        r = quat_to_rot(q)
-        f = np.array([sensor.xacc, sensor.yacc, sensor.zacc])
-        return VehicleState(t=odo.time_usec * 1e-6, position=np.array([odo.x, odo.y, odo.z]),
-                            velocity=np.array([odo.vx, odo.vy, odo.vz]), quaternion=q,
-                            angular_velocity=np.array([odo.rollspeed, odo.pitchspeed, odo.yawspeed]),
-                            acceleration=r @ f + np.array([0.0, 0.0, self.g]))
+        f = np.array([m.xacc, m.yacc, m.zacc]) * (_G0 / 1000.0)
+        return VehicleState(t=m.time_usec * 1e-6, position=geodetic_to_local(m.lat, m.lon, m.alt),
+                            velocity=np.array([m.vx, m.vy, m.vz]) * 0.01, quaternion=q,
+                            angular_velocity=np.array([m.rollspeed, m.pitchspeed, m.yawspeed]),
+                            acceleration=quat_to_rot(q) @ f + np.array([0.0, 0.0, self.g]))
 
-    def _control(self, t_us: int, state: VehicleState) -> None:
-        sp = self.ref.trajectory(t_us * 1e-6)
-        out = self.ctrl.update(state, sp)
-        try:
-            if isinstance(out, WrenchSetpoint):
-                a = self.alloc.allocate(out.vector)
-            else:
-                a = self.alloc.from_actuators(out.rotor_speed_rad_s, out.tilt_rad)
-        except AllocationError:
-            return                       # keep the last command: a NaN from a bad sample is not flown
-        thr = a.throttle_pct if sp.armed else np.zeros(self.af.n_rotors)
-        self.cmd = (thr, a.servo_command_rad, sp.armed)
-        self.ticks += 1
-
-    def _answer(self, t_us: int) -> None:
-        thr, servo, armed = self.cmd
-        msg = self.amap.encode(self.mav, t_us, thr, servo, armed)
-        self.sock.sendto(msg.pack(self.mav), self.peer)
-        self.answered += 1
-
-    def handle(self, data: bytes) -> None:
-        try:
-            msgs = self.rx.parse_buffer(data) or []
-        except Exception:
-            self.dropped += 1
-            return
+    def handle_hil(self, msgs) -> None:
+        sensor = truth = pos = None
         for m in msgs:
             kind = m.get_type()
-            if kind not in ("HIL_SENSOR", "ODOMETRY"):
+            if kind not in _HIL_KINDS or m.get_srcSystem() != 1:
+                self.dropped += 1
+            elif kind == "HIL_SENSOR":
+                if _finite(m.xacc, m.yacc, m.zacc, m.xgyro, m.ygyro, m.zgyro, m.xmag, m.ymag, m.zmag):
+                    sensor = m
+                else:
+                    self.dropped += 1
+            elif kind == "HIL_STATE_QUATERNION":
+                if _finite(*m.attitude_quaternion, m.rollspeed, m.pitchspeed, m.yawspeed) and any(m.attitude_quaternion):
+                    truth = m
+                else:
+                    self.dropped += 1
+            elif kind == "ODOMETRY":
+                if _finite(m.x, m.y, m.z, m.vx, m.vy, m.vz):
+                    pos = m
+                else:
+                    self.dropped += 1
+        if sensor is None:
+            return
+        t_us = sensor.time_usec
+        if t_us == self.last_t_us:              # the physics re-sent the sample: same answer
+            self.duplicates += 1
+            self.sock.sendto(self.last_answer, self.peer)
+            return
+        if t_us < self.last_t_us:
+            self.dropped += 1
+            return
+        self.last_t_us = t_us
+        t = t_us * 1e-6
+        imu = ImuSample(t, np.array([sensor.xacc, sensor.yacc, sensor.zacc]),
+                        np.array([sensor.xgyro, sensor.ygyro, sensor.zgyro]),
+                        np.array([sensor.xmag, sensor.ymag, sensor.zmag]))
+        psample = (PositionSample(t, np.array([pos.x, pos.y, pos.z]), np.array([pos.vx, pos.vy, pos.vz]))
+                   if pos is not None and pos.time_usec == t_us else None)
+        try:
+            self.estimator.update(imu, psample)
+        except ValueError:
+            self.dropped += 1
+        self.truth = self._truth_state(truth, sensor) if truth is not None and truth.time_usec == t_us else None
+        if self.feedback == "truth":
+            self.state = self.truth
+            if self.state is not None:
+                self.commander.position_received(t)
+        else:
+            self.state = self.estimator.state() if self.estimator.initialized else None
+            if psample is not None and self.state is not None:
+                self.commander.position_received(t)
+        if t_us >= self.next_control_us and self.state is not None:
+            self._control(t, self.state)
+            self.next_control_us = t_us + self.period_us
+        thr, servo, armed = self.cmd
+        self.last_answer = self.amap.encode(self.mav, t_us, thr, servo, armed).pack(self.mav)
+        self.sock.sendto(self.last_answer, self.peer)
+        self.answered += 1
+        self._telemetry(t_us)
+
+    def _control(self, t: float, state: VehicleState) -> None:
+        com = self.commander
+        if self.ref is not None and self.ticks == 0 and com.mode is Mode.DISARMED:
+            com.start_trajectory(t, arm=True, state=state)
+        out = com.step(t, state)
+        if com.arming_count != self._arming_seen:            # a new arming: fresh controller state
+            self._arming_seen = com.arming_count
+            self.ctrl.reset()
+        n_r, n_t = self.af.n_rotors, self.af.n_tilts
+        if out.idle:
+            self.ctrl.reset()
+            self.cmd = (np.zeros(n_r), np.zeros(n_t), out.armed)
+        else:
+            u = self.ctrl.update(state, out.setpoint)
+            try:
+                if isinstance(u, WrenchSetpoint):
+                    a = self.alloc.allocate(u.vector)
+                else:
+                    a = self.alloc.from_actuators(u.rotor_speed_rad_s, u.tilt_rad)
+            except AllocationError:
+                return                   # keep the last command: a NaN from a bad sample is not flown
+            self.cmd = (a.throttle_pct, a.servo_command_rad, True)
+        self.ticks += 1
+        if self.log is not None:
+            tr = self.truth
+            sp = out.setpoint
+            self.log.append((t, com.mode.value, state.position, state.velocity, state.quaternion,
+                             np.full(3, np.nan) if tr is None else tr.position,
+                             np.full(4, np.nan) if tr is None else tr.quaternion,
+                             sp.position, sp.rotation, self.cmd[0], self.cmd[1], self.cmd[2]))
+
+    # -- the GCS link -------------------------------------------------------------------------------
+    def _for_us(self, m) -> bool:
+        ts = getattr(m, "target_system", 0)
+        tc = getattr(m, "target_component", 0)
+        return ts in (0, 1) and tc in (0, 1)
+
+    def handle_gcs(self, msgs, addr) -> None:
+        t = max(self.last_t_us, 0) * 1e-6
+        for m in msgs:
+            kind = m.get_type()
+            if kind == "HEARTBEAT":
+                continue
+            if not self._for_us(m):
                 self.dropped += 1
                 continue
-            values = [getattr(m, k) for k in (("xacc", "yacc", "zacc", "xgyro", "ygyro", "zgyro")
-                                             if kind == "HIL_SENSOR" else ("x", "y", "z", "vx", "vy", "vz"))]
-            if not all(math.isfinite(v) for v in values):
+            if kind == "COMMAND_LONG":
+                res = self._command(t, m.command, (m.param1, m.param2, m.param3, m.param4, m.param5,
+                                                   m.param6, m.param7))
+            elif kind == "COMMAND_INT":
+                res = self._command(t, m.command, (m.param1, m.param2, m.param3, m.param4, m.x, m.y, m.z))
+            elif kind == "SET_POSITION_TARGET_LOCAL_NED":
+                self._position_target(t, m)
+                continue
+            elif kind == "SET_ATTITUDE_TARGET":
+                self._attitude_target(t, m)
+                continue
+            else:
                 self.dropped += 1
                 continue
-            slot = self.pending.setdefault(m.time_usec, {})
-            slot[kind] = m
-            if len(slot) == 2:
-                t_us = m.time_usec
-                del self.pending[t_us]
-                for old in [k for k in self.pending if k < t_us]:
-                    del self.pending[old]
-                if t_us >= self.next_control_us:
-                    self._control(t_us, self._state(slot["HIL_SENSOR"], slot["ODOMETRY"]))
-                    self.next_control_us = t_us + self.period_us
-                self._answer(t_us)
+            ack = self.mav.command_ack_encode(m.command, res.code, 0, 0, m.get_srcSystem(), m.get_srcComponent())
+            self.sock.sendto(ack.pack(self.mav), addr)
+        self._statustexts()
+
+    def _command(self, t: float, cmd: int, p: tuple) -> Result:
+        com = self.commander
+        if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
+            if p[0] == 1.0:
+                return com.arm(t, self.state)
+            if p[0] == 0.0:
+                return com.disarm(t, force=p[1] == FORCE_DISARM)
+            return self._reject(DENIED, f"arm/disarm: param1 must be 0 or 1, got {p[0]:g}")
+        if cmd == mavlink.MAV_CMD_NAV_TAKEOFF:
+            alt = p[6]
+            if math.isfinite(alt) and com.home is not None:
+                home_amsl = ORIGIN[2] - float(com.home[2])
+                if alt > home_amsl:                     # PX4 semantics: AMSL
+                    alt -= home_amsl
+            return com.takeoff(t, alt)
+        if cmd == mavlink.MAV_CMD_NAV_LAND:
+            return com.land(t)
+        if cmd == mavlink.MAV_CMD_DO_SET_MODE:
+            if not (_finite(p[0], p[1], p[2]) and int(p[0]) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED):
+                return self._reject(DENIED, "set mode: custom mode flag required (PX4 modes)")
+            key = (int(p[1]), int(p[2]) if int(p[1]) == 4 else 0)
+            if key not in SELECTABLE:
+                return self._reject(UNSUPPORTED, f"set mode: PX4 mode {key[0]}/{key[1]} not supported")
+            return com.set_mode(t, SELECTABLE[key])
+        return self._reject(UNSUPPORTED, f"command {cmd} not supported")
+
+    def _reject(self, code: int, text: str) -> Result:
+        self.commander._say(4, text)
+        return Result(code, text)
+
+    def _position_target(self, t: float, m) -> None:
+        mask = m.type_mask
+        if m.coordinate_frame != mavlink.MAV_FRAME_LOCAL_NED:
+            self._reject(DENIED, f"position target: frame {m.coordinate_frame} not LOCAL_NED")
+            return
+        if mask & 0b111:
+            self._reject(UNSUPPORTED, "position target: x, y, z required")
+            return
+        vel = None if mask & 0b111000 else (m.vx, m.vy, m.vz)
+        acc = None if mask & 0b111000000 else (m.afx, m.afy, m.afz)
+        yaw = None if mask & 1024 else m.yaw
+        self.commander.offboard_position(t, (m.x, m.y, m.z), vel, acc, yaw)
+
+    def _attitude_target(self, t: float, m) -> None:
+        mask = m.type_mask
+        if mask & 128:
+            self._reject(UNSUPPORTED, "attitude target: the quaternion is required")
+            return
+        rates = None if mask & 0b111 else (m.body_roll_rate, m.body_pitch_rate, m.body_yaw_rate)
+        self.commander.offboard_attitude(t, m.q, rates)
+
+    # -- the loop ---------------------------------------------------------------------------------
+    def handle(self, data: bytes, addr) -> None:
+        hil = addr == self.peer
+        if not hil and addr not in self.gcs_peers:
+            self.dropped += 1                 # not one of our links
+            return
+        try:
+            msgs = self.rx.parse_buffer(data) or []
+        except Exception:                     # pymavlink raises on some malformed frames
+            self.dropped += 1
+            return
+        good = [m for m in msgs if m.get_type() != "BAD_DATA"]
+        if len(good) != len(msgs):
+            self.dropped += len(msgs) - len(good)
+        if not good:
+            return
+        if hil:
+            self.handle_hil(good)
+        else:
+            self.handle_gcs(good, addr)
 
     def run(self, link_timeout: float, idle_timeout: float) -> None:
         linked = False
         t_start = time.monotonic()      # wall clock only for the link timeouts
         last_rx = t_start
+        self.sock.settimeout(0.2)
         while True:
-            self.sock.settimeout(0.2)
             try:
                 data, addr = self.sock.recvfrom(4096)
             except socket.timeout:
@@ -159,43 +395,65 @@ class FlightStack:
                 if not linked:
                     if now - t_start > link_timeout:
                         raise TimeoutError(f"no physics on {self.peer[0]}:{self.peer[1]} within {link_timeout:g} s")
-                    self.heartbeat()
+                    self.heartbeat([self.peer, *self.gcs_peers])
                     continue
                 if now - last_rx > idle_timeout:
                     return               # the physics stopped sending: the run is over
                 continue
-            if addr != self.peer:
-                self.dropped += 1
-                continue
-            linked = True
-            last_rx = time.monotonic()
-            self.handle(data)
+            if addr == self.peer:
+                linked = True
+                last_rx = time.monotonic()
+            self.handle(data, addr)
+
+    def save_log(self, path: str) -> None:
+        cols = list(zip(*self.log)) if self.log else [[]] * 12
+        names = ("t", "mode", "position", "velocity", "quaternion", "truth_position", "truth_quaternion",
+                 "setpoint_position", "setpoint_rotation", "throttle_pct", "tilt_cmd_rad", "armed")
+        np.savez_compressed(path, **{n: np.array(c) for n, c in zip(names, cols)}, dropped=self.dropped,
+                            duplicates=self.duplicates, airframe=np.array(self.af.name))
 
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m autopilot", description="tiltsitl flight-control process.")
     ap.add_argument("--airframe", default="tiltarm", help="belief airframe name or file (default: tiltarm)")
     ap.add_argument("--controller", default="geometric", help=", ".join(CONTROLLERS))
-    ap.add_argument("--scenario", default="hover", help=", ".join(REFERENCES))
+    ap.add_argument("--scenario", help="fly this reference from the first sample (" + ", ".join(REFERENCES)
+                    + "); without it, wait for a GCS")
     ap.add_argument("--hil", default="udpout:127.0.0.1:4560", help="physics endpoint (default: udpout:127.0.0.1:4560)")
+    ap.add_argument("--gcs", action="append", default=[], metavar="udpout:HOST:PORT",
+                    help="a ground station / API endpoint (repeatable; PX4: 14550 GCS, 14540 MAVSDK)")
     ap.add_argument("--rate", type=float, default=250.0, help="control rate in Hz of simulation time (default 250)")
-    ap.add_argument("--feedback", choices=["truth"], default="truth", help="state fed back (default: truth)")
+    fb = ap.add_mutually_exclusive_group()
+    fb.add_argument("--feedback", choices=["estimator", "truth"], default="estimator",
+                    help="state fed back (default: estimator)")
+    fb.add_argument("--truth", action="store_const", const="truth", dest="feedback",
+                    help="fly on the ground truth (same as --feedback truth)")
+    ap.add_argument("--local-port", type=int, default=0,
+                    help="local UDP port every link sends from and listens on (default: any free port)")
+    ap.add_argument("--takeoff-alt", type=float, default=2.5, help="NAV_TAKEOFF altitude without one, m (default 2.5)")
     ap.add_argument("--link-timeout", type=float, default=30.0, help="s to wait for the physics (default 30)")
     ap.add_argument("--idle-timeout", type=float, default=10.0,
                     help="s of silence after the link is up that ends the run (default 10)")
+    ap.add_argument("--log", metavar="FILE.npz", help="write estimate, truth, setpoints and commands per control tick")
     return ap
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        fs = FlightStack(args.airframe, args.controller, args.scenario, args.hil, args.rate)
-    except (ValueError, AirframeError, AllocationError) as exc:
+        if not (math.isfinite(args.takeoff_alt) and 0.5 <= args.takeoff_alt <= 100.0):
+            raise ValueError(f"--takeoff-alt must be in [0.5, 100] m, got {args.takeoff_alt!r}")
+        fs = FlightStack(args.airframe, args.controller, args.hil, args.rate, args.scenario, args.feedback,
+                         args.gcs, CommanderConfig(takeoff_alt_m=args.takeoff_alt), log=bool(args.log),
+                         local_port=args.local_port)
+    except (ValueError, AirframeError, AllocationError, OSError) as exc:
         print(f"autopilot: error: {exc}", file=sys.stderr)
         return 2
     try:
-        print(f"autopilot: {fs.af.name}, {args.controller} at {args.rate:g} Hz, scenario {args.scenario}, "
-              f"HIL to {args.hil}", flush=True)
+        print(f"autopilot: {fs.af.name}, {args.controller} at {args.rate:g} Hz on the {args.feedback}, "
+              f"{'scenario ' + args.scenario if args.scenario else 'waiting for a GCS'}, HIL to {args.hil}"
+              + "".join(f", GCS to {g}" for g in args.gcs)
+              + f", local port {fs.sock.getsockname()[1]}", flush=True)
         fs.run(args.link_timeout, args.idle_timeout)
     except TimeoutError as exc:
         print(f"autopilot: error: {exc}", file=sys.stderr)
@@ -204,6 +462,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         pass
     finally:
         fs.sock.close()
+        if args.log:
+            fs.save_log(args.log)
     print(f"autopilot: {fs.answered} samples answered, {fs.ticks} control ticks, {fs.dropped} dropped", flush=True)
     return 0
 

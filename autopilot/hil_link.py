@@ -4,10 +4,18 @@
 ``controls[0:R]`` motor throttles in [0, 1], ``controls[R:R+T]`` tilt commands in [-1, 1] mapped
 linearly onto each servo's [min, max]; ``mode`` has MAV_MODE_FLAG_SAFETY_ARMED when armed;
 ``flags`` bit 0 = lockstep. The physics decodes with the same map (``sim.hil``).
+
+Ground truth arrives as HIL_STATE_QUATERNION, whose position is geodetic (lat/lon 1e-7 deg,
+altitude mm): :func:`local_to_geodetic` / :func:`geodetic_to_local` convert about the local
+origin :data:`ORIGIN` (PX4's default SITL home) with a flat-earth (equirectangular) projection,
+exact to well under a millimetre over the few hundred metres a SITL flies. The quantization of
+the message (about 1 cm horizontally, 1 cm/s) moves the `eight` metrics by < 0.5 % (measured
+in-process with the same quantization).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,6 +24,25 @@ from pymavlink.dialects.v20 import common as mavlink
 from params import Airframe
 
 LOCKSTEP_FLAG = 1
+#: local origin (lat deg, lon deg, alt m AMSL): PX4's default SITL home (Zurich)
+ORIGIN = (47.397742, 8.545594, 488.0)
+EARTH_RADIUS_M = 6_371_000.0
+
+
+def local_to_geodetic(n: float, e: float, d: float, origin=ORIGIN) -> tuple[int, int, int]:
+    """NED metres about ``origin`` -> (lat 1e-7 deg, lon 1e-7 deg, alt mm AMSL), as MAVLink ints."""
+    lat0, lon0, alt0 = origin
+    lat = lat0 + math.degrees(n / EARTH_RADIUS_M)
+    lon = lon0 + math.degrees(e / (EARTH_RADIUS_M * math.cos(math.radians(lat0))))
+    return int(round(lat * 1e7)), int(round(lon * 1e7)), int(round((alt0 - d) * 1000.0))
+
+
+def geodetic_to_local(lat_e7: int, lon_e7: int, alt_mm: int, origin=ORIGIN) -> np.ndarray:
+    """Inverse of :func:`local_to_geodetic`: NED metres about ``origin``."""
+    lat0, lon0, alt0 = origin
+    n = math.radians(lat_e7 * 1e-7 - lat0) * EARTH_RADIUS_M
+    e = math.radians(lon_e7 * 1e-7 - lon0) * EARTH_RADIUS_M * math.cos(math.radians(lat0))
+    return np.array([n, e, alt0 - alt_mm * 1e-3])
 
 
 class HilError(ValueError):

@@ -1,8 +1,10 @@
 """``python -m sim``: the physics process of the SITL.
 
-It owns simulation time. Lockstep (default): for each sensor sample at time t it sends
-HIL_SENSOR and the ground-truth ODOMETRY to the flight stack, waits for the HIL_ACTUATOR_CONTROLS
-stamped t, then integrates the physics to the next sample. A reply that does not come within
+It owns simulation time. Lockstep (default): for each sensor sample at time t it sends one
+datagram (``sim.hil``: the position source ODOMETRY on position samples, the ground-truth
+HIL_STATE_QUATERNION, the HIL_SENSOR) to the flight stack, waits for the HIL_ACTUATOR_CONTROLS
+stamped t, then integrates the physics to the next sample. Sensor noise (``sim.sensors``) comes
+from a generator seeded with ``--seed``. A reply that does not come within
 ``--resend-ms`` makes it send the sample again (a lost datagram never stalls the loop silently;
 resends are counted). With ``--speed X`` it paces itself to the wall clock times X instead and
 keeps the last actuator command when a reply is late.
@@ -14,6 +16,7 @@ actuator values are dropped and counted; the counters are printed at exit and wr
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import socket
 import sys
@@ -26,8 +29,11 @@ from pymavlink.dialects.v20 import common as mavlink
 from params import AirframeError, load_airframe
 from sim.dynamics import f, integrate
 from autopilot.hil_link import ActuatorMap, HilError, parse_endpoint
-from sim.hil import sensor_message, truth_message
+from sim.hil import position_message, sensor_message, truth_message
 from sim.model import initial_state, pack_input, pack_params
+from sim.scenarios import DISTURBANCES, build_scenario
+from sim.sensors import NoiseSpec, Sensors
+from autopilot.allocation import Allocator
 
 
 class PhysicsServer:
@@ -35,15 +41,25 @@ class PhysicsServer:
 
     def __init__(self, airframe: str, hil: str, physics_rate: float = 1000.0, sensor_rate: float = 250.0,
                  speed: float | None = None, resend_ms: float = 200.0, start=(0.0, 0.0, 0.0),
-                 reply_timeout: float = 10.0):
-        self.af = load_airframe(airframe)
+                 reply_timeout: float = 10.0, position_rate: float = 50.0, seed: int = 0,
+                 noise: str = "default", inertia_scale: float = 1.0, start_from: str | None = None,
+                 disturbance: str | None = None):
+        af = load_airframe(airframe)
+        if not (math.isfinite(inertia_scale) and 0.2 <= inertia_scale <= 5.0):
+            raise ValueError(f"--inertia-scale must be in [0.2, 5], got {inertia_scale!r}")
+        if inertia_scale != 1.0:
+            af = dataclasses.replace(af, inertia_kg_m2=np.asarray(af.inertia_kg_m2) * inertia_scale)
+        self.af = af
         self.p = pack_params(self.af)
         self.amap = ActuatorMap.of(self.af)
-        ratio = physics_rate / sensor_rate
-        self.sub = int(round(ratio))
-        if self.sub < 1 or abs(ratio - self.sub) > 1e-9:
-            raise ValueError(f"physics rate {physics_rate:g} Hz must be a whole multiple of the sensor "
-                             f"rate {sensor_rate:g} Hz")
+        self.sub = _whole_ratio(physics_rate, sensor_rate, "physics", "sensor")
+        self.pos_every = _whole_ratio(sensor_rate, position_rate, "sensor", "position")
+        self.sensors = Sensors(NoiseSpec.named(noise), np.random.default_rng(seed), self.af.gravity_m_s2)
+        self.disturbance = None
+        if disturbance is not None:
+            if disturbance not in DISTURBANCES:
+                raise ValueError(f"unknown disturbance {disturbance!r}: expected one of {', '.join(DISTURBANCES)}")
+            self.disturbance = DISTURBANCES[disturbance]
         if speed is not None and not 0.1 <= speed <= 50.0:
             raise ValueError(f"--speed must be in [0.1, 50], got {speed:g}")
         self.dt = 1.0 / physics_rate
@@ -62,12 +78,24 @@ class PhysicsServer:
         self.rx = mavlink.MAVLink(None)
         self.rx.robust_parsing = True
         self.peer = None
-        self.x = initial_state(self.p, position=start)
-        n_t = self.af.n_tilts
-        self.u = pack_input(self.p, np.zeros(self.af.n_rotors), np.zeros(n_t), armed=False)
+        self.thr = np.zeros(self.af.n_rotors)
+        self.tilt = np.zeros(self.af.n_tilts)
+        self.armed = False
+        if start_from is not None:
+            scenario = build_scenario(start_from)
+            alloc = Allocator(self.af)             # the truth's own trim, for an airborne start
+            self.x = scenario.initial_state(self.p, alloc)
+            if scenario.airborne:                  # hold the trim until the first command
+                trim = alloc.trim
+                self.thr, self.tilt, self.armed = trim.throttle_pct, trim.tilt_rad, True
+        else:
+            self.x = initial_state(self.p, position=start)
+        self.u = pack_input(self.p, self.thr, self.tilt, armed=self.armed)
         self.dropped = 0
         self.resends = 0
         self.samples = 0
+        self.lateness: list[float] = []
+        self.t_now = 0.0
         self.log_t: list[float] = []
         self.log_x: list[np.ndarray] = []
         self._warm_up()
@@ -77,8 +105,7 @@ class PhysicsServer:
         waits on the compiler while the flight stack is counting its timeouts."""
         xdot = f(0.0, self.x, self.u, self.p)
         integrate(self.x, self.u, self.dt, 1, self.p)
-        sensor_message(self.mav, 0, self.x, xdot, self.af.gravity_m_s2).pack(self.mav)
-        truth_message(self.mav, 0, self.x).pack(self.mav)
+        self._sample_bytes(0, np.random.default_rng(0))
 
     def _datagrams(self, timeout: float):
         self.sock.settimeout(max(timeout, 1e-4))
@@ -108,11 +135,19 @@ class PhysicsServer:
             self.dropped += 1
         raise TimeoutError(f"no flight stack said HEARTBEAT within {timeout:g} s")
 
-    def _send_sample(self, t_us: int) -> None:
+    def _sample_bytes(self, k: int, rng: np.random.Generator | None = None) -> bytes:
+        """The datagram of sample k (see ``sim.hil``); ``rng`` replaces the run's generator
+        (the warm-up must not consume the seeded draws)."""
+        t_us = k * self.period_us
         xdot = f(0.0, self.x, self.u, self.p)
-        for m in (sensor_message(self.mav, t_us, self.x, xdot, self.af.gravity_m_s2),
-                  truth_message(self.mav, t_us, self.x)):
-            self.sock.sendto(m.pack(self.mav), self.peer)
+        sensors = self.sensors if rng is None else Sensors(self.sensors.spec, rng, self.af.gravity_m_s2)
+        parts = []
+        if k % self.pos_every == 0:
+            pos, vel = sensors.position(self.x)
+            parts.append(position_message(self.mav, t_us, pos, vel).pack(self.mav))
+        parts.append(truth_message(self.mav, t_us, self.x, xdot, self.af.gravity_m_s2).pack(self.mav))
+        parts.append(sensor_message(self.mav, t_us, sensors.imu(self.x, xdot)).pack(self.mav))
+        return b"".join(parts)
 
     def _apply(self, msg) -> bool:
         try:
@@ -120,7 +155,9 @@ class PhysicsServer:
         except HilError:
             self.dropped += 1
             return False
-        self.u = pack_input(self.p, thr, tilt, armed)
+        self.thr, self.tilt, self.armed = thr, tilt, armed
+        force, torque = self.disturbance(self.t_now) if self.disturbance is not None else ((0, 0, 0), (0, 0, 0))
+        self.u = pack_input(self.p, thr, tilt, armed, force, torque)
         return True
 
     def run(self, duration: float) -> None:
@@ -128,12 +165,18 @@ class PhysicsServer:
         wall0 = time.monotonic()
         for k in range(n_samples):
             t_us = k * self.period_us
+            if self.disturbance is not None:
+                force, torque = self.disturbance(t_us * 1e-6)
+                self.u = pack_input(self.p, self.thr, self.tilt, self.armed, force, torque)
             if self.speed is not None:
                 delay = wall0 + t_us * 1e-6 / self.speed - time.monotonic()
                 if delay > 0:
                     time.sleep(delay)
-            self._send_sample(t_us)
-            self.log_t.append(t_us * 1e-6)
+                self.lateness.append(max(0.0, -delay))
+            sample = self._sample_bytes(k)
+            self.sock.sendto(sample, self.peer)
+            self.t_now = t_us * 1e-6
+            self.log_t.append(self.t_now)
             self.log_x.append(self.x.copy())
             got = False
             deadline = (self.resend if self.speed is None else
@@ -149,19 +192,31 @@ class PhysicsServer:
                         raise TimeoutError(f"the flight stack stopped answering at t = {t_us * 1e-6:.3f} s "
                                            f"({self.reply_timeout:g} s without a reply)")
                     self.resends += 1
-                    self._send_sample(t_us)
+                    self.sock.sendto(sample, self.peer)
                     t_wait = time.monotonic() + self.resend
                     continue
                 if addr != self.peer:
                     self.dropped += 1
                     continue
                 for m in self._parse(data):
-                    if m.get_type() == "HIL_ACTUATOR_CONTROLS" and m.time_usec == t_us:
+                    kind = m.get_type()
+                    if m.get_srcSystem() != 1 or kind not in ("HEARTBEAT", "HIL_ACTUATOR_CONTROLS"):
+                        self.dropped += 1          # another system, or not a message of this link
+                    elif kind == "HIL_ACTUATOR_CONTROLS" and m.time_usec == t_us:
                         got = self._apply(m) or got
-                    elif m.get_type() not in ("HEARTBEAT", "HIL_ACTUATOR_CONTROLS"):
-                        self.dropped += 1
             self.x, _ = integrate(self.x, self.u, self.dt, self.sub, self.p)
             self.samples += 1
+
+
+def _whole_ratio(fast: float, slow: float, fast_name: str, slow_name: str) -> int:
+    if not (math.isfinite(fast) and math.isfinite(slow) and fast > 0 and slow > 0):
+        raise ValueError(f"the {fast_name} and {slow_name} rates must be positive, got {fast!r} and {slow!r}")
+    ratio = fast / slow
+    n = int(round(ratio))
+    if n < 1 or abs(ratio - n) > 1e-9:
+        raise ValueError(f"the {fast_name} rate {fast:g} Hz must be a whole multiple of the {slow_name} "
+                         f"rate {slow:g} Hz")
+    return n
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -169,7 +224,16 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--airframe", default="tiltarm", help="truth airframe name or file (default: tiltarm)")
     ap.add_argument("--hil", default="udpin:127.0.0.1:4560", help="HIL endpoint (default: udpin:127.0.0.1:4560)")
     ap.add_argument("--physics-rate", type=float, default=1000.0, help="Hz (default 1000)")
-    ap.add_argument("--sensor-rate", type=float, default=250.0, help="Hz (default 250)")
+    ap.add_argument("--sensor-rate", type=float, default=250.0, help="IMU / lockstep exchange rate, Hz (default 250)")
+    ap.add_argument("--position-rate", type=float, default=50.0, help="position source rate, Hz (default 50)")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the sensor-noise generator (default 0)")
+    ap.add_argument("--noise", choices=["default", "off"], default="default",
+                    help="sensor noise: Table 4.1 + IMU defaults, or none (default: default)")
+    ap.add_argument("--inertia-scale", type=float, default=1.0,
+                    help="scale the truth inertia (model-mismatch experiments; default 1)")
+    ap.add_argument("--start-from", metavar="SCENARIO",
+                    help="initial state of a scenario (position, attitude, airborne trim) instead of --start")
+    ap.add_argument("--disturbance", help="external disturbance schedule (thesis section 4.3: 'disturbance')")
     mode = ap.add_mutually_exclusive_group()
     mode.add_argument("--lockstep", action="store_true", help="wait for each actuator reply (default)")
     mode.add_argument("--speed", type=float, help="real time times SPEED (0.1-50) instead of lockstep")
@@ -187,7 +251,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         if not (math.isfinite(args.duration) and args.duration > 0):
             raise ValueError(f"--duration must be positive, got {args.duration!r}")
         srv = PhysicsServer(args.airframe, args.hil, args.physics_rate, args.sensor_rate, args.speed,
-                            start=tuple(args.start))
+                            start=tuple(args.start), position_rate=args.position_rate, seed=args.seed,
+                            noise=args.noise, inertia_scale=args.inertia_scale, start_from=args.start_from,
+                            disturbance=args.disturbance)
     except (ValueError, AirframeError) as exc:
         print(f"sim: error: {exc}", file=sys.stderr)
         return 2
@@ -205,7 +271,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         srv.sock.close()
         if args.log and srv.log_x:
             np.savez_compressed(args.log, t=np.array(srv.log_t), x=np.array(srv.log_x),
-                                airframe=np.array(srv.af.name), dropped=srv.dropped, resends=srv.resends)
+                                airframe=np.array(srv.af.name), dropped=srv.dropped, resends=srv.resends,
+                                lateness_s=np.array(srv.lateness))
     print(f"sim: {srv.samples} samples, {srv.resends} resends, {srv.dropped} datagrams dropped", flush=True)
     return 0
 

@@ -219,9 +219,11 @@ def _cmd_design(args: argparse.Namespace) -> int:
 def _cmd_run(args: argparse.Namespace) -> int:
     from sim.launcher import launch
 
+    gcs = [u for u in (args.gcs, args.api) if u]
     return launch(airframe=args.airframe, controller=args.controller, scenario=args.scenario,
                   hil_port=args.hil_port, sensor_rate=args.sensor_rate, control_rate=args.rate,
-                  speed=args.speed, duration=args.duration, log=args.log)
+                  speed=args.speed, duration=args.duration, log=args.log, gcs=gcs, seed=args.seed,
+                  noise=args.noise, truth=args.truth, autopilot_log=args.autopilot_log)
 
 
 def _cmd_results(args: argparse.Namespace) -> int:
@@ -283,11 +285,13 @@ def build_parser() -> argparse.ArgumentParser:
     p_run = sub.add_parser("run", help="start the SITL: physics and flight-control processes over MAVLink",
                            description="Start `python -m sim` (physics, owns time) and `python -m autopilot` "
                                        "(flight control) linked by MAVLink HIL messages over UDP on 127.0.0.1, "
-                                       "fly SCENARIO, stop both. Lockstep by default; --speed X paces the "
-                                       "physics to the wall clock times X. Ctrl-C stops and reaps both.")
+                                       "fly SCENARIO (or wait for a GCS on --gcs / --api), stop both. Lockstep "
+                                       "by default; --speed X paces the physics to the wall clock times X. "
+                                       "Ctrl-C stops and reaps both.")
     p_run.add_argument("--airframe", default="tiltarm", help="airframe (truth and belief; default: tiltarm)")
     p_run.add_argument("--controller", default="geometric", help="flight controller (default: geometric)")
-    p_run.add_argument("--scenario", default="hover", help="reference flight (default: hover)")
+    p_run.add_argument("--scenario", help="fly this reference flight from t = 0 (default: none, a GCS "
+                       "flies the vehicle)")
     mode = p_run.add_mutually_exclusive_group()
     mode.add_argument("--lockstep", action="store_true", help="lockstep (the default)")
     mode.add_argument("--speed", type=float, help="real time times SPEED (0.1-50)")
@@ -296,6 +300,13 @@ def build_parser() -> argparse.ArgumentParser:
     p_run.add_argument("--rate", type=float, default=250.0, help="control rate in Hz (default 250)")
     p_run.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
     p_run.add_argument("--log", metavar="FILE.npz", help="the physics writes its truth states here")
+    p_run.add_argument("--autopilot-log", metavar="FILE.npz",
+                       help="the flight stack writes estimate, truth, setpoints and commands here")
+    p_run.add_argument("--gcs", metavar="udpout:HOST:PORT", help="ground station link (PX4: udpout:127.0.0.1:14550)")
+    p_run.add_argument("--api", metavar="udpout:HOST:PORT", help="API / offboard link (PX4: udpout:127.0.0.1:14540)")
+    p_run.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
+    p_run.add_argument("--noise", choices=["default", "off"], default="default", help="sensor noise (default: default)")
+    p_run.add_argument("--truth", action="store_true", help="fly on the ground truth instead of the estimate")
     p_run.set_defaults(func=_cmd_run)
 
     p_des = sub.add_parser("design", help="print the loop-shaping design of an airframe",

@@ -1,34 +1,37 @@
 """The hardware-in-the-loop link between the physics and the flight stack: MAVLink messages.
 
-Pure encode/decode (no sockets): pymavlink's ``MAVLink`` object packs and parses bytes.
+Pure encode (no sockets): pymavlink's ``MAVLink`` object packs bytes. Physics -> flight stack,
+for each sensor sample at time ``t`` (microseconds of simulation time), all in **one datagram**
+(as PX4's MAVLink module bundles messages into a UDP packet), in this order:
 
-Physics -> flight stack, once per sensor sample (time ``t`` in microseconds of simulation time):
-
-- ``HIL_SENSOR``: accelerometer = specific force in body FRD, R^T (a - g e3) (m/s^2; -9.81 on z at
-  rest), gyro = body rates (rad/s), magnetometer = the world field rotated into the body (gauss),
-  barometer from the ISA atmosphere (abs pressure hPa, pressure altitude m, temperature degC);
-  ``fields_updated`` has bits 0-12 set.
-- ``ODOMETRY`` (frame LOCAL_NED, velocity frame LOCAL_NED, ``estimator_type`` NAIVE): the ground
-  truth pose, NED velocity and body rates in float precision (HIL_STATE_QUATERNION carries
-  velocity in cm/s, too coarse for a truth feed).
+1. ``ODOMETRY`` - the **position source**, only on position samples (50 Hz by default): a
+   motion-capture-like system (``estimator_type`` MOCAP, frame LOCAL_NED) with NED position and
+   velocity (thesis Table 4.1 noise, ``sim.sensors``). It measures no attitude: ``q`` and the
+   rates are NaN and the covariances unknown (first element NaN), as the message spec says.
+   Chosen over HIL_GPS (cm resolution, geodetic, no vertical speed precision) and ATT_POS_MOCAP
+   (no velocity) because the thesis' feedback has position *and* velocity at this noise level.
+2. ``HIL_STATE_QUATERNION`` - the **ground truth** (attitude, body rates, lat/lon/alt about
+   ``autopilot.hil_link.ORIGIN``, NED velocity cm/s, body specific force mG). Never noisy.
+3. ``HIL_SENSOR`` - the **IMU** and barometer: accelerometer = specific force in body FRD,
+   R^T (a - g e3) (m/s^2; -9.81 on z at rest), gyro (rad/s), magnetometer (gauss), barometer
+   from the ISA atmosphere above the origin's altitude (abs pressure hPa, pressure altitude m,
+   temperature degC); ``fields_updated`` has bits 0-12 set. It comes last: it closes the sample.
 
 Flight stack -> physics: ``HIL_ACTUATOR_CONTROLS``, see ``autopilot.hil_link``.
 """
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
+from autopilot.hil_link import ORIGIN, local_to_geodetic
 from autopilot.rotation import quat_to_rot
+from sim.sensors import ImuReading
 
 FIELDS_ALL = (1 << 13) - 1
-#: Earth field in NED (gauss): 0.47 G, inclination 63 deg, declination 2.5 deg (northern Italy)
-MAG_NED = 0.47 * np.array([math.cos(math.radians(63)) * math.cos(math.radians(2.5)),
-                           math.cos(math.radians(63)) * math.sin(math.radians(2.5)),
-                           math.sin(math.radians(63))])
+_NAN4 = [float("nan")] * 4
+_NAN21 = [float("nan")] + [0.0] * 20
 
 
 def isa(altitude_m: float) -> tuple[float, float]:
@@ -38,22 +41,31 @@ def isa(altitude_m: float) -> tuple[float, float]:
     return p, t - 273.15
 
 
-def sensor_message(mav: mavlink.MAVLink, time_usec: int, x: np.ndarray, xdot: np.ndarray, g: float):
-    """HIL_SENSOR for the state ``x`` and its derivative ``xdot`` (layout of ``sim.model``)."""
-    r = quat_to_rot(x[6:10])
-    f = r.T @ (xdot[3:6] - np.array([0.0, 0.0, g]))
-    mag = r.T @ MAG_NED
-    alt = -float(x[2])
+def sensor_message(mav: mavlink.MAVLink, time_usec: int, imu: ImuReading):
+    """HIL_SENSOR from an IMU reading (``sim.sensors``)."""
+    a, w, m = imu.accel, imu.gyro, imu.mag
+    alt = ORIGIN[2] + imu.baro_alt_m
     p, temp = isa(alt)
-    return mav.hil_sensor_encode(time_usec, f[0], f[1], f[2], x[10], x[11], x[12], mag[0], mag[1], mag[2],
+    return mav.hil_sensor_encode(time_usec, a[0], a[1], a[2], w[0], w[1], w[2], m[0], m[1], m[2],
                                  p, 0.0, alt, temp, FIELDS_ALL, 0)
 
 
-def truth_message(mav: mavlink.MAVLink, time_usec: int, x: np.ndarray):
-    """ODOMETRY with the ground truth (NED position and velocity, attitude, body rates)."""
-    nan21 = [float("nan")] * 21
+def position_message(mav: mavlink.MAVLink, time_usec: int, position: np.ndarray, velocity: np.ndarray):
+    """ODOMETRY of the position source (MOCAP, LOCAL_NED; no attitude)."""
     return mav.odometry_encode(time_usec, mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_LOCAL_NED,
-                               x[0], x[1], x[2], list(x[6:10]), x[3], x[4], x[5], x[10], x[11], x[12],
-                               nan21, nan21, 0, mavlink.MAV_ESTIMATOR_TYPE_NAIVE, 100)
+                               position[0], position[1], position[2], _NAN4, velocity[0], velocity[1],
+                               velocity[2], float("nan"), float("nan"), float("nan"), _NAN21, _NAN21, 0,
+                               mavlink.MAV_ESTIMATOR_TYPE_MOCAP, 100)
 
 
+def truth_message(mav: mavlink.MAVLink, time_usec: int, x: np.ndarray, xdot: np.ndarray, g: float):
+    """HIL_STATE_QUATERNION: the ground truth of state ``x`` (layout of ``sim.model``)."""
+    lat, lon, alt = local_to_geodetic(x[0], x[1], x[2])
+    r = quat_to_rot(x[6:10])
+    f_mg = r.T @ (xdot[3:6] - np.array([0.0, 0.0, g])) * (1000.0 / 9.80665)
+    v = np.clip(np.rint(x[3:6] * 100.0), -32767, 32767)
+    fi = np.clip(np.rint(f_mg), -32767, 32767)
+    speed = min(int(round(float(np.linalg.norm(x[3:6])) * 100.0)), 65535)
+    return mav.hil_state_quaternion_encode(time_usec, list(x[6:10]), x[10], x[11], x[12], lat, lon, alt,
+                                           int(v[0]), int(v[1]), int(v[2]), speed, speed,
+                                           int(fi[0]), int(fi[1]), int(fi[2]))

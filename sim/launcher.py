@@ -16,7 +16,11 @@ import threading
 import time
 from typing import Callable
 
+from typing import Sequence
+
+from autopilot.hil_link import parse_endpoint
 from autopilot.references import build_reference
+from sim.scenarios import DISTURBANCES
 
 
 def _relay(proc: subprocess.Popen, lines: list[str]) -> None:
@@ -25,29 +29,46 @@ def _relay(proc: subprocess.Popen, lines: list[str]) -> None:
         print(line, end="", flush=True)
 
 
-def launch(airframe: str, controller: str, scenario: str, hil_port: int = 4560, sensor_rate: float = 250.0,
-           control_rate: float = 250.0, speed: float | None = None, duration: float | None = None,
-           log: str | None = None, python: str = sys.executable,
-           on_running: Callable[[], None] | None = None) -> int:
-    """Run the SITL until the physics has simulated ``duration`` (default: the scenario's).
+def launch(airframe: str, controller: str, scenario: str | None, hil_port: int = 4560,
+           sensor_rate: float = 250.0, control_rate: float = 250.0, speed: float | None = None,
+           duration: float | None = None, log: str | None = None, python: str = sys.executable,
+           on_running: Callable[[], None] | None = None, gcs: Sequence[str] = (), seed: int = 0,
+           noise: str = "default", truth: bool = False, autopilot_log: str | None = None,
+           extra_sim: Sequence[str] = (), extra_autopilot: Sequence[str] = ()) -> int:
+    """Run the SITL until the physics has simulated ``duration`` (default: the scenario's, or
+    600 s without one: a GCS flies the vehicle).
 
+    ``gcs``: MAVLink endpoints the flight stack talks to (``udpout:127.0.0.1:14550`` ...).
     ``on_running`` is called once both processes are started (tests use it to act during a run).
     """
-    ref = build_reference(scenario)                # an unknown scenario fails here, before any process
-    dur = ref.duration if duration is None else duration
+    ref = build_reference(scenario) if scenario is not None else None   # unknown: fails here, no process
+    dur = (ref.duration if ref is not None else 600.0) if duration is None else duration
+    if control_rate <= 0 or sensor_rate <= 0 or abs(sensor_rate / control_rate - round(sensor_rate / control_rate)) > 1e-9:
+        raise ValueError(f"the sensor rate {sensor_rate:g} Hz must be a whole multiple of the control rate "
+                         f"{control_rate:g} Hz")
+    for url in gcs:
+        parse_endpoint(url, ("udpout",))
     hil = f"127.0.0.1:{hil_port}"
     sim_cmd = [python, "-m", "sim", "--airframe", airframe, "--hil", f"udpin:{hil}", "--duration", str(dur),
-               "--sensor-rate", str(sensor_rate), "--start", *map(str, ref.start_position)]
-    if ref.airborne:
-        print(f"tiltsitl: error: scenario {scenario!r} starts in the air; the SITL starts on the ground "
-              f"(take-off and mission modes come with the flight-mode work)", file=sys.stderr)
-        return 2
+               "--sensor-rate", str(sensor_rate), "--seed", str(seed), "--noise", noise, *extra_sim]
+    if ref is not None:
+        sim_cmd += ["--start-from", scenario]
+        if scenario in DISTURBANCES:
+            sim_cmd += ["--disturbance", scenario]
     if speed is not None:
         sim_cmd += ["--speed", str(speed)]
     if log:
         sim_cmd += ["--log", log]
     ap_cmd = [python, "-m", "autopilot", "--airframe", airframe, "--controller", controller,
-              "--scenario", scenario, "--hil", f"udpout:{hil}", "--rate", str(control_rate)]
+              "--hil", f"udpout:{hil}", "--rate", str(control_rate), *extra_autopilot]
+    if ref is not None:
+        ap_cmd += ["--scenario", scenario]
+    for url in gcs:
+        ap_cmd += ["--gcs", url]
+    if truth:
+        ap_cmd += ["--truth"]
+    if autopilot_log:
+        ap_cmd += ["--log", autopilot_log]
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     procs: list[subprocess.Popen] = []
     outputs: list[list[str]] = []
@@ -83,8 +104,10 @@ def launch(airframe: str, controller: str, scenario: str, hil_port: int = 4560, 
                     print(f"tiltsitl: error: the physics process failed (exit {p.returncode}) on HIL port "
                           f"{hil_port}", file=sys.stderr)
                     return p.returncode or 1
-        print(f"tiltsitl: SITL running: physics on udp {hil}, {airframe}, {controller}, {scenario}, "
-              f"{'lockstep' if speed is None else f'real time x{speed:g}'}", flush=True)
+        print(f"tiltsitl: SITL running: physics on udp {hil}, {airframe}, {controller}, "
+              f"{scenario or 'GCS-driven'}, {'lockstep' if speed is None else f'real time x{speed:g}'}, "
+              f"feedback {'truth' if truth else 'estimator'}, noise {noise} seed {seed}"
+              + "".join(f"; MAVLink to {g}" for g in gcs), flush=True)
         if on_running is not None:
             on_running()
         # wait for both; a child that fails stops the other at once (polling process exit)

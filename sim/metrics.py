@@ -19,16 +19,52 @@ from autopilot.rotation import quat_to_rot
 from sim.model import StateView
 
 
+def errors(position: np.ndarray, quaternion: np.ndarray, sp_position: np.ndarray,
+           sp_rotation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-sample position error |p - p_d| (m) and attitude error angle(R_d^T R) (deg)."""
+    pos_err = np.linalg.norm(position - sp_position, axis=1)
+    att_err = np.empty(len(position))
+    for k, q in enumerate(quaternion):
+        c = 0.5 * (np.trace(sp_rotation[k].T @ quat_to_rot(q)) - 1.0)
+        att_err[k] = math.degrees(math.acos(min(1.0, max(-1.0, c)))) if np.isfinite(c) else np.inf
+    return pos_err, att_err
+
+
+def _summary(pos_err: np.ndarray, att_err: np.ndarray) -> dict:
+    return {"pos_err_max_m": float(pos_err.max()), "pos_err_rms_m": float(np.sqrt(np.mean(pos_err ** 2))),
+            "att_err_max_deg": float(att_err.max()), "att_err_rms_deg": float(np.sqrt(np.mean(att_err ** 2)))}
+
+
+def sitl_metrics(sim_log, autopilot_log, t_from: float = 0.0) -> dict:
+    """Tracking errors of a SITL run: the physics' truth (``python -m sim --log``, float64 at
+    the sensor rate) against the flight stack's setpoints (``python -m autopilot --log``) at each
+    control tick from ``t_from`` on; plus the estimator's errors against the truth at the same
+    ticks (``est_pos_err_rms_m``, ``est_att_err_rms_deg``, ...)."""
+    t_sim = np.rint(np.asarray(sim_log["t"]) * 1e6).astype(np.int64)
+    t_ap = np.rint(np.asarray(autopilot_log["t"]) * 1e6).astype(np.int64)
+    keep = t_ap >= int(round(t_from * 1e6))
+    idx = np.searchsorted(t_sim, t_ap[keep])
+    if np.any(idx >= len(t_sim)) or np.any(t_sim[np.minimum(idx, len(t_sim) - 1)] != t_ap[keep]):
+        raise ValueError("the two logs do not share their sample times")
+    x = np.asarray(sim_log["x"])[idx]
+    sp_pos = np.asarray(autopilot_log["setpoint_position"])[keep]
+    sp_rot = np.asarray(autopilot_log["setpoint_rotation"])[keep]
+    out = _summary(*errors(x[:, 0:3], x[:, 6:10], sp_pos, sp_rot))
+    est_pos, est_att = errors(np.asarray(autopilot_log["position"])[keep], x[:, 6:10], x[:, 0:3],
+                              np.array([quat_to_rot(q) for q in np.asarray(autopilot_log["quaternion"])[keep]]))
+    out.update({"est_" + k: v for k, v in _summary(est_pos, est_att).items()})
+    out["est_vel_err_rms_m_s"] = float(np.sqrt(np.mean(np.sum(
+        (np.asarray(autopilot_log["velocity"])[keep] - x[:, 3:6]) ** 2, axis=1))))
+    out["ticks"] = int(keep.sum())
+    return out
+
+
 def flight_metrics(log, wall_time_s: float | None = None) -> dict:
     p = log.params
     idx = log.control_indices()
     xs = log.x[idx]
     finite = bool(np.all(np.isfinite(log.x)))
-    pos_err = np.linalg.norm(xs[:, 0:3] - log.setpoint_position, axis=1)
-    att_err = np.empty(len(idx))
-    for k, x in enumerate(xs):
-        c = 0.5 * (np.trace(log.setpoint_rotation[k].T @ quat_to_rot(x[6:10])) - 1.0)
-        att_err[k] = math.degrees(math.acos(min(1.0, max(-1.0, c)))) if np.isfinite(c) else np.inf
+    pos_err, att_err = errors(xs[:, 0:3], xs[:, 6:10], log.setpoint_position, log.setpoint_rotation)
     tilts = np.array([StateView(p, x).tilt for x in xs]).reshape(len(idx), p.n_tilts)
     speeds = xs[:, p.rotor_offset:p.rotor_offset + p.n_rotors]
     flying = log.armed & (xs[:, 2] < -0.01)
@@ -37,10 +73,7 @@ def flight_metrics(log, wall_time_s: float | None = None) -> dict:
     hi = np.array([r.motor.throttle_max_pct for r in p.airframe.rotors])
     last = log.t_ctrl >= log.t_ctrl[-1] - 1.0 + 1e-9
     out = {
-        "pos_err_max_m": float(pos_err.max()),
-        "pos_err_rms_m": float(np.sqrt(np.mean(pos_err ** 2))),
-        "att_err_max_deg": float(att_err.max()),
-        "att_err_rms_deg": float(np.sqrt(np.mean(att_err ** 2))),
+        **_summary(pos_err, att_err),
         "tilt_max_deg": float(np.degrees(np.abs(tilts).max())) if p.n_tilts else 0.0,
         "rotor_speed_min_rad_s": float(speeds[flying].min()) if flying.any() else 0.0,
         "rotor_speed_max_rad_s": float(speeds[flying].max()) if flying.any() else 0.0,

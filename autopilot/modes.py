@@ -1,0 +1,475 @@
+"""Flight modes: small state machines that produce setpoints (never actuator commands).
+
+Pure logic (no sockets, no clocks: ``t`` is simulation time). The :class:`Commander` holds the
+arming state and the current mode; the flight-control process calls its command methods
+(arm, disarm, takeoff, land, set_mode, offboard targets) with plain values parsed from MAVLink
+and :meth:`Commander.step` once per control tick, which returns the setpoint to fly.
+
+Modes (ArduCopter ``mode.h`` / PX4 navigator style; PX4 custom-mode encoding in :data:`PX4_MODE`):
+
+- ``DISARMED``: motors stopped.
+- ``IDLE``: armed on the ground, motors at idle; auto-disarm after ``disarm_idle_s`` (PX4
+  COM_DISARM_PRFLT) without a take-off.
+- ``TAKEOFF``: a rest-to-rest quintic straight up to ``altitude`` above home at
+  ``takeoff_speed`` peak, level at the current yaw; then ``HOLD``.
+- ``HOLD``: hold the pose of the last setpoint (position, attitude) at rest (PX4 AUTO.LOITER).
+- ``OFFBOARD``: fly the targets of SET_POSITION_TARGET_LOCAL_NED and SET_ATTITUDE_TARGET. A
+  position-only target (velocity ignored in the type mask) is reached by a smooth rest-to-rest
+  quintic at ``goto_speed`` peak, so a 5 m step is not a 5 m error; a target with velocity (and
+  acceleration) is *tracked* as given (a streamed trajectory). The attitude is that of the last
+  SET_ATTITUDE_TARGET (smoothly at ``goto_rate`` peak unless body rates are given, then tracked),
+  or level at the position target's yaw when no attitude target came within the offboard loss
+  time. Position and attitude are independent: the tilt-rotor's point. Setpoint loss for
+  ``offboard_loss_s`` (PX4 COM_OF_LOSS_T) -> ``HOLD``.
+- ``TRAJECTORY``: fly a reference flight (``autopilot.references``) on its own clock from the
+  moment of entry; its ``armed`` schedule disarms the vehicle; at its end -> ``HOLD``.
+- ``LAND``: descend at ``land_speed`` over the entry point, level at the current yaw; the land
+  detector (within ``landed_alt_m`` of home, slower than ``landed_speed``) disarms after
+  ``land_disarm_s``.
+- ``FAILSAFE``: the position source is lost for ``position_loss_s``: land as ``LAND`` does, on
+  the dead-reckoned estimate; only disarming leaves it.
+
+Every command returns a :class:`Result` with a MAVLink MAV_RESULT code and the reason; a repeat
+of a command already in effect is ACCEPTED and changes nothing (MAVSDK re-sends commands).
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from autopilot.messages import Setpoint, VehicleState
+from autopilot.rotation import euler_to_rot, quat_to_rot, rot_to_euler, rotation_angle
+from autopilot.trajectory import (AttitudeSegments, QuinticPath, Trajectory, constant_attitude, quintic_integral,
+                                  quintic_profile)
+
+# MAV_RESULT values (MAVLink common.xml), so this module needs no MAVLink import
+ACCEPTED, TEMPORARILY_REJECTED, DENIED, UNSUPPORTED, FAILED = 0, 1, 2, 3, 4
+# MAV_SEVERITY values
+SEV_CRITICAL, SEV_WARNING, SEV_NOTICE, SEV_INFO = 2, 4, 5, 6
+
+
+class Mode(enum.Enum):
+    DISARMED = "disarmed"
+    IDLE = "idle"
+    TAKEOFF = "takeoff"
+    HOLD = "hold"
+    OFFBOARD = "offboard"
+    TRAJECTORY = "trajectory"
+    LAND = "land"
+    FAILSAFE = "failsafe"
+
+
+#: PX4 (main mode, sub mode) reported in HEARTBEAT.custom_mode = main << 16 | sub << 24
+PX4_MODE = {
+    Mode.DISARMED: (4, 3), Mode.IDLE: (4, 3), Mode.HOLD: (4, 3),        # AUTO.LOITER ("Hold")
+    Mode.TAKEOFF: (4, 2), Mode.LAND: (4, 6), Mode.FAILSAFE: (4, 6),     # AUTO.TAKEOFF, AUTO.LAND
+    Mode.TRAJECTORY: (4, 4),                                            # AUTO.MISSION
+    Mode.OFFBOARD: (6, 0),
+}
+#: modes a GCS may select with DO_SET_MODE, by PX4 (main, sub); sub 0 = any
+SELECTABLE = {(4, 3): Mode.HOLD, (4, 6): Mode.LAND, (4, 2): Mode.TAKEOFF, (4, 4): Mode.TRAJECTORY,
+              (6, 0): Mode.OFFBOARD}
+
+
+def px4_custom_mode(mode: Mode) -> int:
+    main, sub = PX4_MODE[mode]
+    return (main << 16) | (sub << 24)
+
+
+@dataclass(frozen=True)
+class Result:
+    code: int            #: MAV_RESULT
+    reason: str = ""
+
+    @property
+    def ok(self) -> bool:
+        return self.code == ACCEPTED
+
+
+@dataclass(frozen=True)
+class CommanderConfig:
+    """Mode and failsafe settings (SI)."""
+
+    takeoff_alt_m: float = 2.5        #: take-off altitude above home (PX4 MIS_TAKEOFF_ALT)
+    takeoff_speed: float = 1.0        #: m/s, peak climb speed of the take-off
+    land_speed: float = 0.5           #: m/s, descent speed (PX4 MPC_LAND_SPEED)
+    goto_speed: float = 1.0           #: m/s, peak speed of an offboard position step
+    goto_rate: float = 0.5            #: rad/s, peak rate of an offboard attitude step
+    min_transition_s: float = 1.0     #: shortest smoothing transition
+    offboard_loss_s: float = 1.0      #: PX4 COM_OF_LOSS_T
+    position_loss_s: float = 0.5      #: position source silent this long -> failsafe
+    disarm_idle_s: float = 10.0       #: PX4 COM_DISARM_PRFLT
+    land_disarm_s: float = 1.0        #: landed this long -> disarm (PX4 COM_DISARM_LAND)
+    landed_alt_m: float = 0.1         #: land detector: height above home
+    landed_speed: float = 0.2         #: land detector: speed
+    max_tilt_target_rad: float = math.radians(80.0)   #: largest roll/pitch an offboard target may ask
+
+
+@dataclass(frozen=True)
+class ModeOutput:
+    setpoint: Setpoint
+    armed: bool          #: motors may spin
+    idle: bool           #: armed on the ground: motors at idle, controller bypassed and reset
+
+
+Plan = Callable[[float], Setpoint]
+
+
+def _yaw_only(r: np.ndarray) -> np.ndarray:
+    return euler_to_rot(0.0, 0.0, float(rot_to_euler(r)[2]))
+
+
+def transition(t0: float, p0, r0, p1, r1, speed: float, rate: float, t_min: float) -> Trajectory:
+    """Rest-to-rest pose transition: a quintic in position (peak speed ``speed``: the quintic's
+    peak is 1.875 d / T) and a quintic rotation (peak rate ``rate``), each at least ``t_min`` s."""
+    p0 = tuple(float(v) for v in p0)
+    p1 = tuple(float(v) for v in p1)
+    d = math.dist(p0, p1)
+    path = (QuinticPath(((t0, p0), (t0 + max(t_min, 1.875 * d / speed), p1))) if d > 1e-9
+            else QuinticPath(((t0, p1),)))
+    angle = rotation_angle(np.asarray(r0), np.asarray(r1))
+    att = (AttitudeSegments(np.asarray(r0, float), ((t0, t0 + max(t_min, 1.875 * angle / rate), ("to", r1)),))
+           if angle > 1e-9 else constant_attitude(r1))
+    return Trajectory(path, att)
+
+
+class Commander:
+    """Arming state, mode, and the setpoint of the current mode."""
+
+    def __init__(self, config: CommanderConfig = CommanderConfig(), trajectory=None):
+        """``trajectory``: the reference flight (``autopilot.references.Reference``) that the
+        TRAJECTORY mode flies, or None."""
+        self.cfg = config
+        self.reference = trajectory
+        self.mode = Mode.DISARMED
+        self.home: np.ndarray | None = None
+        self.messages: list[tuple[int, str]] = []     # (MAV_SEVERITY, text) for STATUSTEXT
+        self._plan: Plan | None = None
+        self._t_entry = 0.0
+        self._last_sp: Setpoint | None = None
+        self._landed_since: float | None = None
+        self._state: VehicleState | None = None
+        self._t = 0.0
+        self._last_position_t: float | None = None
+        # offboard targets
+        self._ob_pos: tuple | None = None          # (t, p, v or None, a or None, yaw or None)
+        self._ob_att: tuple | None = None          # (t, R, body rates or None)
+        self._ob_key = None
+        self._plan_end = 0.0
+        self.arming_count = 0                       # incremented at each arming (controller reset)
+
+    # -- state the app feeds ---------------------------------------------------------------
+    @property
+    def armed(self) -> bool:
+        return self.mode is not Mode.DISARMED
+
+    def landed(self, s: VehicleState | None = None) -> bool:
+        s = self._state if s is None else s
+        if s is None:
+            return True
+        ground = 0.0 if self.home is None else float(self.home[2])
+        return (ground - float(s.position[2]) < self.cfg.landed_alt_m
+                and float(np.linalg.norm(s.velocity)) < self.cfg.landed_speed)
+
+    def position_received(self, t: float) -> None:
+        """The estimator fused a position-source sample at ``t``."""
+        self._last_position_t = t
+
+    def _say(self, severity: int, text: str) -> None:
+        self.messages.append((severity, text[:50]))
+
+    # -- commands --------------------------------------------------------------------------
+    def arm(self, t: float, state: VehicleState | None) -> Result:
+        if self.armed:
+            return Result(ACCEPTED, "already armed")
+        if state is None:
+            return self._deny(TEMPORARILY_REJECTED, "arming denied: estimator not ready")
+        if not self.landed(state):
+            return self._deny(DENIED, "arming denied: not landed")
+        self.home = np.array(state.position, dtype=float)
+        self.arming_count += 1
+        self._enter(Mode.IDLE, t, state)
+        self._say(SEV_INFO, "armed")
+        return Result(ACCEPTED)
+
+    def disarm(self, t: float, force: bool = False) -> Result:
+        if not self.armed:
+            return Result(ACCEPTED, "already disarmed")
+        if not force and not self.landed():
+            return self._deny(DENIED, "disarming denied: not landed")
+        self._disarm(t, "disarmed" + (" (forced)" if force else ""))
+        return Result(ACCEPTED)
+
+    def takeoff(self, t: float, altitude_m: float | None = None) -> Result:
+        alt = self.cfg.takeoff_alt_m if altitude_m is None or math.isnan(altitude_m) else float(altitude_m)
+        if not (math.isfinite(alt) and 0.5 <= alt <= 100.0):
+            return self._deny(DENIED, f"takeoff denied: altitude {alt:g} m not in [0.5, 100]")
+        if self.mode is Mode.TAKEOFF:
+            return Result(ACCEPTED, "already taking off")
+        if not self.armed:
+            return self._deny(DENIED, "takeoff denied: not armed")
+        if self.mode is not Mode.IDLE:
+            return self._deny(DENIED, f"takeoff denied: already flying ({self.mode.value})")
+        s = self._state
+        target = np.array([s.position[0], s.position[1], self.home[2] - alt])
+        r = _yaw_only(s.rotation)
+        self._enter(Mode.TAKEOFF, t, s, plan=transition(t, s.position, r, target, r, self.cfg.takeoff_speed,
+                                                         1.0, self.cfg.min_transition_s))
+        self._say(SEV_INFO, f"taking off to {alt:g} m")
+        return Result(ACCEPTED)
+
+    def land(self, t: float) -> Result:
+        if self.mode in (Mode.LAND, Mode.FAILSAFE):
+            return Result(ACCEPTED, "already landing")
+        if not self.armed:
+            return self._deny(DENIED, "land denied: not flying")
+        if self.mode is Mode.IDLE:
+            self._disarm(t, "landed: disarmed")
+            return Result(ACCEPTED)
+        self._enter(Mode.LAND, t, self._state)
+        self._say(SEV_INFO, "landing")
+        return Result(ACCEPTED)
+
+    def set_mode(self, t: float, mode: Mode) -> Result:
+        if mode is self.mode:
+            return Result(ACCEPTED, "already in that mode")
+        if mode is Mode.TAKEOFF:
+            return self.takeoff(t)
+        if mode is Mode.LAND:
+            return self.land(t)
+        if mode is Mode.HOLD:
+            if self.mode in (Mode.DISARMED, Mode.IDLE):
+                return Result(ACCEPTED, "hold on the ground")
+            if self.mode is Mode.FAILSAFE:
+                return self._deny(DENIED, "mode denied: failsafe active")
+            self._enter(Mode.HOLD, t, self._state)
+            return Result(ACCEPTED)
+        if mode is Mode.OFFBOARD:
+            if self._ob_pos is None or t - self._ob_pos[0] > self.cfg.offboard_loss_s:
+                return self._deny(TEMPORARILY_REJECTED, "offboard denied: no position setpoint stream")
+            if self.mode in (Mode.DISARMED, Mode.IDLE, Mode.FAILSAFE):
+                return self._deny(DENIED, f"offboard denied in {self.mode.value}: take off first")
+            self._enter(Mode.OFFBOARD, t, self._state)
+            self._ob_key = None
+            return Result(ACCEPTED)
+        if mode is Mode.TRAJECTORY:
+            return self.start_trajectory(t)
+        return self._deny(UNSUPPORTED, f"mode {mode.value} cannot be selected")
+
+    def start_trajectory(self, t: float, arm: bool = False, state: VehicleState | None = None) -> Result:
+        """Fly the reference from now on its own clock. With ``arm`` (a batch run from the
+        ground or an airborne start) arm first, without the landed check. ``state``: the
+        current estimate, when no tick has given it yet."""
+        ref = self.reference
+        if state is not None:
+            self._state = state
+        if ref is None:
+            return self._deny(DENIED, "trajectory denied: no reference flight loaded")
+        s = self._state
+        if s is None:
+            return self._deny(TEMPORARILY_REJECTED, "trajectory denied: estimator not ready")
+        if float(np.linalg.norm(np.asarray(s.position) - np.asarray(ref.start_position))) > 0.5:
+            p = ref.start_position
+            return self._deny(DENIED, f"trajectory denied: go to {p[0]:g} {p[1]:g} {p[2]:g} first")
+        if self.mode is Mode.FAILSAFE:
+            return self._deny(DENIED, "trajectory denied: failsafe active")
+        if not self.armed:
+            if not arm:
+                return self._deny(DENIED, "trajectory denied: not armed")
+            self.home = np.array([s.position[0], s.position[1], 0.0 if ref.airborne else s.position[2]])
+            self.arming_count += 1
+        elif self.mode is Mode.IDLE and ref.airborne:
+            return self._deny(DENIED, "trajectory denied: it starts in the air")
+        start = t
+        self._enter(Mode.TRAJECTORY, t, s, plan=lambda tt: _shifted(ref.trajectory, tt, start))
+        self._say(SEV_INFO, f"trajectory {ref.name}")
+        return Result(ACCEPTED)
+
+    def offboard_position(self, t: float, position, velocity=None, acceleration=None,
+                          yaw: float | None = None) -> Result:
+        vals = [*position, *(velocity if velocity is not None else ()),
+                *(acceleration if acceleration is not None else ()), *(() if yaw is None else (yaw,))]
+        if len(position) != 3 or not all(math.isfinite(v) for v in vals):
+            return self._deny(DENIED, "position target rejected: non-finite value")
+        if float(position[2]) > (0.0 if self.home is None else float(self.home[2])) + 1e-9:
+            return self._deny(DENIED, "position target rejected: below the ground")
+        self._ob_pos = (t, np.array(position, float), None if velocity is None else np.array(velocity, float),
+                        None if acceleration is None else np.array(acceleration, float), yaw)
+        return Result(ACCEPTED)
+
+    def offboard_attitude(self, t: float, quaternion, body_rates=None) -> Result:
+        q = np.asarray(quaternion, float)
+        if q.shape != (4,) or not np.all(np.isfinite(q)) or abs(np.linalg.norm(q) - 1.0) > 1e-3 or (
+                body_rates is not None and not np.all(np.isfinite(body_rates))):
+            return self._deny(DENIED, "attitude target rejected: not a unit quaternion")
+        r = quat_to_rot(q / np.linalg.norm(q))
+        eul = rot_to_euler(r)
+        if abs(eul[0]) > self.cfg.max_tilt_target_rad or abs(eul[1]) > self.cfg.max_tilt_target_rad:
+            return self._deny(DENIED, "attitude target rejected: roll/pitch too large")
+        self._ob_att = (t, r, None if body_rates is None else np.array(body_rates, float))
+        return Result(ACCEPTED)
+
+    # -- the tick ---------------------------------------------------------------------------
+    def step(self, t: float, state: VehicleState) -> ModeOutput:
+        self._state = state
+        self._t = t
+        c = self.cfg
+        m = self.mode
+        if m not in (Mode.DISARMED, Mode.IDLE, Mode.FAILSAFE) and self._position_lost(t):
+            self._enter(Mode.FAILSAFE, t, state)
+            self._say(SEV_CRITICAL, "failsafe: position source lost, landing")
+            m = self.mode
+        if m is Mode.IDLE and t - self._t_entry > c.disarm_idle_s:
+            self._disarm(t, "auto-disarmed: no take-off")
+            m = self.mode
+        if m is Mode.OFFBOARD:
+            self._offboard_replan(t)
+            m = self.mode
+        if m is Mode.TAKEOFF and t >= self._plan_end:
+            self._last_sp = self._plan(t)          # the take-off's end point, exactly
+            self._enter(Mode.HOLD, t, state)
+            self._say(SEV_INFO, "take-off complete")
+            m = self.mode
+        if m in (Mode.LAND, Mode.FAILSAFE):
+            if self.landed(state) and t - self._t_entry > 0.5:
+                if self._landed_since is None:
+                    self._landed_since = t
+                elif t - self._landed_since >= c.land_disarm_s:
+                    self._disarm(t, "landed: disarmed")
+                    m = self.mode
+            else:
+                self._landed_since = None
+        if m is Mode.DISARMED or m is Mode.IDLE:
+            sp = Setpoint(t=t, position=state.position, rotation=_yaw_only(state.rotation), armed=m is Mode.IDLE)
+            self._last_sp = None
+            return ModeOutput(sp, armed=m is Mode.IDLE, idle=True)
+        sp = self._plan(t)
+        if m is Mode.TRAJECTORY:
+            if not sp.armed:
+                self._disarm(t, "trajectory done: disarmed")
+                return ModeOutput(Setpoint(t=t, position=state.position, armed=False), armed=False, idle=True)
+            if t - self._t_entry >= self.reference.duration:
+                self._enter(Mode.HOLD, t, state)
+                self._say(SEV_INFO, "trajectory complete: holding")
+                sp = self._plan(t)
+        self._last_sp = sp
+        return ModeOutput(sp, armed=True, idle=False)
+
+    # -- internals ---------------------------------------------------------------------------
+    def _position_lost(self, t: float) -> bool:
+        return self._last_position_t is None or t - self._last_position_t > self.cfg.position_loss_s
+
+    def _deny(self, code: int, reason: str) -> Result:
+        self._say(SEV_WARNING, reason)
+        return Result(code, reason)
+
+    def _disarm(self, t: float, text: str) -> None:
+        self.mode = Mode.DISARMED
+        self._plan = None
+        self._last_sp = None
+        self._landed_since = None
+        self._t_entry = t
+        self._say(SEV_INFO, text)
+
+    def _start_pose(self, state: VehicleState) -> tuple[np.ndarray, np.ndarray]:
+        """Where a new plan starts: the last setpoint's pose when it is near the vehicle (no
+        jump in the setpoint), else the estimate."""
+        sp = self._last_sp
+        if sp is not None and float(np.linalg.norm(sp.position - state.position)) < 1.0:
+            return sp.position, sp.rotation
+        return np.asarray(state.position), state.rotation
+
+    def _enter(self, mode: Mode, t: float, state: VehicleState, plan: Trajectory | Plan | None = None) -> None:
+        self.mode = mode
+        self._t_entry = t
+        self._landed_since = None
+        c = self.cfg
+        if plan is None and mode in (Mode.HOLD, Mode.LAND, Mode.FAILSAFE, Mode.OFFBOARD):
+            p, r = self._start_pose(state)
+            if mode in (Mode.HOLD, Mode.OFFBOARD):
+                plan = transition(t, p, r, p, r, 1.0, 1.0, c.min_transition_s)
+            else:
+                plan = _descent(t, p, r, c.land_speed, 0.3 + (0.0 if self.home is None else float(self.home[2])),
+                                c.goto_rate, c.min_transition_s)
+        self._plan = plan
+        # when the plan's motion ends (the take-off hands over to HOLD then)
+        self._plan_end = (max(w[0] for w in plan.position.waypoints) if isinstance(plan, Trajectory)
+                          and isinstance(plan.position, QuinticPath) else t)
+
+    def _offboard_replan(self, t: float) -> None:
+        c = self.cfg
+        pos = self._ob_pos
+        if pos is None or t - pos[0] > c.offboard_loss_s:
+            self._enter(Mode.HOLD, t, self._state)
+            self._say(SEV_WARNING, "offboard setpoints lost: holding")
+            return
+        att = self._ob_att if self._ob_att is not None and t - self._ob_att[0] <= c.offboard_loss_s else None
+        _, p, v, a, yaw = pos
+        if att is not None:
+            r_target, rates = att[1], att[2]
+        else:
+            base = self._last_sp.rotation if self._last_sp is not None else self._state.rotation
+            r_target = euler_to_rot(0.0, 0.0, float(rot_to_euler(base)[2]) if yaw is None else yaw)
+            rates = None
+        key = (p.tobytes(), None if v is None else v.tobytes(), None if a is None else a.tobytes(),
+               r_target.tobytes(), None if rates is None else rates.tobytes())
+        if key == self._ob_key:
+            return
+        self._ob_key = key
+        if v is not None or rates is not None:
+            # a tracked stream: fly the targets as given; the smooth part only for what is not
+            p0, r0 = self._start_pose(self._state)
+            smooth = transition(t, p0, r0, p, r_target, c.goto_speed, c.goto_rate, c.min_transition_s)
+            vel = np.zeros(3) if v is None else v
+            acc = np.zeros(3) if a is None else a
+            w = np.zeros(3) if rates is None else rates
+
+            def plan(tt, smooth=smooth, p=p, vel=vel, acc=acc, r=r_target, w=w, track_pos=v is not None,
+                     track_att=rates is not None):
+                s = smooth(tt)
+                return Setpoint(t=tt, position=p if track_pos else s.position,
+                                velocity=vel if track_pos else s.velocity,
+                                acceleration=acc if track_pos else s.acceleration,
+                                rotation=r if track_att else s.rotation,
+                                angular_velocity=w if track_att else s.angular_velocity,
+                                angular_acceleration=np.zeros(3) if track_att else s.angular_acceleration)
+            self._plan = plan
+            return
+        p0, r0 = self._start_pose(self._state)
+        self._plan = transition(t, p0, r0, p, r_target, c.goto_speed, c.goto_rate, c.min_transition_s)
+
+
+def _shifted(traj: Trajectory, t: float, t0: float) -> Setpoint:
+    sp = traj(t - t0)
+    return Setpoint(t=t, position=sp.position, rotation=sp.rotation, velocity=sp.velocity,
+                    acceleration=sp.acceleration, jerk=sp.jerk, snap=sp.snap,
+                    angular_velocity=sp.angular_velocity, angular_acceleration=sp.angular_acceleration,
+                    angular_jerk=sp.angular_jerk, armed=sp.armed)
+
+
+def _descent(t0: float, p0, r0, speed: float, z_floor: float, rate: float, t_min: float) -> Plan:
+    """Descend at ``speed`` from ``p0`` down to ``z_floor`` (NED, below the ground so that the
+    vehicle settles), levelling to the current yaw; quintic start so the velocity is smooth."""
+    p0 = np.asarray(p0, float)
+    level = _yaw_only(np.asarray(r0))
+    att = transition(t0, p0, r0, p0, level, 1.0, rate, t_min).attitude
+    t_ramp = 1.0
+
+    def plan(t: float) -> Setpoint:
+        # velocity ramps 0 -> speed over t_ramp (quintic integral), then constant
+        dz = speed * quintic_integral(t, t0, t0 + t_ramp)
+        prof = quintic_profile(t, t0, t0 + t_ramp)
+        vz, az = speed * prof[0], speed * prof[1]
+        z = p0[2] + dz
+        if z >= z_floor:
+            z, vz, az = z_floor, 0.0, 0.0
+        r, w, wd, _ = att(t)
+        return Setpoint(t=t, position=np.array([p0[0], p0[1], z]), rotation=r,
+                        velocity=np.array([0.0, 0.0, vz]), acceleration=np.array([0.0, 0.0, az]),
+                        angular_velocity=w, angular_acceleration=wd)
+    return plan

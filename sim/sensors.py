@@ -1,0 +1,93 @@
+"""Sensor emulation for the SITL: what the physics process measures and sends (pure, seeded).
+
+Noise model (every draw from the ``numpy.random.Generator`` passed in; no global RNG):
+
+- **Position source** (a motion-capture-like system at 50 Hz, sent as ODOMETRY): thesis Table 4.1
+  white noise on position n, e, d (0.0011, 0.0009, 0.0013 m) and velocity (0.001, 0.001, 0.01
+  m/s). Table 4.1's attitude and body-rate lines are the thesis' *estimator-level* errors; here
+  attitude comes from the flight stack's own estimator, which must do at least as well (the
+  acceptance bound 0.5 deg is below Table 4.1's 0.44-0.68 deg).
+- **IMU** (HIL_SENSOR at the sensor rate, 250 Hz): documented defaults of a consumer MEMS IMU of
+  the MPU-6000 / ICM-20602 class sampled at 250 Hz: gyro white noise 0.005 rad/s per sample
+  and a constant bias drawn once per run with 0.005 rad/s std per axis; accelerometer white
+  noise 0.05 m/s^2 per sample and a constant bias with 0.03 m/s^2 std per axis; magnetometer
+  white noise 0.003 gauss; barometer altitude white noise 0.05 m (pressure follows it).
+- ``noise="off"`` gives exact measurements (the same messages, zero noise, zero bias).
+
+The ground truth (HIL_STATE_QUATERNION) never carries noise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from autopilot.rotation import quat_to_rot
+
+#: Earth field in NED (gauss) of the simulated world: 0.47 G, inclination 63 deg, declination
+#: 2.5 deg. The flight stack carries its own belief of it (``autopilot.estimator.MAG_NED``).
+MAG_NED = 0.47 * np.array([np.cos(np.radians(63)) * np.cos(np.radians(2.5)),
+                           np.cos(np.radians(63)) * np.sin(np.radians(2.5)),
+                           np.sin(np.radians(63))])
+
+
+@dataclass(frozen=True)
+class NoiseSpec:
+    """Standard deviations of the sensor noise (SI; see the module docstring)."""
+
+    position_m: tuple[float, float, float] = (0.0011, 0.0009, 0.0013)     # Table 4.1
+    velocity_m_s: tuple[float, float, float] = (0.001, 0.001, 0.01)       # Table 4.1
+    gyro_rad_s: float = 0.005
+    gyro_bias_rad_s: float = 0.005
+    accel_m_s2: float = 0.05
+    accel_bias_m_s2: float = 0.03
+    mag_gauss: float = 0.003
+    baro_alt_m: float = 0.05
+
+    @classmethod
+    def named(cls, name: str) -> "NoiseSpec":
+        if name == "default":
+            return cls()
+        if name == "off":
+            return cls((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        raise ValueError(f"unknown noise model {name!r}: expected 'default' or 'off'")
+
+
+@dataclass(frozen=True)
+class ImuReading:
+    accel: np.ndarray      #: specific force, body FRD, m/s^2 (-g on z at rest, level)
+    gyro: np.ndarray       #: body rates, FRD, rad/s
+    mag: np.ndarray        #: field in body FRD, gauss
+    baro_alt_m: float      #: pressure altitude above the local origin, m (up)
+
+
+class Sensors:
+    """Noisy measurements of a state ``x`` (layout of ``sim.model``) and its derivative."""
+
+    def __init__(self, spec: NoiseSpec, rng: np.random.Generator, gravity: float):
+        if not isinstance(rng, np.random.Generator):
+            raise TypeError("Sensors needs a numpy.random.Generator (seeded by the caller)")
+        self.spec = spec
+        self.rng = rng
+        self.g = gravity
+        self.gyro_bias = spec.gyro_bias_rad_s * rng.standard_normal(3)
+        self.accel_bias = spec.accel_bias_m_s2 * rng.standard_normal(3)
+        self._pos_sigma = np.concatenate([spec.position_m, spec.velocity_m_s])
+        self._imu_sigma = np.concatenate([np.full(3, spec.accel_m_s2), np.full(3, spec.gyro_rad_s),
+                                          np.full(3, spec.mag_gauss), [spec.baro_alt_m]])
+        self._gvec = np.array([0.0, 0.0, gravity])
+
+    def imu(self, x: np.ndarray, xdot: np.ndarray) -> ImuReading:
+        """Accelerometer R^T (a - g e3) + bias + noise; gyro omega + bias + noise; mag R^T m + noise."""
+        r = quat_to_rot(x[6:10])
+        n = self._imu_sigma * self.rng.standard_normal(10)
+        rt = r.T
+        return ImuReading(accel=rt @ (xdot[3:6] - self._gvec) + self.accel_bias + n[0:3],
+                          gyro=x[10:13] + self.gyro_bias + n[3:6], mag=rt @ MAG_NED + n[6:9],
+                          baro_alt_m=float(-x[2] + n[9]))
+
+    def position(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(position NED m, velocity NED m/s) of the position source, Table 4.1 noise."""
+        n = self._pos_sigma * self.rng.standard_normal(6)
+        return x[0:3] + n[0:3], x[3:6] + n[3:6]

@@ -1,0 +1,189 @@
+"""Flight modes (pure state machines): commands, results, and the setpoints they produce.
+
+The vehicle is emulated as a perfect tracker that cannot go below the ground: the state is the
+last setpoint (clamped at z = 0). Time is simulation time at 100 Hz.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from autopilot.messages import VehicleState
+from autopilot.modes import (ACCEPTED, DENIED, TEMPORARILY_REJECTED, Commander, CommanderConfig, Mode,
+                             px4_custom_mode)
+from autopilot.references import build_reference
+from autopilot.rotation import euler_to_quat, rot_to_euler, rot_to_quat
+
+DT = 0.01
+
+
+def ground_state(t=0.0, p=(0.0, 0.0, 0.0)):
+    return VehicleState(t=t, position=np.array(p, float), velocity=np.zeros(3),
+                        quaternion=euler_to_quat(0.0, 0.0, 0.3), angular_velocity=np.zeros(3))
+
+
+class Sim:
+    """Perfect tracking of the commander's setpoints, with a ground."""
+
+    def __init__(self, com: Commander, state: VehicleState):
+        self.com, self.state, self.t = com, state, state.t
+        self.log = []
+
+    def run(self, seconds: float, position_source: bool = True):
+        for _ in range(int(round(seconds / DT))):
+            self.t = round(self.t + DT, 9)
+            if position_source:
+                self.com.position_received(self.t)
+            out = self.com.step(self.t, self.state)
+            sp = out.setpoint
+            p = sp.position.copy()
+            v = sp.velocity.copy()
+            if p[2] > 0.0:
+                p[2], v[2] = 0.0, 0.0
+            if not out.armed or out.idle:
+                p, v = self.state.position, np.zeros(3)
+            self.state = VehicleState(t=self.t, position=p, velocity=v, quaternion=rot_to_quat(sp.rotation),
+                                      angular_velocity=np.zeros(3))
+            self.log.append((self.t, self.com.mode, p, v, rot_to_euler(sp.rotation), out.armed, out.idle))
+        return self
+
+
+def airborne(alt=2.5):
+    com = Commander()
+    sim = Sim(com, ground_state())
+    sim.run(0.1)
+    assert com.arm(sim.t, sim.state).ok
+    assert com.takeoff(sim.t, alt).ok
+    sim.run(8.0)
+    assert com.mode is Mode.HOLD
+    return com, sim
+
+
+def test_arm_is_checked_idempotent_and_sets_home():
+    com = Commander()
+    assert com.arm(0.0, None).code == TEMPORARILY_REJECTED          # no estimate yet
+    flying = VehicleState(t=0.0, position=np.array([0, 0, -3.0]), velocity=np.array([1.0, 0, 0]),
+                          quaternion=np.array([1.0, 0, 0, 0]), angular_velocity=np.zeros(3))
+    assert com.arm(0.0, flying).code == DENIED and com.mode is Mode.DISARMED
+    s = ground_state(p=(1.0, 2.0, 0.0))
+    assert com.arm(0.0, s).code == ACCEPTED and com.mode is Mode.IDLE
+    np.testing.assert_array_equal(com.home, [1.0, 2.0, 0.0])
+    assert com.arm(0.5, s).code == ACCEPTED and com.arming_count == 1   # a re-send changes nothing
+    out = com.step(0.5, s)
+    assert out.armed and out.idle
+    assert com.disarm(0.6).ok and com.mode is Mode.DISARMED
+    assert com.disarm(0.7).ok                                       # already disarmed: accepted
+
+
+def test_takeoff_climbs_smoothly_to_the_default_altitude_then_holds():
+    com = Commander(CommanderConfig(takeoff_alt_m=2.5))
+    sim = Sim(com, ground_state())
+    sim.run(0.1)
+    assert com.takeoff(sim.t, float("nan")).code == DENIED          # not armed
+    assert com.arm(sim.t, sim.state).ok
+    assert com.takeoff(sim.t, float("nan")).ok                      # all-NaN -> the parameter
+    assert com.takeoff(sim.t + 0.5, float("nan")).ok                # re-send: same take-off
+    sim.run(6.0)
+    z = np.array([r[2][2] for r in sim.log])
+    vz = np.array([r[3][2] for r in sim.log])
+    assert com.mode is Mode.HOLD
+    assert z[-1] == pytest.approx(-2.5, abs=1e-9)
+    assert -vz.min() == pytest.approx(1.0, rel=1e-3)                # peak climb speed = takeoff_speed
+    assert np.all(np.diff(z) <= 1e-12)                              # monotonic climb
+    yaw = np.array([r[4][2] for r in sim.log])
+    np.testing.assert_allclose(yaw, 0.3, atol=1e-9)                 # keeps the heading
+    assert com.takeoff(sim.t, 3.0).code == DENIED                   # already flying
+    assert px4_custom_mode(Mode.HOLD) == (4 << 16) | (3 << 24)
+    assert px4_custom_mode(Mode.OFFBOARD) == 6 << 16
+
+
+def test_offboard_needs_a_stream_goes_smoothly_and_keeps_position_and_attitude_independent():
+    com, sim = airborne()
+    assert com.set_mode(sim.t, Mode.OFFBOARD).code == TEMPORARILY_REJECTED
+    target = (3.0, -1.0, -2.5)
+    assert com.offboard_position(sim.t, target, yaw=0.3).ok
+    assert com.set_mode(sim.t, Mode.OFFBOARD).ok
+    n0 = len(sim.log)
+    for _ in range(60):                                              # a 10 Hz stream for 6 s
+        com.offboard_position(sim.t, target, yaw=0.3)
+        sim.run(0.1)
+    pos = np.array([r[2] for r in sim.log[n0:]])
+    speed = np.linalg.norm(np.diff(pos, axis=0), axis=1) / DT
+    assert speed.max() <= 1.0 + 1e-3                                 # goto_speed peak, no step
+    np.testing.assert_allclose(pos[-1], target, atol=1e-9)
+    # now roll 15 deg, pitch 0, same yaw, while keeping the position
+    q = euler_to_quat(math.radians(15.0), 0.0, 0.3)
+    n1 = len(sim.log)
+    for _ in range(40):
+        com.offboard_position(sim.t, target, yaw=0.3)
+        com.offboard_attitude(sim.t, q)
+        sim.run(0.1)
+    eul = np.array([r[4] for r in sim.log[n1:]])
+    np.testing.assert_allclose(np.degrees(eul[-1]), [15.0, 0.0, math.degrees(0.3)], atol=1e-6)
+    pos = np.array([r[2] for r in sim.log[n1:]])
+    np.testing.assert_allclose(pos, np.tile(target, (len(pos), 1)), atol=1e-12)
+    rate = np.abs(np.diff(eul[:, 0])) / DT
+    assert rate.max() <= 0.5 + 1e-3                                  # goto_rate peak
+    # setpoint loss: 1 s after the last target -> HOLD where it is
+    sim.run(1.2)
+    assert com.mode is Mode.HOLD
+    np.testing.assert_allclose(sim.state.position, target, atol=1e-9)
+
+
+def test_bad_targets_are_rejected_and_change_nothing():
+    com, sim = airborne()
+    com.offboard_position(sim.t, (1.0, 0.0, -2.0))
+    before = com._ob_pos
+    for bad in [(float("nan"), 0.0, -2.0), (0.0, 0.0, 1.0)]:
+        assert com.offboard_position(sim.t, bad).code == DENIED
+    assert com.offboard_position(sim.t, (0.0, 0.0, -2.0), velocity=(float("inf"), 0, 0)).code == DENIED
+    assert com.offboard_attitude(sim.t, (2.0, 0.0, 0.0, 0.0)).code == DENIED
+    assert com.offboard_attitude(sim.t, euler_to_quat(math.radians(85), 0, 0)).code == DENIED
+    assert com._ob_pos is before and com._ob_att is None
+    texts = [m for _, m in com.messages]
+    assert any("non-finite" in m for m in texts) and any("below the ground" in m for m in texts)
+
+
+def test_land_descends_at_land_speed_detects_landing_and_disarms():
+    com, sim = airborne()
+    assert com.disarm(sim.t).code == DENIED                          # in the air
+    assert com.land(sim.t).ok and com.mode is Mode.LAND
+    assert com.land(sim.t + 0.1).ok                                  # re-send
+    n0 = len(sim.log)
+    sim.run(9.0)
+    rows = sim.log[n0:]
+    vz = np.array([r[3][2] for r in rows])
+    assert vz.max() == pytest.approx(0.5, rel=1e-6)
+    assert com.mode is Mode.DISARMED
+    t_ground = next(r[0] for r in rows if r[2][2] >= 0.0)
+    t_disarm = next(r[0] for r in rows if r[1] is Mode.DISARMED)
+    assert 1.0 <= t_disarm - t_ground <= 1.5                         # land_disarm_s after touching down
+
+
+def test_forced_disarm_and_position_loss_failsafe():
+    com, sim = airborne()
+    sim.run(1.0, position_source=False)                              # position source silent
+    assert com.mode is Mode.FAILSAFE
+    assert any("position source lost" in m for _, m in com.messages)
+    assert com.set_mode(sim.t, Mode.HOLD).code == DENIED
+    assert com.disarm(sim.t, force=True).ok and com.mode is Mode.DISARMED
+
+
+def test_idle_auto_disarm_and_trajectory_mode():
+    com = Commander()
+    sim = Sim(com, ground_state())
+    sim.run(0.1)
+    com.arm(sim.t, sim.state)
+    sim.run(10.5)
+    assert com.mode is Mode.DISARMED                                  # COM_DISARM_PRFLT
+    ref = build_reference("hover")
+    com = Commander(trajectory=ref)
+    sim = Sim(com, ground_state())
+    sim.run(0.1)
+    assert com.start_trajectory(sim.t).code == DENIED                 # not armed
+    assert com.start_trajectory(sim.t, arm=True).ok
+    sim.run(20.0)
+    np.testing.assert_allclose(sim.state.position, [0.0, 0.0, -2.5], atol=1e-9)
+    sim.run(20.0)
+    assert com.mode is Mode.DISARMED                                   # the reference disarms at 39 s

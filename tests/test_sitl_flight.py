@@ -1,0 +1,207 @@
+"""End to end over loopback: real processes, the estimator, the flight modes and a GCS client.
+
+Every wait is on simulated time (the telemetry's time_boot_ms) or on messages; wall-clock
+timeouts only turn a hang into a failure.
+"""
+
+import math
+import signal
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common as mavlink
+
+from sim.cli import fly_scenario
+from sim.launcher import launch
+from sim.metrics import sitl_metrics
+from tests.test_sitl import children_of_this_process, free_udp_port
+
+
+def _run(tmp_path, name, scenario, **kw):
+    log, aplog = tmp_path / f"{name}.npz", tmp_path / f"{name}-ap.npz"
+    rc = launch("tiltarm", kw.pop("controller", "geometric"), scenario, hil_port=free_udp_port(), log=str(log),
+                autopilot_log=str(aplog), **kw)
+    assert rc == 0
+    return np.load(log), np.load(aplog)
+
+
+def test_eight_over_sitl_on_the_truth_matches_the_in_process_run_within_10_percent(tmp_path):
+    sim, ap = _run(tmp_path, "eight", "eight", sensor_rate=100.0, control_rate=100.0, truth=True)
+    m = sitl_metrics(sim, ap)
+    ref, _ = fly_scenario("eight", "tiltarm", "geometric")
+    for k in ("pos_err_max_m", "pos_err_rms_m", "att_err_max_deg", "att_err_rms_deg"):
+        assert m[k] == pytest.approx(ref[k], rel=0.10), (k, m[k], ref[k])
+    assert children_of_this_process() == []
+
+
+def test_estimator_hover_and_eight_with_the_default_noise(tmp_path):
+    sim, ap = _run(tmp_path, "hover", "hover", seed=5)
+    m = sitl_metrics(sim, ap, t_from=10.0)
+    hover = (ap["t"] >= 10.0) & (ap["t"] < 30.0)
+    assert hover.sum() == 5000                                   # 20 s at 250 Hz
+    print(m)
+    assert m["est_pos_err_rms_m"] <= 0.02 and m["est_att_err_rms_deg"] <= 0.5, m
+    mh = sitl_metrics({"t": sim["t"], "x": sim["x"]}, {k: ap[k][hover] for k in
+                                                      ("t", "position", "velocity", "quaternion",
+                                                       "setpoint_position", "setpoint_rotation")})
+    assert mh["pos_err_rms_m"] <= 0.02 and mh["att_err_rms_deg"] <= 0.5, mh   # the truth, hovering
+    assert sim["x"][-1, 2] == 0.0                                               # landed
+    sim, ap = _run(tmp_path, "eight-est", "eight", seed=5)
+    m = sitl_metrics(sim, ap)
+    assert m["pos_err_max_m"] <= 0.08 * 1.5 and m["att_err_max_deg"] <= 6.0 * 1.5, m
+    assert m["est_att_err_rms_deg"] <= 0.5, m
+
+
+def test_two_lockstep_runs_with_the_same_seed_are_identical(tmp_path):
+    a, a_ap = _run(tmp_path, "a", "hover", seed=21, duration=12.0)
+    b, b_ap = _run(tmp_path, "b", "hover", seed=21, duration=12.0)
+    c, _ = _run(tmp_path, "c", "hover", seed=22, duration=12.0)
+    np.testing.assert_array_equal(a["x"], b["x"])
+    for k in ("position", "quaternion", "throttle_pct", "tilt_cmd_rad"):
+        np.testing.assert_array_equal(a_ap[k], b_ap[k])
+    assert not np.array_equal(a["x"], c["x"])                       # the seed matters
+
+
+class Gcs:
+    """A minimal GCS on 127.0.0.1 (what QGroundControl / MAVSDK do): listens, answers."""
+
+    def __init__(self, port: int):
+        import socket
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", port))
+        self.sock.settimeout(60.0)                # a hang becomes a failure, never a wait
+        self.mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+        self.rx = mavlink.MAVLink(None)
+        self.peer = None
+        self.t_ms = 0
+        self.heartbeat = None
+        self.position = None
+        self.attitude = None
+        self.texts: list[str] = []
+        self.acks: list = []
+
+    def pump(self):
+        data, addr = self.sock.recvfrom(65536)
+        self.peer = addr
+        for m in self.rx.parse_buffer(data) or []:
+            kind = m.get_type()
+            if kind == "HEARTBEAT":
+                self.heartbeat = m
+            elif kind == "LOCAL_POSITION_NED":
+                self.position = m
+                self.t_ms = m.time_boot_ms
+            elif kind == "ATTITUDE":
+                self.attitude = m
+            elif kind == "STATUSTEXT":
+                self.texts.append(m.text)
+            elif kind == "COMMAND_ACK":
+                self.acks.append(m)
+        return self
+
+    def send(self, msg):
+        self.sock.sendto(msg.pack(self.mav), self.peer)
+
+    def until(self, cond, each=None):
+        while not cond():
+            self.pump()
+            if each is not None:
+                each()
+
+    def command(self, cmd, *params, target=1):
+        p = list(params) + [0.0] * (7 - len(params))
+        n = len(self.acks)
+        self.send(self.mav.command_long_encode(target, 1 if target else 0, cmd, 0, *p))
+        self.until(lambda: any(a.command == cmd for a in self.acks[n:]))
+        return next(a for a in self.acks[n:] if a.command == cmd).result
+
+    @property
+    def armed(self):
+        return bool(self.heartbeat.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+
+    @property
+    def px4_mode(self):
+        c = self.heartbeat.custom_mode
+        return (c >> 16) & 0xFF, (c >> 24) & 0xFF
+
+    def pos(self):
+        p = self.position
+        return np.array([p.x, p.y, p.z])
+
+
+def test_gcs_mission_arm_takeoff_hold_goto_roll_land_disarm(tmp_path):
+    gport, hil = free_udp_port(), free_udp_port()
+    gcs = Gcs(gport)
+    proc = subprocess.Popen([sys.executable, "-m", "sim.cli", "run", "--hil-port", str(hil), "--gcs",
+                             f"udpout:127.0.0.1:{gport}", "--duration", "400", "--seed", "4"],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        gcs.until(lambda: gcs.position is not None and gcs.heartbeat is not None)
+        assert gcs.heartbeat.autopilot == mavlink.MAV_AUTOPILOT_PX4 and gcs.heartbeat.type == mavlink.MAV_TYPE_QUADROTOR
+        assert not gcs.armed and gcs.px4_mode == (4, 3)
+        OK = mavlink.MAV_RESULT_ACCEPTED
+        # bad input first: refused, nothing changes
+        assert gcs.command(mavlink.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 7) == mavlink.MAV_RESULT_DENIED
+        assert gcs.command(12345) == mavlink.MAV_RESULT_UNSUPPORTED
+        assert gcs.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, target=0) == OK     # broadcast target
+        assert gcs.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == OK               # a re-send: idempotent
+        gcs.until(lambda: gcs.armed)
+        assert gcs.command(mavlink.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 7) == OK         # NaN -> 2.5 m
+        gcs.until(lambda: gcs.px4_mode == (4, 3) and gcs.pos()[2] < -2.4)               # take-off done -> HOLD
+        t0 = gcs.t_ms
+        held = []
+        gcs.until(lambda: gcs.t_ms >= t0 + 3000, lambda: held.append(gcs.pos()))
+        assert np.abs(np.array(held) - [0, 0, -2.5]).max() <= 0.05                       # hold, 3 s
+        # offboard: a position target streamed at the telemetry rate (50 Hz of sim time)
+        target = (2.0, 1.0, -2.5)
+
+        def stream(q=None):
+            def each():
+                gcs.send(gcs.mav.set_position_target_local_ned_encode(
+                    gcs.t_ms, 1, 1, mavlink.MAV_FRAME_LOCAL_NED, 0b0000_1001_1111_1000, *target, 0, 0, 0, 0, 0, 0,
+                    0.0, 0.0))
+                if q is not None:
+                    gcs.send(gcs.mav.set_attitude_target_encode(gcs.t_ms, 1, 1, 0b0100_0111, q, 0, 0, 0, 0.0))
+            return each
+        nan_target = gcs.mav.set_position_target_local_ned_encode(0, 1, 1, 1, 0b0000_1001_1111_1000, math.nan, 0,
+                                                                  -2.5, 0, 0, 0, 0, 0, 0, 0, 0)
+        gcs.send(nan_target)
+        gcs.until(lambda: any("non-finite" in t for t in gcs.texts))
+        t0 = gcs.t_ms
+        gcs.until(lambda: gcs.t_ms >= t0 + 200, stream())
+        assert gcs.command(mavlink.MAV_CMD_DO_SET_MODE, 1, 6, 0) == OK
+        gcs.until(lambda: gcs.px4_mode == (6, 0), stream())
+        t0 = gcs.t_ms
+        gcs.until(lambda: gcs.t_ms >= t0 + 8000, stream())                              # 2.24 m at 1 m/s peak
+        assert np.linalg.norm(gcs.pos() - target) <= 0.05
+        # roll 15 deg while keeping the position (the tilt-arm's point)
+        from autopilot.rotation import euler_to_quat
+        q = list(euler_to_quat(math.radians(15.0), 0.0, 0.0))
+        t0 = gcs.t_ms
+        gcs.until(lambda: gcs.t_ms >= t0 + 3000, stream(q))
+        rows = []
+        gcs.until(lambda: gcs.t_ms >= t0 + 6000, lambda: (stream(q)(), rows.append(
+            (gcs.pos(), gcs.attitude.roll, gcs.attitude.pitch))))
+        pos = np.array([r[0] for r in rows])
+        roll = np.degrees([r[1] for r in rows])
+        assert np.abs(roll - 15.0).max() <= 1.0, roll
+        assert np.abs(np.degrees([r[2] for r in rows])).max() <= 1.0
+        assert np.linalg.norm(pos - target, axis=1).max() <= 0.05
+        # land where it is; the land detector disarms
+        assert gcs.command(mavlink.MAV_CMD_NAV_LAND) == OK
+        gcs.until(lambda: not gcs.armed)
+        assert gcs.pos()[2] == pytest.approx(0.0, abs=0.05)
+        np.testing.assert_allclose(gcs.pos()[:2], target[:2], atol=0.1)
+        assert gcs.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0) == OK               # already disarmed
+        assert any("landed" in t for t in gcs.texts)
+    finally:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.communicate(timeout=60)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        gcs.sock.close()
+    assert children_of_this_process() == [] and proc.returncode in (0, 130)
