@@ -44,8 +44,8 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.allocation import Allocator, AllocationError
 from autopilot.control import CONTROLLERS, make_controller
-from autopilot.estimator import Estimator, ImuSample, PositionSample
-from autopilot.hil_link import ORIGIN, ActuatorMap, geodetic_to_local, parse_endpoint
+from autopilot.estimator import Estimator, EstimatorConfig, ImuSample, PositionSample
+from autopilot.hil_link import ORIGIN, ActuatorMap, geodetic_to_local, parse_endpoint, sigterm_as_interrupt
 from autopilot.messages import VehicleState, WrenchSetpoint
 from autopilot.modes import (ACCEPTED, DENIED, SELECTABLE, TEMPORARILY_REJECTED, UNSUPPORTED, Commander,
                              CommanderConfig, Mode, Result, px4_custom_mode)
@@ -86,7 +86,12 @@ class FlightStack:
         self.amap = ActuatorMap.of(self.af)
         self.period_us = int(round(1e6 / rate_hz))
         self.g = self.af.gravity_m_s2
-        self.estimator = Estimator(gravity=self.g)
+        # 0.1 s of IMU averaged for the initial attitude (the vehicle is at rest at start-up); a
+        # calibrated accelerometer: its residual bias prior 0.01 m/s^2 and a slow walk, so that a
+        # hover (where a horizontal bias and a tilt look alike) blames the tilt, not the bias
+        self.estimator = Estimator(EstimatorConfig(init_samples=max(1, int(round(0.1 * rate_hz))),
+                                                   accel_bias_walk=1e-4, init_accel_bias_std=0.01),
+                                   gravity=self.g)
         self.commander = Commander(config, self.ref)
         _, host, port = parse_endpoint(hil, ("udpout",))
         self.peer = (socket.gethostbyname(host), port)
@@ -109,6 +114,10 @@ class FlightStack:
         self.last_t_us = -1
         self.last_answer = b""
         self.cmd = (np.zeros(self.af.n_rotors), np.zeros(self.af.n_tilts), False)
+        if self.ref is not None and self.ref.airborne:
+            # an airborne start: hold the belief's hover trim while the estimator initializes
+            trim = self.alloc.trim
+            self.cmd = (trim.throttle_pct, trim.tilt_rad, True)
         self.state: VehicleState | None = None
         self.truth: VehicleState | None = None
         self._arming_seen = 0
@@ -116,6 +125,7 @@ class FlightStack:
         self.ticks = 0
         self.answered = 0
         self.duplicates = 0
+        self.finished = False
         self.log = [] if log else None
         self._warm_up()
 
@@ -192,6 +202,9 @@ class FlightStack:
             kind = m.get_type()
             if kind not in _HIL_KINDS or m.get_srcSystem() != 1:
                 self.dropped += 1
+            elif kind == "HEARTBEAT":
+                if m.system_status == mavlink.MAV_STATE_POWEROFF:
+                    self.finished = True            # the physics ended the run
             elif kind == "HIL_SENSOR":
                 if _finite(m.xacc, m.yacc, m.zacc, m.xgyro, m.ygyro, m.zgyro, m.xmag, m.ymag, m.zmag):
                     sensor = m
@@ -404,6 +417,8 @@ class FlightStack:
                 linked = True
                 last_rx = time.monotonic()
             self.handle(data, addr)
+            if self.finished:
+                return
 
     def save_log(self, path: str) -> None:
         cols = list(zip(*self.log)) if self.log else [[]] * 12
@@ -440,6 +455,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    sigterm_as_interrupt()
     try:
         if not (math.isfinite(args.takeoff_alt) and 0.5 <= args.takeoff_alt <= 100.0):
             raise ValueError(f"--takeoff-alt must be in [0.5, 100] m, got {args.takeoff_alt!r}")

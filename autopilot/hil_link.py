@@ -63,6 +63,15 @@ def parse_endpoint(url: str, kinds=("udpin", "udpout")) -> tuple[str, str, int]:
     return parts[0], parts[1], port
 
 
+def sigterm_as_interrupt() -> None:
+    """Make SIGTERM (the launcher's stop) end a process like Ctrl-C, so its log is written."""
+    import signal
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+    signal.signal(signal.SIGTERM, handler)
+
+
 @dataclass(frozen=True)
 class ActuatorMap:
     """How an airframe's actuators sit in HIL_ACTUATOR_CONTROLS.controls."""

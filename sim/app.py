@@ -28,7 +28,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from params import AirframeError, load_airframe
 from sim.dynamics import f, integrate
-from autopilot.hil_link import ActuatorMap, HilError, parse_endpoint
+from autopilot.hil_link import ActuatorMap, HilError, parse_endpoint, sigterm_as_interrupt
 from sim.hil import position_message, sensor_message, truth_message
 from sim.model import initial_state, pack_input, pack_params
 from sim.scenarios import DISTURBANCES, build_scenario
@@ -95,6 +95,7 @@ class PhysicsServer:
         self.resends = 0
         self.samples = 0
         self.lateness: list[float] = []
+        self.run_wall_s = float("nan")
         self.t_now = 0.0
         self.log_t: list[float] = []
         self.log_x: list[np.ndarray] = []
@@ -169,10 +170,11 @@ class PhysicsServer:
                 force, torque = self.disturbance(t_us * 1e-6)
                 self.u = pack_input(self.p, self.thr, self.tilt, self.armed, force, torque)
             if self.speed is not None:
-                delay = wall0 + t_us * 1e-6 / self.speed - time.monotonic()
+                deadline = wall0 + t_us * 1e-6 / self.speed
+                delay = deadline - time.monotonic()
                 if delay > 0:
                     time.sleep(delay)
-                self.lateness.append(max(0.0, -delay))
+                self.lateness.append(max(0.0, time.monotonic() - deadline))   # sleep overshoot included
             sample = self._sample_bytes(k)
             self.sock.sendto(sample, self.peer)
             self.t_now = t_us * 1e-6
@@ -206,6 +208,18 @@ class PhysicsServer:
                         got = self._apply(m) or got
             self.x, _ = integrate(self.x, self.u, self.dt, self.sub, self.p)
             self.samples += 1
+        self.run_wall_s = time.monotonic() - wall0
+        self.power_off()
+
+    def power_off(self) -> None:
+        """Tell the flight stack that the simulation is over: HEARTBEAT with MAV_STATE_POWEROFF
+        (sent a few times: UDP may lose one)."""
+        if self.peer is None:
+            return
+        b = self.mav.heartbeat_encode(mavlink.MAV_TYPE_GENERIC, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+                                      mavlink.MAV_STATE_POWEROFF).pack(self.mav)
+        for _ in range(3):
+            self.sock.sendto(b, self.peer)
 
 
 def _whole_ratio(fast: float, slow: float, fast_name: str, slow_name: str) -> int:
@@ -247,6 +261,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    sigterm_as_interrupt()
     try:
         if not (math.isfinite(args.duration) and args.duration > 0):
             raise ValueError(f"--duration must be positive, got {args.duration!r}")
@@ -272,7 +287,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.log and srv.log_x:
             np.savez_compressed(args.log, t=np.array(srv.log_t), x=np.array(srv.log_x),
                                 airframe=np.array(srv.af.name), dropped=srv.dropped, resends=srv.resends,
-                                lateness_s=np.array(srv.lateness))
+                                lateness_s=np.array(srv.lateness), run_wall_s=srv.run_wall_s)
     print(f"sim: {srv.samples} samples, {srv.resends} resends, {srv.dropped} datagrams dropped", flush=True)
     return 0
 

@@ -226,6 +226,26 @@ def _cmd_run(args: argparse.Namespace) -> int:
                   noise=args.noise, truth=args.truth, autopilot_log=args.autopilot_log)
 
 
+def _cmd_bench_sitl(args: argparse.Namespace) -> int:
+    from sim.sitl_bench import bench_sitl
+
+    if not (args.seconds > 0 and args.rt_seconds > 0):
+        raise ValueError("--seconds and --rt-seconds must be positive")
+    r = bench_sitl(args.seconds, args.rt_seconds)
+    if args.json:
+        print(json.dumps(r, indent=2))
+        return 0
+    print(f"SITL lockstep, tiltarm + geometric + estimator, {r['control_rate_hz']:g} Hz control, "
+          f"{r['physics_rate_hz']:g} Hz physics ({r['lockstep_sim_s']:g} s of `eight`):")
+    print(f"  {r['steps_per_s']:,.0f} control steps/s = {r['real_time_factor']:.1f}x real time "
+          f"({r['lockstep_resends']} resends)")
+    print(f"  bare pymavlink ping-pong ceiling: {r['ceiling_steps_per_s']:,.0f} steps/s; "
+          f"ratio {r['ratio_to_ceiling']:.2f}")
+    print(f"real time --speed 1 ({r['realtime_sim_s']:g} s of `hover`): step lateness p50 "
+          f"{r['lateness_p50_ms']:.3f} ms, p99 {r['lateness_p99_ms']:.3f} ms")
+    return 0
+
+
 def _cmd_results(args: argparse.Namespace) -> int:
     from sim.results import build_results
 
@@ -317,6 +337,17 @@ def build_parser() -> argparse.ArgumentParser:
     p_des.add_argument("--airframe", default="tandem", help="airframe name or file (default: tandem)")
     p_des.add_argument("--json", action="store_true", help="machine-readable output")
     p_des.set_defaults(func=_cmd_design)
+
+    p_bench = sub.add_parser("bench", help="benchmarks", description="Benchmarks of the SITL.")
+    b_sub = p_bench.add_subparsers(dest="what", required=True)
+    p_bs = b_sub.add_parser("sitl", help="lockstep throughput vs the bare ping-pong ceiling; real-time lateness",
+                            description="Lockstep throughput of the tilt-arm SITL with the geometric law over "
+                                        "MAVLink/UDP beside a bare two-process pymavlink ping-pong measured in "
+                                        "the same run, and the step lateness in real time at --speed 1.")
+    p_bs.add_argument("--seconds", type=float, default=20.0, help="simulated seconds of lockstep flight (default 20)")
+    p_bs.add_argument("--rt-seconds", type=float, default=10.0, help="simulated (= wall) seconds at --speed 1 (default 10)")
+    p_bs.add_argument("--json", action="store_true", help="machine-readable output")
+    p_bs.set_defaults(func=_cmd_bench_sitl)
 
     p_res = sub.add_parser("results", help="fly every controller on every scenario, write docs/results.md",
                            description="Fly every tilt-arm law on every scenario (and the eight with the "

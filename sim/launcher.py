@@ -104,6 +104,18 @@ def launch(airframe: str, controller: str, scenario: str | None, hil_port: int =
                     print(f"tiltsitl: error: the physics process failed (exit {p.returncode}) on HIL port "
                           f"{hil_port}", file=sys.stderr)
                     return p.returncode or 1
+        # linked: the physics has the flight stack's first HEARTBEAT (or a child failed)
+        t_end = time.monotonic() + 120.0
+        while (all(p.poll() is None for p in procs) and not any("linked to" in ln for ln in outputs[0])
+               and time.monotonic() < t_end):
+            time.sleep(0.01)
+        if not any("linked to" in ln for ln in outputs[0]):
+            stop()
+            for p in procs:
+                p.wait()
+            time.sleep(0.05)
+            print("tiltsitl: error: the physics and the flight stack did not link", file=sys.stderr)
+            return next((p.returncode for p in procs if p.returncode not in (0, None, -15)), 1)
         print(f"tiltsitl: SITL running: physics on udp {hil}, {airframe}, {controller}, "
               f"{scenario or 'GCS-driven'}, {'lockstep' if speed is None else f'real time x{speed:g}'}, "
               f"feedback {'truth' if truth else 'estimator'}, noise {noise} seed {seed}"
