@@ -241,7 +241,10 @@ class FlightStack:
             self.estimator.update(imu, psample)
         except ValueError:
             self.dropped += 1
-        self.truth = self._truth_state(truth, sensor) if truth is not None and truth.time_usec == t_us else None
+        # the truth is decoded only when it is flown on or logged (it costs ~15 us)
+        truth_now = truth is not None and truth.time_usec == t_us
+        self.truth = (self._truth_state(truth, sensor) if truth_now and (self.feedback == "truth" or self.log is not None)
+                      else None)
         if self.feedback == "truth":
             self.state = self.truth
             if self.state is not None:

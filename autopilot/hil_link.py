@@ -92,26 +92,38 @@ class ActuatorMap:
                    np.array([r.motor.throttle_min_pct for r in airframe.rotors]),
                    np.array([r.motor.throttle_max_pct for r in airframe.rotors]))
 
-    def encode(self, mav: mavlink.MAVLink, time_usec: int, throttle_pct: np.ndarray,
-               servo_cmd_rad: np.ndarray, armed: bool, lockstep: bool = True):
-        controls = np.zeros(16)
+    def __post_init__(self):
+        # plain-float copies for the per-sample codecs (numpy costs ~1 us per call on 4-vectors)
+        object.__setattr__(self, "_lo", [float(v) for v in self.tilt_min])
+        object.__setattr__(self, "_span", [float(b - a) for a, b in zip(self.tilt_min, self.tilt_max)])
+
+    def encode(self, mav: mavlink.MAVLink, time_usec: int, throttle_pct, servo_cmd_rad, armed: bool,
+               lockstep: bool = True):
         n = self.n_rotors
-        controls[:n] = np.clip(np.asarray(throttle_pct) / 100.0, 0.0, 1.0)
-        span = self.tilt_max - self.tilt_min
-        controls[n:n + len(span)] = np.clip(2.0 * (np.asarray(servo_cmd_rad) - self.tilt_min) / span - 1.0, -1.0, 1.0)
+        controls = [0.0] * 16
+        for i in range(n):
+            controls[i] = min(1.0, max(0.0, float(throttle_pct[i]) / 100.0))
+        for j, (lo, span) in enumerate(zip(self._lo, self._span)):
+            controls[n + j] = min(1.0, max(-1.0, 2.0 * (float(servo_cmd_rad[j]) - lo) / span - 1.0))
         mode = mavlink.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0
-        return mav.hil_actuator_controls_encode(time_usec, list(controls), mode,
-                                                LOCKSTEP_FLAG if lockstep else 0)
+        return mav.hil_actuator_controls_encode(time_usec, controls, mode, LOCKSTEP_FLAG if lockstep else 0)
 
     def decode(self, msg) -> tuple[np.ndarray, np.ndarray, bool]:
         """(throttle %, servo commands rad, armed) from a HIL_ACTUATOR_CONTROLS; HilError if bad."""
-        c = np.asarray(msg.controls, dtype=float)
+        c = msg.controls
         n = self.n_rotors
-        k = len(self.tilt_min)
-        if c.shape != (16,) or not np.all(np.isfinite(c[:n + k])):
-            raise HilError("HIL_ACTUATOR_CONTROLS with non-finite controls")
-        if np.any(c[:n] < -1e-6) or np.any(c[:n] > 1 + 1e-6) or np.any(np.abs(c[n:n + k]) > 1 + 1e-6):
-            raise HilError("HIL_ACTUATOR_CONTROLS with controls out of range")
-        throttle = np.clip(c[:n], 0.0, 1.0) * 100.0
-        tilt = self.tilt_min + (np.clip(c[n:n + k], -1.0, 1.0) + 1.0) / 2.0 * (self.tilt_max - self.tilt_min)
+        k = len(self._lo)
+        if len(c) != 16:
+            raise HilError("HIL_ACTUATOR_CONTROLS with the wrong number of controls")
+        thr = c[:n]
+        til = c[n:n + k]
+        for v in thr:
+            if not -1e-6 <= v <= 1 + 1e-6:      # also False for NaN
+                raise HilError("HIL_ACTUATOR_CONTROLS with a motor control out of [0, 1] or NaN")
+        for v in til:
+            if not -1 - 1e-6 <= v <= 1 + 1e-6:
+                raise HilError("HIL_ACTUATOR_CONTROLS with a tilt control out of [-1, 1] or NaN")
+        throttle = np.array([min(1.0, max(0.0, v)) * 100.0 for v in thr])
+        tilt = np.array([lo + (min(1.0, max(-1.0, v)) + 1.0) * 0.5 * span
+                         for v, lo, span in zip(til, self._lo, self._span)])
         return throttle, tilt, bool(msg.mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)

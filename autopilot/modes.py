@@ -445,11 +445,11 @@ class Commander:
 
 
 def _shifted(traj: Trajectory, t: float, t0: float) -> Setpoint:
+    """The reference at its own time t - t0, stamped with the flight's time t (the sample is
+    new and not shared, so it is re-stamped in place rather than copied field by field)."""
     sp = traj(t - t0)
-    return Setpoint(t=t, position=sp.position, rotation=sp.rotation, velocity=sp.velocity,
-                    acceleration=sp.acceleration, jerk=sp.jerk, snap=sp.snap,
-                    angular_velocity=sp.angular_velocity, angular_acceleration=sp.angular_acceleration,
-                    angular_jerk=sp.angular_jerk, armed=sp.armed)
+    object.__setattr__(sp, "t", t)
+    return sp
 
 
 def _descent(t0: float, p0, r0, speed: float, z_floor: float, rate: float, t_min: float) -> Plan:

@@ -15,6 +15,7 @@ acceleration and angular jerk, all analytic (closed forms or :mod:`autopilot.jet
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from functools import cached_property
@@ -141,26 +142,39 @@ class Lemniscate:
 
     def position_jets(self, phi: J.Jet) -> tuple[J.Jet, J.Jet]:
         """(n, e) as jets, (2.40)."""
-        s2, c2 = J.sincos(2.0 * phi)
-        s1, c1 = J.sincos(phi)
+        return self._position(_phase_trig(self, phi))
+
+    def _position(self, trig) -> tuple[J.Jet, J.Jet]:
+        s1, c1, s2, c2 = trig
         den = 3.0 - c2
         return s2 / den + self.centre[0], 2.0 * c1 / den + self.centre[1]
 
     def tangent_yaw(self, t: float) -> J.Jet:
         """Yaw along the path tangent dp/dphi (defined at zero speed, unlike (2.41)-(2.42))."""
-        phi = self.phase(t)
-        s2, c2 = J.sincos(2.0 * phi)
-        s1, c1 = J.sincos(phi)
+        s1, c1, s2, c2 = _trig_at(self, t)
         tx = 6.0 * c2 - 2.0                              # numerators of dx/dphi, dy/dphi
         ty = -2.0 * s1 * (3.0 - c2) - 4.0 * c1 * s2
         return J.atan2(ty, tx, branch=0.0)
 
     def __call__(self, t: float) -> PositionSample:
-        n, e = self.position_jets(self.phase(t))
+        n, e = self._position(_trig_at(self, t))
         dn, de = n.derivatives(), e.derivatives()
         out = [np.array([dn[k], de[k], 0.0]) for k in range(J.ORDER)]
         out[0][2] = self.height
         return tuple(out)
+
+
+def _phase_trig(lem: Lemniscate, phi: J.Jet) -> tuple[J.Jet, J.Jet, J.Jet, J.Jet]:
+    s1, c1 = J.sincos(phi)
+    s2, c2 = J.sincos(2.0 * phi)
+    return s1, c1, s2, c2
+
+
+@functools.lru_cache(maxsize=8)
+def _trig_at(lem: Lemniscate, t: float) -> tuple[J.Jet, J.Jet, J.Jet, J.Jet]:
+    """sin/cos of phi(t) and 2 phi(t), shared by the position and the tangent yaw of one
+    reference sample (the jets are never mutated, so sharing them is safe)."""
+    return _phase_trig(lem, lem.phase(t))
 
 
 # -- attitude ---------------------------------------------------------------------------------

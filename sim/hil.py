@@ -22,6 +22,8 @@ Flight stack -> physics: ``HIL_ACTUATOR_CONTROLS``, see ``autopilot.hil_link``.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -62,10 +64,13 @@ def truth_message(mav: mavlink.MAVLink, time_usec: int, x: np.ndarray, xdot: np.
     """HIL_STATE_QUATERNION: the ground truth of state ``x`` (layout of ``sim.model``)."""
     lat, lon, alt = local_to_geodetic(x[0], x[1], x[2])
     r = quat_to_rot(x[6:10])
-    f_mg = r.T @ (xdot[3:6] - np.array([0.0, 0.0, g])) * (1000.0 / 9.80665)
-    v = np.clip(np.rint(x[3:6] * 100.0), -32767, 32767)
-    fi = np.clip(np.rint(f_mg), -32767, 32767)
-    speed = min(int(round(float(np.linalg.norm(x[3:6])) * 100.0)), 65535)
-    return mav.hil_state_quaternion_encode(time_usec, list(x[6:10]), x[10], x[11], x[12], lat, lon, alt,
-                                           int(v[0]), int(v[1]), int(v[2]), speed, speed,
-                                           int(fi[0]), int(fi[1]), int(fi[2]))
+    f_mg = (r.T @ (xdot[3:6] - np.array([0.0, 0.0, g])) * (1000.0 / 9.80665)).tolist()
+    vx, vy, vz = (float(v) for v in x[3:6])
+    speed = min(int(round(math.sqrt(vx * vx + vy * vy + vz * vz) * 100.0)), 65535)
+    return mav.hil_state_quaternion_encode(time_usec, x[6:10].tolist(), x[10], x[11], x[12], lat, lon, alt,
+                                           _i16(vx * 100.0), _i16(vy * 100.0), _i16(vz * 100.0), speed, speed,
+                                           _i16(f_mg[0]), _i16(f_mg[1]), _i16(f_mg[2]))
+
+
+def _i16(v: float) -> int:
+    return max(-32767, min(32767, int(round(v))))

@@ -34,12 +34,17 @@ def launch(airframe: str, controller: str, scenario: str | None, hil_port: int =
            duration: float | None = None, log: str | None = None, python: str = sys.executable,
            on_running: Callable[[], None] | None = None, gcs: Sequence[str] = (), seed: int = 0,
            noise: str = "default", truth: bool = False, autopilot_log: str | None = None,
-           extra_sim: Sequence[str] = (), extra_autopilot: Sequence[str] = ()) -> int:
+           extra_sim: Sequence[str] = (), extra_autopilot: Sequence[str] = (), pin: bool | None = None) -> int:
     """Run the SITL until the physics has simulated ``duration`` (default: the scenario's, or
     600 s without one: a GCS flies the vehicle).
 
     ``gcs``: MAVLink endpoints the flight stack talks to (``udpout:127.0.0.1:14550`` ...).
     ``on_running`` is called once both processes are started (tests use it to act during a run).
+
+    ``pin`` (default: in lockstep) puts both children on one CPU. In lockstep exactly one of
+    the two works at any time, so nothing is lost, and each hand-over becomes a context switch
+    on the same core instead of a cross-core wake-up: on the 2-core VM a bare UDP ping-pong
+    goes from 18k to 67k exchanges/s and the pymavlink one from 7k to 17k.
     """
     ref = build_reference(scenario) if scenario is not None else None   # unknown: fails here, no process
     dur = (ref.duration if ref is not None else 600.0) if duration is None else duration
@@ -69,6 +74,9 @@ def launch(airframe: str, controller: str, scenario: str | None, hil_port: int =
         ap_cmd += ["--truth"]
     if autopilot_log:
         ap_cmd += ["--log", autopilot_log]
+    if pin is None:
+        pin = speed is None
+    cpu = max(os.sched_getaffinity(0)) if pin and hasattr(os, "sched_setaffinity") else None
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     procs: list[subprocess.Popen] = []
     outputs: list[list[str]] = []
@@ -85,6 +93,8 @@ def launch(airframe: str, controller: str, scenario: str | None, hil_port: int =
     try:
         for cmd in (sim_cmd, ap_cmd):
             p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+            if cpu is not None:
+                os.sched_setaffinity(p.pid, {cpu})
             procs.append(p)
             out: list[str] = []
             outputs.append(out)
