@@ -33,6 +33,7 @@ address, are for another system, or carry NaN or unknown messages are dropped an
 from __future__ import annotations
 
 import argparse
+import gc
 import math
 import socket
 import sys
@@ -45,12 +46,13 @@ from pymavlink.dialects.v20 import common as mavlink
 from autopilot.allocation import Allocator, AllocationError
 from autopilot.control import CONTROLLERS, make_controller
 from autopilot.estimator import Estimator, EstimatorConfig, ImuSample, PositionSample
-from autopilot.hil_link import ORIGIN, ActuatorMap, geodetic_to_local, parse_endpoint, sigterm_as_interrupt
+from autopilot.hil_link import ORIGIN, ActuatorMap, HilError, geodetic_to_local, parse_endpoint, sigterm_as_interrupt
 from autopilot.messages import VehicleState, WrenchSetpoint
 from autopilot.modes import (ACCEPTED, DENIED, SELECTABLE, TEMPORARILY_REJECTED, UNSUPPORTED, Commander,
                              CommanderConfig, Mode, Result, px4_custom_mode)
 from autopilot.references import REFERENCES, build_reference
 from autopilot.rotation import quat_to_rot, rot_to_euler
+from autopilot.trajectory import SampledTrajectory, hold
 from params import AirframeError, load_airframe
 
 TELEMETRY_PERIOD_US = 20_000        # 50 Hz of simulation time
@@ -92,7 +94,12 @@ class FlightStack:
         self.estimator = Estimator(EstimatorConfig(init_samples=max(1, int(round(0.1 * rate_hz))),
                                                    accel_bias_walk=1e-4, init_accel_bias_std=0.01),
                                    gravity=self.g)
-        self.commander = Commander(config, self.ref)
+        table = None
+        if self.ref is not None:
+            # the scenario is known in advance: its samples on the control grid, computed once
+            n = int(self.ref.duration * 1e6) // self.period_us + 1
+            table = SampledTrajectory(self.ref.trajectory, (k * self.period_us for k in range(n)))
+        self.commander = Commander(config, self.ref, table)
         _, host, port = parse_endpoint(hil, ("udpout",))
         self.peer = (socket.gethostbyname(host), port)
         self.gcs_peers = []
@@ -135,7 +142,6 @@ class FlightStack:
         must not wait on the compiler while the physics counts its timeouts."""
         state = VehicleState(t=0.0, position=np.zeros(3), velocity=np.zeros(3),
                              quaternion=np.array([1.0, 0.0, 0.0, 0.0]), angular_velocity=np.zeros(3))
-        from autopilot.trajectory import hold
         out = self.ctrl.update(state, self.ref.trajectory(0.0) if self.ref is not None else hold((0, 0, 0))(0.0))
         if isinstance(out, WrenchSetpoint):
             self.alloc.allocate(out.vector)
@@ -246,9 +252,11 @@ class FlightStack:
         self.truth = (self._truth_state(truth, sensor) if truth_now and (self.feedback == "truth" or self.log is not None)
                       else None)
         if self.feedback == "truth":
+            if self.truth is None:
+                raise HilError(f"sample t = {t:.6f} s has no ground truth: flying on the truth needs "
+                               "HIL_STATE_QUATERNION on every sample (python -m sim --truth-rate = --sensor-rate)")
             self.state = self.truth
-            if self.state is not None:
-                self.commander.position_received(t)
+            self.commander.position_received(t)
         else:
             self.state = self.estimator.state() if self.estimator.initialized else None
             if psample is not None and self.state is not None:
@@ -265,7 +273,7 @@ class FlightStack:
     def _control(self, t: float, state: VehicleState) -> None:
         com = self.commander
         if self.ref is not None and self.ticks == 0 and com.mode is Mode.DISARMED:
-            com.start_trajectory(t, arm=True, state=state)
+            com.start_trajectory(t, arm=True, state=state, clock_start=0.0)
         out = com.step(t, state)
         if com.arming_count != self._arming_seen:            # a new arming: fresh controller state
             self._arming_seen = com.arming_count
@@ -473,8 +481,9 @@ def main(argv: Sequence[str] | None = None) -> int:
               f"{'scenario ' + args.scenario if args.scenario else 'waiting for a GCS'}, HIL to {args.hil}"
               + "".join(f", GCS to {g}" for g in args.gcs)
               + f", local port {fs.sock.getsockname()[1]}", flush=True)
+        gc.freeze()        # the start-up objects (tables, compiled code) leave the collector's sweeps
         fs.run(args.link_timeout, args.idle_timeout)
-    except TimeoutError as exc:
+    except (TimeoutError, HilError) as exc:
         print(f"autopilot: error: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:

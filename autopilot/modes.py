@@ -35,6 +35,7 @@ of a command already in effect is ACCEPTED and changes nothing (MAVSDK re-sends 
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import math
 from dataclasses import dataclass
@@ -141,11 +142,13 @@ def transition(t0: float, p0, r0, p1, r1, speed: float, rate: float, t_min: floa
 class Commander:
     """Arming state, mode, and the setpoint of the current mode."""
 
-    def __init__(self, config: CommanderConfig = CommanderConfig(), trajectory=None):
+    def __init__(self, config: CommanderConfig = CommanderConfig(), trajectory=None, trajectory_table=None):
         """``trajectory``: the reference flight (``autopilot.references.Reference``) that the
-        TRAJECTORY mode flies, or None."""
+        TRAJECTORY mode flies, or None; ``trajectory_table``: its samples precomputed on the
+        control grid (``autopilot.trajectory.SampledTrajectory``), used when it starts at t = 0."""
         self.cfg = config
         self.reference = trajectory
+        self.trajectory_table = trajectory_table
         self.mode = Mode.DISARMED
         self.home: np.ndarray | None = None
         self.messages: list[tuple[int, str]] = []     # (MAV_SEVERITY, text) for STATUSTEXT
@@ -161,6 +164,7 @@ class Commander:
         self._ob_att: tuple | None = None          # (t, R, body rates or None)
         self._ob_key = None
         self._plan_end = 0.0
+        self._traj_start = 0.0
         self.arming_count = 0                       # incremented at each arming (controller reset)
 
     # -- state the app feeds ---------------------------------------------------------------
@@ -261,10 +265,13 @@ class Commander:
             return self.start_trajectory(t)
         return self._deny(UNSUPPORTED, f"mode {mode.value} cannot be selected")
 
-    def start_trajectory(self, t: float, arm: bool = False, state: VehicleState | None = None) -> Result:
-        """Fly the reference from now on its own clock. With ``arm`` (a batch run from the
-        ground or an airborne start) arm first, without the landed check. ``state``: the
-        current estimate, when no tick has given it yet."""
+    def start_trajectory(self, t: float, arm: bool = False, state: VehicleState | None = None,
+                         clock_start: float | None = None) -> Result:
+        """Fly the reference on its own clock, which starts now or at ``clock_start`` (a batch
+        run's scenario keeps the flight's clock, t = 0 at the first sample, whenever the
+        estimator becomes ready). With ``arm`` (a batch run from the ground or an airborne
+        start) arm first, without the landed check. ``state``: the current estimate, when no
+        tick has given it yet."""
         ref = self.reference
         if state is not None:
             self._state = state
@@ -285,8 +292,10 @@ class Commander:
             self.arming_count += 1
         elif self.mode is Mode.IDLE and ref.airborne:
             return self._deny(DENIED, "trajectory denied: it starts in the air")
-        start = t
-        self._enter(Mode.TRAJECTORY, t, s, plan=lambda tt: _shifted(ref.trajectory, tt, start))
+        start = t if clock_start is None else clock_start
+        self._traj_start = start
+        traj = self.trajectory_table if start == 0.0 and self.trajectory_table is not None else ref.trajectory
+        self._enter(Mode.TRAJECTORY, t, s, plan=lambda tt: _shifted(traj, tt, start))
         self._say(SEV_INFO, f"trajectory {ref.name}")
         return Result(ACCEPTED)
 
@@ -353,7 +362,7 @@ class Commander:
             if not sp.armed:
                 self._disarm(t, "trajectory done: disarmed")
                 return ModeOutput(Setpoint(t=t, position=state.position, armed=False), armed=False, idle=True)
-            if t - self._t_entry >= self.reference.duration:
+            if t - self._traj_start >= self.reference.duration:
                 self._enter(Mode.HOLD, t, state)
                 self._say(SEV_INFO, "trajectory complete: holding")
                 sp = self._plan(t)
@@ -445,11 +454,10 @@ class Commander:
 
 
 def _shifted(traj: Trajectory, t: float, t0: float) -> Setpoint:
-    """The reference at its own time t - t0, stamped with the flight's time t (the sample is
-    new and not shared, so it is re-stamped in place rather than copied field by field)."""
+    """The reference at its own time t - t0, stamped with the flight's time t (a copy only when
+    the stamps differ: a reference started at t0 = 0 is served as it is)."""
     sp = traj(t - t0)
-    object.__setattr__(sp, "t", t)
-    return sp
+    return sp if sp.t == t else dataclasses.replace(sp, t=t)
 
 
 def _descent(t0: float, p0, r0, speed: float, z_floor: float, rate: float, t_min: float) -> Plan:

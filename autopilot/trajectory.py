@@ -319,3 +319,25 @@ class TakeoffHoldLand:
                             (self.t_land, self.start)))
         return Trajectory(path, constant_attitude(np.eye(3)),
                           lambda tt: tt < self.t_land + self.disarm_delay)(t)
+
+
+class SampledTrajectory:
+    """A trajectory known in advance, evaluated once on the flight's time grid.
+
+    ``times_us`` are the integer microseconds at which the flight stack will ask (its control
+    ticks); each sample is computed by ``trajectory(t_us * 1e-6)`` exactly as a live call would,
+    so a call at one of those times returns the very same values (bit for bit), from the table.
+    Any other time is computed live. This takes the reference evaluation (~50 us per tick for
+    the `eight`'s jets) off the SITL's lockstep hot path; it costs that much once at start-up.
+    The cached samples are shared: callers must not mutate them (Setpoint is frozen).
+    """
+
+    def __init__(self, trajectory: Callable[[float], Setpoint], times_us):
+        self.trajectory = trajectory
+        self._table = {int(k): trajectory(int(k) * 1e-6) for k in times_us}
+
+    def __call__(self, t: float) -> Setpoint:
+        sp = self._table.get(int(round(t * 1e6)))
+        if sp is not None and sp.t == t:
+            return sp
+        return self.trajectory(t)

@@ -16,6 +16,7 @@ actuator values are dropped and counted; the counters are printed at exit and wr
 from __future__ import annotations
 
 import argparse
+import gc
 import dataclasses
 import math
 import socket
@@ -43,7 +44,7 @@ class PhysicsServer:
                  speed: float | None = None, resend_ms: float = 200.0, start=(0.0, 0.0, 0.0),
                  reply_timeout: float = 10.0, position_rate: float = 50.0, seed: int = 0,
                  noise: str = "default", inertia_scale: float = 1.0, start_from: str | None = None,
-                 disturbance: str | None = None):
+                 disturbance: str | None = None, truth_rate: float | None = None):
         af = load_airframe(airframe)
         if not (math.isfinite(inertia_scale) and 0.2 <= inertia_scale <= 5.0):
             raise ValueError(f"--inertia-scale must be in [0.2, 5], got {inertia_scale!r}")
@@ -54,6 +55,8 @@ class PhysicsServer:
         self.amap = ActuatorMap.of(self.af)
         self.sub = _whole_ratio(physics_rate, sensor_rate, "physics", "sensor")
         self.pos_every = _whole_ratio(sensor_rate, position_rate, "sensor", "position")
+        self.truth_every = _whole_ratio(sensor_rate, position_rate if truth_rate is None else truth_rate,
+                                        "sensor", "truth")
         self.sensors = Sensors(NoiseSpec.named(noise), np.random.default_rng(seed), self.af.gravity_m_s2)
         self.disturbance = None
         if disturbance is not None:
@@ -146,8 +149,10 @@ class PhysicsServer:
         if k % self.pos_every == 0:
             pos, vel = sensors.position(self.x)
             parts.append(position_message(self.mav, t_us, pos, vel).pack(self.mav))
-        parts.append(truth_message(self.mav, t_us, self.x, xdot, self.af.gravity_m_s2).pack(self.mav))
-        parts.append(sensor_message(self.mav, t_us, sensors.imu(self.x, xdot)).pack(self.mav))
+        imu, specific_force = sensors.measure(self.x, xdot)
+        if k % self.truth_every == 0:
+            parts.append(truth_message(self.mav, t_us, self.x, specific_force).pack(self.mav))
+        parts.append(sensor_message(self.mav, t_us, imu).pack(self.mav))
         return b"".join(parts)
 
     def _apply(self, msg) -> bool:
@@ -240,6 +245,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--physics-rate", type=float, default=1000.0, help="Hz (default 1000)")
     ap.add_argument("--sensor-rate", type=float, default=250.0, help="IMU / lockstep exchange rate, Hz (default 250)")
     ap.add_argument("--position-rate", type=float, default=50.0, help="position source rate, Hz (default 50)")
+    ap.add_argument("--truth-rate", type=float,
+                    help="ground-truth HIL_STATE_QUATERNION rate, Hz (default: the position rate; the "
+                         "sensor rate for a flight stack that flies on the truth)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the sensor-noise generator (default 0)")
     ap.add_argument("--noise", choices=["default", "off"], default="default",
                     help="sensor noise: Table 4.1 + IMU defaults, or none (default: default)")
@@ -268,12 +276,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         srv = PhysicsServer(args.airframe, args.hil, args.physics_rate, args.sensor_rate, args.speed,
                             start=tuple(args.start), position_rate=args.position_rate, seed=args.seed,
                             noise=args.noise, inertia_scale=args.inertia_scale, start_from=args.start_from,
-                            disturbance=args.disturbance)
+                            disturbance=args.disturbance, truth_rate=args.truth_rate)
     except (ValueError, AirframeError) as exc:
         print(f"sim: error: {exc}", file=sys.stderr)
         return 2
     try:
         print(f"sim: {srv.af.name}, HIL on {args.hil}, waiting for the flight stack", flush=True)
+        gc.freeze()        # the start-up objects (tables, compiled code) leave the collector's sweeps
         srv.wait_for_peer(args.link_timeout)
         print(f"sim: linked to {srv.peer[0]}:{srv.peer[1]}", flush=True)
         srv.run(args.duration)

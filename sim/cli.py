@@ -239,8 +239,8 @@ def _cmd_bench_sitl(args: argparse.Namespace) -> int:
           f"{r['physics_rate_hz']:g} Hz physics ({r['lockstep_sim_s']:g} s of `eight`):")
     print(f"  {r['steps_per_s']:,.0f} control steps/s = {r['real_time_factor']:.1f}x real time "
           f"({r['lockstep_resends']} resends)")
-    print(f"  bare pymavlink ping-pong ceiling: {r['ceiling_steps_per_s']:,.0f} steps/s; "
-          f"ratio {r['ratio_to_ceiling']:.2f}")
+    print(f"  bare pymavlink ping-pong ceiling: {r['ceiling_steps_per_s']:,.0f} steps/s on one CPU "
+          f"({r['ceiling_unpinned_steps_per_s']:,.0f} on two); ratio {r['ratio_to_ceiling']:.2f}")
     print(f"real time --speed 1 ({r['realtime_sim_s']:g} s of `hover`): step lateness p50 "
           f"{r['lateness_p50_ms']:.3f} ms, p99 {r['lateness_p99_ms']:.3f} ms")
     return 0

@@ -12,6 +12,9 @@ for each sensor sample at time ``t`` (microseconds of simulation time), all in *
    (no velocity) because the thesis' feedback has position *and* velocity at this noise level.
 2. ``HIL_STATE_QUATERNION`` - the **ground truth** (attitude, body rates, lat/lon/alt about
    ``autopilot.hil_link.ORIGIN``, NED velocity cm/s, body specific force mG). Never noisy.
+   On truth samples only: every ``--truth-rate`` (default 50 Hz, the position rate: it is for
+   logs and checks; a flight stack that flies on the truth needs it on every sample, and the
+   launcher then sets it to the sensor rate).
 3. ``HIL_SENSOR`` - the **IMU** and barometer: accelerometer = specific force in body FRD,
    R^T (a - g e3) (m/s^2; -9.81 on z at rest), gyro (rad/s), magnetometer (gauss), barometer
    from the ISA atmosphere above the origin's altitude (abs pressure hPa, pressure altitude m,
@@ -28,7 +31,6 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.hil_link import ORIGIN, local_to_geodetic
-from autopilot.rotation import quat_to_rot
 from sim.sensors import ImuReading
 
 FIELDS_ALL = (1 << 13) - 1
@@ -60,11 +62,11 @@ def position_message(mav: mavlink.MAVLink, time_usec: int, position: np.ndarray,
                                mavlink.MAV_ESTIMATOR_TYPE_MOCAP, 100)
 
 
-def truth_message(mav: mavlink.MAVLink, time_usec: int, x: np.ndarray, xdot: np.ndarray, g: float):
-    """HIL_STATE_QUATERNION: the ground truth of state ``x`` (layout of ``sim.model``)."""
+def truth_message(mav: mavlink.MAVLink, time_usec: int, x: np.ndarray, specific_force: np.ndarray):
+    """HIL_STATE_QUATERNION: the ground truth of state ``x`` (layout of ``sim.model``) with its
+    true specific force in body FRD (m/s^2; ``Sensors.measure`` gives it)."""
     lat, lon, alt = local_to_geodetic(x[0], x[1], x[2])
-    r = quat_to_rot(x[6:10])
-    f_mg = (r.T @ (xdot[3:6] - np.array([0.0, 0.0, g])) * (1000.0 / 9.80665)).tolist()
+    f_mg = [float(v) * (1000.0 / 9.80665) for v in specific_force]
     vx, vy, vz = (float(v) for v in x[3:6])
     speed = min(int(round(math.sqrt(vx * vx + vy * vy + vz * vz) * 100.0)), 65535)
     return mav.hil_state_quaternion_encode(time_usec, x[6:10].tolist(), x[10], x[11], x[12], lat, lon, alt,

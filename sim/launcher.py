@@ -56,6 +56,8 @@ def launch(airframe: str, controller: str, scenario: str | None, hil_port: int =
     hil = f"127.0.0.1:{hil_port}"
     sim_cmd = [python, "-m", "sim", "--airframe", airframe, "--hil", f"udpin:{hil}", "--duration", str(dur),
                "--sensor-rate", str(sensor_rate), "--seed", str(seed), "--noise", noise, *extra_sim]
+    if truth:
+        sim_cmd += ["--truth-rate", str(sensor_rate)]   # the flight stack flies on it: every sample
     if ref is not None:
         sim_cmd += ["--start-from", scenario]
         if scenario in DISTURBANCES:

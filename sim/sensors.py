@@ -26,9 +26,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
-
-from autopilot.rotation import quat_to_rot
 
 #: Earth field in NED (gauss) of the simulated world: 0.47 G, inclination 63 deg, declination
 #: 2.5 deg. The flight stack carries its own belief of it (``autopilot.estimator.MAG_NED``).
@@ -67,6 +66,34 @@ class ImuReading:
     baro_alt_m: float      #: pressure altitude above the local origin, m (up)
 
 
+@nb.njit(cache=True)
+def _measure(x, xdot, g, noise, sigma, gyro_bias, accel_bias, mag_ned):
+    """One compiled pass: [true specific force (3), accel, gyro, mag (3 each), baro alt] =
+    13 values; the truth's specific force comes out too (HIL_STATE_QUATERNION reports it)."""
+    w, qx, qy, qz = x[6], x[7], x[8], x[9]
+    r = np.empty((3, 3))
+    r[0, 0] = 1 - 2 * (qy * qy + qz * qz)
+    r[0, 1] = 2 * (qx * qy - w * qz)
+    r[0, 2] = 2 * (qx * qz + w * qy)
+    r[1, 0] = 2 * (qx * qy + w * qz)
+    r[1, 1] = 1 - 2 * (qx * qx + qz * qz)
+    r[1, 2] = 2 * (qy * qz - w * qx)
+    r[2, 0] = 2 * (qx * qz - w * qy)
+    r[2, 1] = 2 * (qy * qz + w * qx)
+    r[2, 2] = 1 - 2 * (qx * qx + qy * qy)
+    a = np.array([xdot[3], xdot[4], xdot[5] - g])
+    out = np.empty(13)
+    for i in range(3):
+        f = r[0, i] * a[0] + r[1, i] * a[1] + r[2, i] * a[2]          # R^T (a - g e3)
+        m = r[0, i] * mag_ned[0] + r[1, i] * mag_ned[1] + r[2, i] * mag_ned[2]
+        out[i] = f
+        out[3 + i] = f + accel_bias[i] + sigma[i] * noise[i]
+        out[6 + i] = x[10 + i] + gyro_bias[i] + sigma[3 + i] * noise[3 + i]
+        out[9 + i] = m + sigma[6 + i] * noise[6 + i]
+    out[12] = -x[2] + sigma[9] * noise[9]
+    return out
+
+
 class Sensors:
     """Noisy measurements of a state ``x`` (layout of ``sim.model``) and its derivative."""
 
@@ -81,16 +108,16 @@ class Sensors:
         self._pos_sigma = np.concatenate([spec.position_m, spec.velocity_m_s])
         self._imu_sigma = np.concatenate([np.full(3, spec.accel_m_s2), np.full(3, spec.gyro_rad_s),
                                           np.full(3, spec.mag_gauss), [spec.baro_alt_m]])
-        self._gvec = np.array([0.0, 0.0, gravity])
 
     def imu(self, x: np.ndarray, xdot: np.ndarray) -> ImuReading:
         """Accelerometer R^T (a - g e3) + bias + noise; gyro omega + bias + noise; mag R^T m + noise."""
-        r = quat_to_rot(x[6:10])
-        n = self._imu_sigma * self.rng.standard_normal(10)
-        rt = r.T
-        return ImuReading(accel=rt @ (xdot[3:6] - self._gvec) + self.accel_bias + n[0:3],
-                          gyro=x[10:13] + self.gyro_bias + n[3:6], mag=rt @ MAG_NED + n[6:9],
-                          baro_alt_m=float(-x[2] + n[9]))
+        return self.measure(x, xdot)[0]
+
+    def measure(self, x: np.ndarray, xdot: np.ndarray) -> tuple[ImuReading, np.ndarray]:
+        """(the IMU reading, the true specific force in body FRD) in one compiled pass."""
+        o = _measure(x, xdot, self.g, self.rng.standard_normal(10), self._imu_sigma, self.gyro_bias,
+                     self.accel_bias, MAG_NED)
+        return ImuReading(accel=o[3:6], gyro=o[6:9], mag=o[9:12], baro_alt_m=float(o[12])), o[0:3]
 
     def position(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(position NED m, velocity NED m/s) of the position source, Table 4.1 noise."""

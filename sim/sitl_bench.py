@@ -4,7 +4,9 @@ Three measurements, in the same run so that the ratio means something on a loade
 
 1. **Ceiling**: a bare two-process pymavlink ping-pong over UDP loopback, one HIL_SENSOR packed
    and sent, one HIL_ACTUATOR_CONTROLS parsed, packed and answered per step, no other work
-   (this process pings, ``python -m sim.sitl_bench --pong PORT`` answers).
+   (this process pings, ``python -m sim.sitl_bench --pong PORT`` answers). Both ends on one CPU,
+   as the launcher places the lockstep SITL (the ratio compares like with like); the unpinned
+   figure is reported beside it.
 2. **Lockstep**: the real SITL (tilt-arm, geometric law, estimator, default noise; 250 Hz
    control and sensors, 1 kHz physics) flying ``eight`` for ``seconds`` of simulated time;
    control steps per wall second of the physics' loop (start-up excluded).
@@ -41,13 +43,16 @@ def _pong(port: int) -> None:
             sock.sendto(mav.hil_actuator_controls_encode(m.time_usec, controls, 128, 1).pack(mav), addr)
 
 
-def ceiling(seconds: float, python: str = sys.executable) -> float:
-    """Bare ping-pong exchanges per second over ``seconds`` of wall time."""
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
+def ceiling(seconds: float, pin: bool = True, python: str = sys.executable) -> float:
+    """Bare ping-pong exchanges per second over ``seconds`` of wall time; with ``pin`` both ends
+    on one CPU, as the launcher places the lockstep SITL (``sim.launcher``)."""
+    port = _free_port()
     proc = subprocess.Popen([python, "-m", "sim.sitl_bench", "--pong", str(port)], stdout=subprocess.PIPE, text=True)
+    mask = os.sched_getaffinity(0)
+    if pin:
+        cpu = max(mask)
+        os.sched_setaffinity(proc.pid, {cpu})
+        os.sched_setaffinity(0, {cpu})
     try:
         proc.stdout.readline()
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -72,6 +77,7 @@ def ceiling(seconds: float, python: str = sys.executable) -> float:
         proc.wait(timeout=10)
         return rate
     finally:
+        os.sched_setaffinity(0, mask)
         if proc.poll() is None:
             proc.kill()
             proc.wait()
@@ -104,14 +110,15 @@ def _sitl_run(scenario: str, seconds: float, speed: float | None) -> dict:
 
 def bench_sitl(seconds: float = 20.0, rt_seconds: float = 10.0, ceiling_seconds: float = 3.0) -> dict:
     control_rate, physics_rate = 250.0, 1000.0
-    ceil = ceiling(ceiling_seconds)
+    ceil = ceiling(ceiling_seconds, pin=True)
+    ceil_unpinned = ceiling(ceiling_seconds, pin=False)
     run = _sitl_run("eight", seconds, None)
     steps = run["samples"] / run["wall_s"]
     rt = _sitl_run("hover", rt_seconds, 1.0)
     late = rt["lateness_s"] * 1e3
     return {"control_rate_hz": control_rate, "physics_rate_hz": physics_rate, "steps_per_s": steps,
             "real_time_factor": steps / control_rate, "ceiling_steps_per_s": ceil,
-            "ratio_to_ceiling": steps / ceil, "lateness_p50_ms": float(np.percentile(late, 50)),
+            "ratio_to_ceiling": steps / ceil, "ceiling_unpinned_steps_per_s": ceil_unpinned, "lateness_p50_ms": float(np.percentile(late, 50)),
             "lateness_p99_ms": float(np.percentile(late, 99)), "lockstep_sim_s": seconds,
             "lockstep_resends": run["resends"], "realtime_sim_s": rt_seconds}
 

@@ -55,7 +55,10 @@ def test_truth_and_position_messages(tiltarm_plant):
     x = initial_state(p, position=(1.5, -2.0, -3.25), velocity=(0.1, 0.2, -0.3),
                       quaternion=euler_to_quat(0.1, 0.2, 0.3), angular_velocity=(0.01, 0.02, 0.03))
     u = pack_input(p, np.zeros(4), np.zeros(4), armed=False)
-    m = roundtrip(truth_message(mav, 12000, x, f(0.0, x, u, p), 9.81), mav)
+    xdot = f(0.0, x, u, p)
+    imu, force = Sensors(NoiseSpec.named("off"), np.random.default_rng(0), 9.81).measure(x, xdot)
+    np.testing.assert_allclose(force, imu.accel, atol=1e-12)        # no noise: the same specific force
+    m = roundtrip(truth_message(mav, 12000, x, force), mav)
     assert m.get_type() == "HIL_STATE_QUATERNION" and m.time_usec == 12000
     np.testing.assert_allclose(geodetic_to_local(m.lat, m.lon, m.alt), x[0:3], atol=0.012)  # 1e-7 deg ~ 1.1 cm
     np.testing.assert_allclose(m.attitude_quaternion, x[6:10], rtol=1e-6)
