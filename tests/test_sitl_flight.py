@@ -205,3 +205,14 @@ def test_gcs_mission_arm_takeoff_hold_goto_roll_land_disarm(tmp_path):
                 proc.wait()
         gcs.sock.close()
     assert children_of_this_process() == [] and proc.returncode in (0, 130)
+
+
+def test_real_time_mode_flies_and_paces_on_the_wall_clock(tmp_path):
+    """--speed 5: the physics paces itself (0.8 s of wall for 4 s simulated); the flight stack
+    follows simulation time, so the hover is the same flight as in lockstep to the noise."""
+    sim, ap = _run(tmp_path, "rt", "hover", speed=5.0, duration=4.0, seed=2)
+    assert sim["x"].shape[0] == 1000 and len(sim["lateness_s"]) == 1000
+    assert np.all(np.isfinite(sim["lateness_s"])) and np.all(sim["lateness_s"] >= 0.0)
+    lock, _ = _run(tmp_path, "ls", "hover", duration=4.0, seed=2)
+    # a late reply in real time keeps the previous command for one sample: a few mm at most
+    np.testing.assert_allclose(sim["x"][:, 0:3], lock["x"][:, 0:3], atol=0.01)
