@@ -219,11 +219,31 @@ def _cmd_design(args: argparse.Namespace) -> int:
 def _cmd_run(args: argparse.Namespace) -> int:
     from sim.launcher import launch
 
+    import tempfile
+
     gcs = [u for u in (args.gcs, args.api) if u]
-    return launch(airframe=args.airframe, controller=args.controller, scenario=args.scenario,
-                  hil_port=args.hil_port, sensor_rate=args.sensor_rate, control_rate=args.rate,
-                  speed=args.speed, duration=args.duration, log=args.log, gcs=gcs, seed=args.seed,
-                  noise=args.noise, truth=args.truth, autopilot_log=args.autopilot_log)
+    with tempfile.TemporaryDirectory() as tmp:
+        log = args.log or (os.path.join(tmp, "sim.npz") if args.metrics else None)
+        aplog = args.autopilot_log or (os.path.join(tmp, "autopilot.npz") if args.metrics else None)
+        rc = launch(airframe=args.airframe, controller=args.controller, scenario=args.scenario,
+                    hil_port=args.hil_port, sensor_rate=args.sensor_rate, control_rate=args.rate,
+                    speed=args.speed, duration=args.duration, log=log, gcs=gcs, seed=args.seed,
+                    noise=args.noise, truth=args.truth, autopilot_log=aplog)
+        if rc != 0 or not args.metrics:
+            return rc
+        from sim.metrics import sitl_metrics
+
+        m = sitl_metrics(np.load(log), np.load(aplog), t_from=args.metrics_from)
+    if args.json:
+        print(json.dumps(m, indent=2))
+        return 0
+    print(f"tracking (truth vs setpoint, control ticks from {args.metrics_from:g} s): position max "
+          f"{m['pos_err_max_m']:.4f} m, rms {m['pos_err_rms_m']:.4f} m; attitude max {m['att_err_max_deg']:.3f} deg, "
+          f"rms {m['att_err_rms_deg']:.3f} deg")
+    print(f"estimator (estimate vs truth): position rms {m['est_pos_err_rms_m'] * 1000:.2f} mm, velocity rms "
+          f"{m['est_vel_err_rms_m_s'] * 1000:.2f} mm/s, attitude rms {m['est_att_err_rms_deg']:.3f} deg "
+          f"(max {m['est_att_err_max_deg']:.3f} deg)")
+    return 0
 
 
 def _cmd_bench_sitl(args: argparse.Namespace) -> int:
@@ -327,6 +347,11 @@ def build_parser() -> argparse.ArgumentParser:
     p_run.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
     p_run.add_argument("--noise", choices=["default", "off"], default="default", help="sensor noise (default: default)")
     p_run.add_argument("--truth", action="store_true", help="fly on the ground truth instead of the estimate")
+    p_run.add_argument("--metrics", action="store_true",
+                       help="after the run, print the tracking and estimator errors (from the two logs)")
+    p_run.add_argument("--metrics-from", type=float, default=0.0, metavar="T",
+                       help="with --metrics: count control ticks from T s on (default 0)")
+    p_run.add_argument("--json", action="store_true", help="with --metrics: the figures as JSON")
     p_run.set_defaults(func=_cmd_run)
 
     p_des = sub.add_parser("design", help="print the loop-shaping design of an airframe",
