@@ -13,39 +13,7 @@ import pytest
 
 from sim.cli import fly_scenario, main
 from sim.launcher import launch
-
-
-def free_udp_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
-
-
-def _processes() -> list[tuple[int, int, str]]:
-    """(pid, parent pid, command line) of every process, read from /proc (no `ps`: its output
-    width depends on the environment)."""
-    import os
-    out = []
-    for d in os.listdir("/proc"):
-        if not d.isdigit():
-            continue
-        try:
-            with open(f"/proc/{d}/cmdline", "rb") as fh:
-                cmd = fh.read().replace(b"\0", b" ").decode(errors="replace").strip()
-            with open(f"/proc/{d}/stat") as fh:
-                ppid = int(fh.read().rsplit(")", 1)[1].split()[1])
-        except (OSError, ValueError, IndexError):
-            continue
-        out.append((int(d), ppid, cmd))
-    return out
-
-
-def children_of_this_process() -> list[str]:
-    import os
-    me = os.getpid()
-    return [cmd for pid, ppid, cmd in _processes() if ppid == me and ("-m sim" in cmd or "-m autopilot" in cmd)]
+from sitl_helpers import children_of_this_process, free_udp_port, processes
 
 
 def test_lockstep_hover_on_the_truth_reproduces_the_in_process_flight(tmp_path, capsys):
@@ -102,7 +70,7 @@ def test_process_help():
 
 
 def _processes_with(token: str) -> list[str]:
-    return [cmd for _, _, cmd in _processes() if token in cmd and ("-m sim" in cmd or "-m autopilot" in cmd)]
+    return [cmd for _, _, cmd in processes() if token in cmd and ("-m sim" in cmd or "-m autopilot" in cmd)]
 
 
 def test_sigint_stops_and_reaps_both_processes():

@@ -16,7 +16,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from sim.cli import fly_scenario
 from sim.launcher import launch
 from sim.metrics import sitl_metrics
-from tests.test_sitl import children_of_this_process, free_udp_port
+from sitl_helpers import children_of_this_process, free_udp_port
 
 
 def _run(tmp_path, name, scenario, **kw):

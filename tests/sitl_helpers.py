@@ -1,0 +1,40 @@
+"""Helpers of the end-to-end tests: free loopback ports and the processes a test started.
+
+(pytest puts this directory on sys.path, so the test modules import it as ``sitl_helpers``.)
+"""
+
+import os
+import socket
+
+
+def free_udp_port() -> int:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+def processes() -> list[tuple[int, int, str]]:
+    """(pid, parent pid, command line) of every process, read from /proc (no `ps`: its output
+    width depends on the environment)."""
+    out = []
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            with open(f"/proc/{d}/cmdline", "rb") as fh:
+                cmd = fh.read().replace(b"\0", b" ").decode(errors="replace").strip()
+            with open(f"/proc/{d}/stat") as fh:
+                ppid = int(fh.read().rsplit(")", 1)[1].split()[1])
+        except (OSError, ValueError, IndexError):
+            continue
+        out.append((int(d), ppid, cmd))
+    return out
+
+
+def children_of_this_process() -> list[str]:
+    me = os.getpid()
+    return [cmd for pid, ppid, cmd in processes() if ppid == me and ("-m sim" in cmd or "-m autopilot" in cmd)]
+
+
