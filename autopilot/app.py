@@ -361,7 +361,7 @@ class FlightStack:
         return self._reject(UNSUPPORTED, f"command {cmd} not supported")
 
     def _reject(self, code: int, text: str) -> Result:
-        self.commander._say(4, text)
+        self.commander.say(4, text)
         return Result(code, text)
 
     def _position_target(self, t: float, m) -> None:

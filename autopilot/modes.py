@@ -184,7 +184,7 @@ class Commander:
         """The estimator fused a position-source sample at ``t``."""
         self._last_position_t = t
 
-    def _say(self, severity: int, text: str) -> None:
+    def say(self, severity: int, text: str) -> None:
         self.messages.append((severity, text[:50]))
 
     # -- commands --------------------------------------------------------------------------
@@ -198,7 +198,7 @@ class Commander:
         self.home = np.array(state.position, dtype=float)
         self.arming_count += 1
         self._enter(Mode.IDLE, t, state)
-        self._say(SEV_INFO, "armed")
+        self.say(SEV_INFO, "armed")
         return Result(ACCEPTED)
 
     def disarm(self, t: float, force: bool = False) -> Result:
@@ -224,7 +224,7 @@ class Commander:
         r = _yaw_only(s.rotation)
         self._enter(Mode.TAKEOFF, t, s, plan=transition(t, s.position, r, target, r, self.cfg.takeoff_speed,
                                                          1.0, self.cfg.min_transition_s))
-        self._say(SEV_INFO, f"taking off to {alt:g} m")
+        self.say(SEV_INFO, f"taking off to {alt:g} m")
         return Result(ACCEPTED)
 
     def land(self, t: float) -> Result:
@@ -236,7 +236,7 @@ class Commander:
             self._disarm(t, "landed: disarmed")
             return Result(ACCEPTED)
         self._enter(Mode.LAND, t, self._state)
-        self._say(SEV_INFO, "landing")
+        self.say(SEV_INFO, "landing")
         return Result(ACCEPTED)
 
     def set_mode(self, t: float, mode: Mode) -> Result:
@@ -296,7 +296,7 @@ class Commander:
         self._traj_start = start
         traj = self.trajectory_table if start == 0.0 and self.trajectory_table is not None else ref.trajectory
         self._enter(Mode.TRAJECTORY, t, s, plan=lambda tt: _shifted(traj, tt, start))
-        self._say(SEV_INFO, f"trajectory {ref.name}")
+        self.say(SEV_INFO, f"trajectory {ref.name}")
         return Result(ACCEPTED)
 
     def offboard_position(self, t: float, position, velocity=None, acceleration=None,
@@ -331,7 +331,7 @@ class Commander:
         m = self.mode
         if m not in (Mode.DISARMED, Mode.IDLE, Mode.FAILSAFE) and self._position_lost(t):
             self._enter(Mode.FAILSAFE, t, state)
-            self._say(SEV_CRITICAL, "failsafe: position source lost, landing")
+            self.say(SEV_CRITICAL, "failsafe: position source lost, landing")
             m = self.mode
         if m is Mode.IDLE and t - self._t_entry > c.disarm_idle_s:
             self._disarm(t, "auto-disarmed: no take-off")
@@ -342,7 +342,7 @@ class Commander:
         if m is Mode.TAKEOFF and t >= self._plan_end:
             self._last_sp = self._plan(t)          # the take-off's end point, exactly
             self._enter(Mode.HOLD, t, state)
-            self._say(SEV_INFO, "take-off complete")
+            self.say(SEV_INFO, "take-off complete")
             m = self.mode
         if m in (Mode.LAND, Mode.FAILSAFE):
             if self.landed(state) and t - self._t_entry > 0.5:
@@ -364,7 +364,7 @@ class Commander:
                 return ModeOutput(Setpoint(t=t, position=state.position, armed=False), armed=False, idle=True)
             if t - self._traj_start >= self.reference.duration:
                 self._enter(Mode.HOLD, t, state)
-                self._say(SEV_INFO, "trajectory complete: holding")
+                self.say(SEV_INFO, "trajectory complete: holding")
                 sp = self._plan(t)
         self._last_sp = sp
         return ModeOutput(sp, armed=True, idle=False)
@@ -374,7 +374,7 @@ class Commander:
         return self._last_position_t is None or t - self._last_position_t > self.cfg.position_loss_s
 
     def _deny(self, code: int, reason: str) -> Result:
-        self._say(SEV_WARNING, reason)
+        self.say(SEV_WARNING, reason)
         return Result(code, reason)
 
     def _disarm(self, t: float, text: str) -> None:
@@ -383,7 +383,7 @@ class Commander:
         self._last_sp = None
         self._landed_since = None
         self._t_entry = t
-        self._say(SEV_INFO, text)
+        self.say(SEV_INFO, text)
 
     def _start_pose(self, state: VehicleState) -> tuple[np.ndarray, np.ndarray]:
         """Where a new plan starts: the last setpoint's pose when it is near the vehicle (no
@@ -415,7 +415,7 @@ class Commander:
         pos = self._ob_pos
         if pos is None or t - pos[0] > c.offboard_loss_s:
             self._enter(Mode.HOLD, t, self._state)
-            self._say(SEV_WARNING, "offboard setpoints lost: holding")
+            self.say(SEV_WARNING, "offboard setpoints lost: holding")
             return
         att = self._ob_att if self._ob_att is not None and t - self._ob_att[0] <= c.offboard_loss_s else None
         _, p, v, a, yaw = pos
