@@ -35,6 +35,7 @@ from __future__ import annotations
 import argparse
 import gc
 import math
+import os
 import socket
 import sys
 import time
@@ -48,16 +49,15 @@ from autopilot.control import CONTROLLERS, make_controller
 from autopilot.estimator import Estimator, EstimatorConfig, ImuSample, PositionSample
 from autopilot.hil_link import ORIGIN, ActuatorMap, HilError, geodetic_to_local, parse_endpoint, sigterm_as_interrupt
 from autopilot.messages import VehicleState, WrenchSetpoint
-from autopilot.modes import (ACCEPTED, DENIED, SELECTABLE, TEMPORARILY_REJECTED, UNSUPPORTED, Commander,
-                             CommanderConfig, Mode, Result, px4_custom_mode)
+from autopilot.gcs_link import GcsLink
+from autopilot.modes import ACCEPTED, DENIED, FAILED, SEV_INFO, Commander, CommanderConfig, Mode, Result
+from autopilot.parameters import Parameters
 from autopilot.references import REFERENCES, build_reference
 from autopilot.rotation import quat_to_rot, rot_to_euler
 from autopilot.trajectory import SampledTrajectory, hold
 from params import AirframeError, load_airframe
+from params.parameters import ParameterError, read_parameter_file, write_parameter_file
 
-TELEMETRY_PERIOD_US = 20_000        # 50 Hz of simulation time
-HEARTBEAT_PERIOD_US = 1_000_000
-FORCE_DISARM = 21196                # COMPONENT_ARM_DISARM param2 magic (PX4/ArduPilot)
 _HIL_KINDS = ("HIL_SENSOR", "HIL_STATE_QUATERNION", "ODOMETRY", "HEARTBEAT")
 _G0 = 9.80665
 
@@ -69,7 +69,8 @@ def _finite(*values) -> bool:
 class FlightStack:
     def __init__(self, airframe: str, controller: str, hil: str, rate_hz: float = 250.0,
                  scenario: str | None = None, feedback: str = "estimator", gcs: Sequence[str] = (),
-                 config: CommanderConfig = CommanderConfig(), log: bool = False, local_port: int = 0):
+                 config: CommanderConfig | None = None, log: bool = False, local_port: int = 0,
+                 params_file: str | None = None):
         if not (math.isfinite(rate_hz) and rate_hz > 0):
             raise ValueError(f"--rate must be positive, got {rate_hz!r}")
         if feedback not in ("estimator", "truth"):
@@ -80,7 +81,23 @@ class FlightStack:
         opts = self.ref.options_for(controller) if self.ref is not None else {}
         if controller == "loopshaping":
             opts["rate_hz"] = rate_hz
-        self.ctrl = make_controller(controller, self.af, self.alloc, **opts)
+        self.af_file = self.af
+        self.controller_name = controller
+        self.scenario_options = dict(opts)
+        self.params = Parameters(controller, self.af)
+        for name, spec in [(s.name, s) for s in self.params.specs if s.kind == "controller"]:
+            if spec.field in opts and spec.index is None:
+                self.params.set(name, opts[spec.field])      # the scenario's option is the value flown
+        self.params_file = params_file
+        if params_file is not None and os.path.exists(params_file):
+            for name, v in read_parameter_file(params_file).items():
+                if name not in self.params:
+                    raise ValueError(f"{params_file}: unknown parameter {name!r}")
+                self.params.set(name, v)
+        config = self.params.commander_config() if config is None else config
+        self.af = self.params.belief_airframe(self.af_file)
+        self.alloc = Allocator(self.af)
+        self.ctrl = make_controller(controller, self.af, self.alloc, **{**self.params.controller_options(), **opts})
         if getattr(self.ctrl, "needs_airborne_start", False) and not (self.ref is not None and self.ref.airborne):
             raise ValueError(f"controller {controller!r} needs an airborne start (a scenario that starts "
                              "in the air)")
@@ -115,9 +132,8 @@ class FlightStack:
         self.mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
         self.rx = mavlink.MAVLink(None)
         self.rx.robust_parsing = True
+        self.gcs = GcsLink(self, self.gcs_peers, self._send)
         self.next_control_us = 0
-        self.next_telemetry_us = 0
-        self.next_heartbeat_us = 0
         self.last_t_us = -1
         self.last_answer = b""
         self.cmd = (np.zeros(self.af.n_rotors), np.zeros(self.af.n_tilts), False)
@@ -126,6 +142,9 @@ class FlightStack:
             trim = self.alloc.trim
             self.cmd = (trim.throttle_pct, trim.tilt_rad, True)
         self.state: VehicleState | None = None
+        self.last_setpoint = None
+        self.rotor_speed_cmd = np.zeros(self.af.n_rotors)
+        self.idle_speed = np.array([r.motor.speed_min_rad_s for r in self.af.rotors])   # at 0 % throttle
         self.truth: VehicleState | None = None
         self._arming_seen = 0
         self.dropped = 0
@@ -157,40 +176,13 @@ class FlightStack:
         self.ctrl.reset()
 
     # -- outgoing -----------------------------------------------------------------------------
-    def _to_gcs(self, msg) -> None:
-        if self.gcs_peers:
-            b = msg.pack(self.mav)
-            for p in self.gcs_peers:
-                self.sock.sendto(b, p)
+    def _send(self, data: bytes, addr) -> None:
+        self.sock.sendto(data, addr)
 
     def heartbeat(self, peers) -> None:
-        armed = self.commander.armed
-        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (mavlink.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
-        status = mavlink.MAV_STATE_ACTIVE if armed else mavlink.MAV_STATE_STANDBY
-        b = self.mav.heartbeat_encode(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, base,
-                                      px4_custom_mode(self.commander.mode), status).pack(self.mav)
+        b = self.gcs.heartbeat_msg().pack(self.mav)
         for p in peers:
             self.sock.sendto(b, p)
-
-    def _telemetry(self, t_us: int) -> None:
-        s = self.state
-        ms = t_us // 1000
-        if t_us >= self.next_heartbeat_us:
-            self.heartbeat(self.gcs_peers)
-            self.next_heartbeat_us = t_us + HEARTBEAT_PERIOD_US
-        if s is not None and t_us >= self.next_telemetry_us:
-            self.next_telemetry_us = t_us + TELEMETRY_PERIOD_US
-            p, v, w = s.position, s.velocity, s.angular_velocity
-            eul = rot_to_euler(quat_to_rot(s.quaternion))
-            self._to_gcs(self.mav.local_position_ned_encode(ms, p[0], p[1], p[2], v[0], v[1], v[2]))
-            self._to_gcs(self.mav.attitude_encode(ms, eul[0], eul[1], eul[2], w[0], w[1], w[2]))
-        self._statustexts()
-
-    def _statustexts(self) -> None:
-        msgs = self.commander.messages
-        while msgs:
-            sev, text = msgs.pop(0)
-            self._to_gcs(self.mav.statustext_encode(sev, text.encode()[:50]))
 
     # -- the HIL link ----------------------------------------------------------------------------
     def _truth_state(self, m, sensor) -> VehicleState:
@@ -268,7 +260,7 @@ class FlightStack:
         self.last_answer = self.amap.encode(self.mav, t_us, thr, servo, armed).pack(self.mav)
         self.sock.sendto(self.last_answer, self.peer)
         self.answered += 1
-        self._telemetry(t_us)
+        self.gcs.telemetry(t_us)
 
     def _control(self, t: float, state: VehicleState) -> None:
         com = self.commander
@@ -279,9 +271,11 @@ class FlightStack:
             self._arming_seen = com.arming_count
             self.ctrl.reset()
         n_r, n_t = self.af.n_rotors, self.af.n_tilts
+        self.last_setpoint = None if out.idle else out.setpoint
         if out.idle:
             self.ctrl.reset()
             self.cmd = (np.zeros(n_r), np.zeros(n_t), out.armed)
+            self.rotor_speed_cmd = self.idle_speed if out.armed else np.zeros(n_r)
         else:
             u = self.ctrl.update(state, out.setpoint)
             try:
@@ -292,6 +286,7 @@ class FlightStack:
             except AllocationError:
                 return                   # keep the last command: a NaN from a bad sample is not flown
             self.cmd = (a.throttle_pct, a.servo_command_rad, True)
+            self.rotor_speed_cmd = a.rotor_speed_rad_s
         self.ticks += 1
         if self.log is not None:
             tr = self.truth
@@ -301,89 +296,56 @@ class FlightStack:
                              np.full(4, np.nan) if tr is None else tr.quaternion,
                              sp.position, sp.rotation, self.cmd[0], self.cmd[1], self.cmd[2]))
 
-    # -- the GCS link -------------------------------------------------------------------------------
-    def _for_us(self, m) -> bool:
-        ts = getattr(m, "target_system", 0)
-        tc = getattr(m, "target_component", 0)
-        return ts in (0, 1) and tc in (0, 1)
+    # -- parameters -------------------------------------------------------------------------------
+    def set_parameter(self, name: str, value) -> str:
+        """Set a parameter and apply it; returns "" or the reason it was refused (nothing changed)."""
+        ps = self.params
+        spec = ps.spec(name)
+        if spec.kind == "belief" and self.commander.armed:
+            return f"{name}: belief values change only while disarmed"
+        old = ps.values[name]
+        try:
+            ps.set(name, value)
+            self._apply_parameters(spec.kind)
+        except (ParameterError, ValueError, AllocationError) as exc:
+            ps.values[name] = old
+            self._apply_parameters(spec.kind)
+            return str(exc)
+        return ""
 
-    def handle_gcs(self, msgs, addr) -> None:
-        t = max(self.last_t_us, 0) * 1e-6
-        for m in msgs:
-            kind = m.get_type()
-            if kind == "HEARTBEAT":
-                continue
-            if not self._for_us(m):
-                self.dropped += 1
-                continue
-            if kind == "COMMAND_LONG":
-                res = self._command(t, m.command, (m.param1, m.param2, m.param3, m.param4, m.param5,
-                                                   m.param6, m.param7))
-            elif kind == "COMMAND_INT":
-                res = self._command(t, m.command, (m.param1, m.param2, m.param3, m.param4, m.x, m.y, m.z))
-            elif kind == "SET_POSITION_TARGET_LOCAL_NED":
-                self._position_target(t, m)
-                continue
-            elif kind == "SET_ATTITUDE_TARGET":
-                self._attitude_target(t, m)
-                continue
-            else:
-                self.dropped += 1
-                continue
-            ack = self.mav.command_ack_encode(m.command, res.code, 0, 0, m.get_srcSystem(), m.get_srcComponent())
-            self.sock.sendto(ack.pack(self.mav), addr)
-        self._statustexts()
-
-    def _command(self, t: float, cmd: int, p: tuple) -> Result:
-        com = self.commander
-        if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
-            if p[0] == 1.0:
-                return com.arm(t, self.state)
-            if p[0] == 0.0:
-                return com.disarm(t, force=p[1] == FORCE_DISARM)
-            return self._reject(DENIED, f"arm/disarm: param1 must be 0 or 1, got {p[0]:g}")
-        if cmd == mavlink.MAV_CMD_NAV_TAKEOFF:
-            alt = p[6]
-            if math.isfinite(alt) and com.home is not None:
-                home_amsl = ORIGIN[2] - float(com.home[2])
-                if alt > home_amsl:                     # PX4 semantics: AMSL
-                    alt -= home_amsl
-            return com.takeoff(t, alt)
-        if cmd == mavlink.MAV_CMD_NAV_LAND:
-            return com.land(t)
-        if cmd == mavlink.MAV_CMD_DO_SET_MODE:
-            if not (_finite(p[0], p[1], p[2]) and int(p[0]) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED):
-                return self._reject(DENIED, "set mode: custom mode flag required (PX4 modes)")
-            key = (int(p[1]), int(p[2]) if int(p[1]) == 4 else 0)
-            if key not in SELECTABLE:
-                return self._reject(UNSUPPORTED, f"set mode: PX4 mode {key[0]}/{key[1]} not supported")
-            return com.set_mode(t, SELECTABLE[key])
-        return self._reject(UNSUPPORTED, f"command {cmd} not supported")
-
-    def _reject(self, code: int, text: str) -> Result:
-        self.commander.say(4, text)
-        return Result(code, text)
-
-    def _position_target(self, t: float, m) -> None:
-        mask = m.type_mask
-        if m.coordinate_frame != mavlink.MAV_FRAME_LOCAL_NED:
-            self._reject(DENIED, f"position target: frame {m.coordinate_frame} not LOCAL_NED")
+    def _apply_parameters(self, kind: str) -> None:
+        if kind == "commander":
+            self.commander.cfg = self.params.commander_config()
             return
-        if mask & 0b111:
-            self._reject(UNSUPPORTED, "position target: x, y, z required")
-            return
-        vel = None if mask & 0b111000 else (m.vx, m.vy, m.vz)
-        acc = None if mask & 0b111000000 else (m.afx, m.afy, m.afz)
-        yaw = None if mask & 1024 else m.yaw
-        self.commander.offboard_position(t, (m.x, m.y, m.z), vel, acc, yaw)
+        if kind == "belief":
+            self.af = self.params.belief_airframe(self.af_file)
+            self.alloc = Allocator(self.af)
+        opts = {**self.params.controller_options(), **self.scenario_options}
+        self.ctrl = make_controller(self.controller_name, self.af, self.alloc, **opts)
 
-    def _attitude_target(self, t: float, m) -> None:
-        mask = m.type_mask
-        if mask & 128:
-            self._reject(UNSUPPORTED, "attitude target: the quaternion is required")
-            return
-        rates = None if mask & 0b111 else (m.body_roll_rate, m.body_pitch_rate, m.body_yaw_rate)
-        self.commander.offboard_attitude(t, m.q, rates)
+    def save_parameters(self) -> Result:
+        if self.params_file is None:
+            return self.gcs._reject(DENIED, "save: no parameter file (--params FILE)")
+        try:
+            write_parameter_file(self.params_file, self.params.values)
+        except OSError as exc:
+            return self.gcs._reject(FAILED, f"save failed: {exc.strerror}"[:50])
+        self.commander.say(SEV_INFO, "parameters saved")
+        return Result(ACCEPTED)
+
+    def load_parameters(self) -> Result:
+        if self.params_file is None:
+            return self.gcs._reject(DENIED, "load: no parameter file (--params FILE)")
+        try:
+            values = read_parameter_file(self.params_file)
+        except ParameterError as exc:
+            return self.gcs._reject(FAILED, str(exc)[-50:])
+        for name, v in values.items():
+            err = self.set_parameter(name, v) if name in self.params else f"unknown parameter {name}"
+            if err:
+                return self.gcs._reject(FAILED, err[:50])
+        self.commander.say(SEV_INFO, f"{len(values)} parameters loaded")
+        return Result(ACCEPTED)
 
     # -- the loop ---------------------------------------------------------------------------------
     def handle(self, data: bytes, addr) -> None:
@@ -404,7 +366,7 @@ class FlightStack:
         if hil:
             self.handle_hil(good)
         else:
-            self.handle_gcs(good, addr)
+            self.gcs.handle(good, addr)
 
     def run(self, link_timeout: float, idle_timeout: float) -> None:
         linked = False
@@ -456,7 +418,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="fly on the ground truth (same as --feedback truth)")
     ap.add_argument("--local-port", type=int, default=0,
                     help="local UDP port every link sends from and listens on (default: any free port)")
-    ap.add_argument("--takeoff-alt", type=float, default=2.5, help="NAV_TAKEOFF altitude without one, m (default 2.5)")
+    ap.add_argument("--takeoff-alt", type=float, help="NAV_TAKEOFF altitude without one, m (sets MIS_TAKEOFF_ALT; default 2.5)")
+    ap.add_argument("--params", metavar="FILE", help="parameter file: loaded at start if it exists, written by "
+                    "MAV_CMD_PREFLIGHT_STORAGE (NAME VALUE lines)")
     ap.add_argument("--link-timeout", type=float, default=30.0, help="s to wait for the physics (default 30)")
     ap.add_argument("--idle-timeout", type=float, default=10.0,
                     help="s of silence after the link is up that ends the run (default 10)")
@@ -468,12 +432,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     sigterm_as_interrupt()
     try:
-        if not (math.isfinite(args.takeoff_alt) and 0.5 <= args.takeoff_alt <= 100.0):
-            raise ValueError(f"--takeoff-alt must be in [0.5, 100] m, got {args.takeoff_alt!r}")
         fs = FlightStack(args.airframe, args.controller, args.hil, args.rate, args.scenario, args.feedback,
-                         args.gcs, CommanderConfig(takeoff_alt_m=args.takeoff_alt), log=bool(args.log),
-                         local_port=args.local_port)
-    except (ValueError, AirframeError, AllocationError, OSError) as exc:
+                         args.gcs, None, log=bool(args.log), local_port=args.local_port, params_file=args.params)
+        if args.takeoff_alt is not None:
+            err = fs.set_parameter("MIS_TAKEOFF_ALT", args.takeoff_alt)
+            if err:
+                raise ValueError(f"--takeoff-alt: {err}")
+    except (ValueError, AirframeError, AllocationError, OSError, ParameterError) as exc:
         print(f"autopilot: error: {exc}", file=sys.stderr)
         return 2
     try:

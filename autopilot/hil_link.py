@@ -103,10 +103,14 @@ class ActuatorMap:
         controls = [0.0] * 16
         for i in range(n):
             controls[i] = min(1.0, max(0.0, float(throttle_pct[i]) / 100.0))
-        for j, (lo, span) in enumerate(zip(self._lo, self._span)):
-            controls[n + j] = min(1.0, max(-1.0, 2.0 * (float(servo_cmd_rad[j]) - lo) / span - 1.0))
+        controls[n:n + len(self._lo)] = self.normalized_tilt(servo_cmd_rad)
         mode = mavlink.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0
         return mav.hil_actuator_controls_encode(time_usec, controls, mode, LOCKSTEP_FLAG if lockstep else 0)
+
+    def normalized_tilt(self, servo_cmd_rad) -> list[float]:
+        """Tilt commands mapped onto [-1, 1] over each servo's range (as in ``encode``)."""
+        return [min(1.0, max(-1.0, 2.0 * (float(v) - lo) / span - 1.0))
+                for v, lo, span in zip(servo_cmd_rad, self._lo, self._span)]
 
     def decode(self, msg) -> tuple[np.ndarray, np.ndarray, bool]:
         """(throttle %, servo commands rad, armed) from a HIL_ACTUATOR_CONTROLS; HilError if bad."""

@@ -23,11 +23,19 @@ Modes (ArduCopter ``mode.h`` / PX4 navigator style; PX4 custom-mode encoding in 
   ``offboard_loss_s`` (PX4 COM_OF_LOSS_T) -> ``HOLD``.
 - ``TRAJECTORY``: fly a reference flight (``autopilot.references``) on its own clock from the
   moment of entry; its ``armed`` schedule disarms the vehicle; at its end -> ``HOLD``.
+- ``MISSION``: fly the uploaded waypoints (position + yaw, ``Waypoint``) one after the other,
+  each reached by a rest-to-rest transition at ``goto_speed``; a waypoint is reached when the
+  transition is over and the vehicle is within ``acceptance_radius_m``; a take-off item climbs
+  first (from the ground), a land item lands; after the last waypoint -> ``HOLD``. Reached items
+  are queued in ``events`` (MISSION_ITEM_REACHED).
 - ``LAND``: descend at ``land_speed`` over the entry point, level at the current yaw; the land
   detector (within ``landed_alt_m`` of home, slower than ``landed_speed``) disarms after
   ``land_disarm_s``.
 - ``FAILSAFE``: the position source is lost for ``position_loss_s``: land as ``LAND`` does, on
   the dead-reckoned estimate; only disarming leaves it.
+- GCS link loss (PX4 COM_DL_LOSS_T / NAV_DLL_ACT): once a ground station has been heard, no
+  HEARTBEAT from it for ``gcs_loss_s`` while flying -> ``HOLD``; still lost ``gcs_loss_land_s``
+  later -> ``LAND`` (``gcs_loss_action`` 0 = off, 1 = hold only, 3 = hold then land).
 
 Every command returns a :class:`Result` with a MAVLink MAV_RESULT code and the reason; a repeat
 of a command already in effect is ACCEPTED and changes nothing (MAVSDK re-sends commands).
@@ -61,6 +69,7 @@ class Mode(enum.Enum):
     HOLD = "hold"
     OFFBOARD = "offboard"
     TRAJECTORY = "trajectory"
+    MISSION = "mission"
     LAND = "land"
     FAILSAFE = "failsafe"
 
@@ -69,7 +78,7 @@ class Mode(enum.Enum):
 PX4_MODE = {
     Mode.DISARMED: (4, 3), Mode.IDLE: (4, 3), Mode.HOLD: (4, 3),        # AUTO.LOITER ("Hold")
     Mode.TAKEOFF: (4, 2), Mode.LAND: (4, 6), Mode.FAILSAFE: (4, 6),     # AUTO.TAKEOFF, AUTO.LAND
-    Mode.TRAJECTORY: (4, 4),                                            # AUTO.MISSION
+    Mode.TRAJECTORY: (4, 4), Mode.MISSION: (4, 4),                      # AUTO.MISSION
     Mode.OFFBOARD: (6, 0),
 }
 #: modes a GCS may select with DO_SET_MODE, by PX4 (main, sub); sub 0 = any
@@ -109,6 +118,10 @@ class CommanderConfig:
     landed_alt_m: float = 0.1         #: land detector: height above home
     landed_speed: float = 0.2         #: land detector: speed
     max_tilt_target_rad: float = math.radians(80.0)   #: largest roll/pitch an offboard target may ask
+    acceptance_radius_m: float = 0.2  #: a mission waypoint is reached within this distance (PX4 NAV_ACC_RAD)
+    gcs_loss_s: float = 10.0          #: PX4 COM_DL_LOSS_T
+    gcs_loss_land_s: float = 5.0      #: after the hold, land when still lost this long
+    gcs_loss_action: int = 3          #: PX4 NAV_DLL_ACT: 0 off, 1 hold, 3 hold then land
 
 
 @dataclass(frozen=True)
@@ -119,6 +132,18 @@ class ModeOutput:
 
 
 Plan = Callable[[float], Setpoint]
+
+WAYPOINT, TAKEOFF_ITEM, LAND_ITEM = "waypoint", "takeoff", "land"
+
+
+@dataclass(frozen=True)
+class Waypoint:
+    """A mission item: ``kind`` waypoint / takeoff / land; ``position`` NED m (a take-off's
+    altitude is -position[2] above home); ``yaw`` rad or None (keep the heading)."""
+
+    kind: str
+    position: tuple[float, float, float]
+    yaw: float | None = None
 
 
 def _yaw_only(r: np.ndarray) -> np.ndarray:
@@ -165,6 +190,11 @@ class Commander:
         self._ob_key = None
         self._plan_end = 0.0
         self._traj_start = 0.0
+        self.mission: tuple[Waypoint, ...] = ()
+        self.mission_seq = 0                         # the current mission item
+        self.events: list[tuple[str, int]] = []      # ("item_reached", seq) for the link
+        self._gcs_last: float | None = None
+        self._gcs_lost_at: float | None = None
         self.arming_count = 0                       # incremented at each arming (controller reset)
 
     # -- state the app feeds ---------------------------------------------------------------
@@ -263,7 +293,105 @@ class Commander:
             return Result(ACCEPTED)
         if mode is Mode.TRAJECTORY:
             return self.start_trajectory(t)
+        if mode is Mode.MISSION:
+            return self.start_mission(t)
         return self._deny(UNSUPPORTED, f"mode {mode.value} cannot be selected")
+
+    # -- missions ------------------------------------------------------------------------------
+    def set_mission(self, t: float, items) -> Result:
+        """Replace the mission (an upload or a clear); a mission being flown stops (HOLD)."""
+        items = tuple(items)
+        for k, w in enumerate(items):
+            if w.kind not in (WAYPOINT, TAKEOFF_ITEM, LAND_ITEM):
+                return self._deny(DENIED, f"mission item {k}: unknown kind {w.kind!r}")
+            if not all(math.isfinite(v) for v in w.position) or (w.yaw is not None and not math.isfinite(w.yaw)):
+                return self._deny(DENIED, f"mission item {k}: non-finite value")
+            if w.kind == WAYPOINT and w.position[2] > (0.0 if self.home is None else float(self.home[2])):
+                return self._deny(DENIED, f"mission item {k}: below the ground")
+        if self.mode is Mode.MISSION:
+            self._enter(Mode.HOLD, t, self._state)
+            self.say(SEV_WARNING, "mission replaced: holding")
+        self.mission = items
+        self.mission_seq = 0
+        return Result(ACCEPTED)
+
+    def start_mission(self, t: float) -> Result:
+        if not self.mission:
+            return self._deny(DENIED, "mission denied: no mission uploaded")
+        if not self.armed:
+            return self._deny(DENIED, "mission denied: not armed")
+        if self.mode is Mode.FAILSAFE:
+            return self._deny(DENIED, "mission denied: failsafe active")
+        seq = 0
+        if self.mode is Mode.IDLE:
+            if self.mission[0].kind != TAKEOFF_ITEM:
+                return self._deny(DENIED, "mission denied: on the ground, the first item must be a take-off")
+        else:
+            while seq < len(self.mission) and self.mission[seq].kind == TAKEOFF_ITEM:
+                seq += 1                          # already flying: skip the take-off items
+            if seq == len(self.mission):
+                return self._deny(DENIED, "mission denied: nothing to fly")
+        self.mission_seq = seq
+        self._enter(Mode.MISSION, t, self._state, plan=self._item_plan(t, seq))
+        self.say(SEV_INFO, f"mission: item {seq}")
+        return Result(ACCEPTED)
+
+    def _item_plan(self, t: float, seq: int):
+        w = self.mission[seq]
+        c = self.cfg
+        p0, r0 = self._start_pose(self._state)
+        yaw = float(rot_to_euler(r0)[2]) if w.yaw is None else w.yaw
+        r1 = euler_to_rot(0.0, 0.0, yaw)
+        if w.kind == TAKEOFF_ITEM:
+            target = (float(p0[0]), float(p0[1]), float(self.home[2]) - abs(w.position[2]))
+            return transition(t, p0, r1, target, r1, c.takeoff_speed, c.goto_rate, c.min_transition_s)
+        if w.kind == LAND_ITEM:
+            return None
+        return transition(t, p0, r0, w.position, r1, c.goto_speed, c.goto_rate, c.min_transition_s)
+
+    def _mission_tick(self, t: float, state: VehicleState) -> None:
+        if t < self._plan_end:
+            return
+        target = self._plan(t).position
+        if float(np.linalg.norm(np.asarray(state.position) - target)) > self.cfg.acceptance_radius_m:
+            return
+        self.events.append(("item_reached", self.mission_seq))
+        self._last_sp = self._plan(t)
+        nxt = self.mission_seq + 1
+        if nxt == len(self.mission):
+            self._enter(Mode.HOLD, t, state)
+            self.say(SEV_INFO, "mission complete: holding")
+            return
+        self.mission_seq = nxt
+        if self.mission[nxt].kind == LAND_ITEM:
+            self._enter(Mode.LAND, t, state)
+            self.say(SEV_INFO, f"mission: item {nxt}, landing")
+            return
+        self._enter(Mode.MISSION, t, state, plan=self._item_plan(t, nxt))
+        self.say(SEV_INFO, f"mission: item {nxt}")
+
+    # -- the ground-station link ---------------------------------------------------------------
+    def gcs_heartbeat(self, t: float) -> None:
+        """A ground station's HEARTBEAT arrived at (simulation) time ``t``."""
+        self._gcs_last = t
+        if self._gcs_lost_at is not None:
+            self._gcs_lost_at = None
+            self.say(SEV_INFO, "ground station link regained")
+
+    def _gcs_link_check(self, t: float, state: VehicleState) -> None:
+        c = self.cfg
+        if c.gcs_loss_action == 0 or self._gcs_last is None:
+            return
+        flying = self.mode not in (Mode.DISARMED, Mode.IDLE, Mode.LAND, Mode.FAILSAFE)
+        if self._gcs_lost_at is None:
+            if t - self._gcs_last > c.gcs_loss_s:
+                self._gcs_lost_at = t
+                if flying and self.mode is not Mode.HOLD:
+                    self._enter(Mode.HOLD, t, state)
+                self.say(SEV_CRITICAL, "ground station link lost: holding")
+        elif (c.gcs_loss_action == 3 and flying and t - self._gcs_lost_at > c.gcs_loss_land_s):
+            self._enter(Mode.LAND, t, state)
+            self.say(SEV_CRITICAL, "ground station link lost: landing")
 
     def start_trajectory(self, t: float, arm: bool = False, state: VehicleState | None = None,
                          clock_start: float | None = None) -> Result:
@@ -333,11 +461,16 @@ class Commander:
             self._enter(Mode.FAILSAFE, t, state)
             self.say(SEV_CRITICAL, "failsafe: position source lost, landing")
             m = self.mode
+        self._gcs_link_check(t, state)
+        m = self.mode
         if m is Mode.IDLE and t - self._t_entry > c.disarm_idle_s:
             self._disarm(t, "auto-disarmed: no take-off")
             m = self.mode
         if m is Mode.OFFBOARD:
             self._offboard_replan(t)
+            m = self.mode
+        if m is Mode.MISSION:
+            self._mission_tick(t, state)
             m = self.mode
         if m is Mode.TAKEOFF and t >= self._plan_end:
             self._last_sp = self._plan(t)          # the take-off's end point, exactly
@@ -406,9 +539,7 @@ class Commander:
                 plan = _descent(t, p, r, c.land_speed, 0.3 + (0.0 if self.home is None else float(self.home[2])),
                                 c.goto_rate, c.min_transition_s)
         self._plan = plan
-        # when the plan's motion ends (the take-off hands over to HOLD then)
-        self._plan_end = (max(w[0] for w in plan.position.waypoints) if isinstance(plan, Trajectory)
-                          and isinstance(plan.position, QuinticPath) else t)
+        self._plan_end = _motion_end(plan, t)
 
     def _offboard_replan(self, t: float) -> None:
         c = self.cfg
@@ -451,6 +582,19 @@ class Commander:
             return
         p0, r0 = self._start_pose(self._state)
         self._plan = transition(t, p0, r0, p, r_target, c.goto_speed, c.goto_rate, c.min_transition_s)
+
+
+def _motion_end(plan, t: float) -> float:
+    """When a plan's motion (position and attitude) is over; ``t`` for a plan of another kind.
+    The take-off hands over to HOLD and a mission leg counts as reached only then."""
+    if not isinstance(plan, Trajectory):
+        return t
+    end = t
+    if isinstance(plan.position, QuinticPath):
+        end = max(end, max(w[0] for w in plan.position.waypoints))
+    if isinstance(plan.attitude, AttitudeSegments) and plan.attitude.segments:
+        end = max(end, max(seg[1] for seg in plan.attitude.segments))
+    return end
 
 
 def _shifted(traj: Trajectory, t: float, t0: float) -> Setpoint:

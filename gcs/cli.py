@@ -1,50 +1,549 @@
 """``tiltgcs``: the ground station command line.
 
-Exit codes: 0 success, 2 bad usage or bad input.
+Thin: argument parsing and printing; the work is :mod:`gcs.client` (vehicle commands) and
+:mod:`gcs.replay`. Each vehicle command opens the link (``--url``, default
+``udpin:0.0.0.0:14550``, where the flight stack sends), waits for the autopilot's heartbeat,
+does its exchange and closes the link. Degrees on the command line, SI inside.
+
+Exit codes: 0 success; 1 the vehicle rejected or failed the request (the MAV_RESULT and the
+vehicle's STATUSTEXTs are printed); 2 bad usage or bad input (NaN, out-of-range numbers,
+unreadable files); 3 timeout (no vehicle, or no answer).
+
+File formats:
+
+- mission (``mission upload FILE`` / ``mission download FILE``): CSV ``n,e,d,yaw_deg``, one
+  waypoint per line in local NED metres (an optional header line, ``#`` comments; ``yaw_deg``
+  may be omitted or empty: keep the heading; an optional 5th column ``kind``: waypoint (the
+  default), takeoff (to -d m above home) or land), or ``.json``: a list of
+  ``{"n": .., "e": .., "d": .., "yaw_deg": .., "kind": ..}`` (yaw_deg and kind optional).
+- flight (``fly FILE.csv``): CSV ``t,n,e,d[,yaw_deg[,roll_deg,pitch_deg]]``, seconds and local
+  NED metres (absolute: the vehicle first goes to the first row), >= 2 rows, t increasing.
+- parameters (``param load FILE``): ``NAME VALUE`` per line (whitespace, comma or tab separated,
+  ``#`` comments; what ``param list`` prints), or QGroundControl's ``.params`` lines
+  ``SYS COMP NAME VALUE TYPE``.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
+import json
+import math
 import sys
+import time
 from pathlib import Path
 from typing import Sequence
 
-from sim.flightlog import FlightLogError, read_flight_log
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_TIMEOUT = 0, 1, 2, 3
 
+
+class InputError(Exception):
+    """Bad input found by the CLI itself (exit 2)."""
+
+
+# -- argument types -----------------------------------------------------------------------------
+
+def _number(lo: float = -math.inf, hi: float = math.inf):
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+        if not math.isfinite(v):
+            raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
+        if not lo <= v <= hi:
+            raise argparse.ArgumentTypeError(f"must be in [{lo:g}, {hi:g}], got {text}")
+        return v
+    parse.__name__ = "number"
+    return parse
+
+
+_POS = _number(-1e5, 1e5)
+_DOWN = _number(-1e4, 1e4)
+
+
+# -- files --------------------------------------------------------------------------------------
+
+def _rows(path: str, what: str) -> list[tuple[int, list[str]]]:
+    """(line number, fields) of a CSV file, without blank lines, comments and a header line."""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"cannot read {what} {path}: {getattr(exc, 'strerror', None) or exc}") from None
+    out = []
+    for i, fields in enumerate(csv.reader(text.splitlines()), 1):
+        fields = [f.strip() for f in fields]
+        if not fields or not any(fields) or fields[0].startswith("#"):
+            continue
+        if not out and fields[0] and not _is_number(fields[0]):
+            continue                                    # a header line
+        out.append((i, fields))
+    return out
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+        return True
+    except ValueError:
+        return False
+
+
+def _field(path: str, line: int, name: str, text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise InputError(f"{path}:{line}: {name} is not a number: {text!r}") from None
+    if not math.isfinite(v):
+        raise InputError(f"{path}:{line}: {name} must be finite, got {text!r}")
+    return v
+
+
+def read_mission(path: str):
+    """Waypoints of a mission file (CSV n,e,d[,yaw_deg[,kind]] or JSON)."""
+    from gcs.client import MISSION_KINDS, Waypoint
+
+    def wp(line, n, e, d, yaw, kind=None):
+        kind = kind or "waypoint"
+        if kind not in MISSION_KINDS:
+            raise InputError(f"{path}:{line}: kind must be one of {', '.join(MISSION_KINDS)}, got {kind!r}")
+        vals = [_field(path, line, k, v) for k, v in (("n", n), ("e", e), ("d", d))]
+        if any(abs(v) > 1e5 for v in vals):
+            raise InputError(f"{path}:{line}: coordinates must be within 100 km")
+        y = None if yaw in (None, "") else _field(path, line, "yaw_deg", yaw)
+        if y is not None and abs(y) > 360.0:
+            raise InputError(f"{path}:{line}: yaw_deg must be in [-360, 360], got {y:g}")
+        return Waypoint(*vals, None if y is None else math.radians(y), kind)
+
+    if path.endswith(".json"):
+        try:
+            data = json.loads(Path(path).read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise InputError(f"cannot read mission {path}: {getattr(exc, 'strerror', None) or exc}") from None
+        if not isinstance(data, list) or not all(isinstance(x, dict) and {"n", "e", "d"} <= set(x) for x in data):
+            raise InputError(f"{path}: expected a list of {{\"n\", \"e\", \"d\"[, \"yaw_deg\"]}} objects")
+        return [wp(i + 1, str(x["n"]), str(x["e"]), str(x["d"]),
+                   None if x.get("yaw_deg") is None else str(x["yaw_deg"]), x.get("kind")) for i, x in enumerate(data)]
+    out = []
+    for line, f in _rows(path, "mission"):
+        if len(f) not in (3, 4, 5):
+            raise InputError(f"{path}:{line}: expected n,e,d[,yaw_deg[,kind]], got {len(f)} fields")
+        out.append(wp(line, *f[:3], f[3] if len(f) > 3 else None, f[4] if len(f) > 4 else None))
+    return out
+
+
+def write_mission(items, out) -> None:
+    """CSV n,e,d,yaw_deg (+ kind when an item is not a plain waypoint): ``read_mission`` reads it."""
+    kinds = any(w.kind != "waypoint" for w in items)
+    out.write("n,e,d,yaw_deg" + (",kind" if kinds else "") + "\n")
+    for w in items:
+        yaw = "" if w.yaw is None else f"{math.degrees(w.yaw):.6g}"
+        out.write(f"{w.n:.4f},{w.e:.4f},{w.d:.6g},{yaw}" + (f",{w.kind}" if kinds else "") + "\n")
+
+
+def read_flight(path: str):
+    import numpy as np
+
+    from gcs.client import BadInput, CsvPlan
+
+    rows = []
+    width = None
+    for line, f in _rows(path, "flight file"):
+        if len(f) not in (4, 5, 7):
+            raise InputError(f"{path}:{line}: expected t,n,e,d[,yaw_deg[,roll_deg,pitch_deg]], got {len(f)} fields")
+        if width is not None and len(f) != width:
+            raise InputError(f"{path}:{line}: {len(f)} fields, the first row has {width}")
+        width = len(f)
+        v = [_field(path, line, k, x) for k, x in zip(("t", "n", "e", "d", "yaw_deg", "roll_deg", "pitch_deg"), f)]
+        if any(abs(x) > 1e5 for x in v[1:4]):
+            raise InputError(f"{path}:{line}: coordinates must be within 100 km")
+        if len(v) == 7 and (abs(v[5]) > 90 or abs(v[6]) > 90):
+            raise InputError(f"{path}:{line}: roll and pitch must be within 90 deg")
+        rows.append(v[:4] + [math.radians(x) for x in v[4:]])
+    try:
+        return CsvPlan(np.array(rows) if rows else np.zeros((0, 4)))
+    except BadInput as exc:
+        raise InputError(f"{path}: {exc}") from None
+
+
+def read_params(path: str) -> list[tuple[str, float]]:
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"cannot read parameters {path}: {getattr(exc, 'strerror', None) or exc}") from None
+    out = []
+    for i, raw in enumerate(text.splitlines(), 1):
+        line = raw.split("#", 1)[0].strip()
+        if not line:
+            continue
+        f = line.replace(",", " ").split()
+        if len(f) == 5 and all(_is_number(x) for x in (f[0], f[1], f[4])):
+            f = f[2:4]                                  # QGroundControl: SYS COMP NAME VALUE TYPE
+        if len(f) != 2:
+            raise InputError(f"{path}:{i}: expected NAME VALUE, got {raw.strip()!r}")
+        out.append((f[0], _field(path, i, f[0], f[1])))
+    return out
+
+
+# -- printing -----------------------------------------------------------------------------------
+
+def _fmt_value(v) -> str:
+    return str(v) if isinstance(v, int) else f"{v:.9g}"
+
+
+def _status_dict(s) -> dict:
+    return {"armed": s.armed, "mode": s.mode, "px4_mode": list(s.px4_mode),
+            "position_m": None if s.position is None else [round(float(x), 4) for x in s.position],
+            "velocity_m_s": None if s.velocity is None else [round(float(x), 4) for x in s.velocity],
+            "attitude_deg": None if s.attitude is None else [round(math.degrees(a), 3) for a in s.attitude],
+            "landed": s.landed, "sim_time_s": s.sim_time}
+
+
+def _line(v) -> str:
+    p, a = v.position, v.euler
+    pos = "pos ?" if p is None else f"pos n {p[0]:7.3f} e {p[1]:7.3f} d {p[2]:7.3f} m"
+    att = "att ?" if a is None else "att r {:6.2f} p {:6.2f} y {:7.2f} deg".format(*(math.degrees(x) for x in a))
+    t = "t ?" if v.sim_time is None else f"t {v.sim_time:8.2f} s"
+    landed = f" {v.landed_state}" if v.landed_state else ""
+    return f"{t}  {v.mode:<8} {'ARMED   ' if v.armed else 'disarmed'}{landed}  {pos}  {att}"
+
+
+def _texts(texts) -> None:
+    for t in texts:
+        print(f"  vehicle: {t}")
+
+
+# -- commands -----------------------------------------------------------------------------------
 
 def _cmd_replay(args: argparse.Namespace) -> int:
     from gcs.replay import flight_to_rrd
+    from sim.flightlog import FlightLogError, read_flight_log
 
-    log = read_flight_log(args.log)
-    out = Path(args.output) if args.output else Path(args.log).with_suffix(".rrd")
-    if out.suffix != ".rrd":
-        raise FlightLogError(f"output must be a .rrd file, got {out}")
+    try:
+        log = read_flight_log(args.log)
+        out = Path(args.output) if args.output else Path(args.log).with_suffix(".rrd")
+        if out.suffix != ".rrd":
+            raise FlightLogError(f"output must be a .rrd file, got {out}")
+    except FlightLogError as exc:
+        raise InputError(str(exc)) from None
     flight_to_rrd(log, out)
     print(f"wrote {out}: {len(log['t'])} samples of {log['airframe']} over {log['t'][-1]:.2f} s "
           f"(open it with `rerun {out}`)")
     return 0
 
 
+def _status(v, args) -> int:
+    s = v.status()
+    if args.json:
+        print(json.dumps(_status_dict(s)))
+    else:
+        print(_line(v))
+    return 0
+
+
+def _arm(v, args) -> int:
+    _texts(v.arm())
+    print("armed")
+    return 0
+
+
+def _disarm(v, args) -> int:
+    _texts(v.disarm(force=args.force))
+    print("disarmed" + (" (forced)" if args.force else ""))
+    return 0
+
+
+def _takeoff(v, args) -> int:
+    _texts(v.takeoff(args.alt, wait=not args.no_wait, max_time=args.max_time))
+    print("taking off" if args.no_wait else f"take-off complete: {_line(v)}")
+    return 0
+
+
+def _land(v, args) -> int:
+    _texts(v.land(wait=not args.no_wait, max_time=args.max_time))
+    print("landing" if args.no_wait else f"landed and disarmed: {_line(v)}")
+    return 0
+
+
+def _mode(v, args) -> int:
+    _texts(v.set_mode(args.name))
+    print(f"mode {args.name}")
+    return 0
+
+
+def _goto(v, args) -> int:
+    rad = (lambda x: None if x is None else math.radians(x))
+    ep, ea = v.goto(args.n, args.e, args.d, rad(args.yaw), rad(args.roll), rad(args.pitch), max_time=args.max_time)
+    print(f"reached {args.n:g} {args.e:g} {args.d:g} (position error {ep:.3f} m, attitude error "
+          f"{math.degrees(ea):.2f} deg), holding: {_line(v)}")
+    return 0
+
+
+def _fly(v, args) -> int:
+    import numpy as np
+
+    from gcs.client import euler_to_rot, rot_to_euler
+
+    target = args.target
+    if target.endswith(".csv"):
+        plan = args.plan
+        duration, note, relative = plan.duration, f"{target}: {plan.duration:g} s", False
+    else:
+        plan, duration, note = args.plan
+        relative = True
+    v.wait_state()
+    start = plan(0.0)
+    offset = (v.position - np.asarray(start.position)) if relative else np.zeros(3)
+    p0 = np.asarray(start.position) + offset
+    r0 = start.rotation
+    roll, pitch, yaw = rot_to_euler(np.asarray(r0)) if r0 is not None else (None, None, None)
+    if r0 is not None and np.allclose(euler_to_rot(roll, pitch, 0.0), np.eye(3), atol=1e-9):
+        roll = pitch = None                    # level: a position target with yaw does
+    print(f"fly {note} at speed {args.speed:g}, from {p0[0]:.3f} {p0[1]:.3f} {p0[2]:.3f}"
+          + (f" (the reference shifted by {offset[0]:.3f} {offset[1]:.3f} {offset[2]:.3f} m)" if relative else ""))
+    v.goto(*p0, yaw=yaw, roll=roll, pitch=pitch, max_time=args.max_time, hold=False)
+    rep = v.stream(plan, duration, offset=offset, speed=args.speed)
+    att = "" if math.isnan(rep.att_err_max) else f", attitude max {math.degrees(rep.att_err_max):.2f} deg"
+    print(f"done: {rep.duration:.1f} s of vehicle time, {rep.samples} samples; position error max "
+          f"{rep.pos_err_max:.3f} m, rms {rep.pos_err_rms:.3f} m{att}; holding: {_line(v)}")
+    return 0
+
+
+def _mission_upload(v, args) -> int:
+    items = args.items
+    v.mission_upload(items)
+    print(f"uploaded {len(items)} waypoint(s)")
+    return 0
+
+
+def _mission_download(v, args) -> int:
+    items = v.mission_download()
+    if args.file:
+        try:
+            with open(args.file, "w", encoding="utf-8") as fh:
+                write_mission(items, fh)
+        except OSError as exc:
+            raise InputError(f"cannot write {args.file}: {exc.strerror}") from None
+        print(f"downloaded {len(items)} waypoint(s) to {args.file}")
+    else:
+        write_mission(items, sys.stdout)
+    return 0
+
+
+def _mission_clear(v, args) -> int:
+    v.mission_clear()
+    print("mission cleared")
+    return 0
+
+
+def _mission_start(v, args) -> int:
+    _texts(v.mission_start())
+    print("mission started")
+    return 0
+
+
+def _param_list(v, args) -> int:
+    for name, value in v.param_list().items():
+        print(f"{name} {_fmt_value(value)}")
+    return 0
+
+
+def _param_get(v, args) -> int:
+    print(f"{args.name} {_fmt_value(v.param_get(args.name))}")
+    return 0
+
+
+def _param_set(v, args) -> int:
+    print(f"{args.name} {_fmt_value(v.param_set(args.name, args.value))}")
+    return 0
+
+
+def _param_save(v, args) -> int:
+    _texts(v.param_save())
+    print("parameters saved")
+    return 0
+
+
+def _param_load(v, args) -> int:
+    from gcs.client import VehicleError
+
+    failed = []
+    for name, value in args.params:
+        try:
+            print(f"{name} {_fmt_value(v.param_set(name, value))}")
+        except VehicleError as exc:
+            print(f"tiltgcs: {exc}", file=sys.stderr)
+            failed.append(name)
+    if failed:
+        print(f"tiltgcs: {len(failed)} of {len(args.params)} parameters not set: {', '.join(failed)}", file=sys.stderr)
+        return EXIT_FAILED
+    print(f"set {len(args.params)} parameter(s)")
+    return 0
+
+
+def _watch(v, args) -> int:
+    n_texts = 0
+    t_end = None if args.duration is None else time.monotonic() + args.duration
+    try:
+        while t_end is None or time.monotonic() < t_end:
+            v.pump(0.5 if t_end is None else max(0.0, min(0.5, t_end - time.monotonic())))
+            for t in v.texts[n_texts:]:
+                print(f"vehicle: {t}")
+            n_texts = len(v.texts)
+            print(_line(v), flush=True)
+    except KeyboardInterrupt:
+        pass
+    return 0
+
+
+# -- the parser ---------------------------------------------------------------------------------
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="tiltgcs", description="tiltsitl ground station.")
+    parser = argparse.ArgumentParser(
+        prog="tiltgcs", description="tiltsitl ground station: fly and configure the vehicle over MAVLink, "
+                                    "replay flight logs. Exit: 0 ok, 1 rejected/failed, 2 bad input, 3 timeout.")
+    parser.add_argument("--url", default=None, metavar="URL",
+                        help="MAVLink link (default udpin:0.0.0.0:14550, where the flight stack sends)")
+    parser.add_argument("--timeout", type=_number(0.01, 3600), default=10.0, metavar="S",
+                        help="s of wall time to wait for the vehicle's heartbeat or an answer (default 10)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    def vehicle_cmd(parent, name, func, help, description=None):
+        p = parent.add_parser(name, help=help, description=description or help)
+        p.set_defaults(func=func, vehicle=True)
+        return p
+
     p = sub.add_parser("replay", help="turn a flight log into a Rerun recording",
                        description="Convert a flight log (.npz, from `tiltsitl demo --log`) into a "
                                    "Rerun recording (.rrd): pose, paths and telemetry series.")
     p.add_argument("log", metavar="LOG.npz", help="flight log file")
     p.add_argument("-o", "--output", metavar="OUT.rrd", help="recording to write (default: LOG.rrd)")
-    p.set_defaults(func=_cmd_replay)
+    p.set_defaults(func=_cmd_replay, vehicle=False)
+
+    p = vehicle_cmd(sub, "status", _status, "print mode, arming, position, attitude, landed state")
+    p.add_argument("--json", action="store_true", help="one JSON object (degrees, metres)")
+    vehicle_cmd(sub, "arm", _arm, "arm the motors (COMPONENT_ARM_DISARM 1)")
+    p = vehicle_cmd(sub, "disarm", _disarm, "disarm the motors (refused in the air unless --force)")
+    p.add_argument("--force", action="store_true", help="force (param2 21196): also in the air")
+    p = vehicle_cmd(sub, "takeoff", _takeoff, "take off (NAV_TAKEOFF) and wait until the altitude is reached",
+                    "Take off to ALT m above home (default: the vehicle's take-off altitude) and wait until the "
+                    "vehicle holds there (HOLD, within 0.1 m).")
+    p.add_argument("alt", nargs="?", type=_number(0.0, 1000.0), metavar="ALT", help="metres above home")
+    p.add_argument("--no-wait", action="store_true", help="return after the ACK")
+    p.add_argument("--max-time", type=_number(0.1, 1e5), default=60.0, metavar="S",
+                   help="give up after S s of vehicle time (default 60)")
+    p = vehicle_cmd(sub, "land", _land, "land (NAV_LAND) and wait until the vehicle disarms")
+    p.add_argument("--no-wait", action="store_true", help="return after the ACK")
+    p.add_argument("--max-time", type=_number(0.1, 1e5), default=120.0, metavar="S",
+                   help="give up after S s of vehicle time (default 120)")
+    from gcs.client import PX4_MODES
+
+    p = vehicle_cmd(sub, "mode", _mode, "set the flight mode (DO_SET_MODE, PX4 custom modes)")
+    p.add_argument("name", choices=list(PX4_MODES), metavar="NAME", help=", ".join(PX4_MODES))
+    p = vehicle_cmd(sub, "goto", _goto, "fly to a pose in OFFBOARD and hold it",
+                    "Stream the position target N E D (m, local NED) and, with --roll/--pitch, the attitude "
+                    "target (independent of the position: the tilt-rotor's point) until the vehicle is within "
+                    "0.1 m and 2 deg of them for 0.5 s; then HOLD. The vehicle must be flying.")
+    p.add_argument("n", type=_POS, metavar="N", help="north, m")
+    p.add_argument("e", type=_POS, metavar="E", help="east, m")
+    p.add_argument("d", type=_DOWN, metavar="D", help="down, m (negative: above home)")
+    p.add_argument("--yaw", type=_number(-360, 360), metavar="DEG", help="heading (default: keep)")
+    p.add_argument("--roll", type=_number(-90, 90), metavar="DEG", help="roll (default 0)")
+    p.add_argument("--pitch", type=_number(-90, 90), metavar="DEG", help="pitch (default 0)")
+    p.add_argument("--max-time", type=_number(0.1, 1e5), default=60.0, metavar="S",
+                   help="give up after S s of vehicle time (default 60)")
+    p = vehicle_cmd(sub, "fly", _fly, "stream a reference flight or a CSV trajectory in OFFBOARD",
+                    "Fly a reference of autopilot.references (eight, poly, ...: shifted to start where the "
+                    "vehicle is; a reference that starts on the ground is flown from the end of its take-off "
+                    "to the start of its landing) or FILE.csv (t,n,e,d[,yaw_deg[,roll_deg,pitch_deg]], "
+                    "absolute) as offboard setpoints with velocity/acceleration feed-forward and the attitude, "
+                    "one per telemetry sample (50 Hz of vehicle time). The vehicle first goes to the start "
+                    "pose; at the end it holds.")
+    p.add_argument("target", metavar="eight|poly|FILE.csv", help="a reference name or a CSV file")
+    p.add_argument("--speed", type=_number(0.05, 2.0), default=1.0, metavar="X",
+                   help="time scale of the trajectory (default 1)")
+    p.add_argument("--max-time", type=_number(0.1, 1e5), default=60.0, metavar="S",
+                   help="give up reaching the start pose after S s of vehicle time (default 60)")
+
+    p_m = sub.add_parser("mission", help="upload, download, clear, start the mission",
+                         description="The MAVLink mission (local NED waypoints). FILE: CSV n,e,d,yaw_deg per "
+                                     "line (header optional; yaw_deg empty = keep the heading; an optional 5th "
+                                     "column kind: waypoint, takeoff, land) or a .json list of "
+                                     "{n, e, d, yaw_deg, kind}.")
+    m_sub = p_m.add_subparsers(dest="mission_command", metavar="ACTION", required=True)
+    p = vehicle_cmd(m_sub, "upload", _mission_upload, "upload the waypoints of FILE")
+    p.add_argument("file", metavar="FILE", help="CSV n,e,d,yaw_deg or JSON")
+    p = vehicle_cmd(m_sub, "download", _mission_download, "download the mission (CSV to FILE or stdout)")
+    p.add_argument("file", nargs="?", metavar="FILE", help="write here (default: stdout)")
+    vehicle_cmd(m_sub, "clear", _mission_clear, "clear the mission (MISSION_CLEAR_ALL)")
+    vehicle_cmd(m_sub, "start", _mission_start, "start the mission (mode AUTO.MISSION)")
+
+    p_p = sub.add_parser("param", help="list, get, set, save, load parameters",
+                         description="The vehicle's parameters (MAVLink parameter protocol).")
+    p_sub = p_p.add_subparsers(dest="param_command", metavar="ACTION", required=True)
+    vehicle_cmd(p_sub, "list", _param_list, "print every parameter as NAME VALUE")
+    p = vehicle_cmd(p_sub, "get", _param_get, "print one parameter")
+    p.add_argument("name", metavar="NAME")
+    p = vehicle_cmd(p_sub, "set", _param_set, "set one parameter (checked against the vehicle's echo)")
+    p.add_argument("name", metavar="NAME")
+    p.add_argument("value", type=_number(), metavar="VALUE")
+    vehicle_cmd(p_sub, "save", _param_save, "write the parameters to the vehicle's storage")
+    p = vehicle_cmd(p_sub, "load", _param_load, "set every NAME VALUE line of FILE")
+    p.add_argument("file", metavar="FILE", help="NAME VALUE lines (or a QGroundControl .params file)")
+
+    p = vehicle_cmd(sub, "watch", _watch, "print live telemetry at ~2 Hz until Ctrl-C")
+    p.add_argument("--duration", type=_number(0.0, 1e6), metavar="S", help="stop after S s of wall time")
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
     try:
-        return args.func(args)
-    except FlightLogError as exc:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:                # usage errors return 2; --help still exits 0
+        if exc.code in (0, None):
+            raise
+        return EXIT_USAGE
+    try:
+        # files are read before the link opens: bad input never reaches the vehicle
+        if args.func is _mission_upload:
+            args.items = read_mission(args.file)
+        elif args.func is _param_load:
+            args.params = read_params(args.file)
+        elif args.func is _fly:
+            if args.target.endswith(".csv"):
+                args.plan = read_flight(args.target)
+            else:
+                from gcs.client import BadInput, reference_plan
+                try:
+                    args.plan = reference_plan(args.target)
+                except BadInput as exc:
+                    raise InputError(str(exc)) from None
+        if not args.vehicle:
+            return args.func(args)
+        from gcs.client import DEFAULT_URL, BadInput, Rejected, Vehicle, VehicleError, VehicleTimeout
+    except InputError as exc:
         print(f"tiltgcs: error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
+    url = args.url or DEFAULT_URL
+    try:
+        with Vehicle.connect(url, args.timeout) as v:
+            return args.func(v, args)
+    except (InputError, BadInput) as exc:
+        print(f"tiltgcs: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except VehicleTimeout as exc:
+        print(f"tiltgcs: timeout: {exc}", file=sys.stderr)
+        return EXIT_TIMEOUT
+    except (Rejected, VehicleError) as exc:
+        print(f"tiltgcs: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    except OSError as exc:
+        print(f"tiltgcs: error: cannot use {url}: {exc.strerror or exc}", file=sys.stderr)
+        return EXIT_FAILED
+    except KeyboardInterrupt:
+        print("tiltgcs: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -187,3 +187,26 @@ def test_idle_auto_disarm_and_trajectory_mode():
     np.testing.assert_allclose(sim.state.position, [0.0, 0.0, -2.5], atol=1e-9)
     sim.run(20.0)
     assert com.mode is Mode.DISARMED                                   # the reference disarms at 39 s
+
+
+def test_mission_flies_its_items_with_yaw_and_reports_them():
+    from autopilot.modes import Waypoint
+    com = Commander()
+    sim = Sim(com, ground_state())
+    sim.run(0.1)
+    assert com.start_mission(sim.t).code == DENIED                      # nothing uploaded
+    items = [Waypoint("takeoff", (0, 0, -2.0)), Waypoint("waypoint", (1.5, 0, -2.0), 0.0),
+             Waypoint("waypoint", (1.5, 1.0, -2.5), math.radians(90.0))]
+    assert com.set_mission(sim.t, [Waypoint("waypoint", (0, 0, 1.0))]).code == DENIED   # below the ground
+    assert com.set_mission(sim.t, items).ok
+    assert com.start_mission(sim.t).code == DENIED                      # not armed
+    com.arm(sim.t, sim.state)
+    assert com.set_mode(sim.t, Mode.MISSION).ok
+    for _ in range(40):
+        sim.run(0.5)
+        if com.mode is Mode.HOLD:
+            break
+    assert com.mode is Mode.HOLD
+    assert [seq for kind, seq in com.events] == [0, 1, 2]
+    np.testing.assert_allclose(sim.state.position, [1.5, 1.0, -2.5], atol=1e-9)
+    assert math.degrees(rot_to_euler(sim.state.rotation)[2]) == pytest.approx(90.0, abs=1e-6)  # yaw done too

@@ -81,6 +81,10 @@ class Gcs:
         self.attitude = None
         self.texts: list[str] = []
         self.acks: list = []
+        self.params: dict = {}
+        self.other: list = []
+        self.heartbeats = False           # send a GCS HEARTBEAT every 0.5 s of simulation time
+        self._hb_ms = -1000
 
     def pump(self):
         data, addr = self.sock.recvfrom(65536)
@@ -98,10 +102,29 @@ class Gcs:
                 self.texts.append(m.text)
             elif kind == "COMMAND_ACK":
                 self.acks.append(m)
+            elif kind == "PARAM_VALUE":
+                self.params[m.param_id] = m
+                self.other.append(m)
+            else:
+                self.other.append(m)
+        if self.heartbeats and self.peer is not None and self.t_ms - self._hb_ms >= 500:
+            self._hb_ms = self.t_ms
+            self.send(self.mav.heartbeat_encode(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0))
         return self
 
     def send(self, msg):
         self.sock.sendto(msg.pack(self.mav), self.peer)
+
+    def wait_for(self, kind, cond=lambda m: True, start=None):
+        """The first message of ``kind`` satisfying ``cond`` received after index ``start`` of
+        ``other`` (default: from now on)."""
+        n = len(self.other) if start is None else start
+        while True:
+            for m in self.other[n:]:
+                if m.get_type() == kind and cond(m):
+                    return m
+            n = len(self.other)
+            self.pump()
 
     def until(self, cond, each=None):
         while not cond():
@@ -216,3 +239,111 @@ def test_real_time_mode_flies_and_paces_on_the_wall_clock(tmp_path):
     lock, _ = _run(tmp_path, "ls", "hover", duration=4.0, seed=2)
     # a late reply in real time keeps the previous command for one sample: a few mm at most
     np.testing.assert_allclose(sim["x"][:, 0:3], lock["x"][:, 0:3], atol=0.01)
+
+
+def _launch_gcs(tmp_path, gport, hil, *extra):
+    return subprocess.Popen([sys.executable, "-m", "sim.cli", "run", "--hil-port", str(hil), "--gcs",
+                             f"udpout:127.0.0.1:{gport}", "--duration", "3600", *extra],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def _stop(proc, gcs):
+    proc.send_signal(signal.SIGINT)
+    try:
+        proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        gcs.sock.close()
+
+
+def test_gcs_params_messages_mission_and_link_loss(tmp_path):
+    gport, hil = free_udp_port(), free_udp_port()
+    gcs = Gcs(gport)
+    proc = _launch_gcs(tmp_path, gport, hil)
+    M = mavlink
+    try:
+        gcs.until(lambda: gcs.position is not None)
+        gcs.heartbeats = True
+        # -- the PARAM protocol
+        gcs.send(gcs.mav.param_request_list_encode(1, 1))
+        gcs.until(lambda: len(gcs.params) >= 1)
+        count = next(iter(gcs.params.values())).param_count
+        gcs.until(lambda: len(gcs.params) == count)
+        assert count == 25 and {"GEO_KP", "MIS_TAKEOFF_ALT", "AF_MASS", "NAV_DLL_ACT"} <= set(gcs.params)
+        assert sorted(p.param_index for p in gcs.params.values()) == list(range(count))
+        assert gcs.params["GEO_KP"].param_value == pytest.approx(12.0)
+        from params import load_airframe
+        assert gcs.params["AF_MASS"].param_value == pytest.approx(load_airframe("tiltarm").mass_kg, rel=1e-6)
+
+        def param_set(name, value, ptype=M.MAV_PARAM_TYPE_REAL32):
+            n = len(gcs.other)
+            gcs.send(gcs.mav.param_set_encode(1, 1, name.encode(), value, ptype))
+            return gcs.wait_for("PARAM_VALUE", lambda m: m.param_id == name, start=n).param_value
+
+        assert param_set("GEO_KP", 10.0) == pytest.approx(10.0)
+        for bad, why in ((5000.0, "out of range"), (math.nan, "not finite")):
+            assert param_set("GEO_KP", bad) == pytest.approx(10.0)                 # the old value
+            gcs.until(lambda: any(why in t for t in gcs.texts))
+        assert param_set("GEO_KP", 9.0, M.MAV_PARAM_TYPE_UINT8) == pytest.approx(10.0)
+        gcs.until(lambda: any("not REAL32" in t for t in gcs.texts))
+        assert param_set("NAV_DLL_ACT", 2.5) == pytest.approx(3.0)                  # an INT: 2.5 refused
+        assert param_set("COM_DL_LOSS_T", 3.0) == pytest.approx(3.0)
+        assert param_set("MIS_TAKEOFF_ALT", 2.0) == pytest.approx(2.0)
+        # no parameter file configured: saving is refused with the reason
+        assert gcs.command(M.MAV_CMD_PREFLIGHT_STORAGE, 1) == M.MAV_RESULT_DENIED
+        # -- messages on request and intervals
+        n = len(gcs.other)
+        assert gcs.command(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION) == M.MAV_RESULT_ACCEPTED
+        v = gcs.wait_for("AUTOPILOT_VERSION", start=n)
+        assert v.capabilities & M.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+        for kind in ("SYS_STATUS", "EXTENDED_SYS_STATE", "ATTITUDE_QUATERNION", "ACTUATOR_OUTPUT_STATUS"):
+            gcs.wait_for(kind)
+        assert gcs.wait_for("EXTENDED_SYS_STATE").landed_state == M.MAV_LANDED_STATE_ON_GROUND
+        assert gcs.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, 100_000) == 0
+        a = gcs.wait_for("SERVO_OUTPUT_RAW")
+        b = gcs.wait_for("SERVO_OUTPUT_RAW")
+        assert b.time_usec - a.time_usec == 100_000                                 # 10 Hz now
+        # -- a mission: take off, two waypoints with yaw, then hold
+        items = [(M.MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, -2.0, math.nan), (M.MAV_CMD_NAV_WAYPOINT, 1.5, 0.0, -2.0, 0.0),
+                 (M.MAV_CMD_NAV_WAYPOINT, 1.5, 1.0, -2.5, 90.0)]
+        gcs.send(gcs.mav.mission_count_encode(1, 1, len(items)))
+        seen = set()
+        while True:
+            m = gcs.wait_for("MISSION_REQUEST_INT") if len(seen) < len(items) else None
+            if m is None:
+                break
+            if m.seq in seen and m.seq != max(seen):
+                continue
+            seen.add(m.seq)
+            cmd, n, e, d, yaw = items[m.seq]
+            gcs.send(gcs.mav.mission_item_int_encode(1, 1, m.seq, M.MAV_FRAME_LOCAL_NED, cmd, 0, 1, 0, 0, 0, yaw,
+                                                     int(n * 1e4), int(e * 1e4), d))
+        assert gcs.wait_for("MISSION_ACK").type == M.MAV_MISSION_ACCEPTED
+        gcs.send(gcs.mav.mission_request_list_encode(1, 1))
+        assert gcs.wait_for("MISSION_COUNT").count == 3
+        gcs.send(gcs.mav.mission_request_int_encode(1, 1, 2))
+        back = gcs.wait_for("MISSION_ITEM_INT")
+        assert (back.seq, back.x, back.y, back.z, back.param4) == (2, 15000, 10000, -2.5, 90.0)
+        assert gcs.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+        assert gcs.command(M.MAV_CMD_DO_SET_MODE, 1, 4, 4) == 0                           # AUTO.MISSION
+        reached = []
+        gcs.until(lambda: len(reached) == 3,
+                  lambda: reached.extend(m.seq for m in gcs.other[-5:] if m.get_type() == "MISSION_ITEM_REACHED"
+                                         and m.seq not in reached))
+        gcs.until(lambda: gcs.px4_mode == (4, 3))                                         # complete: HOLD
+        np.testing.assert_allclose(gcs.pos(), [1.5, 1.0, -2.5], atol=0.2)
+        gcs.until(lambda: gcs.attitude is not None and abs(math.degrees(gcs.attitude.yaw) - 90.0) < 2.0)
+        assert reached == [0, 1, 2]
+        # -- ground-station link loss: no HEARTBEAT for COM_DL_LOSS_T (3 s) -> hold, 5 s later land
+        gcs.heartbeats = False
+        gcs.until(lambda: any("link lost: holding" in t for t in gcs.texts))
+        t_lost = gcs.t_ms
+        gcs.until(lambda: gcs.px4_mode == (4, 6))                                         # AUTO.LAND
+        assert 4500 <= gcs.t_ms - t_lost <= 6000
+        gcs.until(lambda: not gcs.armed)                                                  # landed, disarmed
+        assert gcs.pos()[2] == pytest.approx(0.0, abs=0.05)
+    finally:
+        _stop(proc, gcs)
+    assert children_of_this_process() == []

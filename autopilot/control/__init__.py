@@ -22,19 +22,19 @@ from params import Airframe
 
 #: name -> (factory(airframe, allocator, **options), needs full actuation, one-line description)
 CONTROLLERS: dict[str, tuple[Callable[..., Controller], bool, str]] = {
-    "geometric": (lambda af, al: Geometric(af), True,
+    "geometric": (lambda af, al, **o: Geometric(af, **o), True,
                   "geometric control, fully actuated case, thesis §3.1 (3.1)-(3.18), Table 3.1"),
-    "geometric-int": (lambda af, al: GeometricIntegral(af), True,
+    "geometric-int": (lambda af, al, **o: GeometricIntegral(af, **o), True,
                       "geometric control with integral action (thesis future work 1)"),
     "geometric-cone": (lambda af, al, **o: GeometricCone(af, **o), True,
                        "geometric control with dynamic reference attitude and thrust cone, thesis §3.2"),
     "fl-dynext": (lambda af, al, **o: FeedbackLinearizationDynExt(af, al, **o), True,
                   "feedback linearization with dynamic extension and energy optimisation, thesis §2.1"),
-    "fl": (lambda af, al: FeedbackLinearization(af), True,
+    "fl": (lambda af, al, **o: FeedbackLinearization(af, **o), True,
            "feedback linearization with integral action, thesis §2.2 (2.45)-(2.58)"),
     "loopshaping": (lambda af, al, **o: LoopShaping(af, **o), False,
                     "paper §4.5 PI + lead per axis with T_u decoupling, outer position loop (tandem)"),
-    "hover-hold": (lambda af, al: HoverHold(af, al.rank), True, "simple PD pose hold (demo)"),
+    "hover-hold": (lambda af, al, **o: HoverHold(af, al.rank, **o), True, "simple PD pose hold (demo)"),
 }
 
 

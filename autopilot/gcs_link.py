@@ -1,0 +1,500 @@
+"""The flight stack's ground-station side of MAVLink (PX4 dialect): telemetry, commands, offboard
+targets, the PARAM and MISSION protocols.
+
+No sockets here: :class:`GcsLink` is handed parsed messages with their sender's address and
+returns datagrams through the ``send(data, addr)`` callable it was built with; time is always
+simulation time (the telemetry of a lockstep run is as dense per simulated second as in real
+time). The vehicle is system 1, component 1; target system/component 0 (broadcast) is accepted.
+
+Telemetry to every GCS endpoint (default intervals of simulation time; SET_MESSAGE_INTERVAL
+changes them, REQUEST_MESSAGE sends one now):
+
+- 1 Hz: HEARTBEAT (QUADROTOR, PX4, CUSTOM_MODE_ENABLED | SAFETY_ARMED, PX4 custom mode),
+  SYS_STATUS (gyro, accelerometer, magnetometer, barometer, position source, motor outputs and
+  the prearm check as present / enabled / healthy bits), EXTENDED_SYS_STATE (landed state),
+  MISSION_CURRENT, HOME_POSITION (once armed);
+- 50 Hz: ATTITUDE, ATTITUDE_QUATERNION, LOCAL_POSITION_NED (the estimate), POSITION_TARGET_LOCAL_NED
+  and ATTITUDE_TARGET (the setpoint), SERVO_OUTPUT_RAW (motors 1000 + 10 x throttle %, tilts
+  1500 + 500 x the normalised command), ACTUATOR_OUTPUT_STATUS (SI values, not PWM: for R
+  rotors and T tilts, actuator[0:R] throttle in %, [R:R+T] tilt commands in rad, [R+T:2R+T]
+  the commanded rotor speeds in rad/s; ``active`` = 2R+T; common.xml has no ESC_STATUS);
+- on events: STATUSTEXT, COMMAND_ACK, PARAM_VALUE, MISSION_ITEM_REACHED; AUTOPILOT_VERSION on
+  request.
+
+Commands (COMMAND_LONG and COMMAND_INT, each answered by COMMAND_ACK, idempotent under
+re-sends): COMPONENT_ARM_DISARM (param2 21196 forces), NAV_TAKEOFF (param7: altitude above
+home, or AMSL when above the home's AMSL altitude as PX4/QGroundControl/MAVSDK send it; NaN ->
+MIS_TAKEOFF_ALT), NAV_LAND, DO_SET_MODE (param1 custom flag, param2 main, param3 sub),
+MISSION_START, REQUEST_MESSAGE, SET_MESSAGE_INTERVAL, PREFLIGHT_STORAGE (param1 0 = load, 1 =
+save the parameter file, written atomically). Anything else: UNSUPPORTED and a STATUSTEXT.
+
+MISSION items: MAV_CMD_NAV_WAYPOINT / NAV_TAKEOFF / NAV_LAND in MAV_FRAME_LOCAL_NED (x, y in
+1e-4 m as the INT encoding has it, z m) or in a global frame (lat/lon 1e-7 deg about the SITL
+origin, altitude relative to home or AMSL); param4 = yaw in degrees (NaN keeps the heading).
+Downloads return them in LOCAL_NED.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from autopilot.hil_link import ORIGIN, geodetic_to_local, local_to_geodetic
+from autopilot.modes import (ACCEPTED, DENIED, LAND_ITEM, SELECTABLE, SEV_INFO, SEV_WARNING, TAKEOFF_ITEM,
+                             UNSUPPORTED, WAYPOINT, Mode, Result, Waypoint, px4_custom_mode)
+from autopilot.rotation import quat_to_rot, rot_to_euler, rot_to_quat
+from params.parameters import ParameterError
+
+FORCE_DISARM = 21196
+M = mavlink
+DEFAULT_INTERVALS_US = {
+    M.MAVLINK_MSG_ID_HEARTBEAT: 1_000_000, M.MAVLINK_MSG_ID_SYS_STATUS: 1_000_000,
+    M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1_000_000, M.MAVLINK_MSG_ID_MISSION_CURRENT: 1_000_000,
+    M.MAVLINK_MSG_ID_HOME_POSITION: 1_000_000,
+    M.MAVLINK_MSG_ID_ATTITUDE: 20_000, M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 20_000,
+    M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 20_000, M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 20_000,
+    M.MAVLINK_MSG_ID_ATTITUDE_TARGET: 20_000, M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 20_000,
+    M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: 20_000,
+}
+_SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL | M.MAV_SYS_STATUS_SENSOR_3D_MAG
+            | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | M.MAV_SYS_STATUS_SENSOR_VISION_POSITION
+            | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | M.MAV_SYS_STATUS_PREARM_CHECK)
+_CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+                 | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+                 | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+                 | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST)
+_GLOBAL_FRAMES = (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                  M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+_RELATIVE_FRAMES = (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+_ITEM_KINDS = {M.MAV_CMD_NAV_WAYPOINT: WAYPOINT, M.MAV_CMD_NAV_TAKEOFF: TAKEOFF_ITEM, M.MAV_CMD_NAV_LAND: LAND_ITEM}
+_KIND_CMDS = {v: k for k, v in _ITEM_KINDS.items()}
+MISSION_RETRY_S = 0.5          # simulation seconds before an item is requested again
+MISSION_RETRIES = 5
+
+
+class GcsLink:
+    """The ground-station protocol state of one flight stack (``autopilot.app.FlightStack``)."""
+
+    def __init__(self, fs, peers: list, send: Callable[[bytes, tuple], None]):
+        self.fs = fs
+        self.peers = list(peers)
+        self._send = send
+        self.mav = fs.mav
+        self.intervals = dict(DEFAULT_INTERVALS_US)
+        self._next: dict[int, int] = {}
+        self._upload: dict | None = None           # the mission upload in progress
+        self._download_peer = None
+        self.rejected = 0
+
+    # -- sending -------------------------------------------------------------------------------------
+    def _to(self, msg, addr) -> None:
+        self._send(msg.pack(self.mav), addr)
+
+    def broadcast(self, msg) -> None:
+        if self.peers:
+            b = msg.pack(self.mav)
+            for p in self.peers:
+                self._send(b, p)
+
+    def statustexts(self) -> None:
+        msgs = self.fs.commander.messages
+        while msgs:
+            sev, text = msgs.pop(0)
+            self.broadcast(self.mav.statustext_encode(sev, text.encode()[:50]))
+        events = self.fs.commander.events
+        while events:
+            kind, seq = events.pop(0)
+            if kind == "item_reached":
+                self.broadcast(self.mav.mission_item_reached_encode(seq))
+                self.broadcast(self._message(M.MAVLINK_MSG_ID_MISSION_CURRENT, self.fs.last_t_us))
+
+    def heartbeat_msg(self):
+        com = self.fs.commander
+        armed = com.armed
+        base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (M.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0)
+        status = M.MAV_STATE_ACTIVE if armed else M.MAV_STATE_STANDBY
+        if com.mode is Mode.FAILSAFE:
+            status = M.MAV_STATE_CRITICAL
+        return self.mav.heartbeat_encode(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base,
+                                         px4_custom_mode(com.mode), status)
+
+    def _landed_state(self) -> int:
+        m = self.fs.commander.mode
+        if m in (Mode.DISARMED, Mode.IDLE):
+            return M.MAV_LANDED_STATE_ON_GROUND
+        if m is Mode.TAKEOFF:
+            return M.MAV_LANDED_STATE_TAKEOFF
+        if m in (Mode.LAND, Mode.FAILSAFE):
+            return M.MAV_LANDED_STATE_LANDING
+        return M.MAV_LANDED_STATE_IN_AIR
+
+    def _message(self, msg_id: int, t_us: int):
+        """The message ``msg_id`` now, or None when there is nothing to say yet."""
+        fs = self.fs
+        s = fs.state
+        ms = max(t_us, 0) // 1000
+        if msg_id == M.MAVLINK_MSG_ID_HEARTBEAT:
+            return self.heartbeat_msg()
+        if msg_id == M.MAVLINK_MSG_ID_SYS_STATUS:
+            healthy = _SENSORS if s is not None else _SENSORS & ~(M.MAV_SYS_STATUS_PREARM_CHECK
+                                                                  | M.MAV_SYS_STATUS_SENSOR_VISION_POSITION)
+            return self.mav.sys_status_encode(_SENSORS, _SENSORS, healthy, 0, 0, -1, -1, 0, 0, 0, 0, 0, 0)
+        if msg_id == M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
+            return self.mav.extended_sys_state_encode(M.MAV_VTOL_STATE_UNDEFINED, self._landed_state())
+        if msg_id == M.MAVLINK_MSG_ID_MISSION_CURRENT:
+            com = fs.commander
+            return self.mav.mission_current_encode(com.mission_seq, len(com.mission))
+        if msg_id == M.MAVLINK_MSG_ID_HOME_POSITION:
+            home = fs.commander.home
+            if home is None:
+                return None
+            lat, lon, alt = _geodetic(home)
+            return self.mav.home_position_encode(lat, lon, alt, home[0], home[1], home[2], [1.0, 0.0, 0.0, 0.0],
+                                                 0.0, 0.0, 0.0, t_us)
+        if msg_id == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            return self.mav.autopilot_version_encode(_CAPABILITIES, 0x01000000, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8,
+                                                     0, 0, 1)
+        if s is None:
+            return None
+        if msg_id == M.MAVLINK_MSG_ID_ATTITUDE:
+            eul = rot_to_euler(quat_to_rot(s.quaternion))
+            w = s.angular_velocity
+            return self.mav.attitude_encode(ms, eul[0], eul[1], eul[2], w[0], w[1], w[2])
+        if msg_id == M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION:
+            q, w = s.quaternion, s.angular_velocity
+            return self.mav.attitude_quaternion_encode(ms, q[0], q[1], q[2], q[3], w[0], w[1], w[2])
+        if msg_id == M.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
+            p, v = s.position, s.velocity
+            return self.mav.local_position_ned_encode(ms, p[0], p[1], p[2], v[0], v[1], v[2])
+        sp = fs.last_setpoint
+        if msg_id == M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED:
+            if sp is None:
+                return None
+            p, v, a = sp.position, sp.velocity, sp.acceleration
+            yaw = float(rot_to_euler(sp.rotation)[2])
+            return self.mav.position_target_local_ned_encode(ms, M.MAV_FRAME_LOCAL_NED, 0b0000_1000_0000_0000,
+                                                             p[0], p[1], p[2], v[0], v[1], v[2], a[0], a[1], a[2],
+                                                             yaw, 0.0)
+        if msg_id == M.MAVLINK_MSG_ID_ATTITUDE_TARGET:
+            if sp is None:
+                return None
+            w = sp.angular_velocity
+            return self.mav.attitude_target_encode(ms, 0b0100_0000, list(rot_to_quat(sp.rotation)), w[0], w[1], w[2],
+                                                   0.0)
+        thr, tilt, armed = fs.cmd
+        n_r, n_t = len(thr), len(tilt)
+        if msg_id == M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW:
+            pwm = [0] * 16
+            for i in range(min(n_r, 8)):
+                pwm[i] = int(round(1000 + 10 * float(thr[i]))) if armed else 900
+            norm = fs.amap.normalized_tilt(tilt)
+            for j in range(min(n_t, 8 - min(n_r, 8))):
+                pwm[n_r + j] = int(round(1500 + 500 * norm[j]))
+            return self.mav.servo_output_raw_encode(t_us, 0, *pwm)
+        if msg_id == M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS:
+            vals = [0.0] * 32
+            vals[:n_r] = [float(v) for v in thr]
+            vals[n_r:n_r + n_t] = [float(v) for v in tilt]
+            vals[n_r + n_t:2 * n_r + n_t] = [float(v) for v in fs.rotor_speed_cmd]
+            return self.mav.actuator_output_status_encode(t_us, 2 * n_r + n_t, vals)
+        return None
+
+    def telemetry(self, t_us: int) -> None:
+        """Send what is due at simulation time ``t_us``."""
+        if not self.peers:
+            return
+        for msg_id, interval in self.intervals.items():
+            if interval <= 0 or t_us < self._next.get(msg_id, 0):
+                continue
+            self._next[msg_id] = t_us + interval
+            msg = self._message(msg_id, t_us)
+            if msg is not None:
+                self.broadcast(msg)
+        self.statustexts()
+        if self._upload is not None:
+            self._upload_retry(t_us * 1e-6)
+
+    # -- receiving -----------------------------------------------------------------------------------
+    def handle(self, msgs, addr) -> None:
+        fs = self.fs
+        t = max(fs.last_t_us, 0) * 1e-6
+        for m in msgs:
+            kind = m.get_type()
+            if kind == "HEARTBEAT":
+                fs.commander.gcs_heartbeat(t)          # the link-loss failsafe's watchdog
+                continue
+            ts = getattr(m, "target_system", 0)
+            tc = getattr(m, "target_component", 0)
+            if ts not in (0, 1) or tc not in (0, 1):
+                fs.dropped += 1
+                continue
+            handler = getattr(self, "_on_" + kind.lower(), None)
+            if handler is None:
+                fs.dropped += 1
+                continue
+            handler(t, m, addr)
+        self.statustexts()
+
+    def _reject(self, code: int, text: str) -> Result:
+        self.fs.commander.say(SEV_WARNING, text)
+        self.rejected += 1
+        return Result(code, text)
+
+    # commands
+    def _on_command_long(self, t, m, addr):
+        self._ack(m, self._command(t, m.command, (m.param1, m.param2, m.param3, m.param4, m.param5, m.param6,
+                                                  m.param7), addr), addr)
+
+    def _on_command_int(self, t, m, addr):
+        self._ack(m, self._command(t, m.command, (m.param1, m.param2, m.param3, m.param4, float(m.x), float(m.y),
+                                                  m.z), addr), addr)
+
+    def _ack(self, m, res: Result, addr) -> None:
+        self._to(self.mav.command_ack_encode(m.command, res.code, 0, 0, m.get_srcSystem(), m.get_srcComponent()),
+                 addr)
+
+    def _command(self, t: float, cmd: int, p: tuple, addr) -> Result:
+        com = self.fs.commander
+        if cmd == M.MAV_CMD_COMPONENT_ARM_DISARM:
+            if p[0] == 1.0:
+                return com.arm(t, self.fs.state)
+            if p[0] == 0.0:
+                return com.disarm(t, force=p[1] == FORCE_DISARM)
+            return self._reject(DENIED, f"arm/disarm: param1 must be 0 or 1, got {p[0]:g}")
+        if cmd == M.MAV_CMD_NAV_TAKEOFF:
+            alt = p[6]
+            if math.isfinite(alt) and com.home is not None:
+                home_amsl = ORIGIN[2] - float(com.home[2])
+                if alt > home_amsl:                     # PX4 semantics: AMSL
+                    alt -= home_amsl
+            return com.takeoff(t, alt)
+        if cmd == M.MAV_CMD_NAV_LAND:
+            return com.land(t)
+        if cmd == M.MAV_CMD_DO_SET_MODE:
+            if not (all(math.isfinite(v) for v in p[:3]) and int(p[0]) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED):
+                return self._reject(DENIED, "set mode: custom mode flag required (PX4 modes)")
+            key = (int(p[1]), int(p[2]) if int(p[1]) == 4 else 0)
+            if key not in SELECTABLE:
+                return self._reject(UNSUPPORTED, f"set mode: PX4 mode {key[0]}/{key[1]} not supported")
+            mode = SELECTABLE[key]
+            if mode is Mode.TRAJECTORY and com.mission:
+                mode = Mode.MISSION                     # AUTO.MISSION flies the uploaded mission first
+            return com.set_mode(t, mode)
+        if cmd == M.MAV_CMD_MISSION_START:
+            return com.set_mode(t, Mode.MISSION)
+        if cmd == M.MAV_CMD_REQUEST_MESSAGE:
+            if not math.isfinite(p[0]):
+                return self._reject(DENIED, "request message: bad message id")
+            msg = self._message(int(p[0]), self.fs.last_t_us)
+            if msg is None:
+                return self._reject(UNSUPPORTED, f"request message: {int(p[0])} not available")
+            self._to(msg, addr)
+            return Result(ACCEPTED)
+        if cmd == M.MAV_CMD_SET_MESSAGE_INTERVAL:
+            if not (math.isfinite(p[0]) and math.isfinite(p[1])):
+                return self._reject(DENIED, "message interval: non-finite value")
+            msg_id, us = int(p[0]), int(p[1])
+            if msg_id not in DEFAULT_INTERVALS_US:
+                return self._reject(UNSUPPORTED, f"message interval: {msg_id} is not streamed")
+            if us == 0:
+                self.intervals[msg_id] = DEFAULT_INTERVALS_US[msg_id]
+            elif us < 0:
+                self.intervals[msg_id] = -1
+            elif us < 1000:
+                return self._reject(DENIED, f"message interval: {us} us is faster than 1 kHz")
+            else:
+                self.intervals[msg_id] = us
+            self._next.pop(msg_id, None)
+            return Result(ACCEPTED)
+        if cmd == M.MAV_CMD_PREFLIGHT_STORAGE:
+            if p[0] == 1.0:
+                return self.fs.save_parameters()
+            if p[0] == 0.0:
+                return self.fs.load_parameters()
+            return self._reject(UNSUPPORTED, "storage: param1 must be 0 (load) or 1 (save)")
+        return self._reject(UNSUPPORTED, f"command {cmd} not supported")
+
+    # offboard
+    def _on_set_position_target_local_ned(self, t, m, addr):
+        mask = m.type_mask
+        if m.coordinate_frame != M.MAV_FRAME_LOCAL_NED:
+            self._reject(DENIED, f"position target: frame {m.coordinate_frame} not LOCAL_NED")
+            return
+        if mask & 0b111:
+            self._reject(UNSUPPORTED, "position target: x, y, z required")
+            return
+        vel = None if mask & 0b111000 else (m.vx, m.vy, m.vz)
+        acc = None if mask & 0b111000000 else (m.afx, m.afy, m.afz)
+        yaw = None if mask & 1024 else m.yaw
+        self.fs.commander.offboard_position(t, (m.x, m.y, m.z), vel, acc, yaw)
+
+    def _on_set_attitude_target(self, t, m, addr):
+        mask = m.type_mask
+        if mask & 128:
+            self._reject(UNSUPPORTED, "attitude target: the quaternion is required")
+            return
+        rates = None if mask & 0b111 else (m.body_roll_rate, m.body_pitch_rate, m.body_yaw_rate)
+        self.fs.commander.offboard_attitude(t, m.q, rates)
+
+    # parameters
+    def _param_value(self, name: str):
+        ps = self.fs.params
+        return self.mav.param_value_encode(name.encode(), ps.values[name], M.MAV_PARAM_TYPE_REAL32, len(ps),
+                                           ps.index(name))
+
+    def _on_param_request_list(self, t, m, addr):
+        for s in self.fs.params.specs:
+            self._to(self._param_value(s.name), addr)
+
+    def _on_param_request_read(self, t, m, addr):
+        ps = self.fs.params
+        name = _param_name(m.param_id)
+        if m.param_index >= 0:
+            if m.param_index >= len(ps):
+                self._reject(DENIED, f"param read: index {m.param_index} out of range")
+                return
+            name = ps.specs[m.param_index].name
+        if name not in ps:
+            self._reject(DENIED, f"param read: unknown {name!r}"[:50])
+            return
+        self._to(self._param_value(name), addr)
+
+    def _on_param_set(self, t, m, addr):
+        name = _param_name(m.param_id)
+        ps = self.fs.params
+        if name not in ps:
+            self._reject(DENIED, f"param set: unknown {name!r}"[:50])
+            return
+        if m.param_type not in (M.MAV_PARAM_TYPE_REAL32, M.MAV_PARAM_TYPE_INT32, M.MAV_PARAM_TYPE_REAL64):
+            self._reject(DENIED, f"param set {name}: type {m.param_type} is not REAL32"[:50])
+        else:
+            err = self.fs.set_parameter(name, m.param_value)
+            if err:
+                self._reject(DENIED, err[:50])
+        self._to(self._param_value(name), addr)          # the stored value: new, or the old one
+
+    # missions
+    def _on_mission_count(self, t, m, addr):
+        if getattr(m, "mission_type", 0) != M.MAV_MISSION_TYPE_MISSION:
+            self._to(self.mav.mission_ack_encode(m.get_srcSystem(), m.get_srcComponent(),
+                                                 M.MAV_MISSION_UNSUPPORTED, m.mission_type), addr)
+            return
+        if m.count == 0:
+            res = self.fs.commander.set_mission(t, ())
+            self._mission_ack(m, addr, M.MAV_MISSION_ACCEPTED if res.ok else M.MAV_MISSION_DENIED)
+            return
+        if m.count > 1000:
+            self._mission_ack(m, addr, M.MAV_MISSION_NO_SPACE)
+            return
+        self._upload = {"addr": addr, "sys": m.get_srcSystem(), "comp": m.get_srcComponent(),
+                        "items": [None] * m.count, "next": 0, "t": t, "tries": 0}
+        self._request_item()
+
+    def _request_item(self) -> None:
+        u = self._upload
+        self._to(self.mav.mission_request_int_encode(u["sys"], u["comp"], u["next"]), u["addr"])
+
+    def _upload_retry(self, t: float) -> None:
+        u = self._upload
+        if t - u["t"] < MISSION_RETRY_S:
+            return
+        if u["tries"] >= MISSION_RETRIES:
+            self._to(self.mav.mission_ack_encode(u["sys"], u["comp"], M.MAV_MISSION_OPERATION_CANCELLED), u["addr"])
+            self.fs.commander.say(SEV_WARNING, "mission upload timed out")
+            self._upload = None
+            return
+        u["tries"] += 1
+        u["t"] = t
+        self._request_item()
+
+    def _on_mission_item_int(self, t, m, addr):
+        u = self._upload
+        if u is None or addr != u["addr"] or m.seq != u["next"]:
+            return                                   # a stray or repeated item: the request stands
+        item = self._decode_item(m)
+        if isinstance(item, int):                    # a MAV_MISSION_RESULT error
+            self._mission_ack(m, addr, item)
+            self._upload = None
+            return
+        u["items"][m.seq] = item
+        u["next"] += 1
+        u["t"], u["tries"] = t, 0
+        if u["next"] < len(u["items"]):
+            self._request_item()
+            return
+        self._upload = None
+        res = self.fs.commander.set_mission(t, u["items"])
+        self._mission_ack(m, addr, M.MAV_MISSION_ACCEPTED if res.ok else M.MAV_MISSION_DENIED)
+        if res.ok:
+            self.fs.commander.say(SEV_INFO, f"mission of {len(u['items'])} items uploaded")
+
+    def _mission_ack(self, m, addr, result: int) -> None:
+        self._to(self.mav.mission_ack_encode(m.get_srcSystem(), m.get_srcComponent(), result), addr)
+
+    def _decode_item(self, m):
+        kind = _ITEM_KINDS.get(m.command)
+        if kind is None:
+            self.fs.commander.say(SEV_WARNING, f"mission item {m.seq}: command {m.command} unsupported")
+            return M.MAV_MISSION_UNSUPPORTED
+        if m.frame == M.MAV_FRAME_LOCAL_NED:
+            pos = (m.x * 1e-4, m.y * 1e-4, float(m.z))
+        elif m.frame in _GLOBAL_FRAMES:
+            ned = geodetic_to_local(m.x, m.y, 0)
+            home_d = 0.0 if self.fs.commander.home is None else float(self.fs.commander.home[2])
+            d = home_d - float(m.z) if m.frame in _RELATIVE_FRAMES else ORIGIN[2] - float(m.z)
+            pos = (float(ned[0]), float(ned[1]), d)
+        else:
+            self.fs.commander.say(SEV_WARNING, f"mission item {m.seq}: frame {m.frame} unsupported")
+            return M.MAV_MISSION_UNSUPPORTED_FRAME
+        if not all(math.isfinite(v) for v in pos):
+            return M.MAV_MISSION_INVALID
+        yaw = None if not math.isfinite(m.param4) else math.radians(m.param4)
+        return Waypoint(kind, pos, yaw)
+
+    def _on_mission_request_list(self, t, m, addr):
+        self._to(self.mav.mission_count_encode(m.get_srcSystem(), m.get_srcComponent(),
+                                               len(self.fs.commander.mission)), addr)
+
+    def _on_mission_request_int(self, t, m, addr):
+        mission = self.fs.commander.mission
+        if not 0 <= m.seq < len(mission):
+            self._mission_ack(m, addr, M.MAV_MISSION_INVALID_SEQUENCE)
+            return
+        w = mission[m.seq]
+        yaw = math.nan if w.yaw is None else math.degrees(w.yaw)
+        self._to(self.mav.mission_item_int_encode(
+            m.get_srcSystem(), m.get_srcComponent(), m.seq, M.MAV_FRAME_LOCAL_NED, _KIND_CMDS[w.kind],
+            int(m.seq == self.fs.commander.mission_seq), 1, 0.0, 0.0, 0.0, yaw,
+            int(round(w.position[0] * 1e4)), int(round(w.position[1] * 1e4)), w.position[2]), addr)
+
+    _on_mission_request = _on_mission_request_int    # old clients ask with MISSION_REQUEST; answer INT
+
+    def _on_mission_ack(self, t, m, addr):
+        pass                                          # the end of a download
+
+    def _on_mission_clear_all(self, t, m, addr):
+        res = self.fs.commander.set_mission(t, ())
+        self._mission_ack(m, addr, M.MAV_MISSION_ACCEPTED if res.ok else M.MAV_MISSION_DENIED)
+
+    def _on_mission_set_current(self, t, m, addr):
+        com = self.fs.commander
+        if not 0 <= m.seq < len(com.mission):
+            self._reject(DENIED, f"mission: no item {m.seq}")
+            return
+        com.mission_seq = m.seq
+        self.broadcast(self._message(M.MAVLINK_MSG_ID_MISSION_CURRENT, self.fs.last_t_us))
+
+
+def _param_name(raw) -> str:
+    if isinstance(raw, bytes):
+        raw = raw.decode("ascii", "replace")
+    return raw.split("\x00", 1)[0].strip()
+
+
+def _geodetic(ned) -> tuple[int, int, int]:
+    return local_to_geodetic(float(ned[0]), float(ned[1]), float(ned[2]))
+
+
+__all__ = ["GcsLink", "ParameterError"]

@@ -1,0 +1,101 @@
+"""The flight stack's parameter set: values of the declarations in ``params/parameters.toml``.
+
+Pure: no MAVLink, no files (the GCS link and ``params.parameters`` do those). A value is
+checked against its declaration (number, finite, integer when INT, range) before it is stored;
+a rejected value changes nothing. What the values configure:
+
+- ``commander.*``: fields of :class:`autopilot.modes.CommanderConfig`;
+- ``controller.*``: constructor options of the law that flies (``X[i]`` = element i of a tuple
+  option); only the flying law's parameters are served;
+- ``belief.*``: the belief airframe (``inertia_kg_m2[i]`` = the i-th diagonal entry); a NaN
+  default means the airframe file's value. They may change only while disarmed.
+
+On the wire every value is a MAVLink REAL32 (integers included, as ArduPilot's C-cast
+convention does), so every client reads them the same way.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from autopilot.modes import CommanderConfig
+from params import Airframe
+from params.parameters import ParameterError, ParamSpec, load_parameter_specs
+
+
+class Parameters:
+    def __init__(self, controller: str, airframe: Airframe, specs: dict[str, list[ParamSpec]] | None = None):
+        groups = load_parameter_specs() if specs is None else specs
+        self.specs: list[ParamSpec] = [*groups.get("commander", []), *groups.get(f"controller.{controller}", []),
+                                       *groups.get("belief", [])]
+        self._by_name = {s.name: s for s in self.specs}
+        self.values: dict[str, float] = {}
+        for s in self.specs:
+            v = s.default
+            if s.kind == "belief" and math.isnan(v):
+                v = _airframe_value(airframe, s)
+            self.values[s.name] = float(v)
+
+    def __len__(self) -> int:
+        return len(self.specs)
+
+    def __contains__(self, name: str) -> bool:
+        return name in self._by_name
+
+    def spec(self, name: str) -> ParamSpec:
+        if name not in self._by_name:
+            raise ParameterError(f"unknown parameter {name!r}")
+        return self._by_name[name]
+
+    def index(self, name: str) -> int:
+        return self.specs.index(self.spec(name))
+
+    def set(self, name: str, value) -> float:
+        """Store ``value`` (checked); returns the stored value. ParameterError: nothing changed."""
+        v = self.spec(name).check(value)
+        self.values[name] = v
+        return v
+
+    def commander_config(self) -> CommanderConfig:
+        kw = {}
+        for s in self.specs:
+            if s.kind == "commander":
+                kw[s.field] = int(self.values[s.name]) if s.type == "int" else self.values[s.name]
+        return dataclasses.replace(CommanderConfig(), **kw)
+
+    def controller_options(self) -> dict:
+        opts: dict = {}
+        for s in self.specs:
+            if s.kind != "controller":
+                continue
+            if s.index is None:
+                opts[s.field] = self.values[s.name]
+            else:
+                lst = opts.setdefault(s.field, [])
+                while len(lst) <= s.index:
+                    lst.append(math.nan)
+                lst[s.index] = self.values[s.name]
+        return {k: tuple(v) if isinstance(v, list) else v for k, v in opts.items()}
+
+    def belief_airframe(self, airframe: Airframe) -> Airframe:
+        changes: dict = {}
+        inertia = np.array(airframe.inertia_kg_m2, dtype=float)
+        for s in self.specs:
+            if s.kind != "belief":
+                continue
+            if s.field == "inertia_kg_m2":
+                inertia[s.index, s.index] = self.values[s.name]
+                changes["inertia_kg_m2"] = inertia
+            else:
+                changes[s.field] = self.values[s.name]
+        return dataclasses.replace(airframe, **changes) if changes else airframe
+
+
+def _airframe_value(airframe: Airframe, s: ParamSpec) -> float:
+    v = getattr(airframe, s.field)
+    if s.index is not None:
+        v = np.asarray(v)[s.index, s.index] if np.ndim(v) == 2 else np.asarray(v)[s.index]
+    return float(v)

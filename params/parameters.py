@@ -1,0 +1,145 @@
+"""Flight-stack parameter declarations (``params/parameters.toml``) and their validating loader.
+
+Declared once, served three ways: the flight stack's defaults, the MAVLink PARAM protocol
+(names <= 16 characters, REAL32 or INT32), and parameter files. Depends on nothing else here.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+PARAMETERS_FILE = Path(__file__).with_name("parameters.toml")
+_TARGET = re.compile(r"^(commander|controller|belief)\.([a-z_][a-z0-9_]*)(?:\[(\d)\])?$")
+
+
+class ParameterError(ValueError):
+    """A bad declaration, name, value or parameter file."""
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    name: str                 #: <= 16 characters
+    group: str                #: "commander", "controller.<law>" or "belief"
+    kind: str                 #: "commander", "controller" or "belief"
+    field: str                #: the attribute / constructor option it sets
+    index: int | None         #: element of a tuple option (or diagonal entry of a matrix)
+    type: str                 #: "float" or "int"
+    default: float            #: NaN for belief values: the airframe file's
+    min: float
+    max: float
+    unit: str
+    description: str
+
+    def check(self, value) -> float:
+        """The value as stored (float, or int for INT32), or ParameterError saying why not."""
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ParameterError(f"{self.name}: {value!r} is not a number")
+        v = float(value)
+        if not math.isfinite(v):
+            raise ParameterError(f"{self.name}: {value!r} is not finite")
+        if self.type == "int":
+            if v != round(v):
+                raise ParameterError(f"{self.name}: {value!r} is not an integer")
+            v = float(int(round(v)))
+        if not self.min <= v <= self.max:
+            raise ParameterError(f"{self.name}: {v:g} out of range [{self.min:g}, {self.max:g}] {self.unit}".rstrip())
+        return v
+
+
+def load_parameter_specs(path: str | Path = PARAMETERS_FILE) -> dict[str, list[ParamSpec]]:
+    """group -> its ParamSpecs, in file order; ParameterError on any bad declaration."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise ParameterError(f"{path}: {exc}") from None
+    groups: dict[str, list[ParamSpec]] = {}
+
+    def walk(prefix: str, table: dict) -> None:
+        for key, val in table.items():
+            if isinstance(val, dict) and "target" not in val:
+                walk(f"{prefix}.{key}" if prefix else key, val)
+            else:
+                groups.setdefault(prefix, []).append(_spec(path, prefix, key, val))
+    walk("", data)
+    for group, specs in groups.items():
+        names = [s.name for s in specs]
+        if len(set(names)) != len(names):
+            raise ParameterError(f"{path}: [{group}] declares a name twice")
+    return groups
+
+
+def _spec(path: Path, group: str, name: str, val) -> ParamSpec:
+    where = f"{path}: [{group}] {name}"
+    if not isinstance(val, dict):
+        raise ParameterError(f"{where}: expected an inline table")
+    if not re.fullmatch(r"[A-Z][A-Z0-9_]{0,15}", name):
+        raise ParameterError(f"{where}: names are 1-16 characters A-Z, 0-9, _")
+    keys = {"target", "type", "default", "min", "max", "unit", "description"}
+    if set(val) != keys:
+        raise ParameterError(f"{where}: keys must be exactly {sorted(keys)}, got {sorted(val)}")
+    m = _TARGET.match(str(val["target"]))
+    if m is None:
+        raise ParameterError(f"{where}: target {val['target']!r} is not commander.X, controller.X or belief.X")
+    kind, field, index = m.group(1), m.group(2), m.group(3)
+    if not (group == kind or group.startswith("controller.") and kind == "controller"):
+        raise ParameterError(f"{where}: a {kind} target in group [{group}]")
+    if val["type"] not in ("float", "int"):
+        raise ParameterError(f"{where}: type must be float or int")
+    lo, hi, default = (float(val[k]) for k in ("min", "max", "default"))
+    if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
+        raise ParameterError(f"{where}: bad range [{lo}, {hi}]")
+    if not (math.isnan(default) and kind == "belief") and not lo <= default <= hi:
+        raise ParameterError(f"{where}: default {default} outside [{lo}, {hi}]")
+    return ParamSpec(name, group, kind, field, None if index is None else int(index), val["type"], default,
+                     lo, hi, str(val["unit"]), str(val["description"]))
+
+
+def read_parameter_file(path: str | Path) -> dict[str, float]:
+    """A parameter file: one ``NAME VALUE`` per line (MAVProxy's format; ``#`` comments)."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ParameterError(f"{path}: {exc}") from None
+    out: dict[str, float] = {}
+    for n, line in enumerate(text.splitlines(), 1):
+        line = line.split("#", 1)[0].strip()
+        if not line:
+            continue
+        parts = line.replace(",", " ").split()
+        if len(parts) != 2:
+            raise ParameterError(f"{path}:{n}: expected 'NAME VALUE', got {line!r}")
+        try:
+            out[parts[0]] = float(parts[1])
+        except ValueError:
+            raise ParameterError(f"{path}:{n}: {parts[1]!r} is not a number") from None
+    return out
+
+
+def write_parameter_file(path: str | Path, values: dict[str, float]) -> None:
+    """Write ``NAME VALUE`` lines atomically (a temporary file in the same directory, then a
+    rename: a crash leaves the old file or the new one, never half of one)."""
+    import os
+    import tempfile
+
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent or ".", prefix=path.name + ".", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write("# tiltsitl parameters: NAME VALUE\n")
+            for name, v in values.items():
+                fh.write(f"{name} {v!r}\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise

@@ -1,0 +1,94 @@
+"""Parameter declarations, the parameter set, parameter files and applying values to the flight stack."""
+
+import inspect
+import math
+
+import numpy as np
+import pytest
+
+from autopilot.app import FlightStack
+from autopilot.control import CONTROLLERS
+from autopilot.control.fl import FeedbackLinearization
+from autopilot.control.geometric import Geometric, GeometricIntegral
+from autopilot.control.geometric_cone import GeometricCone
+from autopilot.control.hover_hold import HoverHold
+from autopilot.modes import CommanderConfig
+from autopilot.parameters import Parameters
+from params.parameters import (ParameterError, load_parameter_specs, read_parameter_file,
+                               write_parameter_file)
+
+
+def test_declarations_are_valid_and_match_the_code_defaults(tiltarm):
+    groups = load_parameter_specs()
+    cfg = CommanderConfig()
+    for s in groups["commander"]:
+        assert len(s.name) <= 16
+        assert getattr(cfg, s.field) == pytest.approx(s.default), s.name
+    classes = {"geometric": Geometric, "geometric-int": GeometricIntegral, "fl": FeedbackLinearization,
+               "geometric-cone": GeometricCone, "hover-hold": HoverHold}
+    for law, cls in classes.items():
+        assert law in CONTROLLERS
+        sig = {}
+        for c in cls.__mro__:
+            if "__init__" in c.__dict__:
+                for k, p in inspect.signature(c.__init__).parameters.items():
+                    sig.setdefault(k, p.default)
+        for s in groups[f"controller.{law}"]:
+            d = sig[s.field]
+            assert (d[s.index] if s.index is not None else d) == pytest.approx(s.default), (law, s.name)
+
+
+def test_values_are_checked_and_a_refusal_changes_nothing(tiltarm):
+    ps = Parameters("geometric", tiltarm)
+    assert ps.values["AF_MASS"] == pytest.approx(tiltarm.mass_kg)
+    assert ps.values["AF_IYY"] == pytest.approx(np.asarray(tiltarm.inertia_kg_m2)[1, 1])
+    for bad, why in [(5000.0, "out of range"), (math.nan, "not finite"), ("3", "not a number"), (True, "not a number")]:
+        with pytest.raises(ParameterError, match=why):
+            ps.set("GEO_KP", bad)
+    assert ps.values["GEO_KP"] == 12.0
+    with pytest.raises(ParameterError, match="not an integer"):
+        ps.set("NAV_DLL_ACT", 1.5)
+    with pytest.raises(ParameterError, match="unknown parameter"):
+        ps.set("NO_SUCH", 1.0)
+    assert ps.set("NAV_DLL_ACT", 1) == 1.0 and ps.commander_config().gcs_loss_action == 1
+    ps.set("AF_IXX", 0.05)
+    af = ps.belief_airframe(tiltarm)
+    assert np.asarray(af.inertia_kg_m2)[0, 0] == 0.05 and np.asarray(af.inertia_kg_m2)[1, 1] == pytest.approx(
+        np.asarray(tiltarm.inertia_kg_m2)[1, 1])
+    assert Parameters("fl", tiltarm).controller_options()["position_roots"] == (-0.3, -0.5, -1.5)
+
+
+def test_parameter_files_round_trip_atomically(tmp_path):
+    p = tmp_path / "v.params"
+    write_parameter_file(p, {"GEO_KP": 10.5, "NAV_DLL_ACT": 1.0})
+    assert read_parameter_file(p) == {"GEO_KP": 10.5, "NAV_DLL_ACT": 1.0}
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["v.params"]           # no temporary left
+    (tmp_path / "bad.params").write_text("GEO_KP ten\n")
+    with pytest.raises(ParameterError, match="not a number"):
+        read_parameter_file(tmp_path / "bad.params")
+    with pytest.raises(ParameterError, match="expected 'NAME VALUE'"):
+        (tmp_path / "bad2.params").write_text("GEO_KP\n")
+        read_parameter_file(tmp_path / "bad2.params")
+
+
+def test_the_flight_stack_applies_parameters(tmp_path):
+    pfile = tmp_path / "vehicle.params"
+    fs = FlightStack("tiltarm", "geometric", "udpout:127.0.0.1:45999", params_file=str(pfile))
+    try:
+        assert fs.set_parameter("GEO_KP", 10.0) == "" and fs.ctrl.kp == 10.0
+        assert fs.set_parameter("MPC_LAND_SPEED", 0.8) == "" and fs.commander.cfg.land_speed == 0.8
+        assert "out of range" in fs.set_parameter("GEO_KP", -1.0) and fs.ctrl.kp == 10.0
+        assert fs.set_parameter("AF_MASS", 2.0) == "" and fs.af.mass_kg == 2.0 and fs.ctrl.mass == 2.0
+        assert fs.save_parameters().ok and read_parameter_file(pfile)["GEO_KP"] == 10.0
+        fs.commander.mode = fs.commander.mode.IDLE                   # armed: belief values are locked
+        assert "only while disarmed" in fs.set_parameter("AF_MASS", 1.5) and fs.af.mass_kg == 2.0
+    finally:
+        fs.sock.close()
+    fs2 = FlightStack("tiltarm", "geometric", "udpout:127.0.0.1:45999", params_file=str(pfile))
+    try:
+        assert fs2.ctrl.kp == 10.0 and fs2.commander.cfg.land_speed == 0.8 and fs2.af.mass_kg == 2.0
+    finally:
+        fs2.sock.close()
+    pfile.write_text("GEO_KP 9999\n")
+    with pytest.raises(ParameterError, match="out of range"):
+        FlightStack("tiltarm", "geometric", "udpout:127.0.0.1:45999", params_file=str(pfile))
