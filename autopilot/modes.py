@@ -17,7 +17,8 @@ Modes (ArduCopter ``mode.h`` / PX4 navigator style; PX4 custom-mode encoding in 
   position-only target (velocity ignored in the type mask) is reached by a smooth rest-to-rest
   quintic at ``goto_speed`` peak, so a 5 m step is not a 5 m error; a target with velocity (and
   acceleration) is *tracked* as given (a streamed trajectory). The attitude is that of the last
-  SET_ATTITUDE_TARGET (smoothly at ``goto_rate`` peak unless body rates are given, then tracked),
+  SET_ATTITUDE_TARGET (smoothly at ``goto_rate`` peak, unless body rates are given or it moves
+  by less than 3 deg from the previous target - a stream - then tracked),
   or level at the position target's yaw when no attitude target came within the offboard loss
   time. Position and attitude are independent: the tilt-rotor's point. Setpoint loss for
   ``offboard_loss_s`` (PX4 COM_OF_LOSS_T) -> ``HOLD``.
@@ -132,6 +133,8 @@ class ModeOutput:
 
 
 Plan = Callable[[float], Setpoint]
+#: consecutive offboard attitude targets closer than this are a stream (tracked), farther a step
+STREAM_STEP_RAD = math.radians(3.0)
 
 WAYPOINT, TAKEOFF_ITEM, LAND_ITEM = "waypoint", "takeoff", "land"
 
@@ -188,6 +191,8 @@ class Commander:
         self._ob_pos: tuple | None = None          # (t, p, v or None, a or None, yaw or None)
         self._ob_att: tuple | None = None          # (t, R, body rates or None)
         self._ob_key = None
+        self._ob_att_prev = None
+        self._ob_att_streaming = False
         self._plan_end = 0.0
         self._traj_start = 0.0
         self.mission: tuple[Waypoint, ...] = ()
@@ -561,20 +566,39 @@ class Commander:
         if key == self._ob_key:
             return
         self._ob_key = key
-        if v is not None or rates is not None:
-            # a tracked stream: fly the targets as given; the smooth part only for what is not
+        # an attitude stream (small steps between consecutive targets) is tracked as given, a
+        # step (a new pose) is reached smoothly
+        prev = self._ob_att_prev
+        self._ob_att_prev = r_target
+        step = None if prev is None or att is None else rotation_angle(prev, r_target)
+        if rates is not None:
+            att_stream = True
+        elif step is None or step >= STREAM_STEP_RAD:
+            att_stream = False
+        elif step > 1e-12:
+            att_stream = True
+        else:                                   # the same target again: keep how it is flown
+            att_stream = self._ob_att_streaming
+        self._ob_att_streaming = att_stream
+        if v is not None or att_stream:
             p0, r0 = self._start_pose(self._state)
             smooth = transition(t, p0, r0, p, r_target, c.goto_speed, c.goto_rate, c.min_transition_s)
             vel = np.zeros(3) if v is None else v
             acc = np.zeros(3) if a is None else a
             w = np.zeros(3) if rates is None else rates
+            t_msg = pos[0]
 
             def plan(tt, smooth=smooth, p=p, vel=vel, acc=acc, r=r_target, w=w, track_pos=v is not None,
-                     track_att=rates is not None):
+                     track_att=att_stream):
                 s = smooth(tt)
-                return Setpoint(t=tt, position=p if track_pos else s.position,
-                                velocity=vel if track_pos else s.velocity,
-                                acceleration=acc if track_pos else s.acceleration,
+                if track_pos:
+                    # the stream's sample, carried forward to now with its own velocity and
+                    # acceleration (a 50 Hz stream under a 250 Hz loop would otherwise lag)
+                    dt = min(max(tt - t_msg, 0.0), 0.2)
+                    pos_now, vel_now, acc_now = p + vel * dt + 0.5 * acc * dt * dt, vel + acc * dt, acc
+                else:
+                    pos_now, vel_now, acc_now = s.position, s.velocity, s.acceleration
+                return Setpoint(t=tt, position=pos_now, velocity=vel_now, acceleration=acc_now,
                                 rotation=r if track_att else s.rotation,
                                 angular_velocity=w if track_att else s.angular_velocity,
                                 angular_acceleration=np.zeros(3) if track_att else s.angular_acceleration)

@@ -13,7 +13,7 @@ from autopilot.messages import VehicleState
 from autopilot.modes import (ACCEPTED, DENIED, TEMPORARILY_REJECTED, Commander, CommanderConfig, Mode,
                              px4_custom_mode)
 from autopilot.references import build_reference
-from autopilot.rotation import euler_to_quat, rot_to_euler, rot_to_quat
+from autopilot.rotation import euler_to_quat, quat_to_rot, rot_to_euler, rot_to_quat
 
 DT = 0.01
 
@@ -210,3 +210,35 @@ def test_mission_flies_its_items_with_yaw_and_reports_them():
     assert [seq for kind, seq in com.events] == [0, 1, 2]
     np.testing.assert_allclose(sim.state.position, [1.5, 1.0, -2.5], atol=1e-9)
     assert math.degrees(rot_to_euler(sim.state.rotation)[2]) == pytest.approx(90.0, abs=1e-6)  # yaw done too
+
+
+def test_offboard_streams_are_tracked_and_carried_forward():
+    """A 50 Hz stream of position + velocity and of slowly turning attitudes (a trajectory a
+    GCS streams) is flown as given between samples; a big attitude step is still smoothed."""
+    com, sim = airborne()
+    w = 1.0
+
+    def target(t):
+        return (0.5 * math.sin(w * t), 0.0, -2.5), (0.5 * w * math.cos(w * t), 0.0, 0.0)
+
+    p, v = target(sim.t)
+    com.offboard_position(sim.t, p, v)
+    assert com.set_mode(sim.t, Mode.OFFBOARD).ok
+    errs, roll_errs = [], []
+    for k in range(300):                               # 6 s: one sample every 0.02 s, ticks at 0.01 s
+        t = sim.t
+        if k % 2 == 0:
+            p, v = target(t)
+            com.offboard_position(t, p, v)
+            com.offboard_attitude(t, euler_to_quat(math.radians(10.0) * math.sin(w * t), 0.0, 0.3))
+        sim.run(DT)
+        if k > 150:
+            errs.append(abs(sim.state.position[0] - target(sim.t)[0][0]))
+            roll_errs.append(abs(math.degrees(rot_to_euler(quat_to_rot(sim.state.quaternion))[0])
+                                 - 10.0 * math.sin(w * (sim.t - DT))))
+    assert max(errs) < 2e-4          # carried forward with the velocity: no 20 ms lag (1 cm at 0.5 m/s)
+    assert max(roll_errs) < 0.2      # tracked: at most one 20 ms sample behind
+    com.offboard_attitude(sim.t, euler_to_quat(math.radians(40.0), 0.0, 0.3))  # a step: smoothed
+    com.offboard_position(sim.t, *target(sim.t))
+    sim.run(DT * 2)
+    assert abs(math.degrees(rot_to_euler(quat_to_rot(sim.state.quaternion))[0])) < 15.0
