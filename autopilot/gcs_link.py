@@ -11,7 +11,8 @@ changes them, REQUEST_MESSAGE sends one now):
 
 - 1 Hz: HEARTBEAT (QUADROTOR, PX4, CUSTOM_MODE_ENABLED | SAFETY_ARMED, PX4 custom mode),
   SYS_STATUS (gyro, accelerometer, magnetometer, barometer, position source, motor outputs and
-  the prearm check as present / enabled / healthy bits), EXTENDED_SYS_STATE (landed state),
+  the prearm check as present / enabled / healthy bits), EXTENDED_SYS_STATE (landed state; also
+  at once on every change),
   MISSION_CURRENT, HOME_POSITION (once armed);
 - 50 Hz: ATTITUDE, ATTITUDE_QUATERNION, LOCAL_POSITION_NED (the estimate), POSITION_TARGET_LOCAL_NED
   and ATTITUDE_TARGET (the setpoint), SERVO_OUTPUT_RAW (motors 1000 + 10 x throttle %, tilts
@@ -85,8 +86,8 @@ class GcsLink:
         self.intervals = dict(DEFAULT_INTERVALS_US)
         self._next: dict[int, int] = {}
         self._upload: dict | None = None           # the mission upload in progress
-        self._download_peer = None
         self.rejected = 0
+        self._landed_sent = None
 
     # -- sending -------------------------------------------------------------------------------------
     def _to(self, msg, addr) -> None:
@@ -205,6 +206,10 @@ class GcsLink:
         """Send what is due at simulation time ``t_us``."""
         if not self.peers:
             return
+        landed = self._landed_state()
+        if landed != self._landed_sent:              # EXTENDED_SYS_STATE also on every change
+            self._landed_sent = landed
+            self._next[M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE] = 0
         for msg_id, interval in self.intervals.items():
             if interval <= 0 or t_us < self._next.get(msg_id, 0):
                 continue

@@ -29,6 +29,7 @@ import argparse
 import csv
 import json
 import math
+import re
 import sys
 import time
 from pathlib import Path
@@ -59,6 +60,7 @@ def _number(lo: float = -math.inf, hi: float = math.inf):
 
 
 _POS = _number(-1e5, 1e5)
+_NEGATIVE = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|nan)$", re.IGNORECASE)
 _DOWN = _number(-1e4, 1e4)
 
 
@@ -411,6 +413,7 @@ def build_parser() -> argparse.ArgumentParser:
     def vehicle_cmd(parent, name, func, help, description=None):
         p = parent.add_parser(name, help=help, description=description or help)
         p.set_defaults(func=func, vehicle=True)
+        p._negative_number_matcher = _NEGATIVE       # "-1e3" is a value, not an option
         return p
 
     p = sub.add_parser("replay", help="turn a flight log into a Rerun recording",

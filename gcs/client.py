@@ -676,18 +676,20 @@ class Vehicle:
                 self.set_mode("hold")
         return errs[0], errs[1]
 
-    def stream(self, setpoints: Callable[[float], object], duration: float, offset: Sequence[float] = (0, 0, 0),
+    def stream(self, setpoints: Callable[[float], object], duration: float | None = None,
+               offset: Sequence[float] = (0, 0, 0),
                speed: float = 1.0, hold: bool = True, max_time: float | None = None) -> StreamReport:
         """Fly ``setpoints(tau)`` (an object with position, velocity, acceleration, rotation
         (3x3 or None) and angular_velocity (body, or None): :class:`Sample` or
-        ``autopilot.messages.Setpoint``) for tau in [0, duration] in OFFBOARD, on the vehicle's
-        clock: one setpoint per telemetry time stamp, for that time, tau = speed * (t - t0);
+        ``autopilot.messages.Setpoint``) for tau in [0, duration] (default ``setpoints.duration``)
+        in OFFBOARD, on the vehicle's clock: one setpoint per telemetry time stamp, for that time,
+        tau = speed * (t - t0);
         position + ``offset``, with velocity and acceleration feed-forward and the attitude as
         SET_ATTITUDE_TARGET with body rates (both tracked as given). The first setpoint is
         streamed ~0.3 s before OFFBOARD is requested and the clock starts; after the last the
         vehicle is put in HOLD (unless ``hold`` is False). Returns the tracking errors."""
         speed = finite("speed", speed, 1e-3, 10.0)
-        duration = finite("duration", duration, 0.0, 1e6)
+        duration = finite("duration", getattr(setpoints, "duration", None) if duration is None else duration, 0.0, 1e6)
         off = np.asarray(offset, float)
         self.wait_state()
         t0 = [None]
@@ -709,7 +711,6 @@ class Vehicle:
         n_texts = len(self.texts)
         errs_p: list[float] = []
         errs_a: list[float] = []
-
         done_ms = [None]
 
         def compare(m):
@@ -732,9 +733,12 @@ class Vehicle:
             t0[0] = self.sim_time
             end = t0[0] + duration / speed
             self.on_message = compare
+
+            def finished():
+                self._check_offboard(seq, "stream", n_texts)
+                return self.sim_time >= end
             try:
-                self.wait_until(lambda: (self._check_offboard(seq, "stream", n_texts), self.sim_time >= end)[1],
-                                "stream", max_time if max_time is not None else duration / speed + 30.0,
+                self.wait_until(finished, "stream", max_time if max_time is not None else duration / speed + 30.0,
                                 types=_TELEMETRY)
             finally:
                 self.on_message = None
@@ -937,8 +941,9 @@ class Vehicle:
                 continue                      # the vehicle will fail the transfer and say so
             requested = True
             w = wps[m.seq]
+            yaw_deg = math.nan if w.yaw is None else math.degrees(w.yaw)
             self.mav.mission_item_int_send(ts, tc, m.seq, mavlink.MAV_FRAME_LOCAL_NED, MISSION_KINDS[w.kind],
-                                           int(m.seq == 0), 1, 0.0, 0.0, 0.0, math.nan if w.yaw is None else math.degrees(w.yaw),
+                                           int(m.seq == 0), 1, 0.0, 0.0, 0.0, yaw_deg,
                                            int(round(w.n * 1e4)), int(round(w.e * 1e4)), float(w.d),
                                            mavlink.MAV_MISSION_TYPE_MISSION)
 

@@ -225,10 +225,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         log = args.log or (os.path.join(tmp, "sim.npz") if args.metrics else None)
         aplog = args.autopilot_log or (os.path.join(tmp, "autopilot.npz") if args.metrics else None)
+        # a ground station drives a vehicle in real time (its timers, PX4's COM_DL_LOSS_T and
+        # COM_OF_LOSS_T, are simulation time); --lockstep asks for lockstep anyway
+        speed = args.speed if args.speed is not None else (1.0 if gcs and not args.lockstep else None)
+        extra = ["--params", args.params] if args.params else []
         rc = launch(airframe=args.airframe, controller=args.controller, scenario=args.scenario,
                     hil_port=args.hil_port, sensor_rate=args.sensor_rate, control_rate=args.rate,
-                    speed=args.speed, duration=args.duration, log=log, gcs=gcs, seed=args.seed,
-                    noise=args.noise, truth=args.truth, autopilot_log=aplog)
+                    speed=speed, duration=args.duration, log=log, gcs=gcs, seed=args.seed,
+                    noise=args.noise, truth=args.truth, autopilot_log=aplog, extra_autopilot=extra)
         if rc != 0 or not args.metrics:
             return rc
         from sim.metrics import sitl_metrics
@@ -333,7 +337,8 @@ def build_parser() -> argparse.ArgumentParser:
     p_run.add_argument("--scenario", help="fly this reference flight from t = 0 (default: none, a GCS "
                        "flies the vehicle)")
     mode = p_run.add_mutually_exclusive_group()
-    mode.add_argument("--lockstep", action="store_true", help="lockstep (the default)")
+    mode.add_argument("--lockstep", action="store_true",
+                      help="lockstep (the default without --gcs/--api; with them the default is --speed 1)")
     mode.add_argument("--speed", type=float, help="real time times SPEED (0.1-50)")
     p_run.add_argument("--hil-port", type=int, default=4560, help="UDP port of the HIL link (default 4560)")
     p_run.add_argument("--sensor-rate", type=float, default=250.0, help="sensor samples per second (default 250)")
@@ -345,6 +350,8 @@ def build_parser() -> argparse.ArgumentParser:
     p_run.add_argument("--gcs", metavar="udpout:HOST:PORT", help="ground station link (PX4: udpout:127.0.0.1:14550)")
     p_run.add_argument("--api", metavar="udpout:HOST:PORT", help="API / offboard link (PX4: udpout:127.0.0.1:14540)")
     p_run.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
+    p_run.add_argument("--params", metavar="FILE", help="the flight stack's parameter file (loaded if it exists; "
+                       "written by `param save`)")
     p_run.add_argument("--noise", choices=["default", "off"], default="default", help="sensor noise (default: default)")
     p_run.add_argument("--truth", action="store_true", help="fly on the ground truth instead of the estimate")
     p_run.add_argument("--metrics", action="store_true",

@@ -39,7 +39,7 @@ def test_cli_flies_the_sitl_status_arm_takeoff_goto_roll_fly_land_disarm(capsys)
     gport, hil = free_udp_port(), free_udp_port()
     url = f"udpin:127.0.0.1:{gport}"
     proc = subprocess.Popen([sys.executable, "-m", "sim.cli", "run", "--hil-port", str(hil), "--gcs",
-                             f"udpout:127.0.0.1:{gport}", "--duration", "300"],
+                             f"udpout:127.0.0.1:{gport}", "--duration", "300", "--lockstep"],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         with Vehicle.connect(url, timeout=120.0) as v:       # the SITL's start-up: a generous bound
@@ -181,9 +181,9 @@ class FakeVehicle(threading.Thread):
             now = time.monotonic()
             if now >= self._next_hb:
                 self._next_hb = now + 0.05
+                custom = self.mode[0] << 16 | self.mode[1] << 24
                 self.send(self.mav.heartbeat_encode(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4,
-                                                    M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, self.mode[0] << 16 | self.mode[1] << 24,
-                                                    M.MAV_STATE_STANDBY))
+                                                    M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, custom, M.MAV_STATE_STANDBY))
             u = self._up
             if u is not None and now - u["t"] > self.RETRY_S:
                 self._request(u["next"])                  # the item did not come: ask again
@@ -415,6 +415,7 @@ def test_mission_upload_with_lost_messages_download_clear_start(fake, tmp_path, 
 def test_bad_input_exits_2_and_no_vehicle_times_out(tmp_path, capsys):
     assert gcs(["goto", "nan", "0", "0"]) == 2
     assert "must be finite" in capsys.readouterr().err
+    assert gcs(["goto", "-inf", "0", "0"]) == 2                     # a negative number, not an option
     assert gcs(["goto", "1", "0", "-2", "--roll", "120"]) == 2
     assert gcs(["param", "set", "X", "notanumber"]) == 2
     assert "not a number: 'notanumber'" in capsys.readouterr().err
@@ -457,7 +458,8 @@ def test_rotation_helpers_match_the_flight_stack():
 
 
 def test_csv_plan_interpolates_with_velocity_and_body_rates():
-    rows = np.array([[10.0, 0, 0, -2, 0, 0, 0], [12.0, 2, 0, -2, math.pi / 2, 0, 0], [14.0, 2, 2, -2, math.pi / 2, 0.2, 0]])
+    rows = np.array([[10.0, 0, 0, -2, 0, 0, 0], [12.0, 2, 0, -2, math.pi / 2, 0, 0],
+                     [14.0, 2, 2, -2, math.pi / 2, 0.2, 0]])
     plan = CsvPlan(rows)
     assert plan.duration == 4.0
     s = plan(1.0)

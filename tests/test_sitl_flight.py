@@ -157,7 +157,7 @@ def test_gcs_mission_arm_takeoff_hold_goto_roll_land_disarm(tmp_path):
     gport, hil = free_udp_port(), free_udp_port()
     gcs = Gcs(gport)
     proc = subprocess.Popen([sys.executable, "-m", "sim.cli", "run", "--hil-port", str(hil), "--gcs",
-                             f"udpout:127.0.0.1:{gport}", "--duration", "400", "--seed", "4"],
+                             f"udpout:127.0.0.1:{gport}", "--duration", "400", "--seed", "4", "--lockstep"],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         gcs.until(lambda: gcs.position is not None and gcs.heartbeat is not None)
@@ -243,7 +243,7 @@ def test_real_time_mode_flies_and_paces_on_the_wall_clock(tmp_path):
 
 def _launch_gcs(tmp_path, gport, hil, *extra):
     return subprocess.Popen([sys.executable, "-m", "sim.cli", "run", "--hil-port", str(hil), "--gcs",
-                             f"udpout:127.0.0.1:{gport}", "--duration", "3600", *extra],
+                             f"udpout:127.0.0.1:{gport}", "--duration", "3600", "--lockstep", *extra],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
