@@ -253,6 +253,8 @@ class FlightStack:
             self.state = self.estimator.state() if self.estimator.initialized else None
             if psample is not None and self.state is not None:
                 self.commander.position_received(t)
+        if self.commander.home is None and self.state is not None and not self.commander.armed:
+            self.commander.home = np.array(self.state.position)   # home once the estimate exists (PX4 too)
         if t_us >= self.next_control_us and self.state is not None:
             self._control(t, self.state)
             self.next_control_us = t_us + self.period_us

@@ -333,7 +333,7 @@ class GcsLink:
         vel = None if mask & 0b111000 else (m.vx, m.vy, m.vz)
         acc = None if mask & 0b111000000 else (m.afx, m.afy, m.afz)
         yaw = None if mask & 1024 else m.yaw
-        self.fs.commander.offboard_position(t, (m.x, m.y, m.z), vel, acc, yaw)
+        self.fs.commander.offboard_position(t, (m.x, m.y, m.z), vel, acc, yaw, _sample_time(t, m.time_boot_ms))
 
     def _on_set_attitude_target(self, t, m, addr):
         mask = m.type_mask
@@ -341,7 +341,7 @@ class GcsLink:
             self._reject(UNSUPPORTED, "attitude target: the quaternion is required")
             return
         rates = None if mask & 0b111 else (m.body_roll_rate, m.body_pitch_rate, m.body_yaw_rate)
-        self.fs.commander.offboard_attitude(t, m.q, rates)
+        self.fs.commander.offboard_attitude(t, m.q, rates, _sample_time(t, m.time_boot_ms))
 
     # parameters
     def _param_value(self, name: str):
@@ -479,6 +479,11 @@ class GcsLink:
     def _on_mission_ack(self, t, m, addr):
         pass                                          # the end of a download
 
+    def _on_ping(self, t, m, addr):
+        """The PING protocol: answer a request (target 0) addressed to everyone or to us."""
+        if m.target_system == 0:
+            self._to(self.mav.ping_encode(m.time_usec, m.seq, m.get_srcSystem(), m.get_srcComponent()), addr)
+
     def _on_mission_clear_all(self, t, m, addr):
         res = self.fs.commander.set_mission(t, ())
         self._mission_ack(m, addr, M.MAV_MISSION_ACCEPTED if res.ok else M.MAV_MISSION_DENIED)
@@ -490,6 +495,14 @@ class GcsLink:
             return
         com.mission_seq = m.seq
         self.broadcast(self._message(M.MAVLINK_MSG_ID_MISSION_CURRENT, self.fs.last_t_us))
+
+
+def _sample_time(t: float, time_boot_ms: int) -> float:
+    """The time an offboard target is for: its ``time_boot_ms`` when that lies in the vehicle's
+    last 0.5 s of simulation time (a GCS streaming on the vehicle's clock, as ``tiltgcs fly``
+    does, stamps each sample with the telemetry time it answers), else its arrival time."""
+    ts = time_boot_ms * 1e-3
+    return ts if t - 0.5 <= ts <= t + 1e-9 else t
 
 
 def _param_name(raw) -> str:

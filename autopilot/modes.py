@@ -433,7 +433,9 @@ class Commander:
         return Result(ACCEPTED)
 
     def offboard_position(self, t: float, position, velocity=None, acceleration=None,
-                          yaw: float | None = None) -> Result:
+                          yaw: float | None = None, t_sample: float | None = None) -> Result:
+        """A position target received at ``t``; ``t_sample``: the time it is for (a stream on
+        the vehicle's clock), from which a tracked target is carried forward (default ``t``)."""
         vals = [*position, *(velocity if velocity is not None else ()),
                 *(acceleration if acceleration is not None else ()), *(() if yaw is None else (yaw,))]
         if len(position) != 3 or not all(math.isfinite(v) for v in vals):
@@ -441,10 +443,11 @@ class Commander:
         if float(position[2]) > (0.0 if self.home is None else float(self.home[2])) + 1e-9:
             return self._deny(DENIED, "position target rejected: below the ground")
         self._ob_pos = (t, np.array(position, float), None if velocity is None else np.array(velocity, float),
-                        None if acceleration is None else np.array(acceleration, float), yaw)
+                        None if acceleration is None else np.array(acceleration, float), yaw,
+                        t if t_sample is None else float(t_sample))
         return Result(ACCEPTED)
 
-    def offboard_attitude(self, t: float, quaternion, body_rates=None) -> Result:
+    def offboard_attitude(self, t: float, quaternion, body_rates=None, t_sample: float | None = None) -> Result:
         q = np.asarray(quaternion, float)
         if q.shape != (4,) or not np.all(np.isfinite(q)) or abs(np.linalg.norm(q) - 1.0) > 1e-3 or (
                 body_rates is not None and not np.all(np.isfinite(body_rates))):
@@ -453,7 +456,13 @@ class Commander:
         eul = rot_to_euler(r)
         if abs(eul[0]) > self.cfg.max_tilt_target_rad or abs(eul[1]) > self.cfg.max_tilt_target_rad:
             return self._deny(DENIED, "attitude target rejected: roll/pitch too large")
-        self._ob_att = (t, r, None if body_rates is None else np.array(body_rates, float))
+        ts = t if t_sample is None else float(t_sample)
+        w = None if body_rates is None else np.array(body_rates, float)
+        prev = self._ob_att
+        wdot = np.zeros(3)
+        if w is not None and prev is not None and prev[2] is not None and 0.0 < ts - prev[3] <= 0.2:
+            wdot = (w - prev[2]) / (ts - prev[3])     # the stream's angular acceleration, differenced
+        self._ob_att = (t, r, w, ts, wdot)
         return Result(ACCEPTED)
 
     # -- the tick ---------------------------------------------------------------------------
@@ -549,12 +558,15 @@ class Commander:
     def _offboard_replan(self, t: float) -> None:
         c = self.cfg
         pos = self._ob_pos
-        if pos is None or t - pos[0] > c.offboard_loss_s:
+        att_fresh = self._ob_att is not None and t - self._ob_att[0] <= c.offboard_loss_s
+        if pos is None or (t - pos[0] > c.offboard_loss_s and not att_fresh):
+            # an attitude-only stream keeps OFFBOARD (at the last position target): MAVSDK's
+            # offboard plugin streams only the last setter used
             self._enter(Mode.HOLD, t, self._state)
             self.say(SEV_WARNING, "offboard setpoints lost: holding")
             return
         att = self._ob_att if self._ob_att is not None and t - self._ob_att[0] <= c.offboard_loss_s else None
-        _, p, v, a, yaw = pos
+        _, p, v, a, yaw, t_pos = pos
         if att is not None:
             r_target, rates = att[1], att[2]
         else:
@@ -586,26 +598,42 @@ class Commander:
             vel = np.zeros(3) if v is None else v
             acc = np.zeros(3) if a is None else a
             w = np.zeros(3) if rates is None else rates
-            t_msg = pos[0]
+            t_att = att[3] if att is not None else t
+            wd = att[4] if att is not None else np.zeros(3)
 
             def plan(tt, smooth=smooth, p=p, vel=vel, acc=acc, r=r_target, w=w, track_pos=v is not None,
                      track_att=att_stream):
                 s = smooth(tt)
                 if track_pos:
-                    # the stream's sample, carried forward to now with its own velocity and
-                    # acceleration (a 50 Hz stream under a 250 Hz loop would otherwise lag)
-                    dt = min(max(tt - t_msg, 0.0), 0.2)
+                    # the stream's sample, carried forward from the time it is for to now with its
+                    # own velocity and acceleration (the link's latency and a 50 Hz stream under
+                    # a 250 Hz loop would otherwise show as lag)
+                    dt = min(max(tt - t_pos, 0.0), 0.5)
                     pos_now, vel_now, acc_now = p + vel * dt + 0.5 * acc * dt * dt, vel + acc * dt, acc
                 else:
                     pos_now, vel_now, acc_now = s.position, s.velocity, s.acceleration
+                r_now, w_now = r, w
+                if track_att and rates is not None:
+                    da = min(max(tt - t_att, 0.0), 0.5)              # carried forward too
+                    r_now = r @ _rotvec(w * da + 0.5 * wd * da * da)
+                    w_now = w + wd * da
                 return Setpoint(t=tt, position=pos_now, velocity=vel_now, acceleration=acc_now,
-                                rotation=r if track_att else s.rotation,
-                                angular_velocity=w if track_att else s.angular_velocity,
-                                angular_acceleration=np.zeros(3) if track_att else s.angular_acceleration)
+                                rotation=r_now if track_att else s.rotation,
+                                angular_velocity=w_now if track_att else s.angular_velocity,
+                                angular_acceleration=wd if track_att else s.angular_acceleration)
             self._plan = plan
             return
         p0, r0 = self._start_pose(self._state)
         self._plan = transition(t, p0, r0, p, r_target, c.goto_speed, c.goto_rate, c.min_transition_s)
+
+
+def _rotvec(v: np.ndarray) -> np.ndarray:
+    """exp(hat(v)): the rotation by |v| about v (Rodrigues)."""
+    angle = float(np.linalg.norm(v))
+    if angle < 1e-12:
+        return np.eye(3)
+    k = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]]) / angle
+    return np.eye(3) + math.sin(angle) * k + (1.0 - math.cos(angle)) * (k @ k)
 
 
 def _motion_end(plan, t: float) -> float:

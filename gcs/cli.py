@@ -398,6 +398,141 @@ def _watch(v, args) -> int:
     return 0
 
 
+def _rrd_path(text: str) -> str:
+    if not text.endswith(".rrd"):
+        raise argparse.ArgumentTypeError(f"a Rerun file must end in .rrd, got {text!r}")
+    return text
+
+
+def _recorder(v, args, path=None, serve=False):
+    """A TelemetryRecorder fed by every message the client receives (``gcs.telemetry``)."""
+    import rerun as rr
+
+    from gcs.telemetry import TelemetryRecorder, default_blueprint
+    from params import AirframeError, load_airframe
+
+    try:
+        af = load_airframe(args.airframe)
+    except AirframeError as exc:
+        raise InputError(str(exc)) from None
+    rec = rr.RecordingStream("tiltsitl")
+    if path is not None:
+        rec.save(str(path), default_blueprint=default_blueprint(af))
+    url = None
+    if serve:
+        url = rr.serve_grpc(grpc_port=args.grpc_port, default_blueprint=default_blueprint(af), recording=rec)
+    recorder = TelemetryRecorder(af, rec)
+    v.on_message = recorder.handle
+    return recorder, rec, url
+
+
+def _record(v, args) -> int:
+    recorder, rec, _ = _recorder(v, args, path=args.file)
+    t_end = None if args.duration is None else time.monotonic() + args.duration
+    try:
+        while t_end is None or time.monotonic() < t_end:
+            v.pump(0.5 if t_end is None else max(0.0, min(0.5, t_end - time.monotonic())))
+    except KeyboardInterrupt:
+        pass
+    finally:
+        v.on_message = None
+        recorder.close()
+        rec.flush()
+        rec.disconnect()
+    counts = recorder.message_counts
+    print(f"wrote {args.file}: {sum(counts.values())} messages ({', '.join(f'{k} {n}' for k, n in sorted(counts.items()))}); "
+          f"open it with `rerun {args.file}`")
+    return 0
+
+
+def _view(v, args) -> int:
+    import rerun as rr
+
+    recorder, rec, url = _recorder(v, args, serve=True)
+    rr.serve_web_viewer(web_port=args.web_port, open_browser=False, connect_to=url)
+    print(f"live telemetry: gRPC {url}; web viewer http://127.0.0.1:{args.web_port}/?url={url} "
+          f"(or `rerun --connect {url}`); Ctrl-C stops", flush=True)
+    t_end = None if args.duration is None else time.monotonic() + args.duration
+    try:
+        while t_end is None or time.monotonic() < t_end:
+            v.pump(0.2)
+            recorder.flush()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        v.on_message = None
+        recorder.close()
+    return 0
+
+
+#: the demo's bounds: the controllers issue's `eight` bounds x 1.5 (estimator, streamed), and the
+#: attitude hover's
+DEMO_BOUNDS = {"eight_pos_m": 0.12, "eight_att_deg": 9.0, "hover_pos_m": 0.05, "hover_att_deg": 1.0}
+
+
+def _demo(v, args) -> int:
+    """The quick-start mission, flown through the link: take off, the `eight` with its roll
+    sinusoid, a hover at roll 15 deg and pitch 25 deg, land; recorded to FILE.rrd."""
+    import json
+
+    import numpy as np
+
+    from gcs.client import reference_plan
+
+    recorder, rec, _ = _recorder(v, args, path=args.output)
+    out = {}
+    try:
+        v.wait_state()
+        v.arm()
+        v.takeoff(2.5)
+        plan, duration, _ = reference_plan("eight")
+        start = plan(0.0)
+        offset = v.position - np.asarray(start.position)
+        from gcs.client import rot_to_euler
+        roll, pitch, yaw = rot_to_euler(np.asarray(start.rotation))
+        v.goto(*(np.asarray(start.position) + offset), yaw=yaw, roll=roll, pitch=pitch, hold=False)
+        rep = v.stream(plan, duration, offset=offset)
+        out["eight"] = {"pos_err_max_m": rep.pos_err_max, "pos_err_rms_m": rep.pos_err_rms,
+                        "att_err_max_deg": math.degrees(rep.att_err_max), "seconds": rep.duration}
+        p = v.position
+        v.goto(p[0], p[1], -2.5, yaw=0.0, roll=math.radians(15.0), pitch=math.radians(25.0))
+        hold = []
+        t0 = v.sim_time
+        target = np.array([p[0], p[1], -2.5])
+        from gcs.client import euler_to_rot, rotation_angle
+        r_t = euler_to_rot(math.radians(15.0), math.radians(25.0), 0.0)
+        while v.sim_time - t0 < 5.0:
+            v.recv(["ATTITUDE_QUATERNION"], args.timeout)
+            hold.append((np.linalg.norm(v.position - target), rotation_angle(v.rotation, r_t)))
+        hold = np.array(hold)
+        out["hover_attitude"] = {"pos_err_max_m": float(hold[:, 0].max()),
+                                 "att_err_max_deg": math.degrees(float(hold[:, 1].max())), "seconds": 5.0}
+        v.land()
+        out["landed"] = [float(x) for x in v.position]
+    finally:
+        v.on_message = None
+        recorder.close()
+        rec.flush()
+        rec.disconnect()
+    ok = (out["eight"]["pos_err_max_m"] <= DEMO_BOUNDS["eight_pos_m"]
+          and out["eight"]["att_err_max_deg"] <= DEMO_BOUNDS["eight_att_deg"]
+          and out["hover_attitude"]["pos_err_max_m"] <= DEMO_BOUNDS["hover_pos_m"]
+          and out["hover_attitude"]["att_err_max_deg"] <= DEMO_BOUNDS["hover_att_deg"])
+    out["bounds"] = DEMO_BOUNDS
+    out["ok"] = ok
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as fh:
+            json.dump(out, fh, indent=2)
+    e, h = out["eight"], out["hover_attitude"]
+    print(f"eight (streamed, estimate vs setpoint): position max {e['pos_err_max_m']:.3f} m, rms "
+          f"{e['pos_err_rms_m']:.3f} m, attitude max {e['att_err_max_deg']:.2f} deg")
+    print(f"hover at roll 15 deg, pitch 25 deg (5 s): position max {h['pos_err_max_m']:.4f} m, attitude max "
+          f"{h['att_err_max_deg']:.3f} deg")
+    print(f"landed at {out['landed'][0]:.3f} {out['landed'][1]:.3f} {out['landed'][2]:.3f} m NED, disarmed; "
+          f"recording {args.output}")
+    return 0 if ok else EXIT_FAILED
+
+
 # -- the parser ---------------------------------------------------------------------------------
 
 def build_parser() -> argparse.ArgumentParser:
@@ -496,6 +631,25 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = vehicle_cmd(sub, "watch", _watch, "print live telemetry at ~2 Hz until Ctrl-C")
     p.add_argument("--duration", type=_number(0.0, 1e6), metavar="S", help="stop after S s of wall time")
+    p = vehicle_cmd(sub, "record", _record, "record the live telemetry to a Rerun file (.rrd)",
+                    "Record the vehicle's telemetry into FILE.rrd (the entities of gcs.telemetry, the default "
+                    "blueprint embedded) until Ctrl-C or --duration; open it with `rerun FILE.rrd`.")
+    p.add_argument("file", type=_rrd_path, metavar="FILE.rrd")
+    p.add_argument("--duration", type=_number(0.0, 1e6), metavar="S", help="stop after S s of wall time")
+    p.add_argument("--airframe", default="tiltarm", help="the vehicle's airframe, for arms and thrust arrows")
+    p = vehicle_cmd(sub, "view", _view, "live Rerun viewer: a gRPC server plus the web viewer (headless)",
+                    "Serve the live telemetry over Rerun's gRPC and a web viewer on this machine and print "
+                    "the URL to open (works headless); Ctrl-C stops.")
+    p.add_argument("--grpc-port", type=int, default=9876, help="Rerun gRPC port (default 9876)")
+    p.add_argument("--web-port", type=int, default=9090, help="web viewer port (default 9090)")
+    p.add_argument("--duration", type=_number(0.0, 1e6), metavar="S", help="stop after S s of wall time")
+    p.add_argument("--airframe", default="tiltarm", help="the vehicle's airframe")
+    p = vehicle_cmd(sub, "demo", _demo, "fly the quick-start mission and record it",
+                    "Arm, take off to 2.5 m, fly the `eight` with its roll sinusoid, hover at roll 15 deg and "
+                    "pitch 25 deg, land; record everything to --output; exit 0 only within the bounds.")
+    p.add_argument("-o", "--output", type=_rrd_path, default="flight.rrd", metavar="FILE.rrd")
+    p.add_argument("--json", metavar="FILE", help="write the figures here")
+    p.add_argument("--airframe", default="tiltarm", help="the vehicle's airframe")
     return parser
 
 

@@ -574,7 +574,8 @@ class Vehicle:
     def _wall_ms(self) -> int:
         return int((time.monotonic() - self._t0) * 1000) & 0xFFFFFFFF
 
-    def send_position_target(self, position, velocity=None, acceleration=None, yaw: float | None = None) -> None:
+    def send_position_target(self, position, velocity=None, acceleration=None, yaw: float | None = None,
+                             time_ms: int | None = None) -> None:
         """SET_POSITION_TARGET_LOCAL_NED: position only (reached smoothly) or with velocity (and
         acceleration) feed-forward (tracked as given)."""
         ts, tc = self._target()
@@ -583,17 +584,19 @@ class Vehicle:
             mask |= IGNORE_YAW
         v = (0.0, 0.0, 0.0) if velocity is None else velocity
         a = (0.0, 0.0, 0.0) if acceleration is None else acceleration
-        self.mav.set_position_target_local_ned_send(self._wall_ms(), ts, tc, mavlink.MAV_FRAME_LOCAL_NED, mask,
+        self.mav.set_position_target_local_ned_send(self._wall_ms() if time_ms is None else int(time_ms), ts, tc,
+                                                    mavlink.MAV_FRAME_LOCAL_NED, mask,
                                                     *map(float, position), *map(float, v), *map(float, a),
                                                     0.0 if yaw is None else float(yaw), 0.0)
 
-    def send_attitude_target(self, rotation: np.ndarray, body_rates=None) -> None:
+    def send_attitude_target(self, rotation: np.ndarray, body_rates=None, time_ms: int | None = None) -> None:
         """SET_ATTITUDE_TARGET with the quaternion of ``rotation`` (body FRD -> NED); with
         ``body_rates`` (rad/s, FRD) tracked as given, else reached smoothly."""
         ts, tc = self._target()
         mask = ATTITUDE_ONLY if body_rates is None else ATTITUDE_AND_RATES
         w = (0.0, 0.0, 0.0) if body_rates is None else tuple(float(x) for x in body_rates)
-        self.mav.set_attitude_target_send(self._wall_ms(), ts, tc, mask, rot_to_quat(rotation), *w, 0.0)
+        self.mav.set_attitude_target_send(self._wall_ms() if time_ms is None else int(time_ms), ts, tc, mask,
+                                          rot_to_quat(rotation), *w, 0.0)
 
     @contextmanager
     def _streaming(self, send: Callable[[], None], period_wall: float = 0.05, period_sim_ms: int = 50):
@@ -703,11 +706,15 @@ class Vehicle:
             sp = setpoints(tau_at(self.sim_time_ms))
             r = sp.rotation
             yaw = rot_to_euler(np.asarray(r))[2] if r is not None else None
+            # stamped with the vehicle time the sample is for: the vehicle carries it forward
+            # over the link's latency (autopilot.gcs_link)
+            ms = self.sim_time_ms
             self.send_position_target(np.asarray(sp.position) + off, speed * np.asarray(sp.velocity),
-                                      speed ** 2 * np.asarray(sp.acceleration), yaw)
+                                      speed ** 2 * np.asarray(sp.acceleration), yaw, time_ms=ms)
             if r is not None:
                 w = sp.angular_velocity
-                self.send_attitude_target(np.asarray(r), speed * (np.zeros(3) if w is None else np.asarray(w)))
+                self.send_attitude_target(np.asarray(r), speed * (np.zeros(3) if w is None else np.asarray(w)),
+                                          time_ms=ms)
         n_texts = len(self.texts)
         errs_p: list[float] = []
         errs_a: list[float] = []
@@ -732,7 +739,13 @@ class Vehicle:
             seq = self._enter_offboard()
             t0[0] = self.sim_time
             end = t0[0] + duration / speed
-            self.on_message = compare
+            previous = self.on_message             # e.g. a telemetry recorder: keep feeding it
+
+            def both(m):
+                if previous is not None:
+                    previous(m)
+                compare(m)
+            self.on_message = both
 
             def finished():
                 self._check_offboard(seq, "stream", n_texts)
@@ -741,7 +754,7 @@ class Vehicle:
                 self.wait_until(finished, "stream", max_time if max_time is not None else duration / speed + 30.0,
                                 types=_TELEMETRY)
             finally:
-                self.on_message = None
+                self.on_message = previous
             if hold:
                 self.set_mode("hold")
         e = np.array(errs_p) if errs_p else np.array([math.nan])

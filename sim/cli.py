@@ -90,6 +90,80 @@ def _cmd_airframe_list(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
+    if args.in_process:
+        return _demo_in_process(args)
+    return _demo_sitl(args)
+
+
+def _free_port() -> int:
+    import socket
+
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+def _demo_sitl(args: argparse.Namespace) -> int:
+    """The quick-start demo: the SITL (tilt-arm, geometric, estimator, sensor noise) flown by the
+    ground station (`tiltgcs demo`, a separate process) through MAVLink: take-off, the `eight`
+    with its roll sinusoid, a hover at roll 15 deg / pitch 25 deg, landing; Rerun recording."""
+    import tempfile
+
+    from sim.launcher import launch
+    from sim.metrics import sitl_metrics
+
+    if not args.output.endswith(".rrd"):
+        raise ValueError(f"--output must be a .rrd file, got {args.output!r}")
+    gport, hil = _free_port(), _free_port()
+    with tempfile.TemporaryDirectory() as tmp:
+        jf, log, aplog = (os.path.join(tmp, n) for n in ("demo.json", "sim.npz", "ap.npz"))
+        client = [sys.executable, "-m", "gcs.cli", "--url", f"udpin:127.0.0.1:{gport}", "--timeout", "120", "demo",
+                  "-o", args.output, "--json", jf]
+        if not (math.isfinite(args.speed) and 0.1 <= args.speed <= 50.0):
+            raise ValueError(f"--speed must be in [0.1, 50], got {args.speed!r}")
+        print(f"demo: SITL tiltarm + geometric (real time x{args.speed:g}), "
+              f"flown by `tiltgcs demo` over MAVLink (udp 127.0.0.1:{gport})", flush=True)
+        wall0 = time.monotonic()
+        import contextlib
+        import io
+        quiet = io.StringIO()
+        with contextlib.redirect_stdout(quiet) if not args.verbose else contextlib.nullcontext():
+            rc = launch("tiltarm", "geometric", None, hil_port=hil, speed=args.speed, duration=900.0, log=log,
+                        autopilot_log=aplog, gcs=[f"udpout:127.0.0.1:{gport}"], client_cmd=client, seed=args.seed)
+        wall = time.monotonic() - wall0
+        if not os.path.exists(jf):
+            print(quiet.getvalue(), end="")
+            print(f"demo: the ground station did not finish the mission (exit {rc})", file=sys.stderr)
+            return rc or 1
+        with open(jf, encoding="utf-8") as fh:
+            res = json.load(fh)
+        sim_log, ap_log = np.load(log), np.load(aplog)
+        flying = np.isin(ap_log["mode"], ["takeoff", "hold", "offboard", "land"])
+        t_fly = ap_log["t"][flying]
+        m = sitl_metrics(sim_log, {k: ap_log[k][flying] for k in ("t", "position", "velocity", "quaternion",
+                                                                   "setpoint_position", "setpoint_rotation")})
+        sim_s = float(sim_log["t"][-1])
+    e, h = res["eight"], res["hover_attitude"]
+    print(f"  eight with the roll sinusoid (streamed by the GCS): position error max {e['pos_err_max_m']:.3f} m, "
+          f"attitude max {e['att_err_max_deg']:.2f} deg (bounds {res['bounds']['eight_pos_m']} m, "
+          f"{res['bounds']['eight_att_deg']} deg)")
+    print(f"  hover at roll 15 deg, pitch 25 deg: position max {h['pos_err_max_m'] * 100:.2f} cm, attitude max "
+          f"{h['att_err_max_deg']:.2f} deg")
+    print(f"  ground truth vs setpoints, {t_fly[-1] - t_fly[0]:.0f} s in the air: position rms "
+          f"{m['pos_err_rms_m'] * 100:.2f} cm, attitude rms {m['att_err_rms_deg']:.2f} deg; estimator attitude rms "
+          f"{m['est_att_err_rms_deg']:.3f} deg")
+    print(f"  landed at ({res['landed'][0]:.3f}, {res['landed'][1]:.3f}, {res['landed'][2]:.3f}) m NED, disarmed")
+    print(f"  {sim_s:.0f} s simulated in {wall:.1f} s wall ({sim_s / wall:.1f}x real time)")
+    print(f"  recording: {args.output} (open it: `rerun {args.output}`; live: `tiltgcs view` during `tiltsitl run "
+          f"--gcs udpout:127.0.0.1:14550`)")
+    ok = rc == 0 and res["ok"]
+    print("  result:", "OK" if ok else "FAILED (outside the bounds)")
+    return 0 if ok else 1
+
+
+def _demo_in_process(args: argparse.Namespace) -> int:
     from autopilot.control.hover_hold import HoverHold
     from autopilot.trajectory import TakeoffHoldLand
     from sim.harness import fly
@@ -298,12 +372,25 @@ def build_parser() -> argparse.ArgumentParser:
     p_list = af_sub.add_parser("list", help="the shipped airframes", description="List the shipped airframes.")
     p_list.set_defaults(func=_cmd_airframe_list)
 
-    p_demo = sub.add_parser("demo", help="fly the demo flight in-process",
-                            description="Take off to 2.5 m, hold, land and disarm, in-process on the "
-                                        "1 kHz physics with a 100 Hz controller; prints the figures.")
-    p_demo.add_argument("--airframe", default="tiltarm", help="airframe name or file (default: tiltarm)")
-    p_demo.add_argument("--json", metavar="FILE", help="also write the figures as JSON to FILE")
-    p_demo.add_argument("--log", metavar="FILE.npz", help="also write the flight log (100 Hz) to FILE.npz")
+    p_demo = sub.add_parser("demo", help="the demo: the SITL flown by the ground station, recorded to Rerun",
+                            description="Start the SITL (tilt-arm, geometric law, estimator, sensor noise) and "
+                                        "fly it with the ground station over MAVLink: take off to 2.5 m, the "
+                                        "`eight` with its roll sinusoid, hover at roll 15 deg and pitch 25 deg, "
+                                        "land; write the Rerun recording; print the figures; exit 0 only within "
+                                        "the tracking bounds. --in-process flies the short in-process demo "
+                                        "(take-off, hold, land) instead.")
+    p_demo.add_argument("-o", "--output", default="flight.rrd", metavar="FILE.rrd",
+                        help="the Rerun recording (default flight.rrd)")
+    p_demo.add_argument("--speed", type=float, default=2.0,
+                        help="real time times SPEED (default 2: the ground station streams the `eight` and "
+                             "records every message; in lockstep, 10-15x real time here, it falls behind)")
+    p_demo.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
+    p_demo.add_argument("--verbose", action="store_true", help="show the processes' own output")
+    p_demo.add_argument("--in-process", action="store_true",
+                        help="the in-process demo: take off, hold, land on the physics with a 100 Hz controller")
+    p_demo.add_argument("--airframe", default="tiltarm", help="with --in-process: airframe name or file")
+    p_demo.add_argument("--json", metavar="FILE", help="with --in-process: also write the figures as JSON")
+    p_demo.add_argument("--log", metavar="FILE.npz", help="with --in-process: also write the flight log (100 Hz)")
     p_demo.set_defaults(func=_cmd_demo)
 
     from autopilot.control import CONTROLLERS

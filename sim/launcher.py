@@ -34,12 +34,16 @@ def launch(airframe: str, controller: str, scenario: str | None, hil_port: int =
            duration: float | None = None, log: str | None = None, python: str = sys.executable,
            on_running: Callable[[], None] | None = None, gcs: Sequence[str] = (), seed: int = 0,
            noise: str = "default", truth: bool = False, autopilot_log: str | None = None,
-           extra_sim: Sequence[str] = (), extra_autopilot: Sequence[str] = (), pin: bool | None = None) -> int:
+           extra_sim: Sequence[str] = (), extra_autopilot: Sequence[str] = (), pin: bool | None = None,
+           client_cmd: Sequence[str] | None = None) -> int:
     """Run the SITL until the physics has simulated ``duration`` (default: the scenario's, or
     600 s without one: a GCS flies the vehicle).
 
     ``gcs``: MAVLink endpoints the flight stack talks to (``udpout:127.0.0.1:14550`` ...).
     ``on_running`` is called once both processes are started (tests use it to act during a run).
+
+    ``client_cmd``: a client process (e.g. a ground-station script) started once the SITL is
+    linked; when it exits the SITL is stopped and its exit code is the launcher's.
 
     ``pin`` (default: in lockstep) puts both children on one CPU. In lockstep exactly one of
     the two works at any time, so nothing is lost, and each hand-over becomes a context switch
@@ -134,13 +138,38 @@ def launch(airframe: str, controller: str, scenario: str | None, hil_port: int =
               + "".join(f"; MAVLink to {g}" for g in gcs), flush=True)
         if on_running is not None:
             on_running()
-        # wait for both; a child that fails stops the other at once (polling process exit)
+        client = None
+        if client_cmd is not None:
+            # the client's output goes to a file, shown when it ends (through a pipe and a relay
+            # thread its streaming stalled for seconds at a time here: measured, not understood)
+            import tempfile
+            client_log = tempfile.TemporaryFile(mode="w+")
+            client = subprocess.Popen(list(client_cmd), stdout=client_log, stderr=subprocess.STDOUT, text=True,
+                                      env=env)
+        # wait for both; a child that fails stops the other at once (polling process exit); a
+        # client that ends (its work done) stops the SITL
         while any(p.poll() is None for p in procs):
             if any(p.poll() not in (None, 0) for p in procs):
                 stop()
                 break
+            if client is not None and client.poll() is not None:
+                stop()
+                break
             time.sleep(0.05)
         codes = [p.wait() for p in procs]
+        if client is not None:
+            if client.poll() is None:
+                client.terminate()
+            client_code = client.wait()
+            client_log.seek(0)
+            print(client_log.read(), end="", flush=True)
+            client_log.close()
+            if not stopping.is_set() or client_code != 0:
+                for name, code in zip(("physics", "flight stack"), codes):
+                    if code not in (0, -signal.SIGTERM):
+                        print(f"tiltsitl: error: the {name} process exited with {code}", file=sys.stderr)
+                        return code
+            return client_code
     finally:
         stop()
         for p in procs:
@@ -158,5 +187,8 @@ def launch(airframe: str, controller: str, scenario: str | None, hil_port: int =
         if code != 0:
             print(f"tiltsitl: error: the {name} process exited with {code}", file=sys.stderr)
             return code
-    print(f"tiltsitl: {dur:g} s simulated in {wall:.2f} s wall ({dur / wall:.1f}x real time)", flush=True)
+    if stopping.is_set():
+        print(f"tiltsitl: stopped after {wall:.2f} s wall", flush=True)
+    else:
+        print(f"tiltsitl: {dur:g} s simulated in {wall:.2f} s wall ({dur / wall:.1f}x real time)", flush=True)
     return 0

@@ -11,7 +11,7 @@ from sim.flightlog import FORMAT, FlightLogError, read_flight_log
 @pytest.fixture(scope="module")
 def demo_log_file(tmp_path_factory):
     path = tmp_path_factory.mktemp("log") / "demo.npz"
-    assert sitl_main(["demo", "--log", str(path)]) == 0
+    assert sitl_main(["demo", "--in-process", "--log", str(path)]) == 0
     return path
 
 
