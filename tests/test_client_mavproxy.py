@@ -47,6 +47,7 @@ ROOT = Path(__file__).resolve().parents[1]
 TAKEOFF_ALT = 2.5
 #: the mission: NED offsets (m) about the origin, flown at TAKEOFF_ALT above home
 WAYPOINTS = [(2.0, 0.0), (2.0, 2.0), (0.0, 0.0)]
+PREARM_CHECK = 1 << 28          # MAV_SYS_STATUS_PREARM_CHECK
 
 
 class MavProxy:
@@ -173,6 +174,13 @@ def test_mavproxy_flies_params_takeoff_mission_land(tmp_path):
         mp.expect(r"online system 1\b", 60)
         # the full parameter download (MAVProxy tries MAVLink FTP first, then PARAM_REQUEST_LIST)
         n_params = int(mp.expect(r"Received (\d+) parameters", 60).group(1))
+        # arming right at the first HEARTBEAT is TEMPORARILY_REJECTED ("estimator not ready"): wait
+        # for SYS_STATUS to report the pre-arm check healthy, as a GCS's "ready to fly" does
+        mp.send("watch SYS_STATUS")
+        deadline = time.monotonic() + 30
+        while not int(mp.expect(r"< SYS_STATUS \{.*onboard_control_sensors_health : (\d+)",
+                                max(deadline - time.monotonic(), 0.01)).group(1)) & PREARM_CHECK:
+            pass
         mp.send("watch COMMAND_LONG COMMAND_ACK PARAM_SET PARAM_VALUE MISSION_COUNT MISSION_ITEM_INT "
                 "MISSION_ACK MISSION_ITEM_REACHED")
         mp.expect(r"Watching \[", 10)

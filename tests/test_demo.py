@@ -1,0 +1,34 @@
+"""The README's quick-start demo, end to end: `tiltsitl demo` starts the SITL, the ground station
+flies the mission over MAVLink and records it; the recording is read back."""
+
+import json
+
+import numpy as np
+
+from sim.cli import main
+from sitl_helpers import children_of_this_process
+from test_gcs_telemetry import column, read_rrd, rows
+
+
+def test_the_quick_start_demo_flies_within_its_bounds_and_records_it(tmp_path, capsys):
+    out = tmp_path / "flight.rrd"
+    rc = main(["demo", "-o", str(out)])
+    text = capsys.readouterr().out
+    assert rc == 0, text
+    assert "result: OK" in text and f"recording: {out}" in text
+    assert children_of_this_process() == []
+    ent = read_rrd(out)
+    for path in ("/world/vehicle", "/world/vehicle/thrust", "/world/setpoint", "/telemetry/position/n",
+                 "/telemetry/attitude_error_deg", "/telemetry/tilt_deg/m1", "/telemetry/rotor_speed_rad_s/m4",
+                 "/events"):
+        assert path in ent, (path, sorted(ent))
+    n = rows(ent, "/telemetry/position/n")
+    assert n >= 50 * 60                                   # 50 Hz over more than a minute of flight
+    q = np.array([v for v in column(ent, "/world/vehicle", "Transform3D:quaternion") if v is not None])
+    np.testing.assert_allclose(np.linalg.norm(q.reshape(-1, 4), axis=1), 1.0, atol=1e-6)
+    arrows = [v for v in column(ent, "/world/vehicle/thrust", "Arrows3D:vectors") if v is not None]
+    assert arrows and all(len(a) == 4 for a in arrows)    # one thrust arrow per rotor
+    events = " ".join(str(e) for e in column(ent, "/events", "TextLog:text"))
+    assert "armed" in events and "landed" in events
+    from rerun.chunk import RrdReader
+    assert RrdReader(out).blueprints()                    # the default blueprint is embedded
