@@ -479,6 +479,24 @@ class GcsLink:
     def _on_mission_ack(self, t, m, addr):
         pass                                          # the end of a download
 
+    def _on_file_transfer_protocol(self, t, m, addr):
+        """MAVLink FTP is not served: every request gets a NAK (UnknownCommand; FileNotFound for
+        an open), so a client falls back to the PARAM / MISSION protocols at once instead of
+        waiting out its retries (MAVProxy asks for @PARAM/param.pck first)."""
+        p = bytes(m.payload)
+        if len(p) < 12:
+            return
+        seq = p[0] | p[1] << 8
+        opcode = p[3]
+        if opcode == 128 or opcode == 129:               # an ACK / NAK from the other side
+            return
+        err = 10 if opcode in (4, 6, 9) else 7           # OpenFileRO/WO, CreateFile: not found
+        out = bytearray(251)
+        out[0], out[1] = (seq + 1) & 0xFF, ((seq + 1) >> 8) & 0xFF
+        out[2], out[3], out[4], out[5] = p[2], 129, 1, opcode
+        out[12] = err
+        self._to(self.mav.file_transfer_protocol_encode(0, m.get_srcSystem(), m.get_srcComponent(), list(out)), addr)
+
     def _on_ping(self, t, m, addr):
         """The PING protocol: answer a request (target 0) addressed to everyone or to us."""
         if m.target_system == 0:
