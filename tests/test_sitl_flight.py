@@ -242,8 +242,10 @@ def test_real_time_mode_flies_and_paces_on_the_wall_clock(tmp_path):
 
 
 def _launch_gcs(tmp_path, gport, hil, *extra):
+    # real time x4: in lockstep (10-15x here) a busy test process falls behind the telemetry and
+    # the kernel drops datagrams, which would blur the timing checks below
     return subprocess.Popen([sys.executable, "-m", "sim.cli", "run", "--hil-port", str(hil), "--gcs",
-                             f"udpout:127.0.0.1:{gport}", "--duration", "3600", "--lockstep", *extra],
+                             f"udpout:127.0.0.1:{gport}", "--duration", "3600", "--speed", "4", *extra],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
@@ -341,7 +343,7 @@ def test_gcs_params_messages_mission_and_link_loss(tmp_path):
         gcs.until(lambda: any("link lost: holding" in t for t in gcs.texts))
         t_lost = gcs.t_ms
         gcs.until(lambda: gcs.px4_mode == (4, 6))                                         # AUTO.LAND
-        assert 4500 <= gcs.t_ms - t_lost <= 6000
+        assert 4500 <= gcs.t_ms - t_lost <= 7000          # TS_DLL_LAND_T = 5 s (+ a heartbeat period)
         gcs.until(lambda: not gcs.armed)                                                  # landed, disarmed
         assert gcs.pos()[2] == pytest.approx(0.0, abs=0.05)
     finally:
