@@ -35,7 +35,7 @@ def _json_status(url, capsys):
 
 # -- the real SITL ------------------------------------------------------------------------------
 
-def test_cli_flies_the_sitl_status_arm_takeoff_goto_roll_fly_land_disarm(capsys):
+def test_cli_flies_the_sitl_status_arm_takeoff_goto_roll_fly_land_disarm(capsys, tmp_path):
     gport, hil = free_udp_port(), free_udp_port()
     url = f"udpin:127.0.0.1:{gport}"
     proc = subprocess.Popen([sys.executable, "-m", "sim.cli", "run", "--hil-port", str(hil), "--gcs",
@@ -75,6 +75,41 @@ def test_cli_flies_the_sitl_status_arm_takeoff_goto_roll_fly_land_disarm(capsys)
         att = np.array([r[1] for r in rows])
         assert np.linalg.norm(pos - [1.0, 1.0, -2.5], axis=1).max() <= 0.1
         assert np.abs(att[:, 0] - 10.0).max() <= 2.0 and np.abs(att[:, 1]).max() <= 2.0
+
+        # parameters on the real vehicle: read, write, a refused write keeps the old value
+        assert gcs(["--url", url, "param", "get", "MIS_TAKEOFF_ALT"]) == 0
+        assert "2.5" in capsys.readouterr().out
+        assert gcs(["--url", url, "param", "set", "MPC_XY_CRUISE", "1.5"]) == 0
+        assert gcs(["--url", url, "param", "set", "GEO_KP", "9999"]) == 1
+        assert re.search(r"out of range", capsys.readouterr().err)
+        assert gcs(["--url", url, "param", "list"]) == 0
+        listed = dict(line.split() for line in capsys.readouterr().out.strip().splitlines())
+        assert len(listed) == 25 and float(listed["MPC_XY_CRUISE"]) == 1.5 and float(listed["GEO_KP"]) == 12.0
+        # a mission on the real vehicle: upload, download, start, completed where it ends
+        mfile = tmp_path / "square.csv"
+        mfile.write_text("n,e,d,yaw_deg\n1.5,1.0,-2.5,0\n1.0,1.0,-2.5,0\n")
+        assert gcs(["--url", url, "mission", "upload", str(mfile)]) == 0
+        assert gcs(["--url", url, "mission", "download"]) == 0
+        assert "1.5" in capsys.readouterr().out
+        assert gcs(["--url", url, "mission", "start"]) == 0
+        with Vehicle.connect(url, timeout=10.0) as v:
+            v.wait_until(lambda: v.mode == "mission", "mission mode", 10.0)
+            v.wait_until(lambda: v.mode == "hold", "mission complete", 30.0)
+            np.testing.assert_allclose(v.position, [1.0, 1.0, -2.5], atol=0.2)
+        # a short live recording of the telemetry
+        rrd = tmp_path / "live.rrd"
+        assert gcs(["--url", url, "record", str(rrd), "--duration", "0.5"]) == 0
+        assert rrd.stat().st_size > 0 and "LOCAL_POSITION_NED" in capsys.readouterr().out
+        # the live viewer: a gRPC server and the web viewer, its URL printed (headless)
+        ports = []
+        for _ in range(2):
+            with socket.socket() as t:
+                t.bind(("127.0.0.1", 0))
+                ports.append(t.getsockname()[1])
+        assert gcs(["--url", url, "view", "--duration", "0.5", "--grpc-port", str(ports[0]),
+                    "--web-port", str(ports[1])]) == 0
+        out = capsys.readouterr().out
+        assert f"web viewer http://127.0.0.1:{ports[1]}/" in out and f":{ports[0]}" in out, out
 
         # the lemniscate streamed at 50 Hz of the vehicle's time, from where the vehicle is
         assert gcs(["--url", url, "fly", "eight"]) == 0
