@@ -24,8 +24,12 @@ def test_declarations_are_valid_and_match_the_code_defaults(tiltarm):
     for s in groups["commander"]:
         assert len(s.name) <= 16
         assert getattr(cfg, s.field) == pytest.approx(s.default), s.name
+    from autopilot.control.fl_dynext import FeedbackLinearizationDynExt
+    from autopilot.control.loopshaping import LoopShaping
     classes = {"geometric": Geometric, "geometric-int": GeometricIntegral, "fl": FeedbackLinearization,
-               "geometric-cone": GeometricCone, "hover-hold": HoverHold}
+               "geometric-cone": GeometricCone, "hover-hold": HoverHold, "fl-dynext": FeedbackLinearizationDynExt,
+               "loopshaping": LoopShaping}
+    assert set(classes) == set(CONTROLLERS)                  # every law's gains are parameters
     for law, cls in classes.items():
         assert law in CONTROLLERS
         sig = {}
