@@ -1,4 +1,5 @@
-"""End to end with a third-party ground station: MAVProxy 1.8.x flies the SITL from piped stdin.
+"""End to end with a third-party ground station: MAVProxy 1.8.x flies the SITL from piped stdin:
+parameters, arm, take-off, an offboard goto, a mission, land.
 
 MAVProxy runs interactively (``--daemon``/``--non-interactive`` do not read stdin) with
 ``--master=udpin:127.0.0.1:PORT``, the vehicle sending to PORT (PX4 style udpout); the test
@@ -19,12 +20,23 @@ MAVProxy behaviour this test works around (client side, not the vehicle's):
   LOCAL_NED item in metres would arrive 1e3 times too far (MAVLink wants 1e4): the mission is
   written in MAV_FRAME_GLOBAL_RELATIVE_ALT (3) about the SITL origin.
 - ``mode`` announcements are rate-limited to one per 2 s (a shorter mode may never be printed).
+- ``position N E D`` (module cmdlong) sends one SET_POSITION_TARGET_LOCAL_NED in
+  MAV_FRAME_BODY_NED (8), type_mask 3576 (position only); ``setpos`` (module SetPos, not loaded by
+  default) and ``guided forward`` send body frames too (9, 8): none sends MAV_FRAME_LOCAL_NED,
+  which is the only frame this vehicle flies ("position target: frame 8 not LOCAL_NED"). The goto
+  is therefore typed with the generic sender of module ``message`` (not loaded by default):
+  ``message SET_POSITION_TARGET_LOCAL_NED 0 1 1 1 3576 N E D 0 0 0 0 0 0 0 0`` (the arguments
+  are ``eval``-ed and passed to pymavlink's ``*_send`` in field order). Each command sends once,
+  so the test re-types it every 0.2 s wall (>= 1 per COM_OF_LOSS_T = 1 s at --speed 2) before
+  and during OFFBOARD.
 
-Every wait is on a printed line with a wall-clock timeout that fails the test; no fixed sleeps.
+Every wait is on a printed line with a wall-clock timeout that fails the test; no fixed sleeps
+(the setpoint stream's 0.2 s period aside).
 """
 
 from __future__ import annotations
 
+import math
 import os
 import queue
 import re
@@ -47,6 +59,11 @@ ROOT = Path(__file__).resolve().parents[1]
 TAKEOFF_ALT = 2.5
 #: the mission: NED offsets (m) about the origin, flown at TAKEOFF_ALT above home
 WAYPOINTS = [(2.0, 0.0), (2.0, 2.0), (0.0, 0.0)]
+#: the offboard goto between take-off and mission: NED (m) about the origin, at TAKEOFF_ALT
+GOTO = (1.5, -1.0, -TAKEOFF_ALT)
+GOTO_TYPE_MASK = 3576           # position only (vel, acc, yaw, yaw rate ignored), as `position` sends
+WATCHED = ("COMMAND_LONG COMMAND_ACK PARAM_SET PARAM_VALUE MISSION_COUNT MISSION_ITEM_INT MISSION_ACK "
+           "MISSION_ITEM_REACHED")
 PREARM_CHECK = 1 << 28          # MAV_SYS_STATUS_PREARM_CHECK
 
 
@@ -61,6 +78,7 @@ class MavProxy:
         self.lines: list[str] = []          # the transcript: MAVProxy's lines and ">>> " our commands
         self._q: queue.Queue = queue.Queue()
         self._t0 = time.monotonic()
+        self._wlock = threading.Lock()      # the setpoint streamer types from its own thread
         threading.Thread(target=self._read, daemon=True).start()
 
     def _read(self):
@@ -69,9 +87,10 @@ class MavProxy:
         self._q.put(None)
 
     def send(self, cmd: str) -> None:
-        self.lines.append(f"{time.monotonic() - self._t0:6.2f} >>> {cmd}")
-        self.proc.stdin.write(cmd + "\n")
-        self.proc.stdin.flush()
+        with self._wlock:
+            self.lines.append(f"{time.monotonic() - self._t0:6.2f} >>> {cmd}")
+            self.proc.stdin.write(cmd + "\n")
+            self.proc.stdin.flush()
 
     def expect(self, pattern: str, timeout: float) -> re.Match:
         """The first line from now on matching ``pattern`` (re.search: the prompt may prefix it)."""
@@ -112,8 +131,9 @@ class MavProxy:
     def stop(self) -> None:
         if self.proc.poll() is None:
             try:
-                self.proc.stdin.write("exit\n")
-                self.proc.stdin.close()
+                with self._wlock:
+                    self.proc.stdin.write("exit\n")
+                    self.proc.stdin.close()
             except (BrokenPipeError, OSError, ValueError):
                 pass
             try:
@@ -133,6 +153,32 @@ class MavProxy:
             if line is None:
                 break
             self.lines.append(f"{time.monotonic() - self._t0:6.2f} {line}")
+
+
+class Repeater:
+    """Types ``cmd`` on MAVProxy's stdin every ``period`` s of wall time, from a thread, until
+    ``stop()`` (MAVProxy's one-shot setpoint commands made a stream)."""
+
+    def __init__(self, mp: MavProxy, cmd: str, period: float = 0.2):
+        self.mp, self.cmd, self.period = mp, cmd, period
+        self.sent = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self):
+        while not self._stop.is_set():
+            try:
+                self.mp.send(self.cmd)
+            except (BrokenPipeError, OSError, ValueError):
+                return
+            self.sent += 1
+            self._stop.wait(self.period)
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5)
+        assert not self._thread.is_alive()
 
 
 def _set_mode(mp: MavProxy, name: str, main: int, sub: int) -> None:
@@ -181,8 +227,7 @@ def test_mavproxy_flies_params_takeoff_mission_land(tmp_path):
         while not int(mp.expect(r"< SYS_STATUS \{.*onboard_control_sensors_health : (\d+)",
                                 max(deadline - time.monotonic(), 0.01)).group(1)) & PREARM_CHECK:
             pass
-        mp.send("watch COMMAND_LONG COMMAND_ACK PARAM_SET PARAM_VALUE MISSION_COUNT MISSION_ITEM_INT "
-                "MISSION_ACK MISSION_ITEM_REACHED")
+        mp.send(f"watch {WATCHED}")
         mp.expect(r"Watching \[", 10)
 
         # -- parameters
@@ -208,6 +253,56 @@ def test_mavproxy_flies_params_takeoff_mission_land(tmp_path):
         mp.expect(r"Got COMMAND_ACK: NAV_TAKEOFF: ACCEPTED", 10)
         mp.expect_all([r"Mode TAKEOFF", r"AP: take-off complete"], 30)
         mp.expect(r"Mode LOITER", 15)                             # PX4 AUTO.LOITER = the vehicle's HOLD
+
+        # -- offboard goto. MAVProxy's `position` sends BODY_NED (8): the vehicle rejects it
+        mp.send(f"watch {WATCHED} SET_POSITION_TARGET_LOCAL_NED")
+        mp.expect(r"Watching \[", 10)
+        mp.send("position {:g} {:g} {:g}".format(*GOTO))
+        m = mp.expect(r"> SET_POSITION_TARGET_LOCAL_NED \{.*coordinate_frame : (\d+), type_mask : (\d+), "
+                      r"x : (\S+), y : (\S+), z : (\S+), vx", 10)
+        position_sent = m.string[m.start() + 2:]
+        assert (int(m.group(1)), int(m.group(2))) == (8, GOTO_TYPE_MASK), position_sent
+        assert tuple(float(v.rstrip(",")) for v in m.group(3, 4, 5)) == GOTO, position_sent
+        mp.expect(r"AP: position target: frame 8 not LOCAL_NED", 10)
+        # the same target in LOCAL_NED through the generic sender, streamed
+        mp.send("module load message")
+        mp.expect(r"Loaded module message", 10)
+        goto_cmd = ("message SET_POSITION_TARGET_LOCAL_NED 0 1 1 1 {} {:g} {:g} {:g} 0 0 0 0 0 0 0 0"
+                    .format(GOTO_TYPE_MASK, *GOTO))
+        stream = Repeater(mp, goto_cmd, 0.2)
+        try:
+            m = mp.expect(r"> SET_POSITION_TARGET_LOCAL_NED \{.*target_system : 1, target_component : 1, "
+                          r"coordinate_frame : (\d+), type_mask : (\d+), x : (\S+), y : (\S+), z : (\S+), vx", 10)
+            message_sent = m.string[m.start() + 2:]
+            assert (int(m.group(1)), int(m.group(2))) == (1, GOTO_TYPE_MASK), message_sent
+            assert tuple(float(v.rstrip(",")) for v in m.group(3, 4, 5)) == GOTO, message_sent
+            mp.expect(r"> SET_POSITION_TARGET_LOCAL_NED \{", 5)           # a second one: a stream
+            _set_mode(mp, "OFFBOARD", 6, 0)
+            # the estimate (LOCAL_POSITION_NED, 50 Hz of simulation time) at the target and at rest
+            mp.send(f"watch {WATCHED} SET_POSITION_TARGET_LOCAL_NED LOCAL_POSITION_NED")
+            mp.expect(r"Watching \[", 10)
+            t_goto, deadline = time.monotonic(), time.monotonic() + 20
+            mode_seen, at_rest, est = False, 0, None
+            num = r"(-?[\d.]+(?:e[-+]?\d+)?)"
+            lpn = (r"< LOCAL_POSITION_NED \{time_boot_ms : \d+, "
+                   + ", ".join(f"{f} : {num}" for f in ("x", "y", "z", "vx", "vy", "vz")) + r"\}")
+            while not (mode_seen and at_rest >= 10):            # 10 samples: 0.2 s of simulation time
+                m = mp.expect(rf"Mode OFFBOARD|AP: offboard setpoints lost|{lpn}", max(deadline - time.monotonic(), 0.01))
+                if m.group(0).startswith("Mode"):
+                    mode_seen = True
+                elif m.group(0).startswith("AP:"):
+                    pytest.fail("offboard setpoint stream lost\n" + mp.transcript())
+                else:
+                    est = [float(v) for v in m.groups()]
+                    near = math.dist(est[:3], GOTO) <= 0.03 and math.hypot(*est[3:]) <= 0.05
+                    at_rest = at_rest + 1 if near else 0
+            goto_wall_s = time.monotonic() - t_goto
+        finally:
+            stream.stop()
+        _set_mode(mp, "LOITER", 4, 3)                              # HOLD, before the stream's loss timeout
+        mp.send(f"watch {WATCHED}")
+        mp.expect(r"Watching \[", 10)
+        mp.expect(r"Mode LOITER", 15)
 
         # -- the mission
         latlon = _mission_file(tmp_path / "mission.txt")
@@ -266,7 +361,20 @@ def test_mavproxy_flies_params_takeoff_mission_land(tmp_path):
     modes = [str(m) for m in ap["mode"]]
     seq = [m for i, m in enumerate(modes) if i == 0 or m != modes[i - 1]]
     print("modes:", " -> ".join(seq))
-    for want in ("takeoff", "hold", "mission", "land"):
+    for want in ("takeoff", "hold", "offboard", "mission", "land"):
         assert want in seq, seq
-    assert seq.index("takeoff") < seq.index("mission") < seq.index("land"), seq
+    assert seq.index("takeoff") < seq.index("offboard") < seq.index("mission") < seq.index("land"), seq
+    assert seq[seq.index("offboard") + 1] == "hold", seq               # left by our HOLD, not a failsafe
+    # the goto on the truth: the physics' state at the autopilot's offboard log times (nearest)
+    t_ob = ap["t"][np.array(modes) == "offboard"]
+    k = np.clip(np.searchsorted(sim["t"], t_ob), 1, len(sim["t"]) - 1)
+    k -= (t_ob - sim["t"][k - 1]) < (sim["t"][k] - t_ob)
+    d_ob = np.linalg.norm(pos[k] - np.array(GOTO), axis=1)
+    print(f"MAVProxy `position` sent: {position_sent}")
+    print(f"`message` sent (x{stream.sent}, every 0.2 s wall): {message_sent}")
+    print(f"offboard goto {GOTO}: {t_ob[-1] - t_ob[0]:.2f} s simulated in offboard ({len(t_ob)} log rows), "
+          f"estimate at rest within 0.03 m after {goto_wall_s:.2f} s wall (last {np.round(est, 4).tolist()}); "
+          f"truth: start {d_ob[0]:.3f} m from the target, closest {d_ob.min():.4f} m, "
+          f"at the end of offboard {d_ob[-1]:.4f} m")
+    assert d_ob.min() <= 0.1 and d_ob[-1] <= 0.1, (d_ob.min(), d_ob[-1])
     assert seq[-1] == "disarmed" and not ap["armed"][-1], seq
