@@ -193,6 +193,7 @@ class Commander:
         self._ob_key = None
         self._ob_att_prev = None
         self._ob_att_streaming = False
+        self._ob_yaw_hold: float | None = None
         self._plan_end = 0.0
         self._traj_start = 0.0
         self.mission: tuple[Waypoint, ...] = ()
@@ -295,6 +296,7 @@ class Commander:
                 return self._deny(DENIED, f"offboard denied in {self.mode.value}: take off first")
             self._enter(Mode.OFFBOARD, t, self._state)
             self._ob_key = None
+            self._ob_yaw_hold = None
             return Result(ACCEPTED)
         if mode is Mode.TRAJECTORY:
             return self.start_trajectory(t)
@@ -570,8 +572,15 @@ class Commander:
         if att is not None:
             r_target, rates = att[1], att[2]
         else:
-            base = self._last_sp.rotation if self._last_sp is not None else self._state.rotation
-            r_target = euler_to_rot(0.0, 0.0, float(rot_to_euler(base)[2]) if yaw is None else yaw)
+            if yaw is not None:
+                self._ob_yaw_hold = yaw
+            elif self._ob_yaw_hold is None:
+                # the heading to keep is taken once: re-deriving it from the last setpoint each
+                # tick moved it by an ulp for some headings, which re-planned the transition
+                # every tick and kept the vehicle where it was (found by the MAVProxy test)
+                base = self._last_sp.rotation if self._last_sp is not None else self._state.rotation
+                self._ob_yaw_hold = float(rot_to_euler(base)[2])
+            r_target = euler_to_rot(0.0, 0.0, self._ob_yaw_hold)
             rates = None
         key = (p.tobytes(), None if v is None else v.tobytes(), None if a is None else a.tobytes(),
                r_target.tobytes(), None if rates is None else rates.tobytes())

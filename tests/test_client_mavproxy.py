@@ -25,10 +25,16 @@ MAVProxy behaviour this test works around (client side, not the vehicle's):
   default) and ``guided forward`` send body frames too (9, 8): none sends MAV_FRAME_LOCAL_NED,
   which is the only frame this vehicle flies ("position target: frame 8 not LOCAL_NED"). The goto
   is therefore typed with the generic sender of module ``message`` (not loaded by default):
-  ``message SET_POSITION_TARGET_LOCAL_NED 0 1 1 1 3576 N E D 0 0 0 0 0 0 0 0`` (the arguments
+  ``message SET_POSITION_TARGET_LOCAL_NED 0 1 1 1 2552 N E D 0 0 0 0 0 0 0 0`` (the arguments
   are ``eval``-ed and passed to pymavlink's ``*_send`` in field order). Each command sends once,
   so the test re-types it every 0.2 s wall (>= 1 per COM_OF_LOSS_T = 1 s at --speed 2) before
   and during OFFBOARD.
+
+The streamed target has no yaw (type_mask 3576, as ``position`` sends): this is the regression
+test of a flight-stack bug it found (``Commander._offboard_replan`` re-derived the held heading
+from the last setpoint every tick; for some headings the Euler round trip drifted by 1 ulp, a new
+transition was planned every 4 ms and the vehicle never left its hold point, ~1 run in 3). The
+heading is now taken once per OFFBOARD entry.
 
 Every wait is on a printed line with a wall-clock timeout that fails the test; no fixed sleeps
 (the setpoint stream's 0.2 s period aside).
@@ -61,7 +67,8 @@ TAKEOFF_ALT = 2.5
 WAYPOINTS = [(2.0, 0.0), (2.0, 2.0), (0.0, 0.0)]
 #: the offboard goto between take-off and mission: NED (m) about the origin, at TAKEOFF_ALT
 GOTO = (1.5, -1.0, -TAKEOFF_ALT)
-GOTO_TYPE_MASK = 3576           # position only (vel, acc, yaw, yaw rate ignored), as `position` sends
+POSITION_TYPE_MASK = 3576       # what `position` sends: position only (vel, acc, yaw, yaw rate ignored)
+GOTO_TYPE_MASK = 3576           # the streamed goto: position only, no yaw (see the module docstring)
 WATCHED = ("COMMAND_LONG COMMAND_ACK PARAM_SET PARAM_VALUE MISSION_COUNT MISSION_ITEM_INT MISSION_ACK "
            "MISSION_ITEM_REACHED")
 PREARM_CHECK = 1 << 28          # MAV_SYS_STATUS_PREARM_CHECK
@@ -261,7 +268,7 @@ def test_mavproxy_flies_params_takeoff_mission_land(tmp_path):
         m = mp.expect(r"> SET_POSITION_TARGET_LOCAL_NED \{.*coordinate_frame : (\d+), type_mask : (\d+), "
                       r"x : (\S+), y : (\S+), z : (\S+), vx", 10)
         position_sent = m.string[m.start() + 2:]
-        assert (int(m.group(1)), int(m.group(2))) == (8, GOTO_TYPE_MASK), position_sent
+        assert (int(m.group(1)), int(m.group(2))) == (8, POSITION_TYPE_MASK), position_sent
         assert tuple(float(v.rstrip(",")) for v in m.group(3, 4, 5)) == GOTO, position_sent
         mp.expect(r"AP: position target: frame 8 not LOCAL_NED", 10)
         # the same target in LOCAL_NED through the generic sender, streamed
@@ -287,7 +294,8 @@ def test_mavproxy_flies_params_takeoff_mission_land(tmp_path):
             lpn = (r"< LOCAL_POSITION_NED \{time_boot_ms : \d+, "
                    + ", ".join(f"{f} : {num}" for f in ("x", "y", "z", "vx", "vy", "vz")) + r"\}")
             while not (mode_seen and at_rest >= 10):            # 10 samples: 0.2 s of simulation time
-                m = mp.expect(rf"Mode OFFBOARD|AP: offboard setpoints lost|{lpn}", max(deadline - time.monotonic(), 0.01))
+                m = mp.expect(rf"Mode OFFBOARD|AP: offboard setpoints lost|{lpn}",
+                              max(deadline - time.monotonic(), 0.01))
                 if m.group(0).startswith("Mode"):
                     mode_seen = True
                 elif m.group(0).startswith("AP:"):

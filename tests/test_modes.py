@@ -242,3 +242,35 @@ def test_offboard_streams_are_tracked_and_carried_forward():
     com.offboard_position(sim.t, *target(sim.t))
     sim.run(DT * 2)
     assert abs(math.degrees(rot_to_euler(quat_to_rot(sim.state.quaternion))[0])) < 15.0
+
+
+def test_a_position_target_without_yaw_is_reached_from_any_heading():
+    """A position-only target without a yaw is reached from any heading, and the heading is kept.
+    (The heading is taken once per OFFBOARD entry: re-deriving it from the last setpoint each tick
+    moved it by an ulp for some headings in the MAVProxy session, which re-planned the transition
+    every tick; that test streams without a yaw and is the regression test.)"""
+    stuck = []
+    for k in range(64):
+        yaw0 = -math.pi + 2 * math.pi * k / 64
+        com = Commander()
+        sim = Sim(com, VehicleState(t=0.0, position=np.zeros(3), velocity=np.zeros(3),
+                                    quaternion=euler_to_quat(0.0, 0.0, yaw0), angular_velocity=np.zeros(3)))
+        sim.run(0.1)
+        com.arm(sim.t, sim.state)
+        com.takeoff(sim.t, 2.5)
+        sim.run(6.0)
+        # the heading as an estimate carries it: through a quaternion (rotation -> Euler ->
+        # rotation is then not idempotent to the last bit for every heading)
+        com._last_sp = None
+        sim.state = VehicleState(t=sim.t, position=sim.state.position, velocity=np.zeros(3),
+                                 quaternion=euler_to_quat(0.0, 0.0, yaw0), angular_velocity=np.zeros(3))
+        com.offboard_position(sim.t, (1.5, -1.0, -2.5))
+        com.set_mode(sim.t, Mode.OFFBOARD)
+        for _ in range(40):
+            com.offboard_position(sim.t, (1.5, -1.0, -2.5))
+            sim.run(0.1)
+        if np.linalg.norm(sim.state.position - [1.5, -1.0, -2.5]) > 1e-6:
+            stuck.append(round(math.degrees(yaw0), 1))
+        assert abs(rot_to_euler(quat_to_rot(sim.state.quaternion))[2] - yaw0) < 1e-6 or abs(
+            abs(rot_to_euler(quat_to_rot(sim.state.quaternion))[2] - yaw0) - 2 * math.pi) < 1e-6   # heading kept
+    assert stuck == []
