@@ -7,8 +7,9 @@ a rejected value changes nothing. What the values configure:
 - ``commander.*``: fields of :class:`autopilot.modes.CommanderConfig`;
 - ``controller.*``: constructor options of the law that flies (``X[i]`` = element i of a tuple
   option); only the flying law's parameters are served;
-- ``belief.*``: the belief airframe (``inertia_kg_m2[i]`` = the i-th diagonal entry); a NaN
-  default means the airframe file's value. They may change only while disarmed.
+- ``belief.*``: the belief airframe (``inertia_kg_m2[i]`` = the i-th diagonal entry;
+  ``thrust_coef_scale`` / ``drag_coef_scale`` multiply every rotor's Kt / Kq); a NaN default
+  means the airframe file's value. They may change only while disarmed.
 
 On the wire every value is a MAVLink REAL32 (integers included, as ArduPilot's C-cast
 convention does), so every client reads them the same way.
@@ -83,14 +84,21 @@ class Parameters:
     def belief_airframe(self, airframe: Airframe) -> Airframe:
         changes: dict = {}
         inertia = np.array(airframe.inertia_kg_m2, dtype=float)
+        scales = {"thrust_coef_scale": 1.0, "drag_coef_scale": 1.0}
         for s in self.specs:
             if s.kind != "belief":
                 continue
-            if s.field == "inertia_kg_m2":
+            if s.field in scales:
+                scales[s.field] = self.values[s.name]
+            elif s.field == "inertia_kg_m2":
                 inertia[s.index, s.index] = self.values[s.name]
                 changes["inertia_kg_m2"] = inertia
             else:
                 changes[s.field] = self.values[s.name]
+        if scales["thrust_coef_scale"] != 1.0 or scales["drag_coef_scale"] != 1.0:
+            changes["rotors"] = tuple(dataclasses.replace(
+                r, thrust_coef_n_s2=r.thrust_coef_n_s2 * scales["thrust_coef_scale"],
+                drag_coef_n_m_s2=r.drag_coef_n_m_s2 * scales["drag_coef_scale"]) for r in airframe.rotors)
         return dataclasses.replace(airframe, **changes) if changes else airframe
 
 

@@ -83,6 +83,10 @@ def test_the_flight_stack_applies_parameters(tmp_path):
         assert fs.set_parameter("MPC_LAND_SPEED", 0.8) == "" and fs.commander.cfg.land_speed == 0.8
         assert "out of range" in fs.set_parameter("GEO_KP", -1.0) and fs.ctrl.kp == 10.0
         assert fs.set_parameter("AF_MASS", 2.0) == "" and fs.af.mass_kg == 2.0 and fs.ctrl.mass == 2.0
+        kt0, trim0 = fs.af_file.rotors[0].thrust_coef_n_s2, fs.alloc.trim.rotor_speed_rad_s[0]
+        assert fs.set_parameter("AF_KT_SCALE", 1.21) == ""
+        assert fs.af.rotors[0].thrust_coef_n_s2 == pytest.approx(1.21 * kt0)
+        assert fs.alloc.trim.rotor_speed_rad_s[0] == pytest.approx(trim0 / 1.1, rel=1e-9)   # Omega ~ 1/sqrt(Kt)
         assert fs.save_parameters().ok and read_parameter_file(pfile)["GEO_KP"] == 10.0
         fs.commander.mode = fs.commander.mode.IDLE                   # armed: belief values are locked
         assert "only while disarmed" in fs.set_parameter("AF_MASS", 1.5) and fs.af.mass_kg == 2.0

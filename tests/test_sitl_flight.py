@@ -273,7 +273,7 @@ def test_gcs_params_messages_mission_and_link_loss(tmp_path):
         gcs.until(lambda: len(gcs.params) >= 1)
         count = next(iter(gcs.params.values())).param_count
         gcs.until(lambda: len(gcs.params) == count)
-        assert count == 25 and {"GEO_KP", "MIS_TAKEOFF_ALT", "AF_MASS", "NAV_DLL_ACT"} <= set(gcs.params)
+        assert count == 27 and {"GEO_KP", "MIS_TAKEOFF_ALT", "AF_MASS", "NAV_DLL_ACT"} <= set(gcs.params)
         assert sorted(p.param_index for p in gcs.params.values()) == list(range(count))
         assert gcs.params["GEO_KP"].param_value == pytest.approx(12.0)
         from params import load_airframe
