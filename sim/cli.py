@@ -290,6 +290,26 @@ def _cmd_design(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_analyze_margins(args: argparse.Namespace) -> int:
+    from autopilot.analysis.margins import design_margins
+    from autopilot.control.loopshaping import LoopShaping
+
+    af = load_airframe(args.airframe)
+    ms = design_margins(LoopShaping(af).designs)
+    doc = {"airframe": af.name, "channels": [m.as_dict() for m in ms]}
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as fh:
+            json.dump(doc, fh, indent=2)
+    print(f"loop-shaping margins, {af.name} (paper §4.5; L = K(s) g/s^2 per channel of (17)):")
+    print(f"  {'channel':<8}{'crossover (Hz)':>15}{'phase margin':>14}{'gain margin':>13}{'gain reduction':>16}  closed loop")
+    for m in ms:
+        gm = "inf" if m.gain_margin_db is None else f"{m.gain_margin_db:.2f} dB"
+        gr = "none" if m.gain_reduction_margin_db is None else f"{m.gain_reduction_margin_db:.2f} dB"
+        print(f"  {m.name:<8}{m.crossover_hz:>15.4f}{m.phase_margin_deg:>10.2f} deg{gm:>13}{gr:>16}  "
+              f"{'stable' if m.stable else 'UNSTABLE'}")
+    return 0
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from sim.launcher import launch
 
@@ -456,6 +476,17 @@ def build_parser() -> argparse.ArgumentParser:
     p_des.add_argument("--airframe", default="tandem", help="airframe name or file (default: tandem)")
     p_des.add_argument("--json", action="store_true", help="machine-readable output")
     p_des.set_defaults(func=_cmd_design)
+
+    p_an = sub.add_parser("analyze", help="robust-stability analysis (the paper)",
+                          description="Design-time analysis of the paper's loop-shaping design.")
+    an_sub = p_an.add_subparsers(dest="what", required=True)
+    p_am = an_sub.add_parser("margins", help="per-channel crossover, phase and gain margins",
+                             description="Crossover, phase margin, gain margin (upper; infinite for a PI + lead "
+                                         "on a double integrator) and gain-reduction margin of each channel of "
+                                         "the §4.5 loop-shaping design, and closed-loop stability.")
+    p_am.add_argument("--airframe", default="tandem", help="airframe name or file (default: tandem)")
+    p_am.add_argument("--json", metavar="FILE", help="also write {\"channels\": [...]} to FILE (gain_margin_db null = infinite)")
+    p_am.set_defaults(func=_cmd_analyze_margins)
 
     p_bench = sub.add_parser("bench", help="benchmarks", description="Benchmarks of the SITL.")
     b_sub = p_bench.add_subparsers(dest="what", required=True)
