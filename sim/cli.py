@@ -290,6 +290,32 @@ def _cmd_design(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_analyze_linearize(args: argparse.Namespace) -> int:
+    from autopilot.analysis.linear_model import STATES, hover_model, input_names
+    from sim.linearize import numerical_hover_model
+
+    af = load_airframe(args.airframe)
+    al = Allocator(af)
+    a, b = hover_model(af, al)
+    an, bn = numerical_hover_model(af, al)
+    scale = max(float(np.abs(b).max()), 1e-300)
+    doc = {"airframe": af.name, "states": list(STATES), "inputs": input_names(af), "A": a.tolist(), "B": b.tolist(),
+           "A_numerical": an.tolist(), "B_numerical": bn.tolist(), "max_abs_diff_A": float(np.abs(a - an).max()),
+           "max_abs_diff_B": float(np.abs(b - bn).max()), "max_rel_diff_B": float(np.abs(b - bn).max() / scale)}
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as fh:
+            json.dump(doc, fh, indent=2)
+    np.set_printoptions(precision=5, suppress=True, linewidth=160)
+    print(f"hover linearization of {af.name}, paper (15)-(17): x = [{', '.join(STATES)}], u = [{', '.join(doc['inputs'])}]")
+    print("A (analytic):")
+    print(a)
+    print("B (analytic, from the allocation's input Jacobian and the belief inertia/mass):")
+    print(b)
+    print(f"numerical Jacobian of the nonlinear physics: max |A - A_num| = {doc['max_abs_diff_A']:.3g}, "
+          f"max |B - B_num| = {doc['max_abs_diff_B']:.3g} ({doc['max_rel_diff_B']:.3g} of max |B|)")
+    return 0
+
+
 def _cmd_analyze_margins(args: argparse.Namespace) -> int:
     from autopilot.analysis.margins import design_margins
     from autopilot.control.loopshaping import LoopShaping
@@ -480,6 +506,13 @@ def build_parser() -> argparse.ArgumentParser:
     p_an = sub.add_parser("analyze", help="robust-stability analysis (the paper)",
                           description="Design-time analysis of the paper's loop-shaping design.")
     an_sub = p_an.add_subparsers(dest="what", required=True)
+    p_al = an_sub.add_parser("linearize", help="the hover linearization (17) beside the nonlinear model's Jacobian",
+                             description="The analytic hover model of paper (15)-(17) (states roll, pitch, yaw, "
+                                         "rates, z, v_z; inputs squared rotor speeds and tilts) beside a "
+                                         "numerical Jacobian of the nonlinear physics, and their difference.")
+    p_al.add_argument("--airframe", default="tandem", help="airframe name or file (default: tandem)")
+    p_al.add_argument("--json", metavar="FILE", help="also write the matrices and differences to FILE")
+    p_al.set_defaults(func=_cmd_analyze_linearize)
     p_am = an_sub.add_parser("margins", help="per-channel crossover, phase and gain margins",
                              description="Crossover, phase margin, gain margin (upper; infinite for a PI + lead "
                                          "on a double integrator) and gain-reduction margin of each channel of "
