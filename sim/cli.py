@@ -95,16 +95,6 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return _demo_sitl(args)
 
 
-def _free_port() -> int:
-    import socket
-
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
-
-
 def _demo_sitl(args: argparse.Namespace) -> int:
     """The quick-start demo: the SITL (tilt-arm, geometric, estimator, sensor noise) flown by the
     ground station (`tiltgcs demo`, a separate process) through MAVLink: take-off, the `eight`
@@ -113,6 +103,7 @@ def _demo_sitl(args: argparse.Namespace) -> int:
 
     from sim.launcher import launch
     from sim.metrics import sitl_metrics
+    from sim.sitl_bench import free_port as _free_port
 
     if not args.output.endswith(".rrd"):
         raise ValueError(f"--output must be a .rrd file, got {args.output!r}")

@@ -29,6 +29,8 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
+from autopilot.rotation import _quat_to_rot
+
 #: Earth field in NED (gauss) of the simulated world: 0.47 G, inclination 63 deg, declination
 #: 2.5 deg. The flight stack carries its own belief of it (``autopilot.estimator.MAG_NED``).
 MAG_NED = 0.47 * np.array([np.cos(np.radians(63)) * np.cos(np.radians(2.5)),
@@ -70,17 +72,7 @@ class ImuReading:
 def _measure(x, xdot, g, noise, sigma, gyro_bias, accel_bias, mag_ned):
     """One compiled pass: [true specific force (3), accel, gyro, mag (3 each), baro alt] =
     13 values; the truth's specific force comes out too (HIL_STATE_QUATERNION reports it)."""
-    w, qx, qy, qz = x[6], x[7], x[8], x[9]
-    r = np.empty((3, 3))
-    r[0, 0] = 1 - 2 * (qy * qy + qz * qz)
-    r[0, 1] = 2 * (qx * qy - w * qz)
-    r[0, 2] = 2 * (qx * qz + w * qy)
-    r[1, 0] = 2 * (qx * qy + w * qz)
-    r[1, 1] = 1 - 2 * (qx * qx + qz * qz)
-    r[1, 2] = 2 * (qy * qz - w * qx)
-    r[2, 0] = 2 * (qx * qz - w * qy)
-    r[2, 1] = 2 * (qy * qz + w * qx)
-    r[2, 2] = 1 - 2 * (qx * qx + qy * qy)
+    r = _quat_to_rot(x[6:10])
     a = np.array([xdot[3], xdot[4], xdot[5] - g])
     out = np.empty(13)
     for i in range(3):

@@ -46,7 +46,7 @@ def _pong(port: int) -> None:
 def ceiling(seconds: float, pin: bool = True, python: str = sys.executable) -> float:
     """Bare ping-pong exchanges per second over ``seconds`` of wall time; with ``pin`` both ends
     on one CPU, as the launcher places the lockstep SITL (``sim.launcher``)."""
-    port = _free_port()
+    port = free_port()
     proc = subprocess.Popen([python, "-m", "sim.sitl_bench", "--pong", str(port)], stdout=subprocess.PIPE, text=True)
     mask = os.sched_getaffinity(0)
     if pin:
@@ -83,7 +83,8 @@ def ceiling(seconds: float, pin: bool = True, python: str = sys.executable) -> f
             proc.wait()
 
 
-def _free_port() -> int:
+def free_port() -> int:
+    """A UDP port on 127.0.0.1 that is free now."""
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     s.bind(("127.0.0.1", 0))
     port = s.getsockname()[1]
@@ -99,7 +100,7 @@ def _sitl_run(scenario: str, seconds: float, speed: float | None) -> dict:
         import io
         out = io.StringIO()
         with contextlib.redirect_stdout(out):
-            rc = launch("tiltarm", "geometric", scenario, hil_port=_free_port(), duration=seconds, speed=speed,
+            rc = launch("tiltarm", "geometric", scenario, hil_port=free_port(), duration=seconds, speed=speed,
                         log=log)
         if rc != 0:
             raise RuntimeError(f"the SITL run failed (exit {rc}):\n{out.getvalue()}")

@@ -219,14 +219,7 @@ def test_gcs_mission_arm_takeoff_hold_goto_roll_land_disarm(tmp_path):
         assert gcs.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0) == OK               # already disarmed
         assert any("landed" in t for t in gcs.texts)
     finally:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.communicate(timeout=60)
-        finally:
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait()
-        gcs.sock.close()
+        _stop(proc, gcs)
     assert children_of_this_process() == [] and proc.returncode in (0, 130)
 
 
