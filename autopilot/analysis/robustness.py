@@ -1,0 +1,341 @@
+"""Robust stability of an ``UncertainLoop`` over frequency: mu bounds, the certified margin,
+the mu- and eigenvalue sensitivities and skewed mu, paper §4.5-4.6, (26)-(29), Tables 2-3.
+
+All perturbations are the normalized delta_i (p_i = p_i_bar (1 + sigma delta_i)); a "size" k is
+max |delta_i| over the blocks that grow.
+
+- ``mu_sweep``: the D-G upper bound and a direct-search lower bound of mu(M11(jw)) on a grid,
+  the peak of the upper bound refined between grid points, k = 1 / peak (stability certified
+  for every |delta_i| < k, on the frequency grid), and a destabilizing delta found in the state
+  space: the smallest box on which some delta puts a closed-loop eigenvalue on or right of the
+  imaginary axis (verified by the eigenvalues of A(delta), ``destabilize``).
+- ``mu_sensitivity``: (29), Sen_j = (mu(a M11) - mu(M11)) / Delta p_j, a = 1 + eps on the rows
+  of delta_j's block; eps = 0.5 as the paper ("perturbing each normalized parameter with
+  delta_i = 0.5", i.e. a 5 % change of the parameter: Delta p_j = eps sigma_c = 0.05); mu is the
+  peak over frequency of the upper bound (Remark R2).
+- ``eigen_sensitivity``: (26)-(27), the mean over the closed-loop eigenvalues of
+  |lambda_i(delta_j = 1) - lambda_i(0)| / Delta p_j with Delta p_j = sigma_c = 0.1 (a 10 %
+  change), eigenvalues paired by a minimum-distance assignment.
+- ``skewed``: per model of Table 2, Delta_f within +-1 and Delta_v of size k: ``k_stable`` the
+  largest k the skewed D-G bound certifies (on the grid, refined around its minimum), and
+  ``k_unstable`` the size of a verified destabilizing delta (Delta_f within +-1).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment, minimize, minimize_scalar
+
+from autopilot.analysis.lft import UncertainLoop
+from autopilot.analysis.mu import MuProblem, mu_lower, real_blocks
+
+#: Table 2: the fixed set Delta_f of each model (1-based parameter numbers); the rest vary
+PAPER_MODELS = {
+    1: (),
+    2: (1, 3),
+    3: (1, 2, 3, 4),
+    4: (1, 2, 3, 4, 6, 11),
+    5: (1, 2, 3, 4, 6, 11, 12),
+    6: (1, 2, 3, 4, 6, 7, 8, 11, 12),
+}
+#: Table 3's destabilizing perturbation size per model
+PAPER_TABLE3_K = {1: 2.90, 2: 2.90, 3: 2.90, 4: 3.33, 5: 3.93, 6: 6.14}
+
+
+def default_frequencies(n: int = 16, w_min: float = 0.3, w_max: float = 60.0) -> np.ndarray:
+    """rad/s: 0 and n log-spaced from w_min to w_max (the loops cross over at 1.6 (z), 2.5 (yaw)
+    and 12.8 (roll, pitch) rad/s). Zero is on the grid on purpose: real mu is discontinuous in
+    frequency, and a real closed-loop eigenvalue through the origin (det A(delta) = 0, the
+    crossing of the paper's Table 3 perturbations) is seen only at w = 0 exactly."""
+    return np.concatenate([[0.0], np.logspace(math.log10(w_min), math.log10(w_max), n)])
+
+
+def _neighbours(freqs: np.ndarray, j: int) -> tuple[float, float] | None:
+    """The bracket around grid point j for a refinement on log w (None at w = 0)."""
+    if freqs[j] <= 0.0:
+        return None
+    lo = freqs[j - 1] if j > 0 and freqs[j - 1] > 0.0 else freqs[j] / 1.5
+    hi = freqs[j + 1] if j + 1 < len(freqs) else freqs[j] * 1.5
+    return float(lo), float(hi)
+
+
+def spectral_abscissa(a: np.ndarray) -> tuple[float, complex]:
+    ev = np.linalg.eigvals(a)
+    k = int(np.argmax(ev.real))
+    return float(ev[k].real), complex(ev[k])
+
+
+@dataclass(frozen=True)
+class Destabilizing:
+    k: float                    #: max |delta_i| over the varying parameters
+    delta: np.ndarray           #: the 13 (or n) normalized perturbations
+    eig: complex                #: the closed-loop eigenvalue with the largest real part at delta (>= 0)
+
+
+def destabilize(loop: UncertainLoop, varying: np.ndarray, seed: np.ndarray, k_seed: float) -> Destabilizing | None:
+    """The smallest k (locally) for which some delta with |delta_f| <= 1 and |delta_v| <= k has a
+    closed-loop eigenvalue with Re >= 0: SLSQP on (y, k), delta = (y_f, k y_v), |y| <= 1, from a
+    seed delta (a frequency-domain lower bound's, nearly marginal), then pushed out along delta_v
+    until the verified spectral abscissa is >= 0. None if no seed destabilizes."""
+    var = np.asarray(varying, bool)
+    npar = var.size
+
+    def delta_of(z):
+        y, k = z[:npar], z[npar]
+        return np.where(var, k * y, y)
+
+    def alpha(z):
+        return spectral_abscissa(loop.a_of(delta_of(z)))[0]
+
+    k0 = max(float(np.max(np.abs(seed[var]))), 1e-9)
+    y0 = np.where(var, seed / k0, np.clip(seed, -1.0, 1.0))
+    z0 = np.concatenate([np.clip(y0, -1.0, 1.0), [k0]])
+    best = z0
+    try:
+        r = minimize(lambda z: z[npar], z0, method="SLSQP",
+                     constraints=[{"type": "ineq", "fun": alpha}],
+                     bounds=[(-1.0, 1.0)] * npar + [(0.0, 10.0 * max(k_seed, k0))],
+                     options={"maxiter": 100, "ftol": 1e-10})
+        if np.all(np.isfinite(r.x)) and alpha(r.x) > -1e-6 and r.x[npar] <= k0 * 1.5:
+            best = r.x
+    except (ValueError, np.linalg.LinAlgError):
+        pass
+    # push delta_v outwards (y fixed) until the closed loop is verifiably not stable
+    y, k = best[:npar], best[npar]
+    for step in range(200):
+        d = np.where(var, k * y, y)
+        a, ev = spectral_abscissa(loop.a_of(d))
+        if a >= 0.0:
+            return Destabilizing(float(np.max(np.abs(d[var]))), d, ev)
+        k *= 1.0 + 1e-7 * 2 ** min(step, 30)
+    return None
+
+
+def vertex_scan(loop: UncertainLoop, varying: np.ndarray, k: float, chunk: int = 4096):
+    """The vertex of the box (|delta_f| = 1, |delta_v| = k) with the largest closed-loop spectral
+    abscissa: (alpha, delta). Worst cases of real parametric uncertainty sit on vertices more
+    often than not (Table 3's mostly do); 2^13 = 8192 closed loops take ~0.4 s."""
+    var = np.asarray(varying, bool)
+    npar = var.size
+    if npar > 16:
+        raise ValueError(f"{npar} parameters: 2^{npar} vertices is too many to scan")
+    signs = ((np.arange(2 ** npar)[:, None] >> np.arange(npar)[None, :]) & 1) * 2.0 - 1.0
+    scale = np.where(var, k, 1.0)
+    best = (-np.inf, None)
+    for o in range(0, len(signs), chunk):
+        d = signs[o:o + chunk] * scale[None, :]
+        ev = np.linalg.eigvals(loop.a_batch(d))
+        a = ev.real.max(axis=1)
+        i = int(np.argmax(a))
+        if a[i] > best[0]:
+            best = (float(a[i]), d[i].copy())
+    return best
+
+
+def smallest_destabilizing(loop: UncertainLoop, varying: np.ndarray, k_lo: float, seeds=(), rel_tol: float = 2e-3) -> Destabilizing | None:
+    """A destabilizing delta of small size: bisection on k for a destabilizing vertex (from k_lo,
+    a certified size: nothing smaller destabilizes), then ``destabilize`` from that vertex and
+    from the frequency-domain ``seeds``; the smallest verified one."""
+    var = np.asarray(varying, bool)
+    k_hi, d_hi = None, None
+    k = k_lo * 1.05
+    for _ in range(40):
+        a, d = vertex_scan(loop, var, k)
+        if a >= 0.0:
+            k_hi, d_hi = k, d
+            break
+        k_lo, k = k, k * 1.25
+    cands = []
+    if k_hi is not None:
+        while k_hi - k_lo > rel_tol * k_hi:
+            mid = 0.5 * (k_lo + k_hi)
+            a, d = vertex_scan(loop, var, mid)
+            if a >= 0.0:
+                k_hi, d_hi = mid, d
+            else:
+                k_lo = mid
+        cands.append(destabilize(loop, var, d_hi, k_hi))
+    for sd in seeds:
+        cands.append(destabilize(loop, var, sd, float(np.max(np.abs(sd[var])))))
+    cands = [c for c in cands if c is not None]
+    return min(cands, key=lambda c: c.k) if cands else None
+
+
+@dataclass
+class MuSweep:
+    freqs: np.ndarray           #: rad/s
+    upper: np.ndarray
+    lower: np.ndarray           #: 0 where the search found no singular Delta
+    peak_upper: float
+    peak_freq: float            #: rad/s
+    k_certified: float          #: 1 / peak_upper
+    destabilizing: Destabilizing | None
+    seconds: float
+    x_peak: np.ndarray = field(repr=False, default=None)
+
+
+def _refine_peak(fun, w_lo: float, w_hi: float, xtol: float = 0.01):
+    """Maximize fun(w) over [w_lo, w_hi] (bounded golden section on log w)."""
+    r = minimize_scalar(lambda lw: -fun(math.exp(lw)), bounds=(math.log(w_lo), math.log(w_hi)), method="bounded",
+                        options={"xatol": xtol})
+    return math.exp(r.x), -r.fun
+
+
+def mu_sweep(loop: UncertainLoop, freqs: np.ndarray, rng: np.random.Generator, lower: bool = True,
+             tol: float = 1e-3) -> MuSweep:
+    t0 = time.perf_counter()
+    blocks = real_blocks(loop.sizes)
+    pr = MuProblem(blocks, tol=tol)
+    sols = []
+    for w in freqs:
+        sols.append(pr.upper(loop.m11(w), warm=sols[-1] if sols else None))
+    ups = np.array([u.value for u in sols])
+    i = int(np.argmax(ups))
+
+    def f(w):
+        return pr.upper(loop.m11(w), warm=sols[i]).value
+    w_pk, v_pk = float(freqs[i]), float(ups[i])
+    br = _neighbours(np.asarray(freqs, float), i)
+    if br is not None:
+        w_r, v_r = _refine_peak(f, *br)
+        if v_r > v_pk:
+            w_pk, v_pk = w_r, v_r
+    lows = np.zeros(len(freqs))
+    if lower:
+        for j, w in enumerate(freqs):
+            lows[j] = mu_lower(loop.m11(w), blocks, rng, upper=ups[j], n_starts=3).value
+    # a destabilizing delta: the frequency-domain lower bound at the peak, made marginal in the
+    # state space
+    lb = mu_lower(loop.m11(w_pk), blocks, rng, upper=v_pk, n_starts=6)
+    seeds = [] if lb.delta is None else [_deltas_from_matrix(lb.delta, loop.sizes)]
+    des = smallest_destabilizing(loop, np.ones(len(loop.sizes), bool), 1.0 / v_pk, seeds)
+    return MuSweep(np.asarray(freqs, float), ups, lows, float(v_pk), float(w_pk), 1.0 / float(v_pk), des,
+                   time.perf_counter() - t0)
+
+
+def _deltas_from_matrix(dlt: np.ndarray, sizes) -> np.ndarray:
+    offs = np.cumsum([0] + list(sizes))
+    return np.array([float(np.real(dlt[o, o])) for o in offs[:-1]])
+
+
+def peak_mu(loop: UncertainLoop, w_guess: float, w_lo: float, w_hi: float, tol: float = 1e-3) -> tuple[float, float]:
+    """(peak of the upper bound, its frequency) in [w_lo, w_hi], refined from w_guess."""
+    pr = MuProblem(real_blocks(loop.sizes), tol=tol)
+    state = {"warm": None}
+
+    def f(w):
+        up = pr.upper(loop.m11(w), warm=state["warm"])
+        state["warm"] = up
+        return up.value
+    v_g = f(w_guess)
+    if w_guess <= 0.0:
+        return v_g, w_guess
+    w, v = _refine_peak(f, w_lo, w_hi)
+    return (v, w) if v >= v_g else (v_g, w_guess)
+
+
+def mu_sensitivity(loop: UncertainLoop, sweep: MuSweep, sigma_c: float, eps: float = 0.5) -> tuple[np.ndarray, float]:
+    """(29) for each parameter; returns (Sen_j, Delta p_j)."""
+    dp = eps * sigma_c
+    w_lo, w_hi = max(sweep.peak_freq / 1.6, 1e-3), max(sweep.peak_freq * 1.6, 2e-3)
+    out = []
+    for j in range(len(loop.sizes)):
+        a = np.ones(len(loop.sizes))
+        a[j] = 1.0 + eps
+        v, _ = peak_mu(loop.scaled(a), sweep.peak_freq, w_lo, w_hi)
+        out.append((v - sweep.peak_upper) / dp)
+    return np.array(out), dp
+
+
+def eigen_sensitivity(loop: UncertainLoop, sigma_c: float, delta: float = 1.0) -> tuple[np.ndarray, float]:
+    """(26)-(27) for each parameter; returns (Sen_j, Delta p_j = delta sigma_c)."""
+    npar = len(loop.sizes)
+    lam0 = np.linalg.eigvals(loop.a_of(np.zeros(npar)))
+    dp = delta * sigma_c
+    out = []
+    for j in range(npar):
+        d = np.zeros(npar)
+        d[j] = delta
+        lam = np.linalg.eigvals(loop.a_of(d))
+        cost = np.abs(lam0[:, None] - lam[None, :])
+        r, c = linear_sum_assignment(cost)
+        out.append(float(np.mean(cost[r, c])) / dp)
+    return np.array(out), dp
+
+
+@dataclass
+class SkewedResult:
+    model: int
+    fixed: tuple[int, ...]           #: 1-based parameter numbers in Delta_f
+    varying: tuple[int, ...]
+    k_stable: float
+    k_stable_freq: float             #: rad/s where the certified size is smallest
+    destabilizing: Destabilizing | None
+    seconds: float
+
+    @property
+    def k_unstable(self) -> float | None:
+        return None if self.destabilizing is None else self.destabilizing.k
+
+
+def plain_grid(loop: UncertainLoop, freqs: np.ndarray, tol: float = 1e-3) -> list:
+    """The plain upper bound (``UpperBound``) at each grid frequency: the skewed bounds start there."""
+    pr = MuProblem(real_blocks(loop.sizes), tol=tol)
+    sols = []
+    for w in freqs:
+        sols.append(pr.upper(loop.m11(w), warm=sols[-1] if sols else None))
+    return sols
+
+
+def skewed_model(loop: UncertainLoop, model: int, fixed: tuple[int, ...], freqs: np.ndarray, plain: list,
+                 rng: np.random.Generator, tol: float = 1e-3) -> SkewedResult:
+    """Table 2 model ``model`` (``fixed``: 1-based numbers in Delta_f)."""
+    t0 = time.perf_counter()
+    npar = len(loop.sizes)
+    var = np.ones(npar, bool)
+    var[[i - 1 for i in fixed]] = False
+    blocks = real_blocks(loop.sizes)
+    pr = MuProblem(blocks, tol=tol)
+    ks = np.full(len(freqs), np.inf)
+    xs: dict[int, tuple] = {}
+
+    def k_at(j: int, k_check: float | None = None) -> float:
+        k, x = pr.skewed(loop.m11(freqs[j]), var, plain[j], k_check=k_check)
+        xs[j] = x
+        return k
+    # full bounds where plain mu is largest, then certify the others at the running minimum
+    order = np.argsort(-np.array([p.value for p in plain]))
+    for j in order[:3]:
+        ks[j] = k_at(j)
+    k_min = float(np.min(ks))
+    for j in order[3:]:
+        kj = k_at(j, k_check=k_min)
+        ks[j] = kj
+        if kj < k_min:
+            k_min = k_at(j)
+            ks[j] = k_min
+    j = int(np.argmin(ks))
+    state = {"warm": xs.get(j)}
+
+    def kf(w):
+        k, x = pr.skewed(loop.m11(w), var, plain[j], warm=state["warm"])
+        state["warm"] = x
+        return k
+    k_stable, w_st = float(ks[j]), float(freqs[j])
+    br = _neighbours(np.asarray(freqs, float), j)
+    if br is not None:
+        r = minimize_scalar(lambda lw: kf(math.exp(lw)), bounds=(math.log(br[0]), math.log(br[1])), method="bounded",
+                            options={"xatol": 0.01})
+        if r.fun < k_stable:
+            k_stable, w_st = float(r.fun), math.exp(r.x)
+    # a destabilizing delta: the frequency-domain skewed lower bound at that frequency, made
+    # marginal (and then just unstable) in the state space
+    lb = mu_lower(loop.m11(w_st), blocks, rng, upper=1.0 / k_stable, varying=var, n_starts=6)
+    seeds = [] if lb.delta is None else [_deltas_from_matrix(lb.delta, loop.sizes)]
+    des = smallest_destabilizing(loop, var, k_stable, seeds)
+    return SkewedResult(model, tuple(fixed), tuple(i + 1 for i in range(npar) if var[i]), k_stable, w_st, des,
+                        time.perf_counter() - t0)
