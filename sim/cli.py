@@ -312,12 +312,19 @@ def _cmd_analyze_margins(args: argparse.Namespace) -> int:
     from autopilot.control.loopshaping import LoopShaping
 
     af = load_airframe(args.airframe)
-    ms = design_margins(LoopShaping(af).designs)
-    doc = {"airframe": af.name, "channels": [m.as_dict() for m in ms]}
+    if args.controller in (None, "loopshaping"):
+        ms = design_margins(LoopShaping(af).designs)
+        what = "loop-shaping margins (paper §4.5; L = K(s) g/s^2 per channel of (17))"
+    else:
+        from sim.tiltarm_robust import channel_margins
+        ms = channel_margins(af, args.controller, lag=not args.no_lag)
+        what = (f"{args.controller} linearized at hover, loop-at-a-time at each wrench request"
+                + ("" if args.no_lag else " (motor lag on the wrench)"))
+    doc = {"airframe": af.name, "controller": args.controller or "loopshaping", "channels": [m.as_dict() for m in ms]}
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump(doc, fh, indent=2)
-    print(f"loop-shaping margins, {af.name} (paper §4.5; L = K(s) g/s^2 per channel of (17)):")
+    print(f"{what}, {af.name}:")
     print(f"  {'channel':<8}{'crossover (Hz)':>15}{'phase margin':>14}{'gain margin':>13}{'gain reduction':>16}  closed loop")
     for m in ms:
         gm = "inf" if m.gain_margin_db is None else f"{m.gain_margin_db:.2f} dB"
@@ -510,7 +517,13 @@ def build_parser() -> argparse.ArgumentParser:
                                          "the §4.5 loop-shaping design, and closed-loop stability.")
     p_am.add_argument("--airframe", default="tandem", help="airframe name or file (default: tandem)")
     p_am.add_argument("--json", metavar="FILE", help="also write {\"channels\": [...]} to FILE (gain_margin_db null = infinite)")
+    p_am.add_argument("--controller", default=None,
+                      help="loopshaping (default; the paper's design) or a static law of a fully actuated airframe "
+                           "linearized at hover (e.g. geometric for the tilt-arm)")
+    p_am.add_argument("--no-lag", action="store_true", help="with --controller: ideal actuators (no motor lag)")
     p_am.set_defaults(func=_cmd_analyze_margins)
+    from sim.analyze import register as register_analysis
+    register_analysis(an_sub)
 
     p_bench = sub.add_parser("bench", help="benchmarks", description="Benchmarks of the SITL.")
     b_sub = p_bench.add_subparsers(dest="what", required=True)

@@ -46,11 +46,34 @@ def loop_margins(name: str, num: np.ndarray, den: np.ndarray, w_min: float = 1e-
     """Margins of the loop num(s)/den(s) (polynomial coefficients, highest power first)."""
     num = np.atleast_1d(np.asarray(num, float))
     den = np.atleast_1d(np.asarray(den, float))
-    w = np.logspace(math.log10(w_min), math.log10(w_max), n)
 
     def resp(x):
         s = 1j * np.asarray(x, float)
         return np.polyval(num, s) / np.polyval(den, s)
+    return response_margins(name, resp, np.roots(np.polyadd(den, num)), w_min, w_max, n)
+
+
+def state_space_margins(name: str, a: np.ndarray, b: np.ndarray, k: np.ndarray, w_min: float = 1e-3,
+                        w_max: float = 1e3, n: int = 20001) -> Margins:
+    """Margins of L(s) = -k (sI - a)^-1 b (the loop broken at one input of x' = a x + b u,
+    u = k x), evaluated from the state space (no polynomial round-off); poles of a + b k."""
+    a, b, k = np.asarray(a, float), np.asarray(b, float).reshape(-1, 1), np.asarray(k, float).reshape(1, -1)
+    eye = np.eye(a.shape[0])
+
+    def resp(x):
+        ws = np.atleast_1d(np.asarray(x, float))
+        out = np.empty(ws.size, complex)
+        for o in range(0, ws.size, 1000):       # batched solves, a chunk at a time
+            s = 1j * ws[o:o + 1000]
+            sol = np.linalg.solve(s[:, None, None] * eye[None] - a[None], np.broadcast_to(b, (s.size,) + b.shape))
+            out[o:o + 1000] = -(k @ sol)[:, 0, 0]
+        return out if np.ndim(x) else out[0]
+    return response_margins(name, resp, np.linalg.eigvals(a + b @ k), w_min, w_max, n)
+
+
+def response_margins(name: str, resp, poles: np.ndarray, w_min: float, w_max: float, n: int) -> Margins:
+    """Margins from a frequency response resp(w) and the closed-loop poles."""
+    w = np.logspace(math.log10(w_min), math.log10(w_max), n)
     mag = np.abs(resp(w))
     logmag = np.log(mag)
     gc = [brentq(lambda x: math.log(abs(resp(x))), w[k], w[k + 1], xtol=1e-14)
@@ -66,7 +89,6 @@ def loop_margins(name: str, num: np.ndarray, den: np.ndarray, w_min: float = 1e-
            for k in np.nonzero((np.sign(lw.imag[:-1]) != np.sign(lw.imag[1:])) & (lw.real[:-1] < 0.0))[0]]
     upper = [1.0 / abs(resp(x)) for x in pcs if abs(resp(x)) < 1.0]
     lower = [1.0 / abs(resp(x)) for x in pcs if abs(resp(x)) > 1.0]
-    poles = np.roots(np.polyadd(den, num))
     return Margins(name, wc / (2.0 * math.pi), pm,
                    None if not upper else 20.0 * math.log10(min(upper)),
                    None if not lower else 20.0 * math.log10(max(lower)),

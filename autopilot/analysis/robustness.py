@@ -76,7 +76,8 @@ class Destabilizing:
     eig: complex                #: the closed-loop eigenvalue with the largest real part at delta (>= 0)
 
 
-def destabilize(loop: UncertainLoop, varying: np.ndarray, seed: np.ndarray, k_seed: float) -> Destabilizing | None:
+def destabilize(loop: UncertainLoop, varying: np.ndarray, seed: np.ndarray, k_seed: float,
+                k_max: float = math.inf) -> Destabilizing | None:
     """The smallest k (locally) for which some delta with |delta_f| <= 1 and |delta_v| <= k has a
     closed-loop eigenvalue with Re >= 0: SLSQP on (y, k), delta = (y_f, k y_v), |y| <= 1, from a
     seed delta (a frequency-domain lower bound's, nearly marginal), then pushed out along delta_v
@@ -98,7 +99,7 @@ def destabilize(loop: UncertainLoop, varying: np.ndarray, seed: np.ndarray, k_se
     try:
         r = minimize(lambda z: z[npar], z0, method="SLSQP",
                      constraints=[{"type": "ineq", "fun": alpha}],
-                     bounds=[(-1.0, 1.0)] * npar + [(0.0, 10.0 * max(k_seed, k0))],
+                     bounds=[(-1.0, 1.0)] * npar + [(0.0, min(10.0 * max(k_seed, k0), k_max))],
                      options={"maxiter": 100, "ftol": 1e-10})
         if np.all(np.isfinite(r.x)) and alpha(r.x) > -1e-6 and r.x[npar] <= k0 * 1.5:
             best = r.x
@@ -107,6 +108,8 @@ def destabilize(loop: UncertainLoop, varying: np.ndarray, seed: np.ndarray, k_se
     # push delta_v outwards (y fixed) until the closed loop is verifiably not stable
     y, k = best[:npar], best[npar]
     for step in range(200):
+        if k > k_max:
+            return None
         d = np.where(var, k * y, y)
         a, ev = spectral_abscissa(loop.a_of(d))
         if a >= 0.0:
@@ -136,19 +139,22 @@ def vertex_scan(loop: UncertainLoop, varying: np.ndarray, k: float, chunk: int =
     return best
 
 
-def smallest_destabilizing(loop: UncertainLoop, varying: np.ndarray, k_lo: float, seeds=(), rel_tol: float = 2e-3) -> Destabilizing | None:
+def smallest_destabilizing(loop: UncertainLoop, varying: np.ndarray, k_lo: float, seeds=(), rel_tol: float = 2e-3,
+                           k_max: float = math.inf) -> Destabilizing | None:
     """A destabilizing delta of small size: bisection on k for a destabilizing vertex (from k_lo,
     a certified size: nothing smaller destabilizes), then ``destabilize`` from that vertex and
     from the frequency-domain ``seeds``; the smallest verified one."""
     var = np.asarray(varying, bool)
     k_hi, d_hi = None, None
-    k = k_lo * 1.05
+    k = min(k_lo * 1.05, k_max)
     for _ in range(40):
         a, d = vertex_scan(loop, var, k)
         if a >= 0.0:
             k_hi, d_hi = k, d
             break
-        k_lo, k = k, k * 1.25
+        if k >= k_max:
+            break
+        k_lo, k = k, min(k * 1.25, k_max)
     cands = []
     if k_hi is not None:
         while k_hi - k_lo > rel_tol * k_hi:
@@ -158,9 +164,10 @@ def smallest_destabilizing(loop: UncertainLoop, varying: np.ndarray, k_lo: float
                 k_hi, d_hi = mid, d
             else:
                 k_lo = mid
-        cands.append(destabilize(loop, var, d_hi, k_hi))
+        cands.append(destabilize(loop, var, d_hi, k_hi, k_max))
     for sd in seeds:
-        cands.append(destabilize(loop, var, sd, float(np.max(np.abs(sd[var])))))
+        if float(np.max(np.abs(sd[var]))) < k_max:
+            cands.append(destabilize(loop, var, sd, float(np.max(np.abs(sd[var]))), k_max))
     cands = [c for c in cands if c is not None]
     return min(cands, key=lambda c: c.k) if cands else None
 
@@ -186,7 +193,9 @@ def _refine_peak(fun, w_lo: float, w_hi: float, xtol: float = 0.01):
 
 
 def mu_sweep(loop: UncertainLoop, freqs: np.ndarray, rng: np.random.Generator, lower: bool = True,
-             tol: float = 1e-3) -> MuSweep:
+             tol: float = 1e-3, k_max: float = math.inf) -> MuSweep:
+    """``k_max``: the largest size that still means a physical parameter set (1/sigma for
+    p = p_bar (1 + sigma delta) > 0): no destabilizing delta is sought beyond it."""
     t0 = time.perf_counter()
     blocks = real_blocks(loop.sizes)
     pr = MuProblem(blocks, tol=tol)
@@ -210,10 +219,13 @@ def mu_sweep(loop: UncertainLoop, freqs: np.ndarray, rng: np.random.Generator, l
             lows[j] = mu_lower(loop.m11(w), blocks, rng, upper=ups[j], n_starts=3).value
     # a destabilizing delta: the frequency-domain lower bound at the peak, made marginal in the
     # state space
-    lb = mu_lower(loop.m11(w_pk), blocks, rng, upper=v_pk, n_starts=6)
-    seeds = [] if lb.delta is None else [_deltas_from_matrix(lb.delta, loop.sizes)]
-    des = smallest_destabilizing(loop, np.ones(len(loop.sizes), bool), 1.0 / v_pk, seeds)
-    return MuSweep(np.asarray(freqs, float), ups, lows, float(v_pk), float(w_pk), 1.0 / float(v_pk), des,
+    des = None
+    if v_pk > 0.0 and 1.0 / v_pk < k_max:
+        lb = mu_lower(loop.m11(w_pk), blocks, rng, upper=v_pk, n_starts=6)
+        seeds = [] if lb.delta is None else [_deltas_from_matrix(lb.delta, loop.sizes)]
+        des = smallest_destabilizing(loop, np.ones(len(loop.sizes), bool), 1.0 / v_pk, seeds, k_max=k_max)
+    return MuSweep(np.asarray(freqs, float), ups, lows, float(v_pk), float(w_pk),
+                   1.0 / float(v_pk) if v_pk > 0.0 else math.inf, des,
                    time.perf_counter() - t0)
 
 
