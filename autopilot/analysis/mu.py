@@ -352,8 +352,9 @@ class MuProblem:
         if ws is not None and ws[1] < st[1]:        # the warm start only where it is better
             st = ws
         lam, x = _gevp_centers(a, b, sc, st[0], st[1], self.gamma, self.tol)
-        d = t[:, None] * sc.d(x) * t[None, :]
-        g = t[:, None] * sc.g(x) * t[None, :] * s
+        with np.errstate(over="ignore", invalid="ignore"):    # mu ~ 0: the balancing may be extreme
+            d = t[:, None] * sc.d(x) * t[None, :]
+            g = t[:, None] * sc.g(x) * t[None, :] * s
         return UpperBound(s * math.sqrt(max(lam, 0.0)) * (1.0 + 1e-9), d, g, x)
 
     def skewed(self, m, varying, plain: "UpperBound", warm=None,

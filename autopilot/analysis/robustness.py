@@ -224,6 +224,12 @@ def mu_sweep(loop: UncertainLoop, freqs: np.ndarray, rng: np.random.Generator, l
         lb = mu_lower(loop.m11(w_pk), blocks, rng, upper=v_pk, n_starts=6)
         seeds = [] if lb.delta is None else [_deltas_from_matrix(lb.delta, loop.sizes)]
         des = smallest_destabilizing(loop, np.ones(len(loop.sizes), bool), 1.0 / v_pk, seeds, k_max=k_max)
+        if des is not None:
+            # certify the crossing frequency of the delta found as well (the grid may miss it)
+            w_c = abs(des.eig.imag)
+            v_c = pr.upper(loop.m11(w_c), warm=sols[i]).value
+            if v_c > v_pk:
+                w_pk, v_pk = w_c, v_c
     return MuSweep(np.asarray(freqs, float), ups, lows, float(v_pk), float(w_pk),
                    1.0 / float(v_pk) if v_pk > 0.0 else math.inf, des,
                    time.perf_counter() - t0)
@@ -333,8 +339,12 @@ def skewed_model(loop: UncertainLoop, model: int, fixed: tuple[int, ...], freqs:
     j = int(np.argmin(ks))
     state = {"warm": xs.get(j)}
 
+    plain_pr = MuProblem(blocks, tol=tol)
+
     def kf(w):
-        k, x = pr.skewed(loop.m11(w), var, plain[j], warm=state["warm"])
+        m = loop.m11(w)
+        up = plain_pr.upper(m, warm=plain[j])          # the start must certify k = 1 at this very w
+        k, x = pr.skewed(m, var, up, warm=state["warm"])
         state["warm"] = x
         return k
     k_stable, w_st = float(ks[j]), float(freqs[j])
@@ -349,5 +359,12 @@ def skewed_model(loop: UncertainLoop, model: int, fixed: tuple[int, ...], freqs:
     lb = mu_lower(loop.m11(w_st), blocks, rng, upper=1.0 / k_stable, varying=var, n_starts=6)
     seeds = [] if lb.delta is None else [_deltas_from_matrix(lb.delta, loop.sizes)]
     des = smallest_destabilizing(loop, var, k_stable, seeds)
+    if des is not None:
+        # the crossing frequency of the delta found must be certified too: a grid can step over
+        # it (at w_c a singular Delta of size k_unstable exists, so there k* <= k_unstable)
+        w_c = abs(des.eig.imag)
+        k_c = kf(w_c)
+        if k_c < k_stable:
+            k_stable, w_st = k_c, w_c
     return SkewedResult(model, tuple(fixed), tuple(i + 1 for i in range(npar) if var[i]), k_stable, w_st, des,
                         time.perf_counter() - t0)

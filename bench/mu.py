@@ -1,0 +1,69 @@
+"""Benchmark of the mu toolkit (issue 6).
+
+1. ``tiltsitl analyze skewed --models paper`` end to end (the acceptance budget: <= 60 s on this
+   2-core machine), five runs, median and range.
+2. One D-G upper bound (the paper's 19 x 19 M11 at 4.4 rad/s, method of centers) with one BLAS
+   thread, against the same solve with the library's default threads (the baseline, measured in
+   the same run): the reason the analysis pins BLAS to one thread.
+
+    python bench/mu.py [--runs 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+
+
+def skewed_once() -> float:
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "sim.cli", "analyze", "skewed", "--models", "paper"], cwd=ROOT, check=True,
+                   stdout=subprocess.DEVNULL, env=dict(os.environ, PYTHONPATH=ROOT))
+    return time.perf_counter() - t0
+
+
+def gevp_times(reps: int = 5) -> tuple[float, float]:
+    sys.path.insert(0, ROOT)
+    from threadpoolctl import threadpool_limits
+
+    from autopilot.analysis.mu import MuProblem, real_blocks
+    from autopilot.analysis.uncertain import UncertainTandem
+    from params import load_airframe
+
+    loop = UncertainTandem.from_airframe(load_airframe("tandem")).loop()
+    m = loop.m11(4.4)
+    pr = MuProblem(real_blocks(loop.sizes), tol=1e-3)
+
+    def once():
+        t0 = time.perf_counter()
+        pr.upper(m)
+        return time.perf_counter() - t0
+    with threadpool_limits(1):
+        one = statistics.median(once() for _ in range(reps))
+    many = statistics.median(once() for _ in range(reps))
+    return one, many
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--runs", type=int, default=5, help="skewed runs (default 5)")
+    args = ap.parse_args()
+    one, many = gevp_times()
+    print(f"one D-G upper bound (19 x 19, method of centers): {one:.3f} s with 1 BLAS thread, "
+          f"{many:.3f} s with the default threads (baseline): {many / one:.1f}x")
+    times = [skewed_once() for _ in range(args.runs)]
+    med = statistics.median(times)
+    print(f"tiltsitl analyze skewed --models paper: median {med:.1f} s over {args.runs} runs "
+          f"(range {min(times):.1f}-{max(times):.1f} s); budget 60 s: {med / 60.0:.2f} of it")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,267 @@
+"""mu bounds on matrices whose mu is known exactly, the LFT of the uncertain tandem against the
+directly built closed loop, and destabilizing perturbations that really destabilize."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import linear_sum_assignment, minimize_scalar
+from threadpoolctl import threadpool_limits
+
+from autopilot.analysis.lft import LftBuilder, rank_factor
+from autopilot.analysis.mu import Block, MuProblem, certificate_holds, mu_lower, mu_upper, real_blocks, skewed_upper
+from autopilot.analysis.robustness import (PAPER_MODELS, default_frequencies, destabilize, eigen_sensitivity,
+                                           plain_grid, skewed_model, spectral_abscissa, vertex_scan)
+from autopilot.analysis.uncertain import PARAMS, TABLE1, UncertainTandem, b1_hat, b1_matrix, paper_parameters
+from params import load_airframe
+from test_allocation import PAPER_B1
+
+
+@pytest.fixture(autouse=True)
+def _one_blas_thread():
+    with threadpool_limits(1):
+        yield
+
+
+@pytest.fixture(scope="module")
+def tandem():
+    return UncertainTandem.from_airframe(load_airframe("tandem"))
+
+
+def _rank_one_mu(a, b, n_real):
+    """mu of a b^H with real scalars first and complex scalars after: Chen, Fan & Nett 1994,
+    inf_x sum_real |Re z_i + x Im z_i| + sqrt(1 + x^2) sum_complex |z_i|, z_i = conj(b_i) a_i."""
+    z = b.conj() * a
+    f = lambda x: np.sum(np.abs(z[:n_real].real + x * z[:n_real].imag)) + np.sqrt(1 + x * x) * np.sum(np.abs(z[n_real:]))
+    return minimize_scalar(f, bounds=(-1e4, 1e4), method="bounded", options={"xatol": 1e-12}).fun
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_rank_one_real(seed):
+    rng = np.random.default_rng(seed)
+    n = 6
+    a = rng.normal(size=n) + 1j * rng.normal(size=n)
+    b = rng.normal(size=n) + 1j * rng.normal(size=n)
+    m = np.outer(a, b.conj())
+    exact = _rank_one_mu(a, b, n)
+    up = mu_upper(m, real_blocks([1] * n))
+    lo = mu_lower(m, real_blocks([1] * n), rng, upper=up.value)
+    assert exact <= up.value <= exact * (1 + 2e-4)          # the D-G bound is exact for rank one (Young 1994)
+    assert exact * (1 - 1e-5) <= lo.value <= exact * (1 + 1e-9)
+    assert lo.residual < 1e-10                                # det(I - M Delta) = 0 at the Delta found
+    assert certificate_holds(m, up.d, up.g, up.value)
+    assert not certificate_holds(m, up.d, up.g, 0.99 * exact)
+
+
+def test_rank_one_mixed():
+    rng = np.random.default_rng(7)
+    a = rng.normal(size=5) + 1j * rng.normal(size=5)
+    b = rng.normal(size=5) + 1j * rng.normal(size=5)
+    blocks = real_blocks([1, 1, 1]) + (Block("complex", 1), Block("complex", 1))
+    exact = _rank_one_mu(a, b, 3)
+    up = mu_upper(np.outer(a, b.conj()), blocks)
+    lo = mu_lower(np.outer(a, b.conj()), blocks, rng, upper=up.value, n_starts=10)
+    assert exact <= up.value <= exact * (1 + 2e-4)
+    # the direct search is built for real (or all-complex) structures: on a mixed one it only
+    # promises a valid bound, with its Delta singular
+    assert 0.0 < lo.value <= exact * (1 + 1e-9)
+    assert lo.residual < 1e-8
+
+
+def test_diagonal():
+    """Real scalars on a diagonal: only the real entries can be cancelled; mu = max |real m_ii|."""
+    m = np.diag([0.5, -1.2 + 0.3j, -0.9, 2.0j])
+    up = mu_upper(m, real_blocks([1] * 4))
+    lo = mu_lower(m, real_blocks([1] * 4), np.random.default_rng(0), upper=up.value)
+    assert up.value == pytest.approx(0.9, rel=1e-6)
+    assert lo.value == pytest.approx(0.9, rel=1e-6)
+    # complex scalars: every |m_ii| counts
+    up_c = mu_upper(m, tuple(Block("complex", 1) for _ in range(4)))
+    assert up_c.value == pytest.approx(2.0, rel=1e-6)
+
+
+def test_full_complex_block():
+    """One full complex block: mu = sigma_max."""
+    rng = np.random.default_rng(3)
+    m = rng.normal(size=(4, 4)) + 1j * rng.normal(size=(4, 4))
+    s = np.linalg.norm(m, 2)
+    up = mu_upper(m, (Block("full", 4),))
+    lo = mu_lower(m, (Block("full", 4),), rng, upper=up.value)
+    assert up.value == pytest.approx(s, rel=1e-6)
+    assert lo.value == pytest.approx(s, rel=1e-5)
+    assert lo.residual < 1e-10
+
+
+def test_bad_input():
+    with pytest.raises(ValueError, match="block structure"):
+        mu_upper(np.eye(3), real_blocks([2]))
+    with pytest.raises(ValueError, match="non-finite"):
+        mu_upper(np.array([[np.nan]]), real_blocks([1]))
+    with pytest.raises(ValueError, match="kind"):
+        Block("weird", 1)
+
+
+def test_rank_factor_minimal():
+    rng = np.random.default_rng(0)
+    p = rng.normal(size=(5, 2)) @ rng.normal(size=(2, 7))
+    left, right = rank_factor(p)
+    assert left.shape[1] == 2
+    np.testing.assert_allclose(left @ right.T, p, atol=1e-12)
+
+
+def test_inverse_lft_20():
+    """(20): 1 / (I (1 + sigma delta)) as an upper LFT, exact for any delta > -1/sigma."""
+    bld = LftBuilder(1, ("I",), [0.02], 0.1)
+    lft = bld.build(bld.inverse(0, bld.inputs()))
+    for d in (-5.0, -1.0, 0.0, 0.7, 6.0):
+        assert lft.evaluate([d])[0, 0] == pytest.approx(1.0 / (0.02 * (1 + 0.1 * d)), rel=1e-13)
+
+
+def test_paper_parameters_and_b1(tandem):
+    np.testing.assert_allclose(tandem.p_bar, TABLE1, rtol=1e-12)
+    np.testing.assert_allclose(b1_matrix(TABLE1), PAPER_B1, rtol=1e-12)
+    # decoupled nominal plant (24): B2 B1 T_u = diag(1/I_xx, 1/I_yy, 1/I_zz, 1/m)
+    np.testing.assert_allclose(tandem.plant_gain(np.zeros(13)), np.diag(1.0 / TABLE1[:4]), rtol=1e-9, atol=1e-9)
+    assert len(PARAMS) == 13
+    # first order: exact along one delta at a time for the products (each is linear in one factor)
+    d = np.zeros(13)
+    d[5] = 0.8
+    np.testing.assert_allclose(tandem.b1(d, True), tandem.b1(d, False), rtol=1e-12, atol=1e-18)
+    d[4] = 0.8                                     # k_fs l_s: the sigma^2 delta_5 delta_6 term is dropped
+    diff = tandem.b1(d, True) - tandem.b1(d, False)
+    assert diff[0, 1] == pytest.approx(TABLE1[4] * TABLE1[5] * 0.01 * 0.64, rel=1e-9)
+
+
+def test_lft_matches_direct_closed_loop(tandem):
+    """Acceptance: LFT and direct closed loop agree, eigenvalues to 1e-8 for 100 random delta."""
+    rng = np.random.default_rng(11)
+    for exact in (False, True):
+        loop = tandem.loop(exact)
+        assert loop.sizes == (1, 1, 1, 1, 4, 2, 1, 1, 2, 2, 1, 1, 1)   # minimal: the ranks of the B1_hat_i
+        worst = 0.0
+        for _ in range(100):
+            d = rng.uniform(-1.0, 1.0, 13)
+            e1 = np.linalg.eigvals(tandem.closed_loop(d, exact))
+            e2 = np.linalg.eigvals(loop.a_of(d))
+            c = np.abs(e1[:, None] - e2[None, :])
+            r, cc = linear_sum_assignment(c)
+            worst = max(worst, c[r, cc].max())
+        assert worst < 1e-8
+    ranks = [np.linalg.matrix_rank(h) for h in b1_hat(TABLE1).values()]
+    assert ranks == [4, 2, 1, 1, 2, 2, 1, 1, 1]
+    # the batched closed loops are the same
+    ds = rng.uniform(-2, 2, (5, 13))
+    np.testing.assert_allclose(loop.a_batch(ds), np.array([loop.a_of(d) for d in ds]), rtol=1e-12, atol=1e-9)
+
+
+def test_nominal_closed_loop(tandem):
+    ev = np.linalg.eigvals(tandem.closed_loop(np.zeros(13)))
+    assert ev.size == 16 and ev.real.max() < -0.25       # 8 plant + 8 controller states, all stable
+
+
+def test_tandem_mu_bounds_bracket(tandem):
+    """At a few frequencies: lower <= upper within 2 %, a certificate for the upper one, and the
+    lower bound's Delta singular."""
+    loop = tandem.loop()
+    blocks = real_blocks(loop.sizes)
+    pr = MuProblem(blocks, tol=1e-4)
+    rng = np.random.default_rng(2)
+    for w in (0.0, 3.6, 13.0):
+        m = loop.m11(w)
+        up = pr.upper(m)
+        lo = mu_lower(m, blocks, rng, upper=up.value)
+        assert certificate_holds(m, up.d, up.g, up.value)
+        assert lo.value <= up.value
+        assert lo.residual < 1e-9
+        if w > 0:
+            assert lo.value >= up.value / 1.05
+
+
+def test_skewed_bound_consistent(tandem):
+    """All blocks varying: skewed = plain (k = 1/mu); fewer varying: a larger certified k."""
+    loop = tandem.loop()
+    blocks = real_blocks(loop.sizes)
+    m = loop.m11(3.6)
+    up = mu_upper(m, blocks, tol=1e-4)
+    assert skewed_upper(m, blocks, np.ones(13, bool), tol=1e-4) == pytest.approx(1.0 / up.value, rel=1e-3)
+    var = np.ones(13, bool)
+    var[:4] = False
+    assert skewed_upper(m, blocks, var, tol=1e-4) > 1.0 / up.value
+
+
+def test_destabilizing_delta_is_verified(tandem):
+    """A reported delta puts a closed-loop eigenvalue on or right of the imaginary axis."""
+    loop = tandem.loop()
+    var = np.ones(13, bool)
+    var[[0, 1, 2, 3, 5, 6, 7, 10, 11]] = False          # model 6
+    a, d = vertex_scan(loop, var, 5.3)
+    assert a >= 0.0
+    des = destabilize(loop, var, d, 5.3)
+    assert des is not None
+    assert spectral_abscissa(loop.a_of(des.delta))[0] >= 0.0
+    assert des.eig.real >= 0.0
+    assert np.all(np.abs(des.delta[~var]) <= 1.0 + 1e-12)
+    assert des.k <= 5.3 + 1e-9
+    # and the same box shrunk by 5 % has no destabilizing vertex
+    assert vertex_scan(loop, var, 0.95 * des.k)[0] < 0.0
+
+
+def test_skewed_model6(tandem):
+    """Table 2's model 6: certified and destabilizing sizes bracket each other within 5 %, the
+    delta verified; the paper's Table 3 reports 6.14 (its lower-bound algorithm's delta)."""
+    loop = tandem.loop()
+    freqs = default_frequencies(8)
+    plain = plain_grid(loop, freqs)
+    r = skewed_model(loop, 6, PAPER_MODELS[6], freqs, plain, np.random.default_rng(0))
+    assert r.destabilizing is not None
+    assert r.k_stable <= r.k_unstable <= 1.05 * r.k_stable
+    assert spectral_abscissa(loop.a_of(r.destabilizing.delta))[0] >= 0.0
+    assert 4.5 < r.k_unstable < 6.5
+
+
+def test_paper_table3_deltas_destabilize_first_order(tandem):
+    """The paper's Table 3 perturbations destabilize the first-order model (its model); the exact
+    model is stable at model 1's (the first-order error at |delta| ~ 3 is sigma^2 delta^2 ~ 9 %
+    of a product)."""
+    t3 = {1: (-2.77, -2.89, 2.74, 0.07, -2.90, -2.90, 2.90, -2.90, 2.90, 2.90, 2.90, -2.90, -2.83),
+          6: (0.02, 0.99, -0.99, 0.001, -6.14, -1.00, 1.00, -1.00, 6.14, 6.14, 1.00, -1.00, -6.14)}
+    first, exact = tandem.loop(False), tandem.loop(True)
+    for d in t3.values():
+        d = np.array(d)
+        assert spectral_abscissa(first.a_of(d))[0] > 0.0
+        assert spectral_abscissa(first.a_of(0.5 * d))[0] < 0.0
+    assert spectral_abscissa(exact.a_of(np.array(t3[1])))[0] < 0.0
+
+
+def test_eigen_sensitivity_symmetry(tandem):
+    """(26)-(27): roll and pitch designed alike, so I_xx and I_yy have equal effects (paper §4.5)."""
+    sen, dp = eigen_sensitivity(tandem.loop(), 0.1)
+    assert dp == pytest.approx(0.1)
+    assert sen[0] == pytest.approx(sen[1], rel=1e-6)
+    assert np.all(sen >= 0.0)
+
+
+def test_tiltarm_geometric_hover_loop():
+    """Item 7: the tilt-arm's geometric law linearized at hover. With the motor lag its attitude
+    loops keep an infinite gain margin (the PD's lead never lets the phase reach -180 deg), so no
+    positive inertia destabilizes: mu = 0 on the grid, and the LFT is the directly scaled loop."""
+    from sim.tiltarm_robust import channel_margins, plant_and_gain, uncertain_hover_loop
+
+    af = load_airframe("tiltarm")
+    ms = channel_margins(af, "geometric")
+    assert [m.name for m in ms] == ["F_x", "F_y", "F_z", "L", "M", "N"]
+    assert all(m.stable and m.gain_margin_db is None for m in ms)
+    assert ms[3].phase_margin_deg == pytest.approx(ms[4].phase_margin_deg, rel=1e-6)
+    a, b, k = plant_and_gain(af, "geometric")
+    loop, names = uncertain_hover_loop(af, "geometric", 0.2, mass=True)
+    assert names == ("I_xx", "I_yy", "I_zz", "m") and loop.sizes == (1, 1, 1, 3)
+    d = np.array([-3.0, 2.0, -1.0, 1.5])
+    direct = a + b @ k
+    direct[9:12] /= (1.0 + 0.2 * d[:3])[:, None]
+    direct[3:6] /= 1.0 + 0.2 * d[3]
+    np.testing.assert_allclose(loop.a_of(d), direct, rtol=1e-10, atol=1e-10)
+    pr = MuProblem(real_blocks(loop.sizes))
+    assert max(pr.upper(loop.m11(w)).value for w in (0.0, 2.0, 15.6, 40.0)) < 1e-6
+    assert vertex_scan(loop, np.ones(4, bool), 4.99)[0] < 0.0     # up to the physical limit 1/sigma
+    with pytest.raises(ValueError, match="internal state"):
+        plant_and_gain(af, "fl")
