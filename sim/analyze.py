@@ -26,7 +26,7 @@ PAPER_MU_TOP6 = (5, 6, 7, 8, 9, 12)
 
 def _single_thread():
     """BLAS threads off: the analysis multiplies thousands of 19 x 19 matrices, where OpenBLAS's
-    thread hand-off costs ~14x the work on this 2-core machine (measured: 0.15 s vs 2.0 s)."""
+    thread hand-offs cost more than the work on this 2-core machine (bench/mu.py measures the ratio)."""
     from threadpoolctl import threadpool_limits
     return threadpool_limits(1)
 
@@ -247,19 +247,26 @@ def cmd_sensitivity(args) -> int:
 # ---------------------------------------------------------------------------------------------
 
 
+def _tandem_loop(airframe: str, sigma: float, exact: bool):
+    from autopilot.analysis.uncertain import UncertainTandem
+    return UncertainTandem.from_airframe(load_airframe(airframe), sigma_c=sigma).loop(exact)
+
+
+def _plain_worker(job):
+    """The plain upper bound on a chunk of the grid, in a worker process."""
+    airframe, sigma, exact, freqs = job
+    from autopilot.analysis.robustness import plain_grid
+    with _single_thread():
+        return plain_grid(_tandem_loop(airframe, sigma, exact), np.asarray(freqs))
+
+
 def _skewed_worker(job):
     """One Table 2 model in a worker process (single-threaded BLAS)."""
-    airframe, sigma, exact, points, model, fixed, seed = job
-    from autopilot.analysis.robustness import default_frequencies, plain_grid, skewed_model
-    from autopilot.analysis.uncertain import UncertainTandem
+    airframe, sigma, exact, freqs, plain, model, fixed, seed = job
+    from autopilot.analysis.robustness import skewed_model
     with _single_thread():
-        lp = UncertainTandem.from_airframe(load_airframe(airframe), sigma_c=sigma).loop(exact)
-        freqs = default_frequencies(points)
-        t0 = time.perf_counter()
-        plain = plain_grid(lp, freqs)
-        t_plain = time.perf_counter() - t0
-        r = skewed_model(lp, model, fixed, freqs, plain, np.random.default_rng([seed, model]))
-    return r, t_plain
+        lp = _tandem_loop(airframe, sigma, exact)
+        return skewed_model(lp, model, fixed, np.asarray(freqs), plain, np.random.default_rng([seed, model]))
 
 
 def cmd_skewed(args) -> int:
@@ -270,17 +277,24 @@ def cmd_skewed(args) -> int:
     args.sigma = args.sigma or 0.1
     if not _is_tandem(load_airframe(args.airframe)):
         raise SystemExit(f"skewed: Table 2's models are the tandem's 13 parameters; {args.airframe!r} is not a tandem")
+    from autopilot.analysis.robustness import default_frequencies
+
     t0 = time.perf_counter()
-    jobs = [(args.airframe, args.sigma, args.exact, args.points, m, f, args.seed) for m, f in PAPER_MODELS.items()]
-    # the plain bound on the grid is shared by the models; each worker computes it for its own
-    # (cheaper than shipping it: ~1.5 s) -- two workers, one per core
-    workers = max(1, min(args.jobs, len(jobs)))
-    if workers == 1:
-        outs = [_skewed_worker(j) for j in jobs]
-    else:
-        with ProcessPoolExecutor(max_workers=workers) as ex:
-            outs = list(ex.map(_skewed_worker, jobs))
+    freqs = default_frequencies(args.points)
+    workers = max(1, args.jobs)
+    # 1. the plain bound on the grid (shared by the six models), the grid split among the workers;
+    # 2. the models, one job each
+    chunks = [c for c in np.array_split(freqs, workers) if len(c)]
+    pjobs = [(args.airframe, args.sigma, args.exact, c.tolist()) for c in chunks]
+    with ProcessPoolExecutor(max_workers=workers) as ex:
+        parts = list(ex.map(_plain_worker, pjobs))
+        plain = [p for part in parts for p in part]
+        t_plain = time.perf_counter() - t0
+        jobs = [(args.airframe, args.sigma, args.exact, freqs.tolist(), plain, m, f, args.seed)
+                for m, f in PAPER_MODELS.items()]
+        results = list(ex.map(_skewed_worker, jobs))
     total = time.perf_counter() - t0
+    outs = [(r, 0.0) for r in results]
     rows = []
     form = "exact" if args.exact else "first-order (Remark R1)"
     print(f"skewed mu, Table 2 models, {form} model, sigma_c = {args.sigma:g}: Delta_f within +-1, Delta_v of size k")
@@ -305,7 +319,8 @@ def cmd_skewed(args) -> int:
     bad = [row["model"] for row in rows if not row["verified"]]
     print(f"all {len(rows)} destabilizing deltas verified (Re lambda >= 0)" if not bad
           else f"NOT verified for models {bad}")
-    print(f"total {total:.1f} s ({workers} worker process{'es' if workers > 1 else ''})")
+    print(f"total {total:.1f} s ({workers} worker process{'es' if workers > 1 else ''}; the plain bound on the "
+          f"{len(freqs)}-point grid {t_plain:.1f} s, shared)")
     _write_json(args.json, {"form": form, "sigma_c": args.sigma, "models": rows, "seconds": total})
     if args.plot:
         plt = _figure()
