@@ -1,0 +1,74 @@
+"""``tiltsitl analyze uncertain-model | mu | skewed``: the JSON documents the issue specifies, the
+verified deltas, and clear refusals of bad input."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from autopilot.analysis.uncertain import UncertainTandem
+from params import load_airframe
+
+
+def _run(*args, timeout=600):
+    return subprocess.run([sys.executable, "-m", "sim.cli", "analyze", *args], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def test_uncertain_model_json(tmp_path):
+    out = tmp_path / "um.json"
+    r = _run("uncertain-model", "--samples", "100", "--json", str(out))
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(out.read_text())
+    assert [p["name"] for p in doc["parameters"]][:4] == ["I_xx", "I_yy", "I_zz", "m"]
+    for form in doc["forms"]:
+        assert form["n_channels"] == 19
+        assert form["max_eig_diff"] < 1e-8                  # acceptance: LFT vs direct, 100 random delta
+
+
+def test_skewed_json_every_delta_destabilizes(tmp_path):
+    """Acceptance: the six models with both bounds, a verified delta each, the run time."""
+    out = tmp_path / "sk.json"
+    r = _run("skewed", "--models", "paper", "--json", str(out))
+    assert r.returncode == 0, r.stdout + r.stderr
+    doc = json.loads(out.read_text())
+    assert [m["model"] for m in doc["models"]] == [1, 2, 3, 4, 5, 6]
+    loop = UncertainTandem.from_airframe(load_airframe("tandem")).loop(False)
+    for m in doc["models"]:
+        assert set(m) >= {"model", "fixed", "varying", "k_stable", "k_unstable", "delta", "eig_at_delta", "seconds"}
+        assert len(m["delta"]) == 13
+        assert m["k_stable"] <= m["k_unstable"] <= 1.06 * m["k_stable"]
+        d = np.array(m["delta"])
+        fixed = np.array(m["fixed"], int) - 1
+        assert np.all(np.abs(d[fixed]) <= 1.0 + 1e-12)
+        ev = np.linalg.eigvals(loop.a_of(d))
+        assert ev.real.max() >= 0.0                          # re-verified here, from the JSON alone
+        assert m["eig_at_delta"][0] >= 0.0
+    ks = [m["k_unstable"] for m in doc["models"]]
+    assert ks[0] < ks[3] < ks[4] < ks[5]                     # fixing parameters buys tolerance
+    assert "verified" in r.stdout
+
+
+def test_mu_tiltarm_json(tmp_path):
+    out = tmp_path / "mu.json"
+    r = _run("mu", "--airframe", "tiltarm", "--points", "6", "--no-lower", "--json", str(out))
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(out.read_text())
+    assert doc["parameters"] == ["I_xx", "I_yy", "I_zz"] and doc["sigma_c"] == pytest.approx(0.2)
+    assert doc["peak_upper"] < 1e-6 and doc["k_unstable"] is None
+    assert "no destabilizing delta" in r.stdout
+
+
+@pytest.mark.parametrize("args, message", [
+    (("mu", "--sigma", "1.5"), "sigma must be in (0, 1)"),
+    (("skewed", "--models", "mine"), "only 'paper'"),
+    (("skewed", "--airframe", "tiltarm"), "not a tandem"),
+])
+def test_bad_input(args, message):
+    r = _run(*args, timeout=120)
+    assert r.returncode != 0
+    assert message in r.stderr + r.stdout
