@@ -11,7 +11,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import time
 from concurrent.futures import ProcessPoolExecutor
 
@@ -232,7 +231,7 @@ def cmd_sensitivity(args) -> int:
         fig, axes = plt.subplots(1, 2, figsize=(11, 4))
         lab = [f"d{i + 1}\n{n}" for i, n in enumerate(names)]
         axes[0].bar(lab, sen_eig, color="tab:blue")
-        axes[0].set_title(f"closed-loop eigenvalue sensitivity (26), delta_j = 1")
+        axes[0].set_title("closed-loop eigenvalue sensitivity (26), delta_j = 1")
         axes[1].bar(lab, sen_mu, color="tab:orange")
         axes[1].set_title(f"mu sensitivity (29), eps = {args.eps:g}")
         for ax in axes:

@@ -12,7 +12,7 @@ from autopilot.analysis.lft import LftBuilder, rank_factor
 from autopilot.analysis.mu import Block, MuProblem, certificate_holds, mu_lower, mu_upper, real_blocks, skewed_upper
 from autopilot.analysis.robustness import (PAPER_MODELS, default_frequencies, destabilize, eigen_sensitivity,
                                            plain_grid, skewed_model, spectral_abscissa, vertex_scan)
-from autopilot.analysis.uncertain import PARAMS, TABLE1, UncertainTandem, b1_hat, b1_matrix, paper_parameters
+from autopilot.analysis.uncertain import PARAMS, TABLE1, UncertainTandem, b1_hat, b1_matrix
 from params import load_airframe
 from test_allocation import PAPER_B1
 

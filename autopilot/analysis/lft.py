@@ -27,6 +27,19 @@ from dataclasses import dataclass
 import numpy as np
 
 
+def delta_matrix(sizes, delta) -> np.ndarray:
+    """Delta = diag(delta_1 I_q1, ..., delta_k I_qk)."""
+    delta = np.asarray(delta, float)
+    if delta.shape != (len(sizes),):
+        raise ValueError(f"need {len(sizes)} perturbations, got shape {delta.shape}")
+    return np.diag(np.repeat(delta, sizes))
+
+
+def upper_star(m11, m12, m21, m22, d: np.ndarray) -> np.ndarray:
+    """F_u(M, Delta) = M22 + M21 Delta (I - M11 Delta)^-1 M12."""
+    return m22 + m21 @ d @ np.linalg.solve(np.eye(m11.shape[0]) - m11 @ d, m12)
+
+
 @dataclass(frozen=True)
 class StaticLft:
     """y = F_u(S, Delta) u with Delta = diag(delta_i I_{sizes[i]}) over ``params`` (names)."""
@@ -38,17 +51,9 @@ class StaticLft:
     params: tuple[str, ...]
     sizes: tuple[int, ...]
 
-    def delta_matrix(self, delta) -> np.ndarray:
-        delta = np.asarray(delta, float)
-        if delta.shape != (len(self.sizes),):
-            raise ValueError(f"need {len(self.sizes)} perturbations, got shape {delta.shape}")
-        return np.diag(np.repeat(delta, self.sizes))
-
     def evaluate(self, delta) -> np.ndarray:
         """G(delta) = S22 + S21 Delta (I - S11 Delta)^-1 S12."""
-        d = self.delta_matrix(delta)
-        n = self.s11.shape[0]
-        return self.s22 + self.s21 @ d @ np.linalg.solve(np.eye(n) - self.s11 @ d, self.s12)
+        return upper_star(self.s11, self.s12, self.s21, self.s22, delta_matrix(self.sizes, delta))
 
 
 def rank_factor(p: np.ndarray, tol: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
@@ -185,16 +190,8 @@ class UncertainLoop:
     params: tuple[str, ...]
     sizes: tuple[int, ...]
 
-    def delta_matrix(self, delta) -> np.ndarray:
-        delta = np.asarray(delta, float)
-        if delta.shape != (len(self.sizes),):
-            raise ValueError(f"need {len(self.sizes)} perturbations, got shape {delta.shape}")
-        return np.diag(np.repeat(delta, self.sizes))
-
     def a_of(self, delta) -> np.ndarray:
-        d = self.delta_matrix(delta)
-        n = self.dzw.shape[0]
-        return self.a0 + self.bw @ d @ np.linalg.solve(np.eye(n) - self.dzw @ d, self.cz)
+        return upper_star(self.dzw, self.cz, self.bw, self.a0, delta_matrix(self.sizes, delta))
 
     def a_batch(self, deltas: np.ndarray) -> np.ndarray:
         """A(delta) for a stack of perturbation vectors (N x k) at once."""

@@ -16,12 +16,14 @@ For fixed (D, G) the least such beta^2 is the largest generalized eigenvalue
 lambda_max(M^H D M + j (G M - M^H G), D), so the best bound is a generalized-eigenvalue problem
 (GEVP), quasi-convex in (D, G). ``mu_upper`` solves it by the method of centers (Boyd and
 El Ghaoui 1993; the algorithm of the LMI Lab ``gevp`` that MATLAB's ``mubnd`` calls): damped
-Newton steps on the log-barrier of {lambda B(x) - A(x) > 0, 0 < D < I, -gamma < G < gamma}, then
-lambda lowered towards lambda_max at the centre. Whatever x it stops at is a certificate: the
+Newton steps on the log-barrier of {lambda B(x) - A(x) > 0, D > 0, trace D < n, |x_G| < gamma}
+(the last two only bound the homogeneous problem), then lambda lowered towards lambda_max at
+the centre. Skewed mu (paper §4.6, mu_s = 1 / min{sigma(Delta_v) : sigma(Delta_f) <= 1,
+det(I - M Delta) = 0}) is the same GEVP with B = P D P on the varying channels. Whatever x it stops at is a certificate: the
 bound returned is lambda_max(A(x), B(x)) at that x. Why not a general solver: through cvxpy,
 Clarabel took ~0.6 s per bisection step on the paper's 19 x 19 problem (its KKT system carries
 the 741-entry PSD slack) and once returned a "bound" below a verified lower bound; SCS took a
-minute. ``skewed_upper`` is the same GEVP with B = P D P (the varying channels only).
+minute.
 
 Lower bound (a direct search, Remark R2's "smallest uncertainty which violates robustness"):
 the least radius R for which some Delta of the structure with sigma_max(Delta) <= R makes
@@ -38,7 +40,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import eigh
 from scipy.optimize import minimize
 
 KINDS = ("real", "complex", "full")
@@ -152,6 +153,28 @@ def _logdet_chol(c: np.ndarray):
         return None
 
 
+def _lambda_max(x, a_stack, b_stack, var_ch) -> float:
+    """The least lambda with lambda B(x) - A(x) >= 0; with B = P D P singular (skewed) it is
+    lambda_max(A_vv + A_vf (-A_ff)^-1 A_fv, D_v) (Schur complement), inf if -A_ff is not > 0."""
+    am = np.tensordot(x, a_stack, 1)
+    am = 0.5 * (am + am.conj().T)
+    bm = np.tensordot(x, b_stack, 1)
+    if var_ch is None:
+        lb = _logdet_chol(bm)
+        if lb is None:
+            return math.inf
+        li = np.linalg.inv(lb)
+        return float(np.linalg.eigvalsh(li @ am @ li.conj().T)[-1])
+    f_, v_ = ~var_ch, var_ch
+    nff = _logdet_chol(-am[np.ix_(f_, f_)])
+    dv = _logdet_chol(bm[np.ix_(v_, v_)])
+    if nff is None or dv is None:
+        return math.inf
+    w = np.linalg.solve(nff, am[np.ix_(f_, v_)])
+    li = np.linalg.inv(dv)
+    return float(np.linalg.eigvalsh(li @ (am[np.ix_(v_, v_)] + w.conj().T @ w) @ li.conj().T)[-1])
+
+
 def _gevp_centers(a_stack, b_stack, sc: _Scalings, x0, lam0, gamma: float, tol: float, theta: float = 0.3,
                   max_outer: int = 400, var_ch: np.ndarray | None = None, center_tol: float = 1e-2,
                   stop_below: float | None = None):
@@ -170,21 +193,7 @@ def _gevp_centers(a_stack, b_stack, sc: _Scalings, x0, lam0, gamma: float, tol: 
         is_g[g_idx] = True
 
     def lam_max(x):
-        """The least lambda with lambda B(x) - A(x) >= 0; with B = P D P singular (skewed) it is
-        lambda_max(A_vv + A_vf (-A_ff)^-1 A_fv, D_v) (Schur complement), inf if -A_ff is not > 0."""
-        am = np.tensordot(x, a_stack, 1)
-        am = 0.5 * (am + am.conj().T)
-        if var_ch is None:
-            li = np.linalg.inv(np.linalg.cholesky(np.tensordot(x, b_stack, 1)))
-            return float(np.linalg.eigvalsh(li @ am @ li.conj().T)[-1])
-        f_, v_ = ~var_ch, var_ch
-        nff = _logdet_chol(-am[np.ix_(f_, f_)])
-        if nff is None:
-            return math.inf
-        w = np.linalg.solve(nff, am[np.ix_(f_, v_)])
-        schur = am[np.ix_(v_, v_)] + w.conj().T @ w
-        li = np.linalg.inv(np.linalg.cholesky(np.tensordot(x, b_stack, 1)[np.ix_(v_, v_)]))
-        return float(np.linalg.eigvalsh(li @ schur @ li.conj().T)[-1])
+        return _lambda_max(x, a_stack, b_stack, var_ch)
 
     def barrier(x, lam):
         s1 = n - float(tr @ x)
@@ -316,19 +325,9 @@ class MuProblem:
         ng = float(np.sqrt(sum(np.sum(x[g] ** 2) for _, _, _, g, _ in sc.local)))
         if ng >= 0.7 * self.gamma or _logdet_chol(sc.d(x)) is None:
             return None
-        am = np.tensordot(x, a, 1)
-        am = 0.5 * (am + am.conj().T)
-        if var_ch is None:
-            li = np.linalg.inv(np.linalg.cholesky(np.tensordot(x, b, 1)))
-            lm = float(np.linalg.eigvalsh(li @ am @ li.conj().T)[-1])
-        else:
-            f_, v_ = ~var_ch, var_ch
-            nff = _logdet_chol(-am[np.ix_(f_, f_)])
-            if nff is None:
-                return None
-            w = np.linalg.solve(nff, am[np.ix_(f_, v_)])
-            li = np.linalg.inv(np.linalg.cholesky(np.tensordot(x, b, 1)[np.ix_(v_, v_)]))
-            lm = float(np.linalg.eigvalsh(li @ (am[np.ix_(v_, v_)] + w.conj().T @ w) @ li.conj().T)[-1])
+        lm = _lambda_max(x, a, b, var_ch)
+        if not np.isfinite(lm):
+            return None
         return x, lm + 0.02 * abs(lm) + 1e-12
 
     def _warm_x(self, warm, t, s):
@@ -523,14 +522,14 @@ def mu_lower(m, blocks, rng: np.random.Generator, upper: float | None = None, n_
         r_lo, r = r, r * 1.25
     if found is None:
         return LowerBound(0.0, None, math.inf)
-    r_hi, y_hi, s_hi = found
+    r_hi, y_hi, _ = found
     for _ in range(30):
         if r_hi - r_lo <= 1e-6 * r_hi:
             break
         mid = 0.5 * (r_lo + r_hi)
         smin, y = _min_sigma(m, blocks, offsets, radii(mid), [y_hi] + starts[1:3], rng)
         if smin <= tol * scale:
-            r_hi, y_hi, s_hi = mid, y, smin
+            r_hi, y_hi = mid, y
         else:
             r_lo = mid
     dlt = _polish(m, blocks, offsets, _delta_from(y_hi, blocks, offsets, radii(r_hi)), movable=var)
