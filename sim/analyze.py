@@ -293,12 +293,11 @@ def cmd_skewed(args) -> int:
                 for m, f in PAPER_MODELS.items()]
         results = list(ex.map(_skewed_worker, jobs))
     total = time.perf_counter() - t0
-    outs = [(r, 0.0) for r in results]
     rows = []
     form = "exact" if args.exact else "first-order (Remark R1)"
     print(f"skewed mu, Table 2 models, {form} model, sigma_c = {args.sigma:g}: Delta_f within +-1, Delta_v of size k")
     print(f"  {'model':<6}{'k_stable':>10}{'at w':>8}{'k_unstable':>12}{'paper':>7}  eigenvalue at delta       seconds")
-    for r, t_plain in outs:
+    for r in results:
         des = r.destabilizing
         ok = des is not None and des.eig.real >= 0.0
         rows.append({"model": r.model, "fixed": list(r.fixed), "varying": list(r.varying), "k_stable": r.k_stable,
@@ -306,11 +305,11 @@ def cmd_skewed(args) -> int:
                      "k_unstable": None if des is None else des.k,
                      "delta": None if des is None else des.delta.tolist(),
                      "eig_at_delta": None if des is None else [des.eig.real, des.eig.imag],
-                     "verified": ok, "paper_k": PAPER_TABLE3_K[r.model], "seconds": r.seconds + t_plain})
+                     "verified": ok, "paper_k": PAPER_TABLE3_K[r.model], "seconds": r.seconds})
         ku = "-" if des is None else f"{des.k:.4f}"
         ev = "-" if des is None else f"{des.eig.real:+.2e} {des.eig.imag:+.4f}j"
         print(f"  {r.model:<6}{r.k_stable:>10.4f}{r.k_stable_freq:>8.3f}{ku:>12}{PAPER_TABLE3_K[r.model]:>7.2f}  "
-              f"{ev:<26}{r.seconds + t_plain:>6.1f}")
+              f"{ev:<26}{r.seconds:>6.1f}")
     print("destabilizing delta (delta_1 .. delta_13; |delta_f| <= 1, |delta_v| <= k_unstable):")
     for row in rows:
         if row["delta"] is not None:
