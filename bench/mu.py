@@ -1,10 +1,10 @@
 """Benchmark of the mu toolkit (issue 6).
 
 1. ``tiltsitl analyze skewed --models paper`` end to end (the acceptance budget: <= 60 s on this
-   2-core machine), five runs, median and range.
+   2-core machine): five runs with its default two worker processes (median and range), and one
+   run with ``--jobs 1`` (the serial baseline, measured in the same run).
 2. One D-G upper bound (the paper's 19 x 19 M11 at 4.4 rad/s, method of centers) with one BLAS
-   thread, against the same solve with the library's default threads (the baseline, measured in
-   the same run): the reason the analysis pins BLAS to one thread.
+   thread (as each worker runs) and with the library's default threads.
 
     python bench/mu.py [--runs 5]
 """
@@ -22,10 +22,10 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 
 
-def skewed_once() -> float:
+def skewed_once(jobs: int) -> float:
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "sim.cli", "analyze", "skewed", "--models", "paper"], cwd=ROOT, check=True,
-                   stdout=subprocess.DEVNULL, env=dict(os.environ, PYTHONPATH=ROOT))
+    subprocess.run([sys.executable, "-m", "sim.cli", "analyze", "skewed", "--models", "paper", "--jobs", str(jobs)],
+                   cwd=ROOT, check=True, stdout=subprocess.DEVNULL, env=dict(os.environ, PYTHONPATH=ROOT))
     return time.perf_counter() - t0
 
 
@@ -45,6 +45,7 @@ def gevp_times(reps: int = 5) -> tuple[float, float]:
         t0 = time.perf_counter()
         pr.upper(m)
         return time.perf_counter() - t0
+    once()
     with threadpool_limits(1):
         one = statistics.median(once() for _ in range(reps))
     many = statistics.median(once() for _ in range(reps))
@@ -53,15 +54,17 @@ def gevp_times(reps: int = 5) -> tuple[float, float]:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--runs", type=int, default=5, help="skewed runs (default 5)")
+    ap.add_argument("--runs", type=int, default=5, help="skewed runs with two workers (default 5)")
     args = ap.parse_args()
     one, many = gevp_times()
-    print(f"one D-G upper bound (19 x 19, method of centers): {one:.3f} s with 1 BLAS thread, "
-          f"{many:.3f} s with the default threads (baseline): {many / one:.1f}x")
-    times = [skewed_once() for _ in range(args.runs)]
+    print(f"one D-G upper bound (19 x 19, method of centers, tol 1e-3): median {one:.3f} s with 1 BLAS thread, "
+          f"{many:.3f} s with the default threads")
+    times = [skewed_once(2) for _ in range(args.runs)]
+    serial = skewed_once(1)
     med = statistics.median(times)
     print(f"tiltsitl analyze skewed --models paper: median {med:.1f} s over {args.runs} runs "
-          f"(range {min(times):.1f}-{max(times):.1f} s); budget 60 s: {med / 60.0:.2f} of it")
+          f"(range {min(times):.1f}-{max(times):.1f} s) with 2 workers; budget 60 s: {med / 60.0:.2f} of it")
+    print(f"  baseline --jobs 1 (serial), same run: {serial:.1f} s; speed-up {serial / med:.2f}x")
     return 0
 
 

@@ -24,8 +24,9 @@ PAPER_MU_TOP6 = (5, 6, 7, 8, 9, 12)
 
 
 def _single_thread():
-    """BLAS threads off: the analysis multiplies thousands of 19 x 19 matrices, where OpenBLAS's
-    thread hand-offs cost more than the work on this 2-core machine (bench/mu.py measures the ratio)."""
+    """One BLAS thread in a worker process: two workers with OpenBLAS's own threads each would
+    oversubscribe the two cores (on one process alone the default threads are as fast:
+    bench/mu.py measures both)."""
     from threadpoolctl import threadpool_limits
     return threadpool_limits(1)
 
@@ -148,11 +149,10 @@ def _plot_plant_set(ut, rng, path):
 def cmd_mu(args) -> int:
     from autopilot.analysis.robustness import default_frequencies, mu_sweep
 
-    with _single_thread():
-        lp, desc, names = _loop(args)
-        freqs = default_frequencies(args.points, args.w_min, args.w_max)
-        sw = mu_sweep(lp, freqs, np.random.default_rng(args.seed), lower=not args.no_lower,
-                      k_max=(1.0 - 1e-9) / desc["sigma_c"])
+    lp, desc, names = _loop(args)
+    freqs = default_frequencies(args.points, args.w_min, args.w_max)
+    sw = mu_sweep(lp, freqs, np.random.default_rng(args.seed), lower=not args.no_lower,
+                  k_max=(1.0 - 1e-9) / desc["sigma_c"])
     des = sw.destabilizing
     doc = dict(desc, parameters=list(names), block_sizes=list(lp.sizes),
                frequencies_rad_s=sw.freqs.tolist(), upper=sw.upper.tolist(), lower=sw.lower.tolist(),
@@ -200,13 +200,12 @@ def cmd_mu(args) -> int:
 def cmd_sensitivity(args) -> int:
     from autopilot.analysis.robustness import default_frequencies, eigen_sensitivity, mu_sensitivity, mu_sweep
 
-    with _single_thread():
-        lp, desc, names = _loop(args)
-        t0 = time.perf_counter()
-        sw = mu_sweep(lp, default_frequencies(args.points), np.random.default_rng(args.seed), lower=False)
-        sen_mu, dp_mu = mu_sensitivity(lp, sw, desc["sigma_c"], eps=args.eps)
-        sen_eig, dp_eig = eigen_sensitivity(lp, desc["sigma_c"])
-        secs = time.perf_counter() - t0
+    lp, desc, names = _loop(args)
+    t0 = time.perf_counter()
+    sw = mu_sweep(lp, default_frequencies(args.points), np.random.default_rng(args.seed), lower=False)
+    sen_mu, dp_mu = mu_sensitivity(lp, sw, desc["sigma_c"], eps=args.eps)
+    sen_eig, dp_eig = eigen_sensitivity(lp, desc["sigma_c"])
+    secs = time.perf_counter() - t0
     rank_mu = [int(i) + 1 for i in np.argsort(-sen_mu)]
     rank_eig = [int(i) + 1 for i in np.argsort(-sen_eig)]
     doc = dict(desc, parameters=list(names), eps=args.eps, delta_p_mu=dp_mu, delta_p_eig=dp_eig,
