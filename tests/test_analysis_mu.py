@@ -265,3 +265,19 @@ def test_tiltarm_geometric_hover_loop():
     assert vertex_scan(loop, np.ones(4, bool), 4.99)[0] < 0.0     # up to the physical limit 1/sigma
     with pytest.raises(ValueError, match="internal state"):
         plant_and_gain(af, "fl")
+
+
+def test_mu_sweep_peak_and_crossing(tandem):
+    """The sweep: k = 1/peak is certified, a destabilizing delta of size >= k is verified, and at
+    its crossing frequency (added to the table) the bounds meet within 2 %."""
+    from autopilot.analysis.robustness import mu_sweep
+
+    loop = tandem.loop()
+    sw = mu_sweep(loop, default_frequencies(6), np.random.default_rng(0), lower=False, k_max=10.0)
+    des = sw.destabilizing
+    assert des is not None and des.eig.real >= 0.0
+    assert sw.k_certified <= des.k <= 1.06 * sw.k_certified
+    j = int(np.argmin(np.abs(sw.freqs - abs(des.eig.imag))))
+    assert sw.lower[j] == pytest.approx(1.0 / des.k)
+    assert sw.lower[j] <= sw.upper[j] <= 1.02 * sw.lower[j]
+    assert sw.peak_upper >= sw.upper.max() - 1e-12

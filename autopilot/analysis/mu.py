@@ -492,11 +492,13 @@ def _min_sigma(m, blocks, offsets, radius, starts, rng):
 
 
 def mu_lower(m, blocks, rng: np.random.Generator, upper: float | None = None, n_starts: int = 6,
-             tol: float = 1e-7, max_ratio: float = 20.0, varying=None) -> LowerBound:
+             tol: float = 1e-7, max_ratio: float = 20.0, varying=None, seed_delta=None) -> LowerBound:
     """A lower bound on mu(M) from a singularizing Delta found by direct search (module
     docstring). With ``varying`` (one flag per block) it is the skewed problem: the other blocks
     stay within radius 1 and only the varying ones grow (``upper`` is then the skewed upper
-    bound's 1/k); ``value`` is 1 / (the radius of the varying blocks)."""
+    bound's 1/k); ``value`` is 1 / (the radius of the varying blocks). ``seed_delta``: a
+    previous Delta (e.g. at the neighbouring frequency of a sweep) whose direction starts the
+    search as well (real scalar structures)."""
     m, blocks, offsets = _check(m, blocks)
     var = np.ones(len(blocks), bool) if varying is None else np.asarray(varying, bool)
     if upper is None:
@@ -510,6 +512,10 @@ def mu_lower(m, blocks, rng: np.random.Generator, upper: float | None = None, n_
     scale = 1.0 + float(np.linalg.norm(m, 2)) / upper
     real = all(b.kind == "real" for b in blocks)
     starts = [rng.uniform(-1.0, 1.0, nv) if real else rng.normal(size=nv) for _ in range(n_starts)]
+    if seed_delta is not None and real:
+        sd = np.array([float(np.real(seed_delta[o, o])) for o in offsets[:-1]])
+        if np.max(np.abs(sd)) > 0:
+            starts = [sd / np.max(np.abs(sd))] + starts
     r_lo = 1.0 / upper                     # no singular Delta below (upper bound)
     r = r_lo * 1.02
     found = None

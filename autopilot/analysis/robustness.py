@@ -213,10 +213,6 @@ def mu_sweep(loop: UncertainLoop, freqs: np.ndarray, rng: np.random.Generator, l
         w_r, v_r = _refine_peak(f, *br)
         if v_r > v_pk:
             w_pk, v_pk = w_r, v_r
-    lows = np.zeros(len(freqs))
-    if lower:
-        for j, w in enumerate(freqs):
-            lows[j] = mu_lower(loop.m11(w), blocks, rng, upper=ups[j], n_starts=3).value
     # a destabilizing delta: the frequency-domain lower bound at the peak, made marginal in the
     # state space
     des = None
@@ -230,7 +226,22 @@ def mu_sweep(loop: UncertainLoop, freqs: np.ndarray, rng: np.random.Generator, l
             v_c = pr.upper(loop.m11(w_c), warm=sols[i]).value
             if v_c > v_pk:
                 w_pk, v_pk = w_c, v_c
-    return MuSweep(np.asarray(freqs, float), ups, lows, float(v_pk), float(w_pk),
+    lows = np.zeros(len(freqs))
+    if lower:
+        prev = None
+        for j, w in enumerate(freqs):      # continuation: each search also starts from the last Delta
+            lb = mu_lower(loop.m11(w), blocks, rng, upper=ups[j], n_starts=3, seed_delta=prev)
+            lows[j] = lb.value
+            prev = lb.delta if lb.delta is not None else prev
+    freqs = np.asarray(freqs, float)
+    if des is not None and abs(des.eig.imag) not in freqs:
+        # the crossing frequency of the destabilizing delta joins the table: there mu >= 1/k exactly
+        w_c = abs(des.eig.imag)
+        k = int(np.searchsorted(freqs, w_c))
+        freqs = np.insert(freqs, k, w_c)
+        ups = np.insert(ups, k, pr.upper(loop.m11(w_c), warm=sols[i]).value)
+        lows = np.insert(lows, k, 1.0 / des.k)
+    return MuSweep(freqs, ups, lows, float(v_pk), float(w_pk),
                    1.0 / float(v_pk) if v_pk > 0.0 else math.inf, des,
                    time.perf_counter() - t0)
 
