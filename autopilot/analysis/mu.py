@@ -461,7 +461,7 @@ def _lb_vars(blocks) -> int:
     return sum(1 if b.kind == "real" else 2 if b.kind == "complex" else 1 + 4 * b.size for b in blocks)
 
 
-def _min_sigma(m, blocks, offsets, radius, starts, rng):
+def _min_sigma(m, blocks, offsets, radius, starts):
     """min over the set of radius R of sigma_min(I - M Delta)^2, from several starts."""
     n = offsets[-1]
     eye = np.eye(n)
@@ -520,7 +520,7 @@ def mu_lower(m, blocks, rng: np.random.Generator, upper: float | None = None, n_
     r = r_lo * 1.02
     found = None
     while r <= max_ratio * r_lo:
-        smin, y = _min_sigma(m, blocks, offsets, radii(r), starts, rng)
+        smin, y = _min_sigma(m, blocks, offsets, radii(r), starts)
         if smin <= tol * scale:
             found = (r, y, smin)
             break
@@ -533,7 +533,7 @@ def mu_lower(m, blocks, rng: np.random.Generator, upper: float | None = None, n_
         if r_hi - r_lo <= 1e-6 * r_hi:
             break
         mid = 0.5 * (r_lo + r_hi)
-        smin, y = _min_sigma(m, blocks, offsets, radii(mid), [y_hi] + starts[1:3], rng)
+        smin, y = _min_sigma(m, blocks, offsets, radii(mid), [y_hi] + starts[1:3])
         if smin <= tol * scale:
             r_hi, y_hi = mid, y
         else:
