@@ -74,7 +74,8 @@ import numba as nb
 import numpy as np
 
 from autopilot.messages import VehicleState
-from autopilot.rotation import _quat_to_rot, euler_to_quat, quat_to_rot
+from params.noise import TABLE_4_1
+from autopilot.rotation import euler_to_quat, quat_exp, quat_mul, quat_to_rot, quat_to_rot_nb
 
 #: Earth field in NED (gauss): 0.47 G, inclination 63 deg, declination 2.5 deg (the field the
 #: simulation's magnetometer measures; read-only)
@@ -147,9 +148,9 @@ class EstimatorConfig:
     accel_bias_walk: float = 1e-3           #: m/s^2/sqrt(s)
     mag_std: float = 0.003                  #: gauss, per axis
     #: m, NED, position source noise (thesis Table 4.1)
-    position_std: tuple[float, float, float] = (0.0011, 0.0009, 0.0013)
+    position_std: tuple[float, float, float] = TABLE_4_1.position_m
     #: m/s, NED, velocity noise of the position source (thesis Table 4.1)
-    velocity_std: tuple[float, float, float] = (0.001, 0.001, 0.01)
+    velocity_std: tuple[float, float, float] = TABLE_4_1.velocity_m_s
     init_position_std: float = 0.01         #: m
     init_velocity_std: float = 0.05         #: m/s
     init_tilt_std: float = 0.05             #: rad, roll/pitch after the accelerometer levelling
@@ -193,33 +194,6 @@ class EstimatorConfig:
 # -- kernels --------------------------------------------------------------------------------
 
 @nb.njit(cache=True)
-def _quat_mul(a, b):
-    out = np.empty(4)
-    out[0] = a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3]
-    out[1] = a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2]
-    out[2] = a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1]
-    out[3] = a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0]
-    return out
-
-
-@nb.njit(cache=True)
-def _quat_exp(v0, v1, v2):
-    """Unit quaternion of the rotation vector (v0, v1, v2)."""
-    out = np.empty(4)
-    ang = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
-    if ang < 1e-9:
-        s = 0.5
-        out[0] = 1.0
-    else:
-        s = math.sin(0.5 * ang) / ang
-        out[0] = math.cos(0.5 * ang)
-    out[1] = s * v0
-    out[2] = s * v1
-    out[3] = s * v2
-    return out
-
-
-@nb.njit(cache=True)
 def _normalize_into(q, x):
     n = 1.0 / math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
     if q[0] < 0.0:
@@ -240,7 +214,7 @@ def _symmetrize(P):
 @nb.njit(cache=True)
 def _propagate(x, P, last, f, w, dt, prm):
     """Nominal-state integration (trapezoid) and ``P <- F P F^T + Q`` over ``dt``."""
-    r0 = _quat_to_rot(x[6:10])
+    r0 = quat_to_rot_nb(x[6:10])
     f0 = np.empty(3)
     f1 = np.empty(3)
     wd = np.empty(3)
@@ -248,10 +222,10 @@ def _propagate(x, P, last, f, w, dt, prm):
         f0[i] = last[i] - x[13 + i]
         f1[i] = f[i] - x[13 + i]
         wd[i] = (0.5 * (last[3 + i] + w[i]) - x[10 + i]) * dt
-    dq = _quat_exp(wd[0], wd[1], wd[2])
-    q1 = _quat_mul(x[6:10], dq)
+    dq = quat_exp(wd[0], wd[1], wd[2])
+    q1 = quat_mul(x[6:10], dq)
     _normalize_into(q1, x)
-    r1 = _quat_to_rot(x[6:10])
+    r1 = quat_to_rot_nb(x[6:10])
     g = prm[_G]
     for i in range(3):
         a = 0.5 * (r0[i, 0] * f0[0] + r0[i, 1] * f0[1] + r0[i, 2] * f0[2]
@@ -277,7 +251,7 @@ def _propagate(x, P, last, f, w, dt, prm):
         A[i, 2] = -dt * (r0[i, 0] * fa1 - r0[i, 1] * fa0)
         for k in range(3):
             B[i, k] = -dt * r0[i, k]
-    Gt = _quat_to_rot(dq)   # G = Gt^T, so G[i, k] = Gt[k, i]
+    Gt = quat_to_rot_nb(dq)   # G = Gt^T, so G[i, k] = Gt[k, i]
 
     M = np.empty((N_ERR, N_ERR))   # M = F P
     for j in range(N_ERR):
@@ -319,8 +293,8 @@ def _inject(x, P, dx):
         x[i] += dx[i]
     for i in range(9, N_ERR):
         x[1 + i] += dx[i]
-    dq = _quat_exp(dx[6], dx[7], dx[8])
-    q1 = _quat_mul(x[6:10], dq)
+    dq = quat_exp(dx[6], dx[7], dx[8])
+    q1 = quat_mul(x[6:10], dq)
     _normalize_into(q1, x)
     h0 = 0.5 * dx[6]
     h1 = 0.5 * dx[7]
@@ -365,7 +339,7 @@ def _joseph_theta(P, U, K, Hth, rvar):
 
 @nb.njit(cache=True)
 def _mag_update(x, P, mag, prm):
-    r = _quat_to_rot(x[6:10])
+    r = quat_to_rot_nb(x[6:10])
     if prm[_MODE] == 0.0:
         # 3-axis: h = R^T m_ned, H_theta = [h]x
         h = np.empty(3)
@@ -496,7 +470,7 @@ def _pos_update(x, P, pos, vel, prm):
 @nb.njit(cache=True)
 def _output(x, last, out, g):
     """out = [p, v, q, w - b_g, R (f - b_a) + g e3] (16) for :meth:`Estimator.state`."""
-    r = _quat_to_rot(x[6:10])
+    r = quat_to_rot_nb(x[6:10])
     for i in range(10):
         out[i] = x[i]
     for i in range(3):
