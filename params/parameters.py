@@ -122,24 +122,13 @@ def read_parameter_file(path: str | Path) -> dict[str, float]:
 
 
 def write_parameter_file(path: str | Path, values: dict[str, float]) -> None:
-    """Write ``NAME VALUE`` lines atomically (a temporary file in the same directory, then a
-    rename: a crash leaves the old file or the new one, never half of one)."""
-    import os
-    import tempfile
+    """Write ``NAME VALUE`` lines atomically (``params.files.atomic_write``: a crash leaves the
+    old file or the new one, never half of one)."""
+    from params.files import atomic_write
 
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent or ".", prefix=path.name + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write("# tiltsitl parameters: NAME VALUE\n")
-            for name, v in values.items():
-                fh.write(f"{name} {v!r}\n")
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    def write(fh) -> None:
+        fh.write("# tiltsitl parameters: NAME VALUE\n")
+        for name, v in values.items():
+            fh.write(f"{name} {v!r}\n")
+
+    atomic_write(path, write)

@@ -6,12 +6,25 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
+from autopilot.mavlink import hil
+from autopilot.mavlink.geodetic import ORIGIN, geodetic_to_local, local_to_geodetic
+from autopilot.mavlink.hil import ActuatorMap, HilError, isa
 from autopilot.rotation import euler_to_quat
 from sim.dynamics import f
-from autopilot.hil_link import ORIGIN, ActuatorMap, HilError, geodetic_to_local, local_to_geodetic
-from sim.hil import isa, position_message, sensor_message, truth_message
 from sim.sensors import MAG_NED, NoiseSpec, Sensors
 from sim.model import initial_state, pack_input
+
+
+# the physics' calls of the encoders (sim/app.py), as the tests below use them
+def sensor_message(mav, t_us, imu):
+    return hil.encode_sensor(mav, t_us, imu.accel, imu.gyro, imu.mag, imu.baro_alt_m)
+
+
+def truth_message(mav, t_us, x, force):
+    return hil.encode_truth(mav, t_us, x[0:3], x[3:6], x[6:10], x[10:13], force)
+
+
+position_message = hil.encode_position
 
 
 def roundtrip(msg, mav):
@@ -125,7 +138,7 @@ def test_bad_actuator_values_are_rejected(tiltarm, bad):
 @pytest.mark.parametrize("url,msg", [("udp:127.0.0.1:4560", "expected udpin"), ("udpin:127.0.0.1:x", "number"),
                                      ("udpin:127.0.0.1:70000", "out of range"), ("udpin:4560", "expected")])
 def test_bad_endpoints(url, msg):
-    from autopilot.hil_link import parse_endpoint
+    from autopilot.mavlink.endpoints import parse_endpoint
     with pytest.raises(ValueError, match=msg):
         parse_endpoint(url, ("udpin",))
     assert parse_endpoint("udpin:127.0.0.1:4560", ("udpin",)) == ("udpin", "127.0.0.1", 4560)

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from autopilot.app import FlightStack
+from autopilot.app import build_flight_stack, build_parser
 from autopilot.control import CONTROLLERS
 from autopilot.control.fl import FeedbackLinearization
 from autopilot.control.geometric import Geometric, GeometricIntegral
@@ -75,28 +75,36 @@ def test_parameter_files_round_trip_atomically(tmp_path):
         read_parameter_file(tmp_path / "bad2.params")
 
 
+def FlightStack(airframe, controller, hil, params_file):
+    """The flight-control process as ``python -m autopilot`` builds it (its core and shell)."""
+    return build_flight_stack(build_parser().parse_args(["--airframe", airframe, "--controller", controller,
+                                                         "--hil", hil, "--params", params_file]))
+
+
 def test_the_flight_stack_applies_parameters(tmp_path):
     pfile = tmp_path / "vehicle.params"
-    fs = FlightStack("tiltarm", "geometric", "udpout:127.0.0.1:45999", params_file=str(pfile))
+    shell = FlightStack("tiltarm", "geometric", "udpout:127.0.0.1:45999", params_file=str(pfile))
+    fs = shell.core
     try:
         assert fs.set_parameter("GEO_KP", 10.0) == "" and fs.ctrl.kp == 10.0
         assert fs.set_parameter("MPC_LAND_SPEED", 0.8) == "" and fs.commander.cfg.land_speed == 0.8
         assert "out of range" in fs.set_parameter("GEO_KP", -1.0) and fs.ctrl.kp == 10.0
         assert fs.set_parameter("AF_MASS", 2.0) == "" and fs.af.mass_kg == 2.0 and fs.ctrl.mass == 2.0
-        kt0, trim0 = fs.af_file.rotors[0].thrust_coef_n_s2, fs.alloc.trim.rotor_speed_rad_s[0]
+        kt0, trim0 = fs.airframe_file.rotors[0].thrust_coef_n_s2, fs.alloc.trim.rotor_speed_rad_s[0]
         assert fs.set_parameter("AF_KT_SCALE", 1.21) == ""
         assert fs.af.rotors[0].thrust_coef_n_s2 == pytest.approx(1.21 * kt0)
         assert fs.alloc.trim.rotor_speed_rad_s[0] == pytest.approx(trim0 / 1.1, rel=1e-9)   # Omega ~ 1/sqrt(Kt)
-        assert fs.save_parameters().ok and read_parameter_file(pfile)["GEO_KP"] == 10.0
+        assert shell.gcs.save_parameters().ok and read_parameter_file(pfile)["GEO_KP"] == 10.0
         fs.commander.mode = fs.commander.mode.IDLE                   # armed: belief values are locked
         assert "only while disarmed" in fs.set_parameter("AF_MASS", 1.5) and fs.af.mass_kg == 2.0
     finally:
-        fs.sock.close()
-    fs2 = FlightStack("tiltarm", "geometric", "udpout:127.0.0.1:45999", params_file=str(pfile))
+        shell.close()
+    shell2 = FlightStack("tiltarm", "geometric", "udpout:127.0.0.1:45999", params_file=str(pfile))
+    fs2 = shell2.core
     try:
         assert fs2.ctrl.kp == 10.0 and fs2.commander.cfg.land_speed == 0.8 and fs2.af.mass_kg == 2.0
     finally:
-        fs2.sock.close()
+        shell2.close()
     pfile.write_text("GEO_KP 9999\n")
     with pytest.raises(ParameterError, match="out of range"):
         FlightStack("tiltarm", "geometric", "udpout:127.0.0.1:45999", params_file=str(pfile))

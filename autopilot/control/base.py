@@ -61,11 +61,23 @@ class Integrator:
         self.value = None
         self.t_last = None
 
-    def step(self, t: float, x: np.ndarray) -> np.ndarray:
-        """Add x * (t - t_last); a first call, or time going backwards, restarts from zero."""
+    def step(self, t: float, x: np.ndarray, hold: bool = False) -> np.ndarray:
+        """Add x * (t - t_last); a first call, or time going backwards, restarts from zero.
+        ``hold``: keep the value (conditional integration while the actuators saturate)."""
         if self.value is None or self.t_last is None or t < self.t_last:
             self.value = np.zeros(3)
-        else:
+        elif not hold:
             self.value = _integrate_clamped(self.value, x, t - self.t_last, self.limit)
         self.t_last = t
         return self.value
+
+
+class SaturationAware:
+    """For laws with integral action: the flight core hands them the previous tick's
+    allocation (``autopilot.core.feed_allocation``) and they hold their integrators while it was
+    saturated (conditional integration: no wind-up against an actuator limit)."""
+
+    _saturated = False
+
+    def allocation_feedback(self, allocation) -> None:
+        self._saturated = bool(allocation is not None and allocation.saturated)

@@ -24,7 +24,7 @@ from typing import Sequence
 import numba as nb
 import numpy as np
 
-from autopilot.control.base import Integrator, gains_from_roots
+from autopilot.control.base import Integrator, SaturationAware, gains_from_roots
 from autopilot.messages import Setpoint, VehicleState, WrenchSetpoint
 from autopilot.rotation import vee
 from params import Airframe
@@ -41,7 +41,7 @@ def _fl(r, w, e_p, e_v, acc_d, rd, wd, wdd, int_p, int_r, kp, kw, m, g, inertia)
     return force, torque, e_r
 
 
-class FeedbackLinearization:
+class FeedbackLinearization(SaturationAware):
     name = "fl"
 
     def __init__(self, airframe: Airframe, position_roots: Sequence[float] = (-0.3, -0.5, -1.5),
@@ -67,8 +67,8 @@ class FeedbackLinearization:
         if not sp.armed:
             self.reset()                 # no integral wind-up while the motors are off
         e_p = sp.position - state.position
-        int_p = self._ip.step(state.t, e_p)
-        int_r = self._ir.step(state.t, self._last_er)
+        int_p = self._ip.step(state.t, e_p, self._saturated)
+        int_r = self._ir.step(state.t, self._last_er, self._saturated)
         force, torque, self._last_er = _fl(
             state.rotation, np.ascontiguousarray(state.angular_velocity, dtype=float), e_p,
             sp.velocity - state.velocity, sp.acceleration, np.ascontiguousarray(sp.rotation, dtype=float),

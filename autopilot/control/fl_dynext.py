@@ -20,7 +20,8 @@ so ``udot = A^+ ([pdddot_r; wddot_r] - d) + (I - A^+ A) z`` (2.17) with
 (errors desired - actual, e_R of (2.23)). pddot and wdot are needed as feedback (the thesis
 notes this, §2.1.7): they are taken from the state message when it carries them (the in-process
 harness passes the true accelerations, as an accelerometer and a differentiated gyro would),
-else from the model (2.6) evaluated at the controller's own u, which ignores actuator lag. dWrench/du is the allocation's input Jacobian, so for the tilt-arm it is
+else from the model (2.6) evaluated at the controller's own u, which ignores actuator lag.
+dWrench/du is the allocation's input Jacobian, so for the tilt-arm it is
 exactly the thesis' [F(alpha); tau(alpha)] of (2.7)-(2.8) and the sum of (2.16) (with the signed
 squared speeds the thesis needs, design.md §3, folded into the spin signs of the geometry).
 

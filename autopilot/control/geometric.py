@@ -24,7 +24,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from autopilot.control.base import Integrator
+from autopilot.control.base import Integrator, SaturationAware
 from autopilot.messages import Setpoint, VehicleState, WrenchSetpoint
 from autopilot.rotation import vee
 from params import Airframe
@@ -70,7 +70,7 @@ class Geometric:
         return self._wrench(state, sp, self._zero, self._zero, 0.0, 0.0)[0]
 
 
-class GeometricIntegral(Geometric):
+class GeometricIntegral(SaturationAware, Geometric):
     """(3.16)-(3.18) plus clamped integral action on e_p and on the body attitude error."""
 
     name = "geometric-int"
@@ -92,8 +92,8 @@ class GeometricIntegral(Geometric):
         if not sp.armed:
             self.reset()                 # no integral wind-up while the motors are off
         # integrals advance with the errors of this sample (e_p, and R_d^T e_R from the last one)
-        int_p = self._ip.step(state.t, state.position - sp.position)
-        int_r = self._ir.step(state.t, self._last_erb)
+        int_p = self._ip.step(state.t, state.position - sp.position, self._saturated)
+        int_r = self._ir.step(state.t, self._last_erb, self._saturated)
         w, e_rb = self._wrench(state, sp, int_p, int_r, self.ki_p, self.ki_r)
         self._last_erb = e_rb
         return w

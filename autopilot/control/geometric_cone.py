@@ -46,7 +46,7 @@ from params import Airframe
 
 
 @nb.njit(cache=True)
-def _unit_derivs(x, xd, xdd):
+def unit_derivatives(x, xd, xdd):
     """n = x/|x| and its first two derivatives, (A.3)/(A.6) (also (A.4)/(A.7))."""
     nx = np.sqrt(x @ x)
     xdx = x @ xd
@@ -110,7 +110,7 @@ def _reference(e_x, e_v, acc_d, jerk_d, snap_d, rd, wd, wdd, m, g, kx, kv):
     ad = -((kx * kv / m) * e_x + (kv ** 2 / m - kx) * e_v + m * jerk_d)             # (A.10), Df = 0
     ev_dot = (-kx * e_x - kv * e_v) / m
     add = -((kx * kv / m) * e_v + (kv ** 2 / m - kx) * ev_dot + m * snap_d)         # (A.11), Df = 0
-    b3, b3d, b3dd = _unit_derivs(a, ad, add)
+    b3, b3d, b3dd = unit_derivatives(a, ad, add)
     e1 = np.array([1.0, 0.0, 0.0])
     bd1 = rd @ e1
     bd1d = rd @ np.cross(wd, e1)
@@ -118,7 +118,7 @@ def _reference(e_x, e_v, acc_d, jerk_d, snap_d, rd, wd, wdd, m, g, kx, kv):
     c = np.cross(b3, bd1)                                           # (A.12)-(A.14)
     cd = np.cross(b3d, bd1) + np.cross(b3, bd1d)
     cdd = np.cross(b3dd, bd1) + 2.0 * np.cross(b3d, bd1d) + np.cross(b3, bd1dd)
-    b2, b2d, b2dd = _unit_derivs(c, cd, cdd)
+    b2, b2d, b2dd = unit_derivatives(c, cd, cdd)
     b1 = np.cross(b2, b3)
     b1d = np.cross(b2d, b3) + np.cross(b2, b3d)                     # (A.5)
     b1dd = np.cross(b2dd, b3) + 2.0 * np.cross(b2d, b3d) + np.cross(b2, b3dd)   # (A.8)

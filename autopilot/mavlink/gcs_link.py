@@ -5,6 +5,9 @@ No sockets here: :class:`GcsLink` is handed parsed messages with their sender's 
 returns datagrams through the ``send(data, addr)`` callable it was built with; time is always
 simulation time (the telemetry of a lockstep run is as dense per simulated second as in real
 time). The vehicle is system 1, component 1; target system/component 0 (broadcast) is accepted.
+It talks to the flight core (``autopilot.core.FlightCore``) only through the narrow surface of
+:class:`VehicleCore`, and to the parameter file through a :class:`ParameterStorage` the process
+shell gives it (or none: PREFLIGHT_STORAGE is then DENIED).
 
 Telemetry to every GCS endpoint (default intervals of simulation time; SET_MESSAGE_INTERVAL
 changes them, REQUEST_MESSAGE sends one now):
@@ -38,18 +41,20 @@ Downloads return them in LOCAL_NED.
 from __future__ import annotations
 
 import math
-from typing import Callable
+from typing import Callable, Protocol
 
-from pymavlink.dialects.v20 import common as mavlink
-
-from autopilot.hil_link import ORIGIN, geodetic_to_local, local_to_geodetic
-from autopilot.modes import (ACCEPTED, DENIED, LAND_ITEM, SELECTABLE, SEV_INFO, SEV_WARNING, TAKEOFF_ITEM,
-                             UNSUPPORTED, WAYPOINT, Mode, Result, Waypoint, px4_custom_mode)
+from autopilot.mavlink import px4
+from autopilot.mavlink.dialect import mavlink
+from autopilot.mavlink.geodetic import ORIGIN, geodetic_to_local, local_to_geodetic
+from autopilot.mavlink.hil import ActuatorMap
+from autopilot.mavlink.px4 import ACCEPTED, DENIED, FAILED, FORCE_DISARM, SEV_INFO, SEV_WARNING, UNSUPPORTED
+from autopilot.modes import LAND_ITEM, TAKEOFF_ITEM, WAYPOINT, Mode, Result, Waypoint
 from autopilot.rotation import quat_to_rot, rot_to_euler, rot_to_quat
 from params.parameters import ParameterError
 
-FORCE_DISARM = 21196
 M = mavlink
+#: modes a GCS may select with DO_SET_MODE, by PX4 (main, sub)
+SELECTABLE = {key: Mode(value) for key, value in px4.SELECTABLE.items()}
 DEFAULT_INTERVALS_US = {
     M.MAVLINK_MSG_ID_HEARTBEAT: 1_000_000, M.MAVLINK_MSG_ID_SYS_STATUS: 1_000_000,
     M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1_000_000, M.MAVLINK_MSG_ID_MISSION_CURRENT: 1_000_000,
@@ -75,18 +80,44 @@ MISSION_RETRY_S = 0.5          # simulation seconds before an item is requested 
 MISSION_RETRIES = 5
 
 
-class GcsLink:
-    """The ground-station protocol state of one flight stack (``autopilot.app.FlightStack``)."""
+class VehicleCore(Protocol):
+    """What the GCS link reads and calls on the flight core (``autopilot.core.FlightCore``)."""
 
-    def __init__(self, fs, peers: list, send: Callable[[bytes, tuple], None]):
+    commander: object          #: ``autopilot.modes.Commander``: mode, arming, commands, mission
+    state: object              #: the current estimate (``VehicleState``) or None
+    last_setpoint: object      #: the setpoint of the last control tick or None
+    outputs: object            #: ``autopilot.core.ActuatorOutputs``
+    params: object             #: ``autopilot.parameters.Parameters``
+    t_us: int                  #: the time of the last sample (-1 before the first)
+    af: object                 #: the belief airframe
+
+    def set_parameter(self, name: str, value) -> str: ...
+
+
+class ParameterStorage(Protocol):
+    """The parameter file of PREFLIGHT_STORAGE (the process shell owns the file)."""
+
+    def save(self, values: dict) -> None: ...          #: OSError when it cannot be written
+
+    def load(self) -> dict: ...                        #: ParameterError when it cannot be read
+
+
+class GcsLink:
+    """The ground-station protocol state of one flight core."""
+
+    def __init__(self, fs: VehicleCore, peers: list, send: Callable[[bytes, tuple], None], mav,
+                 storage: ParameterStorage | None = None):
         self.fs = fs
         self.peers = list(peers)
         self._send = send
-        self.mav = fs.mav
+        self.mav = mav
+        self.storage = storage
+        self.amap = ActuatorMap.of(fs.af)
         self.intervals = dict(DEFAULT_INTERVALS_US)
         self._next: dict[int, int] = {}
         self._upload: dict | None = None           # the mission upload in progress
         self.rejected = 0
+        self.dropped = 0
         self._landed_sent = None
 
     # -- sending -------------------------------------------------------------------------------------
@@ -109,7 +140,7 @@ class GcsLink:
             kind, seq = events.pop(0)
             if kind == "item_reached":
                 self.broadcast(self.mav.mission_item_reached_encode(seq))
-                self.broadcast(self._message(M.MAVLINK_MSG_ID_MISSION_CURRENT, self.fs.last_t_us))
+                self.broadcast(self._message(M.MAVLINK_MSG_ID_MISSION_CURRENT, self.fs.t_us))
 
     def heartbeat_msg(self):
         com = self.fs.commander
@@ -119,7 +150,7 @@ class GcsLink:
         if com.mode is Mode.FAILSAFE:
             status = M.MAV_STATE_CRITICAL
         return self.mav.heartbeat_encode(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base,
-                                         px4_custom_mode(com.mode), status)
+                                         px4.px4_custom_mode(com.mode.value), status)
 
     def _landed_state(self) -> int:
         m = self.fs.commander.mode
@@ -175,22 +206,23 @@ class GcsLink:
                 return None
             p, v, a = sp.position, sp.velocity, sp.acceleration
             yaw = float(rot_to_euler(sp.rotation)[2])
-            return self.mav.position_target_local_ned_encode(ms, M.MAV_FRAME_LOCAL_NED, 0b0000_1000_0000_0000,
+            return self.mav.position_target_local_ned_encode(ms, M.MAV_FRAME_LOCAL_NED, px4.TRACKED,
                                                              p[0], p[1], p[2], v[0], v[1], v[2], a[0], a[1], a[2],
                                                              yaw, 0.0)
         if msg_id == M.MAVLINK_MSG_ID_ATTITUDE_TARGET:
             if sp is None:
                 return None
             w = sp.angular_velocity
-            return self.mav.attitude_target_encode(ms, 0b0100_0000, list(rot_to_quat(sp.rotation)), w[0], w[1], w[2],
-                                                   0.0)
-        thr, tilt, armed = fs.cmd
+            return self.mav.attitude_target_encode(ms, px4.ATTITUDE_AND_RATES, list(rot_to_quat(sp.rotation)),
+                                                   w[0], w[1], w[2], 0.0)
+        out = fs.outputs
+        thr, tilt, armed = out.throttle_pct, out.servo_cmd_rad, out.armed
         n_r, n_t = len(thr), len(tilt)
         if msg_id == M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW:
             pwm = [0] * 16
             for i in range(min(n_r, 8)):
                 pwm[i] = int(round(1000 + 10 * float(thr[i]))) if armed else 900
-            norm = fs.amap.normalized_tilt(tilt)
+            norm = self.amap.normalized_tilt(tilt)
             for j in range(min(n_t, 8 - min(n_r, 8))):
                 pwm[n_r + j] = int(round(1500 + 500 * norm[j]))
             return self.mav.servo_output_raw_encode(t_us, 0, *pwm)
@@ -198,7 +230,7 @@ class GcsLink:
             vals = [0.0] * 32
             vals[:n_r] = [float(v) for v in thr]
             vals[n_r:n_r + n_t] = [float(v) for v in tilt]
-            vals[n_r + n_t:2 * n_r + n_t] = [float(v) for v in fs.rotor_speed_cmd]
+            vals[n_r + n_t:2 * n_r + n_t] = [float(v) for v in out.rotor_speed_rad_s]
             return self.mav.actuator_output_status_encode(t_us, 2 * n_r + n_t, vals)
         return None
 
@@ -224,7 +256,7 @@ class GcsLink:
     # -- receiving -----------------------------------------------------------------------------------
     def handle(self, msgs, addr) -> None:
         fs = self.fs
-        t = max(fs.last_t_us, 0) * 1e-6
+        t = max(fs.t_us, 0) * 1e-6
         for m in msgs:
             kind = m.get_type()
             if kind == "HEARTBEAT":
@@ -233,11 +265,11 @@ class GcsLink:
             ts = getattr(m, "target_system", 0)
             tc = getattr(m, "target_component", 0)
             if ts not in (0, 1) or tc not in (0, 1):
-                fs.dropped += 1
+                self.dropped += 1
                 continue
             handler = getattr(self, "_on_" + kind.lower(), None)
             if handler is None:
-                fs.dropped += 1
+                self.dropped += 1
                 continue
             handler(t, m, addr)
         self.statustexts()
@@ -292,7 +324,7 @@ class GcsLink:
         if cmd == M.MAV_CMD_REQUEST_MESSAGE:
             if not math.isfinite(p[0]):
                 return self._reject(DENIED, "request message: bad message id")
-            msg = self._message(int(p[0]), self.fs.last_t_us)
+            msg = self._message(int(p[0]), self.fs.t_us)
             if msg is None:
                 return self._reject(UNSUPPORTED, f"request message: {int(p[0])} not available")
             self._to(msg, addr)
@@ -315,11 +347,35 @@ class GcsLink:
             return Result(ACCEPTED)
         if cmd == M.MAV_CMD_PREFLIGHT_STORAGE:
             if p[0] == 1.0:
-                return self.fs.save_parameters()
+                return self.save_parameters()
             if p[0] == 0.0:
-                return self.fs.load_parameters()
+                return self.load_parameters()
             return self._reject(UNSUPPORTED, "storage: param1 must be 0 (load) or 1 (save)")
         return self._reject(UNSUPPORTED, f"command {cmd} not supported")
+
+    def save_parameters(self) -> Result:
+        if self.storage is None:
+            return self._reject(DENIED, "save: no parameter file (--params FILE)")
+        try:
+            self.storage.save(dict(self.fs.params.values))
+        except OSError as exc:
+            return self._reject(FAILED, f"save failed: {exc.strerror}"[:50])
+        self.fs.commander.say(SEV_INFO, "parameters saved")
+        return Result(ACCEPTED)
+
+    def load_parameters(self) -> Result:
+        if self.storage is None:
+            return self._reject(DENIED, "load: no parameter file (--params FILE)")
+        try:
+            values = self.storage.load()
+        except ParameterError as exc:
+            return self._reject(FAILED, str(exc)[-50:])
+        for name, v in values.items():
+            err = self.fs.set_parameter(name, v) if name in self.fs.params else f"unknown parameter {name}"
+            if err:
+                return self._reject(FAILED, err[:50])
+        self.fs.commander.say(SEV_INFO, f"{len(values)} parameters loaded")
+        return Result(ACCEPTED)
 
     # offboard
     def _on_set_position_target_local_ned(self, t, m, addr):
@@ -327,20 +383,20 @@ class GcsLink:
         if m.coordinate_frame != M.MAV_FRAME_LOCAL_NED:
             self._reject(DENIED, f"position target: frame {m.coordinate_frame} not LOCAL_NED")
             return
-        if mask & 0b111:
+        if mask & px4.POS_IGNORE:
             self._reject(UNSUPPORTED, "position target: x, y, z required")
             return
-        vel = None if mask & 0b111000 else (m.vx, m.vy, m.vz)
-        acc = None if mask & 0b111000000 else (m.afx, m.afy, m.afz)
-        yaw = None if mask & 1024 else m.yaw
+        vel = None if mask & px4.VEL_IGNORE else (m.vx, m.vy, m.vz)
+        acc = None if mask & px4.ACC_IGNORE else (m.afx, m.afy, m.afz)
+        yaw = None if mask & px4.YAW_IGNORE else m.yaw
         self.fs.commander.offboard_position(t, (m.x, m.y, m.z), vel, acc, yaw, _sample_time(t, m.time_boot_ms))
 
     def _on_set_attitude_target(self, t, m, addr):
         mask = m.type_mask
-        if mask & 128:
+        if mask & px4.ATTITUDE_IGNORE:
             self._reject(UNSUPPORTED, "attitude target: the quaternion is required")
             return
-        rates = None if mask & 0b111 else (m.body_roll_rate, m.body_pitch_rate, m.body_yaw_rate)
+        rates = None if mask & px4.RATES_IGNORE else (m.body_roll_rate, m.body_pitch_rate, m.body_yaw_rate)
         self.fs.commander.offboard_attitude(t, m.q, rates, _sample_time(t, m.time_boot_ms))
 
     # parameters
@@ -512,7 +568,7 @@ class GcsLink:
             self._reject(DENIED, f"mission: no item {m.seq}")
             return
         com.mission_seq = m.seq
-        self.broadcast(self._message(M.MAVLINK_MSG_ID_MISSION_CURRENT, self.fs.last_t_us))
+        self.broadcast(self._message(M.MAVLINK_MSG_ID_MISSION_CURRENT, self.fs.t_us))
 
 
 def _sample_time(t: float, time_boot_ms: int) -> float:
@@ -533,4 +589,4 @@ def _geodetic(ned) -> tuple[int, int, int]:
     return local_to_geodetic(float(ned[0]), float(ned[1]), float(ned[2]))
 
 
-__all__ = ["GcsLink", "ParameterError"]
+__all__ = ["GcsLink", "ParameterStorage", "VehicleCore", "SELECTABLE"]

@@ -1,0 +1,265 @@
+"""The flight core: estimator, commander (flight modes), controller, allocation and parameters
+behind one pure step.
+
+:class:`FlightCore` has no sockets, files or clocks: time is the ``t_us`` of the sample it is
+given (simulation time). The SITL's flight-control process (``autopilot.app``) wraps it in a
+UDP loop; the in-process harness and batch campaigns call the same pieces directly. Its
+ground-station side (``autopilot.mavlink.gcs_link``) talks to it through the narrow surface
+listed in :class:`autopilot.mavlink.gcs_link.VehicleCore`: the commander's command methods,
+the current estimate, setpoint and outputs, and :meth:`FlightCore.set_parameter`.
+
+The controller -> allocation dispatch exists once (:func:`allocate`): a wrench law's
+``WrenchSetpoint`` goes through the pseudo-inverse allocation, an actuator-level law's speeds
+and tilts through ``from_actuators``. Each control tick hands the controller the
+:class:`~autopilot.allocation.Allocation` of the previous tick (``allocation_feedback``), so
+laws with integral action stop integrating while the allocation saturates (conditional
+integration, no wind-up).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from autopilot.allocation import Allocation, AllocationError, Allocator
+from autopilot.control import make_controller
+from autopilot.estimator import Estimator, EstimatorConfig, ImuSample, PositionSample
+from autopilot.messages import Setpoint, VehicleState, WrenchSetpoint
+from autopilot.modes import Commander, CommanderConfig, Mode
+from autopilot.parameters import Parameters
+from autopilot.references import build_reference
+from autopilot.trajectory import SampledTrajectory, hold
+from params import Airframe
+from params.parameters import ParameterError
+
+
+def allocate(allocator: Allocator, command) -> Allocation:
+    """The one controller -> allocation dispatch: a ``WrenchSetpoint`` through the allocation's
+    pseudo-inverse, an actuator-level command (rotor speeds and tilts, ``fl-dynext``) through
+    ``from_actuators``. AllocationError for a non-finite request."""
+    if isinstance(command, WrenchSetpoint):
+        return allocator.allocate(command.vector)
+    return allocator.from_actuators(command.rotor_speed_rad_s, command.tilt_rad)
+
+
+def feed_allocation(controller, allocation: Allocation | None) -> None:
+    """Give a controller the previous tick's allocation (saturation flags), if it takes it."""
+    fb = getattr(controller, "allocation_feedback", None)
+    if fb is not None:
+        fb(allocation)
+
+
+@dataclass(frozen=True, eq=False)
+class ActuatorOutputs:
+    """What the core commands after a sample (held between control ticks)."""
+
+    throttle_pct: np.ndarray        #: % per rotor
+    servo_cmd_rad: np.ndarray       #: rad per tilt servo
+    armed: bool
+    rotor_speed_rad_s: np.ndarray   #: the commanded rotor speeds (telemetry)
+
+
+#: the flight log's columns (one row per control tick), see :meth:`FlightCore.log_arrays`
+LOG_COLUMNS = ("t", "mode", "position", "velocity", "quaternion", "truth_position", "truth_quaternion",
+               "setpoint_position", "setpoint_rotation", "throttle_pct", "tilt_cmd_rad", "armed")
+
+
+class FlightCore:
+    """The flight stack of one vehicle, stepped once per sensor sample."""
+
+    def __init__(self, airframe: Airframe, controller: str, rate_hz: float = 250.0, scenario: str | None = None,
+                 feedback: str = "estimator", config: CommanderConfig | None = None, log: bool = False,
+                 parameters: dict | None = None):
+        """``airframe``: the *belief* airframe; ``scenario``: a reference flight flown from the
+        first sample (armed at once), or None to wait for commands; ``parameters``: values
+        (by name) applied over the defaults, e.g. a parameter file's; ``log``: keep a row per
+        control tick (:meth:`log_arrays`)."""
+        if not (math.isfinite(rate_hz) and rate_hz > 0):
+            raise ValueError(f"--rate must be positive, got {rate_hz!r}")
+        if feedback not in ("estimator", "truth"):
+            raise ValueError(f"feedback must be 'estimator' or 'truth', got {feedback!r}")
+        self.airframe_file = airframe
+        self.controller_name = controller
+        self.ref = build_reference(scenario) if scenario is not None else None
+        opts = self.ref.options_for(controller) if self.ref is not None else {}
+        if controller == "loopshaping":
+            opts["rate_hz"] = rate_hz
+        self.scenario_options = dict(opts)
+        self.params = Parameters(controller, airframe)
+        for name, spec in [(s.name, s) for s in self.params.specs if s.kind == "controller"]:
+            if spec.field in opts and spec.index is None:
+                self.params.set(name, opts[spec.field])      # the scenario's option is the value flown
+        for name, v in (parameters or {}).items():
+            if name not in self.params:
+                raise ValueError(f"unknown parameter {name!r}")
+            self.params.set(name, v)
+        self.af = self.params.belief_airframe(airframe)
+        self.alloc = Allocator(self.af)
+        self.ctrl = make_controller(controller, self.af, self.alloc, **{**self.params.controller_options(), **opts})
+        if getattr(self.ctrl, "needs_airborne_start", False) and not (self.ref is not None and self.ref.airborne):
+            raise ValueError(f"controller {controller!r} needs an airborne start (a scenario that starts "
+                             "in the air)")
+        self.feedback = feedback
+        self.period_us = int(round(1e6 / rate_hz))
+        self.g = self.af.gravity_m_s2
+        # 0.1 s of IMU averaged for the initial attitude (the vehicle is at rest at start-up); a
+        # calibrated accelerometer: its residual bias prior 0.01 m/s^2 and a slow walk, so that a
+        # hover (where a horizontal bias and a tilt look alike) blames the tilt, not the bias
+        self.estimator = Estimator(EstimatorConfig(init_samples=max(1, int(round(0.1 * rate_hz))),
+                                                   accel_bias_walk=1e-4, init_accel_bias_std=0.01),
+                                   gravity=self.g)
+        table = None
+        if self.ref is not None:
+            # the scenario is known in advance: its samples on the control grid, computed once
+            n = int(self.ref.duration * 1e6) // self.period_us + 1
+            table = SampledTrajectory(self.ref.trajectory, (k * self.period_us for k in range(n)))
+        self.commander = Commander(config if config is not None else self.params.commander_config(), self.ref,
+                                   table)
+        self._init_outputs()
+        self.log = [] if log else None
+        self._warm_up()
+
+    def _init_outputs(self) -> None:
+        n_r, n_t = self.af.n_rotors, self.af.n_tilts
+        self.idle_speed = np.array([r.motor.speed_min_rad_s for r in self.af.rotors])   # at 0 % throttle
+        self.outputs = ActuatorOutputs(np.zeros(n_r), np.zeros(n_t), False, np.zeros(n_r))
+        if self.ref is not None and self.ref.airborne:
+            # an airborne start: hold the belief's hover trim while the estimator initializes
+            trim = self.alloc.trim
+            self.outputs = ActuatorOutputs(trim.throttle_pct, trim.tilt_rad, True, np.zeros(n_r))
+        self.state: VehicleState | None = None
+        self.truth: VehicleState | None = None
+        self.last_setpoint: Setpoint | None = None
+        self.last_allocation: Allocation | None = None
+        self.t_us = -1
+        self.next_control_us = 0
+        self.ticks = 0
+        self.rejected_samples = 0
+        self._arming_seen = 0
+
+    def _warm_up(self) -> None:
+        """Compile (or load from cache) every kernel before a link exists: a first sample must
+        not wait on the compiler."""
+        state = VehicleState(t=0.0, position=np.zeros(3), velocity=np.zeros(3),
+                             quaternion=np.array([1.0, 0.0, 0.0, 0.0]), angular_velocity=np.zeros(3))
+        allocate(self.alloc, self.ctrl.update(state, self.ref.trajectory(0.0) if self.ref is not None
+                                              else hold((0, 0, 0))(0.0)))
+        self.alloc.wrench_from_actuators(self.alloc.trim.rotor_speed_rad_s, self.alloc.trim.tilt_rad)
+        est = Estimator(gravity=self.g)
+        imu = ImuSample(0.0, np.array([0.0, 0.0, -self.g]), np.zeros(3), np.array([0.2, 0.0, 0.4]))
+        est.update(imu, PositionSample(0.0, np.zeros(3), np.zeros(3)))
+        est.update(ImuSample(0.004, imu.accel, imu.gyro, imu.mag), PositionSample(0.004, np.zeros(3), np.zeros(3)))
+        est.state()
+        self.ctrl.reset()
+
+    # -- the step -----------------------------------------------------------------------------
+    @property
+    def needs_truth(self) -> bool:
+        """Whether :meth:`step` uses the ground truth (flown on, or logged): decoding it costs."""
+        return self.feedback == "truth" or self.log is not None
+
+    def step(self, t_us: int, imu: ImuSample, position: PositionSample | None = None,
+             truth: VehicleState | None = None) -> ActuatorOutputs:
+        """Fuse one sensor sample (and the position-source sample of the same time, if any);
+        at the control rate run the modes, the controller and the allocation. Returns the
+        outputs to apply until the next sample. ValueError when flying on the truth without it."""
+        self.t_us = t_us
+        t = t_us * 1e-6
+        try:
+            self.estimator.update(imu, position)
+        except ValueError:
+            self.rejected_samples += 1
+        self.truth = truth
+        if self.feedback == "truth":
+            if truth is None:
+                raise ValueError(f"sample t = {t:.6f} s has no ground truth: flying on the truth needs "
+                                 "HIL_STATE_QUATERNION on every sample (python -m sim --truth-rate = --sensor-rate)")
+            self.state = truth
+            self.commander.position_received(t)
+        else:
+            self.state = self.estimator.state() if self.estimator.initialized else None
+            if position is not None and self.state is not None:
+                self.commander.position_received(t)
+        com = self.commander
+        if com.home is None and self.state is not None and not com.armed:
+            com.home = np.array(self.state.position)          # home once the estimate exists (PX4 too)
+        if t_us >= self.next_control_us and self.state is not None:
+            self._control(t, self.state)
+            self.next_control_us = t_us + self.period_us
+        return self.outputs
+
+    def _control(self, t: float, state: VehicleState) -> None:
+        com = self.commander
+        if self.ref is not None and self.ticks == 0 and com.mode is Mode.DISARMED:
+            com.start_trajectory(t, arm=True, state=state, clock_start=0.0)
+        out = com.step(t, state)
+        if com.arming_count != self._arming_seen:            # a new arming: fresh controller state
+            self._arming_seen = com.arming_count
+            self.ctrl.reset()
+        n_r, n_t = self.af.n_rotors, self.af.n_tilts
+        self.last_setpoint = None if out.idle else out.setpoint
+        if out.idle:
+            self.ctrl.reset()
+            self.last_allocation = None
+            self.outputs = ActuatorOutputs(np.zeros(n_r), np.zeros(n_t), out.armed,
+                                           self.idle_speed if out.armed else np.zeros(n_r))
+        else:
+            feed_allocation(self.ctrl, self.last_allocation)
+            try:
+                a = allocate(self.alloc, self.ctrl.update(state, out.setpoint))
+            except AllocationError:
+                return                   # keep the last command: a NaN from a bad sample is not flown
+            self.last_allocation = a
+            self.outputs = ActuatorOutputs(a.throttle_pct, a.servo_command_rad, True, a.rotor_speed_rad_s)
+        self.ticks += 1
+        if self.log is not None:
+            self._log_row(t, out.setpoint, state)
+
+    def _log_row(self, t: float, sp: Setpoint, state: VehicleState) -> None:
+        tr = self.truth
+        o = self.outputs
+        self.log.append((t, self.commander.mode.value, state.position, state.velocity, state.quaternion,
+                         np.full(3, np.nan) if tr is None else tr.position,
+                         np.full(4, np.nan) if tr is None else tr.quaternion,
+                         sp.position, sp.rotation, o.throttle_pct, o.servo_cmd_rad, o.armed))
+
+    def log_arrays(self) -> dict[str, np.ndarray]:
+        """The flight log as arrays (:data:`LOG_COLUMNS`), complete to the last control tick."""
+        if not self.log:
+            n_r, n_t = self.af.n_rotors, self.af.n_tilts
+            empty = {"t": (0,), "mode": (0,), "position": (0, 3), "velocity": (0, 3), "quaternion": (0, 4),
+                     "truth_position": (0, 3), "truth_quaternion": (0, 4), "setpoint_position": (0, 3),
+                     "setpoint_rotation": (0, 3, 3), "throttle_pct": (0, n_r), "tilt_cmd_rad": (0, n_t),
+                     "armed": (0,)}
+            return {n: np.empty(empty[n], dtype="<U10" if n == "mode" else float) for n in LOG_COLUMNS}
+        return {n: np.array(c) for n, c in zip(LOG_COLUMNS, zip(*self.log))}
+
+    # -- parameters -----------------------------------------------------------------------------
+    def set_parameter(self, name: str, value) -> str:
+        """Set a parameter and apply it; returns "" or the reason it was refused (nothing changed)."""
+        ps = self.params
+        spec = ps.spec(name)
+        if spec.kind == "belief" and self.commander.armed:
+            return f"{name}: belief values change only while disarmed"
+        old = ps.values[name]
+        try:
+            ps.set(name, value)
+            self._apply_parameters(spec.kind)
+        except (ParameterError, ValueError, AllocationError) as exc:
+            ps.values[name] = old
+            self._apply_parameters(spec.kind)
+            return str(exc)
+        return ""
+
+    def _apply_parameters(self, kind: str) -> None:
+        if kind == "commander":
+            self.commander.cfg = self.params.commander_config()
+            return
+        if kind == "belief":
+            self.af = self.params.belief_airframe(self.airframe_file)
+            self.alloc = Allocator(self.af)
+        opts = {**self.params.controller_options(), **self.scenario_options}
+        self.ctrl = make_controller(self.controller_name, self.af, self.alloc, **opts)
+        self.last_allocation = None

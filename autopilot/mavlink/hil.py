@@ -1,0 +1,238 @@
+"""The hardware-in-the-loop link between the physics and the flight stack: its four messages,
+each with an encoder and a decoder (pure: pymavlink's ``MAVLink`` object packs bytes).
+
+Physics -> flight stack, for each sensor sample at time ``t`` (microseconds of simulation
+time), all in **one datagram** (as PX4's MAVLink module bundles messages into a UDP packet), in
+this order:
+
+1. ``ODOMETRY`` - the **position source**, only on position samples (50 Hz by default): a
+   motion-capture-like system (``estimator_type`` MOCAP, frame LOCAL_NED) with NED position and
+   velocity (thesis Table 4.1 noise, ``sim.sensors``). It measures no attitude: ``q`` and the
+   rates are NaN and the covariances unknown (first element NaN), as the message spec says.
+   Chosen over HIL_GPS (cm resolution, geodetic, no vertical speed precision) and ATT_POS_MOCAP
+   (no velocity) because the thesis' feedback has position *and* velocity at this noise level.
+2. ``HIL_STATE_QUATERNION`` - the **ground truth** (attitude, body rates, lat/lon/alt about
+   :data:`autopilot.mavlink.geodetic.ORIGIN`, NED velocity cm/s, body specific force mG). Never
+   noisy. On truth samples only (``python -m sim --truth-rate``; the launcher sends it on every
+   sample to a flight stack that flies on it). Its quantization (about 1 cm horizontally, 1 cm/s)
+   moves the `eight` metrics by < 0.5 % (measured in-process with the same quantization).
+3. ``HIL_SENSOR`` - the **IMU** and barometer: accelerometer = specific force in body FRD,
+   R^T (a - g e3) (m/s^2; -9.81 on z at rest), gyro (rad/s), magnetometer (gauss), barometer
+   from the ISA atmosphere above the origin's altitude (abs pressure hPa, pressure altitude m,
+   temperature degC); ``fields_updated`` has bits 0-12 set. It comes last: it closes the sample.
+
+Flight stack -> physics: ``HIL_ACTUATOR_CONTROLS`` stamped with the ``time_usec`` of the sample
+it answers: ``controls[0:R]`` motor throttles in [0, 1], ``controls[R:R+T]`` tilt commands in
+[-1, 1] mapped linearly onto each servo's [min, max] (:class:`ActuatorMap`); ``mode`` has
+MAV_MODE_FLAG_SAFETY_ARMED when armed; ``flags`` bit 0 = lockstep.
+
+Each decoder checks what it returns (finite, in range) and raises :class:`HilError` otherwise.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from autopilot.mavlink.dialect import mavlink
+from autopilot.mavlink.geodetic import ORIGIN, geodetic_to_local, local_to_geodetic
+
+LOCKSTEP_FLAG = 1
+FIELDS_ALL = (1 << 13) - 1
+G0 = 9.80665                          #: m/s^2 per g (the mG of HIL_STATE_QUATERNION)
+#: the messages of the physics' side of the link (the flight stack drops anything else)
+PHYSICS_MESSAGES = frozenset(("HIL_SENSOR", "HIL_STATE_QUATERNION", "ODOMETRY", "HEARTBEAT"))
+#: the messages of the flight stack's side of the link
+FLIGHT_STACK_MESSAGES = frozenset(("HIL_ACTUATOR_CONTROLS", "HEARTBEAT"))
+_NAN4 = [float("nan")] * 4
+_NAN21 = [float("nan")] + [0.0] * 20
+
+
+class HilError(ValueError):
+    """A HIL message that cannot be used (wrong sizes, NaN, out-of-range values)."""
+
+
+def _finite(*values) -> bool:
+    return all(math.isfinite(v) for v in values)
+
+
+def isa(altitude_m: float) -> tuple[float, float]:
+    """ISA troposphere: (pressure hPa, temperature degC) at an altitude above sea level (m)."""
+    t = 288.15 - 0.0065 * altitude_m
+    p = 1013.25 * (t / 288.15) ** 5.25588
+    return p, t - 273.15
+
+
+# -- HIL_SENSOR --------------------------------------------------------------------------------
+
+@dataclass(frozen=True, eq=False)
+class SensorFrame:
+    """One IMU + barometer sample as HIL_SENSOR carries it."""
+
+    time_usec: int
+    accel: np.ndarray          #: m/s^2, specific force, body FRD
+    gyro: np.ndarray           #: rad/s, body FRD
+    mag: np.ndarray            #: gauss, body FRD
+    baro_alt_m: float          #: m above the origin (pressure altitude - origin altitude)
+
+
+def encode_sensor(mav, time_usec: int, accel, gyro, mag, baro_alt_m: float):
+    """HIL_SENSOR of one IMU sample (see :class:`SensorFrame` for units and frames)."""
+    alt = ORIGIN[2] + baro_alt_m
+    p, temp = isa(alt)
+    return mav.hil_sensor_encode(time_usec, accel[0], accel[1], accel[2], gyro[0], gyro[1], gyro[2],
+                                 mag[0], mag[1], mag[2], p, 0.0, alt, temp, FIELDS_ALL, 0)
+
+
+def decode_sensor(m) -> SensorFrame:
+    if not _finite(m.xacc, m.yacc, m.zacc, m.xgyro, m.ygyro, m.zgyro, m.xmag, m.ymag, m.zmag):
+        raise HilError("HIL_SENSOR with a non-finite IMU value")
+    return SensorFrame(m.time_usec, np.array([m.xacc, m.yacc, m.zacc]), np.array([m.xgyro, m.ygyro, m.zgyro]),
+                       np.array([m.xmag, m.ymag, m.zmag]), m.pressure_alt - ORIGIN[2])
+
+
+# -- ODOMETRY (the position source) -------------------------------------------------------------
+
+@dataclass(frozen=True, eq=False)
+class PositionFrame:
+    """One sample of the motion-capture-like position source."""
+
+    time_usec: int
+    position: np.ndarray       #: m, world NED
+    velocity: np.ndarray       #: m/s, world NED
+
+
+def encode_position(mav, time_usec: int, position, velocity):
+    """ODOMETRY of the position source (MOCAP, LOCAL_NED; no attitude)."""
+    return mav.odometry_encode(time_usec, mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_LOCAL_NED,
+                               position[0], position[1], position[2], _NAN4, velocity[0], velocity[1],
+                               velocity[2], float("nan"), float("nan"), float("nan"), _NAN21, _NAN21, 0,
+                               mavlink.MAV_ESTIMATOR_TYPE_MOCAP, 100)
+
+
+def decode_position(m) -> PositionFrame:
+    if not _finite(m.x, m.y, m.z, m.vx, m.vy, m.vz):
+        raise HilError("ODOMETRY with a non-finite position or velocity")
+    return PositionFrame(m.time_usec, np.array([m.x, m.y, m.z]), np.array([m.vx, m.vy, m.vz]))
+
+
+# -- HIL_STATE_QUATERNION (the ground truth) ----------------------------------------------------
+
+@dataclass(frozen=True, eq=False)
+class TruthFrame:
+    """The ground truth as HIL_STATE_QUATERNION carries it (quantized: 1e-7 deg, mm, cm/s, mG)."""
+
+    time_usec: int
+    position: np.ndarray          #: m, world NED about the origin
+    velocity: np.ndarray          #: m/s, world NED
+    quaternion: np.ndarray        #: (w, x, y, z), body FRD -> world NED, unit
+    angular_velocity: np.ndarray  #: rad/s, body FRD
+    specific_force: np.ndarray    #: m/s^2, body FRD (what an ideal accelerometer reads)
+
+
+def _i16(v: float) -> int:
+    return max(-32767, min(32767, int(round(v))))
+
+
+def encode_truth(mav, time_usec: int, position, velocity, quaternion, angular_velocity, specific_force):
+    """HIL_STATE_QUATERNION of the true state (see :class:`TruthFrame`)."""
+    lat, lon, alt = local_to_geodetic(position[0], position[1], position[2])
+    f_mg = [float(v) * (1000.0 / G0) for v in specific_force]
+    vx, vy, vz = (float(v) for v in velocity)
+    speed = min(int(round(math.sqrt(vx * vx + vy * vy + vz * vz) * 100.0)), 65535)
+    return mav.hil_state_quaternion_encode(time_usec, [float(v) for v in quaternion], angular_velocity[0],
+                                           angular_velocity[1], angular_velocity[2], lat, lon, alt,
+                                           _i16(vx * 100.0), _i16(vy * 100.0), _i16(vz * 100.0), speed, speed,
+                                           _i16(f_mg[0]), _i16(f_mg[1]), _i16(f_mg[2]))
+
+
+def decode_truth(m) -> TruthFrame:
+    q = np.array(m.attitude_quaternion, dtype=float)
+    if not (_finite(*q, m.rollspeed, m.pitchspeed, m.yawspeed) and any(q)):
+        raise HilError("HIL_STATE_QUATERNION with a non-finite or zero attitude")
+    q /= np.linalg.norm(q)
+    return TruthFrame(m.time_usec, geodetic_to_local(m.lat, m.lon, m.alt), np.array([m.vx, m.vy, m.vz]) * 0.01,
+                      q, np.array([m.rollspeed, m.pitchspeed, m.yawspeed]),
+                      np.array([m.xacc, m.yacc, m.zacc]) * (G0 / 1000.0))
+
+
+# -- HIL_ACTUATOR_CONTROLS ----------------------------------------------------------------------
+
+@dataclass(frozen=True, eq=False)
+class ActuatorFrame:
+    """The flight stack's answer to one sample."""
+
+    time_usec: int
+    throttle_pct: np.ndarray     #: % per rotor, [0, 100]
+    servo_cmd_rad: np.ndarray    #: rad per tilt servo, within its range
+    armed: bool
+
+
+@dataclass(frozen=True)
+class ActuatorMap:
+    """How an airframe's actuators sit in HIL_ACTUATOR_CONTROLS.controls."""
+
+    n_rotors: int
+    tilt_min: np.ndarray
+    tilt_max: np.ndarray
+
+    @classmethod
+    def of(cls, airframe) -> "ActuatorMap":
+        """The map of a ``params.Airframe`` (motors first, then the tilt servos in
+        ``airframe.tilting_rotors`` order)."""
+        if airframe.n_rotors + airframe.n_tilts > 16:
+            raise HilError(f"{airframe.name!r}: {airframe.n_rotors} motors + {airframe.n_tilts} servos "
+                           "do not fit the 16 HIL controls")
+        tilts = [airframe.rotors[i].tilt for i in airframe.tilting_rotors]
+        return cls(airframe.n_rotors, np.array([t.min_rad for t in tilts]), np.array([t.max_rad for t in tilts]))
+
+    def __post_init__(self):
+        # plain-float copies for the per-sample codecs (numpy costs ~1 us per call on 4-vectors)
+        object.__setattr__(self, "_lo", [float(v) for v in self.tilt_min])
+        object.__setattr__(self, "_span", [float(b - a) for a, b in zip(self.tilt_min, self.tilt_max)])
+
+    def encode(self, mav, time_usec: int, throttle_pct, servo_cmd_rad, armed: bool, lockstep: bool = True):
+        n = self.n_rotors
+        controls = [0.0] * 16
+        for i in range(n):
+            controls[i] = min(1.0, max(0.0, float(throttle_pct[i]) / 100.0))
+        controls[n:n + len(self._lo)] = self.normalized_tilt(servo_cmd_rad)
+        mode = mavlink.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0
+        return mav.hil_actuator_controls_encode(time_usec, controls, mode, LOCKSTEP_FLAG if lockstep else 0)
+
+    def normalized_tilt(self, servo_cmd_rad) -> list[float]:
+        """Tilt commands mapped onto [-1, 1] over each servo's range (as in ``encode``)."""
+        return [min(1.0, max(-1.0, 2.0 * (float(v) - lo) / span - 1.0))
+                for v, lo, span in zip(servo_cmd_rad, self._lo, self._span)]
+
+    def decode(self, msg) -> tuple[np.ndarray, np.ndarray, bool]:
+        """(throttle %, servo commands rad, armed) from a HIL_ACTUATOR_CONTROLS; HilError if bad."""
+        c = msg.controls
+        n = self.n_rotors
+        k = len(self._lo)
+        if len(c) != 16:
+            raise HilError("HIL_ACTUATOR_CONTROLS with the wrong number of controls")
+        thr = c[:n]
+        til = c[n:n + k]
+        for v in thr:
+            if not -1e-6 <= v <= 1 + 1e-6:      # also False for NaN
+                raise HilError("HIL_ACTUATOR_CONTROLS with a motor control out of [0, 1] or NaN")
+        for v in til:
+            if not -1 - 1e-6 <= v <= 1 + 1e-6:
+                raise HilError("HIL_ACTUATOR_CONTROLS with a tilt control out of [-1, 1] or NaN")
+        throttle = np.array([min(1.0, max(0.0, v)) * 100.0 for v in thr])
+        tilt = np.array([lo + (min(1.0, max(-1.0, v)) + 1.0) * 0.5 * span
+                         for v, lo, span in zip(til, self._lo, self._span)])
+        return throttle, tilt, bool(msg.mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+
+    def decode_frame(self, msg) -> ActuatorFrame:
+        thr, tilt, armed = self.decode(msg)
+        return ActuatorFrame(msg.time_usec, thr, tilt, armed)
+
+
+def power_off(mav):
+    """HEARTBEAT with MAV_STATE_POWEROFF: the physics tells the flight stack the run is over."""
+    return mav.heartbeat_encode(mavlink.MAV_TYPE_GENERIC, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+                                mavlink.MAV_STATE_POWEROFF)

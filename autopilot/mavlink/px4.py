@@ -1,0 +1,80 @@
+"""PX4 conventions on the wire: custom modes, magic numbers, type masks, result codes.
+
+HEARTBEAT.custom_mode = main << 16 | sub << 24 (PX4 ``px4_custom_mode.h``): MANUAL 1, ALTCTL 2,
+POSCTL 3, AUTO 4 (sub READY 1, TAKEOFF 2, LOITER 3, MISSION 4, RTL 5, LAND 6), ACRO 5,
+OFFBOARD 6, STABILIZED 7. MAVSDK, MAVProxy and QGroundControl show modes from this.
+"""
+
+from __future__ import annotations
+
+#: PX4 main modes and AUTO sub modes by number
+PX4_MAIN = {1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 4: "AUTO", 5: "ACRO", 6: "OFFBOARD", 7: "STABILIZED",
+            8: "RATTITUDE"}
+PX4_AUTO_SUB = {1: "READY", 2: "TAKEOFF", 3: "LOITER", 4: "MISSION", 5: "RTL", 6: "LAND", 8: "FOLLOW_TARGET",
+                9: "PRECLAND", 10: "VTOL_TAKEOFF"}
+#: PX4 mode names (``AUTO.LOITER``) -> (main, sub)
+PX4_MODES = {**{name: (main, 0) for main, name in PX4_MAIN.items() if main != 4},
+             **{f"AUTO.{name}": (4, sub) for sub, name in PX4_AUTO_SUB.items()}}
+
+#: the flight stack's modes (``autopilot.modes.Mode`` values) as PX4 modes in HEARTBEAT
+MODE_TO_PX4 = {
+    "disarmed": "AUTO.LOITER", "idle": "AUTO.LOITER", "hold": "AUTO.LOITER",
+    "takeoff": "AUTO.TAKEOFF", "land": "AUTO.LAND", "failsafe": "AUTO.LAND",
+    "trajectory": "AUTO.MISSION", "mission": "AUTO.MISSION", "offboard": "OFFBOARD",
+}
+#: PX4 (main, sub) a GCS may select with DO_SET_MODE -> the flight stack's mode value
+SELECTABLE = {(4, 3): "hold", (4, 6): "land", (4, 2): "takeoff", (4, 4): "trajectory", (6, 0): "offboard"}
+
+#: COMPONENT_ARM_DISARM param2 that forces a disarm in the air
+FORCE_DISARM = 21196
+
+# SET_POSITION_TARGET_LOCAL_NED / POSITION_TARGET_LOCAL_NED type_mask bits (1 = ignore)
+POS_IGNORE = 0b000_000_111
+VEL_IGNORE = 0b000_111_000
+ACC_IGNORE = 0b111_000_000
+YAW_IGNORE = 1 << 10
+YAW_RATE_IGNORE = 1 << 11
+#: x, y, z (+ yaw): a position step, reached smoothly by the vehicle
+POSITION_ONLY = VEL_IGNORE | ACC_IGNORE | YAW_RATE_IGNORE
+#: position, velocity, acceleration, yaw: a streamed sample, tracked as given
+TRACKED = YAW_RATE_IGNORE
+
+# SET_ATTITUDE_TARGET / ATTITUDE_TARGET type_mask bits (1 = ignore)
+RATES_IGNORE = 0b111
+THRUST_IGNORE = 1 << 6
+ATTITUDE_IGNORE = 1 << 7
+#: the quaternion alone: an attitude step, reached smoothly
+ATTITUDE_ONLY = RATES_IGNORE | THRUST_IGNORE
+#: quaternion and body rates: a streamed attitude, tracked as given
+ATTITUDE_AND_RATES = THRUST_IGNORE
+
+# MAV_RESULT and MAV_SEVERITY values (common.xml), for modules that need no pymavlink
+ACCEPTED, TEMPORARILY_REJECTED, DENIED, UNSUPPORTED, FAILED = 0, 1, 2, 3, 4
+SEV_CRITICAL, SEV_WARNING, SEV_NOTICE, SEV_INFO = 2, 4, 5, 6
+
+
+def custom_mode(main: int, sub: int = 0) -> int:
+    """HEARTBEAT.custom_mode of a PX4 (main, sub) mode."""
+    return (main << 16) | (sub << 24)
+
+
+def split_custom_mode(custom: int) -> tuple[int, int]:
+    """(main, sub) of a HEARTBEAT.custom_mode."""
+    return (custom >> 16) & 0xFF, (custom >> 24) & 0xFF
+
+
+def mode_name(custom: int) -> str:
+    """``AUTO.LOITER``-style name of a HEARTBEAT.custom_mode (``MAIN9``, ``AUTO.SUB7`` for
+    numbers PX4 does not define)."""
+    main, sub = split_custom_mode(custom)
+    name = PX4_MAIN.get(main, f"MAIN{main}")
+    if main == 4:
+        name += "." + PX4_AUTO_SUB.get(sub, f"SUB{sub}")
+    elif sub:
+        name += f".{sub}"
+    return name
+
+
+def px4_custom_mode(mode_value: str) -> int:
+    """HEARTBEAT.custom_mode of one of the flight stack's modes (``Mode.value``)."""
+    return custom_mode(*PX4_MODES[MODE_TO_PX4[mode_value]])

@@ -1,0 +1,124 @@
+"""What the two process shells (``python -m sim``, ``python -m autopilot``) share: stopping
+that never raises, atomic log files, the launcher's readiness tokens, UDP sockets.
+
+Stopping is a first-class path (design.md section 7): SIGINT and SIGTERM only set a flag
+(:class:`StopSignal`); each process loop checks it between steps, ends its step, writes its log
+atomically (:func:`atomic_savez`: a temporary file in the same directory, then ``os.replace``)
+and exits. Nothing is raised from a signal handler, so no exception can land inside
+``np.savez``, a socket call or a compiled (numba) kernel.
+
+Readiness: a process tells the launcher where it stands with a fixed token line on stdout
+(:func:`announce`; the launcher hides these lines and never matches prose).
+"""
+
+from __future__ import annotations
+
+import errno
+import signal
+import socket
+
+import numpy as np
+
+from params.files import atomic_write
+
+#: stdout token lines (``@tiltsitl <word> <details>``) the launcher waits for
+TOKEN_PREFIX = "@tiltsitl "
+READY = "ready"        #: the process is bound and waits for its peer
+LINKED = "linked"      #: the HIL link is up (the physics heard the flight stack)
+
+
+def announce(word: str, detail: str = "") -> None:
+    """Print a readiness token line (flushed at once)."""
+    print(f"{TOKEN_PREFIX}{word}{' ' + detail if detail else ''}", flush=True)
+
+
+def parse_token(line: str) -> tuple[str, str] | None:
+    """(word, detail) of a token line, None for any other line."""
+    if not line.startswith(TOKEN_PREFIX):
+        return None
+    word, _, detail = line[len(TOKEN_PREFIX):].strip().partition(" ")
+    return word, detail
+
+
+class StopSignal:
+    """SIGINT / SIGTERM set :attr:`signum`; the process loop polls :meth:`is_set`.
+
+    A handler that only records the signal is safe anywhere (PEP 475 retries the interrupted
+    system call; the loops poll with timeouts of at most a few hundred ms)."""
+
+    def __init__(self, signals=(signal.SIGINT, signal.SIGTERM)):
+        self.signum: int | None = None
+        self._old = {s: signal.signal(s, self._handler) for s in signals}
+
+    def _handler(self, signum, frame) -> None:
+        self.signum = signum
+
+    def is_set(self) -> bool:
+        return self.signum is not None
+
+    def restore(self) -> None:
+        for s, h in self._old.items():
+            signal.signal(s, h)
+
+    @property
+    def exit_code(self) -> int:
+        """0 when nothing stopped us or the launcher did (SIGTERM), 130 after a Ctrl-C."""
+        return 130 if self.signum == signal.SIGINT else 0
+
+
+def atomic_savez(path: str, **arrays) -> str:
+    """``np.savez`` to ``path`` atomically: the whole file appears at once or not at all (a
+    temporary file in the same directory, fsynced, then renamed: ``params.files.atomic_write``).
+    ``.npz`` is appended when missing, as ``np.savez`` does. Uncompressed: a long flight's log is
+    written in well under a second at shutdown. Returns the path written."""
+    if not path.endswith(".npz"):
+        path += ".npz"
+    atomic_write(path, lambda fh: np.savez(fh, **arrays), binary=True)
+    return path
+
+
+def udp_socket(host: str, port: int, what: str) -> socket.socket:
+    """A UDP socket bound to ``host:port`` (port 0: any free port); ValueError naming ``what``
+    (the endpoint or port as the user wrote it) when it cannot be bound."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        sock.bind((host, port))
+    except OSError as exc:
+        sock.close()
+        raise ValueError(f"cannot bind {what}: {exc.strerror}"
+                         + (" (port in use?)" if exc.errno == 98 else "")) from None
+    return sock
+
+
+class PeerProbe:
+    """Tells whether the process behind a UDP peer address is still there.
+
+    An empty datagram from a socket *connected* to the peer: when nothing is bound there any
+    more (the process died), the kernel answers with ICMP port-unreachable and the socket's
+    ``SO_ERROR`` becomes ECONNREFUSED (measured on loopback: at once). The empty datagram parses
+    to no message at the peer (it is not counted as junk). Used only when a reply is overdue."""
+
+    def __init__(self, peer: tuple[str, int]):
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.connect(peer)
+
+    def gone(self) -> bool:
+        try:
+            self.sock.send(b"")
+        except ConnectionRefusedError:
+            return True
+        except OSError:
+            return False
+        return self.sock.getsockopt(socket.SOL_SOCKET, socket.SO_ERROR) == errno.ECONNREFUSED
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+def free_udp_port() -> int:
+    """A UDP port on 127.0.0.1 that was free a moment ago (for tests, benchmarks and the demo)."""
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port

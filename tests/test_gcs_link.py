@@ -1,0 +1,196 @@
+"""The flight stack's GCS link in memory: a real FlightCore fed synthetic sensor samples at
+rest, a GcsLink whose datagrams are captured, and a ground station's packer. PARAM, MISSION,
+commands and the link-loss timers on simulated time, with no socket and no process."""
+
+import math
+
+import numpy as np
+import pytest
+
+from autopilot.core import FlightCore
+from autopilot.estimator import MAG_NED, ImuSample, PositionSample
+from autopilot.mavlink import px4
+from autopilot.mavlink.dialect import mavlink, packer, parse_datagram, parser
+from autopilot.mavlink.gcs_link import GcsLink
+from autopilot.modes import Mode
+from params import load_airframe
+from params.parameters import ParameterError
+
+GCS = ("127.0.0.1", 14550)
+
+
+class MemoryStorage:
+    def __init__(self):
+        self.saved = None
+
+    def save(self, values):
+        self.saved = dict(values)
+
+    def load(self):
+        if self.saved is None:
+            raise ParameterError("no file")
+        return dict(self.saved)
+
+
+class Bench:
+    """A core, its link, a ground station's packer and what the link sent."""
+
+    def __init__(self, storage=None):
+        self.core = FlightCore(load_airframe("tiltarm"), "geometric")
+        self.sent: list = []
+        self.link = GcsLink(self.core, [GCS], lambda b, a: self.sent.append((b, a)), packer(1, 1), storage)
+        self.gcs = packer(255, 190)
+        self.rx = parser()
+        self.t_us = 0
+
+    def send(self, msg) -> list:
+        """One message from the GCS; returns the messages the link answered with."""
+        self.sent.clear()
+        msgs, bad = parse_datagram(parser(), msg.pack(self.gcs))
+        assert bad == 0
+        self.link.handle(msgs, GCS)
+        return self.received()
+
+    def received(self) -> list:
+        out = []
+        for data, addr in self.sent:
+            assert addr == GCS
+            out += parse_datagram(self.rx, data)[0]
+        self.sent.clear()
+        return out
+
+    def fly(self, seconds: float, heartbeat: bool = True) -> list:
+        """Sensor samples of a vehicle at rest (250 Hz; position at 50 Hz), the link's telemetry
+        and, each simulated second, a GCS heartbeat; returns what the link sent."""
+        got = []
+        g = self.core.g
+        for _ in range(int(round(seconds * 250))):
+            t = self.t_us * 1e-6
+            imu = ImuSample(t, np.array([0.0, 0.0, -g]), np.zeros(3), np.array(MAG_NED))
+            pos = PositionSample(t, np.zeros(3), np.zeros(3)) if self.t_us % 20_000 == 0 else None
+            self.core.step(self.t_us, imu, pos)
+            self.link.telemetry(self.t_us)
+            got += self.received()
+            if heartbeat and self.t_us % 1_000_000 == 0:
+                self.send(self.gcs.heartbeat_encode(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0))
+            self.t_us += 4000
+        return got
+
+    def command(self, cmd, *params) -> tuple[int, list[str]]:
+        p = list(params) + [0.0] * (7 - len(params))
+        out = self.send(self.gcs.command_long_encode(1, 1, cmd, 0, *p))
+        acks = [m for m in out if m.get_type() == "COMMAND_ACK"]
+        assert len(acks) == 1 and acks[0].command == cmd
+        return acks[0].result, [m.text for m in out if m.get_type() == "STATUSTEXT"]
+
+
+def _texts(msgs):
+    return [m.text for m in msgs if m.get_type() == "STATUSTEXT"]
+
+
+def test_param_list_and_read():
+    b = Bench()
+    values = b.send(b.gcs.param_request_list_encode(1, 1))
+    n = len(b.core.params)
+    assert len(values) == n and n >= 20
+    assert sorted(v.param_index for v in values) == list(range(n)) and {v.param_count for v in values} == {n}
+    (v,) = b.send(b.gcs.param_request_read_encode(1, 1, b"MIS_TAKEOFF_ALT", -1))
+    assert v.param_id == "MIS_TAKEOFF_ALT" and v.param_value == pytest.approx(2.5)
+    assert v.param_type == mavlink.MAV_PARAM_TYPE_REAL32
+
+
+@pytest.mark.parametrize("value,stored,refused", [(4.0, 4.0, False), (500.0, 2.5, True), (math.nan, 2.5, True)])
+def test_param_set_answers_the_stored_value(value, stored, refused):
+    b = Bench()
+    out = b.send(b.gcs.param_set_encode(1, 1, b"MIS_TAKEOFF_ALT", value, mavlink.MAV_PARAM_TYPE_REAL32))
+    (v,) = [m for m in out if m.get_type() == "PARAM_VALUE"]
+    assert v.param_value == pytest.approx(stored)
+    assert b.core.commander.cfg.takeoff_alt_m == pytest.approx(stored)
+    assert bool(_texts(out)) is refused
+
+
+def test_param_save_and_load_through_the_storage():
+    store = MemoryStorage()
+    b = Bench(store)
+    assert b.command(mavlink.MAV_CMD_PREFLIGHT_STORAGE, 0.0)[0] == px4.FAILED       # nothing saved yet
+    b.send(b.gcs.param_set_encode(1, 1, b"MIS_TAKEOFF_ALT", 3.5, mavlink.MAV_PARAM_TYPE_REAL32))
+    assert b.command(mavlink.MAV_CMD_PREFLIGHT_STORAGE, 1.0) == (px4.ACCEPTED, ["parameters saved"])
+    assert store.saved["MIS_TAKEOFF_ALT"] == pytest.approx(3.5)
+    b.core.set_parameter("MIS_TAKEOFF_ALT", 2.0)
+    res, texts = b.command(mavlink.MAV_CMD_PREFLIGHT_STORAGE, 0.0)
+    assert res == px4.ACCEPTED and b.core.commander.cfg.takeoff_alt_m == pytest.approx(3.5)
+    assert Bench().command(mavlink.MAV_CMD_PREFLIGHT_STORAGE, 1.0)[0] == px4.DENIED   # no --params file
+
+
+def test_commands_before_and_after_the_estimate():
+    b = Bench()
+    res, texts = b.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+    assert res == px4.TEMPORARILY_REJECTED and texts == ["arming denied: estimator not ready"]
+    assert b.command(12345)[0] == px4.UNSUPPORTED
+    assert b.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0.0)[0] == px4.ACCEPTED     # idempotent
+    b.fly(1.0)
+    assert b.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0) == (px4.ACCEPTED, ["armed"])
+    assert b.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)[0] == px4.ACCEPTED     # again: no change
+    hb = [m for m in b.fly(1.0) if m.get_type() == "HEARTBEAT"]
+    assert hb and hb[-1].base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+    assert hb[-1].custom_mode == px4.px4_custom_mode("idle")
+    assert b.command(mavlink.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 7)[0] == px4.ACCEPTED  # NaN: MIS_TAKEOFF_ALT
+    assert b.core.commander.mode is Mode.TAKEOFF
+
+
+def _item(b, seq, n, e, d, cmd=mavlink.MAV_CMD_NAV_WAYPOINT):
+    return b.gcs.mission_item_int_encode(1, 1, seq, mavlink.MAV_FRAME_LOCAL_NED, cmd, 0, 1, 0, 0, 0, math.nan,
+                                         int(n * 1e4), int(e * 1e4), d)
+
+
+def test_mission_upload_and_download():
+    b = Bench()
+    (req,) = b.send(b.gcs.mission_count_encode(1, 1, 2))
+    assert req.get_type() == "MISSION_REQUEST_INT" and req.seq == 0
+    (req,) = b.send(_item(b, 0, 1.0, 2.0, -2.5))
+    assert req.seq == 1
+    out = b.send(_item(b, 1, -1.5, 0.5, -3.0))
+    (ack,) = [m for m in out if m.get_type() == "MISSION_ACK"]
+    assert ack.type == mavlink.MAV_MISSION_ACCEPTED
+    mission = b.core.commander.mission
+    assert len(mission) == 2 and mission[1].position == pytest.approx((-1.5, 0.5, -3.0))
+    (count,) = b.send(b.gcs.mission_request_list_encode(1, 1))
+    assert count.count == 2
+    (item,) = b.send(b.gcs.mission_request_int_encode(1, 1, 0))
+    assert (item.x, item.y, item.z) == (10000, 20000, pytest.approx(-2.5))
+
+
+def test_mission_upload_retries_on_simulated_time_then_cancels():
+    b = Bench()
+    b.send(b.gcs.mission_count_encode(1, 1, 3))                 # then silence
+    got = b.fly(3.2, heartbeat=False)
+    requests = [m for m in got if m.get_type() == "MISSION_REQUEST_INT"]
+    acks = [m for m in got if m.get_type() == "MISSION_ACK"]
+    assert len(requests) == 5 and {m.seq for m in requests} == {0}          # every 0.5 s of sim time
+    assert len(acks) == 1 and acks[0].type == mavlink.MAV_MISSION_OPERATION_CANCELLED
+    assert "mission upload timed out" in _texts(got)
+
+
+def test_gcs_link_loss_holds_then_lands_on_simulated_time():
+    b = Bench()
+    b.fly(1.0)
+    b.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+    b.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 2.5)
+    b.fly(0.5)
+    assert b.core.commander.mode is Mode.TAKEOFF
+    t_last_hb = (b.t_us - 4000) // 1_000_000 * 1.0              # the last heartbeat the GCS sent
+    got = b.fly(b.core.commander.cfg.gcs_loss_s + 0.2, heartbeat=False)
+    assert b.core.commander.mode is Mode.HOLD
+    assert "ground station link lost: holding" in _texts(got)
+    assert b.t_us * 1e-6 - t_last_hb >= b.core.commander.cfg.gcs_loss_s
+    got = b.fly(b.core.commander.cfg.gcs_loss_land_s + 0.2, heartbeat=False)
+    assert "ground station link lost: landing" in _texts(got)
+    assert b.core.commander.mode in (Mode.LAND, Mode.DISARMED)
+
+
+def test_foreign_targets_and_unknown_messages_are_dropped():
+    b = Bench()
+    assert b.send(b.gcs.command_long_encode(9, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)) == []
+    assert b.send(b.gcs.system_time_encode(0, 0)) == []
+    assert b.link.dropped == 2
+    assert b.core.commander.mode is Mode.DISARMED

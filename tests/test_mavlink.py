@@ -1,0 +1,151 @@
+"""The MAVLink contract in memory: every HIL message encode -> bytes -> parse -> decode equals
+its input to the wire's precision; PX4 tables, geodetic origin, endpoints; the process-shell
+plumbing (stop flag, atomic logs, readiness tokens, peer probe)."""
+
+import math
+import os
+import signal
+
+import numpy as np
+import pytest
+
+from autopilot.mavlink import hil, px4
+from autopilot.mavlink.dialect import packer, parse_datagram, parser
+from autopilot.mavlink.geodetic import geodetic_to_local, local_to_geodetic
+from autopilot.mavlink.shell import PeerProbe, StopSignal, announce, atomic_savez, parse_token, udp_socket
+from autopilot.rotation import euler_to_quat
+
+
+def _wire(msg, mav):
+    """The message as bytes and back, through the project's own parser."""
+    msgs, bad = parse_datagram(parser(), msg.pack(mav))
+    assert bad == 0 and len(msgs) == 1
+    return msgs[0]
+
+
+@pytest.fixture
+def mav():
+    return packer(1, 1)
+
+
+def test_sensor_round_trip(mav):
+    rng = np.random.default_rng(0)
+    for k in range(20):
+        accel, gyro, mag = rng.normal(0, 5, 3), rng.normal(0, 1, 3), rng.normal(0, 0.5, 3)
+        alt = float(rng.uniform(-5, 120))
+        f = hil.decode_sensor(_wire(hil.encode_sensor(mav, 4000 * k, accel, gyro, mag, alt), mav))
+        assert f.time_usec == 4000 * k
+        for got, want in ((f.accel, accel), (f.gyro, gyro), (f.mag, mag)):
+            np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-6)      # float32 on the wire
+        assert f.baro_alt_m == pytest.approx(alt, abs=1e-3)
+
+
+def test_position_round_trip(mav):
+    p, v = np.array([1.25, -3.5, -2.0]), np.array([0.1, -0.2, 0.3])
+    f = hil.decode_position(_wire(hil.encode_position(mav, 123_456, p, v), mav))
+    assert f.time_usec == 123_456
+    np.testing.assert_allclose(f.position, p, rtol=1e-6)
+    np.testing.assert_allclose(f.velocity, v, rtol=1e-6)
+
+
+def test_truth_round_trip_to_the_quantization(mav):
+    p, v = np.array([12.3456, -7.891, -3.25]), np.array([1.234, -0.567, 0.089])
+    q = euler_to_quat(0.1, -0.2, 2.5)
+    w, force = np.array([0.01, -0.5, 1.25]), np.array([0.3, -0.4, -9.7])
+    f = hil.decode_truth(_wire(hil.encode_truth(mav, 8000, p, v, q, w, force), mav))
+    assert f.time_usec == 8000
+    np.testing.assert_allclose(f.position, p, atol=0.012)          # 1e-7 deg ~ 1.1 cm, mm in altitude
+    assert f.position[2] == pytest.approx(p[2], abs=0.001)
+    np.testing.assert_allclose(f.velocity, v, atol=0.005)          # cm/s
+    np.testing.assert_allclose(f.quaternion, q, rtol=1e-6)
+    np.testing.assert_allclose(f.angular_velocity, w, rtol=1e-6)
+    np.testing.assert_allclose(f.specific_force, force, atol=0.5 * 9.80665e-3)   # mG
+
+
+def test_actuator_round_trip(mav, tiltarm):
+    amap = hil.ActuatorMap.of(tiltarm)
+    thr, tilt = np.array([0.0, 33.3, 58.791, 100.0]), np.radians([-30.0, 0.0, 12.5, 45.0])
+    f = amap.decode_frame(_wire(amap.encode(mav, 4000, thr, tilt, True), mav))
+    assert f.time_usec == 4000 and f.armed
+    np.testing.assert_allclose(f.throttle_pct, thr, atol=1e-5)
+    np.testing.assert_allclose(f.servo_cmd_rad, tilt, atol=1e-6)
+
+
+@pytest.mark.parametrize("field,value", [("xacc", math.nan), ("zgyro", math.inf)])
+def test_non_finite_sensor_values_are_refused(mav, field, value):
+    m = _wire(hil.encode_sensor(mav, 0, np.zeros(3), np.zeros(3), np.zeros(3), 0.0), mav)
+    setattr(m, field, value)
+    with pytest.raises(hil.HilError, match="non-finite"):
+        hil.decode_sensor(m)
+
+
+def test_zero_quaternion_truth_is_refused(mav):
+    m = _wire(hil.encode_truth(mav, 0, np.zeros(3), np.zeros(3), [1.0, 0, 0, 0], np.zeros(3), np.zeros(3)), mav)
+    m.attitude_quaternion = [0.0, 0.0, 0.0, 0.0]
+    with pytest.raises(hil.HilError):
+        hil.decode_truth(m)
+
+
+def test_px4_modes_round_trip():
+    for name, (main, sub) in px4.PX4_MODES.items():
+        cm = px4.custom_mode(main, sub)
+        assert px4.split_custom_mode(cm) == (main, sub)
+        assert px4.mode_name(cm) == name
+    assert px4.px4_custom_mode("offboard") == 6 << 16
+    assert px4.px4_custom_mode("hold") == (4 << 16) | (3 << 24)
+    assert px4.mode_name(9 << 16) == "MAIN9" and px4.mode_name((4 << 16) | (7 << 24)) == "AUTO.SUB7"
+    assert {px4.MODE_TO_PX4[v] for v in px4.SELECTABLE.values()} <= set(px4.PX4_MODES)
+    # the type masks as MAVLink defines the bits (1 = ignore)
+    assert px4.POSITION_ONLY == 0b0000_1001_1111_1000 and px4.TRACKED == 0b0000_1000_0000_0000
+    assert px4.ATTITUDE_ONLY == 0b0100_0111 and px4.ATTITUDE_AND_RATES == 0b0100_0000
+
+
+def test_geodetic_round_trip():
+    for ned in [(0.0, 0.0, 0.0), (123.4, -56.7, -8.9), (-300.0, 250.0, -40.0)]:
+        np.testing.assert_allclose(geodetic_to_local(*local_to_geodetic(*ned)), ned, atol=0.006)
+    # 1e-7 deg of latitude is 1.11 cm about the origin
+    assert geodetic_to_local(*np.add(local_to_geodetic(0, 0, 0), (1, 0, 0)))[0] == pytest.approx(0.0111, abs=1e-4)
+
+
+def test_atomic_savez_is_complete_or_absent(tmp_path):
+    path = atomic_savez(str(tmp_path / "log"), t=np.arange(5.0), x=np.ones((5, 3)))
+    assert path.endswith("log.npz")
+    d = np.load(path)
+    np.testing.assert_array_equal(d["t"], np.arange(5.0))
+    assert sorted(os.listdir(tmp_path)) == ["log.npz"]            # no temporary file left
+    unpicklable = np.array([lambda: 0], dtype=object)             # fails in the middle of the write
+    with pytest.raises(Exception, match="pickle|lambda"):
+        atomic_savez(str(tmp_path / "bad.npz"), x=np.ones(3), y=unpicklable)
+    assert sorted(os.listdir(tmp_path)) == ["log.npz"]            # nothing half-written either
+
+
+def test_stop_signal_sets_a_flag_and_raises_nothing():
+    stop = StopSignal()
+    try:
+        assert not stop.is_set() and stop.exit_code == 0
+        os.kill(os.getpid(), signal.SIGTERM)       # handled: no exception, just the flag
+        assert stop.is_set() and stop.exit_code == 0
+        os.kill(os.getpid(), signal.SIGINT)
+        assert stop.exit_code == 130
+    finally:
+        stop.restore()
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_readiness_tokens(capsys):
+    announce("ready", "udpin:127.0.0.1:4560")
+    line = capsys.readouterr().out
+    assert parse_token(line) == ("ready", "udpin:127.0.0.1:4560")
+    assert parse_token("sim: waiting for the flight stack") is None
+
+
+def test_peer_probe_and_bind_errors():
+    peer = udp_socket("127.0.0.1", 0, "the test port")
+    probe = PeerProbe(peer.getsockname())
+    assert not probe.gone()
+    port = peer.getsockname()[1]
+    with pytest.raises(ValueError, match=rf"cannot bind udpin:127\.0\.0\.1:{port}: .*in use"):
+        udp_socket("127.0.0.1", port, f"udpin:127.0.0.1:{port}")
+    peer.close()
+    assert probe.gone()
+    probe.close()
