@@ -1,0 +1,76 @@
+"""Flight modes: small state machines that produce setpoints (never actuator commands).
+
+Pure logic (no sockets, no clocks: ``t`` is simulation time). The :class:`Commander` holds the
+arming state and the current mode; the flight-control process calls its command methods
+(arm, disarm, takeoff, land, set_mode, offboard targets) with plain values parsed from MAVLink
+and :meth:`Commander.step` once per control tick, which returns the setpoint to fly.
+
+Modes (ArduCopter ``mode.h`` / PX4 navigator style; PX4 custom-mode encoding in
+:data:`autopilot.mavlink.px4.MODE_TO_PX4`), one object each with ``enter`` (ArduCopter
+``init()``) and ``update`` (``run()``), described in their modules:
+
+- :mod:`autopilot.modes.idle` - ``DISARMED`` (motors stopped) and ``IDLE`` (armed on the ground);
+- :mod:`autopilot.modes.takeoff` - ``TAKEOFF``: straight up to the take-off altitude, then ``HOLD``;
+- :mod:`autopilot.modes.hold` - ``HOLD``: the last setpoint's pose at rest (PX4 AUTO.LOITER);
+- :mod:`autopilot.modes.offboard` - ``OFFBOARD``: the targets of SET_POSITION_TARGET_LOCAL_NED and
+  SET_ATTITUDE_TARGET, stepped to smoothly or streamed and tracked;
+- :mod:`autopilot.modes.trajectory` - ``TRAJECTORY``: a reference flight on its own clock;
+- :mod:`autopilot.modes.mission` - ``MISSION``: the uploaded waypoints one after the other;
+- :mod:`autopilot.modes.land` - ``LAND`` and ``FAILSAFE`` (position source lost): descend, detect
+  the landing, disarm.
+
+The rest: :mod:`autopilot.modes.commander` (the :class:`Commander`: arming, the failsafe checks -
+position loss, GCS link loss, auto-disarm - and the dispatch to the current mode),
+:mod:`autopilot.modes.base` (mode names, results, settings, :class:`FlightMode`) and
+:mod:`autopilot.modes.plans` (the pose transitions and the descent the modes share).
+
+Every command returns a :class:`Result` with a MAVLink MAV_RESULT code and the reason; a repeat
+of a command already in effect is ACCEPTED and changes nothing (MAVSDK re-sends commands).
+"""
+
+from autopilot.mavlink.px4 import (
+    ACCEPTED,
+    DENIED,
+    FAILED,
+    SEV_CRITICAL,
+    SEV_INFO,
+    SEV_NOTICE,
+    SEV_WARNING,
+    TEMPORARILY_REJECTED,
+    UNSUPPORTED,
+)
+from autopilot.modes.base import (
+    LAND_ITEM,
+    SELECTABLE,
+    TAKEOFF_ITEM,
+    WAYPOINT,
+    CommanderConfig,
+    FlightMode,
+    Mode,
+    ModeOutput,
+    Result,
+    Waypoint,
+    px4_custom_mode,
+)
+from autopilot.modes.commander import Commander
+from autopilot.modes.hold import ModeHold
+from autopilot.modes.idle import ModeIdle
+from autopilot.modes.land import ModeLand
+from autopilot.modes.mission import ModeMission
+from autopilot.modes.offboard import (
+    STREAM_STEP_RAD,
+    AttitudeTarget,
+    ModeOffboard,
+    PositionTarget,
+)
+from autopilot.modes.plans import Plan, transition
+from autopilot.modes.takeoff import ModeTakeoff
+from autopilot.modes.trajectory import ModeTrajectory
+
+__all__ = [
+    "ACCEPTED", "DENIED", "FAILED", "LAND_ITEM", "SELECTABLE", "SEV_CRITICAL", "SEV_INFO", "SEV_NOTICE",
+    "SEV_WARNING", "STREAM_STEP_RAD", "TAKEOFF_ITEM", "TEMPORARILY_REJECTED", "UNSUPPORTED", "WAYPOINT",
+    "AttitudeTarget", "Commander", "CommanderConfig", "FlightMode", "Mode", "ModeHold", "ModeIdle", "ModeLand",
+    "ModeMission", "ModeOffboard", "ModeOutput", "ModeTakeoff", "ModeTrajectory", "Plan", "PositionTarget",
+    "Result", "Waypoint", "px4_custom_mode", "transition",
+]

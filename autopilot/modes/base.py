@@ -1,0 +1,126 @@
+"""What the flight modes share: their names (:class:`Mode`), command results, settings, the
+tick's output, mission items, how PX4 shows them, and :class:`FlightMode`, the base of the
+mode objects."""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from autopilot.mavlink import px4
+from autopilot.mavlink.px4 import ACCEPTED
+from autopilot.messages import Setpoint, VehicleState
+from autopilot.modes.plans import Plan, hold_pose, motion_end, start_pose
+
+if TYPE_CHECKING:
+    from autopilot.modes.commander import Commander
+
+
+class Mode(enum.Enum):
+    DISARMED = "disarmed"
+    IDLE = "idle"
+    TAKEOFF = "takeoff"
+    HOLD = "hold"
+    OFFBOARD = "offboard"
+    TRAJECTORY = "trajectory"
+    MISSION = "mission"
+    LAND = "land"
+    FAILSAFE = "failsafe"
+
+
+#: modes a GCS may select with DO_SET_MODE, by PX4 (main, sub); sub 0 = any
+SELECTABLE = {k: Mode(v) for k, v in px4.SELECTABLE.items()}
+
+
+def px4_custom_mode(mode: Mode) -> int:
+    """HEARTBEAT.custom_mode of a mode (``autopilot.mavlink.px4.MODE_TO_PX4``)."""
+    return px4.px4_custom_mode(mode.value)
+
+
+@dataclass(frozen=True)
+class Result:
+    code: int            #: MAV_RESULT
+    reason: str = ""
+
+    @property
+    def ok(self) -> bool:
+        return self.code == ACCEPTED
+
+
+@dataclass(frozen=True)
+class CommanderConfig:
+    """Mode and failsafe settings (SI)."""
+
+    takeoff_alt_m: float = 2.5        #: take-off altitude above home (PX4 MIS_TAKEOFF_ALT)
+    takeoff_speed: float = 1.0        #: m/s, peak climb speed of the take-off
+    land_speed: float = 0.5           #: m/s, descent speed (PX4 MPC_LAND_SPEED)
+    goto_speed: float = 1.0           #: m/s, peak speed of an offboard position step
+    goto_rate: float = 0.5            #: rad/s, peak rate of an offboard attitude step
+    min_transition_s: float = 1.0     #: shortest smoothing transition
+    offboard_loss_s: float = 1.0      #: PX4 COM_OF_LOSS_T
+    position_loss_s: float = 0.5      #: position source silent this long -> failsafe
+    disarm_idle_s: float = 10.0       #: PX4 COM_DISARM_PRFLT
+    land_disarm_s: float = 1.0        #: landed this long -> disarm (PX4 COM_DISARM_LAND)
+    landed_alt_m: float = 0.1         #: land detector: height above home
+    landed_speed: float = 0.2         #: land detector: speed
+    max_tilt_target_rad: float = math.radians(80.0)   #: largest roll/pitch an offboard target may ask
+    acceptance_radius_m: float = 0.2  #: a mission waypoint is reached within this distance (PX4 NAV_ACC_RAD)
+    gcs_loss_s: float = 10.0          #: PX4 COM_DL_LOSS_T
+    gcs_loss_land_s: float = 5.0      #: after the hold, land when still lost this long
+    gcs_loss_action: int = 3          #: PX4 NAV_DLL_ACT: 0 off, 1 hold, 3 hold then land
+
+
+@dataclass(frozen=True)
+class ModeOutput:
+    setpoint: Setpoint
+    armed: bool          #: motors may spin
+    idle: bool           #: armed on the ground: motors at idle, controller bypassed and reset
+
+
+WAYPOINT, TAKEOFF_ITEM, LAND_ITEM = "waypoint", "takeoff", "land"
+
+
+@dataclass(frozen=True)
+class Waypoint:
+    """A mission item: ``kind`` waypoint / takeoff / land; ``position`` NED m (a take-off's
+    altitude is -position[2] above home); ``yaw`` rad or None (keep the heading)."""
+
+    kind: str
+    position: tuple[float, float, float]
+    yaw: float | None = None
+
+
+class FlightMode:
+    """One flight mode (ArduCopter ``Mode``): :meth:`enter` when the vehicle switches to it
+    (``init()``, after the checks of the command that asked for it), :meth:`update` at each
+    control tick while it is the current mode (``run()``).
+
+    A mode that flies owns its plan (the setpoint as a function of time); by default it flies
+    it. The arming state, the setpoint history and the mode switches are the :class:`Commander`'s
+    (``com``), which the mode objects of this package use directly."""
+
+    def __init__(self, commander: Commander):
+        self.com = commander
+        self.plan: Plan | None = None
+        self.plan_end = 0.0             #: when the plan's motion is over
+
+    def enter(self, t: float, state: VehicleState | None, plan: Plan | None = None) -> None:
+        self.plan = plan
+        self.plan_end = motion_end(plan, t)
+
+    def update(self, t: float, state: VehicleState) -> ModeOutput | None:
+        """The tick's output; None after handing over to another mode, which then flies this tick."""
+        return ModeOutput(self.plan(t), armed=True, idle=False)
+
+    def start_pose(self, state: VehicleState) -> tuple[np.ndarray, np.ndarray]:
+        """Where a new plan starts: the last setpoint's pose when it is near the vehicle, else the estimate."""
+        return start_pose(self.com._last_sp, state)
+
+    def hold_here(self, t: float, state: VehicleState) -> Plan:
+        """Rest at the pose where a new plan starts (HOLD, and OFFBOARD until its first target)."""
+        p, r = self.start_pose(state)
+        return hold_pose(t, p, r, self.com.cfg.min_transition_s)

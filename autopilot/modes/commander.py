@@ -1,0 +1,244 @@
+"""The commander: arming state, the current mode, the failsafes, and the tick.
+
+The flight-control process calls its command methods (arm, disarm, takeoff, land, set_mode,
+missions, offboard targets) with plain values parsed from MAVLink and :meth:`Commander.step`
+once per control tick, which returns the setpoint to fly. Each mode is an object
+(``autopilot.modes.idle`` ... ``autopilot.modes.land``); a mode command runs that mode's checks
+and enters it, and ``step`` runs the failsafe checks and then the current mode's ``update``.
+
+Failsafe checks, before the mode flies the tick:
+
+- position loss: the position source silent for ``position_loss_s`` while flying -> ``FAILSAFE``;
+- GCS link loss (PX4 COM_DL_LOSS_T / NAV_DLL_ACT): once a ground station has been heard, no
+  HEARTBEAT from it for ``gcs_loss_s`` while flying -> ``HOLD``; still lost ``gcs_loss_land_s``
+  later -> ``LAND`` (``gcs_loss_action`` 0 = off, 1 = hold only, 3 = hold then land);
+- auto-disarm: ``IDLE`` for ``disarm_idle_s`` (PX4 COM_DISARM_PRFLT) without a take-off.
+
+Every command returns a :class:`~autopilot.modes.Result` with a MAVLink MAV_RESULT code and the
+reason; a repeat of a command already in effect is ACCEPTED and changes nothing (MAVSDK re-sends
+commands).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from autopilot.mavlink.px4 import (
+    ACCEPTED,
+    DENIED,
+    SEV_CRITICAL,
+    SEV_INFO,
+    SEV_WARNING,
+    TEMPORARILY_REJECTED,
+    UNSUPPORTED,
+)
+from autopilot.messages import Setpoint, VehicleState
+from autopilot.modes.base import (
+    CommanderConfig,
+    FlightMode,
+    Mode,
+    ModeOutput,
+    Result,
+    Waypoint,
+)
+from autopilot.modes.hold import ModeHold
+from autopilot.modes.idle import ModeIdle
+from autopilot.modes.land import ModeLand
+from autopilot.modes.mission import ModeMission
+from autopilot.modes.offboard import AttitudeTarget, ModeOffboard, PositionTarget
+from autopilot.modes.plans import Plan
+from autopilot.modes.takeoff import ModeTakeoff
+from autopilot.modes.trajectory import ModeTrajectory
+
+#: the settings of a commander made without any (the defaults of :class:`CommanderConfig`)
+DEFAULT_CONFIG = CommanderConfig()
+
+
+class Commander:
+    """Arming state, mode, and the setpoint of the current mode."""
+
+    def __init__(self, config: CommanderConfig = DEFAULT_CONFIG, trajectory=None, trajectory_table=None):
+        """``trajectory``: the reference flight (``autopilot.references.Reference``) that the
+        TRAJECTORY mode flies, or None; ``trajectory_table``: its samples precomputed on the
+        control grid (``autopilot.trajectory.SampledTrajectory``), used when it starts at t = 0."""
+        self.cfg = config
+        self.reference = trajectory
+        self.trajectory_table = trajectory_table
+        self.mode = Mode.DISARMED
+        self.home: np.ndarray | None = None
+        self.messages: list[tuple[int, str]] = []     # (MAV_SEVERITY, text) for STATUSTEXT
+        self._t_entry = 0.0                           # when the current mode was entered
+        self._last_sp: Setpoint | None = None         # the last setpoint flown (None on the ground)
+        self._state: VehicleState | None = None
+        self._t = 0.0
+        self._last_position_t: float | None = None
+        self.mission: tuple[Waypoint, ...] = ()
+        self.mission_seq = 0                         # the current mission item
+        self.events: list[tuple[str, int]] = []      # ("item_reached", seq) for the link
+        self._gcs_last: float | None = None
+        self._gcs_lost_at: float | None = None
+        self.arming_count = 0                       # incremented at each arming (controller reset)
+        # the mode objects (LAND and FAILSAFE share one, DISARMED and IDLE too)
+        self._idle = ModeIdle(self)
+        self._takeoff = ModeTakeoff(self)
+        self._hold = ModeHold(self)
+        self._offboard = ModeOffboard(self)
+        self._trajectory = ModeTrajectory(self)
+        self._mission = ModeMission(self)
+        self._land = ModeLand(self)
+        self._modes: dict[Mode, FlightMode] = {
+            Mode.DISARMED: self._idle, Mode.IDLE: self._idle, Mode.TAKEOFF: self._takeoff, Mode.HOLD: self._hold,
+            Mode.OFFBOARD: self._offboard, Mode.TRAJECTORY: self._trajectory, Mode.MISSION: self._mission,
+            Mode.LAND: self._land, Mode.FAILSAFE: self._land,
+        }
+
+    # -- state the app feeds ---------------------------------------------------------------
+    @property
+    def armed(self) -> bool:
+        return self.mode is not Mode.DISARMED
+
+    def landed(self, s: VehicleState | None = None) -> bool:
+        s = self._state if s is None else s
+        if s is None:
+            return True
+        ground = 0.0 if self.home is None else float(self.home[2])
+        return (ground - float(s.position[2]) < self.cfg.landed_alt_m
+                and float(np.linalg.norm(s.velocity)) < self.cfg.landed_speed)
+
+    def position_received(self, t: float) -> None:
+        """The estimator fused a position-source sample at ``t``."""
+        self._last_position_t = t
+
+    def say(self, severity: int, text: str) -> None:
+        self.messages.append((severity, text[:50]))
+
+    @property
+    def _ob_pos(self) -> PositionTarget | None:
+        """The last offboard position target (the OFFBOARD mode's)."""
+        return self._offboard.position_target
+
+    @property
+    def _ob_att(self) -> AttitudeTarget | None:
+        """The last offboard attitude target (the OFFBOARD mode's)."""
+        return self._offboard.attitude_target
+
+    # -- commands --------------------------------------------------------------------------
+    def arm(self, t: float, state: VehicleState | None) -> Result:
+        if self.armed:
+            return Result(ACCEPTED, "already armed")
+        if state is None:
+            return self._deny(TEMPORARILY_REJECTED, "arming denied: estimator not ready")
+        if not self.landed(state):
+            return self._deny(DENIED, "arming denied: not landed")
+        self.home = np.array(state.position, dtype=float)
+        self.arming_count += 1
+        self._enter(Mode.IDLE, t, state)
+        self.say(SEV_INFO, "armed")
+        return Result(ACCEPTED)
+
+    def disarm(self, t: float, force: bool = False) -> Result:
+        if not self.armed:
+            return Result(ACCEPTED, "already disarmed")
+        if not force and not self.landed():
+            return self._deny(DENIED, "disarming denied: not landed")
+        self._disarm(t, "disarmed" + (" (forced)" if force else ""))
+        return Result(ACCEPTED)
+
+    def takeoff(self, t: float, altitude_m: float | None = None) -> Result:
+        return self._takeoff.start(t, altitude_m)
+
+    def land(self, t: float) -> Result:
+        return self._land.start(t)
+
+    def set_mode(self, t: float, mode: Mode) -> Result:
+        if mode is self.mode:
+            return Result(ACCEPTED, "already in that mode")
+        start = {Mode.TAKEOFF: self.takeoff, Mode.LAND: self.land, Mode.HOLD: self._hold.start,
+                 Mode.OFFBOARD: self._offboard.start, Mode.TRAJECTORY: self.start_trajectory,
+                 Mode.MISSION: self.start_mission}.get(mode)
+        if start is None:
+            return self._deny(UNSUPPORTED, f"mode {mode.value} cannot be selected")
+        return start(t)
+
+    def set_mission(self, t: float, items) -> Result:
+        """Replace the mission (an upload or a clear); a mission being flown stops (HOLD)."""
+        return self._mission.upload(t, items)
+
+    def start_mission(self, t: float) -> Result:
+        return self._mission.start(t)
+
+    def start_trajectory(self, t: float, arm: bool = False, state: VehicleState | None = None,
+                         clock_start: float | None = None) -> Result:
+        """Fly the reference on its own clock (:meth:`ModeTrajectory.start
+        <autopilot.modes.trajectory.ModeTrajectory.start>`)."""
+        return self._trajectory.start(t, arm, state, clock_start)
+
+    def offboard_position(self, t: float, position, velocity=None, acceleration=None,
+                          yaw: float | None = None, t_sample: float | None = None) -> Result:
+        """A position target received at ``t``; ``t_sample``: the time it is for (a stream on
+        the vehicle's clock), from which a tracked target is carried forward (default ``t``)."""
+        return self._offboard.set_position_target(t, position, velocity, acceleration, yaw, t_sample)
+
+    def offboard_attitude(self, t: float, quaternion, body_rates=None, t_sample: float | None = None) -> Result:
+        return self._offboard.set_attitude_target(t, quaternion, body_rates, t_sample)
+
+    # -- the ground-station link ---------------------------------------------------------------
+    def gcs_heartbeat(self, t: float) -> None:
+        """A ground station's HEARTBEAT arrived at (simulation) time ``t``."""
+        self._gcs_last = t
+        if self._gcs_lost_at is not None:
+            self._gcs_lost_at = None
+            self.say(SEV_INFO, "ground station link regained")
+
+    # -- the tick ---------------------------------------------------------------------------
+    def step(self, t: float, state: VehicleState) -> ModeOutput:
+        self._state = state
+        self._t = t
+        self._failsafe_checks(t, state)
+        out = None
+        while out is None:          # a mode that hands over returns None: the new one flies this tick
+            out = self._modes[self.mode].update(t, state)
+        self._last_sp = None if out.idle else out.setpoint
+        return out
+
+    # -- internals (the mode objects use _deny, _disarm, _enter, _last_sp, _state) -------------
+    def _failsafe_checks(self, t: float, state: VehicleState) -> None:
+        if self.mode not in (Mode.DISARMED, Mode.IDLE, Mode.FAILSAFE) and self._position_lost(t):
+            self._enter(Mode.FAILSAFE, t, state)
+            self.say(SEV_CRITICAL, "failsafe: position source lost, landing")
+        self._gcs_link_check(t, state)
+        if self.mode is Mode.IDLE and t - self._t_entry > self.cfg.disarm_idle_s:
+            self._disarm(t, "auto-disarmed: no take-off")
+
+    def _position_lost(self, t: float) -> bool:
+        return self._last_position_t is None or t - self._last_position_t > self.cfg.position_loss_s
+
+    def _gcs_link_check(self, t: float, state: VehicleState) -> None:
+        c = self.cfg
+        if c.gcs_loss_action == 0 or self._gcs_last is None:
+            return
+        flying = self.mode not in (Mode.DISARMED, Mode.IDLE, Mode.LAND, Mode.FAILSAFE)
+        if self._gcs_lost_at is None:
+            if t - self._gcs_last > c.gcs_loss_s:
+                self._gcs_lost_at = t
+                if flying and self.mode is not Mode.HOLD:
+                    self._enter(Mode.HOLD, t, state)
+                self.say(SEV_CRITICAL, "ground station link lost: holding")
+        elif (c.gcs_loss_action == 3 and flying and t - self._gcs_lost_at > c.gcs_loss_land_s):
+            self._enter(Mode.LAND, t, state)
+            self.say(SEV_CRITICAL, "ground station link lost: landing")
+
+    def _deny(self, code: int, reason: str) -> Result:
+        self.say(SEV_WARNING, reason)
+        return Result(code, reason)
+
+    def _disarm(self, t: float, text: str) -> None:
+        self._enter(Mode.DISARMED, t, self._state)
+        self._last_sp = None
+        self.say(SEV_INFO, text)
+
+    def _enter(self, mode: Mode, t: float, state: VehicleState | None, plan: Plan | None = None) -> None:
+        """Switch to ``mode`` (no checks: the commands and failsafes have made them)."""
+        self.mode = mode
+        self._t_entry = t
+        self._modes[mode].enter(t, state, plan)

@@ -1,0 +1,115 @@
+"""``MISSION``: fly the uploaded waypoints (position + yaw, ``Waypoint``) one after the other,
+each reached by a rest-to-rest transition at ``goto_speed``; a waypoint is reached when the
+transition is over and the vehicle is within ``acceptance_radius_m``; a take-off item climbs
+first (from the ground), a land item lands; after the last waypoint -> ``HOLD``. Reached items
+are queued in ``events`` (MISSION_ITEM_REACHED).
+
+The mission itself (``Commander.mission``, ``mission_seq``, ``events``) is the commander's: it
+outlives the mode.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from autopilot.mavlink.px4 import ACCEPTED, DENIED, SEV_INFO, SEV_WARNING
+from autopilot.messages import VehicleState
+from autopilot.modes.base import (
+    LAND_ITEM,
+    TAKEOFF_ITEM,
+    WAYPOINT,
+    FlightMode,
+    Mode,
+    ModeOutput,
+    Result,
+)
+from autopilot.modes.plans import transition
+from autopilot.rotation import euler_to_rot, rot_to_euler
+
+
+class ModeMission(FlightMode):
+    def upload(self, t: float, items) -> Result:
+        """Replace the mission (an upload or a clear); a mission being flown stops (HOLD)."""
+        com = self.com
+        items = tuple(items)
+        for k, w in enumerate(items):
+            if w.kind not in (WAYPOINT, TAKEOFF_ITEM, LAND_ITEM):
+                return com._deny(DENIED, f"mission item {k}: unknown kind {w.kind!r}")
+            if not all(math.isfinite(v) for v in w.position) or (w.yaw is not None and not math.isfinite(w.yaw)):
+                return com._deny(DENIED, f"mission item {k}: non-finite value")
+            if w.kind == WAYPOINT and w.position[2] > (0.0 if com.home is None else float(com.home[2])):
+                return com._deny(DENIED, f"mission item {k}: below the ground")
+        if com.mode is Mode.MISSION:
+            com._enter(Mode.HOLD, t, com._state)
+            com.say(SEV_WARNING, "mission replaced: holding")
+        com.mission = items
+        com.mission_seq = 0
+        return Result(ACCEPTED)
+
+    def start(self, t: float) -> Result:
+        """Fly the mission from its first item (in the air: from its first item after the take-offs)."""
+        com = self.com
+        if not com.mission:
+            return com._deny(DENIED, "mission denied: no mission uploaded")
+        if not com.armed:
+            return com._deny(DENIED, "mission denied: not armed")
+        if com.mode is Mode.FAILSAFE:
+            return com._deny(DENIED, "mission denied: failsafe active")
+        seq = 0
+        if com.mode is Mode.IDLE:
+            if com.mission[0].kind != TAKEOFF_ITEM:
+                return com._deny(DENIED, "mission denied: on the ground, the first item must be a take-off")
+        else:
+            while seq < len(com.mission) and com.mission[seq].kind == TAKEOFF_ITEM:
+                seq += 1                          # already flying: skip the take-off items
+            if seq == len(com.mission):
+                return com._deny(DENIED, "mission denied: nothing to fly")
+        com.mission_seq = seq
+        com._enter(Mode.MISSION, t, com._state, plan=self._item_plan(t, seq))
+        com.say(SEV_INFO, f"mission: item {seq}")
+        return Result(ACCEPTED)
+
+    def update(self, t: float, state: VehicleState) -> ModeOutput | None:
+        self._advance(t, state)
+        if self.com.mode is not Mode.MISSION:
+            return None
+        return super().update(t, state)
+
+    def _item_plan(self, t: float, seq: int):
+        com = self.com
+        w = com.mission[seq]
+        c = com.cfg
+        p0, r0 = self.start_pose(com._state)
+        yaw = float(rot_to_euler(r0)[2]) if w.yaw is None else w.yaw
+        r1 = euler_to_rot(0.0, 0.0, yaw)
+        if w.kind == TAKEOFF_ITEM:
+            target = (float(p0[0]), float(p0[1]), float(com.home[2]) - abs(w.position[2]))
+            return transition(t, p0, r1, target, r1, c.takeoff_speed, c.goto_rate, c.min_transition_s)
+        if w.kind == LAND_ITEM:
+            return None
+        return transition(t, p0, r0, w.position, r1, c.goto_speed, c.goto_rate, c.min_transition_s)
+
+    def _advance(self, t: float, state: VehicleState) -> None:
+        """The current item reached: report it and go on to the next (or HOLD, or LAND)."""
+        com = self.com
+        if t < self.plan_end:
+            return
+        target = self.plan(t).position
+        if float(np.linalg.norm(np.asarray(state.position) - target)) > com.cfg.acceptance_radius_m:
+            return
+        com.events.append(("item_reached", com.mission_seq))
+        com._last_sp = self.plan(t)
+        nxt = com.mission_seq + 1
+        if nxt == len(com.mission):
+            com._enter(Mode.HOLD, t, state)
+            com.say(SEV_INFO, "mission complete: holding")
+            return
+        com.mission_seq = nxt
+        if com.mission[nxt].kind == LAND_ITEM:
+            com._enter(Mode.LAND, t, state)
+            com.say(SEV_INFO, f"mission: item {nxt}, landing")
+            return
+        com._enter(Mode.MISSION, t, state, plan=self._item_plan(t, nxt))
+        com.say(SEV_INFO, f"mission: item {nxt}")
