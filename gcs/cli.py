@@ -35,6 +35,8 @@ import time
 from pathlib import Path
 from typing import Sequence
 
+from autopilot.mavlink.px4 import FORCE_DISARM
+
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_TIMEOUT = 0, 1, 2, 3
 
 
@@ -219,7 +221,7 @@ def _texts(texts) -> None:
 
 def _cmd_replay(args: argparse.Namespace) -> int:
     from gcs.replay import flight_to_rrd
-    from sim.flightlog import FlightLogError, read_flight_log
+    from sim.inprocess.flightlog import FlightLogError, read_flight_log
 
     try:
         log = read_flight_log(args.log)
@@ -284,7 +286,7 @@ def _goto(v, args) -> int:
 def _fly(v, args) -> int:
     import numpy as np
 
-    from gcs.client import euler_to_rot, rot_to_euler
+    from autopilot.rotation import euler_to_rot, rot_to_euler
 
     target = args.target
     if target.endswith(".csv"):
@@ -440,7 +442,8 @@ def _record(v, args) -> int:
         rec.flush()
         rec.disconnect()
     counts = recorder.message_counts
-    print(f"wrote {args.file}: {sum(counts.values())} messages ({', '.join(f'{k} {n}' for k, n in sorted(counts.items()))}); "
+    kinds = ", ".join(f"{k} {n}" for k, n in sorted(counts.items()))
+    print(f"wrote {args.file}: {sum(counts.values())} messages ({kinds}); "
           f"open it with `rerun {args.file}`")
     return 0
 
@@ -465,61 +468,19 @@ def _view(v, args) -> int:
     return 0
 
 
-#: the demo's bounds: the controllers issue's `eight` bounds x 1.5 (estimator, streamed), and the
-#: attitude hover's
-DEMO_BOUNDS = {"eight_pos_m": 0.12, "eight_att_deg": 9.0, "hover_pos_m": 0.05, "hover_att_deg": 1.0}
-
-
 def _demo(v, args) -> int:
-    """The quick-start mission, flown through the link: take off, the `eight` with its roll
-    sinusoid, a hover at roll 15 deg and pitch 25 deg, land; recorded to FILE.rrd."""
-    import json
-
-    import numpy as np
-
-    from gcs.client import reference_plan
+    """The quick-start mission (``gcs.demo``), flown through the link and recorded to FILE.rrd."""
+    from gcs.demo import fly_demo
 
     recorder, rec, _ = _recorder(v, args, path=args.output)
-    out = {}
     try:
-        v.wait_state()
-        v.arm()
-        v.takeoff(2.5)
-        plan, duration, _ = reference_plan("eight")
-        start = plan(0.0)
-        offset = v.position - np.asarray(start.position)
-        from gcs.client import rot_to_euler
-        roll, pitch, yaw = rot_to_euler(np.asarray(start.rotation))
-        v.goto(*(np.asarray(start.position) + offset), yaw=yaw, roll=roll, pitch=pitch, hold=False)
-        rep = v.stream(plan, duration, offset=offset)
-        out["eight"] = {"pos_err_max_m": rep.pos_err_max, "pos_err_rms_m": rep.pos_err_rms,
-                        "att_err_max_deg": math.degrees(rep.att_err_max), "seconds": rep.duration}
-        p = v.position
-        v.goto(p[0], p[1], -2.5, yaw=0.0, roll=math.radians(15.0), pitch=math.radians(25.0))
-        hold = []
-        t0 = v.sim_time
-        target = np.array([p[0], p[1], -2.5])
-        from gcs.client import euler_to_rot, rotation_angle
-        r_t = euler_to_rot(math.radians(15.0), math.radians(25.0), 0.0)
-        while v.sim_time - t0 < 5.0:
-            v.recv(["ATTITUDE_QUATERNION"], args.timeout)
-            hold.append((np.linalg.norm(v.position - target), rotation_angle(v.rotation, r_t)))
-        hold = np.array(hold)
-        out["hover_attitude"] = {"pos_err_max_m": float(hold[:, 0].max()),
-                                 "att_err_max_deg": math.degrees(float(hold[:, 1].max())), "seconds": 5.0}
-        v.land()
-        out["landed"] = [float(x) for x in v.position]
+        out = fly_demo(v, args.timeout)
     finally:
         v.on_message = None
         recorder.close()
         rec.flush()
         rec.disconnect()
-    ok = (out["eight"]["pos_err_max_m"] <= DEMO_BOUNDS["eight_pos_m"]
-          and out["eight"]["att_err_max_deg"] <= DEMO_BOUNDS["eight_att_deg"]
-          and out["hover_attitude"]["pos_err_max_m"] <= DEMO_BOUNDS["hover_pos_m"]
-          and out["hover_attitude"]["att_err_max_deg"] <= DEMO_BOUNDS["hover_att_deg"])
-    out["bounds"] = DEMO_BOUNDS
-    out["ok"] = ok
+    ok = out["ok"]
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump(out, fh, indent=2)
@@ -562,7 +523,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="one JSON object (degrees, metres)")
     vehicle_cmd(sub, "arm", _arm, "arm the motors (COMPONENT_ARM_DISARM 1)")
     p = vehicle_cmd(sub, "disarm", _disarm, "disarm the motors (refused in the air unless --force)")
-    p.add_argument("--force", action="store_true", help="force (param2 21196): also in the air")
+    p.add_argument("--force", action="store_true", help=f"force (param2 {FORCE_DISARM}): also in the air")
     p = vehicle_cmd(sub, "takeoff", _takeoff, "take off (NAV_TAKEOFF) and wait until the altitude is reached",
                     "Take off to ALT m above home (default: the vehicle's take-off altitude) and wait until the "
                     "vehicle holds there (HOLD, within 0.1 m).")

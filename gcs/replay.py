@@ -22,7 +22,7 @@ import rerun as rr
 
 
 def flight_to_rrd(log: dict[str, np.ndarray], out: str | Path, application_id: str = "tiltsitl") -> None:
-    """Write the flight log ``log`` (as read by ``sim.flightlog.read_flight_log``) to ``out``."""
+    """Write the flight log ``log`` (as read by ``sim.inprocess.flightlog.read_flight_log``) to ``out``."""
     rec = rr.RecordingStream(application_id)
     rec.save(str(out))
     times = [rr.TimeColumn("sim_time", duration=log["t"])]

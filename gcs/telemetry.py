@@ -53,14 +53,17 @@ from __future__ import annotations
 
 import math
 import threading
-from bisect import bisect_right, insort
+from bisect import bisect_right
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from autopilot.mavlink.px4 import ATTITUDE_IGNORE, POS_IGNORE, mode_name
+from autopilot.rotation import euler_to_quats, quat_angle, quats_to_euler, quats_to_rots
 from params import load_airframe
 from params.airframe import Airframe
 
@@ -70,17 +73,12 @@ _PERIOD_TOL = 0.25                  #: fraction of the period tolerated as times
 _HOLD_S = 0.25                      #: how long a sample waits for its same-tick partner
 HOVER_ARROW_M = 0.3                 #: arrow length of a rotor's share of the weight
 
+# common.xml values, here without pymavlink (this module reads messages, it never encodes one)
 _SAFETY_ARMED = 128                 # MAV_MODE_FLAG_SAFETY_ARMED
 _MAV_TYPE_GCS = 6
 _MAV_AUTOPILOT_INVALID = 8
-_ATT_TARGET_ATTITUDE_IGNORE = 128   # ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
-_POS_TARGET_POSITION_IGNORE = 1 | 2 | 4
 _RPM_TO_RAD_S = 2.0 * math.pi / 60.0
 
-_PX4_MAIN = {1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 4: "AUTO", 5: "ACRO", 6: "OFFBOARD",
-             7: "STABILIZED", 8: "RATTITUDE"}
-_PX4_AUTO_SUB = {1: "READY", 2: "TAKEOFF", 3: "LOITER", 4: "MISSION", 5: "RTL", 6: "LAND",
-                 8: "FOLLOW_TARGET", 9: "PRECLAND", 10: "VTOL_TAKEOFF"}
 _SEVERITY_LEVEL = {0: "CRITICAL", 1: "CRITICAL", 2: "CRITICAL", 3: "ERROR", 4: "WARN", 5: "INFO",
                    6: "INFO", 7: "DEBUG"}
 
@@ -93,54 +91,15 @@ _THRUST_COLOR = (230, 60, 60)
 
 
 # --------------------------------------------------------------------------------------------
-# Pure helpers (quaternions w, x, y, z; body FRD -> world NED)
+# Pure helpers (quaternions w, x, y, z; body FRD -> world NED; the maths: autopilot.rotation)
 # --------------------------------------------------------------------------------------------
 
 
-def quat_to_rot(q: Any) -> np.ndarray:
-    """Rotation matrix (..., 3, 3) of unit quaternions (..., 4) ``w, x, y, z``."""
-    q = np.asarray(q, dtype=float)
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    r = np.empty(q.shape[:-1] + (3, 3))
-    r[..., 0, 0] = 1 - 2 * (y * y + z * z)
-    r[..., 0, 1] = 2 * (x * y - w * z)
-    r[..., 0, 2] = 2 * (x * z + w * y)
-    r[..., 1, 0] = 2 * (x * y + w * z)
-    r[..., 1, 1] = 1 - 2 * (x * x + z * z)
-    r[..., 1, 2] = 2 * (y * z - w * x)
-    r[..., 2, 0] = 2 * (x * z - w * y)
-    r[..., 2, 1] = 2 * (y * z + w * x)
-    r[..., 2, 2] = 1 - 2 * (x * x + y * y)
-    return r
-
-
-def quat_to_euler_zyx(q: Any) -> np.ndarray:
-    """Z-Y-X Euler angles (roll, pitch, yaw) in rad, (..., 3), of quaternions (..., 4)."""
-    q = np.asarray(q, dtype=float)
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = np.arcsin(np.clip(2 * (w * y - x * z), -1.0, 1.0))
-    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return np.stack([roll, pitch, yaw], axis=-1)
-
-
-def euler_zyx_to_quat(roll: Any, pitch: Any, yaw: Any) -> np.ndarray:
-    """Quaternion (..., 4) ``w, x, y, z`` of R = Rz(yaw) Ry(pitch) Rx(roll)."""
-    cr, sr = np.cos(np.asarray(roll) / 2), np.sin(np.asarray(roll) / 2)
-    cp, sp = np.cos(np.asarray(pitch) / 2), np.sin(np.asarray(pitch) / 2)
-    cy, sy = np.cos(np.asarray(yaw) / 2), np.sin(np.asarray(yaw) / 2)
-    return np.stack([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-                     cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy], axis=-1)
-
-
-def attitude_error_rad(q_desired: Any, q: Any) -> np.ndarray:
-    """Rotation angle (rad, in [0, pi]) of R_d^T R, from the quaternion q_d^* (x) q."""
-    qd = np.asarray(q_desired, dtype=float)
-    q = np.asarray(q, dtype=float)
-    w = np.sum(qd * q, axis=-1)                                   # scalar part of q_d^* q
-    v = (qd[..., :1] * q[..., 1:] - q[..., :1] * qd[..., 1:]
-         - np.cross(qd[..., 1:], q[..., 1:]))                     # vector part
-    return 2.0 * np.arctan2(np.linalg.norm(v, axis=-1), np.abs(w))
+#: the batch rotation maths of ``autopilot.rotation`` under this module's historical names
+quat_to_rot = quats_to_rots
+quat_to_euler_zyx = quats_to_euler
+euler_zyx_to_quat = euler_to_quats
+attitude_error_rad = quat_angle       #: angle of R_d^T R from quaternions (q_d, q)
 
 
 def thrust_directions(airframe: Airframe, tilt_rad: Any) -> np.ndarray:
@@ -165,15 +124,8 @@ def thrust_vectors(airframe: Airframe, speed_rad_s: Any, tilt_rad: Any,
     return (scale * kt * omega * omega)[:, None] * thrust_directions(airframe, tilt_rad)
 
 
-def px4_mode_name(custom_mode: int) -> str:
-    """``AUTO.LOITER``-style name of a PX4 HEARTBEAT.custom_mode."""
-    main, sub = (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
-    name = _PX4_MAIN.get(main, f"MAIN{main}")
-    if main == 4:
-        name += "." + _PX4_AUTO_SUB.get(sub, f"SUB{sub}")
-    elif sub:
-        name += f".{sub}"
-    return name
+#: ``AUTO.LOITER``-style name of a PX4 HEARTBEAT.custom_mode (``autopilot.mavlink.px4``)
+px4_mode_name = mode_name
 
 
 def _finite(*values: float) -> bool:
@@ -234,7 +186,7 @@ class _Decimator:
         return False
 
 
-class _Path:
+class PathLine:
     """A growing polyline, thinned by halving (and doubling its stride) past ``max_points``."""
 
     def __init__(self, max_points: int) -> None:
@@ -255,6 +207,8 @@ class _Path:
         if len(self.points) > self.max_points:
             self.points = self.points[::2]
             self.stride *= 2
+
+
 
 
 class _Series:
@@ -323,8 +277,8 @@ class TelemetryRecorder:
         self._dec_pose = _Decimator(POSE_PERIOD_S)
         self._dec_ghost = _Decimator(POSE_PERIOD_S)
         self._dec_arrows = _Decimator(POSE_PERIOD_S)
-        self._path = _Path(max_path_points)
-        self._sp_path = _Path(max_path_points)
+        self._path = PathLine(max_path_points)
+        self._sp_path = PathLine(max_path_points)
         # actuator state (a NaN field keeps the previous value)
         self._speed = np.full(n, np.nan)
         self._tilt_state = np.zeros(airframe.n_tilts)
@@ -352,7 +306,7 @@ class TelemetryRecorder:
         """Consume one pymavlink message; unknown types (and malformed messages) are ignored."""
         try:
             kind = msg.get_type()
-        except Exception:
+        except Exception:  # noqa: BLE001 - anything that is not a message, whatever it raises
             return
         handler = self._handlers.get(kind)
         if handler is None:
@@ -399,7 +353,7 @@ class TelemetryRecorder:
 
     def _add_attitude(self, t: float, q: np.ndarray) -> None:
         self._att.add(t, q)
-        for name, v in zip(("roll", "pitch", "yaw"), np.degrees(quat_to_euler_zyx(q))):
+        for name, v in zip(("roll", "pitch", "yaw"), np.degrees(quats_to_euler(q))):
             self._add(f"telemetry/attitude_deg/{name}", t, v)
         self._pend_atterr.append((t, q))
 
@@ -415,12 +369,12 @@ class TelemetryRecorder:
             return
         t = self._time(m.time_boot_ms * 1e-3)
         if _finite(m.roll, m.pitch, m.yaw):
-            self._pend_euler.append((t, euler_zyx_to_quat(m.roll, m.pitch, m.yaw)))
+            self._pend_euler.append((t, euler_to_quats(m.roll, m.pitch, m.yaw)))
 
     def _on_position_target(self, m) -> None:
         t = self._time(m.time_boot_ms * 1e-3)
         p = (float(m.x), float(m.y), float(m.z))
-        if int(getattr(m, "type_mask", 0)) & _POS_TARGET_POSITION_IGNORE or not _finite(*p):
+        if int(getattr(m, "type_mask", 0)) & POS_IGNORE or not _finite(*p):
             return
         self._sp_pos.add(t, p)
         if self._dec_ghost.keep(t):
@@ -429,7 +383,7 @@ class TelemetryRecorder:
 
     def _on_attitude_target(self, m) -> None:
         t = self._time(m.time_boot_ms * 1e-3)
-        if int(getattr(m, "type_mask", 0)) & _ATT_TARGET_ATTITUDE_IGNORE:
+        if int(getattr(m, "type_mask", 0)) & ATTITUDE_IGNORE:
             return
         q = self._quat(m.q)
         if q is not None:
@@ -490,7 +444,7 @@ class TelemetryRecorder:
             self._armed = armed
         mode = int(m.custom_mode)
         if mode != self._mode:
-            self._event(f"mode {px4_mode_name(mode)}", "INFO")
+            self._event(f"mode {mode_name(mode)}", "INFO")
             self._mode = mode
 
     def _on_statustext(self, m) -> None:
@@ -555,7 +509,7 @@ class TelemetryRecorder:
         for t, q in ready:
             qd = self._att_tgt.at(t)
             if qd is not None:
-                self._add("telemetry/attitude_error_deg", t, math.degrees(float(attitude_error_rad(qd, q))))
+                self._add("telemetry/attitude_error_deg", t, math.degrees(float(quat_angle(qd, q))))
         # ghost: setpoint position + desired attitude
         ready, self._pend_ghost = self._resolve(self._pend_ghost, self._att_tgt, final)
         for t, p in ready:

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from gcs.telemetry import (TelemetryRecorder, _Path, attitude_error_rad, default_blueprint,
-                           euler_zyx_to_quat, px4_mode_name, quat_to_euler_zyx, quat_to_rot,
+from gcs.telemetry import (PathLine, TelemetryRecorder, attitude_error_rad, euler_zyx_to_quat, px4_mode_name,
+                           quat_to_euler_zyx, quat_to_rot,
                            record_messages, thrust_directions, thrust_scale_m_per_n)
 from params import load_airframe
 
@@ -398,7 +398,7 @@ def test_thrust_and_mode_helpers(af):
 
 
 def test_path_thinning():
-    p = _Path(max_points=100)
+    p = PathLine(max_points=100)
     for k in range(1000):
         p.add(k * 0.02, (float(k), 0.0, 0.0))
     assert len(p.points) <= 100 and p.points[0] == (0.0, 0.0, 0.0) and p.t_last == pytest.approx(19.98)
