@@ -1,6 +1,6 @@
 """The reference flights of the thesis and the paper: what the vehicle is asked to fly.
 
-Shared by the in-process scenarios (``sim.scenarios``, which add the initial state and the
+Shared by the in-process scenarios (``sim.inprocess.scenarios``, which add the initial state and the
 disturbances) and by the SITL flight-control process (which flies the same references behind
 MAVLink). Times in seconds, positions in metres NED, angles in radians.
 

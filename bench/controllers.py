@@ -27,8 +27,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from autopilot.allocation import Allocator  # noqa: E402
 from autopilot.control import CONTROLLERS, make_controller  # noqa: E402
 from params import load_airframe  # noqa: E402
-from sim.cli import fly_scenario  # noqa: E402
-from sim.harness import vehicle_state  # noqa: E402
+from sim.inprocess.fly import fly_scenario  # noqa: E402
+from sim.inprocess.harness import vehicle_state  # noqa: E402
 
 BLOCK = 100
 
@@ -37,7 +37,7 @@ def bench(calls: int) -> dict:
     rng = np.random.default_rng(1)
     a68, v8 = rng.standard_normal((6, 8)), rng.standard_normal(8)
     _, log = fly_scenario("eight", "tiltarm", "geometric")
-    scenario_ref = __import__("sim.scenarios", fromlist=["build_scenario"]).build_scenario("eight").reference
+    scenario_ref = __import__("sim.inprocess.scenarios", fromlist=["build_scenario"]).build_scenario("eight").reference
     idx = log.control_indices()
     states = [vehicle_state(t, log.x[k]) for t, k in zip(log.t_ctrl, idx)]
     sps = [scenario_ref(t) for t in log.t_ctrl]

@@ -80,11 +80,13 @@ def main(argv=None) -> int:
     r = bench(args.calls)
     base = r["baseline_matmul_6x8_us"]
     print(f"median us per call over {args.calls} calls (blocks of {BLOCK}); baseline numpy 6x8 @ 8: {base:.3f} us")
-    print(f"{'airframe':<9} {'physics step':>13} {'(x matmul)':>10} {'batched step':>13} {'allocation':>11} {'(x matmul)':>10}")
+    print(f"{'airframe':<9} {'physics step':>13} {'(x matmul)':>10} {'batched step':>13} {'allocation':>11} "
+          f"{'(x matmul)':>10}")
     for name in ("tiltarm", "tandem"):
         f = r[name]
         print(f"{name:<9} {f['physics_step_us']:>10.3f} us {f['physics_step_per_matmul']:>9.1f}x "
-              f"{f['physics_step_batched_us']:>10.3f} us {f['allocation_us']:>8.3f} us {f['allocation_per_matmul']:>9.1f}x")
+              f"{f['physics_step_batched_us']:>10.3f} us {f['allocation_us']:>8.3f} us "
+              f"{f['allocation_per_matmul']:>9.1f}x")
     ok = all(r[n]["physics_step_us"] <= 40.0 and r[n]["allocation_us"] <= 15.0 for n in ("tiltarm", "tandem"))
     print("targets (physics step <= 40 us, allocation <= 15 us):", "met" if ok else "NOT met")
     if args.json:

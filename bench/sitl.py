@@ -19,7 +19,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from sim.sitl_bench import bench_sitl  # noqa: E402
+from sim.cli.sitl_bench import bench_sitl  # noqa: E402
 
 KEYS = ("steps_per_s", "real_time_factor", "ceiling_steps_per_s", "ceiling_unpinned_steps_per_s",
         "ratio_to_ceiling", "lateness_p50_ms", "lateness_p99_ms")

@@ -267,7 +267,8 @@ class _Table:
     def vector(self, key: str, n: int, unit: str, lo: float, hi: float) -> np.ndarray:
         value = self._get(key, True, f"a list of {n} numbers in {_fmt_range(lo, hi, False, False, unit)}")
         if not isinstance(value, list) or len(value) != n:
-            raise self._err(key, f"must be a list of {n} numbers in {_fmt_range(lo, hi, False, False, unit)}, got {value!r}")
+            raise self._err(key, f"must be a list of {n} numbers in {_fmt_range(lo, hi, False, False, unit)}, "
+                                 f"got {value!r}")
         return np.array([self._number(f"{key}[{i}]", v, unit, lo, hi) for i, v in enumerate(value)])
 
     def matrix3(self, key: str, unit: str, lo: float, hi: float) -> np.ndarray:

@@ -1,14 +1,21 @@
 """``python -m sim``: the physics process of the SITL.
 
 It owns simulation time. Lockstep (default): for each sensor sample at time t it sends one
-datagram (``sim.hil``: the position source ODOMETRY on position samples, the ground-truth
-HIL_STATE_QUATERNION, the HIL_SENSOR) to the flight stack, waits for the HIL_ACTUATOR_CONTROLS
-stamped t, then integrates the physics to the next sample. Sensor noise (``sim.sensors``) comes
-from a generator seeded with ``--seed``. A reply that does not come within
-``--resend-ms`` makes it send the sample again (a lost datagram never stalls the loop silently;
-resends are counted). With ``--speed X`` it paces itself to the wall clock times X instead and
-keeps the last actuator command when a reply is late.
+datagram (``autopilot.mavlink.hil``: the position source ODOMETRY on position samples, the
+ground-truth HIL_STATE_QUATERNION, the HIL_SENSOR) to the flight stack, waits for the
+HIL_ACTUATOR_CONTROLS stamped t, then integrates the physics to the next sample. Sensor noise
+(``sim.sensors``) comes from a generator seeded with ``--seed``. A reply that does not come
+within ``--resend-ms`` makes it send the sample again (a lost datagram never stalls the loop
+silently; resends are counted); a flight stack whose port has closed (its process died) ends the
+run with exit 1 and a message. With ``--speed X`` it paces itself to the wall clock times X
+instead and keeps the last actuator command when a reply is late.
 
+Stopping: SIGINT / SIGTERM end the run after the current sample (``autopilot.mavlink.shell``);
+the truth log (``--log``) is written atomically on every exit path, complete to the last
+sample simulated. Readiness is announced to the launcher with token lines (``@tiltsitl ready``
+once bound, ``@tiltsitl linked`` once the flight stack is heard).
+
+This process imports from the flight stack only the rotation maths and ``autopilot.mavlink``.
 Datagrams that are not MAVLink, fail the CRC, carry other messages, or hold NaN / out-of-range
 actuator values are dropped and counted; the counters are printed at exit and written in the log.
 """
@@ -16,35 +23,41 @@ actuator values are dropped and counted; the counters are printed at exit and wr
 from __future__ import annotations
 
 import argparse
-import gc
 import dataclasses
+import gc
 import math
-import socket
 import sys
 import time
 from typing import Sequence
 
 import numpy as np
-from pymavlink.dialects.v20 import common as mavlink
 
+from autopilot.mavlink import hil
+from autopilot.mavlink.dialect import SIM_COMPONENT, packer, parse_datagram, parser
+from autopilot.mavlink.endpoints import parse_endpoint
+from autopilot.mavlink.shell import LINKED, READY, PeerProbe, StopSignal, announce, atomic_savez, udp_socket
 from params import AirframeError, load_airframe
+from sim.disturbances import DISTURBANCES
 from sim.dynamics import f, integrate
-from autopilot.hil_link import ActuatorMap, HilError, parse_endpoint, sigterm_as_interrupt
-from sim.hil import position_message, sensor_message, truth_message
 from sim.model import initial_state, pack_input, pack_params
-from sim.scenarios import DISTURBANCES, build_scenario
 from sim.sensors import NoiseSpec, Sensors
-from autopilot.allocation import Allocator
+from sim.trim import TrimError, hover_trim
+
+SPIN_S = 0.002
+
+
+class PeerGone(RuntimeError):
+    """The flight stack's process is gone (its UDP port is closed)."""
 
 
 class PhysicsServer:
     """The lockstep / real-time loop around the pure physics."""
 
-    def __init__(self, airframe: str, hil: str, physics_rate: float = 1000.0, sensor_rate: float = 250.0,
+    def __init__(self, airframe: str, hil_url: str, physics_rate: float = 1000.0, sensor_rate: float = 250.0,
                  speed: float | None = None, resend_ms: float = 200.0, start=(0.0, 0.0, 0.0),
                  reply_timeout: float = 10.0, position_rate: float = 50.0, seed: int = 0,
-                 noise: str = "default", inertia_scale: float = 1.0, start_from: str | None = None,
-                 disturbance: str | None = None, truth_rate: float | None = None):
+                 noise: str = "default", inertia_scale: float = 1.0, start_quaternion=(1.0, 0.0, 0.0, 0.0),
+                 airborne: bool = False, disturbance: str | None = None, truth_rate: float | None = None):
         af = load_airframe(airframe)
         if not (math.isfinite(inertia_scale) and 0.2 <= inertia_scale <= 5.0):
             raise ValueError(f"--inertia-scale must be in [0.2, 5], got {inertia_scale!r}")
@@ -52,7 +65,7 @@ class PhysicsServer:
             af = dataclasses.replace(af, inertia_kg_m2=np.asarray(af.inertia_kg_m2) * inertia_scale)
         self.af = af
         self.p = pack_params(self.af)
-        self.amap = ActuatorMap.of(self.af)
+        self.amap = hil.ActuatorMap.of(self.af)
         self.sub = _whole_ratio(physics_rate, sensor_rate, "physics", "sensor")
         self.pos_every = _whole_ratio(sensor_rate, position_rate, "sensor", "position")
         self.truth_every = _whole_ratio(sensor_rate, position_rate if truth_rate is None else truth_rate,
@@ -70,30 +83,13 @@ class PhysicsServer:
         self.speed = speed
         self.resend = resend_ms / 1000.0
         self.reply_timeout = reply_timeout
-        kind, host, port = parse_endpoint(hil, ("udpin",))
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        try:
-            self.sock.bind((host, port))
-        except OSError as exc:
-            raise ValueError(f"cannot bind {hil}: {exc.strerror} (port {port} in use?)") from None
-        self.mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=mavlink.MAV_COMP_ID_SIM if hasattr(
-            mavlink, "MAV_COMP_ID_SIM") else 200)
-        self.rx = mavlink.MAVLink(None)
-        self.rx.robust_parsing = True
+        _, host, port = parse_endpoint(hil_url, ("udpin",))
+        self.sock = udp_socket(host, port, hil_url)
+        self.mav = packer(1, SIM_COMPONENT)
+        self.rx = parser()
         self.peer = None
-        self.thr = np.zeros(self.af.n_rotors)
-        self.tilt = np.zeros(self.af.n_tilts)
-        self.armed = False
-        if start_from is not None:
-            scenario = build_scenario(start_from)
-            alloc = Allocator(self.af)             # the truth's own trim, for an airborne start
-            self.x = scenario.initial_state(self.p, alloc)
-            if scenario.airborne:                  # hold the trim until the first command
-                trim = alloc.trim
-                self.thr, self.tilt, self.armed = trim.throttle_pct, trim.tilt_rad, True
-        else:
-            self.x = initial_state(self.p, position=start)
-        self.u = pack_input(self.p, self.thr, self.tilt, armed=self.armed)
+        self.probe: PeerProbe | None = None
+        self._initial_state(start, start_quaternion, airborne)
         self.dropped = 0
         self.resends = 0
         self.samples = 0
@@ -104,10 +100,25 @@ class PhysicsServer:
         self.log_x: list[np.ndarray] = []
         self._warm_up()
 
+    def _initial_state(self, start, start_quaternion, airborne: bool) -> None:
+        """On the ground with the motors stopped, or (``airborne``) in the air at the truth's own
+        hover trim (``sim.trim``), holding the trim until the first command."""
+        self.thr = np.zeros(self.af.n_rotors)
+        self.tilt = np.zeros(self.af.n_tilts)
+        self.armed = False
+        q = np.asarray(start_quaternion, dtype=float)
+        if airborne:
+            trim = hover_trim(self.p)
+            self.x = trim.state(self.p, position=start, quaternion=q)
+            self.thr, self.tilt, self.armed = trim.throttle_pct, trim.tilt_rad, True
+        else:
+            self.x = initial_state(self.p, position=start, quaternion=q)
+        self.u = pack_input(self.p, self.thr, self.tilt, armed=self.armed)
+
     def _warm_up(self) -> None:
         """Compile (or load from cache) every kernel before the link exists, so that no sample
         waits on the compiler while the flight stack is counting its timeouts."""
-        xdot = f(0.0, self.x, self.u, self.p)
+        f(0.0, self.x, self.u, self.p)
         integrate(self.x, self.u, self.dt, 1, self.p)
         self._sample_bytes(0, np.random.default_rng(0))
 
@@ -115,50 +126,54 @@ class PhysicsServer:
         self.sock.settimeout(max(timeout, 1e-4))
         try:
             data, addr = self.sock.recvfrom(4096)
-        except socket.timeout:
+        except TimeoutError:
             return None, None
         return data, addr
 
     def _parse(self, data: bytes):
-        try:
-            return self.rx.parse_buffer(data) or []
-        except Exception:          # pymavlink raises on malformed frames
-            self.dropped += 1
-            return []
+        msgs, bad = parse_datagram(self.rx, data)
+        self.dropped += bad
+        return msgs
 
-    def wait_for_peer(self, timeout: float) -> None:
+    def wait_for_peer(self, timeout: float, stop: StopSignal) -> bool:
+        """Wait for the flight stack's HEARTBEAT; False when stopped first."""
         t_end = time.monotonic() + timeout       # wall clock: only for the link timeout, not for logic
         while time.monotonic() < t_end:
-            data, addr = self._datagrams(0.5)
+            if stop.is_set():
+                return False
+            data, addr = self._datagrams(0.2)
             if data is None:
                 continue
             for m in self._parse(data):
                 if m.get_type() == "HEARTBEAT":
                     self.peer = addr
-                    return
+                    self.probe = PeerProbe(addr)
+                    return True
             self.dropped += 1
         raise TimeoutError(f"no flight stack said HEARTBEAT within {timeout:g} s")
 
     def _sample_bytes(self, k: int, rng: np.random.Generator | None = None) -> bytes:
-        """The datagram of sample k (see ``sim.hil``); ``rng`` replaces the run's generator
-        (the warm-up must not consume the seeded draws)."""
+        """The datagram of sample k (see ``autopilot.mavlink.hil``); ``rng`` replaces the run's
+        generator (the warm-up must not consume the seeded draws)."""
         t_us = k * self.period_us
-        xdot = f(0.0, self.x, self.u, self.p)
+        x = self.x
+        xdot = f(0.0, x, self.u, self.p)
         sensors = self.sensors if rng is None else Sensors(self.sensors.spec, rng, self.af.gravity_m_s2)
         parts = []
         if k % self.pos_every == 0:
-            pos, vel = sensors.position(self.x)
-            parts.append(position_message(self.mav, t_us, pos, vel).pack(self.mav))
-        imu, specific_force = sensors.measure(self.x, xdot)
+            pos, vel = sensors.position(x)
+            parts.append(hil.encode_position(self.mav, t_us, pos, vel).pack(self.mav))
+        imu, specific_force = sensors.measure(x, xdot)
         if k % self.truth_every == 0:
-            parts.append(truth_message(self.mav, t_us, self.x, specific_force).pack(self.mav))
-        parts.append(sensor_message(self.mav, t_us, imu).pack(self.mav))
+            parts.append(hil.encode_truth(self.mav, t_us, x[0:3], x[3:6], x[6:10], x[10:13],
+                                          specific_force).pack(self.mav))
+        parts.append(hil.encode_sensor(self.mav, t_us, imu.accel, imu.gyro, imu.mag, imu.baro_alt_m).pack(self.mav))
         return b"".join(parts)
 
     def _apply(self, msg) -> bool:
         try:
             thr, tilt, armed = self.amap.decode(msg)
-        except HilError:
+        except hil.HilError:
             self.dropped += 1
             return False
         self.thr, self.tilt, self.armed = thr, tilt, armed
@@ -166,55 +181,75 @@ class PhysicsServer:
         self.u = pack_input(self.p, thr, tilt, armed, force, torque)
         return True
 
-    def run(self, duration: float) -> None:
-        n_samples = int(math.floor(duration * 1e6 / self.period_us + 1e-9))
-        wall0 = time.monotonic()
-        for k in range(n_samples):
-            t_us = k * self.period_us
-            if self.disturbance is not None:
-                force, torque = self.disturbance(t_us * 1e-6)
-                self.u = pack_input(self.p, self.thr, self.tilt, self.armed, force, torque)
-            if self.speed is not None:
-                deadline = wall0 + t_us * 1e-6 / self.speed
-                _wait_until(deadline)
-                self.lateness.append(max(0.0, time.monotonic() - deadline))   # wake-up overshoot included
-            sample = self._sample_bytes(k)
-            self.sock.sendto(sample, self.peer)
-            self.t_now = t_us * 1e-6
-            self.log_t.append(self.t_now)
-            self.log_x.append(self.x.copy())
+    def _reply_deadline(self, wall0: float, t_us: int) -> float:
+        """Wall seconds to wait for a reply: the resend period in lockstep; in real time until
+        shortly before the next sample is due (the pacing spins the rest, see _wait_until)."""
+        if self.speed is None:
+            return self.resend
+        return max(0.0, wall0 + (t_us + self.period_us) * 1e-6 / self.speed
+                   - min(SPIN_S, 0.5 * self.period_us * 1e-6 / self.speed) - time.monotonic())
+
+    def _await_reply(self, sample: bytes, t_us: int, wall0: float, stop: StopSignal) -> None:
+        """Receive until the HIL_ACTUATOR_CONTROLS of sample ``t_us`` has been applied (lockstep:
+        re-sending on silence; real time: until the next sample is due). PeerGone when the
+        flight stack's process is gone, TimeoutError after ``reply_timeout`` of silence."""
+        t_wait = time.monotonic() + self._reply_deadline(wall0, t_us)
+        t_give_up = time.monotonic() + self.reply_timeout
+        while True:
+            data, addr = self._datagrams(t_wait - time.monotonic())
+            if data is None:
+                if time.monotonic() - self._last_reply > self.resend and self.probe.gone():
+                    raise PeerGone(f"the flight stack at {self.peer[0]}:{self.peer[1]} is gone (its port is "
+                                   f"closed) at t = {t_us * 1e-6:.3f} s")
+                if self.speed is not None or stop.is_set():
+                    return                         # real time: keep the last command
+                if time.monotonic() > t_give_up:
+                    raise TimeoutError(f"the flight stack stopped answering at t = {t_us * 1e-6:.3f} s "
+                                       f"({self.reply_timeout:g} s without a reply)")
+                self.resends += 1
+                self.sock.sendto(sample, self.peer)
+                t_wait = time.monotonic() + self.resend
+                continue
+            if addr != self.peer:
+                self.dropped += 1
+                continue
             got = False
-            # real time: wait for the reply until shortly before the next sample is due (the
-            # pacing spins the rest, see _wait_until)
-            deadline = (self.resend if self.speed is None else
-                        max(0.0, wall0 + (t_us + self.period_us) * 1e-6 / self.speed
-                            - min(SPIN_S, 0.5 * self.period_us * 1e-6 / self.speed) - time.monotonic()))
-            t_wait = time.monotonic() + deadline
-            t_give_up = time.monotonic() + self.reply_timeout
-            while not got:
-                data, addr = self._datagrams(t_wait - time.monotonic())
-                if data is None:
-                    if self.speed is not None:
-                        break                      # real time: keep the last command
-                    if time.monotonic() > t_give_up:
-                        raise TimeoutError(f"the flight stack stopped answering at t = {t_us * 1e-6:.3f} s "
-                                           f"({self.reply_timeout:g} s without a reply)")
-                    self.resends += 1
-                    self.sock.sendto(sample, self.peer)
-                    t_wait = time.monotonic() + self.resend
-                    continue
-                if addr != self.peer:
-                    self.dropped += 1
-                    continue
-                for m in self._parse(data):
-                    kind = m.get_type()
-                    if m.get_srcSystem() != 1 or kind not in ("HEARTBEAT", "HIL_ACTUATOR_CONTROLS"):
-                        self.dropped += 1          # another system, or not a message of this link
-                    elif kind == "HIL_ACTUATOR_CONTROLS" and m.time_usec == t_us:
-                        got = self._apply(m) or got
-            self.x, _ = integrate(self.x, self.u, self.dt, self.sub, self.p)
-            self.samples += 1
-        self.run_wall_s = time.monotonic() - wall0
+            for m in self._parse(data):
+                kind = m.get_type()
+                if m.get_srcSystem() != 1 or kind not in hil.FLIGHT_STACK_MESSAGES:
+                    self.dropped += 1          # another system, or not a message of this link
+                elif kind == "HIL_ACTUATOR_CONTROLS" and m.time_usec == t_us:
+                    got = self._apply(m) or got
+            if got:
+                self._last_reply = time.monotonic()
+                return
+
+    def run(self, duration: float, stop: StopSignal) -> None:
+        """Simulate ``duration`` s, or until ``stop`` (after the current sample)."""
+        n_samples = int(math.floor(duration * 1e6 / self.period_us + 1e-9))
+        wall0 = self._last_reply = time.monotonic()
+        try:
+            for k in range(n_samples):
+                if stop.is_set():
+                    break
+                t_us = k * self.period_us
+                if self.disturbance is not None:
+                    force, torque = self.disturbance(t_us * 1e-6)
+                    self.u = pack_input(self.p, self.thr, self.tilt, self.armed, force, torque)
+                if self.speed is not None:
+                    deadline = wall0 + t_us * 1e-6 / self.speed
+                    _wait_until(deadline)
+                    self.lateness.append(max(0.0, time.monotonic() - deadline))   # wake-up overshoot included
+                sample = self._sample_bytes(k)
+                self.sock.sendto(sample, self.peer)
+                self.t_now = t_us * 1e-6
+                self.log_t.append(self.t_now)
+                self.log_x.append(self.x.copy())
+                self._await_reply(sample, t_us, wall0, stop)
+                self.x, _ = integrate(self.x, self.u, self.dt, self.sub, self.p)
+                self.samples += 1
+        finally:
+            self.run_wall_s = time.monotonic() - wall0
         self.power_off()
 
     def power_off(self) -> None:
@@ -222,13 +257,21 @@ class PhysicsServer:
         (sent a few times: UDP may lose one)."""
         if self.peer is None:
             return
-        b = self.mav.heartbeat_encode(mavlink.MAV_TYPE_GENERIC, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
-                                      mavlink.MAV_STATE_POWEROFF).pack(self.mav)
+        b = hil.power_off(self.mav).pack(self.mav)
         for _ in range(3):
             self.sock.sendto(b, self.peer)
 
+    def save_log(self, path: str) -> str:
+        """The truth states of every sample sent (complete to the last one), written atomically."""
+        x = np.array(self.log_x) if self.log_x else np.empty((0, self.p.n_state))
+        return atomic_savez(path, t=np.array(self.log_t), x=x, airframe=np.array(self.af.name),
+                            dropped=self.dropped, resends=self.resends, lateness_s=np.array(self.lateness),
+                            run_wall_s=self.run_wall_s)
 
-SPIN_S = 0.002
+    def close(self) -> None:
+        self.sock.close()
+        if self.probe is not None:
+            self.probe.close()
 
 
 def _wait_until(deadline: float) -> None:
@@ -269,52 +312,60 @@ def build_parser() -> argparse.ArgumentParser:
                     help="sensor noise: Table 4.1 + IMU defaults, or none (default: default)")
     ap.add_argument("--inertia-scale", type=float, default=1.0,
                     help="scale the truth inertia (model-mismatch experiments; default 1)")
-    ap.add_argument("--start-from", metavar="SCENARIO",
-                    help="initial state of a scenario (position, attitude, airborne trim) instead of --start")
+    ap.add_argument("--start", type=float, nargs=3, default=(0.0, 0.0, 0.0), metavar=("N", "E", "D"),
+                    help="start position, NED m (default 0 0 0: on the ground)")
+    ap.add_argument("--start-quaternion", type=float, nargs=4, default=(1.0, 0.0, 0.0, 0.0),
+                    metavar=("W", "X", "Y", "Z"), help="start attitude, body FRD -> NED (default level)")
+    ap.add_argument("--airborne", action="store_true",
+                    help="start in the air at the truth's hover trim (motors spinning, holding the trim)")
     ap.add_argument("--disturbance", help="external disturbance schedule (thesis section 4.3: 'disturbance')")
     mode = ap.add_mutually_exclusive_group()
     mode.add_argument("--lockstep", action="store_true", help="wait for each actuator reply (default)")
     mode.add_argument("--speed", type=float, help="real time times SPEED (0.1-50) instead of lockstep")
     ap.add_argument("--duration", type=float, default=60.0, help="simulated seconds (default 60)")
-    ap.add_argument("--start", type=float, nargs=3, default=(0.0, 0.0, 0.0), metavar=("N", "E", "D"),
-                    help="start position on the ground, NED m (default 0 0 0)")
     ap.add_argument("--link-timeout", type=float, default=30.0, help="s to wait for the flight stack (default 30)")
     ap.add_argument("--log", metavar="FILE.npz", help="write the truth states (sensor rate) to FILE.npz")
     return ap
 
 
+def _serve(srv: PhysicsServer, args: argparse.Namespace, stop: StopSignal) -> int:
+    try:
+        print(f"sim: {srv.af.name}, HIL on {args.hil}, waiting for the flight stack", flush=True)
+        announce(READY, args.hil)
+        gc.freeze()        # the start-up objects (tables, compiled code) leave the collector's sweeps
+        if not srv.wait_for_peer(args.link_timeout, stop):
+            return stop.exit_code
+        print(f"sim: linked to {srv.peer[0]}:{srv.peer[1]}", flush=True)
+        announce(LINKED, f"{srv.peer[0]}:{srv.peer[1]}")
+        srv.run(args.duration, stop)
+    except (TimeoutError, PeerGone) as exc:
+        print(f"sim: error: {exc}", file=sys.stderr, flush=True)
+        return 1
+    return stop.exit_code
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    sigterm_as_interrupt()
+    stop = StopSignal()
     try:
         if not (math.isfinite(args.duration) and args.duration > 0):
             raise ValueError(f"--duration must be positive, got {args.duration!r}")
         srv = PhysicsServer(args.airframe, args.hil, args.physics_rate, args.sensor_rate, args.speed,
                             start=tuple(args.start), position_rate=args.position_rate, seed=args.seed,
-                            noise=args.noise, inertia_scale=args.inertia_scale, start_from=args.start_from,
+                            noise=args.noise, inertia_scale=args.inertia_scale,
+                            start_quaternion=tuple(args.start_quaternion), airborne=args.airborne,
                             disturbance=args.disturbance, truth_rate=args.truth_rate)
-    except (ValueError, AirframeError) as exc:
+    except (ValueError, AirframeError, TrimError) as exc:
         print(f"sim: error: {exc}", file=sys.stderr)
         return 2
     try:
-        print(f"sim: {srv.af.name}, HIL on {args.hil}, waiting for the flight stack", flush=True)
-        gc.freeze()        # the start-up objects (tables, compiled code) leave the collector's sweeps
-        srv.wait_for_peer(args.link_timeout)
-        print(f"sim: linked to {srv.peer[0]}:{srv.peer[1]}", flush=True)
-        srv.run(args.duration)
-    except TimeoutError as exc:
-        print(f"sim: error: {exc}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        pass
+        code = _serve(srv, args, stop)
     finally:
-        srv.sock.close()
-        if args.log and srv.log_x:
-            np.savez_compressed(args.log, t=np.array(srv.log_t), x=np.array(srv.log_x),
-                                airframe=np.array(srv.af.name), dropped=srv.dropped, resends=srv.resends,
-                                lateness_s=np.array(srv.lateness), run_wall_s=srv.run_wall_s)
+        srv.close()
+        if args.log:
+            srv.save_log(args.log)
     print(f"sim: {srv.samples} samples, {srv.resends} resends, {srv.dropped} datagrams dropped", flush=True)
-    return 0
+    return code
 
 
 if __name__ == "__main__":

@@ -1,9 +1,17 @@
 """The SITL launcher: start the physics and the flight-control processes, link, fly, reap.
 
 The physics starts first and binds the HIL port (a port already in use is an error that names
-it); the flight stack then connects. Both children's output is relayed with their prefixes.
-SIGINT/SIGTERM stop both; a child that fails makes the launcher exit with its code and its
-error. No child outlives the launcher.
+it); the flight stack then connects. Readiness comes from the children's token lines
+(``autopilot.mavlink.shell``: ``@tiltsitl ready`` once the physics is bound, ``@tiltsitl
+linked`` once it hears the flight stack), never from their prose; the token lines are not
+shown, the rest of both children's output is relayed.
+
+Stopping: SIGINT / SIGTERM to the launcher (or Ctrl-C to its process group) stop both children
+with SIGTERM; each ends its step, writes its log atomically and exits, and the launcher reaps
+them (SIGKILL after :data:`REAP_S`). A child that dies or fails gives the other
+:data:`GRACE_S` to notice and exit by itself (the physics reports a dead flight stack with
+exit 1 and writes its log), then it is stopped; the launcher exits with the failed child's
+code and names it. No child outlives the launcher.
 """
 
 from __future__ import annotations
@@ -12,58 +20,84 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
-from typing import Callable
+from typing import Callable, Sequence
 
-from typing import Sequence
-
-from autopilot.hil_link import parse_endpoint
+from autopilot.mavlink.endpoints import parse_endpoint
+from autopilot.mavlink.shell import LINKED, READY, parse_token
 from autopilot.references import build_reference
-from sim.scenarios import DISTURBANCES
+from autopilot.rotation import rot_to_quat
+from sim.disturbances import DISTURBANCES
+
+GRACE_S = 1.0          #: a surviving child's time to exit by itself after its peer failed
+REAP_S = 2.0           #: a stopped child's time to exit before SIGKILL
+START_S = 60.0         #: the physics' time to bind its port
+LINK_S = 120.0         #: the two processes' time to link
 
 
-def _relay(proc: subprocess.Popen, lines: list[str]) -> None:
-    for line in proc.stdout:
-        lines.append(line.rstrip("\n"))
-        print(line, end="", flush=True)
+class _Child:
+    """A child process whose stdout is relayed line by line, token lines turned into events."""
+
+    def __init__(self, name: str, cmd: list[str], env: dict, cpu: int | None):
+        self.name = name
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+        if cpu is not None:
+            os.sched_setaffinity(self.proc.pid, {cpu})
+        self.tokens: dict[str, threading.Event] = {READY: threading.Event(), LINKED: threading.Event()}
+        self.done = threading.Event()
+        self.thread = threading.Thread(target=self._relay, daemon=True)
+        self.thread.start()
+
+    def _relay(self) -> None:
+        for line in self.proc.stdout:
+            tok = parse_token(line)
+            if tok is None:
+                print(line, end="", flush=True)
+            elif tok[0] in self.tokens:
+                self.tokens[tok[0]].set()
+        self.done.set()
+
+    def wait_token(self, word: str, timeout: float, stopping: threading.Event) -> bool:
+        """True once the token came; False when the process ended, we were stopped or timed out."""
+        t_end = time.monotonic() + timeout
+        ev = self.tokens[word]
+        while not ev.wait(0.02):
+            if self.done.is_set() or stopping.is_set() or time.monotonic() > t_end:
+                return ev.is_set()
+        return True
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+
+    def reap(self, timeout: float = REAP_S) -> int:
+        try:
+            code = self.proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            code = self.proc.wait()
+        self.thread.join(timeout=1.0)          # the rest of its output is shown before we go on
+        return code
 
 
-def launch(airframe: str, controller: str, scenario: str | None, hil_port: int = 4560,
-           sensor_rate: float = 250.0, control_rate: float = 250.0, speed: float | None = None,
-           duration: float | None = None, log: str | None = None, python: str = sys.executable,
-           on_running: Callable[[], None] | None = None, gcs: Sequence[str] = (), seed: int = 0,
-           noise: str = "default", truth: bool = False, autopilot_log: str | None = None,
-           extra_sim: Sequence[str] = (), extra_autopilot: Sequence[str] = (), pin: bool | None = None,
-           client_cmd: Sequence[str] | None = None) -> int:
-    """Run the SITL until the physics has simulated ``duration`` (default: the scenario's, or
-    600 s without one: a GCS flies the vehicle).
+def _describe(code: int) -> str:
+    return f"was killed by signal {-code}" if code < 0 else f"exited with {code}"
 
-    ``gcs``: MAVLink endpoints the flight stack talks to (``udpout:127.0.0.1:14550`` ...).
-    ``on_running`` is called once both processes are started (tests use it to act during a run).
 
-    ``client_cmd``: a client process (e.g. a ground-station script) started once the SITL is
-    linked; when it exits the SITL is stopped and its exit code is the launcher's.
-
-    ``pin`` (default: in lockstep) puts both children on one CPU. In lockstep exactly one of
-    the two works at any time, so nothing is lost, and each hand-over becomes a context switch
-    on the same core instead of a cross-core wake-up: on the 2-core VM a bare UDP ping-pong
-    goes from 18k to 67k exchanges/s and the pymavlink one from 7k to 17k.
-    """
-    ref = build_reference(scenario) if scenario is not None else None   # unknown: fails here, no process
-    dur = (ref.duration if ref is not None else 600.0) if duration is None else duration
-    if control_rate <= 0 or sensor_rate <= 0 or abs(sensor_rate / control_rate - round(sensor_rate / control_rate)) > 1e-9:
-        raise ValueError(f"the sensor rate {sensor_rate:g} Hz must be a whole multiple of the control rate "
-                         f"{control_rate:g} Hz")
-    for url in gcs:
-        parse_endpoint(url, ("udpout",))
-    hil = f"127.0.0.1:{hil_port}"
+def _commands(airframe, controller, scenario, hil, sensor_rate, control_rate, speed, dur, log, python, gcs, seed,
+              noise, truth, autopilot_log, extra_sim, extra_autopilot) -> tuple[list[str], list[str]]:
+    ref = build_reference(scenario) if scenario is not None else None
     sim_cmd = [python, "-m", "sim", "--airframe", airframe, "--hil", f"udpin:{hil}", "--duration", str(dur),
                "--sensor-rate", str(sensor_rate), "--seed", str(seed), "--noise", noise, *extra_sim]
     if truth:
         sim_cmd += ["--truth-rate", str(sensor_rate)]   # the flight stack flies on it: every sample
     if ref is not None:
-        sim_cmd += ["--start-from", scenario]
+        sim_cmd += ["--start", *(repr(float(v)) for v in ref.start_position),
+                    "--start-quaternion", *(repr(float(v)) for v in rot_to_quat(ref.start_rotation))]
+        if ref.airborne:
+            sim_cmd += ["--airborne"]
         if scenario in DISTURBANCES:
             sim_cmd += ["--disturbance", scenario]
     if speed is not None:
@@ -80,115 +114,156 @@ def launch(airframe: str, controller: str, scenario: str | None, hil_port: int =
         ap_cmd += ["--truth"]
     if autopilot_log:
         ap_cmd += ["--log", autopilot_log]
-    if pin is None:
-        pin = speed is None
+    return sim_cmd, ap_cmd
+
+
+def _check(scenario, duration, sensor_rate, control_rate, gcs) -> float:
+    """The run's duration; ValueError for bad arguments before any process starts."""
+    ref = build_reference(scenario) if scenario is not None else None   # unknown: fails here, no process
+    ratio = sensor_rate / control_rate if control_rate > 0 else 0.0
+    if control_rate <= 0 or sensor_rate <= 0 or abs(ratio - round(ratio)) > 1e-9:
+        raise ValueError(f"the sensor rate {sensor_rate:g} Hz must be a whole multiple of the control rate "
+                         f"{control_rate:g} Hz")
+    for url in gcs:
+        parse_endpoint(url, ("udpout",))
+    return (ref.duration if ref is not None else 600.0) if duration is None else duration
+
+
+def _supervise(children: list[_Child], client: subprocess.Popen | None, stopping: threading.Event) -> str | None:
+    """Wait until the run ends: both children done, one failed, the client done or a stop.
+    Returns the name of the child that failed first, if one did."""
+    failed = None
+    while any(c.proc.poll() is None for c in children):
+        if stopping.is_set() or (client is not None and client.poll() is not None):
+            return None
+        bad = [c for c in children if c.proc.poll() not in (None, 0)]
+        if bad:
+            failed = bad[0].name
+            t_end = time.monotonic() + GRACE_S      # the other may notice and exit by itself
+            while time.monotonic() < t_end and any(c.proc.poll() is None for c in children):
+                time.sleep(0.02)
+            return failed
+        time.sleep(0.02)
+    return failed
+
+
+def _start(sim_cmd, ap_cmd, env, cpu, hil_port, children: list[_Child], stopping: threading.Event) -> int | None:
+    """Start both children and wait for the link; an exit code when that failed, else None."""
+    physics = _Child("physics", sim_cmd, env, cpu)
+    children.append(physics)
+    if not physics.wait_token(READY, START_S, stopping):
+        if stopping.is_set():
+            return 130
+        code = physics.reap(timeout=5.0) if physics.done.is_set() else None
+        if code is None:
+            print("tiltsitl: error: the physics did not start within 60 s", file=sys.stderr)
+            return 1
+        print(f"tiltsitl: error: the physics process failed ({_describe(code)}) on HIL port {hil_port}",
+              file=sys.stderr)
+        return code or 1
+    children.append(_Child("flight stack", ap_cmd, env, cpu))
+    if not physics.wait_token(LINKED, LINK_S, stopping):
+        if stopping.is_set():
+            return 130
+        for c in children:
+            c.stop()
+        codes = [c.reap() for c in children]
+        print("tiltsitl: error: the physics and the flight stack did not link", file=sys.stderr)
+        return next((c for c in codes if c not in (0, -signal.SIGTERM)), 1)
+    return None
+
+
+def _run_client(client_cmd, env) -> tuple[subprocess.Popen, object]:
+    # the client's output goes to a file, shown when it ends (through a pipe and a relay thread
+    # its streaming stalled for seconds at a time here: measured, not understood)
+    out = tempfile.TemporaryFile(mode="w+")
+    return subprocess.Popen(list(client_cmd), stdout=out, stderr=subprocess.STDOUT, text=True, env=env), out
+
+
+def launch(airframe: str, controller: str, scenario: str | None, hil_port: int = 4560,
+           sensor_rate: float = 250.0, control_rate: float = 250.0, speed: float | None = None,
+           duration: float | None = None, log: str | None = None, python: str = sys.executable,
+           on_running: Callable[[], None] | None = None, gcs: Sequence[str] = (), seed: int = 0,
+           noise: str = "default", truth: bool = False, autopilot_log: str | None = None,
+           extra_sim: Sequence[str] = (), extra_autopilot: Sequence[str] = (), pin: bool | None = None,
+           client_cmd: Sequence[str] | None = None) -> int:
+    """Run the SITL until the physics has simulated ``duration`` (default: the scenario's, or
+    600 s without one: a GCS flies the vehicle); returns the exit code.
+
+    ``gcs``: MAVLink endpoints the flight stack talks to (``udpout:127.0.0.1:14550`` ...).
+    ``on_running`` is called once both processes are linked (tests use it to act during a run).
+
+    ``client_cmd``: a client process (e.g. a ground-station script) started once the SITL is
+    linked; when it exits the SITL is stopped and its exit code is the launcher's.
+
+    ``pin`` (default: in lockstep) puts both children on one CPU. In lockstep exactly one of
+    the two works at any time, so nothing is lost, and each hand-over becomes a context switch
+    on the same core instead of a cross-core wake-up: on the 2-core VM a bare UDP ping-pong
+    goes from 18k to 67k exchanges/s and the pymavlink one from 7k to 17k.
+    """
+    dur = _check(scenario, duration, sensor_rate, control_rate, gcs)
+    hil = f"127.0.0.1:{hil_port}"
+    sim_cmd, ap_cmd = _commands(airframe, controller, scenario, hil, sensor_rate, control_rate, speed, dur, log,
+                                python, gcs, seed, noise, truth, autopilot_log, extra_sim, extra_autopilot)
+    pin = speed is None if pin is None else pin
     cpu = max(os.sched_getaffinity(0)) if pin and hasattr(os, "sched_setaffinity") else None
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    procs: list[subprocess.Popen] = []
-    outputs: list[list[str]] = []
+    children: list[_Child] = []
     stopping = threading.Event()
+    signals: list[int] = []
 
-    def stop(*_):
+    def stop(signum=None, frame=None):
+        if signum is not None:
+            signals.append(signum)
         stopping.set()
-        for p in procs:
-            if p.poll() is None:
-                p.terminate()
+        for c in children:
+            c.stop()
 
     old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     wall0 = time.monotonic()
+    client = client_out = None
     try:
-        for cmd in (sim_cmd, ap_cmd):
-            p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
-            if cpu is not None:
-                os.sched_setaffinity(p.pid, {cpu})
-            procs.append(p)
-            out: list[str] = []
-            outputs.append(out)
-            threading.Thread(target=_relay, args=(p, out), daemon=True).start()
-            if cmd is sim_cmd:
-                # wait until the physics is bound (or has failed) before starting the flight stack
-                t_end = time.monotonic() + 60.0
-                while p.poll() is None and not any("waiting for the flight stack" in ln for ln in out):
-                    if time.monotonic() > t_end:
-                        stop()
-                        print("tiltsitl: error: the physics did not start within 60 s", file=sys.stderr)
-                        return 1
-                    time.sleep(0.01)
-                if p.poll() is not None:
-                    p.wait()
-                    time.sleep(0.05)
-                    print(f"tiltsitl: error: the physics process failed (exit {p.returncode}) on HIL port "
-                          f"{hil_port}", file=sys.stderr)
-                    return p.returncode or 1
-        # linked: the physics has the flight stack's first HEARTBEAT (or a child failed)
-        t_end = time.monotonic() + 120.0
-        while (all(p.poll() is None for p in procs) and not any("linked to" in ln for ln in outputs[0])
-               and time.monotonic() < t_end):
-            time.sleep(0.01)
-        if not any("linked to" in ln for ln in outputs[0]):
-            stop()
-            for p in procs:
-                p.wait()
-            time.sleep(0.05)
-            print("tiltsitl: error: the physics and the flight stack did not link", file=sys.stderr)
-            return next((p.returncode for p in procs if p.returncode not in (0, None, -15)), 1)
+        code = _start(sim_cmd, ap_cmd, env, cpu, hil_port, children, stopping)
+        if code is not None:
+            return code
         print(f"tiltsitl: SITL running: physics on udp {hil}, {airframe}, {controller}, "
               f"{scenario or 'GCS-driven'}, {'lockstep' if speed is None else f'real time x{speed:g}'}, "
               f"feedback {'truth' if truth else 'estimator'}, noise {noise} seed {seed}"
               + "".join(f"; MAVLink to {g}" for g in gcs), flush=True)
         if on_running is not None:
             on_running()
-        client = None
         if client_cmd is not None:
-            # the client's output goes to a file, shown when it ends (through a pipe and a relay
-            # thread its streaming stalled for seconds at a time here: measured, not understood)
-            import tempfile
-            client_log = tempfile.TemporaryFile(mode="w+")
-            client = subprocess.Popen(list(client_cmd), stdout=client_log, stderr=subprocess.STDOUT, text=True,
-                                      env=env)
-        # wait for both; a child that fails stops the other at once (polling process exit); a
-        # client that ends (its work done) stops the SITL
-        while any(p.poll() is None for p in procs):
-            if any(p.poll() not in (None, 0) for p in procs):
-                stop()
-                break
-            if client is not None and client.poll() is not None:
-                stop()
-                break
-            time.sleep(0.05)
-        codes = [p.wait() for p in procs]
+            client, client_out = _run_client(client_cmd, env)
+        failed = _supervise(children, client, stopping)
+    finally:
+        stop()
+        codes = [c.reap() for c in children]
+        for s, h in old.items():
+            signal.signal(s, h)
         if client is not None:
             if client.poll() is None:
                 client.terminate()
             client_code = client.wait()
-            client_log.seek(0)
-            print(client_log.read(), end="", flush=True)
-            client_log.close()
-            if not stopping.is_set() or client_code != 0:
-                for name, code in zip(("physics", "flight stack"), codes):
-                    if code not in (0, -signal.SIGTERM):
-                        print(f"tiltsitl: error: the {name} process exited with {code}", file=sys.stderr)
-                        return code
-            return client_code
-    finally:
-        stop()
-        for p in procs:
-            try:
-                p.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
-        for s, h in old.items():
-            signal.signal(s, h)
-    wall = time.monotonic() - wall0
-    if stopping.is_set() and any(c != 0 for c in codes):
-        return 130
-    for name, code in zip(("physics", "flight stack"), codes):
-        if code != 0:
-            print(f"tiltsitl: error: the {name} process exited with {code}", file=sys.stderr)
-            return code
-    if stopping.is_set():
+            client_out.seek(0)
+            print(client_out.read(), end="", flush=True)
+            client_out.close()
+    return _verdict(children, codes, failed, signals, client_code if client is not None else None, dur,
+                    time.monotonic() - wall0)
+
+
+def _verdict(children, codes, failed, signals, client_code, dur, wall) -> int:
+    by_name = {c.name: code for c, code in zip(children, codes)}
+    if failed is not None:
+        print(f"tiltsitl: error: the {failed} process {_describe(by_name[failed])}", file=sys.stderr)
+        return by_name[failed] if by_name[failed] > 0 else 1
+    if signals:
         print(f"tiltsitl: stopped after {wall:.2f} s wall", flush=True)
-    else:
-        print(f"tiltsitl: {dur:g} s simulated in {wall:.2f} s wall ({dur / wall:.1f}x real time)", flush=True)
+        return 130 if signals[0] == signal.SIGINT else 0
+    if client_code is not None:
+        return client_code
+    for c, code in zip(children, codes):
+        if code != 0:
+            print(f"tiltsitl: error: the {c.name} process {_describe(code)}", file=sys.stderr)
+            return code if code > 0 else 1
+    print(f"tiltsitl: {dur:g} s simulated in {wall:.2f} s wall ({dur / wall:.1f}x real time)", flush=True)
     return 0

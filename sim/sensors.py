@@ -29,7 +29,8 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from autopilot.rotation import _quat_to_rot
+from autopilot.rotation import quat_to_rot_nb
+from params.noise import TABLE_4_1
 
 #: Earth field in NED (gauss) of the simulated world: 0.47 G, inclination 63 deg, declination
 #: 2.5 deg. The flight stack carries its own belief of it (``autopilot.estimator.MAG_NED``).
@@ -42,8 +43,8 @@ MAG_NED = 0.47 * np.array([np.cos(np.radians(63)) * np.cos(np.radians(2.5)),
 class NoiseSpec:
     """Standard deviations of the sensor noise (SI; see the module docstring)."""
 
-    position_m: tuple[float, float, float] = (0.0011, 0.0009, 0.0013)     # Table 4.1
-    velocity_m_s: tuple[float, float, float] = (0.001, 0.001, 0.01)       # Table 4.1
+    position_m: tuple[float, float, float] = TABLE_4_1.position_m         # params/noise.toml
+    velocity_m_s: tuple[float, float, float] = TABLE_4_1.velocity_m_s     # params/noise.toml
     gyro_rad_s: float = 0.005
     gyro_bias_rad_s: float = 0.005
     accel_m_s2: float = 0.05
@@ -72,7 +73,7 @@ class ImuReading:
 def _measure(x, xdot, g, noise, sigma, gyro_bias, accel_bias, mag_ned):
     """One compiled pass: [true specific force (3), accel, gyro, mag (3 each), baro alt] =
     13 values; the truth's specific force comes out too (HIL_STATE_QUATERNION reports it)."""
-    r = _quat_to_rot(x[6:10])
+    r = quat_to_rot_nb(x[6:10])
     a = np.array([xdot[3], xdot[4], xdot[5] - g])
     out = np.empty(13)
     for i in range(3):

@@ -4,15 +4,8 @@
 """
 
 import os
-import socket
 
-
-def free_udp_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
+from autopilot.mavlink.shell import free_udp_port  # noqa: F401  (the project's one free-port helper)
 
 
 def processes() -> list[tuple[int, int, str]]:

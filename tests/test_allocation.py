@@ -8,7 +8,6 @@ import pytest
 from autopilot.allocation import (AllocationError, Allocator, hover_wrench_at_attitude,
                                   input_decoupling_matrix)
 from autopilot.rotation import euler_to_rot
-from params import load_airframe
 
 B = 0.275
 KT = 2.4619e-5

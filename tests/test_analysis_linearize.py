@@ -7,7 +7,7 @@ import pytest
 
 from autopilot.analysis.linear_model import hover_model
 from sim.cli import main
-from sim.linearize import numerical_hover_model
+from sim.inprocess.linearize import numerical_hover_model
 from test_allocation import PAPER_B1, ZUP_TO_FRD
 
 

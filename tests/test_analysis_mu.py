@@ -32,7 +32,8 @@ def _rank_one_mu(a, b, n_real):
     """mu of a b^H with real scalars first and complex scalars after: Chen, Fan & Nett 1994,
     inf_x sum_real |Re z_i + x Im z_i| + sqrt(1 + x^2) sum_complex |z_i|, z_i = conj(b_i) a_i."""
     z = b.conj() * a
-    f = lambda x: np.sum(np.abs(z[:n_real].real + x * z[:n_real].imag)) + np.sqrt(1 + x * x) * np.sum(np.abs(z[n_real:]))
+    f = lambda x: (np.sum(np.abs(z[:n_real].real + x * z[:n_real].imag))
+                   + np.sqrt(1 + x * x) * np.sum(np.abs(z[n_real:])))
     return minimize_scalar(f, bounds=(-1e4, 1e4), method="bounded", options={"xatol": 1e-12}).fun
 
 
@@ -245,7 +246,7 @@ def test_tiltarm_geometric_hover_loop():
     """Item 7: the tilt-arm's geometric law linearized at hover. With the motor lag its attitude
     loops keep an infinite gain margin (the PD's lead never lets the phase reach -180 deg), so no
     positive inertia destabilizes: mu = 0 on the grid, and the LFT is the directly scaled loop."""
-    from sim.tiltarm_robust import channel_margins, plant_and_gain, uncertain_hover_loop
+    from autopilot.analysis.tiltarm_robust import channel_margins, plant_and_gain, uncertain_hover_loop
 
     af = load_airframe("tiltarm")
     ms = channel_margins(af, "geometric")

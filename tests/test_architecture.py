@@ -8,8 +8,15 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PROJECT = {"autopilot", "sim", "gcs", "params"}
-#: physics modules: may use only the pure rotation maths of the flight stack
-PHYSICS = {"sim/dynamics.py", "sim/model.py"}
+#: the physics and its process: from the flight stack only the rotation maths and the MAVLink
+#: contract; from sim only each other
+PHYSICS = {"sim/app.py", "sim/__main__.py", "sim/dynamics.py", "sim/model.py", "sim/sensors.py",
+           "sim/disturbances.py", "sim/trim.py"}
+#: where pymavlink may be imported: the MAVLink contract, the ground station's link, benchmarks
+PYMAVLINK_HOMES = ("autopilot/mavlink/", "gcs/link.py", "bench/")
+#: what gcs/ may import from the flight stack
+GCS_ALLOWED = ("autopilot.rotation", "autopilot.mavlink", "autopilot.references", "autopilot.trajectory",
+               "autopilot.messages", "autopilot.jet")
 
 
 def imports_of(path: Path) -> set[str]:
@@ -51,11 +58,95 @@ def test_only_gcs_imports_rerun_and_nobody_imports_gcs():
             assert not {n for n in names if n.split(".")[0] in {"rerun", "gcs"}}, path
 
 
-def test_physics_uses_only_rotation_maths_from_the_flight_stack():
+def test_physics_uses_only_rotation_maths_and_the_mavlink_contract():
     for rel in PHYSICS:
         names = imports_of(ROOT / rel)
         flight = {n for n in names if n.split(".")[0] == "autopilot"}
-        assert flight <= {"autopilot.rotation"}, f"{rel} imports {flight}"
+        bad = {n for n in flight if n != "autopilot.rotation" and not n.startswith("autopilot.mavlink")}
+        assert not bad, f"{rel} imports {bad}"
+        tooling = {n for n in names if n.split(".")[0] == "sim" and n.replace(".", "/") + ".py" not in PHYSICS}
+        assert not tooling, f"{rel} imports the in-process tooling {tooling}"
+
+
+def test_only_the_mavlink_homes_import_pymavlink():
+    for pkg in ("autopilot", "sim", "gcs", "params", "bench"):
+        for path in sources(pkg):
+            rel = path.relative_to(ROOT).as_posix()
+            if rel.startswith(PYMAVLINK_HOMES):
+                continue
+            bad = {n for n in imports_of(path) if n.split(".")[0] == "pymavlink"}
+            assert not bad, f"{rel} imports {bad}: use autopilot.mavlink (or gcs.link)"
+
+
+def test_gcs_takes_from_the_flight_stack_only_maths_references_and_the_mavlink_contract():
+    for path in sources("gcs"):
+        for n in imports_of(path):
+            if n.split(".")[0] == "autopilot":
+                assert n.startswith(GCS_ALLOWED), f"{path.relative_to(ROOT)} imports {n}"
+
+
+def test_no_private_names_imported_across_modules():
+    for pkg in sorted(PROJECT) + ["tests", "bench"]:
+        for path in sources(pkg):
+            tree = ast.parse(path.read_text(), filename=str(path))
+            for node in ast.walk(tree):
+                if isinstance(node, ast.ImportFrom) and node.module and node.module.split(".")[0] in PROJECT:
+                    private = [a.name for a in node.names if a.name.startswith("_")]
+                    assert not private, f"{path.relative_to(ROOT)} imports {private} from {node.module}"
+
+
+#: maths and tables that exist once: (name defined, the one module allowed to define it)
+ONCE = {
+    "quat_to_rot": "autopilot/rotation.py", "rot_to_quat": "autopilot/rotation.py",
+    "euler_to_rot": "autopilot/rotation.py", "rot_to_euler": "autopilot/rotation.py",
+    "euler_to_quat": "autopilot/rotation.py", "rotation_angle": "autopilot/rotation.py",
+    "quat_mul": "autopilot/rotation.py", "quat_exp": "autopilot/rotation.py",
+    "rotvec_to_rot": "autopilot/rotation.py", "hat": "autopilot/rotation.py", "vee": "autopilot/rotation.py",
+    "local_to_geodetic": "autopilot/mavlink/geodetic.py", "geodetic_to_local": "autopilot/mavlink/geodetic.py",
+    "parse_endpoint": "autopilot/mavlink/endpoints.py", "ActuatorMap": "autopilot/mavlink/hil.py",
+    "mode_name": "autopilot/mavlink/px4.py", "free_udp_port": "autopilot/mavlink/shell.py",
+    "free_port": "autopilot/mavlink/shell.py",
+}
+
+
+def test_each_maths_helper_codec_and_table_is_defined_once():
+    seen: dict[str, list[str]] = {}
+    for pkg in sorted(PROJECT) + ["tests", "bench"]:
+        for path in sources(pkg):
+            tree = ast.parse(path.read_text(), filename=str(path))
+            for node in tree.body:
+                if isinstance(node, (ast.FunctionDef, ast.ClassDef)) and node.name in ONCE:
+                    seen.setdefault(node.name, []).append(path.relative_to(ROOT).as_posix())
+    for name, where in seen.items():
+        assert where == [ONCE[name]], f"{name} is defined in {where}"
+    # the HIL encoders are called only by the MAVLink contract (and the tests that attack it)
+    for pkg in ("autopilot", "sim", "gcs", "bench"):
+        for path in sources(pkg):
+            rel = path.relative_to(ROOT).as_posix()
+            text = path.read_text()
+            for codec in ("hil_sensor_encode", "hil_state_quaternion_encode", "hil_actuator_controls_encode",
+                          "odometry_encode"):
+                assert codec not in text or rel.startswith(("autopilot/mavlink/", "bench/")), f"{rel}: {codec}"
+            magic = [n for n in ast.walk(ast.parse(text)) if isinstance(n, ast.Constant) and n.value == 21196]
+            assert not magic or rel == "autopilot/mavlink/px4.py", f"{rel}: FORCE_DISARM written again"
+
+
+def _is_exempt(fn: ast.FunctionDef) -> bool:
+    """numba kernels and argparse builders may be long (they are one flat list of steps)."""
+    decos = " ".join(ast.unparse(d) for d in fn.decorator_list)
+    return "njit" in decos or "jit" in decos or "parser" in fn.name or fn.name.startswith("register")
+
+
+def test_no_function_over_80_lines():
+    long = []
+    for pkg in sorted(PROJECT):
+        for path in sources(pkg):
+            for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+                if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and not _is_exempt(node):
+                    n = node.end_lineno - node.lineno + 1
+                    if n > 80:
+                        long.append(f"{path.relative_to(ROOT)}:{node.lineno} {node.name} ({n} lines)")
+    assert not long, long
 
 
 def test_no_global_rng_or_wall_clock_in_logic():
@@ -71,6 +162,15 @@ def _quick_start():
     block = text.split("## Quick start", 1)[1].split("```", 2)[1]
     lines = [ln for ln in block.splitlines()[1:] if ln.strip()]
     return lines
+
+
+def test_pytest_markers_are_strict_and_ruff_runs_in_ci():
+    import tomllib
+    cfg = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    opts = cfg["tool"]["pytest"]["ini_options"]
+    assert "--strict-markers" in opts["addopts"]
+    assert {m.split(":")[0] for m in opts["markers"]} == {"e2e", "slow"}
+    assert "ruff check" in (ROOT / ".ci" / "run").read_text()
 
 
 def test_readme_quick_start_has_two_commands_and_ci_runs_the_second():

@@ -56,8 +56,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from autopilot.hil_link import local_to_geodetic
+from autopilot.mavlink.geodetic import local_to_geodetic
 from sitl_helpers import children_of_this_process, free_udp_port
+
+pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 
 pytest.importorskip("MAVProxy", reason="MAVProxy is not installed in this environment")
 

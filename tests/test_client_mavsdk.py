@@ -26,6 +26,8 @@ import pytest
 
 from sitl_helpers import children_of_this_process, free_udp_port
 
+pytestmark = [pytest.mark.e2e, pytest.mark.slow]
+
 mavsdk = pytest.importorskip("mavsdk")
 if not mavsdk.__version__[:1].isdigit() or int(mavsdk.__version__.split(".")[0]) < 4:
     pytest.skip(f"needs MAVSDK-Python >= 4 (the native binding), found {mavsdk.__version__}",

@@ -11,7 +11,7 @@ from autopilot.control.fl import FeedbackLinearization
 from autopilot.control.fl_dynext import ActuatorSetpoint, FeedbackLinearizationDynExt, energy_gradient
 from autopilot.control.geometric import Geometric, GeometricIntegral
 from autopilot.messages import Setpoint, VehicleState
-from autopilot.rotation import euler_to_quat, euler_to_rot, rot_to_quat
+from autopilot.rotation import euler_to_quat, euler_to_rot
 
 M, G = 1.9, 9.81
 IXX, IZZ = 0.0074, 0.05
@@ -176,8 +176,8 @@ def test_fl_dynext_refused_on_ground_starts(capsys):
 
 
 def test_flight_metrics_definitions(tiltarm_plant):
-    from sim.harness import FlightLog
-    from sim.metrics import flight_metrics
+    from sim.inprocess.harness import FlightLog
+    from sim.inprocess.metrics import flight_metrics
     from sim.model import initial_state
     p = tiltarm_plant
     n = 300                                    # 3 s at 100 Hz, physics at 1 kHz

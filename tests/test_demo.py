@@ -1,13 +1,15 @@
 """The README's quick-start demo, end to end: `tiltsitl demo` starts the SITL, the ground station
 flies the mission over MAVLink and records it; the recording is read back."""
 
-import json
 
 import numpy as np
+import pytest
 
 from sim.cli import main
 from sitl_helpers import children_of_this_process
 from test_gcs_telemetry import column, read_rrd, rows
+
+pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 
 
 def test_the_quick_start_demo_flies_within_its_bounds_and_records_it(tmp_path, capsys):

@@ -81,9 +81,10 @@ def sensors(tr, rng, gyro_bias=GYRO_BIAS, accel_bias=ACCEL_BIAS):
     return acc, gyr, mag, pn, vn
 
 
-def run(tr, meas, config=EstimatorConfig(), record=None):
+def run(tr, meas, config=None, record=None):
     """Feed every sample; returns the estimator and per-sample errors
     (position m, velocity m/s, attitude rad, acceleration m/s^2)."""
+    config = EstimatorConfig() if config is None else config
     t, p, v, a, R, om, f = tr
     acc, gyr, mag, pn, vn = meas
     est = Estimator(config, gravity=G)

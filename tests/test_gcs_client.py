@@ -25,6 +25,8 @@ from gcs.cli import main as gcs
 from gcs.client import CsvPlan, Vehicle, euler_to_rot, quat_to_rot, rot_to_euler, rot_to_quat
 from sitl_helpers import children_of_this_process, free_udp_port
 
+pytestmark = [pytest.mark.e2e, pytest.mark.slow]
+
 M = mavlink
 
 

@@ -5,7 +5,7 @@ import pytest
 
 from gcs.cli import main as gcs_main
 from sim.cli import main as sitl_main
-from sim.flightlog import FORMAT, FlightLogError, read_flight_log
+from sim.inprocess.flightlog import FORMAT, FlightLogError, read_flight_log
 
 
 @pytest.fixture(scope="module")

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from autopilot.control.geometric import Geometric
-from autopilot.control.geometric_cone import GeometricCone, _unit_derivs, projection
+from autopilot.control.geometric_cone import GeometricCone, unit_derivatives, projection
 from autopilot.messages import Setpoint, VehicleState
-from autopilot.rotation import euler_to_quat, euler_to_rot, vee
-from sim.cli import fly_scenario
+from autopilot.rotation import euler_to_quat, euler_to_rot
+from sim.inprocess.fly import fly_scenario
 
 
 def state(t=0.0, p=(0, 0, -1.0), v=(0, 0, 0), rpy=(0, 0, 0), w=(0, 0, 0)):
@@ -22,7 +22,7 @@ def test_unit_vector_derivatives_a3_a6():
     xd = lambda t: np.array([np.cos(t), 2 * t, -3 * np.sin(3 * t)])
     xdd = lambda t: np.array([-np.sin(t), 2.0, -9 * np.cos(3 * t)])
     t, h = 0.4, 1e-5
-    n, nd, ndd = _unit_derivs(x(t), xd(t), xdd(t))
+    n, nd, ndd = unit_derivatives(x(t), xd(t), xdd(t))
     unit = lambda s: x(s) / np.linalg.norm(x(s))
     np.testing.assert_allclose(n, unit(t))
     np.testing.assert_allclose(nd, (unit(t + h) - unit(t - h)) / (2 * h), atol=1e-8)

@@ -6,7 +6,7 @@ import pytest
 from autopilot.control.hover_hold import HoverHold
 from autopilot.messages import Setpoint
 from autopilot.trajectory import TakeoffHoldLand, quintic_blend
-from sim.harness import fly
+from sim.inprocess.harness import fly
 from sim.model import initial_state
 
 

@@ -10,11 +10,11 @@ from autopilot.allocation import Allocator
 from autopilot.control.loopshaping import LoopShaping, design_channel
 from autopilot.messages import Setpoint, VehicleState
 from autopilot.rotation import euler_to_quat
-from sim.cli import fly_scenario
-from sim.harness import fly
-from sim.metrics import flight_metrics
+from sim.inprocess.fly import fly_scenario
+from sim.inprocess.harness import fly
+from sim.inprocess.metrics import flight_metrics
+from sim.inprocess.scenarios import build_scenario
 from sim.model import pack_params
-from sim.scenarios import build_scenario
 
 
 def test_design_reports_42_deg_per_channel(tandem):

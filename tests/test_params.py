@@ -70,8 +70,8 @@ def _write(tmp_path: Path, text: str) -> Path:
      "rotors[0].tilt.min_deg", "[-90, 0] deg"),
     ("time_constant_s = 0.055", "time_constant_s = 0.0", "motors.hp2814.time_constant_s", "(0, 10] s"),
     ('spin = "cw"', 'spin = "clockwise"', "rotors[0].spin", "'cw', 'ccw'"),
-    ("thrust_axis = [0.0, 0.0, -1.0]\nspin = \"cw\"\nthrust_coef_n_s2 = 2.4619e-5\ndrag_coef_n_m_s2 = 2.8893e-7\nprop_inertia_kg_m2 = 9.0e-5\nmotor = \"hp2814\"\ntilt = { axis = [1.0",
-     "thrust_axis = [0.0, 0.0, -2.0]\nspin = \"cw\"\nthrust_coef_n_s2 = 2.4619e-5\ndrag_coef_n_m_s2 = 2.8893e-7\nprop_inertia_kg_m2 = 9.0e-5\nmotor = \"hp2814\"\ntilt = { axis = [1.0",
+    ("thrust_axis = [0.0, 0.0, -1.0]\nspin = \"cw\"\nthrust_coef_n_s2 = 2.4619e-5\ndrag_coef_n_m_s2 = 2.8893e-7\nprop_inertia_kg_m2 = 9.0e-5\nmotor = \"hp2814\"\ntilt = { axis = [1.0",  # noqa: E501
+     "thrust_axis = [0.0, 0.0, -2.0]\nspin = \"cw\"\nthrust_coef_n_s2 = 2.4619e-5\ndrag_coef_n_m_s2 = 2.8893e-7\nprop_inertia_kg_m2 = 9.0e-5\nmotor = \"hp2814\"\ntilt = { axis = [1.0",  # noqa: E501
      "rotors[0].thrust_axis[2]", "[-1, 1]"),
     ("tilt = { axis = [1.0, 0.0, 0.0]", "tilt = { axis = [0.0, 0.0, 1.0]", "rotors[0].tilt.axis", "perpendicular"),
     ('motor = "hp2814"', 'motor = "nope"', "rotors[0].motor", "unknown motor 'nope'"),

@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 
 from autopilot.rotation import quat_to_rot, rot_to_euler
-from sim.cli import FLY_KEYS, fly_scenario, main
-from sim.results import errors_after
+from sim.cli import main
+from sim.inprocess.fly import FLY_KEYS, fly_scenario
+from sim.inprocess.results import errors_after
 
 
 @lru_cache(maxsize=None)
@@ -123,10 +124,10 @@ def test_geometric_laws_keep_robustness_to_inertia_error(tiltarm, scale):
     import dataclasses
     from autopilot.allocation import Allocator
     from autopilot.control import make_controller
-    from sim.harness import fly
-    from sim.metrics import flight_metrics
+    from sim.inprocess.harness import fly
+    from sim.inprocess.metrics import flight_metrics
+    from sim.inprocess.scenarios import build_scenario
     from sim.model import pack_params
-    from sim.scenarios import build_scenario
     truth = pack_params(dataclasses.replace(tiltarm, inertia_kg_m2=np.asarray(tiltarm.inertia_kg_m2) * scale))
     al = Allocator(tiltarm)
     sc = build_scenario("eight")

@@ -11,9 +11,11 @@ import sys
 import numpy as np
 import pytest
 
-from sim.cli import fly_scenario, main
+from sim.inprocess.fly import fly_scenario
 from sim.launcher import launch
 from sitl_helpers import children_of_this_process, free_udp_port, processes
+
+pytestmark = [pytest.mark.e2e]
 
 
 def test_lockstep_hover_on_the_truth_reproduces_the_in_process_flight(tmp_path, capsys):

@@ -13,10 +13,12 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from sim.cli import fly_scenario
+from sim.inprocess.fly import fly_scenario
 from sim.launcher import launch
-from sim.metrics import sitl_metrics
+from sim.inprocess.metrics import sitl_metrics
 from sitl_helpers import children_of_this_process, free_udp_port
+
+pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 
 
 def _run(tmp_path, name, scenario, **kw):

@@ -19,7 +19,8 @@ def hexa_toml() -> str:
     parts = ['name = "hexa"', 'description = "flat hexacopter, no tilt"', "",
              "[body]", "mass_kg = 2.4",
              "inertia_kg_m2 = [[0.03, 0.0, 0.001], [0.0, 0.03, 0.0], [0.001, 0.0, 0.055]]",
-             "rate_damping_n_m_s = [-0.01, -0.01, -0.005]", "gravity_m_s2 = 9.81", "gyroscopic = true", "rotor_reaction = true", "",
+             "rate_damping_n_m_s = [-0.01, -0.01, -0.005]", "gravity_m_s2 = 9.81", "gyroscopic = true",
+             "rotor_reaction = true", "",
              "[motors.m]", "map_slope_rad_s_per_pct = 8.0", "map_offset_rad_s = 50.0",
              "time_constant_s = 0.04", "throttle_min_pct = 5.0", "throttle_max_pct = 100.0", ""]
     for i in range(6):

@@ -9,7 +9,7 @@ from autopilot.rotation import euler_to_rot, rot_to_euler, vee
 from autopilot.trajectory import (AttitudeSegments, EulerAttitude, Lemniscate, QuinticPath,
                                   quintic_integral, quintic_profile)
 from autopilot import jet as J
-from sim.scenarios import build_scenario
+from sim.inprocess.scenarios import build_scenario
 
 
 def fd(fun, t, h=1e-5):

@@ -19,7 +19,8 @@ El Ghaoui 1993; the algorithm of the LMI Lab ``gevp`` that MATLAB's ``mubnd`` ca
 Newton steps on the log-barrier of {lambda B(x) - A(x) > 0, D > 0, trace D < n, |x_G| < gamma}
 (the last two only bound the homogeneous problem), then lambda lowered towards lambda_max at
 the centre. Skewed mu (paper §4.6, mu_s = 1 / min{sigma(Delta_v) : sigma(Delta_f) <= 1,
-det(I - M Delta) = 0}) is the same GEVP with B = P D P on the varying channels. Whatever x it stops at is a certificate: the
+det(I - M Delta) = 0}) is the same GEVP with B = P D P on the varying channels. Whatever x it stops at is a
+certificate: the
 bound returned is lambda_max(A(x), B(x)) at that x. Why not a general solver: through cvxpy,
 Clarabel took ~0.6 s per bisection step on the paper's 19 x 19 problem (its KKT system carries
 the 741-entry PSD slack) and once returned a "bound" below a verified lower bound; SCS took a
@@ -175,6 +176,43 @@ def _lambda_max(x, a_stack, b_stack, var_ch) -> float:
     return float(np.linalg.eigvalsh(li @ (am[np.ix_(v_, v_)] + w.conj().T @ w) @ li.conj().T)[-1])
 
 
+def _centre(x, f, fac, lam, barrier, tr, is_g, stacks, center_tol):
+    """The centring of the method of centers: damped Newton steps on the log-barrier at the
+    level ``lam`` (at most 30), from ``x`` with barrier value ``f`` and factors ``fac``."""
+    b_stack, a_stack, e_stack = stacks
+    m = len(x)
+    for _it in range(30):
+        facs, s1, s2 = fac
+        g = tr / s1
+        h = np.outer(tr, tr) / s1 ** 2
+        xg = np.where(is_g, x, 0.0)
+        g += 2.0 * xg / s2
+        h += np.diag(2.0 * is_g / s2) + 4.0 * np.outer(xg, xg) / s2 ** 2
+        for lf, st in zip(facs, (lam * b_stack - a_stack, e_stack)):
+            li = np.linalg.inv(lf)
+            y = li @ st @ li.conj().T
+            g -= np.real(np.trace(y, axis1=1, axis2=2))
+            yv = y.reshape(m, -1)
+            h += np.real(yv @ yv.conj().T)
+        try:
+            dx = -np.linalg.solve(h, g)
+        except np.linalg.LinAlgError:
+            dx = -np.linalg.lstsq(h, g, rcond=None)[0]
+        dec = float(-g @ dx)
+        if dec < center_tol:
+            break
+        t = 1.0 if dec < 0.25 else 1.0 / (1.0 + math.sqrt(dec))
+        while True:
+            f_new, fac_new = barrier(x + t * dx, lam)
+            if f_new <= f + 0.25 * t * float(g @ dx) or t < 1e-12:
+                break
+            t *= 0.5
+        if not np.isfinite(f_new):
+            break
+        x, f, fac = x + t * dx, f_new, fac_new
+    return x, f, fac
+
+
 def _gevp_centers(a_stack, b_stack, sc: _Scalings, x0, lam0, gamma: float, tol: float, theta: float = 0.3,
                   max_outer: int = 400, var_ch: np.ndarray | None = None, center_tol: float = 1e-2,
                   stop_below: float | None = None):
@@ -217,36 +255,9 @@ def _gevp_centers(a_stack, b_stack, sc: _Scalings, x0, lam0, gamma: float, tol: 
         raise ValueError("the starting point is not strictly feasible")
     lmx = lam_max(x)
     hist = []
+    stacks = (b_stack, a_stack, sc.e)
     for _ in range(max_outer):
-        for _it in range(30):                        # centring
-            facs, s1, s2 = fac
-            g = tr / s1
-            h = np.outer(tr, tr) / s1 ** 2
-            xg = np.where(is_g, x, 0.0)
-            g += 2.0 * xg / s2
-            h += np.diag(2.0 * is_g / s2) + 4.0 * np.outer(xg, xg) / s2 ** 2
-            for lf, st in zip(facs, (lam * b_stack - a_stack, sc.e)):
-                li = np.linalg.inv(lf)
-                y = li @ st @ li.conj().T
-                g -= np.real(np.trace(y, axis1=1, axis2=2))
-                yv = y.reshape(m, -1)
-                h += np.real(yv @ yv.conj().T)
-            try:
-                dx = -np.linalg.solve(h, g)
-            except np.linalg.LinAlgError:
-                dx = -np.linalg.lstsq(h, g, rcond=None)[0]
-            dec = float(-g @ dx)
-            if dec < center_tol:
-                break
-            t = 1.0 if dec < 0.25 else 1.0 / (1.0 + math.sqrt(dec))
-            while True:
-                f_new, fac_new = barrier(x + t * dx, lam)
-                if f_new <= f + 0.25 * t * float(g @ dx) or t < 1e-12:
-                    break
-                t *= 0.5
-            if not np.isfinite(f_new):
-                break
-            x, f, fac = x + t * dx, f_new, fac_new
+        x, f, fac = _centre(x, f, fac, lam, barrier, tr, is_g, stacks, center_tol)
         new = lam_max(x)
         hist.append(lmx - new)
         lmx = new

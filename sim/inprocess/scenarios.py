@@ -2,13 +2,13 @@
 the initial state and the disturbances.
 
 ``disturbance``: F = [1, 1, 0] N (world) from 30 s and tau = [0, 0.1, 0] N m (body) from 60 s
-(thesis §4.3). The other scenarios have none. See ``autopilot.references`` for the flights.
+(thesis §4.3, ``sim.disturbances``). The other scenarios have none. See ``autopilot.references``
+for the flights.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -16,9 +16,8 @@ from autopilot.allocation import Allocator
 from autopilot.references import REFERENCES, Reference, build_reference
 from autopilot.rotation import rot_to_quat
 from autopilot.trajectory import Trajectory
+from sim.disturbances import DISTURBANCES, Disturbance
 from sim.model import PlantParams, initial_state
-
-Disturbance = Callable[[float], tuple[np.ndarray, np.ndarray]]
 
 
 @dataclass(frozen=True)
@@ -58,13 +57,6 @@ class Scenario:
         return initial_state(truth, position=self.ref.start_position, quaternion=q)
 
 
-def thesis_disturbance(t: float) -> tuple[np.ndarray, np.ndarray]:
-    """Thesis §4.3: F = [1, 1, 0] N in the world frame from 30 s, tau = [0, 0.1, 0] N m body from 60 s."""
-    zero = np.zeros(3)
-    return (np.array([1.0, 1.0, 0.0]) if t >= 30.0 else zero), (np.array([0.0, 0.1, 0.0]) if t >= 60.0 else zero)
-
-
-DISTURBANCES: dict[str, Disturbance] = {"disturbance": thesis_disturbance}
 SCENARIOS = REFERENCES
 
 

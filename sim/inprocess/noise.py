@@ -1,24 +1,23 @@
 """Measurement noise on the fed-back state, thesis Table 4.1 (white, zero mean, seeded).
 
-Standard deviations: position n, e, d = 0.0011, 0.0009, 0.0013 m; velocity 0.001, 0.001,
-0.01 m/s; attitude roll, pitch, yaw = 0.0076, 0.0118, 0.0115 rad (added to the Z-Y-X Euler angles
-of the true attitude); body rates p, q, r = 0.1 rad/s. Every draw comes from the
-``numpy.random.Generator`` passed in.
+The standard deviations are the table stored in ``params/noise.toml`` (``params.noise.TABLE_4_1``):
+position n, e, d; velocity n, e, d; attitude roll, pitch, yaw (added to the Z-Y-X Euler angles
+of the true attitude); body rates p, q, r. Every draw comes from the ``numpy.random.Generator``
+passed in.
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 
 from autopilot.messages import VehicleState
 from autopilot.rotation import euler_to_quat, quat_to_rot, rot_to_euler
+from params.noise import TABLE_4_1 as _TABLE
 
-TABLE_4_1 = {
-    "position_m": np.array([0.0011, 0.0009, 0.0013]),
-    "velocity_m_s": np.array([0.001, 0.001, 0.01]),
-    "euler_rad": np.array([0.0076, 0.0118, 0.0115]),
-    "rate_rad_s": np.array([0.1, 0.1, 0.1]),
-}
+#: Table 4.1 as arrays, keyed by the ``params.noise.MeasurementNoise`` field names
+TABLE_4_1 = {k: np.array(v) for k, v in dataclasses.asdict(_TABLE).items()}
 
 
 class ThesisNoise:

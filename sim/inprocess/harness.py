@@ -1,6 +1,8 @@
 """In-process closed loop: truth physics at 1 kHz, a controller at 100 Hz, a recorded history.
 
-The controller sees the true state sampled at each control tick (zero-order hold, as the
+The controller -> allocation dispatch is the flight core's (``autopilot.core.allocate``), and
+the controller gets the previous tick's allocation as the core gives it (anti-windup). The
+controller sees the true state sampled at each control tick (zero-order hold, as the
 thesis' 100 Hz "Measurements" block, §1.4) and its command is held until the next tick. The
 physics is the truth airframe; the controller and the allocation carry their own *belief*
 airframe, so model mismatch is a matter of passing two different airframes.
@@ -17,16 +19,15 @@ from typing import Callable, Protocol
 import numpy as np
 
 from autopilot.allocation import Allocator
+from autopilot.core import allocate, feed_allocation
 from autopilot.messages import Setpoint, VehicleState, WrenchSetpoint
+from sim.disturbances import Disturbance
 from sim.dynamics import f, integrate
 from sim.model import PlantParams, StateView, pack_input
 
 
 class WrenchController(Protocol):
     def update(self, state: VehicleState, sp: Setpoint) -> WrenchSetpoint: ...
-
-
-Disturbance = Callable[[float], tuple[np.ndarray, np.ndarray]]
 
 
 @dataclass(frozen=True, eq=False)
@@ -84,7 +85,7 @@ def fly(truth: PlantParams, controller: WrenchController, allocator: Allocator,
     """Fly ``reference`` for ``duration`` seconds from ``x0``; returns the :class:`FlightLog`.
 
     ``sense`` maps the true sampled state to what the controller is fed (e.g. measurement
-    noise, ``sim.noise.ThesisNoise``); by default the controller sees the truth.
+    noise, ``sim.inprocess.noise.ThesisNoise``); by default the controller sees the truth.
     """
     if not (np.isfinite(duration) and duration > 0.0):
         raise ValueError(f"duration must be a positive number of seconds, got {duration!r}")
@@ -119,18 +120,15 @@ def fly(truth: PlantParams, controller: WrenchController, allocator: Allocator,
     sat = np.empty(n_ticks, dtype=bool)
     x = x0
     zeros3 = np.zeros(3)
-    u = None
+    u = alloc = None
     for k in range(n_ticks):
         t = t_ctrl[k]
         sp = reference(t)
         xdot = f(t, x, u, truth) if u is not None else None       # accelerations under the held input
         truth_now = vehicle_state(t, x, xdot)
         fed = truth_now if sense is None else sense(truth_now)
-        out = controller.update(fed, sp)
-        if isinstance(out, WrenchSetpoint):
-            alloc = allocator.allocate(out.vector)
-        else:                                  # an actuator-level law (fl-dynext)
-            alloc = allocator.from_actuators(out.rotor_speed_rad_s, out.tilt_rad)
+        feed_allocation(controller, alloc)        # the previous tick's saturation (anti-windup)
+        alloc = allocate(allocator, controller.update(fed, sp))
         force, torque = disturbance(t) if disturbance is not None else (zeros3, zeros3)
         throttle = alloc.throttle_pct if sp.armed else np.zeros(n_r)
         u = pack_input(truth, throttle, alloc.servo_command_rad, sp.armed, force, torque)

@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from autopilot.rotation import quat_to_rot
+from autopilot.rotation import quat_to_rot, rotation_angle
 from sim.model import StateView
 
 
@@ -25,8 +25,9 @@ def errors(position: np.ndarray, quaternion: np.ndarray, sp_position: np.ndarray
     pos_err = np.linalg.norm(position - sp_position, axis=1)
     att_err = np.empty(len(position))
     for k, q in enumerate(quaternion):
-        c = 0.5 * (np.trace(sp_rotation[k].T @ quat_to_rot(q)) - 1.0)
-        att_err[k] = math.degrees(math.acos(min(1.0, max(-1.0, c)))) if np.isfinite(c) else np.inf
+        r = quat_to_rot(q)
+        finite = np.all(np.isfinite(r)) and np.all(np.isfinite(sp_rotation[k]))
+        att_err[k] = math.degrees(rotation_angle(sp_rotation[k], r)) if finite else np.inf
     return pos_err, att_err
 
 

@@ -45,7 +45,7 @@ class FlightLogError(ValueError):
 
 
 def write_flight_log(log: Any, path: str | Path) -> None:
-    """Write a :class:`sim.harness.FlightLog` at control rate to ``path`` (.npz)."""
+    """Write a :class:`sim.inprocess.harness.FlightLog` at control rate to ``path`` (.npz)."""
     from sim.model import StateView
 
     p = log.params

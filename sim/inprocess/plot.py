@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
 
 from autopilot.rotation import quat_to_rot, rot_to_euler
+from sim.inprocess.metrics import errors
 from sim.model import StateView
 
 
@@ -26,9 +26,7 @@ def plot_flight(log, path: str | Path, title: str) -> None:
     sp = log.setpoint_position
     eul = np.degrees(np.array([rot_to_euler(quat_to_rot(x[6:10])) for x in xs]))
     eul_d = np.degrees(np.array([rot_to_euler(r) for r in log.setpoint_rotation]))
-    att_err = np.degrees(np.array([
-        math.acos(min(1.0, max(-1.0, 0.5 * (np.trace(rd.T @ quat_to_rot(x[6:10])) - 1.0))))
-        for rd, x in zip(log.setpoint_rotation, xs)]))
+    att_err = errors(pos, xs[:, 6:10], sp, log.setpoint_rotation)[1]
     tilts = np.degrees(np.array([StateView(p, x).tilt for x in xs]).reshape(len(xs), p.n_tilts))
     fig, ax = plt.subplots(3, 2, figsize=(12, 9), sharex=True)
     labels = ("n", "e", "d")

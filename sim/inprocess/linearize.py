@@ -5,7 +5,8 @@ Same states and inputs as the analytic model: x = [phi, theta, psi, p, q, r, z, 
 Euler angles of the attitude), u = [w_1 .. w_R (squared speeds), tilts]; the rotor speeds and
 the servo angles are set directly in the state (their own dynamics are not part of (17)); the
 other states stay at the trim (hover at rest, 10 m up). Without the gyroscopic and reaction
-torques, as the paper's simplified (10).
+torques, as the paper's simplified (10). :func:`compare_hover_models` puts the two side by side
+(``tiltsitl analyze linearize``).
 """
 
 from __future__ import annotations
@@ -19,7 +20,8 @@ from sim.dynamics import f
 from sim.model import initial_state, pack_input, pack_params
 
 
-def numerical_hover_model(airframe: Airframe, allocator: Allocator, rel_step: float = 1e-4) -> tuple[np.ndarray, np.ndarray]:
+def numerical_hover_model(airframe: Airframe, allocator: Allocator,
+                          rel_step: float = 1e-4) -> tuple[np.ndarray, np.ndarray]:
     p = pack_params(airframe, gyroscopic=False, rotor_reaction=False)
     trim = allocator.trim
     w2_0 = trim.rotor_speed_rad_s ** 2
@@ -55,3 +57,18 @@ def numerical_hover_model(airframe: Airframe, allocator: Allocator, rel_step: fl
         d[k] = h
         b[:, k] = (deriv(x0, u0 + d) - deriv(x0, u0 - d)) / (2 * h)
     return a, b
+
+
+def compare_hover_models(airframe: Airframe) -> dict:
+    """The analytic hover model (17) and the numerical Jacobian of the physics, and their largest
+    differences (absolute; for B also relative to max |B|), as a JSON-ready dict."""
+    from autopilot.analysis.linear_model import STATES, hover_model, input_names
+
+    al = Allocator(airframe)
+    a, b = hover_model(airframe, al)
+    an, bn = numerical_hover_model(airframe, al)
+    scale = max(float(np.abs(b).max()), 1e-300)
+    return {"airframe": airframe.name, "states": list(STATES), "inputs": input_names(airframe), "A": a.tolist(),
+            "B": b.tolist(), "A_numerical": an.tolist(), "B_numerical": bn.tolist(),
+            "max_abs_diff_A": float(np.abs(a - an).max()), "max_abs_diff_B": float(np.abs(b - bn).max()),
+            "max_rel_diff_B": float(np.abs(b - bn).max() / scale)}

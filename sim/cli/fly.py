@@ -1,0 +1,45 @@
+"""``tiltsitl fly SCENARIO`` and ``tiltsitl results``: in-process flights (``sim.inprocess``)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+
+def cmd_fly(args: argparse.Namespace) -> int:
+    from sim.inprocess.fly import fly_scenario
+
+    gyro = None if args.gyroscopic is None else args.gyroscopic == "on"
+    res, log = fly_scenario(args.scenario, args.airframe, args.controller, args.noise, args.seed, gyro)
+    print(f"{res['scenario']} on {res['airframe']} with {res['controller']}"
+          f"{' (noise: ' + args.noise + f', seed {args.seed})' if args.noise else ''}: "
+          f"{'stable' if res['stable'] else 'NOT STABLE'}")
+    print(f"  position error max {res['pos_err_max_m']:.4f} m, rms {res['pos_err_rms_m']:.4f} m, "
+          f"final {res['final_pos_err_m']:.4f} m")
+    print(f"  attitude error max {res['att_err_max_deg']:.3f} deg, rms {res['att_err_rms_deg']:.3f} deg, "
+          f"final {res['final_att_err_deg']:.3f} deg")
+    print(f"  tilt max {res['tilt_max_deg']:.2f} deg, rotor speeds {res['rotor_speed_min_rad_s']:.1f}.."
+          f"{res['rotor_speed_max_rad_s']:.1f} rad/s, throttle saturated: {res['throttle_saturated']}")
+    print(f"  {res['sim_time_s']:.0f} s simulated in {res['wall_time_s']:.2f} s wall")
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as fh:
+            json.dump(res, fh, indent=2)
+    if args.plot:
+        from sim.inprocess.plot import plot_flight
+
+        plot_flight(log, args.plot, f"{res['scenario']}: {res['airframe']}, {res['controller']}")
+    return 0 if res["stable"] else 1
+
+
+def cmd_results(args: argparse.Namespace) -> int:
+    from sim.inprocess.fly import fly_scenario
+    from sim.inprocess.results import build_results
+
+    text = build_results(fly_scenario)
+    if args.output:
+        with open(args.output, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        print(f"wrote {args.output}")
+    else:
+        print(text)
+    return 0

@@ -1,0 +1,199 @@
+"""Runners of the paper's robustness analysis (§4) for ``tiltsitl analyze``: they build the
+uncertain loop of an airframe, run the maths of ``autopilot.analysis`` (pure functions) and
+return the figures as data (JSON-ready dicts); the command line only prints, writes and plots.
+
+Tandem: the paper's 13 uncertain parameters (``autopilot.analysis.uncertain``); tilt-arm: its
+inertia (and optionally mass) with a static law linearized at hover
+(``autopilot.analysis.tiltarm_robust``).
+"""
+
+from __future__ import annotations
+
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+
+from params import load_airframe
+
+PARAM_SYMBOLS = ("I_xx", "I_yy", "I_zz", "m", "k_fs", "l_s", "w_eq2", "w_eq4", "k_ds", "k_fb", "l_b", "l_sh", "k_db")
+#: the paper's ranking of the mu-sensitivities (§4.5): the six most important parameters
+PAPER_MU_TOP6 = (5, 6, 7, 8, 9, 12)
+#: default relative uncertainty sigma_c: the paper's 10 % for the tandem, thesis §4.2's 20 % of
+#: the tilt-arm's inertia
+DEFAULT_SIGMA = {"tandem": 0.1, "tiltarm": 0.2}
+
+
+class NotATandemError(ValueError):
+    """Table 2's models are defined on the tandem's 13 parameters only."""
+
+
+def _single_thread():
+    """One BLAS thread in a worker process: two workers with OpenBLAS's own threads each would
+    oversubscribe the two cores (on one process alone the default threads are as fast:
+    bench/mu.py measures both)."""
+    from threadpoolctl import threadpool_limits
+    return threadpool_limits(1)
+
+
+def is_tandem(af) -> bool:
+    return af.n_rotors == 4 and list(af.tilting_rotors) == [1, 3]
+
+
+def uncertain_loop(airframe: str, sigma: float | None = None, controller: str | None = None, exact: bool = False,
+                   mass: bool = False, lag: bool = True):
+    """(UncertainLoop, a description dict, parameter names) of the airframe: the tandem's 13
+    parameters (first-order or ``exact``), or the tilt-arm's inertia (and ``mass``) with
+    ``controller`` (default geometric) linearized at hover, with or without the motor ``lag``."""
+    af = load_airframe(airframe)
+    if is_tandem(af):
+        sigma = sigma or DEFAULT_SIGMA["tandem"]
+        from autopilot.analysis.uncertain import UncertainTandem
+        ut = UncertainTandem.from_airframe(af, sigma_c=sigma)
+        lp = ut.loop(exact=exact)
+        return lp, {"airframe": af.name, "controller": "loopshaping", "sigma_c": sigma,
+                    "form": "exact" if exact else "first-order (Remark R1)"}, PARAM_SYMBOLS
+    from autopilot.analysis.tiltarm_robust import uncertain_hover_loop
+    sigma = sigma or DEFAULT_SIGMA["tiltarm"]
+    lp, names = uncertain_hover_loop(af, controller or "geometric", sigma, mass=mass, lag=lag)
+    return lp, {"airframe": af.name, "controller": controller or "geometric", "sigma_c": sigma,
+                "form": "exact (inertia" + (" and mass" if mass else "") + " through (20))"
+                        + (", motor lag on the wrench" if lag else ", ideal actuators")}, names
+
+
+# ---------------------------------------------------------------------------------------------
+
+
+def uncertain_model_check(ut, samples: int, rng: np.random.Generator) -> dict:
+    """The LFTs (23) of the first-order and exact forms against the directly built closed loop at
+    ``samples`` random delta (drawn from ``rng``): ``forms`` (per form: block sizes, channels,
+    largest relative difference of A, largest eigenvalue difference), and the two forms' gap at
+    delta_5 = 1 alone (``gap_single``) and at every delta = 1 (``gap_all``)."""
+    from scipy.optimize import linear_sum_assignment
+
+    forms = []
+    for exact in (False, True):
+        lp = ut.loop(exact)
+        worst_a = worst_eig = 0.0
+        for _ in range(samples):
+            d = rng.uniform(-1.0, 1.0, 13)
+            a_direct = ut.closed_loop(d, exact)
+            a_lft = lp.a_of(d)
+            worst_a = max(worst_a, float(np.abs(a_direct - a_lft).max() / np.abs(a_direct).max()))
+            e1, e2 = np.linalg.eigvals(a_direct), np.linalg.eigvals(a_lft)
+            c = np.abs(e1[:, None] - e2[None, :])
+            r, cc = linear_sum_assignment(c)
+            worst_eig = max(worst_eig, float(c[r, cc].max()))
+        forms.append({"form": "exact" if exact else "first-order", "block_sizes": list(lp.sizes),
+                      "n_channels": int(sum(lp.sizes)), "samples": samples, "max_rel_diff_A": worst_a,
+                      "max_eig_diff": worst_eig})
+    d = np.zeros(13)
+    d[4] = 1.0
+    gap = float(np.abs(ut.closed_loop(d, True) - ut.closed_loop(d, False)).max())
+    gap_all = float(np.abs(ut.closed_loop(np.ones(13), True) - ut.closed_loop(np.ones(13), False)).max())
+    return {"forms": forms, "gap_single": gap, "gap_all": gap_all}
+
+
+def mu_analysis(lp, desc: dict, names, points: int, w_min: float, w_max: float, seed: int, lower: bool = True):
+    """The mu sweep of M11(jw) and its figures: (JSON-ready dict, the ``MuSweep``)."""
+    from autopilot.analysis.robustness import default_frequencies, mu_sweep
+
+    freqs = default_frequencies(points, w_min, w_max)
+    sw = mu_sweep(lp, freqs, np.random.default_rng(seed), lower=lower, k_max=(1.0 - 1e-9) / desc["sigma_c"])
+    des = sw.destabilizing
+    doc = dict(desc, parameters=list(names), block_sizes=list(lp.sizes),
+               frequencies_rad_s=sw.freqs.tolist(), upper=sw.upper.tolist(), lower=sw.lower.tolist(),
+               peak_upper=sw.peak_upper, peak_frequency_rad_s=sw.peak_freq, k_certified=sw.k_certified,
+               k_unstable=None if des is None else des.k, mu_lower_peak=None if des is None else 1.0 / des.k,
+               delta=None if des is None else des.delta.tolist(),
+               eig_at_delta=None if des is None else [des.eig.real, des.eig.imag], seconds=sw.seconds)
+    return doc, sw
+
+
+def sensitivity_analysis(lp, desc: dict, names, points: int, seed: int, eps: float) -> dict:
+    """mu-sensitivities (29) and eigenvalue sensitivities (26)-(27), their rankings (1-based) and,
+    for the 13 tandem parameters, the six most important by mu beside the paper's."""
+    from autopilot.analysis.robustness import default_frequencies, eigen_sensitivity, mu_sensitivity, mu_sweep
+
+    t0 = time.perf_counter()
+    sw = mu_sweep(lp, default_frequencies(points), np.random.default_rng(seed), lower=False)
+    sen_mu, dp_mu = mu_sensitivity(lp, sw, desc["sigma_c"], eps=eps)
+    sen_eig, dp_eig = eigen_sensitivity(lp, desc["sigma_c"])
+    secs = time.perf_counter() - t0
+    rank_mu = [int(i) + 1 for i in np.argsort(-sen_mu)]
+    rank_eig = [int(i) + 1 for i in np.argsort(-sen_eig)]
+    doc = dict(desc, parameters=list(names), eps=eps, delta_p_mu=dp_mu, delta_p_eig=dp_eig,
+               mu_peak=sw.peak_upper, mu_sensitivity=sen_mu.tolist(), eigenvalue_sensitivity=sen_eig.tolist(),
+               ranking_mu=rank_mu, ranking_eigenvalue=rank_eig, seconds=secs)
+    if len(names) == 13:
+        doc["paper_top6_mu"] = list(PAPER_MU_TOP6)
+        doc["top6_mu"] = sorted(rank_mu[:6])
+    return doc
+
+
+# ---------------------------------------------------------------------------------------------
+
+
+def _tandem_loop(airframe: str, sigma: float, exact: bool):
+    from autopilot.analysis.uncertain import UncertainTandem
+    return UncertainTandem.from_airframe(load_airframe(airframe), sigma_c=sigma).loop(exact)
+
+
+def _plain_worker(job):
+    """The plain upper bound on a chunk of the grid, in a worker process."""
+    airframe, sigma, exact, freqs = job
+    from autopilot.analysis.robustness import plain_grid
+    with _single_thread():
+        return plain_grid(_tandem_loop(airframe, sigma, exact), np.asarray(freqs))
+
+
+def _skewed_worker(job):
+    """One Table 2 model in a worker process (single-threaded BLAS)."""
+    airframe, sigma, exact, freqs, plain, model, fixed, seed = job
+    from autopilot.analysis.robustness import skewed_model
+    with _single_thread():
+        lp = _tandem_loop(airframe, sigma, exact)
+        return skewed_model(lp, model, fixed, np.asarray(freqs), plain, np.random.default_rng([seed, model]))
+
+
+def _skewed_row(r) -> dict:
+    from autopilot.analysis.robustness import PAPER_TABLE3_K
+
+    des = r.destabilizing
+    return {"model": r.model, "fixed": list(r.fixed), "varying": list(r.varying), "k_stable": r.k_stable,
+            "k_stable_frequency_rad_s": r.k_stable_freq,
+            "k_unstable": None if des is None else des.k,
+            "delta": None if des is None else des.delta.tolist(),
+            "eig_at_delta": None if des is None else [des.eig.real, des.eig.imag],
+            "verified": des is not None and des.eig.real >= 0.0,        # the delta destabilizes: Re lambda >= 0
+            "paper_k": PAPER_TABLE3_K[r.model], "seconds": r.seconds}
+
+
+def skewed_analysis(airframe: str, sigma: float | None, exact: bool, points: int, jobs: int, seed: int) -> dict:
+    """Skewed mu of Table 2's six models on the tandem, in ``jobs`` worker processes: per model
+    k_stable (certified), a destabilizing delta of size k_unstable and whether the closed-loop
+    eigenvalues verify it (``models``); ``ok`` if every delta is verified."""
+    from autopilot.analysis.robustness import PAPER_MODELS, default_frequencies
+
+    sigma = sigma or DEFAULT_SIGMA["tandem"]
+    if not is_tandem(load_airframe(airframe)):
+        raise NotATandemError(f"skewed: Table 2's models are the tandem's 13 parameters; {airframe!r} is not a tandem")
+    t0 = time.perf_counter()
+    freqs = default_frequencies(points)
+    workers = max(1, jobs)
+    # 1. the plain bound on the grid (shared by the six models), the grid split among the workers;
+    # 2. the models, one job each
+    chunks = [c for c in np.array_split(freqs, workers) if len(c)]
+    pjobs = [(airframe, sigma, exact, c.tolist()) for c in chunks]
+    with ProcessPoolExecutor(max_workers=workers) as ex:
+        parts = list(ex.map(_plain_worker, pjobs))
+        plain = [p for part in parts for p in part]
+        t_plain = time.perf_counter() - t0
+        mjobs = [(airframe, sigma, exact, freqs.tolist(), plain, m, f, seed) for m, f in PAPER_MODELS.items()]
+        results = list(ex.map(_skewed_worker, mjobs))
+    total = time.perf_counter() - t0
+    rows = [_skewed_row(r) for r in results]
+    unverified = [row["model"] for row in rows if not row["verified"]]
+    return {"form": "exact" if exact else "first-order (Remark R1)", "sigma_c": sigma, "models": rows,
+            "seconds": total, "plain_seconds": t_plain, "n_frequencies": len(freqs),
+            "workers": workers, "unverified": unverified, "ok": not unverified}
