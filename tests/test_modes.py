@@ -212,6 +212,18 @@ def test_mission_flies_its_items_with_yaw_and_reports_them():
     assert math.degrees(rot_to_euler(sim.state.rotation)[2]) == pytest.approx(90.0, abs=1e-6)  # yaw done too
 
 
+def test_a_mission_started_in_the_air_whose_first_item_lands_lands():
+    """[take-off, land] started in the air: the take-off is skipped and the land item flown
+    (it entered MISSION without a plan and the next tick raised, before)."""
+    from autopilot.modes import Waypoint
+    com, sim = airborne()
+    assert com.set_mission(sim.t, [Waypoint("takeoff", (0, 0, -2.5)), Waypoint("land", (0, 0, 0.0))]).ok
+    assert com.set_mode(sim.t, Mode.MISSION).ok
+    assert com.mode is Mode.LAND and com.mission_seq == 1
+    sim.run(10.0)
+    assert com.mode is Mode.DISARMED and sim.state.position[2] == pytest.approx(0.0, abs=1e-9)
+
+
 def test_offboard_streams_are_tracked_and_carried_forward():
     """A 50 Hz stream of position + velocity and of slowly turning attitudes (a trajectory a
     GCS streams) is flown as given between samples; a big attitude step is still smoothed."""

@@ -67,6 +67,10 @@ class ModeMission(FlightMode):
             if seq == len(com.mission):
                 return com._deny(DENIED, "mission denied: nothing to fly")
         com.mission_seq = seq
+        if com.mission[seq].kind == LAND_ITEM:          # in the air, the first item to fly lands
+            com._enter(Mode.LAND, t, com._state)
+            com.say(SEV_INFO, f"mission: item {seq}, landing")
+            return Result(ACCEPTED)
         com._enter(Mode.MISSION, t, com._state, plan=self._item_plan(t, seq))
         com.say(SEV_INFO, f"mission: item {seq}")
         return Result(ACCEPTED)
