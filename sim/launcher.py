@@ -257,8 +257,10 @@ def _verdict(children, codes, failed, signals, client_code, dur, wall) -> int:
         print(f"tiltsitl: error: the {failed} process {_describe(by_name[failed])}", file=sys.stderr)
         return by_name[failed] if by_name[failed] > 0 else 1
     if signals:
+        # stopped: 0 when both children ended cleanly (they had our SIGTERM), 130 when one
+        # ended on the terminal's Ctrl-C itself
         print(f"tiltsitl: stopped after {wall:.2f} s wall", flush=True)
-        return 130 if signals[0] == signal.SIGINT else 0
+        return 130 if any(code != 0 for code in codes) else 0
     if client_code is not None:
         return client_code
     for c, code in zip(children, codes):
