@@ -286,6 +286,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"autopilot: error: {exc}", file=sys.stderr, flush=True)
         code = 1
     finally:
+        stop.ignore_further()
         fs.close()
         if args.log:
             fs.save_log(args.log)

@@ -198,10 +198,12 @@ class PhysicsServer:
         while True:
             data, addr = self._datagrams(t_wait - time.monotonic())
             if data is None:
+                if stop.is_set():
+                    return                         # stopped (the flight stack may be stopping too)
                 if time.monotonic() - self._last_reply > self.resend and self.probe.gone():
                     raise PeerGone(f"the flight stack at {self.peer[0]}:{self.peer[1]} is gone (its port is "
                                    f"closed) at t = {t_us * 1e-6:.3f} s")
-                if self.speed is not None or stop.is_set():
+                if self.speed is not None:
                     return                         # real time: keep the last command
                 if time.monotonic() > t_give_up:
                     raise TimeoutError(f"the flight stack stopped answering at t = {t_us * 1e-6:.3f} s "
@@ -361,6 +363,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         code = _serve(srv, args, stop)
     finally:
+        stop.ignore_further()
         srv.close()
         if args.log:
             srv.save_log(args.log)

@@ -47,6 +47,7 @@ class _Child:
             os.sched_setaffinity(self.proc.pid, {cpu})
         self.tokens: dict[str, threading.Event] = {READY: threading.Event(), LINKED: threading.Event()}
         self.done = threading.Event()
+        self.stopped = False
         self.thread = threading.Thread(target=self._relay, daemon=True)
         self.thread.start()
 
@@ -69,7 +70,9 @@ class _Child:
         return True
 
     def stop(self) -> None:
-        if self.proc.poll() is None:
+        """SIGTERM, once: a second one could land while the child's interpreter finalizes."""
+        if not self.stopped and self.proc.poll() is None:
+            self.stopped = True
             self.proc.terminate()
 
     def reap(self, timeout: float = REAP_S) -> int:
@@ -259,7 +262,8 @@ def _verdict(children, codes, failed, signals, client_code, dur, wall) -> int:
     if signals:
         # stopped: 0 when both children ended cleanly (they had our SIGTERM), 130 when one
         # ended on the terminal's Ctrl-C itself
-        print(f"tiltsitl: stopped after {wall:.2f} s wall", flush=True)
+        print(f"tiltsitl: stopped after {wall:.2f} s wall ("
+              + ", ".join(f"{c.name} {_describe(code)}" for c, code in zip(children, codes)) + ")", flush=True)
         return 130 if any(code != 0 for code in codes) else 0
     if client_code is not None:
         return client_code

@@ -127,6 +127,9 @@ def test_stop_signal_sets_a_flag_and_raises_nothing():
         assert stop.is_set() and stop.exit_code == 0
         os.kill(os.getpid(), signal.SIGINT)
         assert stop.exit_code == 130
+        stop.ignore_further()                      # the process is ending: late signals are ignored
+        os.kill(os.getpid(), signal.SIGTERM)
+        assert stop.exit_code == 130
     finally:
         stop.restore()
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler

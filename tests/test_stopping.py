@@ -74,6 +74,7 @@ def _check_logs(logs, t_stop: float, out: str):
     for key in ("position", "quaternion", "setpoint_position", "throttle_pct", "armed"):
         assert len(ap[key]) == n, key
     assert "Traceback" not in out, out
+    assert "error" not in out, out                     # a stop is not a failure of either process
 
 
 @pytest.mark.parametrize("seed", [1, 2])

@@ -60,6 +60,13 @@ class StopSignal:
         for s, h in self._old.items():
             signal.signal(s, h)
 
+    def ignore_further(self) -> None:
+        """From now on ignore these signals: the process is ending (its log being written, the
+        interpreter finalizing, which would put back the default action and let a late SIGTERM
+        kill it with exit -15)."""
+        for s in self._old:
+            signal.signal(s, signal.SIG_IGN)
+
     @property
     def exit_code(self) -> int:
         """0 when nothing stopped us or the launcher did (SIGTERM), 130 after a Ctrl-C."""
