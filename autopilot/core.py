@@ -19,7 +19,7 @@ integration, no wind-up).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -51,8 +51,7 @@ def feed_allocation(controller, allocation: Allocation | None) -> None:
         fb(allocation)
 
 
-@dataclass(frozen=True, eq=False)
-class ActuatorOutputs:
+class ActuatorOutputs(NamedTuple):
     """What the core commands after a sample (held between control ticks)."""
 
     throttle_pct: np.ndarray        #: % per rotor
