@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from sim.inprocess.fly import fly_scenario
-from sim.launcher import launch
+from sim.cli.launcher import launch
 from sitl_helpers import children_of_this_process, free_udp_port, processes
 
 pytestmark = [pytest.mark.e2e]

@@ -14,7 +14,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from sim.inprocess.fly import fly_scenario
-from sim.launcher import launch
+from sim.cli.launcher import launch
 from sim.inprocess.metrics import sitl_metrics
 from sitl_helpers import children_of_this_process, free_udp_port
 

@@ -37,7 +37,7 @@ def pong(port: int) -> None:
 
 def ceiling(seconds: float, pin: bool = True, python: str = sys.executable) -> float:
     """Bare ping-pong exchanges per second over ``seconds`` of wall time; with ``pin`` both ends
-    on one CPU, as the launcher places the lockstep SITL (``sim.launcher``)."""
+    on one CPU, as the launcher places the lockstep SITL (``sim.cli.launcher``)."""
     port = free_udp_port()
     proc = subprocess.Popen([python, "-m", "autopilot.mavlink.ceiling", "--pong", str(port)], stdout=subprocess.PIPE,
                             text=True)

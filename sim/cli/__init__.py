@@ -1,7 +1,7 @@
 """``tiltsitl``: the launcher, scenarios and analysis command line.
 
 Thin: argument parsing and printing only; the work is done by the library modules
-(``sim.inprocess``, ``sim.launcher``, ``autopilot.analysis``), which return data.
+(``sim.inprocess``, ``sim.cli.launcher``, ``autopilot.analysis``), which return data.
 Exit codes: 0 success, 1 a flight that failed its own checks, 2 bad usage or bad input.
 
 ``main`` (the parser and dispatch) is in ``sim.cli.main``; the commands are in ``airframe``,

@@ -29,7 +29,7 @@ def _fly_sitl_demo(args: argparse.Namespace, tmp: str):
     """Launch the SITL with `tiltgcs demo` as its client; (launcher exit code, the ground
     station's JSON report or None, the two logs' paths, wall seconds)."""
     from autopilot.mavlink.shell import free_udp_port as free_port
-    from sim.launcher import launch
+    from sim.cli.launcher import launch
 
     gport, hil = free_port(), free_port()
     jf, log, aplog = (os.path.join(tmp, n) for n in ("demo.json", "sim.npz", "ap.npz"))

@@ -1,4 +1,4 @@
-"""``tiltsitl run`` (the two SITL processes, ``sim.launcher``) and ``tiltsitl bench sitl``."""
+"""``tiltsitl run`` (the two SITL processes, ``sim.cli.launcher``) and ``tiltsitl bench sitl``."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import numpy as np
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from sim.launcher import launch
+    from sim.cli.launcher import launch
 
     gcs = [u for u in (args.gcs, args.api) if u]
     with tempfile.TemporaryDirectory() as tmp:

@@ -27,7 +27,7 @@ from autopilot.mavlink.shell import free_udp_port
 
 
 def _sitl_run(scenario: str, seconds: float, speed: float | None) -> dict:
-    from sim.launcher import launch
+    from sim.cli.launcher import launch
     with tempfile.TemporaryDirectory() as tmp:
         log = os.path.join(tmp, "sim.npz")
         import contextlib
