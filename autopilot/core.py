@@ -18,6 +18,7 @@ integration, no wind-up).
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -49,6 +50,16 @@ def feed_allocation(controller, allocation: Allocation | None) -> None:
     fb = getattr(controller, "allocation_feedback", None)
     if fb is not None:
         fb(allocation)
+
+
+@functools.lru_cache(maxsize=16)
+def scenario_table(scenario: str, period_us: int) -> SampledTrajectory:
+    """A scenario's reference sampled on the control grid of ``period_us`` over its duration:
+    known in advance, computed once per process (a campaign's flights share it; the samples
+    are frozen Setpoints, see :class:`~autopilot.trajectory.SampledTrajectory`)."""
+    ref = build_reference(scenario)
+    n = int(ref.duration * 1e6) // period_us + 1
+    return SampledTrajectory(ref.trajectory, (k * period_us for k in range(n)))
 
 
 class ActuatorOutputs(NamedTuple):
@@ -109,11 +120,7 @@ class FlightCore:
         self.estimator = Estimator(EstimatorConfig(init_samples=max(1, int(round(0.1 * rate_hz))),
                                                    accel_bias_walk=1e-4, init_accel_bias_std=0.01),
                                    gravity=self.g)
-        table = None
-        if self.ref is not None:
-            # the scenario is known in advance: its samples on the control grid, computed once
-            n = int(self.ref.duration * 1e6) // self.period_us + 1
-            table = SampledTrajectory(self.ref.trajectory, (k * self.period_us for k in range(n)))
+        table = None if scenario is None else scenario_table(scenario, self.period_us)
         self.commander = Commander(config if config is not None else self.params.commander_config(), self.ref,
                                    table)
         self._init_outputs()
@@ -159,17 +166,22 @@ class FlightCore:
         """Whether :meth:`step` uses the ground truth (flown on, or logged): decoding it costs."""
         return self.feedback == "truth" or self.log is not None
 
-    def step(self, t_us: int, imu: ImuSample, position: PositionSample | None = None,
+    def step(self, t_us: int, imu: ImuSample | None, position: PositionSample | None = None,
              truth: VehicleState | None = None) -> ActuatorOutputs:
         """Fuse one sensor sample (and the position-source sample of the same time, if any);
         at the control rate run the modes, the controller and the allocation. Returns the
-        outputs to apply until the next sample. ValueError when flying on the truth without it."""
+        outputs to apply until the next sample. ValueError when flying on the truth without it.
+        Flying on the truth, ``imu`` may be None (a campaign's thesis-style flight: the estimator,
+        unused then, is not run)."""
         self.t_us = t_us
         t = t_us * 1e-6
-        try:
-            self.estimator.update(imu, position)
-        except ValueError:
-            self.rejected_samples += 1
+        if imu is not None:
+            try:
+                self.estimator.update(imu, position)
+            except ValueError:
+                self.rejected_samples += 1
+        elif self.feedback != "truth":
+            raise ValueError(f"sample t = {t:.6f} s has no IMU sample: the estimator needs one on every sample")
         self.truth = truth
         if self.feedback == "truth":
             if truth is None:

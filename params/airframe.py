@@ -29,6 +29,7 @@ Conventions (see ``shared/design.md`` §3):
 
 from __future__ import annotations
 
+import functools
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -36,6 +37,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from params.tables import TomlTable
 
 AIRFRAME_DIR = Path(__file__).resolve().parent / "airframes"
 
@@ -181,12 +184,13 @@ class Airframe:
     def n_rotors(self) -> int:
         return len(self.rotors)
 
-    @property
+    @functools.cached_property
     def tilting_rotors(self) -> tuple[int, ...]:
-        """Indices of the rotors that have a tilt servo, in file order."""
+        """Indices of the rotors that have a tilt servo, in file order (computed once: the
+        rotors of a frozen airframe do not change)."""
         return tuple(i for i, r in enumerate(self.rotors) if r.tilt is not None)
 
-    @property
+    @functools.cached_property
     def n_tilts(self) -> int:
         return len(self.tilting_rotors)
 
@@ -199,147 +203,20 @@ class Airframe:
 # Loader
 # --------------------------------------------------------------------------------------------
 
-_UNIT_SUFFIXES = ("_kg_m2", "_n_m_s2", "_n_m_s", "_n_s2", "_rad_s_per_pct", "_rad_s", "_m_s2",
-                  "_kg", "_m", "_s", "_pct", "_deg", "_rad", "_g", "_mm", "_cm", "_ms")
-
-
-def _strip_unit(key: str) -> str:
-    for suffix in _UNIT_SUFFIXES:
-        if key.endswith(suffix):
-            return key[: -len(suffix)]
-    return key
-
-
-def _fmt_range(lo: float, hi: float, lo_open: bool, hi_open: bool, unit: str) -> str:
-    left = "(" if lo_open else "["
-    right = ")" if hi_open else "]"
-    return f"{left}{lo:g}, {hi:g}{right}{(' ' + unit) if unit else ''}"
-
-
-class _Table:
-    """Typed, range-checked reads from one TOML table; unknown keys are an error at ``done``."""
-
-    def __init__(self, data: Any, where: str, file: str):
-        self.file = file
-        self.where = where
-        if not isinstance(data, dict):
-            raise self._err("", f"must be a table, got {type(data).__name__}")
-        self.data = data
-        self.used: set[str] = set()
-
-    def _path(self, key: str) -> str:
-        return f"{self.where}.{key}" if self.where and key else (self.where or key)
-
-    def _err(self, key: str, msg: str) -> AirframeError:
-        return AirframeError(f"{self.file}: key '{self._path(key)}': {msg}")
-
-    def has(self, key: str) -> bool:
-        return key in self.data
-
-    def _get(self, key: str, required: bool = True, expect: str = "a value") -> Any:
-        self.used.add(key)
-        if key not in self.data:
-            if required:
-                raise self._err(key, f"missing (required: {expect})")
-            return None
-        return self.data[key]
-
-    def _number(self, key: str, value: Any, unit: str, lo: float, hi: float,
-                lo_open: bool = False, hi_open: bool = False) -> float:
-        rng = _fmt_range(lo, hi, lo_open, hi_open, unit)
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self._err(key, f"must be a number in {rng}, got {value!r}")
-        x = float(value)
-        if not math.isfinite(x):
-            raise self._err(key, f"must be a finite number in {rng}, got {x}")
-        if x < lo or x > hi or (lo_open and x == lo) or (hi_open and x == hi):
-            raise self._err(key, f"out of range: {x:g} not in {rng}")
-        return x
-
-    def number(self, key: str, unit: str, lo: float, hi: float, lo_open: bool = False,
-               hi_open: bool = False, required: bool = True) -> float | None:
-        rng = _fmt_range(lo, hi, lo_open, hi_open, unit)
-        value = self._get(key, required, f"a number in {rng}")
-        if value is None:
-            return None
-        return self._number(key, value, unit, lo, hi, lo_open, hi_open)
-
-    def vector(self, key: str, n: int, unit: str, lo: float, hi: float) -> np.ndarray:
-        value = self._get(key, True, f"a list of {n} numbers in {_fmt_range(lo, hi, False, False, unit)}")
-        if not isinstance(value, list) or len(value) != n:
-            raise self._err(key, f"must be a list of {n} numbers in {_fmt_range(lo, hi, False, False, unit)}, "
-                                 f"got {value!r}")
-        return np.array([self._number(f"{key}[{i}]", v, unit, lo, hi) for i, v in enumerate(value)])
-
-    def matrix3(self, key: str, unit: str, lo: float, hi: float) -> np.ndarray:
-        value = self._get(key, True, f"a 3x3 list of lists in {unit}")
-        if not isinstance(value, list) or len(value) != 3 or not all(
-                isinstance(row, list) and len(row) == 3 for row in value):
-            raise self._err(key, f"must be a 3x3 list of lists in {unit}, got {value!r}")
-        return np.array([[self._number(f"{key}[{i}][{j}]", v, unit, lo, hi)
-                          for j, v in enumerate(row)] for i, row in enumerate(value)])
-
-    def coeffs(self, key: str, unit: str) -> tuple[float, ...]:
-        value = self._get(key, True, f"a non-empty list of numbers ({unit})")
-        if not isinstance(value, list) or not value:
-            raise self._err(key, f"must be a non-empty list of numbers ({unit}), got {value!r}")
-        big = 1e12
-        return tuple(self._number(f"{key}[{i}]", v, unit, -big, big) for i, v in enumerate(value))
-
-    def string(self, key: str, choices: tuple[str, ...] | None = None,
-               required: bool = True) -> str | None:
-        expect = "a string" if choices is None else "one of " + ", ".join(repr(c) for c in choices)
-        value = self._get(key, required, expect)
-        if value is None:
-            return None
-        if not isinstance(value, str):
-            raise self._err(key, f"must be a string, got {value!r}")
-        if choices is not None and value not in choices:
-            raise self._err(key, f"must be one of {', '.join(repr(c) for c in choices)}, got {value!r}")
-        return value
-
-    def boolean(self, key: str) -> bool:
-        value = self._get(key, True, "true or false")
-        if not isinstance(value, bool):
-            raise self._err(key, f"must be true or false, got {value!r}")
-        return value
-
-    def table(self, key: str, required: bool = True) -> Any:
-        value = self._get(key, required, "a table")
-        if value is None:
-            return None
-        if not isinstance(value, dict):
-            raise self._err(key, f"must be a table, got {type(value).__name__}")
-        return value
-
-    def done(self) -> None:
-        unknown = [k for k in self.data if k not in self.used]
-        if not unknown:
-            return
-        key = unknown[0]
-        hint = ""
-        for known in sorted(self.used):
-            if _strip_unit(known) == _strip_unit(key):
-                hint = f" (did you mean '{known}'? units are fixed by the key name)"
-                break
-        allowed = ", ".join(sorted(self.used))
-        raise self._err(key, f"unknown key{hint}; allowed here: {allowed}")
-
-
 UNIT_TOL = 1e-6   # how far from unit norm / perpendicular a written axis may be
 
 
-def _unit_vector(t: _Table, key: str) -> np.ndarray:
+def _unit_vector(t: TomlTable, key: str) -> np.ndarray:
     """A unit 3-vector: norm 1 within UNIT_TOL (so 0.70710678 can be written), then normalised."""
     v = t.vector(key, 3, "", -1.0, 1.0)
     norm = float(np.linalg.norm(v))
     if abs(norm - 1.0) > UNIT_TOL:
-        raise t._err(key, f"must be a unit vector (norm 1 within {UNIT_TOL:g}), got norm {norm:.12g}")
+        raise t.err(key, f"must be a unit vector (norm 1 within {UNIT_TOL:g}), got norm {norm:.12g}")
     return v / norm
 
 
 def _load_motor(name: str, data: Any, file: str) -> MotorModel:
-    t = _Table(data, f"motors.{name}", file)
+    t = TomlTable(data, f"motors.{name}", file, AirframeError)
     motor = MotorModel(
         name=name,
         map_slope_rad_s_per_pct=t.number("map_slope_rad_s_per_pct", "rad/s per %", 0.0, 1e3, lo_open=True),
@@ -349,38 +226,38 @@ def _load_motor(name: str, data: Any, file: str) -> MotorModel:
         throttle_max_pct=t.number("throttle_max_pct", "%", 0.0, 100.0, lo_open=True),
     )
     if motor.throttle_max_pct <= motor.throttle_min_pct:
-        raise t._err("throttle_max_pct", f"must exceed throttle_min_pct = {motor.throttle_min_pct:g} %, "
+        raise t.err("throttle_max_pct", f"must exceed throttle_min_pct = {motor.throttle_min_pct:g} %, "
                                          f"got {motor.throttle_max_pct:g} %")
     t.done()
     return motor
 
 
 def _load_servo(name: str, data: Any, file: str) -> ServoModel:
-    t = _Table(data, f"servos.{name}", file)
+    t = TomlTable(data, f"servos.{name}", file, AirframeError)
     num = t.coeffs("numerator", "coefficients of s^k, descending")
     den = t.coeffs("denominator", "coefficients of s^k, descending")
     t.done()
     num = tuple(np.trim_zeros(np.array(num), "f")) or (0.0,)
     if den[0] == 0.0:
-        raise t._err("denominator", "leading coefficient must be non-zero")
+        raise t.err("denominator", "leading coefficient must be non-zero")
     if len(num) >= len(den):
-        raise t._err("numerator", f"the transfer function must be strictly proper: numerator degree "
+        raise t.err("numerator", f"the transfer function must be strictly proper: numerator degree "
                                   f"{len(num) - 1} must be below the denominator degree {len(den) - 1}")
     servo = ServoModel(name=name, numerator=num, denominator=den)
     if np.any(servo.poles().real >= 0.0):
-        raise t._err("denominator", f"servo must be stable (all poles with real part < 0), poles {servo.poles()}")
+        raise t.err("denominator", f"servo must be stable (all poles with real part < 0), poles {servo.poles()}")
     if not 0.5 <= servo.dc_gain <= 2.0:
-        raise t._err("numerator", f"DC gain numerator[-1]/denominator[-1] must be in [0.5, 2], got {servo.dc_gain:g}")
+        raise t.err("numerator", f"DC gain numerator[-1]/denominator[-1] must be in [0.5, 2], got {servo.dc_gain:g}")
     return servo
 
 
 def _load_tilt(data: Any, where: str, file: str, thrust_axis: np.ndarray,
                servos: dict[str, ServoModel]) -> TiltSpec:
-    t = _Table(data, where, file)
+    t = TomlTable(data, where, file, AirframeError)
     axis = _unit_vector(t, "axis")
     dot = float(axis @ thrust_axis)
     if abs(dot) > UNIT_TOL:
-        raise t._err("axis", f"must be perpendicular to the rotor's thrust_axis (|dot| <= {UNIT_TOL:g}, "
+        raise t.err("axis", f"must be perpendicular to the rotor's thrust_axis (|dot| <= {UNIT_TOL:g}, "
                              f"got {dot:.3g}): the vertical/lateral force decomposition of (1.61) needs it")
     axis = axis - dot * thrust_axis              # remove the written round-off exactly
     axis /= np.linalg.norm(axis)
@@ -388,10 +265,10 @@ def _load_tilt(data: Any, where: str, file: str, thrust_axis: np.ndarray,
     lo = t.number("min_deg", "deg", -90.0, 0.0)
     hi = t.number("max_deg", "deg", 0.0, 90.0)
     if hi <= lo:
-        raise t._err("max_deg", f"must exceed min_deg = {lo:g} deg")
+        raise t.err("max_deg", f"must exceed min_deg = {lo:g} deg")
     servo_name = t.string("servo")
     if servo_name not in servos:
-        raise t._err("servo", f"unknown servo {servo_name!r}; defined: {', '.join(sorted(servos)) or 'none'}")
+        raise t.err("servo", f"unknown servo {servo_name!r}; defined: {', '.join(sorted(servos)) or 'none'}")
     t.done()
     return TiltSpec(axis=_frozen_array(axis, (3,)), min_rad=math.radians(lo), max_rad=math.radians(hi),
                     servo=servos[servo_name])
@@ -400,10 +277,10 @@ def _load_tilt(data: Any, where: str, file: str, thrust_axis: np.ndarray,
 def _load_rotor(i: int, data: Any, file: str, motors: dict[str, MotorModel],
                 servos: dict[str, ServoModel]) -> RotorGroup:
     where = f"rotors[{i}]"
-    t = _Table(data, where, file)
+    t = TomlTable(data, where, file, AirframeError)
     name = t.string("name")
     if not name.strip():
-        raise t._err("name", "must be a non-empty name")
+        raise t.err("name", "must be a non-empty name")
     position = t.vector("position_m", 3, "m", -20.0, 20.0)
     thrust_axis = _unit_vector(t, "thrust_axis")
     spin = t.string("spin", ("cw", "ccw"))
@@ -412,7 +289,7 @@ def _load_rotor(i: int, data: Any, file: str, motors: dict[str, MotorModel],
     prop_inertia = t.number("prop_inertia_kg_m2", "kg*m^2", 0.0, 1.0)
     motor_name = t.string("motor")
     if motor_name not in motors:
-        raise t._err("motor", f"unknown motor {motor_name!r}; defined: {', '.join(sorted(motors)) or 'none'}")
+        raise t.err("motor", f"unknown motor {motor_name!r}; defined: {', '.join(sorted(motors)) or 'none'}")
     motor = motors[motor_name]
     hover = t.number("hover_speed_rad_s", "rad/s", motor.speed_min_rad_s, motor.speed_max_rad_s,
                      required=False)
@@ -427,17 +304,17 @@ def _load_rotor(i: int, data: Any, file: str, motors: dict[str, MotorModel],
 
 def parse_airframe(data: dict[str, Any], file: str) -> Airframe:
     """Validate a parsed TOML document and build the :class:`Airframe` (no I/O)."""
-    top = _Table(data, "", file)
+    top = TomlTable(data, "", file, AirframeError)
     name = top.string("name")
     description = top.string("description")
-    body = _Table(top.table("body"), "body", file)
+    body = TomlTable(top.table("body"), "body", file, AirframeError)
     mass = body.number("mass_kg", "kg", 0.0, 1000.0, lo_open=True)
     inertia = body.matrix3("inertia_kg_m2", "kg*m^2", -100.0, 100.0)
     if not np.allclose(inertia, inertia.T, rtol=0.0, atol=1e-12):
-        raise body._err("inertia_kg_m2", "must be symmetric")
+        raise body.err("inertia_kg_m2", "must be symmetric")
     eig = np.linalg.eigvalsh(inertia)
     if eig[0] < 1e-8:
-        raise body._err("inertia_kg_m2", f"must be positive definite with principal moments >= 1e-8 "
+        raise body.err("inertia_kg_m2", f"must be positive definite with principal moments >= 1e-8 "
                                          f"kg*m^2, eigenvalues {eig}")
     # No triangle-inequality check: the thesis' Table 1.3 (0.0074, 0.0074, 0.05) violates it
     # (I_xx + I_yy < I_zz, physically impossible for a rigid body) and is the seed's data.
@@ -447,19 +324,19 @@ def parse_airframe(data: dict[str, Any], file: str) -> Airframe:
     rotor_reaction = body.boolean("rotor_reaction")
     body.done()
 
-    motors_t = _Table(top.table("motors"), "motors", file)
+    motors_t = TomlTable(top.table("motors"), "motors", file, AirframeError)
     motors = {k: _load_motor(k, motors_t._get(k), file) for k in list(motors_t.data)}
-    servos_t = _Table(top.table("servos", required=False) or {}, "servos", file)
+    servos_t = TomlTable(top.table("servos", required=False) or {}, "servos", file, AirframeError)
     servos = {k: _load_servo(k, servos_t._get(k), file) for k in list(servos_t.data)}
 
     rotors_data = top._get("rotors", True, "an array of tables [[rotors]]")
     if not isinstance(rotors_data, list) or not rotors_data:
-        raise top._err("rotors", "must be a non-empty array of tables ([[rotors]])")
+        raise top.err("rotors", "must be a non-empty array of tables ([[rotors]])")
     rotors = tuple(_load_rotor(i, d, file, motors, servos) for i, d in enumerate(rotors_data))
     names = [r.name for r in rotors]
     dupes = sorted({n for n in names if names.count(n) > 1})
     if dupes:
-        raise top._err("rotors", f"rotor names must be unique, repeated: {', '.join(dupes)}")
+        raise top.err("rotors", f"rotor names must be unique, repeated: {', '.join(dupes)}")
     top.done()
     for kind, defined, used in (("motors", motors, {r.motor.name for r in rotors}),
                                 ("servos", servos, {r.tilt.servo.name for r in rotors if r.tilt})):

@@ -219,6 +219,19 @@ class StateView:
         return out
 
 
+def tilts(p: PlantParams, xs: np.ndarray) -> np.ndarray:
+    """The tilt angles (rad) of many states ``xs`` (M, n_state) at once, (M, n_tilts):
+    :attr:`StateView.tilt` row by row."""
+    xs = np.asarray(xs, dtype=float).reshape(-1, p.n_state)
+    out = np.empty((len(xs), p.n_tilts))
+    base = p.servo_offset
+    for j, s in enumerate(p.servos):
+        off, n, lo, hi = p.servo_meta[j]
+        y = xs[:, base + int(off):base + int(off) + s.order] @ s.c
+        out[:, j] = np.minimum(np.maximum(y, lo), hi)
+    return out
+
+
 def initial_state(p: PlantParams, position=(0.0, 0.0, 0.0), quaternion=(1.0, 0.0, 0.0, 0.0),
                   velocity=(0.0, 0.0, 0.0), angular_velocity=(0.0, 0.0, 0.0),
                   rotor_speed=None, tilt=None) -> np.ndarray:

@@ -105,6 +105,7 @@ class FeedbackLinearizationDynExt:
 
     name = "fl-dynext"
     needs_airborne_start = True
+    reads_accelerations = True       #: feeds back the measured linear and angular accelerations
 
     def __init__(self, airframe: Airframe, allocator: Allocator,
                  position_roots=(-0.5, -1.0, -1.2), attitude_roots=(-0.5, -3.0, -5.0),

@@ -12,6 +12,7 @@ from autopilot.allocation import AllocationError
 from params import AirframeError
 from sim.cli.analyze import register as register_analysis
 from sim.cli.airframe import cmd_airframe_list, cmd_airframe_show
+from sim.cli.campaign import register as register_campaign
 from sim.cli.demo import cmd_demo
 from sim.cli.design import cmd_analyze_linearize, cmd_analyze_margins, cmd_design
 from sim.cli.fly import cmd_fly, cmd_results
@@ -185,7 +186,8 @@ def _add_results(sub) -> None:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="tiltsitl", description="Tilt-rotor SITL: airframes, flights, analysis.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for add in (_add_airframe, _add_demo, _add_fly, _add_run, _add_design, _add_analyze, _add_bench, _add_results):
+    for add in (_add_airframe, _add_demo, _add_fly, _add_run, _add_design, _add_analyze, _add_bench, _add_results,
+                register_campaign):
         add(sub)
     return parser
 

@@ -46,13 +46,13 @@ class FlightLogError(ValueError):
 
 def write_flight_log(log: Any, path: str | Path) -> None:
     """Write a :class:`sim.inprocess.harness.FlightLog` at control rate to ``path`` (.npz)."""
-    from sim.model import StateView
+    from sim.model import tilts
 
     p = log.params
     af = p.airframe
     idx = log.control_indices()
     xs = log.x[idx]
-    tilt = np.array([StateView(p, xk).tilt for xk in xs]).reshape(len(idx), p.n_tilts)
+    tilt = tilts(p, xs)
     np.savez_compressed(
         path, format=np.array(FORMAT), airframe=np.array(af.name),
         rotor_names=np.array([r.name for r in af.rotors]),

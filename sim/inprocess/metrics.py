@@ -11,23 +11,25 @@ final position error is below 0.5 m.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
-from autopilot.rotation import quat_to_rot, rotation_angle
-from sim.model import StateView
+from autopilot.rotation import quat_to_rot, quats_to_rots
+from sim.model import tilts
 
 
 def errors(position: np.ndarray, quaternion: np.ndarray, sp_position: np.ndarray,
            sp_rotation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per-sample position error |p - p_d| (m) and attitude error angle(R_d^T R) (deg)."""
+    """Per-sample position error |p - p_d| (m) and attitude error angle(R_d^T R) (deg), the
+    latter from ``0.5 (trace(R_d^T R) - 1)`` as :func:`autopilot.rotation.rotation_angle`
+    (vectorized; inf where a state or setpoint is not finite)."""
     pos_err = np.linalg.norm(position - sp_position, axis=1)
-    att_err = np.empty(len(position))
-    for k, q in enumerate(quaternion):
-        r = quat_to_rot(q)
-        finite = np.all(np.isfinite(r)) and np.all(np.isfinite(sp_rotation[k]))
-        att_err[k] = math.degrees(rotation_angle(sp_rotation[k], r)) if finite else np.inf
+    r = quats_to_rots(np.asarray(quaternion, dtype=float).reshape(-1, 4))
+    r_d = np.asarray(sp_rotation, dtype=float).reshape(-1, 3, 3)
+    c = 0.5 * (np.einsum("kij,kij->k", r_d, r) - 1.0)
+    with np.errstate(invalid="ignore"):
+        att_err = np.degrees(np.arccos(np.clip(c, -1.0, 1.0)))
+    finite = np.all(np.isfinite(r), axis=(1, 2)) & np.all(np.isfinite(r_d), axis=(1, 2))
+    att_err[~finite] = np.inf
     return pos_err, att_err
 
 
@@ -66,7 +68,7 @@ def flight_metrics(log, wall_time_s: float | None = None) -> dict:
     xs = log.x[idx]
     finite = bool(np.all(np.isfinite(log.x)))
     pos_err, att_err = errors(xs[:, 0:3], xs[:, 6:10], log.setpoint_position, log.setpoint_rotation)
-    tilts = np.array([StateView(p, x).tilt for x in xs]).reshape(len(idx), p.n_tilts)
+    tilt = tilts(p, xs)
     speeds = xs[:, p.rotor_offset:p.rotor_offset + p.n_rotors]
     flying = log.armed & (xs[:, 2] < -0.01)
     thr = log.throttle_pct[flying]
@@ -75,7 +77,7 @@ def flight_metrics(log, wall_time_s: float | None = None) -> dict:
     last = log.t_ctrl >= log.t_ctrl[-1] - 1.0 + 1e-9
     out = {
         **_summary(pos_err, att_err),
-        "tilt_max_deg": float(np.degrees(np.abs(tilts).max())) if p.n_tilts else 0.0,
+        "tilt_max_deg": float(np.degrees(np.abs(tilt).max())) if p.n_tilts else 0.0,
         "rotor_speed_min_rad_s": float(speeds[flying].min()) if flying.any() else 0.0,
         "rotor_speed_max_rad_s": float(speeds[flying].max()) if flying.any() else 0.0,
         "throttle_saturated": bool(np.any(thr <= lo + 1e-9) or np.any(thr >= hi - 1e-9)),

@@ -8,7 +8,7 @@ import numpy as np
 
 from autopilot.rotation import quat_to_rot, rot_to_euler
 from sim.inprocess.metrics import errors
-from sim.model import StateView
+from sim.model import tilts
 
 
 def plot_flight(log, path: str | Path, title: str) -> None:
@@ -27,7 +27,7 @@ def plot_flight(log, path: str | Path, title: str) -> None:
     eul = np.degrees(np.array([rot_to_euler(quat_to_rot(x[6:10])) for x in xs]))
     eul_d = np.degrees(np.array([rot_to_euler(r) for r in log.setpoint_rotation]))
     att_err = errors(pos, xs[:, 6:10], sp, log.setpoint_rotation)[1]
-    tilts = np.degrees(np.array([StateView(p, x).tilt for x in xs]).reshape(len(xs), p.n_tilts))
+    tilt_deg = np.degrees(tilts(p, xs))
     fig, ax = plt.subplots(3, 2, figsize=(12, 9), sharex=True)
     labels = ("n", "e", "d")
     for k in range(3):
@@ -47,7 +47,7 @@ def plot_flight(log, path: str | Path, title: str) -> None:
         ax[2, 0].plot(t, log.throttle_pct[:, i], label=n)
     ax[2, 0].set_ylabel("throttle (%)")
     for j, i in enumerate(p.airframe.tilting_rotors):
-        ax[2, 1].plot(t, tilts[:, j], label=names[i])
+        ax[2, 1].plot(t, tilt_deg[:, j], label=names[i])
     ax[2, 1].set_ylabel("tilt (deg)")
     for a in ax.flat:
         a.grid(True, alpha=0.3)

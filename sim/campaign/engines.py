@@ -1,0 +1,206 @@
+"""Where a campaign's flights run: ``serial`` (this process), ``local`` (a process pool) or
+``dask`` (a Dask distributed cluster: a running scheduler's address, or a local cluster started
+and stopped here). Each engine calls ``done(plan, record)`` in the calling process, once per
+flight, as flights finish; only the caller writes results, so nothing is written twice.
+
+Faults. A flight that raises is a *record* with its error (:func:`fly_one` never raises for a
+flight's own failure): the campaign goes on. A worker process that dies (killed, out of memory)
+takes its flight with it; that flight is flown again, at most :data:`RETRIES` more times, then
+recorded as failed:
+
+- ``local``: a ``ProcessPoolExecutor`` (spawn) with at most ``workers`` flights submitted at a
+  time, so a broken pool's pending futures are exactly the flights that were running; the pool
+  is rebuilt and they are resubmitted (design.md §8: a dead worker breaks the whole pool);
+- ``dask``: the scheduler reschedules a dead worker's tasks by itself; a task that killed
+  ``distributed.scheduler.allowed-failures`` workers (set to :data:`RETRIES` on a local
+  cluster; the scheduler's own setting for ``--address``) comes back as ``KilledWorker``.
+
+Workers run one thread each (BLAS, numba) and ignore SIGINT: Ctrl-C is the caller's, which
+stops submitting, lets the running flights finish (and records them), and returns.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import time
+import traceback
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from typing import Callable
+
+import numpy as np
+
+from sim.campaign.flight import FlightPlan, fly_plan
+
+ENGINES = ("serial", "local", "dask")
+RETRIES = 2
+THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
+
+
+
+class EngineError(ValueError):
+    """An engine that cannot run as asked (Dask missing, its scheduler unreachable)."""
+
+
+Done = Callable[[FlightPlan, tuple[dict, dict | None]], None]
+
+
+def _finite(v):
+    """JSON has no NaN or inf: a diverged flight's non-finite figures are recorded as null."""
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+TRACE_RATE_HZ = 10.0     #: the error traces kept for the envelope plots
+
+
+def fly_one(plan: FlightPlan) -> tuple[dict, dict | None]:
+    """Fly one plan; (its results line, its error trace). The line: ``id``, the coordinates,
+    ``seed``, the ``tiltsitl fly --json`` figures and ``wall_s`` (or ``error`` instead of the
+    figures, if the flight raised). The trace: ``t`` (s), ``pos_err`` (m) and ``att_err``
+    (deg) at :data:`TRACE_RATE_HZ`, float32."""
+    wall0 = time.perf_counter()
+    record = {"id": plan.id, **plan.coords, "seed": plan.seed}
+    trace = None
+    try:
+        metrics, log = fly_plan(plan)
+        record.update({k: _finite(v) for k, v in metrics.items()})
+        trace = _trace(log, plan.rate_hz)
+    except Exception as exc:                       # a flight's own failure is data, not a crash
+        where = traceback.extract_tb(exc.__traceback__)[-1]
+        record["error"] = f"{type(exc).__name__}: {exc} ({os.path.basename(where.filename)}:{where.lineno})"
+    record["wall_s"] = time.perf_counter() - wall0
+    return record, trace
+
+
+def _trace(log, rate_hz: float) -> dict:
+    from sim.inprocess.metrics import errors
+
+    step = max(1, int(round(rate_hz / TRACE_RATE_HZ)))
+    idx = log.control_indices()[::step]
+    xs = log.x[idx]
+    pos, att = errors(xs[:, 0:3], xs[:, 6:10], log.setpoint_position[::step], log.setpoint_rotation[::step])
+    return {"t": log.t_ctrl[::step].astype(np.float32), "pos_err": pos.astype(np.float32),
+            "att_err": att.astype(np.float32)}
+
+
+def failed_record(plan: FlightPlan, error: str) -> tuple[dict, None]:
+    return {"id": plan.id, **plan.coords, "seed": plan.seed, "error": error, "wall_s": 0.0}, None
+
+
+def one_thread_each() -> None:
+    """Workers inherit one BLAS / numba thread each (set before they import numpy)."""
+    for var in THREAD_VARS:
+        os.environ.setdefault(var, "1")
+
+
+def _worker_init() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)        # Ctrl-C is for the campaign's own process
+    from sim.campaign.flight import default_parameters    # noqa: F401  (imports and compiled kernels)
+
+
+def run_serial(plans: list[FlightPlan], done: Done, stop) -> None:
+    for plan in plans:
+        if stop.is_set():
+            return
+        done(plan, fly_one(plan))
+
+
+def run_local(plans: list[FlightPlan], done: Done, stop, workers: int) -> None:
+    """A process pool of ``workers``; a broken pool is rebuilt and its flights resubmitted."""
+    import multiprocessing
+
+    one_thread_each()
+    todo = list(reversed(plans))
+    attempts: dict[str, int] = {}
+    ctx = multiprocessing.get_context("spawn")
+    while todo and not stop.is_set():
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init)
+        running: dict = {}
+        broken = False
+        try:
+            while (todo or running) and not broken:
+                while todo and len(running) < workers and not stop.is_set():
+                    plan = todo.pop()
+                    running[pool.submit(fly_one, plan)] = plan
+                if not running:
+                    break
+                finished, _ = wait(running, timeout=0.25, return_when=FIRST_COMPLETED)
+                for fut in finished:
+                    plan = running.pop(fut)
+                    try:
+                        done(plan, fut.result())
+                    except BrokenProcessPool:
+                        broken = True
+                        _retry(plan, attempts, todo, done)
+            for fut, plan in running.items():           # the pool broke: these were running
+                _retry(plan, attempts, todo, done)
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _retry(plan: FlightPlan, attempts: dict, todo: list, done: Done) -> None:
+    n = attempts.get(plan.id, 0) + 1
+    attempts[plan.id] = n
+    if n > RETRIES:
+        done(plan, failed_record(plan, f"WorkerDied: the worker process flying it died {n} times"))
+    else:
+        todo.append(plan)
+
+
+def run_dask(plans: list[FlightPlan], done: Done, stop, workers: int, address: str | None) -> None:
+    """On the cluster at ``address`` (``tcp://host:port``), or on a local cluster of ``workers``
+    single-threaded worker processes started (about a second) and stopped here."""
+    try:
+        import dask
+        from distributed import Client, LocalCluster
+        from distributed import wait as dwait
+    except ImportError:
+        raise EngineError("the dask engine needs Dask distributed: pip install 'tiltsitl[dask]'") from None
+    one_thread_each()
+    cluster = None
+    with dask.config.set({"distributed.scheduler.allowed-failures": RETRIES}):
+        if address is None:
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                                   worker_dashboard_address=None)
+        try:
+            client = Client(cluster if cluster is not None else address, timeout="10s")
+        except OSError as exc:
+            if cluster is not None:
+                cluster.close()
+            raise EngineError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
+    try:
+        client.run(_worker_init)
+        by_key = {}
+        futures = []
+        for plan in plans:
+            fut = client.submit(fly_one, plan, key=f"flight-{plan.id}", pure=False)
+            by_key[fut.key] = plan
+            futures.append(fut)
+        remaining = set(futures)
+        while remaining:
+            if stop.is_set():
+                client.cancel(list(remaining))      # not recorded: --resume flies them again
+                return
+            try:
+                dwait(list(remaining), timeout=0.25, return_when="FIRST_COMPLETED")
+            except TimeoutError:
+                pass
+            for fut in [f for f in remaining if f.done()]:
+                remaining.discard(fut)
+                plan = by_key[fut.key]
+                if fut.status == "finished":
+                    done(plan, fut.result())
+                elif fut.status == "error":         # KilledWorker: it took RETRIES + 1 workers down
+                    exc = fut.exception()
+                    done(plan, failed_record(plan, f"{type(exc).__name__}: {exc}"))
+                else:
+                    done(plan, failed_record(plan, f"Dask: the task ended {fut.status}"))
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+

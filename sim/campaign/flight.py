@@ -1,0 +1,283 @@
+"""One campaign flight: the SITL's flight core (``autopilot.core.FlightCore``) in lockstep with
+the truth physics, in memory (no sockets), under the perturbations of its coordinates.
+
+The loop is the SITL's lockstep without the link: at each sample time t_k (the control rate,
+``rate_hz``) the physics gives what the flight stack would receive, the core steps once, and
+its outputs are applied to the physics until t_{k+1} (1 kHz RK4 substeps). With
+``delay_samples = d`` the outputs computed at t_k are applied from t_{k+d} instead (until then
+the start-up outputs: the hover trim of an airborne start), an extra pure delay on top of the
+ZOH. Feedback:
+
+- ``truth``: the true state at t_k, the thesis' 100 Hz ZOH "Measurements" block (§1.4), with
+  the true accelerations under the held input (what ``fl-dynext`` reads);
+- ``truth+noise``: that state plus thesis Table 4.1 white noise scaled by ``noise_scale``
+  (``sim.inprocess.noise.ThesisNoise``, §4.1);
+- ``estimator``: the SITL's sensors (``sim.sensors``: IMU every sample, the position source
+  at 50 Hz, both scaled by ``noise_scale``) through the flight stack's estimator. Unlike the
+  SITL the values are not rounded to MAVLink's float32.
+
+The truth airframe is the belief airframe perturbed by the flight's parameters
+(:func:`truth_airframe`); the flight core flies the nominal belief, so every perturbation is a
+model mismatch. Disturbances: a constant force (world NED) from ``force_from_s``, a constant
+torque (body FRD) from ``torque_from_s``, and a constant horizontal wind acting through the
+quadratic drag ``F = 1/2 rho CdA |w - v| (w - v)`` (rho = 1.225 kg/m^3; ``drag_area_m2`` CdA is
+an assumption, the thesis has no aerodynamic drag), held over each sample like the command.
+A campaign flight takes its scenario's reference only: every disturbance comes from the
+campaign's parameters, so a grid over them is explicit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections import deque
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from autopilot.core import FlightCore
+from autopilot.estimator import ImuSample, PositionSample
+from autopilot.references import build_reference
+from params import Airframe, ServoModel, load_airframe
+from params.campaign import PARAMETERS
+from sim.dynamics import f, integrate
+from sim.inprocess.fly import FLY_KEYS
+from sim.inprocess.harness import FlightLog, vehicle_state
+from sim.inprocess.metrics import flight_metrics
+from sim.inprocess.noise import TABLE_4_1, ThesisNoise
+from sim.model import initial_state, pack_input, pack_params
+from sim.sensors import NoiseSpec, Sensors
+from sim.trim import hover_trim
+
+AIR_DENSITY = 1.225          #: kg/m^3, ISA sea level
+PHYSICS_RATE_HZ = 1000.0     #: the physics' RK4 rate (as the SITL's default)
+POSITION_RATE_HZ = 50.0      #: the position source's rate with estimator feedback (as the SITL)
+
+
+class FlightPlan(NamedTuple):
+    """Everything one campaign flight depends on (picklable: what a worker receives)."""
+
+    id: str
+    airframe: str
+    scenario: str
+    law: str
+    feedback: str
+    rate_hz: float
+    duration_s: float
+    stable: tuple[float, float, float]     #: pos_err_max_m, att_err_max_deg, final_pos_err_m
+    params: dict                           #: every PARAMETERS value of the flight
+    coords: dict                           #: the flight's coordinates in the campaign
+    seed: int
+
+
+def default_parameters() -> dict[str, Any]:
+    return {name: spec.default for name, spec in PARAMETERS.items()}
+
+
+def _servo(s: ServoModel, wn_scale: float, zeta_scale: float) -> ServoModel:
+    """The servo with its complex pole pair moved to (wn * wn_scale, min(zeta * zeta_scale, 0.99))
+    and its real poles kept; the numerator is rescaled so the DC gain is unchanged. A servo with
+    real poles only has them all scaled by ``wn_scale`` (and refuses a damping change)."""
+    if wn_scale == 1.0 and zeta_scale == 1.0:
+        return s
+    poles = np.roots(s.denominator)
+    pair = [p for p in poles if p.imag > 0]
+    if not pair:
+        if zeta_scale != 1.0:
+            raise ValueError(f"servo {s.name!r} has no complex pole pair: servo_zeta_scale does not apply")
+        new = poles * wn_scale
+    else:
+        new = [p for p in poles if abs(p.imag) < 1e-12 * abs(p)]
+        for p in pair:
+            wn, zeta = abs(p) * wn_scale, min(-p.real / abs(p) * zeta_scale, 0.99)
+            new += [complex(-zeta * wn, wn * math.sqrt(1 - zeta * zeta)),
+                    complex(-zeta * wn, -wn * math.sqrt(1 - zeta * zeta))]
+    den = np.real(np.poly(new)) * s.denominator[0]
+    num = np.asarray(s.numerator) * (den[-1] / s.denominator[-1])
+    return ServoModel(s.name, tuple(float(v) for v in num), tuple(float(v) for v in den))
+
+
+def truth_airframe(af: Airframe, p: dict) -> Airframe:
+    """The nominal airframe perturbed by the parameters ``p`` (see ``params.campaign.PARAMETERS``):
+    mass, the diagonal inertia (absolute I_ii, then a scale; the off-diagonal terms scale too),
+    rotor positions (arm length), Kt, Kq, motor time constants, servo poles. Thesis §4.2
+    perturbs the diagonal of I_b (1.46) only; the rest is the Monte-Carlo's."""
+    inertia = np.array(af.inertia_kg_m2, dtype=float)
+    for i, key in enumerate(("ixx_kg_m2", "iyy_kg_m2", "izz_kg_m2")):
+        if p[key] is not None:
+            inertia[i, i] = p[key]
+    inertia = inertia * p["inertia_scale"]
+    motors = {n: dataclasses.replace(m, time_constant_s=m.time_constant_s * p["motor_tau_scale"])
+              for n, m in af.motors.items()}
+    servos = {n: _servo(s, p["servo_wn_scale"], p["servo_zeta_scale"]) for n, s in af.servos.items()}
+    rotors = []
+    for r in af.rotors:
+        tilt = None if r.tilt is None else dataclasses.replace(r.tilt, servo=servos[r.tilt.servo.name])
+        rotors.append(dataclasses.replace(
+            r, position_m=np.asarray(r.position_m) * p["arm_scale"],
+            thrust_coef_n_s2=r.thrust_coef_n_s2 * p["kt_scale"], drag_coef_n_m_s2=r.drag_coef_n_m_s2 * p["kq_scale"],
+            motor=motors[r.motor.name], tilt=tilt,
+            hover_speed_rad_s=None))
+    return dataclasses.replace(af, mass_kg=af.mass_kg * p["mass_scale"], inertia_kg_m2=inertia,
+                               rotors=tuple(rotors), motors=motors, servos=servos)
+
+
+def _wind_vector(p: dict) -> np.ndarray:
+    """The wind velocity (world NED, m/s): blowing *from* ``wind_from_deg`` (0 = from north)."""
+    a = math.radians(p["wind_from_deg"])
+    return -p["wind_speed_m_s"] * np.array([math.cos(a), math.sin(a), 0.0])
+
+
+class _Loop:
+    """The lockstep in memory: physics, what it measures, the core, the delayed outputs."""
+
+    def __init__(self, plan: FlightPlan, belief: Airframe):
+        p = plan.params
+        self.plan = plan
+        self.ref = build_reference(plan.scenario)
+        self.truth = pack_params(truth_airframe(belief, p))
+        self.core = FlightCore(belief, plan.law, plan.rate_hz, plan.scenario, feedback="estimator"
+                               if plan.feedback == "estimator" else "truth")
+        self.period_us = int(round(1e6 / plan.rate_hz))
+        self.sub = int(round(PHYSICS_RATE_HZ / plan.rate_hz))
+        if self.sub < 1 or abs(self.sub * plan.rate_hz - PHYSICS_RATE_HZ) > 1e-6:
+            raise ValueError(f"rate_hz {plan.rate_hz:g} must divide the physics rate {PHYSICS_RATE_HZ:g} Hz")
+        self.dt = 1.0 / PHYSICS_RATE_HZ
+        rng = np.random.default_rng(plan.seed)
+        scale = p["noise_scale"]
+        self.noise = None
+        self.sensors = None
+        if plan.feedback == "truth+noise":
+            self.noise = ThesisNoise(rng, {k: v * scale for k, v in TABLE_4_1.items()})
+        elif plan.feedback == "estimator":
+            spec = NoiseSpec()
+            spec = NoiseSpec(*[tuple(v * scale for v in x) if isinstance(x, tuple) else x * scale
+                               for x in dataclasses.astuple(spec)])
+            self.sensors = Sensors(spec, rng, belief.gravity_m_s2)
+            self.pos_every = int(round(plan.rate_hz / POSITION_RATE_HZ))
+            if self.pos_every < 1 or abs(self.pos_every * POSITION_RATE_HZ - plan.rate_hz) > 1e-6:
+                raise ValueError(f"rate_hz {plan.rate_hz:g} must be a whole multiple of the position source's "
+                                 f"{POSITION_RATE_HZ:g} Hz with estimator feedback")
+        self.force = np.array(p["force_n"], dtype=float)
+        self.torque = np.array(p["torque_n_m"], dtype=float)
+        self.wind = _wind_vector(p)
+        self.drag = 0.5 * AIR_DENSITY * p["drag_area_m2"]
+        self.delay = int(p["delay_samples"])
+        # the true accelerations cost a derivative per sample: only for a law that reads them
+        self.accelerations = self.sensors is not None or getattr(self.core.ctrl, "reads_accelerations", False)
+        self._start_state()
+
+    def _start_state(self) -> None:
+        """On the ground, or airborne at the truth's own hover trim (as ``python -m sim --airborne``)."""
+        from autopilot.rotation import rot_to_quat
+
+        q = rot_to_quat(self.ref.start_rotation)
+        p = self.truth
+        if self.ref.airborne:
+            trim = hover_trim(p)
+            self.x = trim.state(p, position=self.ref.start_position, quaternion=q)
+            first = (trim.throttle_pct, trim.tilt_rad, True)
+        else:
+            self.x = initial_state(p, position=self.ref.start_position, quaternion=q)
+            first = (np.zeros(p.n_rotors), np.zeros(p.n_tilts), False)
+        self.queue = deque([first] * self.delay)
+        self.u = pack_input(p, *first)
+
+    def _external(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        prm = self.plan.params
+        force = self.force if t >= prm["force_from_s"] else np.zeros(3)
+        if self.drag > 0.0 and prm["wind_speed_m_s"] > 0.0:
+            rel = self.wind - self.x[3:6]
+            force = force + self.drag * np.linalg.norm(rel) * rel
+        return force, (self.torque if t >= prm["torque_from_s"] else np.zeros(3))
+
+    def _sample(self, k: int, t: float):
+        """What the flight stack receives at sample k: (imu, position sample, truth)."""
+        xdot = f(t, self.x, self.u, self.truth) if self.accelerations else None
+        truth = vehicle_state(t, self.x, xdot)
+        if self.sensors is None:
+            return None, None, truth if self.noise is None else self.noise(truth)
+        pos = None
+        if k % self.pos_every == 0:
+            pn, vn = self.sensors.position(self.x)
+            pos = PositionSample(t, pn, vn)
+        reading, _ = self.sensors.measure(self.x, xdot)
+        return ImuSample(t, reading.accel, reading.gyro, reading.mag), pos, None
+
+    def run(self) -> FlightLog:
+        n = int(round(self.plan.duration_s * self.plan.rate_hz))
+        p = self.truth
+        rec = _Recorder(n, p, self.core)
+        for k in range(n):
+            t_us = k * self.period_us
+            t = t_us * 1e-6
+            imu, pos, fed = self._sample(k, t)
+            out = self.core.step(t_us, imu, pos, fed)
+            cmd = (out.throttle_pct, out.servo_cmd_rad, out.armed)
+            if self.delay:
+                self.queue.append(cmd)
+                cmd = self.queue.popleft()
+            force, torque = self._external(t)
+            self.u = pack_input(p, cmd[0], cmd[1], cmd[2], force, torque)
+            rec.row(k, t, self.x, cmd)
+            self.x, _ = integrate(self.x, self.u, self.dt, self.sub, p)
+            if not np.all(np.isfinite(self.x)):
+                rec.x[k + 1:] = np.nan
+                break
+        rec.x[n] = self.x
+        return rec.log(self.period_us * 1e-6)
+
+
+class _Recorder:
+    """The flight's rows, one per sample (= control tick), as a harness ``FlightLog``."""
+
+    def __init__(self, n: int, p, core: FlightCore):
+        self.p, self.core, self.n = p, core, n
+        self.x = np.full((n + 1, p.n_state), np.nan)
+        self.rows: list = []
+
+    def row(self, k: int, t: float, x: np.ndarray, cmd) -> None:
+        self.x[k] = x
+        self.rows.append((self.core.last_setpoint, self.core.last_allocation, cmd))
+
+    def log(self, dt: float) -> FlightLog:
+        n, p = self.n, self.p
+        sp_pos = np.full((n, 3), np.nan)
+        sp_rot = np.tile(np.eye(3), (n, 1, 1))
+        w_req, w_ach = np.zeros((n, 6)), np.zeros((n, 6))
+        thr, tilt = np.zeros((n, p.n_rotors)), np.zeros((n, p.n_tilts))
+        armed, sat = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+        last = None
+        for k, (sp, a, cmd) in enumerate(self.rows):
+            if sp is not None:
+                last = sp
+                sp_pos[k], sp_rot[k] = sp.position, sp.rotation
+            if a is not None:
+                w_req[k], w_ach[k], sat[k] = a.requested, a.wrench, a.saturated
+            thr[k], tilt[k], armed[k] = cmd
+        if len(self.rows) < n and last is not None:     # diverged: the rest keep the last setpoint
+            sp_pos[len(self.rows):], sp_rot[len(self.rows):] = last.position, last.rotation
+        t = np.arange(n) * dt
+        return FlightLog(params=p, dt=dt, t=np.arange(n + 1) * dt, x=self.x, t_ctrl=t, setpoint_position=sp_pos,
+                         setpoint_rotation=sp_rot, wrench_requested=w_req, wrench_allocated=w_ach,
+                         throttle_pct=thr, tilt_cmd_rad=tilt, armed=armed, saturated=sat)
+
+
+def fly_plan(plan: FlightPlan) -> tuple[dict, FlightLog]:
+    """Fly one campaign flight; returns (the ``tiltsitl fly --json`` figures, its log).
+
+    ``stable`` follows the campaign's criteria (the plan's ``stable``): finite states, the
+    position error below ``pos_err_max_m``, the attitude error below ``att_err_max_deg`` and the
+    last second's position error below ``final_pos_err_m``. A diverged flight (NaN states) is
+    not an error: it is a flight that is not stable, with infinite errors."""
+    belief = load_airframe(plan.airframe)
+    wall0 = time.perf_counter()
+    log = _Loop(plan, belief).run()
+    m = flight_metrics(log, time.perf_counter() - wall0)
+    finite = bool(np.all(np.isfinite(log.x)))
+    pos_max, att_max, final_max = plan.stable
+    m["stable"] = bool(finite and m["pos_err_max_m"] < pos_max and m["att_err_max_deg"] < att_max
+                       and m["final_pos_err_m"] < final_max)
+    m.update(scenario=plan.scenario, airframe=belief.name, controller=plan.law, seed=plan.seed)
+    return {k: m[k] for k in FLY_KEYS}, log

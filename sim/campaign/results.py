@@ -1,0 +1,241 @@
+"""A campaign's output directory: ``results.jsonl`` (one line per flight, as flights finish),
+``campaign.json`` (what the flights depend on: ``replay`` and ``--resume`` read it), the
+per-flight error traces (``traces/ID.npz``, for the envelope plots), ``summary.json`` and
+``summary.md``.
+
+``results.jsonl`` is only appended to, one whole line per write, flushed and fsynced: a stop at
+any moment (Ctrl-C, SIGTERM, a crash) leaves complete lines, plus at most one torn last line,
+which ``--resume`` drops (with the failed flights, which it flies again). The other files are
+written atomically (a temporary file renamed).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from params.files import atomic_write
+
+RESULTS = "results.jsonl"
+META = "campaign.json"
+SUMMARY_JSON = "summary.json"
+SUMMARY_MD = "summary.md"
+TRACES = "traces"
+#: figures that vary from run to run (wall-clock time): everything else of a line is reproducible
+WALL_KEYS = ("wall_s", "wall_time_s")
+
+
+class CampaignDirError(ValueError):
+    """An output directory that cannot be used as asked (the message says why and what to do)."""
+
+
+def read_results(path: Path) -> tuple[list[dict], int]:
+    """The complete lines of a results file, and how many lines were torn or unreadable."""
+    records, bad = [], 0
+    if not path.exists():
+        return records, bad
+    with open(path, encoding="utf-8") as fh:
+        for line in fh:
+            if not line.endswith("\n"):
+                bad += 1                      # torn by a stop mid-write
+                continue
+            try:
+                rec = json.loads(line)
+            except json.JSONDecodeError:
+                bad += 1
+                continue
+            if isinstance(rec, dict) and isinstance(rec.get("id"), str):
+                records.append(rec)
+            else:
+                bad += 1
+    return records, bad
+
+
+class ResultsDir:
+    """The output directory of one campaign run (see the module docstring)."""
+
+    def __init__(self, out: str | Path, meta: dict, resume: bool):
+        self.dir = Path(out)
+        if self.dir.exists() and not self.dir.is_dir():
+            raise CampaignDirError(f"--out {out}: exists and is not a directory")
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self.path = self.dir / RESULTS
+        old_meta = self._read_meta()
+        records, torn = read_results(self.path)
+        if (records or torn) and not resume:
+            raise CampaignDirError(f"{self.path} already holds {len(records)} flights: --resume continues "
+                                   "that campaign, or choose another --out")
+        if resume and old_meta is not None and old_meta.get("defining") != meta["defining"]:
+            raise CampaignDirError(f"{self.dir / META}: --resume of a different campaign (its spec, "
+                                   f"{old_meta.get('spec_file')}, flew other flights); choose another --out")
+        self.failed_before = [r for r in records if "error" in r]
+        keep = [r for r in records if "error" not in r]
+        self.records: dict[str, dict] = {}
+        for r in keep:
+            self.records.setdefault(r["id"], r)
+        self.dropped = torn + len(self.failed_before) + (len(keep) - len(self.records))
+        if self.dropped:                       # rewrite without the torn, failed or repeated lines
+            atomic_write(self.path, lambda fh: fh.writelines(_line(r) for r in self.records.values()))
+        atomic_write(self.dir / META, lambda fh: json.dump(meta, fh, indent=2))
+        (self.dir / TRACES).mkdir(exist_ok=True)
+        self._fh = open(self.path, "a", encoding="utf-8")
+
+    def _read_meta(self) -> dict | None:
+        try:
+            with open(self.dir / META, encoding="utf-8") as fh:
+                return json.load(fh)
+        except (OSError, json.JSONDecodeError):
+            return None
+
+    def done_ids(self) -> set[str]:
+        return set(self.records)
+
+    def add(self, record: dict, trace: dict | None) -> None:
+        """Append one flight's line (once per id) and write its trace."""
+        if record["id"] in self.records:
+            return
+        if trace is not None:
+            atomic_write(self.dir / TRACES / f"{record['id']}.npz", lambda fh: np.savez(fh, **trace), binary=True)
+        self._fh.write(_line(record))
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+        self.records[record["id"]] = record
+
+    def trace(self, fid: str) -> dict | None:
+        try:
+            with np.load(self.dir / TRACES / f"{fid}.npz") as z:
+                return {k: z[k] for k in z.files}
+        except (OSError, ValueError):
+            return None
+
+    def close(self) -> None:
+        self._fh.close()
+
+
+def _line(record: dict) -> str:
+    return json.dumps(record, allow_nan=False, separators=(", ", ": ")) + "\n"
+
+
+def load_meta(out: str | Path) -> dict:
+    path = Path(out) / META
+    try:
+        with open(path, encoding="utf-8") as fh:
+            return json.load(fh)
+    except FileNotFoundError:
+        raise CampaignDirError(f"{out}: not a campaign directory (no {META})") from None
+    except (OSError, json.JSONDecodeError) as exc:
+        raise CampaignDirError(f"{path}: unreadable: {exc}") from None
+
+
+def find_record(out: str | Path, fid: str) -> dict:
+    records, _ = read_results(Path(out) / RESULTS)
+    for r in records:
+        if r["id"] == fid:
+            return r
+    raise CampaignDirError(f"{Path(out) / RESULTS}: no flight with id {fid!r} ({len(records)} flights recorded)")
+
+
+# -- summary ------------------------------------------------------------------------------------
+
+def _worst(values) -> float | None:
+    vals = [v for v in values if v is not None]
+    return max(vals) if vals else None
+
+
+def groups(plans, records: dict[str, dict]) -> list[dict]:
+    """Per law x set x delay (in plan order): flights, stable count, worst errors."""
+    out: dict[tuple, dict] = {}
+    for plan in plans:
+        c = plan.coords
+        key = (c["law"], c["set"], c["delay_samples"])
+        g = out.setdefault(key, {"law": key[0], "set": key[1], "delay_samples": key[2], "n": 0, "done": 0,
+                                 "stable": 0, "failed": 0, "diverged": 0, "_pos": [], "_att": [], "_final": []})
+        g["n"] += 1
+        r = records.get(plan.id)
+        if r is None:
+            continue
+        g["done"] += 1
+        if "error" in r:
+            g["failed"] += 1
+            continue
+        g["stable"] += bool(r["stable"])
+        g["diverged"] += r["pos_err_max_m"] is None
+        g["_pos"].append(r["pos_err_max_m"])
+        g["_att"].append(r["att_err_max_deg"])
+        g["_final"].append(r["final_pos_err_m"])
+    result = []
+    for g in out.values():
+        pos, att, fin = g.pop("_pos"), g.pop("_att"), g.pop("_final")
+        g.update(pos_err_max_m=_worst(pos), att_err_max_deg=_worst(att), final_pos_err_max_m=_worst(fin),
+                 pos_err_median_m=_median(pos), att_err_median_deg=_median(att))
+        result.append(g)
+    return result
+
+
+def _median(values) -> float | None:
+    vals = [v if v is not None else float("inf") for v in values]
+    return float(np.median(vals)) if vals and np.isfinite(np.median(vals)) else None
+
+
+def summary(spec, plans, records: dict[str, dict], engine: str, workers: int, wall_s: float,
+            flown: int) -> dict:
+    """``summary.json``: the campaign's figures (see ``tiltsitl campaign run --help``)."""
+    ids = {p.id for p in plans}
+    mine = {k: v for k, v in records.items() if k in ids}
+    failed = [{"id": r["id"], **{k: r[k] for k in ("law", "set", "sample", "delay_samples") if k in r},
+               "error": r["error"]} for r in mine.values() if "error" in r]
+    return {"campaign": spec.name, "spec": spec.file, "section": spec.section, "flights": len(plans),
+            "done": len(mine), "complete": len(mine) == len(plans), "failed": failed,
+            "wall_s": wall_s, "flown": flown, "flights_per_s": flown / wall_s if wall_s > 0 else 0.0,
+            "engine": engine, "workers": workers,
+            "stable_criteria": {"pos_err_max_m": spec.stable.pos_err_max_m,
+                                "att_err_max_deg": spec.stable.att_err_max_deg,
+                                "final_pos_err_m": spec.stable.final_pos_err_m},
+            "groups": groups(plans, mine)}
+
+
+def _fmt(v, digits: int = 3) -> str:
+    return "diverged" if v is None else f"{v:.{digits}f}"
+
+
+def summary_markdown(spec, s: dict) -> str:
+    """``summary.md``: per law and set, stable count and worst errors beside the thesis' claim."""
+    c = s["stable_criteria"]
+    lines = [f"# Campaign `{s['campaign']}`" + (f" (thesis §{spec.section})" if spec.section else ""), ""]
+    if spec.description:
+        lines += [spec.description, ""]
+    lines += [f"{s['done']} of {s['flights']} flights done, {len(s['failed'])} failed; "
+              f"{s['flown']} flown in {s['wall_s']:.1f} s ({s['flights_per_s']:.2f} flights/s, "
+              f"engine {s['engine']}, {s['workers']} workers). Scenario `{spec.scenario}` on `{spec.airframe}`, "
+              f"feedback `{spec.feedback}` at {spec.rate_hz:g} Hz.", "",
+              f"*Stable*: finite states, position error < {c['pos_err_max_m']:g} m, attitude error < "
+              f"{c['att_err_max_deg']:g} deg, last second's position error < {c['final_pos_err_m']:g} m.", "",
+              "| law | set | delay | stable | worst pos. err. (m) | median (m) | worst att. err. (deg) "
+              "| median (deg) | worst final pos. err. (m) |",
+              "|---|---|---|---|---|---|---|---|---|"]
+    for g in s["groups"]:
+        lines.append(f"| {g['law']} | {g['set']} | {g['delay_samples']} | {g['stable']}/{g['n']}"
+                     f"{' (' + str(g['failed']) + ' failed)' if g['failed'] else ''} | {_fmt(g['pos_err_max_m'])} | "
+                     f"{_fmt(g['pos_err_median_m'])} | {_fmt(g['att_err_max_deg'], 2)} | "
+                     f"{_fmt(g['att_err_median_deg'], 2)} | {_fmt(g['final_pos_err_max_m'], 4)} |")
+    if spec.claims:
+        lines += ["", "## The thesis' claims", ""]
+        for law, claim in spec.claims.items():
+            mine = [g for g in s["groups"] if g["law"] == law]
+            measured = "; ".join(f"{g['set']}" + (f" delay {g['delay_samples']}" if len(spec.delay_samples) > 1
+                                                  or g['delay_samples'] else "")
+                                 + f": {g['stable']}/{g['n']} stable" for g in mine)
+            lines.append(f"- **{law}** — thesis: {claim} — measured: {measured}.")
+    if s["failed"]:
+        lines += ["", "## Failed flights", ""]
+        lines += [f"- `{f['id']}` ({f['law']}, {f.get('set')}, sample {f.get('sample')}): {f['error']}"
+                  for f in s["failed"]]
+    return "\n".join(lines) + "\n"
+
+
+def write_summary(out: Path, spec, s: dict) -> None:
+    atomic_write(out / SUMMARY_JSON, lambda fh: json.dump(s, fh, indent=2, allow_nan=False))
+    atomic_write(out / SUMMARY_MD, lambda fh: fh.write(summary_markdown(spec, s)))

@@ -1,0 +1,194 @@
+"""``tiltsitl campaign list | run | replay``: robustness campaigns (``sim.campaign``)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from params.campaign import builtin_campaigns, load_campaign
+
+
+def _count(spec) -> int:
+    from sim.campaign.plan import expand
+
+    return len(expand(spec, deep=False))
+
+
+def cmd_campaign_list(args: argparse.Namespace) -> int:
+    rows = []
+    for name in builtin_campaigns():
+        spec = load_campaign(name)
+        rows.append({"name": name, "flights": _count(spec), "section": spec.section, "laws": list(spec.laws),
+                     "scenario": spec.scenario, "description": spec.description})
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return 0
+    width = max(len(r["name"]) for r in rows)
+    for r in rows:
+        sec = f" (thesis §{r['section']})" if r["section"] else ""
+        print(f"{r['name']:<{width}}  {r['flights']:>5} flights  {r['description']}{sec}")
+    return 0
+
+
+def _delays(text: str) -> list[int]:
+    try:
+        return [int(v) for v in text.split(",") if v.strip() != ""]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--delay takes a comma-separated list of integers, got {text!r}") from None
+
+
+def _workers(args) -> int:
+    if args.workers is not None:
+        if args.workers < 1:
+            raise ValueError(f"--workers must be at least 1, got {args.workers}")
+        return args.workers
+    return 1 if args.engine == "serial" else (os.cpu_count() or 1)
+
+
+def cmd_campaign_run(args: argparse.Namespace) -> int:
+    from autopilot.mavlink.shell import StopSignal
+    from sim.campaign.plan import defining_part, expand
+    from sim.campaign.runner import run_campaign
+
+    spec = load_campaign(args.campaign)
+    if args.address is not None and args.engine != "dask":
+        raise ValueError("--address is for --engine dask")
+    workers = _workers(args)
+    plans = expand(spec, n=args.n, delays=args.delay, seed=args.seed)
+    out = Path(args.out) if args.out else Path("campaigns") / spec.name
+    meta = {"campaign": spec.name, "spec_file": spec.file, "defining": defining_part(spec, plans[0].duration_s),
+            "overrides": {"n": args.n, "delay": args.delay, "seed": args.seed}, "flights": len(plans)}
+    stop = StopSignal()
+    try:
+        res = run_campaign(spec, plans, meta, out, args.engine, workers, args.address, args.resume, stop=stop,
+                           progress=not args.quiet, plots=not args.no_plots)
+    finally:
+        stop.ignore_further()
+    s = res.summary
+    if args.json:
+        print(json.dumps(s, indent=2))
+    else:
+        _print_summary(s, res.out)
+    if res.interrupted:
+        print(f"tiltsitl: campaign interrupted: {s['done']} of {s['flights']} flights in {res.out / 'results.jsonl'}; "
+              f"`tiltsitl campaign run {args.campaign} --out {res.out} --resume` continues it", file=sys.stderr)
+        return stop.exit_code or 1
+    return 0
+
+
+def _print_summary(s: dict, out: Path) -> None:
+    print(f"campaign {s['campaign']}: {s['done']}/{s['flights']} flights ({len(s['failed'])} failed), "
+          f"{s['flown']} flown in {s['wall_s']:.1f} s = {s['flights_per_s']:.2f} flights/s "
+          f"({s['engine']}, {s['workers']} workers)")
+    for g in s["groups"]:
+        pos = "diverged" if g["pos_err_max_m"] is None else f"{g['pos_err_max_m']:.3f} m"
+        att = "diverged" if g["att_err_max_deg"] is None else f"{g['att_err_max_deg']:.2f} deg"
+        print(f"  {g['law']:<15} {g['set']:<28} delay {g['delay_samples']}: {g['stable']:>3}/{g['n']:<3} stable, "
+              f"worst {pos}, {att}")
+    print(f"wrote {out / 'results.jsonl'}, {out / 'summary.json'}, {out / 'summary.md'} and the plots")
+
+
+def cmd_campaign_replay(args: argparse.Namespace) -> int:
+    from sim.campaign.engines import fly_one
+    from sim.campaign.flight import fly_plan
+    from sim.campaign.plan import plan_from_record
+    from sim.campaign.results import WALL_KEYS, find_record, load_meta
+
+    for opt, suffix in (("rrd", ".rrd"), ("plot", ".png")):
+        v = getattr(args, opt)
+        if v is not None and not v.endswith(suffix):
+            raise ValueError(f"--{opt} must be a {suffix} file, got {v!r}")
+    meta = load_meta(args.dir)
+    line = find_record(args.dir, args.id)
+    plan = plan_from_record(meta["defining"], line)
+    again, _ = fly_one(plan)
+    diff = {k: (line.get(k), again.get(k)) for k in set(line) | set(again)
+            if k not in WALL_KEYS and line.get(k) != again.get(k)}
+    print(f"flight {plan.id}: {plan.law} on {plan.scenario}, set {plan.coords['set']}, sample "
+          f"{plan.coords['sample']}, delay {plan.coords['delay_samples']}, seed {plan.seed}")
+    if diff:
+        for k, (a, b) in sorted(diff.items()):
+            print(f"  {k}: recorded {a!r}, replayed {b!r}")
+        print("replay DIFFERS from results.jsonl")
+    else:
+        n = len([k for k in line if k not in WALL_KEYS])
+        print(f"replay equals its line in results.jsonl exactly ({n} values; wall times aside)")
+    if args.plot or args.rrd:
+        _, log = fly_plan(plan)
+        if args.plot:
+            from sim.inprocess.plot import plot_flight
+
+            plot_flight(log, args.plot, f"{plan.law} on {plan.scenario}: {plan.coords['set']}, sample "
+                                        f"{plan.coords['sample']}, delay {plan.coords['delay_samples']}")
+            print(f"wrote {args.plot}")
+        if args.rrd:
+            _write_rrd(log, args.rrd)
+    return 1 if diff else 0
+
+
+def _write_rrd(log, rrd: str) -> None:
+    """The flight as a Rerun recording, written by the ground station's replay (``tiltgcs
+    replay``, run as its own process: only ``gcs`` imports rerun)."""
+    from sim.inprocess.flightlog import write_flight_log
+
+    with tempfile.TemporaryDirectory() as tmp:
+        npz = os.path.join(tmp, "flight.npz")
+        write_flight_log(log, npz)
+        done = subprocess.run([sys.executable, "-m", "gcs", "replay", npz, "-o", rrd], capture_output=True, text=True)
+    if done.returncode != 0:
+        raise ValueError(f"tiltgcs replay failed: {done.stderr.strip() or done.stdout.strip()}")
+    print(f"wrote {rrd} (open it with `rerun {rrd}`)")
+
+
+def register(sub) -> None:
+    """``tiltsitl campaign`` and its actions."""
+    from sim.campaign.engines import ENGINES
+
+    p = sub.add_parser("campaign", help="robustness campaigns: many flights, in parallel, summarised",
+                       description="Robustness campaigns (thesis chapter 4 and Monte-Carlo): every law of a "
+                                   "campaign flown at every point of its perturbation dimensions, in-process "
+                                   "with the SITL's flight core, serially, on a process pool or on a Dask "
+                                   "cluster. See docs/campaigns.md.")
+    c_sub = p.add_subparsers(dest="campaign_command", metavar="ACTION", required=True)
+    p_list = c_sub.add_parser("list", help="the built-in campaigns and their flight counts",
+                              description="List the built-in campaigns (params/campaigns/*.toml) with their "
+                                          "flight counts.")
+    p_list.add_argument("--json", action="store_true", help="machine-readable output")
+    p_list.set_defaults(func=cmd_campaign_list)
+    p_run = c_sub.add_parser(
+        "run", help="run a campaign", description="Run a campaign (a built-in's NAME or a SPEC.toml) into --out: "
+        "results.jsonl (one line per flight as it finishes), summary.json, summary.md and PNG plots. "
+        "Ctrl-C leaves a valid results.jsonl that --resume continues. Exit 0 when every flight was flown "
+        "(stable or not), 130 after Ctrl-C, 2 for a bad spec or option.")
+    p_run.add_argument("campaign", metavar="NAME|SPEC.toml", help="built-in: " + ", ".join(builtin_campaigns()))
+    p_run.add_argument("--engine", choices=ENGINES, default="local",
+                       help="serial (this process), local (a process pool; default) or dask (the tiltsitl[dask] "
+                            "extra: --address, or a local cluster started and stopped here)")
+    p_run.add_argument("--workers", type=int, help="worker processes (default: the CPU count; serial: 1)")
+    p_run.add_argument("--address", metavar="tcp://HOST:PORT", help="with --engine dask: a running scheduler")
+    p_run.add_argument("--out", metavar="DIR", help="output directory (default: campaigns/NAME)")
+    p_run.add_argument("--resume", action="store_true",
+                       help="continue the campaign in --out: skip the flights it holds, fly the rest (and the "
+                            "failed ones again)")
+    p_run.add_argument("--seed", type=int, help="root seed (default: the spec's)")
+    p_run.add_argument("--n", type=int, help="the number of random draws or seed replicates (default: the spec's)")
+    p_run.add_argument("--delay", type=_delays, metavar="LIST",
+                       help="extra control delays in samples, e.g. 0,1,2 (default: the spec's)")
+    p_run.add_argument("--json", action="store_true", help="print summary.json")
+    p_run.add_argument("--quiet", action="store_true", help="no progress bar or lines")
+    p_run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p_run.set_defaults(func=cmd_campaign_run)
+    p_rep = c_sub.add_parser("replay", help="fly one flight of a campaign again and compare",
+                             description="Re-fly flight ID of the campaign in DIR from its recorded coordinates "
+                                         "and seed; print whether its figures equal its line in results.jsonl "
+                                         "(exit 0) or not (exit 1); optionally write its figure or recording.")
+    p_rep.add_argument("dir", metavar="DIR", help="the campaign's output directory")
+    p_rep.add_argument("id", metavar="ID", help="the flight's id (results.jsonl)")
+    p_rep.add_argument("--rrd", metavar="FILE.rrd", help="write the flight as a Rerun recording")
+    p_rep.add_argument("--plot", metavar="FILE.png", help="write the thesis-style flight figure")
+    p_rep.set_defaults(func=cmd_campaign_replay)
