@@ -158,10 +158,11 @@ def pack_params(airframe: Airframe, gyroscopic: bool | None = None,
 
 
 def pack_input(p: PlantParams, throttle_pct, tilt_cmd_rad=(), armed: bool = True,
-               force_ned=(0.0, 0.0, 0.0), torque_frd=(0.0, 0.0, 0.0)) -> np.ndarray:
-    """Build the input vector ``u`` (layout in the module docstring)."""
+               force_ned=(0.0, 0.0, 0.0), torque_frd=(0.0, 0.0, 0.0), out: np.ndarray | None = None) -> np.ndarray:
+    """Build the input vector ``u`` (layout in the module docstring); into ``out`` (every entry
+    written) when given, a loop's own buffer."""
     n_r, n_t = p.n_rotors, p.n_tilts
-    u = np.zeros(p.n_input)
+    u = np.zeros(p.n_input) if out is None else out
     u[:n_r] = throttle_pct
     u[n_r:n_r + n_t] = tilt_cmd_rad
     u[n_r + n_t] = 1.0 if armed else 0.0

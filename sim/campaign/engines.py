@@ -8,9 +8,13 @@ flight's own failure): the campaign goes on. A worker process that dies (killed,
 takes its flight with it; that flight is flown again, at most :data:`RETRIES` more times, then
 recorded as failed:
 
-- ``local``: a ``ProcessPoolExecutor`` (spawn) with at most ``workers`` flights submitted at a
-  time, so a broken pool's pending futures are exactly the flights that were running; the pool
-  is rebuilt and they are resubmitted (design.md §8: a dead worker breaks the whole pool);
+- ``local``: a ``ProcessPoolExecutor`` with at most ``workers`` flights submitted at a time, so
+  a broken pool's pending futures are exactly the flights that were running; the pool is
+  rebuilt and they are resubmitted (design.md §8: a dead worker breaks the whole pool). On
+  Linux the workers are forked from this process after :func:`warm_up` (the kernels loaded,
+  the scenario's reference table built, the heap frozen out of the collector): they start at
+  once with everything a flight needs (spawned, each would import and build it all again,
+  about 3 s of each worker's time here); elsewhere they are spawned;
 - ``dask``: the scheduler reschedules a dead worker's tasks by itself; a task that killed
   ``distributed.scheduler.allowed-failures`` workers (set to :data:`RETRIES` on a local
   cluster; the scheduler's own setting for ``--address``) comes back as ``KilledWorker``.
@@ -24,6 +28,7 @@ from __future__ import annotations
 import math
 import os
 import signal
+import sys
 import time
 import traceback
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -99,47 +104,83 @@ def one_thread_each() -> None:
 
 def _worker_init() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)        # Ctrl-C is for the campaign's own process
-    from sim.campaign.flight import default_parameters    # noqa: F401  (imports and compiled kernels)
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)                                # a forked worker inherits the parent's BLAS
 
 
-def run_serial(plans: list[FlightPlan], done: Done, stop) -> None:
+def warm_up(plans: list[FlightPlan]) -> None:
+    """Load every compiled kernel and build each scenario's reference table in this process by
+    flying one sample of each law (what forked workers then inherit), and freeze the heap
+    (a forked worker's collector then leaves the inherited objects, and their pages, alone)."""
+    import gc
+
+    seen = set()
+    for plan in plans:
+        key = (plan.law, plan.scenario, plan.rate_hz, plan.feedback)
+        if key not in seen:
+            seen.add(key)
+            fly_plan(plan._replace(duration_s=1.0 / plan.rate_hz))
+    gc.collect()
+    gc.freeze()
+
+
+def run_serial(plans: list[FlightPlan], done: Done, stop) -> int:
+    """In this process; returns 0 (no retries: nothing can die under it)."""
     for plan in plans:
         if stop.is_set():
-            return
+            break
         done(plan, fly_one(plan))
+    return 0
 
 
-def run_local(plans: list[FlightPlan], done: Done, stop, workers: int) -> None:
-    """A process pool of ``workers``; a broken pool is rebuilt and its flights resubmitted."""
+def run_local(plans: list[FlightPlan], done: Done, stop, workers: int) -> int:
+    """A process pool of ``workers``; a broken pool is rebuilt and its flights resubmitted.
+    Returns how many flights were flown again after a worker died."""
     import multiprocessing
 
     one_thread_each()
     todo = list(reversed(plans))
     attempts: dict[str, int] = {}
-    ctx = multiprocessing.get_context("spawn")
+    fork = sys.platform.startswith("linux")
+    if fork:
+        warm_up(plans)
+    ctx = multiprocessing.get_context("fork" if fork else "spawn")
     while todo and not stop.is_set():
         pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init)
         running: dict = {}
         broken = False
         try:
             while (todo or running) and not broken:
-                while todo and len(running) < workers and not stop.is_set():
-                    plan = todo.pop()
-                    running[pool.submit(fly_one, plan)] = plan
+                _fill(pool, running, todo, workers, stop)
                 if not running:
                     break
                 finished, _ = wait(running, timeout=0.25, return_when=FIRST_COMPLETED)
+                results = []
                 for fut in finished:
                     plan = running.pop(fut)
                     try:
-                        done(plan, fut.result())
+                        results.append((plan, fut.result()))
                     except BrokenProcessPool:
                         broken = True
                         _retry(plan, attempts, todo, done)
+                if not broken:
+                    _fill(pool, running, todo, workers, stop)     # the workers go on while we record
+                for plan, result in results:
+                    done(plan, result)
             for fut, plan in running.items():           # the pool broke: these were running
                 _retry(plan, attempts, todo, done)
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
+    return sum(n for n in attempts.values())
+
+
+def _fill(pool, running: dict, todo: list, workers: int, stop) -> None:
+    """Keep exactly ``workers`` flights submitted (so a broken pool's pending futures are the
+    flights that were running)."""
+    while todo and len(running) < workers and not stop.is_set():
+        plan = todo.pop()
+        running[pool.submit(fly_one, plan)] = plan
 
 
 def _retry(plan: FlightPlan, attempts: dict, todo: list, done: Done) -> None:
@@ -153,7 +194,8 @@ def _retry(plan: FlightPlan, attempts: dict, todo: list, done: Done) -> None:
 
 def run_dask(plans: list[FlightPlan], done: Done, stop, workers: int, address: str | None) -> None:
     """On the cluster at ``address`` (``tcp://host:port``), or on a local cluster of ``workers``
-    single-threaded worker processes started (about a second) and stopped here."""
+    single-threaded worker processes started (about a second) and stopped here. Returns None:
+    the scheduler reschedules a dead worker's tasks without saying so."""
     try:
         import dask
         from distributed import Client, LocalCluster
@@ -184,7 +226,7 @@ def run_dask(plans: list[FlightPlan], done: Done, stop, workers: int, address: s
         while remaining:
             if stop.is_set():
                 client.cancel(list(remaining))      # not recorded: --resume flies them again
-                return
+                return None
             try:
                 dwait(list(remaining), timeout=0.25, return_when="FIRST_COMPLETED")
             except TimeoutError:

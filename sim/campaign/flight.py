@@ -53,6 +53,7 @@ from sim.trim import hover_trim
 AIR_DENSITY = 1.225          #: kg/m^3, ISA sea level
 PHYSICS_RATE_HZ = 1000.0     #: the physics' RK4 rate (as the SITL's default)
 POSITION_RATE_HZ = 50.0      #: the position source's rate with estimator feedback (as the SITL)
+DIVERGENCE_CHECK = 25        #: samples between two checks that the state is still finite
 
 
 class FlightPlan(NamedTuple):
@@ -209,6 +210,7 @@ class _Loop:
         n = int(round(self.plan.duration_s * self.plan.rate_hz))
         p = self.truth
         rec = _Recorder(n, p, self.core)
+        u = self.u
         for k in range(n):
             t_us = k * self.period_us
             t = t_us * 1e-6
@@ -219,13 +221,13 @@ class _Loop:
                 self.queue.append(cmd)
                 cmd = self.queue.popleft()
             force, torque = self._external(t)
-            self.u = pack_input(p, cmd[0], cmd[1], cmd[2], force, torque)
+            self.u = u = pack_input(p, cmd[0], cmd[1], cmd[2], force, torque, out=u)
             rec.row(k, t, self.x, cmd)
-            self.x, _ = integrate(self.x, self.u, self.dt, self.sub, p)
-            if not np.all(np.isfinite(self.x)):
-                rec.x[k + 1:] = np.nan
-                break
-        rec.x[n] = self.x
+            self.x, _ = integrate(self.x, u, self.dt, self.sub, p)
+            if k % DIVERGENCE_CHECK == 0 and not math.isfinite(float(self.x.sum())):
+                break                           # diverged: the rows left stay NaN
+        else:
+            rec.x[n] = self.x
         return rec.log(self.period_us * 1e-6)
 
 

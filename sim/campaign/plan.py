@@ -49,8 +49,8 @@ def _digest(obj: Any) -> str:
 def _check_names(spec: CampaignSpec, deep: bool = True) -> float:
     """Laws, scenario and airframe exist (and, ``deep``, fit together: each law's flight core
     is built once); returns the flight duration."""
-    from autopilot.control import CONTROLLERS
-    from autopilot.core import FlightCore
+    from autopilot.allocation import Allocator
+    from autopilot.control import CONTROLLERS, make_controller
     from autopilot.references import REFERENCES, build_reference
 
     if spec.scenario not in REFERENCES:
@@ -64,10 +64,14 @@ def _check_names(spec: CampaignSpec, deep: bool = True) -> float:
             raise spec.error(f"laws[{i}]", f"unknown law {law!r}; known: {', '.join(CONTROLLERS)}")
         if not deep:
             continue
+        ref = build_reference(spec.scenario)
         try:
-            FlightCore(belief, law, spec.rate_hz, spec.scenario, "truth")
+            ctrl = make_controller(law, belief, Allocator(belief), **ref.options_for(law))
         except ValueError as exc:
-            raise spec.error(f"laws[{i}]", f"{law!r} cannot fly {spec.scenario!r} on {belief.name!r}: {exc}") from None
+            raise spec.error(f"laws[{i}]", f"{law!r} cannot fly {belief.name!r}: {exc}") from None
+        if getattr(ctrl, "needs_airborne_start", False) and not ref.airborne:
+            raise spec.error(f"laws[{i}]", f"{law!r} needs an airborne start and {spec.scenario!r} starts on "
+                                           "the ground")
     duration = build_reference(spec.scenario).duration
     if spec.duration_s is not None:
         if spec.duration_s > duration + 1e-9:
@@ -76,7 +80,8 @@ def _check_names(spec: CampaignSpec, deep: bool = True) -> float:
         duration = spec.duration_s
     n = duration * spec.rate_hz
     if abs(n - round(n)) > 1e-6:
-        raise spec.error("duration_s", f"{duration:g} s is not a whole number of control periods (1/{spec.rate_hz:g} s)")
+        raise spec.error("duration_s", f"{duration:g} s is not a whole number of control periods "
+                                       f"(1/{spec.rate_hz:g} s)")
     return duration
 
 

@@ -97,8 +97,12 @@ class ResultsDir:
         """Append one flight's line (once per id) and write its trace."""
         if record["id"] in self.records:
             return
-        if trace is not None:
-            atomic_write(self.dir / TRACES / f"{record['id']}.npz", lambda fh: np.savez(fh, **trace), binary=True)
+        if trace is not None:                  # renamed into place, not fsynced: a plot's input
+            final = self.dir / TRACES / f"{record['id']}.npz"
+            tmp = final.with_name(f".{final.name}.tmp")
+            with open(tmp, "wb") as fh:
+                np.savez(fh, **trace)
+            os.replace(tmp, final)
         self._fh.write(_line(record))
         self._fh.flush()
         os.fsync(self._fh.fileno())
@@ -181,7 +185,7 @@ def _median(values) -> float | None:
 
 
 def summary(spec, plans, records: dict[str, dict], engine: str, workers: int, wall_s: float,
-            flown: int) -> dict:
+            flown: int, retried: int | None = None) -> dict:
     """``summary.json``: the campaign's figures (see ``tiltsitl campaign run --help``)."""
     ids = {p.id for p in plans}
     mine = {k: v for k, v in records.items() if k in ids}
@@ -190,7 +194,7 @@ def summary(spec, plans, records: dict[str, dict], engine: str, workers: int, wa
     return {"campaign": spec.name, "spec": spec.file, "section": spec.section, "flights": len(plans),
             "done": len(mine), "complete": len(mine) == len(plans), "failed": failed,
             "wall_s": wall_s, "flown": flown, "flights_per_s": flown / wall_s if wall_s > 0 else 0.0,
-            "engine": engine, "workers": workers,
+            "engine": engine, "workers": workers, "retried": retried,
             "stable_criteria": {"pos_err_max_m": spec.stable.pos_err_max_m,
                                 "att_err_max_deg": spec.stable.att_err_max_deg,
                                 "final_pos_err_m": spec.stable.final_pos_err_m},

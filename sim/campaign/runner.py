@@ -92,18 +92,19 @@ def run_campaign(spec, plans: list[FlightPlan], meta: dict, out: str | Path, eng
         bar.update("error" in record)
 
     wall0 = time.monotonic()
+    retried = None
     try:
         if engine == "serial":
-            engines.run_serial(todo, done, stop)
+            retried = engines.run_serial(todo, done, stop)
         elif engine == "local":
-            engines.run_local(todo, done, stop, workers)
+            retried = engines.run_local(todo, done, stop, workers)
         else:
-            engines.run_dask(todo, done, stop, workers, address)
+            retried = engines.run_dask(todo, done, stop, workers, address)
     finally:
         wall = time.monotonic() - wall0
         bar.close()
         rd.close()
-        s = summary(spec, plans, rd.records, engine, workers, wall, flown)
+        s = summary(spec, plans, rd.records, engine, workers, wall, flown, retried)
         write_summary(rd.dir, spec, s)
         if own_stop:
             stop.restore()
