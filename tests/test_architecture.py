@@ -68,6 +68,25 @@ def test_physics_uses_only_rotation_maths_and_the_mavlink_contract():
         assert not tooling, f"{rel} imports the in-process tooling {tooling}"
 
 
+def test_dask_is_an_extra_imported_only_by_the_campaign_engines_when_used():
+    """``tiltsitl[dask]`` is optional: only ``sim/campaign/engines.py`` imports dask or distributed,
+    and only inside the function that runs that engine (nothing fails to import without it)."""
+    for pkg in ("autopilot", "sim", "gcs", "params"):
+        for path in sources(pkg):
+            rel = path.relative_to(ROOT).as_posix()
+            tree = ast.parse(path.read_text(), filename=str(path))
+            names = imports_of(path)
+            uses = {n for n in names if n.split(".")[0] in {"dask", "distributed"}}
+            if rel != "sim/campaign/engines.py":
+                assert not uses, f"{rel} imports {uses}"
+                continue
+            top = set()
+            for node in tree.body:
+                if isinstance(node, (ast.Import, ast.ImportFrom)):
+                    top |= {a.name for a in node.names} | ({node.module} if isinstance(node, ast.ImportFrom) else set())
+            assert not {n for n in top if n and n.split(".")[0] in {"dask", "distributed"}}, top
+
+
 def test_only_the_mavlink_homes_import_pymavlink():
     for pkg in ("autopilot", "sim", "gcs", "params", "bench"):
         for path in sources(pkg):
@@ -106,6 +125,8 @@ ONCE = {
     "parse_endpoint": "autopilot/mavlink/endpoints.py", "ActuatorMap": "autopilot/mavlink/hil.py",
     "mode_name": "autopilot/mavlink/px4.py", "free_udp_port": "autopilot/mavlink/shell.py",
     "free_port": "autopilot/mavlink/shell.py",
+    "TomlTable": "params/tables.py", "load_inertia_sets": "params/campaign.py",
+    "truth_airframe": "sim/campaign/flight.py", "fly_plan": "sim/campaign/flight.py",
 }
 
 

@@ -10,7 +10,7 @@ import pytest
 
 from params import load_airframe
 from params.campaign import CampaignSpecError, builtin_campaigns, load_campaign, load_inertia_sets
-from sim.campaign.flight import FlightPlan, _Loop, default_parameters, fly_plan, truth_airframe
+from sim.campaign.flight import FlightPlan, Lockstep, default_parameters, fly_plan, truth_airframe
 from sim.campaign.plan import expand, plan_from_record, defining_part
 from sim.cli.main import main as tiltsitl
 
@@ -183,7 +183,7 @@ def _plan(scenario, law, duration, feedback="truth", **params):
 
 
 def test_the_wind_blows_from_its_direction_through_the_drag_area(tiltarm):
-    loop = _Loop(_plan("hover", "geometric", 1.0, wind_speed_m_s=5.0, wind_from_deg=90.0), tiltarm)
+    loop = Lockstep(_plan("hover", "geometric", 1.0, wind_speed_m_s=5.0, wind_from_deg=90.0), tiltarm)
     loop.x[3:6] = 0.0
     force, torque = loop._external(0.0)
     np.testing.assert_allclose(force, [0.0, -0.5 * 1.225 * 0.04 * 25.0, 0.0], atol=1e-12)   # from east: west
@@ -210,14 +210,17 @@ def test_a_nominal_campaign_flight_is_the_tiltsitl_fly_flight():
                 assert got[k] == ref[k], k
 
 
-def test_thesis_4_3_geometric_steady_error_is_force_over_kx_and_fl_integrates_it_away():
-    """Thesis §4.3: a constant world force F on the hover; the geometric law (3.16) settles where
-    its position term balances it, |e_p| = |F| / k_x (k_x = 12, Table 3.1); the FL law's integral
-    action (2.45) brings the error to zero."""
-    force = (1.0, 1.0, 0.0)
-    geo, _ = fly_plan(_plan("disturbance", "geometric", 60.0, force_n=force, force_from_s=30.0))
+def test_thesis_4_3_geometric_steady_errors_from_first_principles_and_fl_integrates_them_away():
+    """Thesis §4.3: a constant world force F, then a constant body torque tau on the hover. The
+    geometric law (3.16)-(3.17) settles where its terms balance them: k_x |e_p| = |F| and
+    k_R |e_R| = |tau| with e_R = vee(R_d^T R - R^T R_d) / 2, |e_R| = sin(angle): the position error
+    sqrt(2)/12 m and the attitude error asin(0.1/0.4) = 14.48 deg (k_x = 12, k_R = 0.4, Table 3.1).
+    The FL law's integral action (2.45) brings the position error to zero."""
+    geo, _ = fly_plan(_plan("disturbance", "geometric", 35.0, force_n=(1.0, 1.0, 0.0), force_from_s=10.0,
+                            torque_n_m=(0.0, 0.1, 0.0), torque_from_s=20.0))
     assert geo["final_pos_err_m"] == pytest.approx(math.sqrt(2.0) / 12.0, rel=2e-3)
-    fl, _ = fly_plan(_plan("disturbance", "fl", 60.0, force_n=force, force_from_s=30.0))
+    assert geo["final_att_err_deg"] == pytest.approx(math.degrees(math.asin(0.1 / 0.4)), rel=2e-3)
+    fl, _ = fly_plan(_plan("disturbance", "fl", 60.0, force_n=(1.0, 1.0, 0.0), force_from_s=30.0))
     assert fl["final_pos_err_m"] < 2e-3
     assert fl["pos_err_max_m"] > 0.02                   # the force did push it
 

@@ -130,7 +130,7 @@ def _wind_vector(p: dict) -> np.ndarray:
     return -p["wind_speed_m_s"] * np.array([math.cos(a), math.sin(a), 0.0])
 
 
-class _Loop:
+class Lockstep:
     """The lockstep in memory: physics, what it measures, the core, the delayed outputs."""
 
     def __init__(self, plan: FlightPlan, belief: Airframe):
@@ -275,7 +275,7 @@ def fly_plan(plan: FlightPlan) -> tuple[dict, FlightLog]:
     not an error: it is a flight that is not stable, with infinite errors."""
     belief = load_airframe(plan.airframe)
     wall0 = time.perf_counter()
-    log = _Loop(plan, belief).run()
+    log = Lockstep(plan, belief).run()
     m = flight_metrics(log, time.perf_counter() - wall0)
     finite = bool(np.all(np.isfinite(log.x)))
     pos_max, att_max, final_max = plan.stable

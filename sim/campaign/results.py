@@ -156,7 +156,8 @@ def groups(plans, records: dict[str, dict]) -> list[dict]:
         c = plan.coords
         key = (c["law"], c["set"], c["delay_samples"])
         g = out.setdefault(key, {"law": key[0], "set": key[1], "delay_samples": key[2], "n": 0, "done": 0,
-                                 "stable": 0, "failed": 0, "diverged": 0, "_pos": [], "_att": [], "_final": []})
+                                 "stable": 0, "failed": 0, "diverged": 0, "_pos": [], "_att": [], "_final": [],
+                                 "_final_att": []})
         g["n"] += 1
         r = records.get(plan.id)
         if r is None:
@@ -170,11 +171,12 @@ def groups(plans, records: dict[str, dict]) -> list[dict]:
         g["_pos"].append(r["pos_err_max_m"])
         g["_att"].append(r["att_err_max_deg"])
         g["_final"].append(r["final_pos_err_m"])
+        g["_final_att"].append(r["final_att_err_deg"])
     result = []
     for g in out.values():
-        pos, att, fin = g.pop("_pos"), g.pop("_att"), g.pop("_final")
+        pos, att, fin, fin_att = g.pop("_pos"), g.pop("_att"), g.pop("_final"), g.pop("_final_att")
         g.update(pos_err_max_m=_worst(pos), att_err_max_deg=_worst(att), final_pos_err_max_m=_worst(fin),
-                 pos_err_median_m=_median(pos), att_err_median_deg=_median(att))
+                 final_att_err_max_deg=_worst(fin_att), pos_err_median_m=_median(pos), att_err_median_deg=_median(att))
         result.append(g)
     return result
 
@@ -218,13 +220,14 @@ def summary_markdown(spec, s: dict) -> str:
               f"*Stable*: finite states, position error < {c['pos_err_max_m']:g} m, attitude error < "
               f"{c['att_err_max_deg']:g} deg, last second's position error < {c['final_pos_err_m']:g} m.", "",
               "| law | set | delay | stable | worst pos. err. (m) | median (m) | worst att. err. (deg) "
-              "| median (deg) | worst final pos. err. (m) |",
-              "|---|---|---|---|---|---|---|---|---|"]
+              "| median (deg) | worst final pos. err. (m) | worst final att. err. (deg) |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
     for g in s["groups"]:
         lines.append(f"| {g['law']} | {g['set']} | {g['delay_samples']} | {g['stable']}/{g['n']}"
                      f"{' (' + str(g['failed']) + ' failed)' if g['failed'] else ''} | {_fmt(g['pos_err_max_m'])} | "
                      f"{_fmt(g['pos_err_median_m'])} | {_fmt(g['att_err_max_deg'], 2)} | "
-                     f"{_fmt(g['att_err_median_deg'], 2)} | {_fmt(g['final_pos_err_max_m'], 4)} |")
+                     f"{_fmt(g['att_err_median_deg'], 2)} | {_fmt(g['final_pos_err_max_m'], 4)} | "
+                     f"{_fmt(g['final_att_err_max_deg'], 2)} |")
     if spec.claims:
         lines += ["", "## The thesis' claims", ""]
         for law, claim in spec.claims.items():
