@@ -237,3 +237,33 @@ def test_an_extra_delay_shifts_the_commands_by_its_samples(tiltarm):
     np.testing.assert_array_equal(log3.throttle_pct[:3], np.tile(trim, (3, 1)))
     np.testing.assert_array_equal(log3.throttle_pct[3], log0.throttle_pct[0])   # the same first sample
     assert not np.array_equal(log0.throttle_pct[0], trim)
+
+
+def test_estimator_feedback_flies_on_the_sitls_sensors(tiltarm):
+    """``feedback = "estimator"``: the flight core's estimator on the SITL's IMU (every sample)
+    and position source (50 Hz); the tilted hover is held within the SITL's own bounds."""
+    p = default_parameters()
+    plan = FlightPlan("e", "tiltarm", "hover-attitude", "geometric", "estimator", 250.0, 6.0, (2.0, 90.0, 0.5),
+                      p, {}, 5)
+    m, log = fly_plan(plan)
+    assert m["stable"] and m["pos_err_max_m"] < 0.05 and m["att_err_max_deg"] < 5.0
+    assert len(log.t_ctrl) == 1475 and log.t_ctrl[0] == pytest.approx(0.1)   # after its 0.1 s of initialisation
+    quiet, _ = fly_plan(plan._replace(params={**p, "noise_scale": 0.0}))
+    assert quiet["pos_err_rms_m"] < m["pos_err_rms_m"]          # the noise is there, and scaled
+
+
+def test_a_flight_that_raises_is_recorded_failed_and_the_campaign_goes_on(tmp_path):
+    from sim.campaign.runner import run_campaign
+
+    spec = load_campaign("disturbance")
+    plans = expand(spec, deep=False)[:3]
+    plans = [p._replace(duration_s=0.5) for p in plans]
+    bad = plans[1]._replace(params={**plans[1].params, "servo_zeta_scale": float("nan")})
+    meta = {"defining": {"x": 1}}
+    res = run_campaign(spec, [plans[0], bad, plans[2]], meta, tmp_path / "o", "serial", progress=False, plots=False)
+    s = res.summary
+    assert s["done"] == 3 and len(s["failed"]) == 1 and s["failed"][0]["id"] == bad.id
+    assert "ValueError" in s["failed"][0]["error"] or "LinAlgError" in s["failed"][0]["error"]
+    lines = [json.loads(x) for x in (tmp_path / "o" / "results.jsonl").read_text().splitlines()]
+    assert [("error" in r) for r in lines] == [False, True, False]
+    assert "pos_err_max_m" not in lines[1] and lines[2]["stable"] in (True, False)

@@ -237,7 +237,7 @@ def dask_cluster():
                 break
             except OSError:
                 assert time.monotonic() < t_end, "the scheduler did not come up"
-        yield address
+        yield address, procs[1:]
     finally:
         for p in procs:
             if p.poll() is None:
@@ -250,11 +250,25 @@ def dask_cluster():
                 p.wait()
 
 
-def test_dask_cluster_gives_the_serial_lines(spec, serial, dask_cluster, tmp_path):
-    _, short, _ = spec
+def test_dask_cluster_gives_the_serial_lines_and_survives_a_dead_worker(spec, serial, dask_cluster, tmp_path):
+    _, short, longer = spec
+    address, workers = dask_cluster
     out = tmp_path / "dask"
-    rc, stdout, err = _finish(_cli("run", str(short), "--engine", "dask", "--address", dask_cluster,
+    rc, stdout, err = _finish(_cli("run", str(short), "--engine", "dask", "--address", address,
                                    "--out", str(out), "--json", "--no-plots"))
     assert rc == 0, err
     assert json.loads(stdout)["engine"] == "dask"
     assert _content(out) == _content(serial["short"])
+    # one `dask worker` (its nanny and its worker process) killed mid-campaign: the scheduler
+    # gives its flight to the other worker; nothing lost, nothing twice
+    out = tmp_path / "dask-killed"
+    proc = _cli("run", str(longer), "--engine", "dask", "--address", address, "--out", str(out), "--json",
+                "--no-plots")
+    try:
+        _wait_lines(proc, out, 2)
+        os.killpg(workers[0].pid, signal.SIGKILL)
+    finally:
+        rc, stdout, err = _finish(proc)
+    assert rc == 0, err
+    assert json.loads(stdout)["failed"] == []
+    assert _content(out) == _content(serial["longer"])

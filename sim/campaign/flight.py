@@ -244,15 +244,18 @@ class _Recorder:
         self.rows.append((self.core.last_setpoint, self.core.last_allocation, cmd))
 
     def log(self, dt: float) -> FlightLog:
+        """The rows from the first control tick on (with the estimator, the core holds the trim
+        during its 0.1 s of initialisation: there is no setpoint to measure errors against)."""
         n, p = self.n, self.p
         sp_pos = np.full((n, 3), np.nan)
         sp_rot = np.tile(np.eye(3), (n, 1, 1))
         w_req, w_ach = np.zeros((n, 6)), np.zeros((n, 6))
         thr, tilt = np.zeros((n, p.n_rotors)), np.zeros((n, p.n_tilts))
         armed, sat = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
-        last = None
+        last = first = None
         for k, (sp, a, cmd) in enumerate(self.rows):
             if sp is not None:
+                first = k if first is None else first
                 last = sp
                 sp_pos[k], sp_rot[k] = sp.position, sp.rotation
             if a is not None:
@@ -260,10 +263,11 @@ class _Recorder:
             thr[k], tilt[k], armed[k] = cmd
         if len(self.rows) < n and last is not None:     # diverged: the rest keep the last setpoint
             sp_pos[len(self.rows):], sp_rot[len(self.rows):] = last.position, last.rotation
-        t = np.arange(n) * dt
-        return FlightLog(params=p, dt=dt, t=np.arange(n + 1) * dt, x=self.x, t_ctrl=t, setpoint_position=sp_pos,
-                         setpoint_rotation=sp_rot, wrench_requested=w_req, wrench_allocated=w_ach,
-                         throttle_pct=thr, tilt_cmd_rad=tilt, armed=armed, saturated=sat)
+        k0 = first or 0
+        t = np.arange(n + 1) * dt
+        return FlightLog(params=p, dt=dt, t=t[k0:], x=self.x[k0:], t_ctrl=t[k0:n], setpoint_position=sp_pos[k0:],
+                         setpoint_rotation=sp_rot[k0:], wrench_requested=w_req[k0:], wrench_allocated=w_ach[k0:],
+                         throttle_pct=thr[k0:], tilt_cmd_rad=tilt[k0:], armed=armed[k0:], saturated=sat[k0:])
 
 
 def fly_plan(plan: FlightPlan) -> tuple[dict, FlightLog]:
