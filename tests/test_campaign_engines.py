@@ -89,7 +89,7 @@ def spec(tmp_path_factory):
     short = d / "tiny.toml"
     short.write_text(SPEC.format(duration=2.0, n=6))
     longer = d / "longer.toml"
-    longer.write_text(SPEC.format(duration=8.0, n=12))
+    longer.write_text(SPEC.format(duration=6.0, n=12))
     return d, short, longer
 
 
@@ -107,6 +107,7 @@ def serial(spec):
 
 
 def test_serial_writes_every_flight_with_its_figures(serial):
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler   # the in-process run put it back
     recs = _lines(serial["short"])
     assert len(recs) == 12
     for r in recs:
@@ -118,28 +119,18 @@ def test_serial_writes_every_flight_with_its_figures(serial):
     assert [(g["law"], g["n"], g["stable"]) for g in summary["groups"]] == [("fl", 6, 6), ("geometric", 6, 6)]
 
 
-def test_local_pool_gives_the_serial_lines(spec, serial, tmp_path):
-    _, short, _ = spec
-    out = tmp_path / "local"
-    rc, stdout, err = _finish(_cli("run", str(short), "--engine", "local", "--workers", "2", "--out", str(out),
-                                   "--json"))
-    assert rc == 0, err
-    assert json.loads(stdout)["workers"] == 2
-    assert _content(out) == _content(serial["short"])
-    assert (out / "envelope.png").stat().st_size > 10_000 and (out / "success.png").exists()
-
-
 def _local_workers(pid: int) -> list[int]:
     """The pool's worker processes: the campaign's children (forked: their command line is the
     campaign's own), without multiprocessing's resource tracker."""
     return [p for p, ppid, cmd in processes() if ppid == pid and "resource_tracker" not in cmd]
 
 
-def test_a_killed_local_worker_loses_and_duplicates_nothing(spec, serial, tmp_path):
+def test_local_pool_gives_the_serial_lines_and_survives_a_killed_worker(spec, serial, tmp_path):
+    """Two workers; one killed (SIGKILL) mid-campaign: its flight is flown again, every line is
+    the serial run's, none twice."""
     _, _, longer = spec
     out = tmp_path / "killed"
-    proc = _cli("run", str(longer), "--engine", "local", "--workers", "2", "--out", str(out), "--json",
-                "--no-plots")
+    proc = _cli("run", str(longer), "--engine", "local", "--workers", "2", "--out", str(out), "--json")
     try:
         _wait_lines(proc, out, 2)
         workers = _local_workers(proc.pid)
@@ -149,8 +140,9 @@ def test_a_killed_local_worker_loses_and_duplicates_nothing(spec, serial, tmp_pa
         rc, stdout, err = _finish(proc)
     assert rc == 0, err
     s = json.loads(stdout)
-    assert s["failed"] == [] and s["retried"] >= 1
+    assert s["failed"] == [] and s["retried"] >= 1 and s["workers"] == 2 and s["engine"] == "local"
     assert _content(out) == _content(serial["longer"])
+    assert (out / "envelope.png").stat().st_size > 10_000 and (out / "success.png").exists()
 
 
 def test_ctrl_c_leaves_valid_results_and_resume_completes_them(spec, serial, tmp_path):
@@ -251,14 +243,8 @@ def dask_cluster():
 
 
 def test_dask_cluster_gives_the_serial_lines_and_survives_a_dead_worker(spec, serial, dask_cluster, tmp_path):
-    _, short, longer = spec
+    _, _, longer = spec
     address, workers = dask_cluster
-    out = tmp_path / "dask"
-    rc, stdout, err = _finish(_cli("run", str(short), "--engine", "dask", "--address", address,
-                                   "--out", str(out), "--json", "--no-plots"))
-    assert rc == 0, err
-    assert json.loads(stdout)["engine"] == "dask"
-    assert _content(out) == _content(serial["short"])
     # one `dask worker` (its nanny and its worker process) killed mid-campaign: the scheduler
     # gives its flight to the other worker; nothing lost, nothing twice
     out = tmp_path / "dask-killed"
@@ -270,5 +256,6 @@ def test_dask_cluster_gives_the_serial_lines_and_survives_a_dead_worker(spec, se
     finally:
         rc, stdout, err = _finish(proc)
     assert rc == 0, err
-    assert json.loads(stdout)["failed"] == []
+    s = json.loads(stdout)
+    assert s["failed"] == [] and s["engine"] == "dask"
     assert _content(out) == _content(serial["longer"])

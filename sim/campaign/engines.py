@@ -120,7 +120,10 @@ def warm_up(plans: list[FlightPlan]) -> None:
         key = (plan.law, plan.scenario, plan.rate_hz, plan.feedback)
         if key not in seen:
             seen.add(key)
-            fly_plan(plan._replace(duration_s=1.0 / plan.rate_hz))
+            try:
+                fly_plan(plan._replace(duration_s=1.0 / plan.rate_hz))
+            except Exception:       # noqa: BLE001  the flight itself will be recorded with its error
+                pass
     gc.collect()
     gc.freeze()
 
@@ -215,7 +218,8 @@ def run_dask(plans: list[FlightPlan], done: Done, stop, workers: int, address: s
                 cluster.close()
             raise EngineError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
     try:
-        client.run(_worker_init)
+        if cluster is not None:
+            client.run(_worker_init)         # our own workers; a user's cluster keeps its settings
         by_key = {}
         futures = []
         for plan in plans:

@@ -39,6 +39,7 @@ import numpy as np
 from autopilot.core import FlightCore
 from autopilot.estimator import ImuSample, PositionSample
 from autopilot.references import build_reference
+from autopilot.rotation import rot_to_quat
 from params import Airframe, ServoModel, load_airframe
 from params.campaign import PARAMETERS
 from sim.dynamics import f, integrate
@@ -171,8 +172,6 @@ class Lockstep:
 
     def _start_state(self) -> None:
         """On the ground, or airborne at the truth's own hover trim (as ``python -m sim --airborne``)."""
-        from autopilot.rotation import rot_to_quat
-
         q = rot_to_quat(self.ref.start_rotation)
         p = self.truth
         if self.ref.airborne:

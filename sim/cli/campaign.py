@@ -68,7 +68,7 @@ def cmd_campaign_run(args: argparse.Namespace) -> int:
         res = run_campaign(spec, plans, meta, out, args.engine, workers, args.address, args.resume, stop=stop,
                            progress=not args.quiet, plots=not args.no_plots)
     finally:
-        stop.ignore_further()
+        stop.restore()
     s = res.summary
     if args.json:
         print(json.dumps(s, indent=2))
