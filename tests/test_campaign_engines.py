@@ -97,7 +97,7 @@ def spec(tmp_path_factory):
 def serial(spec):
     """The reference lines: the serial engine, in this (the test's) process."""
     d, short, longer = spec
-    outs = {}
+    outs = {"sigint_before": signal.getsignal(signal.SIGINT)}
     for name, path in (("short", short), ("longer", longer)):
         out = d / f"serial-{name}"
         assert tiltsitl(["campaign", "run", str(path), "--engine", "serial", "--out", str(out), "--quiet",
@@ -107,7 +107,7 @@ def serial(spec):
 
 
 def test_serial_writes_every_flight_with_its_figures(serial):
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler   # the in-process run put it back
+    assert signal.getsignal(signal.SIGINT) is serial["sigint_before"]     # the in-process runs put it back
     recs = _lines(serial["short"])
     assert len(recs) == 12
     for r in recs:

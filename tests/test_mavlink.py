@@ -120,6 +120,7 @@ def test_atomic_savez_is_complete_or_absent(tmp_path):
 
 
 def test_stop_signal_sets_a_flag_and_raises_nothing():
+    before = signal.getsignal(signal.SIGINT)       # the default, or SIG_IGN under a shell's `&`
     stop = StopSignal()
     try:
         assert not stop.is_set() and stop.exit_code == 0
@@ -132,7 +133,7 @@ def test_stop_signal_sets_a_flag_and_raises_nothing():
         assert stop.exit_code == 130
     finally:
         stop.restore()
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert signal.getsignal(signal.SIGINT) is before
 
 
 def test_readiness_tokens(capsys):
