@@ -50,7 +50,9 @@ def _as_float_fields(obj, names) -> None:
     for n in names:
         v = getattr(obj, n)
         if v is not None:
-            object.__setattr__(obj, n, _f64(v))
+            w = _f64(v)
+            if w is not v:
+                object.__setattr__(obj, n, w)
 
 
 @dataclass(frozen=True, eq=False)

@@ -54,6 +54,8 @@ from sim.trim import hover_trim
 AIR_DENSITY = 1.225          #: kg/m^3, ISA sea level
 PHYSICS_RATE_HZ = 1000.0     #: the physics' RK4 rate (as the SITL's default)
 POSITION_RATE_HZ = 50.0      #: the position source's rate with estimator feedback (as the SITL)
+_ZERO3 = np.zeros(3)
+_ZERO3.flags.writeable = False
 DIVERGENCE_CHECK = 25        #: samples between two checks that the state is still finite
 
 
@@ -185,17 +187,18 @@ class Lockstep:
         self.u = pack_input(p, *first)
 
     def _external(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """The force (world NED) and torque (body FRD) on the truth over the sample from t."""
         prm = self.plan.params
-        force = self.force if t >= prm["force_from_s"] else np.zeros(3)
+        force = self.force if t >= prm["force_from_s"] else _ZERO3
         if self.drag > 0.0 and prm["wind_speed_m_s"] > 0.0:
             rel = self.wind - self.x[3:6]
-            force = force + self.drag * np.linalg.norm(rel) * rel
-        return force, (self.torque if t >= prm["torque_from_s"] else np.zeros(3))
+            force = force + self.drag * math.sqrt(rel @ rel) * rel
+        return force, (self.torque if t >= prm["torque_from_s"] else _ZERO3)
 
     def _sample(self, k: int, t: float):
         """What the flight stack receives at sample k: (imu, position sample, truth)."""
         xdot = f(t, self.x, self.u, self.truth) if self.accelerations else None
-        truth = vehicle_state(t, self.x, xdot)
+        truth = vehicle_state(t, self.x, xdot, copy=False)      # integrate never writes into x
         if self.sensors is None:
             return None, None, truth if self.noise is None else self.noise(truth)
         pos = None

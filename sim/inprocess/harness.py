@@ -67,14 +67,15 @@ class FlightLog:
         return np.rint((self.t_ctrl - self.t[0]) / self.dt).astype(int)
 
 
-def vehicle_state(t: float, x: np.ndarray, xdot: np.ndarray | None = None) -> VehicleState:
+def vehicle_state(t: float, x: np.ndarray, xdot: np.ndarray | None = None, copy: bool = True) -> VehicleState:
     """The true state as the flight stack's message (copies: the message is immutable); with
     ``xdot`` also the true linear and angular accelerations (what an accelerometer and a
-    differentiated gyro would give, noise-free)."""
-    return VehicleState(t=t, position=x[0:3].copy(), velocity=x[3:6].copy(),
-                        quaternion=x[6:10].copy(), angular_velocity=x[10:13].copy(),
-                        acceleration=None if xdot is None else xdot[3:6].copy(),
-                        angular_acceleration=None if xdot is None else xdot[10:13].copy())
+    differentiated gyro would give, noise-free). ``copy=False`` gives views of ``x`` instead,
+    for a loop that never writes into a state array (the integrator returns new ones)."""
+    c = (lambda a: a.copy()) if copy else (lambda a: a)
+    return VehicleState(t=t, position=c(x[0:3]), velocity=c(x[3:6]), quaternion=c(x[6:10]),
+                        angular_velocity=c(x[10:13]), acceleration=None if xdot is None else c(xdot[3:6]),
+                        angular_acceleration=None if xdot is None else c(xdot[10:13]))
 
 
 def fly(truth: PlantParams, controller: WrenchController, allocator: Allocator,
