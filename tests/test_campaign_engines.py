@@ -175,8 +175,11 @@ def test_a_campaign_directory_is_not_overwritten_without_resume(serial, capsys):
 def test_replay_reproduces_a_line_exactly(serial, tmp_path, capsys):
     line = _lines(serial["short"])[7]
     png = tmp_path / "flight.png"
-    assert tiltsitl(["campaign", "replay", str(serial["short"]), line["id"], "--plot", str(png)]) == 0
+    rrd = tmp_path / "flight.rrd"
+    assert tiltsitl(["campaign", "replay", str(serial["short"]), line["id"], "--plot", str(png),
+                     "--rrd", str(rrd)]) == 0
     assert "equals its line in results.jsonl exactly" in capsys.readouterr().out and png.stat().st_size > 10_000
+    assert rrd.read_bytes()[:4] == b"RRF2" and rrd.stat().st_size > 10_000       # written by `tiltgcs replay`
     assert tiltsitl(["campaign", "replay", str(serial["short"]), "0123456789abcdef"]) == 2
     assert "no flight with id" in capsys.readouterr().err
 
