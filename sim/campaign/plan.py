@@ -59,12 +59,12 @@ def _check_names(spec: CampaignSpec, deep: bool = True) -> float:
         belief = load_airframe(spec.airframe)
     except (ValueError, OSError) as exc:
         raise spec.error("airframe", f"{exc} (built-ins: {', '.join(list_airframes())})") from None
+    ref = build_reference(spec.scenario)
     for i, law in enumerate(spec.laws):
         if law not in CONTROLLERS:
             raise spec.error(f"laws[{i}]", f"unknown law {law!r}; known: {', '.join(CONTROLLERS)}")
         if not deep:
             continue
-        ref = build_reference(spec.scenario)
         try:
             ctrl = make_controller(law, belief, Allocator(belief), **ref.options_for(law))
         except ValueError as exc:
@@ -72,7 +72,7 @@ def _check_names(spec: CampaignSpec, deep: bool = True) -> float:
         if getattr(ctrl, "needs_airborne_start", False) and not ref.airborne:
             raise spec.error(f"laws[{i}]", f"{law!r} needs an airborne start and {spec.scenario!r} starts on "
                                            "the ground")
-    duration = build_reference(spec.scenario).duration
+    duration = ref.duration
     if spec.duration_s is not None:
         if spec.duration_s > duration + 1e-9:
             raise spec.error("duration_s", f"{spec.duration_s:g} s is longer than the scenario "
@@ -115,10 +115,9 @@ def _axes(spec: CampaignSpec, n_samples: int | None):
     return axes
 
 
-def _seeds(spec: CampaignSpec, root: int, n_samples: int | None):
+def _seeds(spec: CampaignSpec, root: int, axes) -> list:
     """Per sample index: (the flight's seed, the sample's random parameter values)."""
-    sizes = [len(a) for a in _axes(spec, n_samples) if a and a[0][1] is not None]
-    count = max([s for s in sizes] + [1])
+    count = max([len(a) for a in axes if a and a[0][1] is not None] + [1])
     children = np.random.SeedSequence(root).spawn(count)
     out = []
     draws = [d for d in spec.dimensions if d.kind in DISTRIBUTIONS]
@@ -153,7 +152,7 @@ def expand(spec: CampaignSpec, n: int | None = None, delays=None, seed: int | No
         raise spec.error("feedback", "noise_scale is set but 'truth' feedback has no noise "
                                      "(use 'truth+noise' or 'estimator')")
     axes = _axes(spec, n)
-    seeds = _seeds(spec, root, n)
+    seeds = _seeds(spec, root, axes)
     base = default_parameters()
     base.update(spec.fixed)
     defining = defining_part(spec, duration)
