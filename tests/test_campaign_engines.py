@@ -208,9 +208,11 @@ def test_replay_says_when_a_line_differs(serial, tmp_path, capsys):
 def dask_cluster():
     """A real scheduler and two single-threaded workers, on 127.0.0.1, reaped afterwards."""
     pytest.importorskip("distributed")
-    from autopilot.mavlink.shell import free_udp_port
+    import socket
 
-    port = free_udp_port()              # a free port number (TCP and UDP spaces coincide on loopback)
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:      # a free *TCP* port
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
     dask = str(Path(sys.executable).with_name("dask"))
     procs = [subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)]
@@ -230,6 +232,7 @@ def dask_cluster():
                     client.wait_for_workers(2, timeout=GUARD_S)
                 break
             except OSError:
+                assert procs[0].poll() is None, "the dask scheduler exited (its port taken?)"
                 assert time.monotonic() < t_end, "the scheduler did not come up"
         yield address, procs[1:]
     finally:
