@@ -48,6 +48,10 @@ def test_skewed_json_every_delta_destabilizes(tmp_path):
         ev = np.linalg.eigvals(loop.a_of(d))
         assert ev.real.max() >= 0.0                          # re-verified here, from the JSON alone
         assert m["eig_at_delta"][0] >= 0.0
+    # Table 2's model 6: certified and destabilizing sizes within 5 %; the paper's Table 3
+    # reports 6.14 (its lower-bound algorithm's delta)
+    m6 = doc["models"][5]
+    assert m6["k_unstable"] <= 1.05 * m6["k_stable"] and 4.5 < m6["k_unstable"] < 6.5
     ks = [m["k_unstable"] for m in doc["models"]]
     assert ks[0] < ks[3] < ks[4] < ks[5]                     # fixing parameters buys tolerance
     assert "verified" in r.stdout

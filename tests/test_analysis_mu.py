@@ -10,8 +10,8 @@ from threadpoolctl import threadpool_limits
 
 from autopilot.analysis.lft import LftBuilder, rank_factor
 from autopilot.analysis.mu import Block, MuProblem, certificate_holds, mu_lower, mu_upper, real_blocks, skewed_upper
-from autopilot.analysis.robustness import (PAPER_MODELS, default_frequencies, destabilize, eigen_sensitivity,
-                                           plain_grid, skewed_model, spectral_abscissa, vertex_scan)
+from autopilot.analysis.robustness import (default_frequencies, destabilize, eigen_sensitivity,
+                                           spectral_abscissa, vertex_scan)
 from autopilot.analysis.uncertain import PARAMS, TABLE1, UncertainTandem, b1_hat, b1_matrix
 from params import load_airframe
 from test_allocation import PAPER_B1
@@ -205,19 +205,6 @@ def test_destabilizing_delta_is_verified(tandem):
     assert des.k <= 5.3 + 1e-9
     # and the same box shrunk by 5 % has no destabilizing vertex
     assert vertex_scan(loop, var, 0.95 * des.k)[0] < 0.0
-
-
-def test_skewed_model6(tandem):
-    """Table 2's model 6: certified and destabilizing sizes bracket each other within 5 %, the
-    delta verified; the paper's Table 3 reports 6.14 (its lower-bound algorithm's delta)."""
-    loop = tandem.loop()
-    freqs = default_frequencies(8)
-    plain = plain_grid(loop, freqs)
-    r = skewed_model(loop, 6, PAPER_MODELS[6], freqs, plain, np.random.default_rng(0))
-    assert r.destabilizing is not None
-    assert r.k_stable <= r.k_unstable <= 1.05 * r.k_stable
-    assert spectral_abscissa(loop.a_of(r.destabilizing.delta))[0] >= 0.0
-    assert 4.5 < r.k_unstable < 6.5
 
 
 def test_paper_table3_deltas_destabilize_first_order(tandem):

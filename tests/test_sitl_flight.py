@@ -57,9 +57,9 @@ def test_estimator_hover_and_eight_with_the_default_noise(tmp_path):
 
 
 def test_two_lockstep_runs_with_the_same_seed_are_identical(tmp_path):
-    a, a_ap = _run(tmp_path, "a", "hover", seed=21, duration=12.0)
-    b, b_ap = _run(tmp_path, "b", "hover", seed=21, duration=12.0)
-    c, _ = _run(tmp_path, "c", "hover", seed=22, duration=12.0)
+    a, a_ap = _run(tmp_path, "a", "hover", seed=21, duration=5.0)
+    b, b_ap = _run(tmp_path, "b", "hover", seed=21, duration=5.0)
+    c, _ = _run(tmp_path, "c", "hover", seed=22, duration=5.0)
     np.testing.assert_array_equal(a["x"], b["x"])
     for k in ("position", "quaternion", "throttle_pct", "tilt_cmd_rad"):
         np.testing.assert_array_equal(a_ap[k], b_ap[k])

@@ -544,7 +544,9 @@ def mu_lower(m, blocks, rng: np.random.Generator, upper: float | None = None, n_
         if r_hi - r_lo <= 1e-6 * r_hi:
             break
         mid = 0.5 * (r_lo + r_hi)
-        smin, y = _min_sigma(m, blocks, offsets, radii(mid), [y_hi] + starts[1:3])
+        # warm-started from the last singular Delta; real structures (whose minima are many and
+        # cheap to search, the analytic gradient) also from two of the random starts
+        smin, y = _min_sigma(m, blocks, offsets, radii(mid), [y_hi] + (starts[1:3] if real else []))
         if smin <= tol * scale:
             r_hi, y_hi = mid, y
         else:

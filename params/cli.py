@@ -1,0 +1,127 @@
+"""What both command lines (``tiltsitl``, ``tiltgcs``) share: a parser whose usage errors are one
+line, the argument types that check numbers, ports and names at parse time, and the output-path
+check that runs **before** any work (depends on nothing else of the project).
+
+Conventions (docs/cli.md): a bad argument exits 2 with one line
+``PROG: error: argument --x: ... (see `PROG --help`)``; ``--json`` prints JSON to stdout and
+``--json-out FILE`` writes it to a file; ``-o/--output FILE`` names a command's main output file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+from pathlib import Path
+from typing import Callable, Sequence
+
+
+class OutputPathError(ValueError):
+    """An output file that cannot be written (found before the work that would fill it)."""
+
+
+class Parser(argparse.ArgumentParser):
+    """An ``ArgumentParser`` whose usage errors are one line on stderr (exit 2); its
+    sub-parsers are of the same class."""
+
+    def error(self, message: str):          # noqa: D401 - argparse's hook
+        self.exit(2, f"{self.prog}: error: {message} (see `{self.prog} --help`)\n")
+
+
+def check_output(path: str | os.PathLike, what: str = "output", suffixes: Sequence[str] = ()) -> Path:
+    """``path`` as a Path if a file can be written there: its directory exists and is writable,
+    the path is not a directory, an existing file is writable and the suffix is one of
+    ``suffixes`` (when given). :class:`OutputPathError` names what is wrong otherwise. Nothing is
+    created."""
+    p = Path(path)
+    text = str(path)
+    if not text:
+        raise OutputPathError(f"{what}: empty file name")
+    if suffixes and p.suffix.lower() not in suffixes:
+        raise OutputPathError(f"{what} {text}: must end in {' or '.join(suffixes)}")
+    if p.is_dir():
+        raise OutputPathError(f"{what} {text}: is a directory")
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.exists():
+        raise OutputPathError(f"{what} {text}: directory {parent} does not exist")
+    if not parent.is_dir():
+        raise OutputPathError(f"{what} {text}: {parent} is not a directory")
+    if p.exists() and not os.access(p, os.W_OK):
+        raise OutputPathError(f"{what} {text}: file is not writable")
+    if not p.exists() and not os.access(parent, os.W_OK | os.X_OK):
+        raise OutputPathError(f"{what} {text}: directory {parent} is not writable")
+    return p
+
+
+def output_file(*suffixes: str) -> Callable[[str], str]:
+    """Argument type: a writable output file (:func:`check_output`), ``-`` for stdout allowed
+    when no suffix is required."""
+    def parse(text: str) -> str:
+        if text == "-" and not suffixes:
+            return text
+        try:
+            check_output(text, "file", suffixes)
+        except OutputPathError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+        return text
+    parse.__name__ = "output file"
+    return parse
+
+
+def input_file(text: str) -> str:
+    """Argument type: an existing, readable regular file."""
+    p = Path(text)
+    if not p.exists():
+        raise argparse.ArgumentTypeError(f"no such file: {text}")
+    if p.is_dir():
+        raise argparse.ArgumentTypeError(f"{text} is a directory")
+    if not os.access(p, os.R_OK):
+        raise argparse.ArgumentTypeError(f"{text} is not readable")
+    return text
+
+
+def number(lo: float = -math.inf, hi: float = math.inf, *, lo_open: bool = False,
+           integer: bool = False) -> Callable[[str], float]:
+    """Argument type: a finite number in [lo, hi] (``(lo, hi]`` with ``lo_open``); a whole one
+    with ``integer``."""
+    def parse(text: str):
+        try:
+            v = int(text) if integer else float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"not a{' whole' if integer else ''} number: {text!r}") from None
+        if not math.isfinite(v):
+            raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
+        lo_ok = v > lo if lo_open else v >= lo
+        if not (lo_ok and v <= hi):
+            if lo_open and hi == math.inf and lo == 0:
+                raise argparse.ArgumentTypeError(f"must be positive, got {text}")
+            left = "(" if lo_open else "["
+            raise argparse.ArgumentTypeError(f"must be in {left}{lo:g}, {hi:g}], got {text}")
+        return v
+    parse.__name__ = "whole number" if integer else "number"
+    return parse
+
+
+positive = number(0.0, lo_open=True)
+port = number(1, 65535, integer=True)
+
+
+def choice(names: Sequence[str], what: str) -> Callable[[str], str]:
+    """Argument type: one of ``names`` (the message lists them); unlike ``choices=`` it keeps
+    the help line short."""
+    names = list(names)
+
+    def parse(text: str) -> str:
+        if text not in names:
+            raise argparse.ArgumentTypeError(f"unknown {what} {text!r} (one of: {', '.join(names)})")
+        return text
+    parse.__name__ = what
+    return parse
+
+
+def warn_deprecated(prog: str, old: str, new: str) -> None:
+    """One stderr line for an option kept as a deprecated alias for one release."""
+    print(f"{prog}: warning: {old} is deprecated and will be removed in the next release; use {new}",
+          file=sys.stderr)
