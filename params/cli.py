@@ -106,6 +106,7 @@ def number(lo: float = -math.inf, hi: float = math.inf, *, lo_open: bool = False
 
 positive = number(0.0, lo_open=True)
 port = number(1, 65535, integer=True)
+seed = number(0, 2**63 - 1, integer=True)        #: a numpy SeedSequence entropy
 
 
 def choice(names: Sequence[str], what: str) -> Callable[[str], str]:
@@ -125,3 +126,54 @@ def warn_deprecated(prog: str, old: str, new: str) -> None:
     """One stderr line for an option kept as a deprecated alias for one release."""
     print(f"{prog}: warning: {old} is deprecated and will be removed in the next release; use {new}",
           file=sys.stderr)
+
+
+# -- the JSON convention ------------------------------------------------------------------------
+
+def add_json(p: argparse.ArgumentParser, what: str, legacy_file: bool = False) -> None:
+    """``--json`` (``what`` as JSON on stdout; the human text then goes to stderr) and
+    ``--json-out FILE``. ``legacy_file``: the command's ``--json`` used to take a FILE;
+    ``--json FILE`` still works for one release, with a deprecation warning."""
+    if legacy_file:
+        p.add_argument("--json", nargs="?", const=True, default=False, metavar="FILE",
+                       help=f"print {what} as JSON on stdout (the text goes to stderr); "
+                            "`--json FILE` is the deprecated spelling of --json-out FILE")
+    else:
+        p.add_argument("--json", action="store_true",
+                       help=f"print {what} as JSON on stdout (the text goes to stderr)")
+    p.add_argument("--json-out", type=output_file(), metavar="FILE",
+                   help=f"also write {what} as JSON to FILE")
+
+
+def resolve_json(args: argparse.Namespace, prog: str) -> None:
+    """After parsing, before any work: turn the deprecated ``--json FILE`` into ``--json-out``
+    (its path checked like ``--json-out``'s; :class:`OutputPathError` otherwise)."""
+    value = getattr(args, "json", None)
+    if isinstance(value, str):
+        warn_deprecated(prog, "--json FILE", "--json-out FILE")
+        if getattr(args, "json_out", None):
+            raise OutputPathError("give either --json FILE or --json-out FILE, not both")
+        check_output(value, "--json")
+        args.json_out, args.json = value, False
+
+
+def json_mode(args: argparse.Namespace) -> bool:
+    """True when the command prints its JSON document on stdout."""
+    return getattr(args, "json", False) is True
+
+
+def emit_json(args: argparse.Namespace, doc, stdout=None) -> None:
+    """Print ``doc`` on ``stdout`` (default: the real one) with ``--json``, write it atomically
+    to ``--json-out`` (and say so)."""
+    import json
+
+    from params.files import atomic_write
+
+    if json_mode(args):
+        out = stdout or getattr(args, "stdout", None) or sys.stdout
+        out.write(json.dumps(doc, indent=2) + "\n")
+        out.flush()
+    path = getattr(args, "json_out", None)
+    if path:
+        atomic_write(path, lambda fh: json.dump(doc, fh, indent=2))
+        print(f"wrote {path}")

@@ -23,7 +23,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import tf2ss
 
 from autopilot.rotation import quat_to_rot
 from params import Airframe
@@ -61,6 +60,8 @@ class ServoStateSpace:
 
 def servo_state_space(numerator, denominator) -> ServoStateSpace:
     """Controllable canonical realisation of num/den (scipy ``tf2ss``), strictly proper."""
+    from scipy.signal import tf2ss        # here: scipy.signal costs most of a second at import
+
     a, b, c, d = tf2ss(np.asarray(numerator, float), np.asarray(denominator, float))
     if np.any(np.abs(d) > 0.0):
         raise ValueError("servo transfer function must be strictly proper")

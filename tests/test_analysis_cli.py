@@ -21,7 +21,7 @@ def _run(*args, timeout=600):
 
 def test_uncertain_model_json(tmp_path):
     out = tmp_path / "um.json"
-    r = _run("uncertain-model", "--samples", "100", "--json", str(out))
+    r = _run("uncertain-model", "--samples", "100", "--json-out", str(out))
     assert r.returncode == 0, r.stderr
     doc = json.loads(out.read_text())
     assert [p["name"] for p in doc["parameters"]][:4] == ["I_xx", "I_yy", "I_zz", "m"]
@@ -33,7 +33,7 @@ def test_uncertain_model_json(tmp_path):
 def test_skewed_json_every_delta_destabilizes(tmp_path):
     """Acceptance: the six models with both bounds, a verified delta each, the run time."""
     out = tmp_path / "sk.json"
-    r = _run("skewed", "--models", "paper", "--json", str(out))
+    r = _run("skewed", "--models", "paper", "--json-out", str(out))
     assert r.returncode == 0, r.stdout + r.stderr
     doc = json.loads(out.read_text())
     assert [m["model"] for m in doc["models"]] == [1, 2, 3, 4, 5, 6]
@@ -59,7 +59,7 @@ def test_skewed_json_every_delta_destabilizes(tmp_path):
 
 def test_mu_tiltarm_json(tmp_path):
     out = tmp_path / "mu.json"
-    r = _run("mu", "--airframe", "tiltarm", "--points", "6", "--no-lower", "--json", str(out))
+    r = _run("mu", "--airframe", "tiltarm", "--points", "6", "--no-lower", "--json-out", str(out))
     assert r.returncode == 0, r.stderr
     doc = json.loads(out.read_text())
     assert doc["parameters"] == ["I_xx", "I_yy", "I_zz"] and doc["sigma_c"] == pytest.approx(0.2)
@@ -69,7 +69,7 @@ def test_mu_tiltarm_json(tmp_path):
 
 @pytest.mark.parametrize("args, message", [
     (("mu", "--sigma", "1.5"), "sigma must be in (0, 1)"),
-    (("skewed", "--models", "mine"), "only 'paper'"),
+    (("skewed", "--models", "mine"), "unknown model set 'mine' (one of: paper)"),
     (("skewed", "--airframe", "tiltarm"), "not a tandem"),
 ])
 def test_bad_input(args, message):

@@ -31,7 +31,7 @@ def test_tandem_model_is_the_papers_17(tandem, tandem_alloc):
 
 def test_analyze_linearize_cli(tmp_path, capsys):
     out = tmp_path / "lin.json"
-    assert main(["analyze", "linearize", "--json", str(out)]) == 0
+    assert main(["analyze", "linearize", "--json-out", str(out)]) == 0
     assert "max |B - B_num|" in capsys.readouterr().out
     doc = json.loads(out.read_text())
     assert doc["inputs"] == ["w1^2", "w2^2", "w3^2", "w4^2", "alpha2", "alpha4"]

@@ -45,7 +45,7 @@ def test_margins_on_loops_with_known_answers():
 
 def test_analyze_margins_cli(tmp_path, capsys):
     out = tmp_path / "m.json"
-    assert main(["analyze", "margins", "--json", str(out)]) == 0
+    assert main(["analyze", "margins", "--json-out", str(out)]) == 0
     text = capsys.readouterr().out
     assert "41.99 deg" in text and "inf" in text
     doc = json.loads(out.read_text())

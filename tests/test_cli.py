@@ -61,7 +61,7 @@ def test_airframe_list(capsys):
 
 def test_demo_json(capsys, tmp_path):
     path = tmp_path / "demo.json"
-    rc, out, _ = run(capsys, "demo", "--in-process", "--json", str(path))
+    rc, out, _ = run(capsys, "demo", "--in-process", "--json-out", str(path))
     assert rc == 0 and "result: OK" in out
     res = json.loads(path.read_text())
     assert res["ok"] and res["pos_err_max_m"] < 0.01 and res["final_z_m"] == 0.0

@@ -41,17 +41,21 @@ def test_lockstep_hover_on_the_truth_reproduces_the_in_process_flight(tmp_path, 
 
 
 def test_port_in_use_is_a_clear_error(capsys):
+    """A busy HIL port (another SITL, PX4's holds 4560 too) is named by the launcher, with the way
+    out, before any child starts."""
+    from sim.cli.main import main
+
     busy = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     busy.bind(("127.0.0.1", 0))
     port = busy.getsockname()[1]
     try:
-        rc = launch("tiltarm", "geometric", "hover", hil_port=port, duration=1.0)
+        rc = main(["run", "--scenario", "hover", "--hil-port", str(port), "--duration", "1"])
     finally:
         busy.close()
     captured = capsys.readouterr()
     assert rc == 2
-    assert f"cannot bind udpin:127.0.0.1:{port}" in captured.out
-    assert f"HIL port {port}" in captured.err
+    assert captured.err.count("\n") == 1
+    assert f"HIL port {port} (UDP on 127.0.0.1) is in use" in captured.err and "--hil-port N" in captured.err
     assert children_of_this_process() == []
 
 
@@ -62,6 +66,10 @@ def test_bad_input_exits_2_without_processes(capsys):
         launch("tiltarm", "geometric", "hover", sensor_rate=250.0, control_rate=100.0)
     with pytest.raises(ValueError, match="udpout:HOST:PORT"):
         launch("tiltarm", "geometric", "hover", gcs=["tcp:1.2.3.4:5"])
+    with pytest.raises(ValueError, match="unknown controller 'pid'"):
+        launch("tiltarm", "pid", "hover")
+    with pytest.raises(ValueError, match="the sensor rate must be positive, got -5 Hz"):
+        launch("tiltarm", "geometric", "hover", sensor_rate=-5.0)
     assert children_of_this_process() == []
 
 

@@ -18,24 +18,23 @@ from autopilot.control.geometric import Geometric, GeometricIntegral
 from autopilot.control.geometric_cone import GeometricCone
 from autopilot.control.hover_hold import HoverHold
 from autopilot.control.loopshaping import LoopShaping
+from autopilot.names import CONTROLLER_INFO
 from params import Airframe
 
-#: name -> (factory(airframe, allocator, **options), needs full actuation, one-line description)
-CONTROLLERS: dict[str, tuple[Callable[..., Controller], bool, str]] = {
-    "geometric": (lambda af, al, **o: Geometric(af, **o), True,
-                  "geometric control, fully actuated case, thesis §3.1 (3.1)-(3.18), Table 3.1"),
-    "geometric-int": (lambda af, al, **o: GeometricIntegral(af, **o), True,
-                      "geometric control with integral action (thesis future work 1)"),
-    "geometric-cone": (lambda af, al, **o: GeometricCone(af, **o), True,
-                       "geometric control with dynamic reference attitude and thrust cone, thesis §3.2"),
-    "fl-dynext": (lambda af, al, **o: FeedbackLinearizationDynExt(af, al, **o), True,
-                  "feedback linearization with dynamic extension and energy optimisation, thesis §2.1"),
-    "fl": (lambda af, al, **o: FeedbackLinearization(af, **o), True,
-           "feedback linearization with integral action, thesis §2.2 (2.45)-(2.58)"),
-    "loopshaping": (lambda af, al, **o: LoopShaping(af, **o), False,
-                    "paper §4.5 PI + lead per axis with T_u decoupling, outer position loop (tandem)"),
-    "hover-hold": (lambda af, al, **o: HoverHold(af, al.rank, **o), True, "simple PD pose hold (demo)"),
+_FACTORIES: dict[str, Callable[..., Controller]] = {
+    "geometric": lambda af, al, **o: Geometric(af, **o),
+    "geometric-int": lambda af, al, **o: GeometricIntegral(af, **o),
+    "geometric-cone": lambda af, al, **o: GeometricCone(af, **o),
+    "fl-dynext": lambda af, al, **o: FeedbackLinearizationDynExt(af, al, **o),
+    "fl": lambda af, al, **o: FeedbackLinearization(af, **o),
+    "loopshaping": lambda af, al, **o: LoopShaping(af, **o),
+    "hover-hold": lambda af, al, **o: HoverHold(af, al.rank, **o),
 }
+
+#: name -> (factory(airframe, allocator, **options), needs full actuation, one-line description);
+#: the names and descriptions: ``autopilot.names.CONTROLLER_INFO``
+CONTROLLERS: dict[str, tuple[Callable[..., Controller], bool, str]] = {
+    name: (_FACTORIES[name], *info) for name, info in CONTROLLER_INFO.items()}
 
 
 def make_controller(name: str, airframe: Airframe, allocator: Allocator, **options) -> Controller:

@@ -40,8 +40,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import brentq
-from scipy.signal import cont2discrete, tf2ss
 
 from autopilot.messages import Setpoint, VehicleState, WrenchSetpoint
 from autopilot.rotation import rot_to_euler
@@ -83,6 +81,8 @@ def design_channel(name: str, f_bw_hz: float, inertia: float) -> ChannelDesign:
     num = p_lead * np.polymul([1.0 / wz, 1.0], [1.0, wi])
     den = np.polymul([1.0 / wp, 1.0], [1.0, 0.0])
     d = ChannelDesign(name, f_bw_hz, g, p_lead, num, den, 0.0, 0.0)
+    from scipy.optimize import brentq     # here: scipy costs a second at every start-up
+
     wc = brentq(lambda w: abs(d.loop(np.array([w]))[0]) - 1.0, wb / 10.0, wb * 10.0, xtol=1e-12)
     pm = 180.0 + math.degrees(np.angle(d.loop(np.array([wc]))[0]))
     return ChannelDesign(name, f_bw_hz, g, p_lead, num, den, wc / (2.0 * math.pi), pm)
@@ -92,6 +92,8 @@ class _DiscreteSISO:
     """x+ = A x + B e, u = C x + D e (Tustin discretisation of num/den)."""
 
     def __init__(self, num: np.ndarray, den: np.ndarray, dt: float):
+        from scipy.signal import cont2discrete, tf2ss
+
         a, b, c, d = tf2ss(num, den)
         ad, bd, cd, dd, _ = cont2discrete((a, b, c, d), dt, method="bilinear")
         self.a, self.b, self.c, self.d = ad, bd[:, 0], cd[0], float(dd[0, 0])

@@ -39,7 +39,6 @@ import numpy as np
 
 from sim.campaign.flight import FlightPlan, fly_plan
 
-ENGINES = ("serial", "local", "dask")
 RETRIES = 2
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
 

@@ -15,7 +15,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from sim.campaign import engines
+from sim.campaign import ENGINES, engines
 from sim.campaign.flight import FlightPlan
 from sim.campaign.results import ResultsDir, summary, write_summary
 
@@ -75,8 +75,8 @@ def run_campaign(spec, plans: list[FlightPlan], meta: dict, out: str | Path, eng
     """Fly ``plans`` (from ``sim.campaign.plan.expand``) into ``out``; see the module docstring."""
     from autopilot.mavlink.shell import StopSignal
 
-    if engine not in engines.ENGINES:
-        raise ValueError(f"unknown engine {engine!r}; known: {', '.join(engines.ENGINES)}")
+    if engine not in ENGINES:
+        raise ValueError(f"unknown engine {engine!r}; known: {', '.join(ENGINES)}")
     rd = ResultsDir(out, meta, resume)
     own_stop = stop is None
     stop = StopSignal() if own_stop else stop

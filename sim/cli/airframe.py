@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from typing import Sequence
 
 import numpy as np
 
-from autopilot.allocation import Allocator
 from params import list_airframes, load_airframe
+from params.cli import emit_json, json_mode
 
 
 def _matrix_text(m: np.ndarray, row_names: Sequence[str], col_names: Sequence[str], fmt: str = "{:>11.5g}") -> str:
@@ -23,6 +22,8 @@ def _matrix_text(m: np.ndarray, row_names: Sequence[str], col_names: Sequence[st
 
 def airframe_report(name: str) -> dict:
     """The ``airframe show`` figures as a JSON-ready dict (keys fixed by the CLI contract)."""
+    from autopilot.allocation import Allocator
+
     af = load_airframe(name)
     al = Allocator(af)
     return {
@@ -48,8 +49,8 @@ def airframe_report(name: str) -> dict:
 
 def cmd_airframe_show(args: argparse.Namespace) -> int:
     rep = airframe_report(args.name)
-    if args.json:
-        print(json.dumps(rep, indent=2))
+    emit_json(args, rep)
+    if json_mode(args):
         return 0
     print(f"airframe {rep['name']}  ({rep['source']})")
     print(f"  {rep['description']}")

@@ -8,20 +8,13 @@ The maths is in ``autopilot.analysis`` (pure functions), run by ``sim.inprocess.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 
 import numpy as np
 
 from params import load_airframe
+from params.cli import add_json, choice, emit_json, number, output_file, positive, seed
 from sim.inprocess.analysis import PAPER_MU_TOP6
-
-
-def _write_json(path: str | None, doc: dict) -> None:
-    if path:
-        with open(path, "w", encoding="utf-8") as fh:
-            json.dump(doc, fh, indent=2)
-        print(f"wrote {path}")
 
 
 def _figure():
@@ -70,7 +63,7 @@ def cmd_uncertain_model(args) -> int:
               f"{form['max_rel_diff_A']:.2e}, max eigenvalue difference = {form['max_eig_diff']:.2e}")
     print(f"first-order vs exact at delta_5 = 1 alone: max |A_exact - A_first| = {check['gap_single']:.3g} (products "
           f"are affine in one delta: they agree); at all delta = 1: {check['gap_all']:.3g}")
-    _write_json(args.json, doc)
+    emit_json(args, doc)
     if args.plot:
         _plot_plant_set(ut, rng, args.plot)
     return 0
@@ -125,7 +118,7 @@ def cmd_mu(args) -> int:
               f"{des.eig.real:+.3e} {des.eig.imag:+.4f}j")
         print("  delta = " + ", ".join(f"{v:+.3f}" for v in des.delta))
     print(f"{sw.seconds:.1f} s")
-    _write_json(args.json, doc)
+    emit_json(args, doc)
     if args.plot:
         _plot_mu(sw, desc, args.plot)
     return 0
@@ -171,7 +164,7 @@ def cmd_sensitivity(args) -> int:
         print(f"six most important by mu: {', '.join(f'd{i}' for i in top)}; the paper's: "
               f"{', '.join(f'd{i}' for i in PAPER_MU_TOP6)} ({len(set(top) & set(PAPER_MU_TOP6))} in common)")
     print(f"{doc['seconds']:.1f} s")
-    _write_json(args.json, doc)
+    emit_json(args, doc)
     if args.plot:
         plt = _figure()
         fig, axes = plt.subplots(1, 2, figsize=(11, 4))
@@ -195,8 +188,6 @@ def cmd_sensitivity(args) -> int:
 def cmd_skewed(args) -> int:
     from sim.inprocess.analysis import NotATandemError, skewed_analysis
 
-    if args.models != "paper":
-        raise SystemExit("--models: only 'paper' (Table 2's six models) is defined")
     try:
         res = skewed_analysis(args.airframe, args.sigma, args.exact, args.points, args.jobs, args.seed)
     except NotATandemError as exc:
@@ -219,7 +210,7 @@ def cmd_skewed(args) -> int:
           else f"NOT verified for models {bad}")
     print(f"total {res['seconds']:.1f} s ({workers} worker process{'es' if workers > 1 else ''}; the plain bound on "
           f"the {res['n_frequencies']}-point grid {res['plain_seconds']:.1f} s, shared)")
-    _write_json(args.json, {"form": form, "sigma_c": res["sigma_c"], "models": rows, "seconds": res["seconds"]})
+    emit_json(args, {"form": form, "sigma_c": res["sigma_c"], "models": rows, "seconds": res["seconds"]})
     if args.plot:
         _plot_skewed(rows, args.plot)
     return 0 if res["ok"] else 1
@@ -250,9 +241,9 @@ def register(an_sub) -> None:
         p.add_argument("--sigma", type=_fraction, default=None,
                        help="relative uncertainty sigma_c of each parameter (default 0.1 for the tandem, as the "
                             "paper; 0.2 for the tilt-arm's inertia, as thesis §4.2)")
-        p.add_argument("--json", metavar="FILE", help="also write the results to FILE")
-        p.add_argument("--plot", metavar="FILE.png", help="also draw the results to FILE.png")
-        p.add_argument("--seed", type=int, default=1, help="seed of the lower-bound searches (default 1)")
+        add_json(p, "the results", legacy_file=True)
+        p.add_argument("--plot", type=output_file(".png"), metavar="FILE.png", help="also draw the results to FILE.png")
+        p.add_argument("--seed", type=seed, default=1, help="seed of the lower-bound searches (default 1)")
         if controller:
             p.add_argument("--controller", default=None,
                            help="tilt-arm only: the (static) law linearized at hover (default geometric)")
@@ -265,7 +256,7 @@ def register(an_sub) -> None:
                                       "(Remark R1) and exact forms, their LFTs with minimal repeated real blocks, "
                                       "checked against the directly built closed loop at random delta.")
     common(p)
-    p.add_argument("--samples", type=int, default=100, help="random delta for the LFT check (default 100)")
+    p.add_argument("--samples", type=_count, default=100, help="random delta for the LFT check (default 100)")
     p.set_defaults(func=cmd_uncertain_model)
 
     p = an_sub.add_parser("mu", help="robust stability mu over frequency: upper and lower bounds, certified k",
@@ -276,9 +267,9 @@ def register(an_sub) -> None:
                                       "sigma 0.2 by default) with a static law linearized at hover.")
     common(p, controller=True)
     p.add_argument("--exact", action="store_true", help="tandem: the exact parametric model (default first-order)")
-    p.add_argument("--points", type=int, default=24, help="log-spaced frequencies besides w = 0 (default 24)")
-    p.add_argument("--w-min", type=float, default=0.3, help="rad/s (default 0.3)")
-    p.add_argument("--w-max", type=float, default=60.0, help="rad/s (default 60)")
+    p.add_argument("--points", type=_count, default=24, help="log-spaced frequencies besides w = 0 (default 24)")
+    p.add_argument("--w-min", type=positive, default=0.3, help="rad/s (default 0.3)")
+    p.add_argument("--w-max", type=positive, default=60.0, help="rad/s (default 60)")
     p.add_argument("--no-lower", action="store_true", help="skip the per-frequency lower bounds (faster)")
     p.set_defaults(func=cmd_mu)
 
@@ -288,8 +279,8 @@ def register(an_sub) -> None:
                                       "delta_j = 1, with their rankings (paper Figures 6 and 7).")
     common(p, controller=True)
     p.add_argument("--exact", action="store_true", help="tandem: the exact parametric model")
-    p.add_argument("--eps", type=float, default=0.5, help="the perturbation of a_j (default 0.5, as the paper)")
-    p.add_argument("--points", type=int, default=16, help="frequencies for the nominal peak (default 16)")
+    p.add_argument("--eps", type=positive, default=0.5, help="the perturbation of a_j (default 0.5, as the paper)")
+    p.add_argument("--points", type=_count, default=16, help="frequencies for the nominal peak (default 16)")
     p.set_defaults(func=cmd_sensitivity)
 
     p = an_sub.add_parser("skewed",
@@ -299,16 +290,23 @@ def register(an_sub) -> None:
                                       "of size k_unstable, verified by the closed-loop eigenvalues, beside "
                                       "Table 3.")
     common(p)
-    p.add_argument("--models", default="paper", help="the model set (only 'paper': Table 2)")
+    p.add_argument("--models", type=choice(["paper"], "model set"), default="paper",
+                   help="the model set (only 'paper': Table 2)")
     p.add_argument("--exact", action="store_true",
                    help="the exact parametric model (default: first-order, as the paper)")
-    p.add_argument("--points", type=int, default=15, help="log-spaced frequencies besides w = 0 (default 15)")
-    p.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
+    p.add_argument("--points", type=_count, default=15, help="log-spaced frequencies besides w = 0 (default 15)")
+    p.add_argument("--jobs", type=number(1, 256, integer=True), default=2, help="worker processes (default 2)")
     p.set_defaults(func=cmd_skewed)
 
 
+_count = number(1, 100000, integer=True)
+
+
 def _fraction(text: str) -> float:
-    v = float(text)
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
     if not (0.0 < v < 1.0) or math.isnan(v):
         raise argparse.ArgumentTypeError(f"sigma must be in (0, 1), got {text}")
     return v

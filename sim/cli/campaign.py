@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import subprocess
 import sys
@@ -11,6 +10,7 @@ import tempfile
 from pathlib import Path
 
 from params.campaign import builtin_campaigns, load_campaign
+from params.cli import add_json, emit_json, json_mode
 
 
 def _count(spec) -> int:
@@ -25,8 +25,8 @@ def cmd_campaign_list(args: argparse.Namespace) -> int:
         spec = load_campaign(name)
         rows.append({"name": name, "flights": _count(spec), "section": spec.section, "laws": list(spec.laws),
                      "scenario": spec.scenario, "description": spec.description})
-    if args.json:
-        print(json.dumps(rows, indent=2))
+    emit_json(args, rows)
+    if json_mode(args):
         return 0
     width = max(len(r["name"]) for r in rows)
     for r in rows:
@@ -70,9 +70,8 @@ def cmd_campaign_run(args: argparse.Namespace) -> int:
     finally:
         stop.restore()
     s = res.summary
-    if args.json:
-        print(json.dumps(s, indent=2))
-    else:
+    emit_json(args, s)
+    if not json_mode(args):
         _print_summary(s, res.out)
     if res.interrupted:
         print(f"tiltsitl: campaign interrupted: {s['done']} of {s['flights']} flights in {res.out / 'results.jsonl'}; "
@@ -147,7 +146,7 @@ def _write_rrd(log, rrd: str) -> None:
 
 def register(sub) -> None:
     """``tiltsitl campaign`` and its actions."""
-    from sim.campaign.engines import ENGINES
+    from sim.campaign import ENGINES
 
     p = sub.add_parser("campaign", help="robustness campaigns: many flights, in parallel, summarised",
                        description="Robustness campaigns (thesis chapter 4 and Monte-Carlo): every law of a "
@@ -158,7 +157,7 @@ def register(sub) -> None:
     p_list = c_sub.add_parser("list", help="the built-in campaigns and their flight counts",
                               description="List the built-in campaigns (params/campaigns/*.toml) with their "
                                           "flight counts.")
-    p_list.add_argument("--json", action="store_true", help="machine-readable output")
+    add_json(p_list, "the campaigns")
     p_list.set_defaults(func=cmd_campaign_list)
     p_run = c_sub.add_parser(
         "run", help="run a campaign", description="Run a campaign (a built-in's NAME or a SPEC.toml) into --out: "
@@ -179,7 +178,7 @@ def register(sub) -> None:
     p_run.add_argument("--n", type=int, help="the number of random draws or seed replicates (default: the spec's)")
     p_run.add_argument("--delay", type=_delays, metavar="LIST",
                        help="extra control delays in samples, e.g. 0,1,2 (default: the spec's)")
-    p_run.add_argument("--json", action="store_true", help="print summary.json")
+    add_json(p_run, "summary.json")
     p_run.add_argument("--quiet", action="store_true", help="no progress bar or lines")
     p_run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p_run.set_defaults(func=cmd_campaign_run)

@@ -10,7 +10,6 @@ import argparse
 import contextlib
 import io
 import json
-import math
 import os
 import sys
 import tempfile
@@ -18,10 +17,21 @@ import time
 
 import numpy as np
 
+from params.cli import emit_json
+
 
 def cmd_demo(args: argparse.Namespace) -> int:
     if args.in_process:
         return demo_in_process(args)
+    if args.airframe not in (None, "tiltarm"):
+        raise ValueError(f"the SITL demo flies the tilt-arm: its mission (the eight with a roll sinusoid, a hover "
+                         f"at roll 15 deg and pitch 25 deg) needs an attitude independent of the position, which "
+                         f"only a fully actuated airframe has; for {args.airframe!r} use `tiltsitl demo --in-process "
+                         f"--airframe {args.airframe}` or `tiltsitl run --airframe {args.airframe} --controller "
+                         f"loopshaping --scenario eight-level`")
+    if args.log:
+        raise ValueError("--log is the in-process demo's flight log; the SITL demo's two process logs come from "
+                         "`tiltsitl run --log FILE.npz --autopilot-log FILE.npz`")
     return demo_sitl(args)
 
 
@@ -34,7 +44,7 @@ def _fly_sitl_demo(args: argparse.Namespace, tmp: str):
     gport, hil = free_port(), free_port()
     jf, log, aplog = (os.path.join(tmp, n) for n in ("demo.json", "sim.npz", "ap.npz"))
     client = [sys.executable, "-m", "gcs.cli", "--url", f"udpin:127.0.0.1:{gport}", "--timeout", "120", "demo",
-              "-o", args.output, "--json", jf]
+              "-o", args.output, "--json-out", jf]
     print(f"demo: SITL tiltarm + geometric (real time x{args.speed:g}), "
           f"flown by `tiltgcs demo` over MAVLink (udp 127.0.0.1:{gport})", flush=True)
     wall0 = time.monotonic()
@@ -56,10 +66,6 @@ def demo_sitl(args: argparse.Namespace) -> int:
     with its roll sinusoid, a hover at roll 15 deg / pitch 25 deg, landing; Rerun recording."""
     from sim.inprocess.demo import sitl_demo_result
 
-    if not args.output.endswith(".rrd"):
-        raise ValueError(f"--output must be a .rrd file, got {args.output!r}")
-    if not (math.isfinite(args.speed) and 0.1 <= args.speed <= 50.0):
-        raise ValueError(f"--speed must be in [0.1, 50], got {args.speed!r}")
     with tempfile.TemporaryDirectory() as tmp:
         rc, gcs_result, log, aplog, wall = _fly_sitl_demo(args, tmp)
         if gcs_result is None:
@@ -81,13 +87,14 @@ def demo_sitl(args: argparse.Namespace) -> int:
     print(f"  recording: {args.output} (open it: `rerun {args.output}`; live: `tiltgcs view` during `tiltsitl run "
           f"--gcs udpout:127.0.0.1:14550`)")
     print("  result:", "OK" if res["ok"] else "FAILED (outside the bounds)")
+    emit_json(args, res)
     return 0 if res["ok"] else 1
 
 
 def demo_in_process(args: argparse.Namespace) -> int:
     from sim.inprocess.demo import in_process_demo
 
-    res, log = in_process_demo(args.airframe)
+    res, log = in_process_demo(args.airframe or "tiltarm")
     final = res["final_position_m"]
     print(f"demo flight: {res['airframe']}, hover-hold PD, take-off to 2.5 m (0-8 s), hold, land (30-38 s)")
     print(f"  tracking error max {res['pos_err_max_m'] * 100:.2f} cm, during hold "
@@ -98,9 +105,7 @@ def demo_in_process(args: argparse.Namespace) -> int:
     print(f"  {res['sim_time_s']:.0f} s simulated in {res['wall_time_s']:.2f} s wall "
           f"({res['realtime_factor']:.0f}x real time)")
     print("  result:", "OK" if res["ok"] else "FAILED")
-    if args.json:
-        with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump(res, fh, indent=2)
+    emit_json(args, res)
     if args.log:
         from sim.inprocess.flightlog import write_flight_log
 

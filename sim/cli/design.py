@@ -5,11 +5,10 @@ design-time figures (``autopilot.control.loopshaping``, ``autopilot.analysis``,
 from __future__ import annotations
 
 import argparse
-import json
-
 import numpy as np
 
 from params import load_airframe
+from params.cli import emit_json, json_mode
 
 
 def cmd_design(args: argparse.Namespace) -> int:
@@ -20,8 +19,8 @@ def cmd_design(args: argparse.Namespace) -> int:
     rows = [{"channel": d.name, "f_bw_hz": d.f_bw_hz, "p_lead": d.p_lead, "crossover_hz": d.crossover_hz,
              "phase_margin_deg": d.phase_margin_deg, "num": d.num.tolist(), "den": d.den.tolist()}
             for d in ctrl.designs]
-    if args.json:
-        print(json.dumps({"airframe": af.name, "channels": rows}, indent=2))
+    emit_json(args, {"airframe": af.name, "channels": rows})
+    if json_mode(args):
         return 0
     print(f"loop-shaping design for {af.name} (paper §4.5, (25)): K = p_lead (s/(w/3)+1)/(s/(3w)+1) * (s+w/5)/s")
     print(f"  {'channel':<8}{'f_bw (Hz)':>10}{'p_lead':>12}{'crossover (Hz)':>16}{'phase margin':>14}")
@@ -35,9 +34,6 @@ def cmd_analyze_linearize(args: argparse.Namespace) -> int:
     from sim.inprocess.linearize import compare_hover_models
 
     doc = compare_hover_models(load_airframe(args.airframe))
-    if args.json:
-        with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump(doc, fh, indent=2)
     np.set_printoptions(precision=5, suppress=True, linewidth=160)
     print(f"hover linearization of {doc['airframe']}, paper (15)-(17): x = [{', '.join(doc['states'])}], "
           f"u = [{', '.join(doc['inputs'])}]")
@@ -47,6 +43,7 @@ def cmd_analyze_linearize(args: argparse.Namespace) -> int:
     print(np.array(doc["B"]))
     print(f"numerical Jacobian of the nonlinear physics: max |A - A_num| = {doc['max_abs_diff_A']:.3g}, "
           f"max |B - B_num| = {doc['max_abs_diff_B']:.3g} ({doc['max_rel_diff_B']:.3g} of max |B|)")
+    emit_json(args, doc)
     return 0
 
 
@@ -64,9 +61,6 @@ def cmd_analyze_margins(args: argparse.Namespace) -> int:
         what = (f"{args.controller} linearized at hover, loop-at-a-time at each wrench request"
                 + ("" if args.no_lag else " (motor lag on the wrench)"))
     doc = {"airframe": af.name, "controller": args.controller or "loopshaping", "channels": [m.as_dict() for m in ms]}
-    if args.json:
-        with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump(doc, fh, indent=2)
     print(f"{what}, {af.name}:")
     print(f"  {'channel':<8}{'crossover (Hz)':>15}{'phase margin':>14}{'gain margin':>13}{'gain reduction':>16}  "
           f"closed loop")
@@ -75,4 +69,5 @@ def cmd_analyze_margins(args: argparse.Namespace) -> int:
         gr = "none" if m.gain_reduction_margin_db is None else f"{m.gain_reduction_margin_db:.2f} dB"
         print(f"  {m.name:<8}{m.crossover_hz:>15.4f}{m.phase_margin_deg:>10.2f} deg{gm:>13}{gr:>16}  "
               f"{'stable' if m.stable else 'UNSTABLE'}")
+    emit_json(args, doc)
     return 0

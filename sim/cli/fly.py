@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import argparse
-import json
+
+from params.cli import emit_json
 
 
 def cmd_fly(args: argparse.Namespace) -> int:
@@ -21,13 +22,12 @@ def cmd_fly(args: argparse.Namespace) -> int:
     print(f"  tilt max {res['tilt_max_deg']:.2f} deg, rotor speeds {res['rotor_speed_min_rad_s']:.1f}.."
           f"{res['rotor_speed_max_rad_s']:.1f} rad/s, throttle saturated: {res['throttle_saturated']}")
     print(f"  {res['sim_time_s']:.0f} s simulated in {res['wall_time_s']:.2f} s wall")
-    if args.json:
-        with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump(res, fh, indent=2)
+    emit_json(args, res)
     if args.plot:
         from sim.inprocess.plot import plot_flight
 
         plot_flight(log, args.plot, f"{res['scenario']}: {res['airframe']}, {res['controller']}")
+        print(f"wrote {args.plot}")
     return 0 if res["stable"] else 1
 
 
@@ -37,8 +37,9 @@ def cmd_results(args: argparse.Namespace) -> int:
 
     text = build_results(fly_scenario)
     if args.output:
-        with open(args.output, "w", encoding="utf-8") as fh:
-            fh.write(text)
+        from params.files import atomic_write
+
+        atomic_write(args.output, lambda fh: fh.write(text))
         print(f"wrote {args.output}")
     else:
         print(text)

@@ -120,15 +120,40 @@ def _commands(airframe, controller, scenario, hil, sensor_rate, control_rate, sp
     return sim_cmd, ap_cmd
 
 
-def _check(scenario, duration, sensor_rate, control_rate, gcs) -> float:
-    """The run's duration; ValueError for bad arguments before any process starts."""
+def _check(airframe, controller, scenario, duration, sensor_rate, control_rate, gcs, hil_port, speed) -> float:
+    """The run's duration; ValueError for bad arguments before any process starts (in well under
+    a second: no law, no numba kernel is loaded here)."""
+    import math
+    import socket
+
+    from autopilot.names import CONTROLLER_INFO
+    from params import load_airframe
+
+    load_airframe(airframe)                                  # AirframeError names what is wrong
+    if controller not in CONTROLLER_INFO:
+        raise ValueError(f"unknown controller {controller!r}; known controllers: {', '.join(CONTROLLER_INFO)}")
     ref = build_reference(scenario) if scenario is not None else None   # unknown: fails here, no process
-    ratio = sensor_rate / control_rate if control_rate > 0 else 0.0
-    if control_rate <= 0 or sensor_rate <= 0 or abs(ratio - round(ratio)) > 1e-9:
+    for name, rate in (("sensor rate", sensor_rate), ("control rate", control_rate)):
+        if not (math.isfinite(rate) and rate > 0):
+            raise ValueError(f"the {name} must be positive, got {rate:g} Hz")
+    ratio = sensor_rate / control_rate
+    if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
         raise ValueError(f"the sensor rate {sensor_rate:g} Hz must be a whole multiple of the control rate "
                          f"{control_rate:g} Hz")
+    if duration is not None and not (math.isfinite(duration) and duration > 0):
+        raise ValueError(f"the duration must be positive, got {duration:g} s")
+    if speed is not None and not (math.isfinite(speed) and 0.1 <= speed <= 50.0):
+        raise ValueError(f"the speed must be in [0.1, 50], got {speed:g}")
+    if not 0 < hil_port < 65536:
+        raise ValueError(f"the HIL port must be in [1, 65535], got {hil_port}")
     for url in gcs:
         parse_endpoint(url, ("udpout",))
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        try:
+            probe.bind(("127.0.0.1", hil_port))
+        except OSError as exc:
+            raise ValueError(f"the HIL port {hil_port} (UDP on 127.0.0.1) is in use ({exc.strerror}): another "
+                             "SITL (PX4's uses 4560 too) holds it; choose a free one with --hil-port N") from None
     return (ref.duration if ref is not None else 600.0) if duration is None else duration
 
 
@@ -161,8 +186,8 @@ def _start(sim_cmd, ap_cmd, env, cpu, hil_port, children: list[_Child], stopping
         if code is None:
             print("tiltsitl: error: the physics did not start within 60 s", file=sys.stderr)
             return 1
-        print(f"tiltsitl: error: the physics process failed ({_describe(code)}) on HIL port {hil_port}",
-              file=sys.stderr)
+        print(f"tiltsitl: error: the physics process {_describe(code)} before it was ready (its message "
+              "is above)", file=sys.stderr)
         return code or 1
     children.append(_Child("flight stack", ap_cmd, env, cpu))
     if not physics.wait_token(LINKED, LINK_S, stopping):
@@ -171,7 +196,10 @@ def _start(sim_cmd, ap_cmd, env, cpu, hil_port, children: list[_Child], stopping
         for c in children:
             c.stop()
         codes = [c.reap() for c in children]
-        print("tiltsitl: error: the physics and the flight stack did not link", file=sys.stderr)
+        dead = [c.name for c, code in zip(children, codes) if code not in (0, -signal.SIGTERM)]
+        print("tiltsitl: error: " + (f"the {dead[0]} process exited before linking (its message is above)"
+                                     if dead else "the physics and the flight stack did not link"),
+              file=sys.stderr)
         return next((c for c in codes if c not in (0, -signal.SIGTERM)), 1)
     return None
 
@@ -204,7 +232,7 @@ def launch(airframe: str, controller: str, scenario: str | None, hil_port: int =
     on the same core instead of a cross-core wake-up: on the 2-core VM a bare UDP ping-pong
     goes from 18k to 67k exchanges/s and the pymavlink one from 7k to 17k.
     """
-    dur = _check(scenario, duration, sensor_rate, control_rate, gcs)
+    dur = _check(airframe, controller, scenario, duration, sensor_rate, control_rate, gcs, hil_port, speed)
     hil = f"127.0.0.1:{hil_port}"
     sim_cmd, ap_cmd = _commands(airframe, controller, scenario, hil, sensor_rate, control_rate, speed, dur, log,
                                 python, gcs, seed, noise, truth, autopilot_log, extra_sim, extra_autopilot)

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import tempfile
 
 import numpy as np
+
+from params.cli import emit_json, json_mode
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -30,8 +31,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         from sim.inprocess.metrics import sitl_metrics
 
         m = sitl_metrics(np.load(log), np.load(aplog), t_from=args.metrics_from)
-    if args.json:
-        print(json.dumps(m, indent=2))
+    emit_json(args, m)
+    if json_mode(args):
         return 0
     print(f"tracking (truth vs setpoint, control ticks from {args.metrics_from:g} s): position max "
           f"{m['pos_err_max_m']:.4f} m, rms {m['pos_err_rms_m']:.4f} m; attitude max {m['att_err_max_deg']:.3f} deg, "
@@ -48,8 +49,8 @@ def cmd_bench_sitl(args: argparse.Namespace) -> int:
     if not (args.seconds > 0 and args.rt_seconds > 0):
         raise ValueError("--seconds and --rt-seconds must be positive")
     r = bench_sitl(args.seconds, args.rt_seconds)
-    if args.json:
-        print(json.dumps(r, indent=2))
+    emit_json(args, r)
+    if json_mode(args):
         return 0
     print(f"SITL lockstep, tiltarm + geometric + estimator, {r['control_rate_hz']:g} Hz control, "
           f"{r['physics_rate_hz']:g} Hz physics ({r['lockstep_sim_s']:g} s of `eight`):")
