@@ -26,6 +26,7 @@ File formats:
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import json
 import math
@@ -35,7 +36,10 @@ import time
 from pathlib import Path
 from typing import Sequence
 
+from autopilot.mavlink.endpoints import parse_endpoint
 from autopilot.mavlink.px4 import FORCE_DISARM
+from params.cli import (OutputPathError, Parser, add_json, emit_json, input_file, json_mode, number, output_file, port,
+                        resolve_json)
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_TIMEOUT = 0, 1, 2, 3
 
@@ -46,24 +50,9 @@ class InputError(Exception):
 
 # -- argument types -----------------------------------------------------------------------------
 
-def _number(lo: float = -math.inf, hi: float = math.inf):
-    def parse(text: str) -> float:
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-        if not math.isfinite(v):
-            raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
-        if not lo <= v <= hi:
-            raise argparse.ArgumentTypeError(f"must be in [{lo:g}, {hi:g}], got {text}")
-        return v
-    parse.__name__ = "number"
-    return parse
-
-
-_POS = _number(-1e5, 1e5)
+_POS = number(-1e5, 1e5)
 _NEGATIVE = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|nan)$", re.IGNORECASE)
-_DOWN = _number(-1e4, 1e4)
+_DOWN = number(-1e4, 1e4)
 
 
 # -- files --------------------------------------------------------------------------------------
@@ -79,13 +68,13 @@ def _rows(path: str, what: str) -> list[tuple[int, list[str]]]:
         fields = [f.strip() for f in fields]
         if not fields or not any(fields) or fields[0].startswith("#"):
             continue
-        if not out and fields[0] and not _is_number(fields[0]):
+        if not out and fields[0] and not _isnumber(fields[0]):
             continue                                    # a header line
         out.append((i, fields))
     return out
 
 
-def _is_number(text: str) -> bool:
+def _isnumber(text: str) -> bool:
     try:
         float(text)
         return True
@@ -181,7 +170,7 @@ def read_params(path: str) -> list[tuple[str, float]]:
         if not line:
             continue
         f = line.replace(",", " ").split()
-        if len(f) == 5 and all(_is_number(x) for x in (f[0], f[1], f[4])):
+        if len(f) == 5 and all(_isnumber(x) for x in (f[0], f[1], f[4])):
             f = f[2:4]                                  # QGroundControl: SYS COMP NAME VALUE TYPE
         if len(f) != 2:
             raise InputError(f"{path}:{i}: expected NAME VALUE, got {raw.strip()!r}")
@@ -238,9 +227,8 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 
 def _status(v, args) -> int:
     s = v.status()
-    if args.json:
-        print(json.dumps(_status_dict(s)))
-    else:
+    emit_json(args, _status_dict(s))
+    if not json_mode(args):
         print(_line(v))
     return 0
 
@@ -400,9 +388,15 @@ def _watch(v, args) -> int:
     return 0
 
 
-def _rrd_path(text: str) -> str:
-    if not text.endswith(".rrd"):
-        raise argparse.ArgumentTypeError(f"a Rerun file must end in .rrd, got {text!r}")
+_rrd_path = output_file(".rrd")
+
+
+def _url(text: str) -> str:
+    """Argument type: a MAVLink URL (``udpin:HOST:PORT``, ``udpout:HOST:PORT``, ``tcp:HOST:PORT``)."""
+    try:
+        parse_endpoint(text, ("udpin", "udpout", "tcp"))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
     return text
 
 
@@ -448,12 +442,67 @@ def _record(v, args) -> int:
     return 0
 
 
+def viewer_url(web_port: int, grpc_port: int) -> str:
+    """The web viewer's address, connected to the gRPC server on this machine."""
+    from urllib.parse import quote
+
+    return f"http://127.0.0.1:{web_port}/?url=" + quote(f"rerun+http://127.0.0.1:{grpc_port}/proxy", safe="")
+
+
+def _view_file(args) -> int:
+    """``tiltgcs view FILE.rrd``: Rerun's own server (``rerun --serve-web FILE``) on this machine,
+    headless; prints the URL to open and runs until Ctrl-C or --duration."""
+    import subprocess
+    import tempfile
+
+    cmd = [sys.executable, "-m", "rerun", "--serve-web", args.rrd, "--bind", "127.0.0.1",
+           "--web-viewer-port", str(args.web_port), "--port", str(args.grpc_port)]
+    log = subprocess.DEVNULL if not args.verbose else None
+    import socket
+
+    for opt, p in (("--web-port", args.web_port), ("--grpc-port", args.grpc_port)):
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+            try:
+                probe.bind(("127.0.0.1", p))
+            except OSError as exc:
+                raise InputError(f"TCP port {p} is in use ({exc.strerror}); choose another with {opt} N") from None
+    err_file = tempfile.TemporaryFile(mode="w+")      # not a pipe: nobody drains it while it serves
+    proc = subprocess.Popen(cmd, stdout=log, stderr=err_file if log is not None else None, text=True)
+    try:
+        try:
+            proc.wait(timeout=1.0)             # a busy port or a bad file ends it at once
+        except subprocess.TimeoutExpired:
+            pass
+        if proc.poll() is not None:
+            err_file.seek(0)
+            err = [ln for ln in err_file.read().splitlines() if ln.strip()]
+            raise InputError(f"rerun could not serve {args.rrd}: {err[-1] if err else f'exit {proc.returncode}'}")
+        print(f"serving {args.rrd}: open {viewer_url(args.web_port, args.grpc_port)} (or `rerun --connect "
+              f"rerun+http://127.0.0.1:{args.grpc_port}/proxy`); Ctrl-C stops", flush=True)
+        try:
+            proc.wait(timeout=args.duration)
+        except subprocess.TimeoutExpired:
+            pass
+    except KeyboardInterrupt:
+        pass
+    finally:
+        if proc.poll() is None:
+            proc.terminate()
+            try:
+                proc.wait(timeout=5.0)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+        err_file.close()
+    return 0
+
+
 def _view(v, args) -> int:
     import rerun as rr
 
     recorder, rec, url = _recorder(v, args, serve=True)
     rr.serve_web_viewer(web_port=args.web_port, open_browser=False, connect_to=url)
-    print(f"live telemetry: gRPC {url}; web viewer http://127.0.0.1:{args.web_port}/?url={url} "
+    print(f"live telemetry: gRPC {url}; web viewer {viewer_url(args.web_port, args.grpc_port)} "
           f"(or `rerun --connect {url}`); Ctrl-C stops", flush=True)
     t_end = None if args.duration is None else time.monotonic() + args.duration
     try:
@@ -481,9 +530,7 @@ def _demo(v, args) -> int:
         rec.flush()
         rec.disconnect()
     ok = out["ok"]
-    if args.json:
-        with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump(out, fh, indent=2)
+    emit_json(args, out)
     e, h = out["eight"], out["hover_attitude"]
     print(f"eight (streamed, estimate vs setpoint): position max {e['pos_err_max_m']:.3f} m, rms "
           f"{e['pos_err_rms_m']:.3f} m, attitude max {e['att_err_max_deg']:.2f} deg")
@@ -497,43 +544,50 @@ def _demo(v, args) -> int:
 # -- the parser ---------------------------------------------------------------------------------
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="tiltgcs", description="tiltsitl ground station: fly and configure the vehicle over MAVLink, "
                                     "replay flight logs. Exit: 0 ok, 1 rejected/failed, 2 bad input, 3 timeout.")
-    parser.add_argument("--url", default=None, metavar="URL",
-                        help="MAVLink link (default udpin:0.0.0.0:14550, where the flight stack sends)")
-    parser.add_argument("--timeout", type=_number(0.01, 3600), default=10.0, metavar="S",
-                        help="s of wall time to wait for the vehicle's heartbeat or an answer (default 10)")
+    def link_options(p, default):
+        """--url and --timeout: before the command or after it (``default=SUPPRESS`` on the
+        command's parser: given there, it overrides the global one)."""
+        p.add_argument("--url", type=_url, default=None if default else argparse.SUPPRESS, metavar="URL",
+                       help="MAVLink link: udpin:HOST:PORT, udpout:HOST:PORT or tcp:HOST:PORT (default "
+                            "udpin:0.0.0.0:14550, where the flight stack sends)")
+        p.add_argument("--timeout", type=number(0.01, 3600), default=10.0 if default else argparse.SUPPRESS,
+                       metavar="S", help="s of wall time to wait for the vehicle's heartbeat or an answer "
+                                         "(default 10)")
+    link_options(parser, True)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
     def vehicle_cmd(parent, name, func, help, description=None):
         p = parent.add_parser(name, help=help, description=description or help)
         p.set_defaults(func=func, vehicle=True)
         p._negative_number_matcher = _NEGATIVE       # "-1e3" is a value, not an option
+        link_options(p, False)
         return p
 
     p = sub.add_parser("replay", help="turn a flight log into a Rerun recording",
                        description="Convert a flight log (.npz, from `tiltsitl demo --log`) into a "
                                    "Rerun recording (.rrd): pose, paths and telemetry series.")
     p.add_argument("log", metavar="LOG.npz", help="flight log file")
-    p.add_argument("-o", "--output", metavar="OUT.rrd", help="recording to write (default: LOG.rrd)")
+    p.add_argument("-o", "--output", type=_rrd_path, metavar="OUT.rrd", help="recording to write (default: LOG.rrd)")
     p.set_defaults(func=_cmd_replay, vehicle=False)
 
     p = vehicle_cmd(sub, "status", _status, "print mode, arming, position, attitude, landed state")
-    p.add_argument("--json", action="store_true", help="one JSON object (degrees, metres)")
+    add_json(p, "one object (degrees, metres)")
     vehicle_cmd(sub, "arm", _arm, "arm the motors (COMPONENT_ARM_DISARM 1)")
     p = vehicle_cmd(sub, "disarm", _disarm, "disarm the motors (refused in the air unless --force)")
     p.add_argument("--force", action="store_true", help=f"force (param2 {FORCE_DISARM}): also in the air")
     p = vehicle_cmd(sub, "takeoff", _takeoff, "take off (NAV_TAKEOFF) and wait until the altitude is reached",
                     "Take off to ALT m above home (default: the vehicle's take-off altitude) and wait until the "
                     "vehicle holds there (HOLD, within 0.1 m).")
-    p.add_argument("alt", nargs="?", type=_number(0.0, 1000.0), metavar="ALT", help="metres above home")
+    p.add_argument("alt", nargs="?", type=number(0.0, 1000.0), metavar="ALT", help="metres above home")
     p.add_argument("--no-wait", action="store_true", help="return after the ACK")
-    p.add_argument("--max-time", type=_number(0.1, 1e5), default=60.0, metavar="S",
+    p.add_argument("--max-time", type=number(0.1, 1e5), default=60.0, metavar="S",
                    help="give up after S s of vehicle time (default 60)")
     p = vehicle_cmd(sub, "land", _land, "land (NAV_LAND) and wait until the vehicle disarms")
     p.add_argument("--no-wait", action="store_true", help="return after the ACK")
-    p.add_argument("--max-time", type=_number(0.1, 1e5), default=120.0, metavar="S",
+    p.add_argument("--max-time", type=number(0.1, 1e5), default=120.0, metavar="S",
                    help="give up after S s of vehicle time (default 120)")
     from gcs.client import PX4_MODES
 
@@ -546,10 +600,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("n", type=_POS, metavar="N", help="north, m")
     p.add_argument("e", type=_POS, metavar="E", help="east, m")
     p.add_argument("d", type=_DOWN, metavar="D", help="down, m (negative: above home)")
-    p.add_argument("--yaw", type=_number(-360, 360), metavar="DEG", help="heading (default: keep)")
-    p.add_argument("--roll", type=_number(-90, 90), metavar="DEG", help="roll (default 0)")
-    p.add_argument("--pitch", type=_number(-90, 90), metavar="DEG", help="pitch (default 0)")
-    p.add_argument("--max-time", type=_number(0.1, 1e5), default=60.0, metavar="S",
+    p.add_argument("--yaw", type=number(-360, 360), metavar="DEG", help="heading (default: keep)")
+    p.add_argument("--roll", type=number(-90, 90), metavar="DEG", help="roll (default 0)")
+    p.add_argument("--pitch", type=number(-90, 90), metavar="DEG", help="pitch (default 0)")
+    p.add_argument("--max-time", type=number(0.1, 1e5), default=60.0, metavar="S",
                    help="give up after S s of vehicle time (default 60)")
     p = vehicle_cmd(sub, "fly", _fly, "stream a reference flight or a CSV trajectory in OFFBOARD",
                     "Fly a reference of autopilot.references (eight, poly, ...: shifted to start where the "
@@ -559,9 +613,9 @@ def build_parser() -> argparse.ArgumentParser:
                     "one per telemetry sample (50 Hz of vehicle time). The vehicle first goes to the start "
                     "pose; at the end it holds.")
     p.add_argument("target", metavar="eight|poly|FILE.csv", help="a reference name or a CSV file")
-    p.add_argument("--speed", type=_number(0.05, 2.0), default=1.0, metavar="X",
+    p.add_argument("--speed", type=number(0.05, 2.0), default=1.0, metavar="X",
                    help="time scale of the trajectory (default 1)")
-    p.add_argument("--max-time", type=_number(0.1, 1e5), default=60.0, metavar="S",
+    p.add_argument("--max-time", type=number(0.1, 1e5), default=60.0, metavar="S",
                    help="give up reaching the start pose after S s of vehicle time (default 60)")
 
     p_m = sub.add_parser("mission", help="upload, download, clear, start the mission",
@@ -573,7 +627,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = vehicle_cmd(m_sub, "upload", _mission_upload, "upload the waypoints of FILE")
     p.add_argument("file", metavar="FILE", help="CSV n,e,d,yaw_deg or JSON")
     p = vehicle_cmd(m_sub, "download", _mission_download, "download the mission (CSV to FILE or stdout)")
-    p.add_argument("file", nargs="?", metavar="FILE", help="write here (default: stdout)")
+    p.add_argument("file", nargs="?", type=output_file(), metavar="FILE", help="write here (default: stdout)")
     vehicle_cmd(m_sub, "clear", _mission_clear, "clear the mission (MISSION_CLEAR_ALL)")
     vehicle_cmd(m_sub, "start", _mission_start, "start the mission (mode AUTO.MISSION)")
 
@@ -585,31 +639,34 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("name", metavar="NAME")
     p = vehicle_cmd(p_sub, "set", _param_set, "set one parameter (checked against the vehicle's echo)")
     p.add_argument("name", metavar="NAME")
-    p.add_argument("value", type=_number(), metavar="VALUE")
+    p.add_argument("value", type=number(), metavar="VALUE")
     vehicle_cmd(p_sub, "save", _param_save, "write the parameters to the vehicle's storage")
     p = vehicle_cmd(p_sub, "load", _param_load, "set every NAME VALUE line of FILE")
     p.add_argument("file", metavar="FILE", help="NAME VALUE lines (or a QGroundControl .params file)")
 
     p = vehicle_cmd(sub, "watch", _watch, "print live telemetry at ~2 Hz until Ctrl-C")
-    p.add_argument("--duration", type=_number(0.0, 1e6), metavar="S", help="stop after S s of wall time")
+    p.add_argument("--duration", type=number(0.0, 1e6), metavar="S", help="stop after S s of wall time")
     p = vehicle_cmd(sub, "record", _record, "record the live telemetry to a Rerun file (.rrd)",
                     "Record the vehicle's telemetry into FILE.rrd (the entities of gcs.telemetry, the default "
                     "blueprint embedded) until Ctrl-C or --duration; open it with `rerun FILE.rrd`.")
     p.add_argument("file", type=_rrd_path, metavar="FILE.rrd")
-    p.add_argument("--duration", type=_number(0.0, 1e6), metavar="S", help="stop after S s of wall time")
+    p.add_argument("--duration", type=number(0.0, 1e6), metavar="S", help="stop after S s of wall time")
     p.add_argument("--airframe", default="tiltarm", help="the vehicle's airframe, for arms and thrust arrows")
-    p = vehicle_cmd(sub, "view", _view, "live Rerun viewer: a gRPC server plus the web viewer (headless)",
-                    "Serve the live telemetry over Rerun's gRPC and a web viewer on this machine and print "
-                    "the URL to open (works headless); Ctrl-C stops.")
-    p.add_argument("--grpc-port", type=int, default=9876, help="Rerun gRPC port (default 9876)")
-    p.add_argument("--web-port", type=int, default=9090, help="web viewer port (default 9090)")
-    p.add_argument("--duration", type=_number(0.0, 1e6), metavar="S", help="stop after S s of wall time")
+    p = vehicle_cmd(sub, "view", _view, "Rerun web viewer (headless): the live telemetry, or a saved FILE.rrd",
+                    "Serve the live telemetry (or, with FILE.rrd, a saved recording: `rerun --serve-web "
+                    "FILE.rrd`) over Rerun's gRPC and a web viewer on this machine and print the URL to open "
+                    "(works headless, e.g. through an SSH tunnel of both ports); Ctrl-C stops.")
+    p.add_argument("rrd", nargs="?", type=input_file, metavar="FILE.rrd", help="a saved recording (no vehicle)")
+    p.add_argument("--verbose", action="store_true", help="with FILE.rrd: show rerun's own output")
+    p.add_argument("--grpc-port", type=port, default=9876, help="Rerun gRPC port (default 9876)")
+    p.add_argument("--web-port", type=port, default=9090, help="web viewer port (default 9090)")
+    p.add_argument("--duration", type=number(0.0, 1e6), metavar="S", help="stop after S s of wall time")
     p.add_argument("--airframe", default="tiltarm", help="the vehicle's airframe")
     p = vehicle_cmd(sub, "demo", _demo, "fly the quick-start mission and record it",
                     "Arm, take off to 2.5 m, fly the `eight` with its roll sinusoid, hover at roll 15 deg and "
                     "pitch 25 deg, land; record everything to --output; exit 0 only within the bounds.")
     p.add_argument("-o", "--output", type=_rrd_path, default="flight.rrd", metavar="FILE.rrd")
-    p.add_argument("--json", metavar="FILE", help="write the figures here")
+    add_json(p, "the figures", legacy_file=True)
     p.add_argument("--airframe", default="tiltarm", help="the vehicle's airframe")
     return parser
 
@@ -622,7 +679,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         if exc.code in (0, None):
             raise
         return EXIT_USAGE
+    args.stdout = sys.stdout                 # --json: the document goes here, the text to stderr
+    with contextlib.redirect_stdout(sys.stderr) if json_mode(args) else contextlib.nullcontext():
+        return _dispatch(args)
+
+
+def _dispatch(args: argparse.Namespace) -> int:
     try:
+        resolve_json(args, "tiltgcs")
         # files are read before the link opens: bad input never reaches the vehicle
         if args.func is _mission_upload:
             args.items = read_mission(args.file)
@@ -637,12 +701,17 @@ def main(argv: Sequence[str] | None = None) -> int:
                     args.plan = reference_plan(args.target)
                 except BadInput as exc:
                     raise InputError(str(exc)) from None
+        if getattr(args, "rrd", None):
+            return _view_file(args)
         if not args.vehicle:
             return args.func(args)
         from gcs.client import DEFAULT_URL, BadInput, Rejected, Vehicle, VehicleError, VehicleTimeout
-    except InputError as exc:
+    except (InputError, OutputPathError) as exc:
         print(f"tiltgcs: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("tiltgcs: interrupted", file=sys.stderr)
+        return 130
     url = args.url or DEFAULT_URL
     try:
         with Vehicle.connect(url, args.timeout) as v:

@@ -59,7 +59,16 @@ class VehicleError(Exception):
 
     def __init__(self, message: str, texts: Sequence[str] = ()):
         self.texts = list(texts)
-        super().__init__(message + "".join(f"; vehicle: {t!r}" for t in self.texts))
+        counts: dict[str, int] = {}
+        for t in self.texts:                     # a text repeated per rejected message: once, counted
+            counts[t] = counts.get(t, 0) + 1
+        super().__init__(message + "".join(f"; vehicle: {t!r}" + (f" (x{n})" if n > 1 else "")
+                                           for t, n in counts.items()))
+
+
+class TargetRejected(VehicleError):
+    """The vehicle rejected a streamed setpoint (its STATUSTEXT gives the reason); the stream is
+    stopped and the vehicle holds."""
 
 
 class Rejected(VehicleError):

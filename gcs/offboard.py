@@ -24,7 +24,7 @@ from autopilot.mavlink.dialect import mavlink
 from autopilot.mavlink.px4 import ACC_IGNORE, ATTITUDE_AND_RATES, ATTITUDE_ONLY, POSITION_ONLY, TRACKED, YAW_IGNORE
 from autopilot.rotation import euler_to_rot, rot_to_euler, rot_to_quat, rotation_angle
 from gcs.commands import Commands
-from gcs.link import TELEMETRY, BadInput, VehicleError, finite
+from gcs.link import TELEMETRY, BadInput, TargetRejected, VehicleError, finite
 
 
 @dataclass(frozen=True)
@@ -146,19 +146,30 @@ class Offboard(Commands):
         finally:
             self._streamer = prev
 
-    def _enter_offboard(self) -> int:
+    def _enter_offboard(self, what: str, n_texts: int) -> int:
         """With a stream running: ~0.3 s of it (vehicle or wall time, the shorter), then OFFBOARD.
-        Returns the rx sequence number after the mode's ACK."""
+        Returns the rx sequence number after the mode's ACK. A setpoint the vehicle rejects during
+        the pre-stream ends it here: the vehicle never enters OFFBOARD."""
         if self.mode != "offboard":
             t_wall = time.monotonic()
             t_sim = self.sim_time
-            self.wait_until(lambda: time.monotonic() - t_wall >= 0.3
-                            or (self.sim_time is not None and t_sim is not None and self.sim_time - t_sim >= 0.3),
-                            "offboard pre-stream")
+
+            def streamed():
+                self._check_targets(what, n_texts)
+                return (time.monotonic() - t_wall >= 0.3
+                        or (self.sim_time is not None and t_sim is not None and self.sim_time - t_sim >= 0.3))
+            self.wait_until(streamed, "offboard pre-stream")
         self.set_mode("offboard")
         return self._rx_seq
 
+    def _check_targets(self, what: str, n_texts: int) -> None:
+        """VehicleError (once, with the vehicle's reason) when it rejected a streamed setpoint."""
+        for text in self.texts[n_texts:]:
+            if "target rejected" in text:
+                raise TargetRejected(f"{what}: the vehicle {text}; it holds")
+
     def _check_offboard(self, seq: int, what: str, n_texts: int) -> None:
+        self._check_targets(what, n_texts)
         if self._hb_seq > seq and (self.mode != "offboard" or not self.armed):
             raise VehicleError(f"{what}: the vehicle left offboard (now {self.mode}"
                                f"{'' if self.armed else ', disarmed'})", self.texts[n_texts:])
@@ -188,24 +199,34 @@ class Offboard(Commands):
                 self.send_attitude_target(r_target)
         n_texts = len(self.texts)
         errs = [math.inf, math.inf]
-        with self._streaming(send):
-            seq = self._enter_offboard()
-            since = [None]
+        try:
+            with self._streaming(send):
+                seq = self._enter_offboard("goto", n_texts)
+                since = [None]
 
-            def reached():
-                self._check_offboard(seq, "goto", n_texts)
-                errs[0] = float(np.linalg.norm(self.position - target))
-                errs[1] = rotation_angle(self.rotation, r_target)
-                if errs[0] <= pos_tol and errs[1] <= att_tol:
-                    if since[0] is None:
-                        since[0] = self.sim_time
-                    return self.sim_time - since[0] >= settle
-                since[0] = None
-                return False
-            self.wait_until(reached, f"goto {n:g} {e:g} {d:g}", max_time, types=TELEMETRY)
-            if hold:
-                self.set_mode("hold")
+                def reached():
+                    self._check_offboard(seq, "goto", n_texts)
+                    errs[0] = float(np.linalg.norm(self.position - target))
+                    errs[1] = rotation_angle(self.rotation, r_target)
+                    if errs[0] <= pos_tol and errs[1] <= att_tol:
+                        if since[0] is None:
+                            since[0] = self.sim_time
+                        return self.sim_time - since[0] >= settle
+                    since[0] = None
+                    return False
+                self.wait_until(reached, f"goto {n:g} {e:g} {d:g}", max_time, types=TELEMETRY)
+                if hold:
+                    self.set_mode("hold")
+        except TargetRejected:
+            self._hold_after_rejection()
+            raise
         return errs[0], errs[1]
+
+    def _hold_after_rejection(self) -> None:
+        """After a rejected setpoint stream: the vehicle holds where it is (it left or never
+        entered OFFBOARD)."""
+        if self.mode == "offboard":
+            self.set_mode("hold")
 
     def _send_sample(self, sp, offset: np.ndarray, speed: float, time_ms: int | None) -> None:
         """One streamed setpoint ``sp`` (time-scaled by ``speed``), stamped with the vehicle time
@@ -242,28 +263,32 @@ class Offboard(Commands):
         def send():
             ms = self.sim_time_ms
             self._send_sample(setpoints(clock.tau(ms)), off, speed, ms)
-        with self._streaming(send, period_sim_ms=20):
-            seq = self._enter_offboard()
-            clock.t0 = self.sim_time
-            end = clock.t0 + duration / speed
-            previous = self.on_message             # e.g. a telemetry recorder: keep feeding it
+        try:
+            with self._streaming(send, period_sim_ms=20):
+                seq = self._enter_offboard("stream", n_texts)
+                clock.t0 = self.sim_time
+                end = clock.t0 + duration / speed
+                previous = self.on_message             # e.g. a telemetry recorder: keep feeding it
 
-            def both(m):
-                if previous is not None:
-                    previous(m)
-                errors.compare(m)
-            self.on_message = both
+                def both(m):
+                    if previous is not None:
+                        previous(m)
+                    errors.compare(m)
+                self.on_message = both
 
-            def finished():
-                self._check_offboard(seq, "stream", n_texts)
-                return self.sim_time >= end
-            try:
-                self.wait_until(finished, "stream", max_time if max_time is not None else duration / speed + 30.0,
-                                types=TELEMETRY)
-            finally:
-                self.on_message = previous
-            if hold:
-                self.set_mode("hold")
+                def finished():
+                    self._check_offboard(seq, "stream", n_texts)
+                    return self.sim_time >= end
+                try:
+                    self.wait_until(finished, "stream", max_time if max_time is not None else duration / speed + 30.0,
+                                    types=TELEMETRY)
+                finally:
+                    self.on_message = previous
+                if hold:
+                    self.set_mode("hold")
+        except TargetRejected:
+            self._hold_after_rejection()
+            raise
         return errors.report(duration / speed, self.position)
 
 

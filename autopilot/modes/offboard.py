@@ -139,8 +139,12 @@ class ModeOffboard(FlightMode):
             return com._deny(DENIED, "attitude target rejected: not a unit quaternion")
         r = quat_to_rot(q / np.linalg.norm(q))
         eul = rot_to_euler(r)
-        if abs(eul[0]) > com.cfg.max_tilt_target_rad or abs(eul[1]) > com.cfg.max_tilt_target_rad:
-            return com._deny(DENIED, "attitude target rejected: roll/pitch too large")
+        lim = com.cfg.max_tilt_target_rad
+        for axis, angle in (("roll", eul[0]), ("pitch", eul[1])):
+            if abs(angle) > lim + 1e-9:
+                # <= 50 characters: one STATUSTEXT
+                return com._deny(DENIED, f"attitude target rejected: {axis} {math.degrees(abs(angle)):.0f} deg "
+                                         f"> limit {math.degrees(lim):.0f}")
         ts = t if t_sample is None else float(t_sample)
         w = None if body_rates is None else np.array(body_rates, float)
         prev = self.attitude_target
