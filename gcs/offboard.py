@@ -166,7 +166,8 @@ class Offboard(Commands):
         """VehicleError (once, with the vehicle's reason) when it rejected a streamed setpoint."""
         for text in self.texts[n_texts:]:
             if "target rejected" in text:
-                raise TargetRejected(f"{what}: the vehicle {text}; it holds")
+                limit = " (the limit is its parameter TS_MAX_TILT)" if text.startswith("attitude") else ""
+                raise TargetRejected(f"{what}: the vehicle {text}{limit}; it holds")
 
     def _check_offboard(self, seq: int, what: str, n_texts: int) -> None:
         self._check_targets(what, n_texts)

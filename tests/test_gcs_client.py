@@ -32,7 +32,8 @@ M = mavlink
 
 def _json_status(url, capsys):
     assert gcs(["--url", url, "status", "--json"]) == 0
-    return json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    out = capsys.readouterr().out              # the earlier commands' lines, then the document
+    return json.loads(out[out.index("{\n"):])
 
 
 # -- the real SITL ------------------------------------------------------------------------------
@@ -62,6 +63,15 @@ def test_cli_flies_the_sitl_status_arm_takeoff_goto_roll_fly_land_disarm(capsys,
         assert re.search(r"disarm rejected: MAV_RESULT_DENIED.*not landed", capsys.readouterr().err)
         assert gcs(["--url", url, "mode", "offboard"]) == 1
         assert re.search(r"MAV_RESULT_TEMPORARILY_REJECTED.*no position setpoint stream", capsys.readouterr().err)
+
+        # beyond the vehicle's attitude limit: one line naming it, exit 1, never in OFFBOARD (the
+        # global --url after the command works too)
+        rc = gcs(["goto", "0", "0", "-2.5", "--roll", "80", "--url", url])
+        err = capsys.readouterr().err
+        assert rc == 1, err
+        assert err.count("\n") == 1 and "roll 80 > 60 deg (the limit is its parameter TS_MAX_TILT)" in err and "it holds" in err, err
+        s = _json_status(url, capsys)
+        assert s["armed"] and s["mode"] == "hold"
 
         # position and attitude independently: 1 1 -2.5 with 10 deg of roll
         assert gcs(["--url", url, "goto", "1", "1", "-2.5", "--roll", "10"]) == 0

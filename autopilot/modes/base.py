@@ -67,8 +67,8 @@ class CommanderConfig:
     land_disarm_s: float = 1.0        #: landed this long -> disarm (PX4 COM_DISARM_LAND)
     landed_alt_m: float = 0.1         #: land detector: height above home
     landed_speed: float = 0.2         #: land detector: speed
-    #: largest roll/pitch an offboard target may ask: the tilt-arm's +-80 deg arm travel (hovering
-    #: at roll phi tilts the arms by about phi) less a 20 deg margin for control
+    #: largest roll/pitch an offboard target may ask (parameter TS_MAX_TILT): the tilt-arm's +-80 deg
+    #: arm travel (hovering at roll phi tilts the arms by about phi) less a 20 deg margin for control
     max_tilt_target_rad: float = math.radians(60.0)
     acceptance_radius_m: float = 0.2  #: a mission waypoint is reached within this distance (PX4 NAV_ACC_RAD)
     gcs_loss_s: float = 10.0          #: PX4 COM_DL_LOSS_T

@@ -143,8 +143,8 @@ class ModeOffboard(FlightMode):
         for axis, angle in (("roll", eul[0]), ("pitch", eul[1])):
             if abs(angle) > lim + 1e-9:
                 # <= 50 characters: one STATUSTEXT
-                return com._deny(DENIED, f"attitude target rejected: {axis} {math.degrees(abs(angle)):.0f} deg "
-                                         f"> limit {math.degrees(lim):.0f}")
+                return com._deny(DENIED, f"attitude target rejected: {axis} {math.degrees(abs(angle)):.0f} > "
+                                         f"{math.degrees(lim):.0f} deg")
         ts = t if t_sample is None else float(t_sample)
         w = None if body_rates is None else np.array(body_rates, float)
         prev = self.attitude_target
