@@ -1,5 +1,10 @@
+import signal
 import sys
 
-from sim.app import main
+# Until the process loop's StopSignal takes SIGINT over: a Ctrl-C during the imports (a second or
+# two of numba and numpy) would print a traceback. The launcher stops us with SIGTERM anyway.
+signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+from sim.app import main  # noqa: E402 - after the signal disposition, on purpose
 
 sys.exit(main())

@@ -67,7 +67,13 @@ def demo_sitl(args: argparse.Namespace) -> int:
     from sim.inprocess.demo import sitl_demo_result
 
     with tempfile.TemporaryDirectory() as tmp:
+        t_start = time.time()
         rc, gcs_result, log, aplog, wall = _fly_sitl_demo(args, tmp)
+        if rc == 130:
+            fresh = os.path.exists(args.output) and os.path.getmtime(args.output) >= t_start - 1.0
+            partial = f" (the partial recording: {args.output})" if fresh else ""
+            print(f"demo: interrupted{partial}", file=sys.stderr)
+            return 130
         if gcs_result is None:
             print(f"demo: the ground station did not finish the mission (exit {rc})", file=sys.stderr)
             return rc or 1

@@ -288,11 +288,11 @@ def _verdict(children, codes, failed, signals, client_code, dur, wall) -> int:
         print(f"tiltsitl: error: the {failed} process {_describe(by_name[failed])}", file=sys.stderr)
         return by_name[failed] if by_name[failed] > 0 else 1
     if signals:
-        # stopped: 0 when both children ended cleanly (they had our SIGTERM), 130 when one
-        # ended on the terminal's Ctrl-C itself
+        # stopped: SIGTERM (a supervisor's stop) is 0 when both children ended cleanly; Ctrl-C
+        # (SIGINT) is 130, as a shell reports an interrupted command
         print(f"tiltsitl: stopped after {wall:.2f} s wall ("
               + ", ".join(f"{c.name} {_describe(code)}" for c, code in zip(children, codes)) + ")", flush=True)
-        return 130 if any(code != 0 for code in codes) else 0
+        return 130 if signal.SIGINT in signals or any(code != 0 for code in codes) else 0
     if client_code is not None:
         return client_code
     for c, code in zip(children, codes):
