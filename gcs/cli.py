@@ -404,7 +404,7 @@ def _recorder(v, args, path=None, serve=False):
     """A TelemetryRecorder fed by every message the client receives (``gcs.telemetry``)."""
     import rerun as rr
 
-    from gcs.telemetry import TelemetryRecorder, default_blueprint
+    from gcs.telemetry import FILE_BATCH_S, TelemetryRecorder, default_blueprint
     from params import AirframeError, load_airframe
 
     try:
@@ -413,11 +413,13 @@ def _recorder(v, args, path=None, serve=False):
         raise InputError(str(exc)) from None
     rec = rr.RecordingStream("tiltsitl")
     if path is not None:
-        rec.save(str(path), default_blueprint=default_blueprint(af))
+        rec.save(str(path))                   # the blueprint: fitted to the flight, at close
     url = None
     if serve:
         url = rr.serve_grpc(grpc_port=args.grpc_port, default_blueprint=default_blueprint(af), recording=rec)
-    recorder = TelemetryRecorder(af, rec)
+    # a file is written in long batches (one chunk per entity and batch: it opens fast); a live
+    # viewer gets a batch a second
+    recorder = TelemetryRecorder(af, rec, batch_s=1.0 if serve else FILE_BATCH_S)
     v.on_message = recorder.handle
     return recorder, rec, url
 

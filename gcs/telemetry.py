@@ -25,12 +25,14 @@ where a name says ``_deg``):
   most ``max_path_points`` points);
 - ``world/setpoint``: Transform3D "ghost" at the setpoint position with the desired attitude
   (ATTITUDE_TARGET), <= 50 Hz, with a translucent box ``world/setpoint/body`` (static);
-- scalar series, at the received rate: ``telemetry/position/{n,e,d}`` (m),
+- scalar series, at the received rate: ``telemetry/position/{n,e,d}`` (m) and beside them
+  ``telemetry/position/{n,e,d}_setpoint`` (POSITION_TARGET_LOCAL_NED),
   ``telemetry/position_error_m`` (|estimate - setpoint|, the latest setpoint at or before the
   estimate's time), ``telemetry/attitude_deg/{roll,pitch,yaw}`` (Z-Y-X Euler angles of the
-  estimate), ``telemetry/attitude_error_deg`` (rotation angle of R_d^T R, latest target at or
-  before), ``telemetry/throttle_pct/m{i}``, ``telemetry/tilt_deg/m{i}`` (tilting rotors only),
-  ``telemetry/rotor_speed_rad_s/m{i}``, with i the 1-based rotor index of the airframe;
+  estimate; ``..._setpoint`` from ATTITUDE_TARGET beside them), ``telemetry/attitude_error_deg``
+  (rotation angle of R_d^T R, latest target at or before), ``telemetry/throttle_pct/m{i}``,
+  ``telemetry/tilt_deg/m{i}`` (tilting rotors only), ``telemetry/rotor_speed_rad_s/m{i}``,
+  with i the 1-based rotor index of the airframe;
 - ``events``: TextLog of STATUSTEXT and of arming and (PX4) mode changes from HEARTBEAT.
 
 A message type that never arrives gives no entity; a NaN field is skipped (a series loses that
@@ -46,6 +48,9 @@ defines it works); whichever gives speeds first is the source, the other is then
 ATTITUDE (Euler) stands in for the attitude only when no ATTITUDE_QUATERNION has arrived.
 
 ``default_blueprint(airframe)`` lays out the 3D view, the time-series views and the event log;
+at ``close`` the recorder sends it again fitted to the flight (the 3D eye framing the path, the
+actuator axes on their range while armed: ``TelemetryRecorder.blueprint``). A file recording is
+sent in batches of ``FILE_BATCH_S`` (one chunk per entity and batch), so it opens at once;
 ``record_messages(messages, airframe, path)`` writes an ``.rrd`` with it embedded.
 """
 
@@ -72,12 +77,19 @@ POSE_PERIOD_S = 1.0 / 50.0          #: 3D entities at most this often (sim time)
 _PERIOD_TOL = 0.25                  #: fraction of the period tolerated as timestamp jitter
 _HOLD_S = 0.25                      #: how long a sample waits for its same-tick partner
 HOVER_ARROW_M = 0.3                 #: arrow length of a rotor's share of the weight
+FILE_BATCH_S = 600.0                #: a recording to a file is sent in batches this long (sim time):
+                                    #: one chunk per entity and batch, <= 100 chunks for the demo
+_AXIS_COLORS = {"n": (220, 60, 60), "e": (60, 170, 60), "d": (60, 110, 230),
+                "roll": (220, 60, 60), "pitch": (60, 170, 60), "yaw": (60, 110, 230)}
 
 # common.xml values, here without pymavlink (this module reads messages, it never encodes one)
 _SAFETY_ARMED = 128                 # MAV_MODE_FLAG_SAFETY_ARMED
 _MAV_TYPE_GCS = 6
 _MAV_AUTOPILOT_INVALID = 8
 _RPM_TO_RAD_S = 2.0 * math.pi / 60.0
+
+#: series groups whose y axis is set to their range while armed (the disarmed zeros stay outside)
+_IN_AIR_RANGE = ("telemetry/throttle_pct", "telemetry/rotor_speed_rad_s", "telemetry/tilt_deg")
 
 _SEVERITY_LEVEL = {0: "CRITICAL", 1: "CRITICAL", 2: "CRITICAL", 3: "ERROR", 4: "WARN", 5: "INFO",
                    6: "INFO", 7: "DEBUG"}
@@ -287,6 +299,8 @@ class TelemetryRecorder:
         self._armed: bool | None = None
         self._mode: int | None = None
         self._ghost_logged = False
+        self._ranges: dict[str, tuple[float, float]] = {}     # series group -> (min, max) while armed
+        self._bounds = [np.full(3, np.inf), np.full(3, -np.inf)]   # estimated positions: min, max
 
         self._handlers = {
             "LOCAL_POSITION_NED": self._on_local_position,
@@ -332,7 +346,12 @@ class TelemetryRecorder:
         s = self._series.get(path)
         if s is None:
             s = self._series[path] = _Series()
-        s.add(t, float(value))
+        value = float(value)
+        s.add(t, value)
+        group = path.rsplit("/", 1)[0]
+        if self._armed and math.isfinite(value) and group in _IN_AIR_RANGE:
+            lo, hi = self._ranges.get(group, (math.inf, -math.inf))
+            self._ranges[group] = (min(lo, value), max(hi, value))
 
     def _on_local_position(self, m) -> None:
         t = self._time(m.time_boot_ms * 1e-3)
@@ -340,6 +359,8 @@ class TelemetryRecorder:
         for axis, v in zip("ned", p):
             self._add(f"telemetry/position/{axis}", t, v)
         if _finite(*p):
+            self._bounds[0] = np.minimum(self._bounds[0], p)
+            self._bounds[1] = np.maximum(self._bounds[1], p)
             self._pend_poserr.append((t, p))
             if self._dec_pose.keep(t):
                 self._pend_pose.append((t, p))
@@ -377,6 +398,8 @@ class TelemetryRecorder:
         if int(getattr(m, "type_mask", 0)) & POS_IGNORE or not _finite(*p):
             return
         self._sp_pos.add(t, p)
+        for axis, v in zip("ned", p):
+            self._add(f"telemetry/position/{axis}_setpoint", t, v)
         if self._dec_ghost.keep(t):
             self._pend_ghost.append((t, p))
             self._sp_path.add(t, p)
@@ -388,6 +411,8 @@ class TelemetryRecorder:
         q = self._quat(m.q)
         if q is not None:
             self._att_tgt.add(t, q)
+            for name, v in zip(("roll", "pitch", "yaw"), np.degrees(quats_to_euler(q))):
+                self._add(f"telemetry/attitude_deg/{name}_setpoint", t, v)
 
     def _on_actuator_outputs(self, m) -> None:
         t = self._time(m.time_usec * 1e-6)
@@ -462,6 +487,13 @@ class TelemetryRecorder:
         rec.log("world/vehicle/body", rr.ViewCoordinates.FRD, static=True)
         rec.log("world/vehicle/body", rr.Boxes3D(half_sizes=[self._body_half_sizes()], colors=[_BODY_COLOR]),
                 static=True)
+        for group, names in (("telemetry/position", "ned"), ("telemetry/attitude_deg", ("roll", "pitch", "yaw"))):
+            for name in names:
+                c = _AXIS_COLORS[name]
+                rec.log(f"{group}/{name}", rr.SeriesLines(colors=[c], widths=[2.0], names=[name]), static=True)
+                rec.log(f"{group}/{name}_setpoint", rr.SeriesLines(colors=[tuple(int(0.55 * x + 115) for x in c)],
+                                                                   widths=[1.0], names=[f"{name} setpoint"]),
+                        static=True)
         rec.log("world/vehicle/arms",
                 rr.LineStrips3D([[[0.0, 0.0, 0.0], list(p)] for p in self._origins], colors=[_ARM_COLOR],
                                 radii=0.008, labels=self._labels),
@@ -582,10 +614,19 @@ class TelemetryRecorder:
             self._t_flushed = self._t_max
 
     def close(self) -> None:
-        """Send everything, then wait until the recording has taken it."""
+        """Send everything and the blueprint fitted to the flight (``blueprint``), then wait until
+        the recording has taken it."""
         with self._lock:
             self.flush(final=True)
+            rr.send_blueprint(self.blueprint(), make_active=True, make_default=True, recording=self.recording)
             self.recording.flush()
+
+    def blueprint(self) -> rrb.Blueprint:
+        """``default_blueprint`` fitted to what was recorded: the 3D eye framing the estimated path,
+        the throttle, tilt and rotor-speed axes on their range while armed."""
+        lo, hi = self._bounds
+        bounds = (lo, hi) if np.all(np.isfinite(lo)) else None
+        return default_blueprint(self.airframe, bounds, dict(self._ranges))
 
 
 # --------------------------------------------------------------------------------------------
@@ -593,27 +634,61 @@ class TelemetryRecorder:
 # --------------------------------------------------------------------------------------------
 
 
-def default_blueprint(airframe: Airframe) -> rrb.Blueprint:
-    """3D view of ``world``, the time series of the thesis figures and the event log."""
+def eye_for(bounds: tuple[np.ndarray, np.ndarray] | None) -> rrb.EyeControls3D | None:
+    """An orbital eye (world NED) south-west of and above the box ``bounds`` (min, max), at a
+    distance that frames it: the path seen from 35 deg above its plane, not edge-on."""
+    if bounds is None:
+        return None
+    lo, hi = (np.asarray(b, float) for b in bounds)
+    centre = 0.5 * (lo + hi)
+    size = max(float(np.max(hi - lo)), 2.0)
+    elev = math.radians(35.0)
+    direction = np.array([-math.cos(elev) * math.sqrt(0.5), -math.cos(elev) * math.sqrt(0.5), -math.sin(elev)])
+    return rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, position=centre + 1.6 * size * direction,
+                             look_target=centre, eye_up=[0.0, 0.0, -1.0])
+
+
+def _y_axis(ranges: dict[str, tuple[float, float]], group: str) -> rrb.ScalarAxis | None:
+    if group not in ranges:
+        return None
+    lo, hi = ranges[group]
+    pad = max(0.08 * (hi - lo), 1e-3 * max(abs(lo), abs(hi), 1.0))
+    return rrb.ScalarAxis(range=(lo - pad, hi + pad))
+
+
+def default_blueprint(airframe: Airframe, bounds: tuple[np.ndarray, np.ndarray] | None = None,
+                      ranges: dict[str, tuple[float, float]] | None = None) -> rrb.Blueprint:
+    """3D view of ``world``, the time series of the thesis figures (setpoints beside the
+    measured series), the event log. Every time-series view shows the whole recording; the
+    legends sit in a corner (and only where a view has several series); the side panels are
+    collapsed. ``bounds`` (min, max of the path, m NED) aims the 3D eye; ``ranges`` fixes the y
+    axes of the series groups ``_IN_AIR_RANGE`` (their range while armed)."""
+    ranges = ranges or {}
+    whole = rrb.VisibleTimeRange(TIMELINE, start=rrb.TimeRangeBoundary.infinite(),
+                                 end=rrb.TimeRangeBoundary.infinite())
+
+    def series(origin: str, name: str, legend: bool = True) -> rrb.TimeSeriesView:
+        return rrb.TimeSeriesView(origin=origin, name=name, time_ranges=[whole], axis_y=_y_axis(ranges, origin),
+                                  plot_legend=rrb.PlotLegend(corner=rrb.Corner2D.LeftBottom, visible=legend))
     plots = [
-        rrb.TimeSeriesView(origin="telemetry/position", name="Position (m, NED)"),
-        rrb.TimeSeriesView(origin="telemetry/position_error_m", name="Position error (m)"),
-        rrb.TimeSeriesView(origin="telemetry/attitude_deg", name="Attitude (deg, Z-Y-X)"),
-        rrb.TimeSeriesView(origin="telemetry/attitude_error_deg", name="Attitude error (deg)"),
-        rrb.TimeSeriesView(origin="telemetry/throttle_pct", name="Throttle (%)"),
+        series("telemetry/position", "Position and setpoint (m, NED)"),
+        series("telemetry/position_error_m", "Position error (m)", legend=False),
+        series("telemetry/attitude_deg", "Attitude and setpoint (deg, Z-Y-X)"),
+        series("telemetry/attitude_error_deg", "Attitude error (deg)", legend=False),
+        series("telemetry/throttle_pct", "Throttle (%)"),
     ]
     if airframe.n_tilts:
-        plots.append(rrb.TimeSeriesView(origin="telemetry/tilt_deg", name="Tilt (deg)"))
-    plots.append(rrb.TimeSeriesView(origin="telemetry/rotor_speed_rad_s", name="Rotor speed (rad/s)"))
+        plots.append(series("telemetry/tilt_deg", "Tilt (deg)"))
+    plots.append(series("telemetry/rotor_speed_rad_s", "Rotor speed (rad/s)"))
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Vertical(rrb.Spatial3DView(origin="world", name=f"{airframe.name} (NED)"),
+            rrb.Vertical(rrb.Spatial3DView(origin="world", name=f"{airframe.name} (NED)", eye_controls=eye_for(bounds)),
                          rrb.TextLogView(origin="events", name="Events"),
                          row_shares=[3, 1]),
             rrb.Grid(*plots),
             column_shares=[1, 1],
         ),
-        collapse_panels=False,
+        collapse_panels=True,
     )
 
 
@@ -623,8 +698,8 @@ def record_messages(messages: Iterable[Any], airframe: Airframe | str, path: str
     blueprint embedded; returns the count of consumed messages per type."""
     af = load_airframe(airframe) if isinstance(airframe, str) else airframe
     rec = rr.RecordingStream(application_id)
-    rec.save(str(path), default_blueprint=default_blueprint(af))
-    recorder = TelemetryRecorder(af, rec)
+    rec.save(str(path))                       # the blueprint: fitted to the flight, at close
+    recorder = TelemetryRecorder(af, rec, batch_s=FILE_BATCH_S)
     try:
         for msg in messages:
             recorder.handle(msg)

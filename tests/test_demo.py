@@ -32,5 +32,13 @@ def test_the_quick_start_demo_flies_within_its_bounds_and_records_it(tmp_path, c
     assert arrows and all(len(a) == 4 for a in arrows)    # one thrust arrow per rotor
     events = " ".join(str(e) for e in column(ent, "/events", "TextLog:text"))
     assert "armed" in events and "landed" in events
+    # compacted: one chunk per entity and batch (`rerun rrd stats` counts the same), so the
+    # web viewer opens it at once; the blueprint fitted to the flight is embedded
     from rerun.chunk import RrdReader
-    assert RrdReader(out).blueprints()                    # the default blueprint is embedded
+    reader = RrdReader(out)
+    chunks = sum(len(v) for v in ent.values()) + sum(1 for bp in reader.blueprints() for _ in reader.stream(store=bp))
+    assert chunks <= 100, chunks
+    from test_gcs_telemetry import _blueprint_parts
+    origins, parts = _blueprint_parts(out)
+    assert f"/view/{origins['world']}/EyeControls3D" in parts
+    assert {f"/telemetry/position/{a}_setpoint" for a in "ned"} <= set(ent)

@@ -69,7 +69,8 @@ def test_cli_flies_the_sitl_status_arm_takeoff_goto_roll_fly_land_disarm(capsys,
         rc = gcs(["goto", "0", "0", "-2.5", "--roll", "80", "--url", url])
         err = capsys.readouterr().err
         assert rc == 1, err
-        assert err.count("\n") == 1 and "roll 80 > 60 deg (the limit is its parameter TS_MAX_TILT)" in err and "it holds" in err, err
+        assert err.count("\n") == 1 and "it holds" in err, err
+        assert "roll 80 > 60 deg (the limit is its parameter TS_MAX_TILT)" in err, err
         s = _json_status(url, capsys)
         assert s["armed"] and s["mode"] == "hold"
 

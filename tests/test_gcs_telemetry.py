@@ -129,16 +129,21 @@ def read_rrd(path):
     return out
 
 
+def temporal(ent, path):
+    """The chunks on the sim_time timeline (not the static style of a series)."""
+    return [rb for rb in ent[path] if "sim_time" in rb.schema.names]
+
+
 def rows(ent, path):
-    return sum(rb.num_rows for rb in ent[path])
+    return sum(rb.num_rows for rb in temporal(ent, path))
 
 
 def column(ent, path, name):
-    return [v for rb in ent[path] for v in rb.column(name).to_pylist()]
+    return [v for rb in ent[path] if name in rb.schema.names for v in rb.column(name).to_pylist()]
 
 
 def times(ent, path):
-    return np.concatenate([rb.column("sim_time").cast("int64").to_numpy() / 1e9 for rb in ent[path]])
+    return np.concatenate([rb.column("sim_time").cast("int64").to_numpy() / 1e9 for rb in temporal(ent, path)])
 
 
 def scalars(ent, path):
@@ -269,6 +274,52 @@ def test_blueprint_is_embedded(recorded):
                      **{f"telemetry/{s}": "TimeSeries" for s in
                         ("position", "position_error_m", "attitude_deg", "attitude_error_deg", "throttle_pct",
                          "tilt_deg", "rotor_speed_rad_s")}}
+
+
+def _blueprint_parts(path):
+    """(view origin -> view id, entity path -> record batch) of the recording's one blueprint."""
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(path)
+    (bp,) = reader.blueprints()
+    parts = {ch.entity_path: ch.to_record_batch() for ch in reader.stream(store=bp)}
+    origins = {rb.column("ViewBlueprint:space_origin").to_pylist()[0][0]: p.rsplit("/", 1)[-1]
+               for p, rb in parts.items() if "ViewBlueprint:space_origin" in rb.schema.names}
+    return origins, parts
+
+
+def test_blueprint_is_fitted_to_the_flight(recorded):
+    """At close: the 3D eye looks at the centre of the flown path from 35 deg above it, every
+    time series shows the whole recording, the actuator axes span their range while armed (not
+    the disarmed zeros), the side panels are collapsed."""
+    path, ent, msgs, _ = recorded
+    origins, parts = _blueprint_parts(path)
+    eye = parts[f"/view/{origins['world']}/EyeControls3D"]
+    target = np.array(eye.column("EyeControls3D:look_target").to_pylist()[0][0])
+    pos = np.array([scalars(ent, f"/telemetry/position/{a}")[1] for a in "ned"]).T
+    centre = 0.5 * (pos.min(axis=0) + pos.max(axis=0))
+    np.testing.assert_allclose(target, centre, atol=1e-5)
+    offset = np.array(eye.column("EyeControls3D:position").to_pylist()[0][0]) - target
+    assert math.degrees(math.asin(-offset[2] / np.linalg.norm(offset))) == pytest.approx(35.0, abs=1e-3)
+    assert np.linalg.norm(offset) == pytest.approx(1.6 * max(np.ptp(pos, axis=0).max(), 2.0), rel=1e-5)
+    for origin, vid in origins.items():
+        if origin.startswith("telemetry/"):
+            ranges = parts[f"/view/{vid}/VisibleTimeRanges"].column("VisibleTimeRanges:ranges").to_pylist()[0]
+            # both boundaries infinite (a cursor-relative or absolute one encodes its time here)
+            assert ranges == [{"timeline": "sim_time", "range": {"start": None, "end": None}}], (origin, ranges)
+    armed_from = 0.98                                        # the test flight's arming heartbeat
+    for group in ("throttle_pct", "rotor_speed_rad_s"):
+        vals = np.concatenate([scalars(ent, f"/telemetry/{group}/m{i}")[1][scalars(ent, f"/telemetry/{group}/m{i}")[0]
+                                                                            >= armed_from] for i in range(1, 5)])
+        lo, hi = parts[f"/view/{origins['telemetry/' + group]}/ScalarAxis"].column("ScalarAxis:range").to_pylist()[0][0]
+        pad = 0.08 * (vals.max() - vals.min())
+        assert lo == pytest.approx(vals.min() - pad, rel=1e-6, abs=1e-6)
+        assert hi == pytest.approx(vals.max() + pad, rel=1e-6, abs=1e-6)
+    import rerun.blueprint as rrb
+
+    for panel, column_name in (("/blueprint_panel", "PanelBlueprint:state"),
+                               ("/time_panel", "TimePanelBlueprint:state")):
+        assert parts[panel].column(column_name).to_pylist() == [[rrb.components.PanelState.Collapsed.value]]
 
 
 def test_arrival_order_within_a_tick_does_not_matter(af, tmp_path, recorded):
