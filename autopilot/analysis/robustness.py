@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -193,15 +194,19 @@ def _refine_peak(fun, w_lo: float, w_hi: float, xtol: float = 0.01):
 
 
 def mu_sweep(loop: UncertainLoop, freqs: np.ndarray, rng: np.random.Generator, lower: bool = True,
-             tol: float = 1e-3, k_max: float = math.inf) -> MuSweep:
+             tol: float = 1e-3, k_max: float = math.inf, progress: Callable[[], None] | None = None) -> MuSweep:
     """``k_max``: the largest size that still means a physical parameter set (1/sigma for
-    p = p_bar (1 + sigma delta) > 0): no destabilizing delta is sought beyond it."""
+    p = p_bar (1 + sigma delta) > 0): no destabilizing delta is sought beyond it. ``progress``
+    is called after each grid frequency's upper bound, and after each lower bound (``lower``):
+    ``len(freqs) * (2 if lower else 1)`` calls."""
+    tick = progress or (lambda: None)
     t0 = time.perf_counter()
     blocks = real_blocks(loop.sizes)
     pr = MuProblem(blocks, tol=tol)
     sols = []
     for w in freqs:
         sols.append(pr.upper(loop.m11(w), warm=sols[-1] if sols else None))
+        tick()
     ups = np.array([u.value for u in sols])
     i = int(np.argmax(ups))
 
@@ -233,6 +238,7 @@ def mu_sweep(loop: UncertainLoop, freqs: np.ndarray, rng: np.random.Generator, l
             lb = mu_lower(loop.m11(w), blocks, rng, upper=ups[j], n_starts=3, seed_delta=prev)
             lows[j] = lb.value
             prev = lb.delta if lb.delta is not None else prev
+            tick()
     freqs = np.asarray(freqs, float)
     if des is not None and abs(des.eig.imag) not in freqs:
         # the crossing frequency of the destabilizing delta joins the table: there mu >= 1/k exactly
@@ -267,8 +273,9 @@ def peak_mu(loop: UncertainLoop, w_guess: float, w_lo: float, w_hi: float, tol: 
     return (v, w) if v >= v_g else (v_g, w_guess)
 
 
-def mu_sensitivity(loop: UncertainLoop, sweep: MuSweep, sigma_c: float, eps: float = 0.5) -> tuple[np.ndarray, float]:
-    """(29) for each parameter; returns (Sen_j, Delta p_j)."""
+def mu_sensitivity(loop: UncertainLoop, sweep: MuSweep, sigma_c: float, eps: float = 0.5,
+                   progress: Callable[[], None] | None = None) -> tuple[np.ndarray, float]:
+    """(29) for each parameter; returns (Sen_j, Delta p_j). ``progress``: called per parameter."""
     dp = eps * sigma_c
     w_lo, w_hi = max(sweep.peak_freq / 1.6, 1e-3), max(sweep.peak_freq * 1.6, 2e-3)
     out = []
@@ -277,6 +284,8 @@ def mu_sensitivity(loop: UncertainLoop, sweep: MuSweep, sigma_c: float, eps: flo
         a[j] = 1.0 + eps
         v, _ = peak_mu(loop.scaled(a), sweep.peak_freq, w_lo, w_hi)
         out.append((v - sweep.peak_upper) / dp)
+        if progress is not None:
+            progress()
     return np.array(out), dp
 
 

@@ -10,7 +10,6 @@ the run was interrupted (130 after Ctrl-C). ``results.jsonl`` is valid at every 
 
 from __future__ import annotations
 
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,48 +17,8 @@ from pathlib import Path
 from sim.campaign import ENGINES, engines
 from sim.campaign.flight import FlightPlan
 from sim.campaign.results import ResultsDir, summary, write_summary
+from sim.progress import Progress
 
-PLAIN_EVERY_S = 5.0      #: a progress line this often when stderr is not a terminal
-
-
-class Progress:
-    """done / total, failures and ETA: a tqdm bar on a terminal, a plain line every few seconds
-    otherwise (wall-clock time is for the display only)."""
-
-    def __init__(self, name: str, total: int, done: int, stream=None, enabled: bool = True):
-        self.name, self.total, self.done, self.failed = name, total, done, 0
-        self.stream = stream if stream is not None else sys.stderr
-        self.enabled = enabled
-        self.start_done = done
-        self.t0 = self.t_last = time.monotonic()
-        self.bar = None
-        if enabled and getattr(self.stream, "isatty", lambda: False)():
-            from tqdm import tqdm
-
-            self.bar = tqdm(total=total, initial=done, desc=f"campaign {name}", unit="flight", file=self.stream,
-                            dynamic_ncols=True)
-
-    def update(self, failed: bool) -> None:
-        self.done += 1
-        self.failed += failed
-        if self.bar is not None:
-            self.bar.update(1)
-            self.bar.set_postfix(failed=self.failed, refresh=False)
-            return
-        now = time.monotonic()
-        if self.enabled and (now - self.t_last >= PLAIN_EVERY_S or self.done == self.total):
-            self.t_last = now
-            print(self.line(now), file=self.stream, flush=True)
-
-    def line(self, now: float) -> str:
-        rate = (self.done - self.start_done) / max(now - self.t0, 1e-9)
-        eta = (self.total - self.done) / rate if rate > 0 else float("inf")
-        return (f"campaign {self.name}: {self.done}/{self.total} flights, {self.failed} failed, "
-                f"{rate:.2f} flights/s, ETA {eta:.0f} s")
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
 
 
 @dataclass
@@ -81,7 +40,8 @@ def run_campaign(spec, plans: list[FlightPlan], meta: dict, out: str | Path, eng
     own_stop = stop is None
     stop = StopSignal() if own_stop else stop
     todo = [p for p in plans if p.id not in rd.records]
-    bar = Progress(spec.name, len(plans), len(plans) - len(todo), enabled=progress)
+    bar = Progress(f"campaign {spec.name}", len(plans), "flight", len(plans) - len(todo), enabled=progress,
+                   failures=True)
     flown = 0
 
     def done(plan: FlightPlan, result) -> None:
@@ -89,7 +49,7 @@ def run_campaign(spec, plans: list[FlightPlan], meta: dict, out: str | Path, eng
         record, trace = result
         rd.add(record, trace)
         flown += 1
-        bar.update("error" in record)
+        bar.update(failed="error" in record)
 
     wall0 = time.monotonic()
     retried = None

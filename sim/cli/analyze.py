@@ -101,6 +101,8 @@ def _plot_plant_set(ut, rng, path):
 def cmd_mu(args) -> int:
     from sim.inprocess.analysis import mu_analysis
 
+    if args.w_min >= args.w_max:
+        raise ValueError(f"--w-min {args.w_min:g} must be below --w-max {args.w_max:g}")
     lp, desc, names = _loop(args)
     doc, sw = mu_analysis(lp, desc, names, args.points, args.w_min, args.w_max, args.seed, lower=not args.no_lower)
     des = sw.destabilizing

@@ -33,9 +33,17 @@ def cmd_fly(args: argparse.Namespace) -> int:
 
 def cmd_results(args: argparse.Namespace) -> int:
     from sim.inprocess.fly import fly_scenario
-    from sim.inprocess.results import build_results
+    from sim.inprocess.results import NOISE_LAWS, TANDEM, TILTARM_LAWS, TILTARM_SCENARIOS, build_results
+    from sim.progress import Progress
 
-    text = build_results(fly_scenario)
+    total = len(TILTARM_LAWS) * len(TILTARM_SCENARIOS) + len(NOISE_LAWS) + sum(len(s) for _, s in TANDEM)
+    with Progress("results", total, "flight") as bar:
+        def fly(*a):
+            try:
+                return fly_scenario(*a)
+            finally:
+                bar.update()
+        text = build_results(fly)
     if args.output:
         from params.files import atomic_write
 

@@ -10,11 +10,12 @@ inertia (and optionally mass) with a static law linearized at hover
 from __future__ import annotations
 
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 
 import numpy as np
 
 from params import load_airframe
+from sim.progress import Progress
 
 PARAM_SYMBOLS = ("I_xx", "I_yy", "I_zz", "m", "k_fs", "l_s", "w_eq2", "w_eq4", "k_ds", "k_fb", "l_b", "l_sh", "k_db")
 #: the paper's ranking of the mu-sensitivities (§4.5): the six most important parameters
@@ -94,12 +95,16 @@ def uncertain_model_check(ut, samples: int, rng: np.random.Generator) -> dict:
     return {"forms": forms, "gap_single": gap, "gap_all": gap_all}
 
 
-def mu_analysis(lp, desc: dict, names, points: int, w_min: float, w_max: float, seed: int, lower: bool = True):
-    """The mu sweep of M11(jw) and its figures: (JSON-ready dict, the ``MuSweep``)."""
+def mu_analysis(lp, desc: dict, names, points: int, w_min: float, w_max: float, seed: int, lower: bool = True,
+                progress: bool = True):
+    """The mu sweep of M11(jw) and its figures: (JSON-ready dict, the ``MuSweep``); progress on
+    stderr (``sim.progress``)."""
     from autopilot.analysis.robustness import default_frequencies, mu_sweep
 
     freqs = default_frequencies(points, w_min, w_max)
-    sw = mu_sweep(lp, freqs, np.random.default_rng(seed), lower=lower, k_max=(1.0 - 1e-9) / desc["sigma_c"])
+    with Progress("mu sweep", len(freqs) * (2 if lower else 1), "bound", enabled=progress) as bar:
+        sw = mu_sweep(lp, freqs, np.random.default_rng(seed), lower=lower, k_max=(1.0 - 1e-9) / desc["sigma_c"],
+                      progress=bar.update)
     des = sw.destabilizing
     doc = dict(desc, parameters=list(names), block_sizes=list(lp.sizes),
                frequencies_rad_s=sw.freqs.tolist(), upper=sw.upper.tolist(), lower=sw.lower.tolist(),
@@ -110,14 +115,16 @@ def mu_analysis(lp, desc: dict, names, points: int, w_min: float, w_max: float, 
     return doc, sw
 
 
-def sensitivity_analysis(lp, desc: dict, names, points: int, seed: int, eps: float) -> dict:
+def sensitivity_analysis(lp, desc: dict, names, points: int, seed: int, eps: float, progress: bool = True) -> dict:
     """mu-sensitivities (29) and eigenvalue sensitivities (26)-(27), their rankings (1-based) and,
     for the 13 tandem parameters, the six most important by mu beside the paper's."""
     from autopilot.analysis.robustness import default_frequencies, eigen_sensitivity, mu_sensitivity, mu_sweep
 
     t0 = time.perf_counter()
-    sw = mu_sweep(lp, default_frequencies(points), np.random.default_rng(seed), lower=False)
-    sen_mu, dp_mu = mu_sensitivity(lp, sw, desc["sigma_c"], eps=eps)
+    freqs = default_frequencies(points)
+    with Progress("mu sensitivity", len(freqs) + len(lp.sizes), "step", enabled=progress) as bar:
+        sw = mu_sweep(lp, freqs, np.random.default_rng(seed), lower=False, progress=bar.update)
+        sen_mu, dp_mu = mu_sensitivity(lp, sw, desc["sigma_c"], eps=eps, progress=bar.update)
     sen_eig, dp_eig = eigen_sensitivity(lp, desc["sigma_c"])
     secs = time.perf_counter() - t0
     rank_mu = [int(i) + 1 for i in np.argsort(-sen_mu)]
@@ -169,7 +176,16 @@ def _skewed_row(r) -> dict:
             "paper_k": PAPER_TABLE3_K[r.model], "seconds": r.seconds}
 
 
-def skewed_analysis(airframe: str, sigma: float | None, exact: bool, points: int, jobs: int, seed: int) -> dict:
+def _gather(ex, fn, jobs: list, bar) -> list:
+    """``fn`` over ``jobs`` on the pool, the results in job order, ``bar`` ticked as each ends."""
+    futures = [ex.submit(fn, j) for j in jobs]
+    for _ in as_completed(futures):
+        bar.update()
+    return [f.result() for f in futures]
+
+
+def skewed_analysis(airframe: str, sigma: float | None, exact: bool, points: int, jobs: int, seed: int,
+                    progress: bool = True) -> dict:
     """Skewed mu of Table 2's six models on the tandem, in ``jobs`` worker processes: per model
     k_stable (certified), a destabilizing delta of size k_unstable and whether the closed-loop
     eigenvalues verify it (``models``); ``ok`` if every delta is verified."""
@@ -185,12 +201,13 @@ def skewed_analysis(airframe: str, sigma: float | None, exact: bool, points: int
     # 2. the models, one job each
     chunks = [c for c in np.array_split(freqs, workers) if len(c)]
     pjobs = [(airframe, sigma, exact, c.tolist()) for c in chunks]
-    with ProcessPoolExecutor(max_workers=workers) as ex:
-        parts = list(ex.map(_plain_worker, pjobs))
+    with ProcessPoolExecutor(max_workers=workers) as ex, \
+            Progress("skewed mu", len(pjobs) + len(PAPER_MODELS), "job", enabled=progress) as bar:
+        parts = _gather(ex, _plain_worker, pjobs, bar)
         plain = [p for part in parts for p in part]
         t_plain = time.perf_counter() - t0
         mjobs = [(airframe, sigma, exact, freqs.tolist(), plain, m, f, seed) for m, f in PAPER_MODELS.items()]
-        results = list(ex.map(_skewed_worker, mjobs))
+        results = _gather(ex, _skewed_worker, mjobs, bar)
     total = time.perf_counter() - t0
     rows = [_skewed_row(r) for r in results]
     unverified = [row["model"] for row in rows if not row["verified"]]
