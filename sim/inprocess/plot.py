@@ -12,7 +12,10 @@ from sim.model import tilts
 
 
 def plot_flight(log, path: str | Path, title: str) -> None:
-    """Write a 3x2 PNG figure of the flight to ``path`` (matplotlib, no display needed)."""
+    """Write the thesis-style figure of the flight to ``path`` (PNG, 150 dpi, no display needed):
+    north/east and down on their own axes (the altitude does not squash the horizontal motion),
+    roll/pitch apart from yaw, the errors, throttle, rotor speeds, tilts and the ground track.
+    Setpoints are dashed and drawn over the measured lines."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -28,33 +31,47 @@ def plot_flight(log, path: str | Path, title: str) -> None:
     eul_d = np.degrees(np.array([rot_to_euler(r) for r in log.setpoint_rotation]))
     att_err = errors(pos, xs[:, 6:10], sp, log.setpoint_rotation)[1]
     tilt_deg = np.degrees(tilts(p, xs))
-    fig, ax = plt.subplots(3, 2, figsize=(12, 9), sharex=True)
-    labels = ("n", "e", "d")
-    for k in range(3):
-        ax[0, 0].plot(t, pos[:, k], label=f"{labels[k]}")
-        ax[0, 0].plot(t, sp[:, k], "--", color=f"C{k}", linewidth=0.8)
-        ax[0, 1].plot(t, pos[:, k] - sp[:, k], label=f"{labels[k]} - {labels[k]}_d")
-    ax[0, 0].set_ylabel("position (m), dashed: setpoint")
-    ax[0, 1].set_ylabel("position error (m)")
-    for k, name in enumerate(("roll", "pitch", "yaw")):
-        ax[1, 0].plot(t, eul[:, k], label=name)
-        ax[1, 0].plot(t, eul_d[:, k], "--", color=f"C{k}", linewidth=0.8)
-    ax[1, 1].plot(t, att_err, label="angle of R_d^T R")
-    ax[1, 0].set_ylabel("attitude (deg), dashed: setpoint")
-    ax[1, 1].set_ylabel("attitude error (deg)")
+    speed = xs[:, p.rotor_offset:p.rotor_offset + p.n_rotors]
+    fig, ax = plt.subplot_mosaic([["ne", "d"], ["rp", "yaw"], ["perr", "aerr"], ["thr", "omega"], ["tilt", "track"]],
+                                 figsize=(12, 13))
+    solid = {"linewidth": 1.6, "alpha": 0.75, "zorder": 2}
+    dashed = {"linestyle": (0, (4, 2)), "linewidth": 1.1, "color": "k", "zorder": 3}
+
+    def measured_and_setpoint(a, ys, yds, names, ylabel):
+        for k, (y, yd, name) in enumerate(zip(ys, yds, names)):
+            a.plot(t, y, color=f"C{k}", label=name, **solid)
+            a.plot(t, yd, **dict(dashed, color=f"C{k}"), label=f"{name} setpoint")
+        a.set_ylabel(ylabel)
+    measured_and_setpoint(ax["ne"], pos.T[:2], sp.T[:2], ("n", "e"), "north, east (m)")
+    measured_and_setpoint(ax["d"], [pos[:, 2]], [sp[:, 2]], ("d",), "down (m)")
+    measured_and_setpoint(ax["rp"], eul.T[:2], eul_d.T[:2], ("roll", "pitch"), "roll, pitch (deg)")
+    measured_and_setpoint(ax["yaw"], [eul[:, 2]], [eul_d[:, 2]], ("yaw",), "yaw (deg)")
+    for k, name in enumerate("ned"):
+        ax["perr"].plot(t, pos[:, k] - sp[:, k], color=f"C{k}", label=f"{name} - {name}_d")
+    ax["perr"].set_ylabel("position error (m)")
+    ax["aerr"].plot(t, att_err, color="C3", label="angle of R_d^T R")
+    ax["aerr"].set_ylabel("attitude error (deg)")
     names = [r.name for r in p.airframe.rotors]
     for i, n in enumerate(names):
-        ax[2, 0].plot(t, log.throttle_pct[:, i], label=n)
-    ax[2, 0].set_ylabel("throttle (%)")
+        ax["thr"].plot(t, log.throttle_pct[:, i], label=n)
+        ax["omega"].plot(t, speed[:, i], label=n)
+    ax["thr"].set_ylabel("throttle (%)")
+    ax["omega"].set_ylabel("rotor speed (rad/s)")
     for j, i in enumerate(p.airframe.tilting_rotors):
-        ax[2, 1].plot(t, tilt_deg[:, j], label=names[i])
-    ax[2, 1].set_ylabel("tilt (deg)")
-    for a in ax.flat:
+        ax["tilt"].plot(t, tilt_deg[:, j], label=names[i])
+    ax["tilt"].set_ylabel("tilt (deg)")
+    ax["track"].plot(pos[:, 1], pos[:, 0], color="C0", label="path", **solid)
+    ax["track"].plot(sp[:, 1], sp[:, 0], **dict(dashed, color="C0"), label="setpoint")
+    ax["track"].set_xlabel("east (m)")
+    ax["track"].set_ylabel("north (m)")
+    ax["track"].set_aspect("equal", adjustable="datalim")
+    for key, a in ax.items():
         a.grid(True, alpha=0.3)
-        a.legend(fontsize=7, loc="best")
-    for a in ax[2]:
-        a.set_xlabel("time (s)")
+        a.legend(fontsize=7, loc="best", framealpha=0.6)
+        if key != "track":
+            a.set_xlabel("time (s)")
+            a.set_xlim(t[0], t[-1])
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    fig.savefig(path, dpi=150)
     plt.close(fig)
