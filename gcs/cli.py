@@ -38,8 +38,8 @@ from typing import Sequence
 
 from autopilot.mavlink.endpoints import parse_endpoint
 from autopilot.mavlink.px4 import FORCE_DISARM
-from params.cli import (OutputPathError, Parser, add_json, emit_json, input_file, json_mode, number, output_file, port,
-                        resolve_json)
+from params.cli import (OutputPathError, Parser, add_json, airframe, emit_json, input_file, json_mode, number,
+                        output_file, port, resolve_json)
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_TIMEOUT = 0, 1, 2, 3
 
@@ -246,13 +246,13 @@ def _disarm(v, args) -> int:
 
 
 def _takeoff(v, args) -> int:
-    _texts(v.takeoff(args.alt, wait=not args.no_wait, max_time=args.max_time))
+    _texts(v.takeoff(args.alt, wait=not args.no_wait, max_time=args.max_time or 60.0))
     print("taking off" if args.no_wait else f"take-off complete: {_line(v)}")
     return 0
 
 
 def _land(v, args) -> int:
-    _texts(v.land(wait=not args.no_wait, max_time=args.max_time))
+    _texts(v.land(wait=not args.no_wait, max_time=args.max_time or 120.0))
     print("landing" if args.no_wait else f"landed and disarmed: {_line(v)}")
     return 0
 
@@ -585,11 +585,11 @@ def build_parser() -> argparse.ArgumentParser:
                     "vehicle holds there (HOLD, within 0.1 m).")
     p.add_argument("alt", nargs="?", type=number(0.0, 1000.0), metavar="ALT", help="metres above home")
     p.add_argument("--no-wait", action="store_true", help="return after the ACK")
-    p.add_argument("--max-time", type=number(0.1, 1e5), default=60.0, metavar="S",
+    p.add_argument("--max-time", type=number(0.1, 1e5), default=None, metavar="S",
                    help="give up after S s of vehicle time (default 60)")
     p = vehicle_cmd(sub, "land", _land, "land (NAV_LAND) and wait until the vehicle disarms")
     p.add_argument("--no-wait", action="store_true", help="return after the ACK")
-    p.add_argument("--max-time", type=number(0.1, 1e5), default=120.0, metavar="S",
+    p.add_argument("--max-time", type=number(0.1, 1e5), default=None, metavar="S",
                    help="give up after S s of vehicle time (default 120)")
     from gcs.client import PX4_MODES
 
@@ -653,7 +653,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "blueprint embedded) until Ctrl-C or --duration; open it with `rerun FILE.rrd`.")
     p.add_argument("file", type=_rrd_path, metavar="FILE.rrd")
     p.add_argument("--duration", type=number(0.0, 1e6), metavar="S", help="stop after S s of wall time")
-    p.add_argument("--airframe", default="tiltarm", help="the vehicle's airframe, for arms and thrust arrows")
+    p.add_argument("--airframe", type=airframe, default="tiltarm",
+                   help="the vehicle's airframe, for arms and thrust arrows")
     p = vehicle_cmd(sub, "view", _view, "Rerun web viewer (headless): the live telemetry, or a saved FILE.rrd",
                     "Serve the live telemetry (or, with FILE.rrd, a saved recording: `rerun --serve-web "
                     "FILE.rrd`) over Rerun's gRPC and a web viewer on this machine and print the URL to open "
@@ -663,13 +664,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--grpc-port", type=port, default=9876, help="Rerun gRPC port (default 9876)")
     p.add_argument("--web-port", type=port, default=9090, help="web viewer port (default 9090)")
     p.add_argument("--duration", type=number(0.0, 1e6), metavar="S", help="stop after S s of wall time")
-    p.add_argument("--airframe", default="tiltarm", help="the vehicle's airframe")
+    p.add_argument("--airframe", type=airframe, default="tiltarm", help="the vehicle's airframe")
     p = vehicle_cmd(sub, "demo", _demo, "fly the quick-start mission and record it",
                     "Arm, take off to 2.5 m, fly the `eight` with its roll sinusoid, hover at roll 15 deg and "
                     "pitch 25 deg, land; record everything to --output; exit 0 only within the bounds.")
     p.add_argument("-o", "--output", type=_rrd_path, default="flight.rrd", metavar="FILE.rrd")
     add_json(p, "the figures", legacy_file=True)
-    p.add_argument("--airframe", default="tiltarm", help="the vehicle's airframe")
+    p.add_argument("--airframe", type=airframe, default="tiltarm", help="the vehicle's airframe")
     return parser
 
 
@@ -703,6 +704,11 @@ def _dispatch(args: argparse.Namespace) -> int:
                     args.plan = reference_plan(args.target)
                 except BadInput as exc:
                     raise InputError(str(exc)) from None
+        # no option is silently ignored
+        if args.func is _view and args.verbose and not args.rrd:
+            raise InputError("--verbose shows rerun's own output: with FILE.rrd only")
+        if args.func in (_takeoff, _land) and args.no_wait and args.max_time is not None:
+            raise InputError("--max-time bounds the wait: it has no meaning with --no-wait")
         if getattr(args, "rrd", None):
             return _view_file(args)
         if not args.vehicle:

@@ -177,3 +177,15 @@ def emit_json(args: argparse.Namespace, doc, stdout=None) -> None:
     if path:
         atomic_write(path, lambda fh: json.dump(doc, fh, indent=2))
         print(f"wrote {path}")
+
+
+def airframe(text: str) -> str:
+    """Argument type: a shipped airframe name or an airframe file that loads (the loader's
+    message, on one line, otherwise)."""
+    from params.airframe import AirframeError, load_airframe
+
+    try:
+        load_airframe(text)
+    except AirframeError as exc:
+        raise argparse.ArgumentTypeError(" ".join(str(exc).split())) from None
+    return text

@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from params import load_airframe
-from params.cli import add_json, choice, emit_json, number, output_file, positive, seed
+from params.cli import add_json, airframe, choice, emit_json, number, output_file, positive, seed
 from sim.inprocess.analysis import PAPER_MU_TOP6
 
 
@@ -26,8 +26,17 @@ def _figure():
 
 def _loop(args):
     """(UncertainLoop, a description dict, parameter names) for the chosen airframe/model."""
-    from sim.inprocess.analysis import uncertain_loop
+    from sim.inprocess.analysis import is_tandem, uncertain_loop
 
+    # no option is silently ignored: each applies to one of the two models
+    if is_tandem(load_airframe(args.airframe)):
+        extra = [o for o, v in (("--controller", getattr(args, "controller", None)),
+                                ("--mass", getattr(args, "mass", 0)), ("--no-lag", getattr(args, "no_lag", 0))) if v]
+        if extra:
+            raise ValueError(f"{', '.join(extra)}: tilt-arm only (the tandem's analysis is the paper's loop-shaping "
+                             "design with its 13 parameters)")
+    elif getattr(args, "exact", False):
+        raise ValueError("--exact: tandem only (the tilt-arm's inertia enters exactly, through (20), already)")
     lp, desc, names = uncertain_loop(args.airframe, args.sigma, getattr(args, "controller", None),
                                      exact=getattr(args, "exact", False), mass=getattr(args, "mass", False),
                                      lag=not getattr(args, "no_lag", False))
@@ -239,7 +248,7 @@ def _plot_skewed(rows, path):
 
 def register(an_sub) -> None:
     def common(p, sigma=0.1, controller=False):
-        p.add_argument("--airframe", default="tandem", help="airframe name or file (default: tandem)")
+        p.add_argument("--airframe", type=airframe, default="tandem", help="airframe name or file (default: tandem)")
         p.add_argument("--sigma", type=_fraction, default=None,
                        help="relative uncertainty sigma_c of each parameter (default 0.1 for the tandem, as the "
                             "paper; 0.2 for the tilt-arm's inertia, as thesis §4.2)")

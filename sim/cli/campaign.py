@@ -10,7 +10,7 @@ import tempfile
 from pathlib import Path
 
 from params.campaign import builtin_campaigns, load_campaign
-from params.cli import add_json, emit_json, json_mode
+from params.cli import add_json, emit_json, json_mode, output_file
 
 
 def _count(spec) -> int:
@@ -98,10 +98,6 @@ def cmd_campaign_replay(args: argparse.Namespace) -> int:
     from sim.campaign.plan import plan_from_record
     from sim.campaign.results import WALL_KEYS, find_record, load_meta
 
-    for opt, suffix in (("rrd", ".rrd"), ("plot", ".png")):
-        v = getattr(args, opt)
-        if v is not None and not v.endswith(suffix):
-            raise ValueError(f"--{opt} must be a {suffix} file, got {v!r}")
     meta = load_meta(args.dir)
     line = find_record(args.dir, args.id)
     plan = plan_from_record(meta["defining"], line)
@@ -188,6 +184,8 @@ def register(sub) -> None:
                                          "(exit 0) or not (exit 1); optionally write its figure or recording.")
     p_rep.add_argument("dir", metavar="DIR", help="the campaign's output directory")
     p_rep.add_argument("id", metavar="ID", help="the flight's id (results.jsonl)")
-    p_rep.add_argument("--rrd", metavar="FILE.rrd", help="write the flight as a Rerun recording")
-    p_rep.add_argument("--plot", metavar="FILE.png", help="write the thesis-style flight figure")
+    p_rep.add_argument("--rrd", type=output_file(".rrd"), metavar="FILE.rrd",
+                       help="write the flight as a Rerun recording")
+    p_rep.add_argument("--plot", type=output_file(".png"), metavar="FILE.png",
+                       help="write the thesis-style flight figure")
     p_rep.set_defaults(func=cmd_campaign_replay)

@@ -22,7 +22,15 @@ from params.cli import emit_json
 
 def cmd_demo(args: argparse.Namespace) -> int:
     if args.in_process:
+        sitl_only = [o for o, v in (("-o/--output", args.output), ("--speed", args.speed), ("--seed", args.seed),
+                                    ("--verbose", args.verbose)) if v is not None and v is not False]
+        if sitl_only:
+            raise ValueError(f"{', '.join(sitl_only)}: the SITL demo's (the in-process demo is noiseless, "
+                             "unrecorded and not paced)")
         return demo_in_process(args)
+    args.output = args.output or "flight.rrd"
+    args.speed = 2.0 if args.speed is None else args.speed
+    args.seed = 0 if args.seed is None else args.seed
     if args.airframe not in (None, "tiltarm"):
         raise ValueError(f"the SITL demo flies the tilt-arm: its mission (the eight with a roll sinusoid, a hover "
                          f"at roll 15 deg and pitch 25 deg) needs an attitude independent of the position, which "

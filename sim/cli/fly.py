@@ -10,7 +10,10 @@ from params.cli import emit_json
 def cmd_fly(args: argparse.Namespace) -> int:
     from sim.inprocess.fly import fly_scenario
 
+    if args.seed is not None and args.noise is None:
+        raise ValueError("--seed seeds the --noise generator: give --noise thesis too")
     gyro = None if args.gyroscopic is None else args.gyroscopic == "on"
+    args.seed = 0 if args.seed is None else args.seed
     res, log = fly_scenario(args.scenario, args.airframe, args.controller, args.noise, args.seed, gyro)
     print(f"{res['scenario']} on {res['airframe']} with {res['controller']}"
           f"{' (noise: ' + args.noise + f', seed {args.seed})' if args.noise else ''}: "

@@ -120,7 +120,7 @@ def _commands(airframe, controller, scenario, hil, sensor_rate, control_rate, sp
     return sim_cmd, ap_cmd
 
 
-def _check(airframe, controller, scenario, duration, sensor_rate, control_rate, gcs, hil_port, speed) -> float:
+def check_launch(airframe, controller, scenario, duration, sensor_rate, control_rate, gcs, hil_port, speed) -> float:
     """The run's duration; ValueError for bad arguments before any process starts (in well under
     a second: no law, no numba kernel is loaded here)."""
     import math
@@ -232,7 +232,7 @@ def launch(airframe: str, controller: str, scenario: str | None, hil_port: int =
     on the same core instead of a cross-core wake-up: on the 2-core VM a bare UDP ping-pong
     goes from 18k to 67k exchanges/s and the pymavlink one from 7k to 17k.
     """
-    dur = _check(airframe, controller, scenario, duration, sensor_rate, control_rate, gcs, hil_port, speed)
+    dur = check_launch(airframe, controller, scenario, duration, sensor_rate, control_rate, gcs, hil_port, speed)
     hil = f"127.0.0.1:{hil_port}"
     sim_cmd, ap_cmd = _commands(airframe, controller, scenario, hil, sensor_rate, control_rate, speed, dur, log,
                                 python, gcs, seed, noise, truth, autopilot_log, extra_sim, extra_autopilot)

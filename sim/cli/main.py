@@ -10,7 +10,7 @@ import sys
 from typing import Sequence
 
 from params import AirframeError
-from params.cli import Parser, add_json, json_mode, number, output_file, port, resolve_json, seed
+from params.cli import Parser, add_json, airframe, json_mode, number, output_file, port, resolve_json, seed
 from sim.cli.analyze import register as register_analysis
 from sim.cli.airframe import cmd_airframe_list, cmd_airframe_show
 from sim.cli.campaign import register as register_campaign
@@ -43,16 +43,16 @@ def _add_demo(sub) -> None:
                                         "land; write the Rerun recording; print the figures; exit 0 only within "
                                         "the tracking bounds. --in-process flies the short in-process demo "
                                         "(take-off, hold, land) instead.")
-    p_demo.add_argument("-o", "--output", type=output_file(".rrd"), default="flight.rrd", metavar="FILE.rrd",
+    p_demo.add_argument("-o", "--output", type=output_file(".rrd"), default=None, metavar="FILE.rrd",
                         help="the Rerun recording (default flight.rrd)")
-    p_demo.add_argument("--speed", type=number(0.1, 50.0), default=2.0,
+    p_demo.add_argument("--speed", type=number(0.1, 50.0), default=None,
                         help="real time times SPEED (default 2: the ground station streams the `eight` and "
                              "records every message; in lockstep, 10-15x real time here, it falls behind)")
-    p_demo.add_argument("--seed", type=seed, default=0, help="sensor-noise seed (default 0)")
+    p_demo.add_argument("--seed", type=seed, default=None, help="sensor-noise seed (default 0)")
     p_demo.add_argument("--verbose", action="store_true", help="show the processes' own output")
     p_demo.add_argument("--in-process", action="store_true",
                         help="the in-process demo: take off, hold, land on the physics with a 100 Hz controller")
-    p_demo.add_argument("--airframe", default=None,
+    p_demo.add_argument("--airframe", type=airframe, default=None,
                         help="with --in-process: airframe name or file (default tiltarm); the SITL demo's "
                              "mission needs the fully actuated tilt-arm, it refuses another airframe")
     add_json(p_demo, "the figures", legacy_file=True)
@@ -74,11 +74,11 @@ def _add_fly(sub) -> None:
                                        f"Scenarios: {', '.join(SCENARIOS)}. Controllers: "
                                        + "; ".join(f"{k}: {v[1]}" for k, v in CONTROLLERS.items()) + ".")
     p_fly.add_argument("scenario", type=choice(SCENARIOS, "scenario"), metavar="SCENARIO", help=", ".join(SCENARIOS))
-    p_fly.add_argument("--airframe", default="tiltarm", help="airframe name or file (default: tiltarm)")
+    p_fly.add_argument("--airframe", type=airframe, default="tiltarm", help="airframe name or file (default: tiltarm)")
     p_fly.add_argument("--controller", type=choice(CONTROLLERS, "controller"), default="geometric",
                        help=f"{', '.join(CONTROLLERS)} (default: geometric)")
     p_fly.add_argument("--noise", choices=["thesis"], help="measurement noise on the fed-back state (Table 4.1)")
-    p_fly.add_argument("--seed", type=seed, default=0, help="seed of the noise generator (default: 0)")
+    p_fly.add_argument("--seed", type=seed, default=None, help="seed of the noise generator (default: 0)")
     p_fly.add_argument("--gyroscopic", choices=["on", "off"],
                        help="override the airframe file's rotor gyroscopic torque switch (truth model)")
     add_json(p_fly, "the metrics", legacy_file=True)
@@ -108,7 +108,8 @@ def _add_run(sub) -> None:
     from autopilot.names import CONTROLLER_INFO, REFERENCE_NAMES
     from params.cli import choice
 
-    p_run.add_argument("--airframe", default="tiltarm", help="airframe (truth and belief; default: tiltarm)")
+    p_run.add_argument("--airframe", type=airframe, default="tiltarm",
+                       help="airframe (truth and belief; default: tiltarm)")
     p_run.add_argument("--controller", type=choice(CONTROLLER_INFO, "controller"), default="geometric",
                        help=f"flight controller: {', '.join(CONTROLLER_INFO)} (default: geometric)")
     p_run.add_argument("--scenario", type=choice(REFERENCE_NAMES, "scenario"),
@@ -142,7 +143,7 @@ def _add_run(sub) -> None:
     p_run.add_argument("--truth", action="store_true", help="fly on the ground truth instead of the estimate")
     p_run.add_argument("--metrics", action="store_true",
                        help="after the run, print the tracking and estimator errors (from the two logs)")
-    p_run.add_argument("--metrics-from", type=number(0.0, 1e7), default=0.0, metavar="T",
+    p_run.add_argument("--metrics-from", type=number(0.0, 1e7), default=None, metavar="T",
                        help="with --metrics: count control ticks from T s on (default 0)")
     add_json(p_run, "the --metrics figures")
     p_run.set_defaults(func=cmd_run)
@@ -155,7 +156,7 @@ def _add_design(sub) -> None:
                                        "airframe (as the loopshaping controller does at start-up) and print "
                                        "p_lead, crossover and phase margin per channel.")
     p_des.add_argument("law", choices=["loopshaping"], help="the law to design (loopshaping)")
-    p_des.add_argument("--airframe", default="tandem", help="airframe name or file (default: tandem)")
+    p_des.add_argument("--airframe", type=airframe, default="tandem", help="airframe name or file (default: tandem)")
     add_json(p_des, "the design")
     p_des.set_defaults(func=cmd_design)
 
@@ -170,14 +171,14 @@ def _add_analyze(sub) -> None:
                              description="The analytic hover model of paper (15)-(17) (states roll, pitch, yaw, "
                                          "rates, z, v_z; inputs squared rotor speeds and tilts) beside a "
                                          "numerical Jacobian of the nonlinear physics, and their difference.")
-    p_al.add_argument("--airframe", default="tandem", help="airframe name or file (default: tandem)")
+    p_al.add_argument("--airframe", type=airframe, default="tandem", help="airframe name or file (default: tandem)")
     add_json(p_al, "the matrices and differences", legacy_file=True)
     p_al.set_defaults(func=cmd_analyze_linearize)
     p_am = an_sub.add_parser("margins", help="per-channel crossover, phase and gain margins",
                              description="Crossover, phase margin, gain margin (upper; infinite for a PI + lead "
                                          "on a double integrator) and gain-reduction margin of each channel of "
                                          "the §4.5 loop-shaping design, and closed-loop stability.")
-    p_am.add_argument("--airframe", default="tandem", help="airframe name or file (default: tandem)")
+    p_am.add_argument("--airframe", type=airframe, default="tandem", help="airframe name or file (default: tandem)")
     add_json(p_am, "{\"channels\": [...]} (gain_margin_db null = infinite)", legacy_file=True)
     p_am.add_argument("--controller", default=None,
                       help="loopshaping (default; the paper's design) or a static law of a fully actuated airframe "

@@ -12,17 +12,22 @@ from params.cli import emit_json, json_mode
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from sim.cli.launcher import launch
+    from sim.cli import launcher
 
+    if not args.metrics and (args.metrics_from is not None or args.json or args.json_out):
+        raise ValueError("--metrics-from, --json and --json-out are --metrics' options: give --metrics too")
+    args.metrics_from = args.metrics_from or 0.0
     gcs = [u for u in (args.gcs, args.api) if u]
+    # a ground station drives a vehicle in real time (its timers, PX4's COM_DL_LOSS_T and
+    # COM_OF_LOSS_T, are simulation time); --lockstep asks for lockstep anyway
+    speed = args.speed if args.speed is not None else (1.0 if gcs and not args.lockstep else None)
+    launcher.check_launch(args.airframe, args.controller, args.scenario, args.duration, args.sensor_rate, args.rate,
+                          gcs, args.hil_port, speed)         # before any file or process: the errors come first
     with tempfile.TemporaryDirectory() as tmp:
         log = args.log or (os.path.join(tmp, "sim.npz") if args.metrics else None)
         aplog = args.autopilot_log or (os.path.join(tmp, "autopilot.npz") if args.metrics else None)
-        # a ground station drives a vehicle in real time (its timers, PX4's COM_DL_LOSS_T and
-        # COM_OF_LOSS_T, are simulation time); --lockstep asks for lockstep anyway
-        speed = args.speed if args.speed is not None else (1.0 if gcs and not args.lockstep else None)
         extra = ["--params", args.params] if args.params else []
-        rc = launch(airframe=args.airframe, controller=args.controller, scenario=args.scenario,
+        rc = launcher.launch(airframe=args.airframe, controller=args.controller, scenario=args.scenario,
                     hil_port=args.hil_port, sensor_rate=args.sensor_rate, control_rate=args.rate,
                     speed=speed, duration=args.duration, log=log, gcs=gcs, seed=args.seed,
                     noise=args.noise, truth=args.truth, autopilot_log=aplog, extra_autopilot=extra)

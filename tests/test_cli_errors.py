@@ -1,0 +1,196 @@
+"""Every command of both command lines, given what a user gets wrong (an unwritable output path,
+an out-of-range number, a malformed URL, an unknown name), exits 2 with one line on stderr, no
+traceback, nothing on stdout, and before any of its work starts: the functions that fly, analyse,
+link or record are replaced by tripwires here, so a check that came after the work would fail.
+
+The sweep is complete by construction: ``test_every_command_is_swept`` walks both parsers and
+fails for a command without a case here."""
+
+from __future__ import annotations
+
+import argparse
+
+import pytest
+
+from gcs.cli import build_parser as gcs_parser
+from gcs.cli import main as gcs_main
+from sim.cli.main import build_parser as sitl_parser
+from sim.cli.main import main as sitl_main
+
+NOWHERE = "/nonexistent-dir-of-tiltsitl"
+
+#: (command words, extra arguments, what the one line must say)
+SITL_CASES = [
+    (["airframe", "show"], ["nope"], "unknown airframe 'nope'"),
+    (["airframe", "show"], ["tiltarm", "--json-out", f"{NOWHERE}/a.json"], f"directory {NOWHERE} does not exist"),
+    (["airframe", "list"], ["--bogus"], "unrecognized arguments: --bogus"),
+    (["demo"], ["-o", f"{NOWHERE}/x.rrd"], f"directory {NOWHERE} does not exist"),
+    (["demo"], ["-o", "flight.png"], "must end in .rrd"),
+    (["demo"], ["--speed", "0"], "argument --speed: must be in [0.1, 50], got 0"),
+    (["demo"], ["--seed", "-1"], "argument --seed: must be in [0"),
+    (["demo"], ["--json-out", f"{NOWHERE}/d.json"], f"directory {NOWHERE} does not exist"),
+    (["demo"], ["--airframe", "tandem"], "the SITL demo flies the tilt-arm"),
+    (["demo"], ["--airframe", "nope"], "unknown airframe 'nope'"),
+    (["demo"], ["--log", "f.npz"], "--log is the in-process demo's flight log"),
+    (["fly"], ["loop"], "unknown scenario 'loop'"),
+    (["fly"], ["eight", "--controller", "pid"], "unknown controller 'pid'"),
+    (["fly"], ["eight", "--airframe", "nope"], "unknown airframe 'nope'"),
+    (["fly"], ["eight", "--plot", f"{NOWHERE}/e.png"], f"directory {NOWHERE} does not exist"),
+    (["fly"], ["eight", "--json-out", f"{NOWHERE}/e.json"], f"directory {NOWHERE} does not exist"),
+    (["fly"], ["eight", "--seed", "x"], "argument --seed: not a whole number: 'x'"),
+    (["fly"], ["eight", "--seed", "3"], "--seed seeds the --noise generator: give --noise thesis too"),
+    (["demo"], ["--in-process", "--speed", "3"], "--speed: the SITL demo's"),
+    (["run"], ["--metrics-from", "5"], "--metrics' options: give --metrics too"),
+    (["analyze", "mu"], ["--mass"], "--mass: tilt-arm only"),
+    (["analyze", "sensitivity"], ["--airframe", "tiltarm", "--exact"], "--exact: tandem only"),
+    (["run"], ["--speed", "0"], "argument --speed: must be in [0.1, 50], got 0"),
+    (["run"], ["--duration", "-1"], "argument --duration: must be in (0"),
+    (["run"], ["--hil-port", "70000"], "argument --hil-port: must be in [1, 65535], got 70000"),
+    (["run"], ["--controller", "pid"], "unknown controller 'pid'"),
+    (["run"], ["--scenario", "loop"], "unknown scenario 'loop'"),
+    (["run"], ["--airframe", "nope"], "unknown airframe 'nope'"),
+    (["run"], ["--sensor-rate", "-5"], "argument --sensor-rate: must be in [1, 10000], got -5"),
+    (["run"], ["--sensor-rate", "100", "--rate", "30"], "must be a whole multiple of the control rate 30 Hz"),
+    (["run"], ["--gcs", "tcp:127.0.0.1:5760"], "expected udpout:HOST:PORT"),
+    (["run"], ["--api", "udpout:127.0.0.1:99999"], "port out of range"),
+    (["run"], ["--log", f"{NOWHERE}/s.npz"], f"directory {NOWHERE} does not exist"),
+    (["run"], ["--autopilot-log", "ap.txt"], "must end in .npz"),
+    (["design"], ["loopshaping", "--airframe", "nope"], "unknown airframe 'nope'"),
+    (["design"], ["pid"], "invalid choice: 'pid'"),
+    (["analyze", "linearize"], ["--json-out", f"{NOWHERE}/l.json"], f"directory {NOWHERE} does not exist"),
+    (["analyze", "margins"], ["--airframe", "nope"], "unknown airframe 'nope'"),
+    (["analyze", "uncertain-model"], ["--samples", "0"], "argument --samples: must be in [1, 100000], got 0"),
+    (["analyze", "mu"], ["--points", "0"], "argument --points: must be in [1, 100000], got 0"),
+    (["analyze", "mu"], ["--plot", f"{NOWHERE}/mu.png"], f"directory {NOWHERE} does not exist"),
+    (["analyze", "mu"], ["--sigma", "1.5"], "sigma must be in (0, 1), got 1.5"),
+    (["analyze", "mu"], ["--w-min", "10", "--w-max", "1"], "--w-min 10 must be below --w-max 1"),
+    (["analyze", "sensitivity"], ["--eps", "-1"], "argument --eps: must be positive, got -1"),
+    (["analyze", "skewed"], ["--models", "foo"], "unknown model set 'foo' (one of: paper)"),
+    (["analyze", "skewed"], ["--jobs", "0"], "argument --jobs: must be in [1, 256], got 0"),
+    (["bench", "sitl"], ["--seconds", "0"], "argument --seconds: must be in (0"),
+    (["bench", "sitl"], ["--json-out", f"{NOWHERE}/b.json"], f"directory {NOWHERE} does not exist"),
+    (["results"], ["-o", f"{NOWHERE}/r.md"], f"directory {NOWHERE} does not exist"),
+    (["campaign", "list"], ["--json-out", f"{NOWHERE}/c.json"], f"directory {NOWHERE} does not exist"),
+    (["campaign", "run"], ["nope"], "nope"),
+    (["campaign", "run"], ["inertia", "--workers", "0"], "--workers must be at least 1, got 0"),
+    (["campaign", "run"], ["inertia", "--delay", "x"], "comma-separated list of integers"),
+    (["campaign", "run"], ["inertia", "--engine", "cloud"], "invalid choice: 'cloud'"),
+    (["campaign", "replay"], [NOWHERE, "abc"], NOWHERE),
+    (["campaign", "replay"], [".", "abc", "--plot", f"{NOWHERE}/p.png"], f"directory {NOWHERE} does not exist"),
+    (["campaign", "replay"], [".", "abc", "--rrd", "x.png"], "must end in .rrd"),
+]
+
+URL = "udpin:127.0.0.1:1"          # never reached: the argument errors come first
+GCS_CASES = [
+    (["replay"], [f"{NOWHERE}/log.npz"], "no such file"),
+    (["replay"], ["log.npz", "-o", f"{NOWHERE}/a.rrd"], f"directory {NOWHERE} does not exist"),
+    (["status"], ["--url", "udpin:0.0.0.0:99999"], "port out of range"),
+    (["status"], ["--url", "serial:/dev/ttyUSB0"], "expected udpin:HOST:PORT or udpout:HOST:PORT or tcp:HOST:PORT"),
+    (["status"], ["--timeout", "0"], "argument --timeout: must be in [0.01, 3600], got 0"),
+    (["status"], ["--json-out", f"{NOWHERE}/s.json"], f"directory {NOWHERE} does not exist"),
+    (["arm"], ["--url", "udpin:host"], "expected udpin:HOST:PORT"),
+    (["disarm"], ["--timeout", "-3"], "argument --timeout: must be in [0.01, 3600], got -3"),
+    (["takeoff"], ["-1"], "argument ALT: must be in [0, 1000], got -1"),
+    (["land"], ["--max-time", "0"], "argument --max-time: must be in [0.1, 100000], got 0"),
+    (["takeoff"], ["--no-wait", "--max-time", "5"], "no meaning with --no-wait"),
+    (["view"], ["--verbose"], "with FILE.rrd only"),
+    (["mode"], ["acro"], "invalid choice: 'acro'"),
+    (["goto"], ["0", "0", "nan"], "argument D: must be finite, got 'nan'"),
+    (["goto"], ["0", "0", "-2", "--roll", "100"], "argument --roll: must be in [-90, 90], got 100"),
+    (["fly"], ["loop"], "unknown reference"),
+    (["fly"], [f"{NOWHERE}/f.csv"], "cannot read flight file"),
+    (["fly"], ["eight", "--speed", "5"], "argument --speed: must be in [0.05, 2], got 5"),
+    (["mission", "upload"], [f"{NOWHERE}/m.csv"], "cannot read mission"),
+    (["mission", "download"], [f"{NOWHERE}/m.csv"], f"directory {NOWHERE} does not exist"),
+    (["mission", "clear"], ["--url", "udp:1.2.3.4:5"], "expected udpin:HOST:PORT"),
+    (["mission", "start"], ["--url", "udpin:1.2.3.4:x"], "port must be a number"),
+    (["param", "list"], ["--url", "udpout:1.2.3.4:0"], "port out of range"),
+    (["param", "get"], [], "the following arguments are required: NAME"),
+    (["param", "set"], ["GEO_KP", "nan"], "argument VALUE: must be finite, got 'nan'"),
+    (["param", "save"], ["--timeout", "1e9"], "argument --timeout: must be in [0.01, 3600]"),
+    (["param", "load"], [f"{NOWHERE}/p.params"], "cannot read parameters"),
+    (["watch"], ["--duration", "-1"], "argument --duration: must be in [0, 1e+06], got -1"),
+    (["record"], [f"{NOWHERE}/x.rrd"], f"directory {NOWHERE} does not exist"),
+    (["record"], ["x.txt"], "must end in .rrd"),
+    (["record"], ["x.rrd", "--airframe", "nope"], "unknown airframe 'nope'"),
+    (["view"], ["--web-port", "0"], "argument --web-port: must be in [1, 65535], got 0"),
+    (["view"], [f"{NOWHERE}/x.rrd"], "no such file"),
+    (["demo"], ["-o", f"{NOWHERE}/x.rrd"], f"directory {NOWHERE} does not exist"),
+    (["demo"], ["--json-out", f"{NOWHERE}/d.json"], f"directory {NOWHERE} does not exist"),
+]
+
+
+def _leaves(parser: argparse.ArgumentParser, prefix=()) -> list[tuple[str, ...]]:
+    subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    if not subs:
+        return [tuple(prefix)]
+    return [leaf for name, p in subs[0].choices.items() for leaf in _leaves(p, (*prefix, name))]
+
+
+def test_every_command_is_swept():
+    for parser, cases in ((sitl_parser(), SITL_CASES), (gcs_parser(), GCS_CASES)):
+        swept = {tuple(words) for words, _, _ in cases}
+        missing = [" ".join(leaf) for leaf in _leaves(parser) if leaf not in swept]
+        assert not missing, f"{parser.prog}: no bad-input case for {missing}"
+
+
+@pytest.fixture()
+def tripwires(monkeypatch):
+    """The work of every command replaced by a function that fails the test if it is reached."""
+    import gcs.client
+    import gcs.replay
+    import sim.campaign.runner
+    import sim.cli.launcher
+    import sim.cli.sitl_bench
+    import sim.inprocess.analysis
+    import sim.inprocess.demo
+    import sim.inprocess.fly
+    import sim.inprocess.linearize
+    import sim.inprocess.results
+
+    def tripwire(*a, **k):
+        raise AssertionError("the command started its work before checking its arguments")
+    for mod, name in ((sim.inprocess.fly, "fly_scenario"), (sim.cli.launcher, "launch"),
+                      (sim.inprocess.results, "build_results"), (sim.inprocess.analysis, "uncertain_loop"),
+                      (sim.inprocess.analysis, "skewed_analysis"), (sim.inprocess.analysis, "uncertain_model_check"),
+                      (sim.inprocess.linearize, "compare_hover_models"), (sim.campaign.runner, "run_campaign"),
+                      (sim.inprocess.demo, "in_process_demo"), (sim.cli.sitl_bench, "bench_sitl"),
+                      (gcs.replay, "flight_to_rrd")):
+        monkeypatch.setattr(mod, name, tripwire)
+    monkeypatch.setattr(gcs.client.Vehicle, "connect", classmethod(tripwire))
+
+
+def _one_line_exit_2(main, argv, expect, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    try:
+        rc = main(argv)
+    except SystemExit as exc:                   # argparse's own exit (tiltsitl keeps its convention)
+        rc = exc.code
+    out, err = capsys.readouterr()
+    assert rc == 2, (argv, rc, err)
+    assert out == "", (argv, out)
+    assert err.count("\n") == 1 and err.endswith("\n"), (argv, err)
+    assert "Traceback" not in err
+    assert expect in err, (argv, err)
+
+
+@pytest.mark.parametrize("words, extra, expect", SITL_CASES, ids=[" ".join(c[0] + c[1]) for c in SITL_CASES])
+def test_tiltsitl_bad_input(words, extra, expect, tripwires, capsys, tmp_path, monkeypatch):
+    _one_line_exit_2(sitl_main, words + extra, expect, capsys, tmp_path, monkeypatch)
+
+
+@pytest.mark.parametrize("words, extra, expect", GCS_CASES, ids=[" ".join(c[0] + c[1]) for c in GCS_CASES])
+def test_tiltgcs_bad_input(words, extra, expect, tripwires, capsys, tmp_path, monkeypatch):
+    argv = words + extra if any(a in ("--url", "replay") for a in words + extra) else words + extra + ["--url", URL]
+    _one_line_exit_2(gcs_main, argv, expect, capsys, tmp_path, monkeypatch)
+
+
+def test_the_deprecated_json_file_still_writes_and_warns(tmp_path, capsys, monkeypatch):
+    """``--json FILE`` (the old spelling) writes FILE and says, on one line, what to use."""
+    import json
+
+    out = tmp_path / "af.json"
+    assert sitl_main(["analyze", "margins", "--json", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "--json FILE is deprecated" in err and "--json-out FILE" in err
+    assert json.loads(out.read_text())["channels"]
