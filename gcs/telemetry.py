@@ -81,6 +81,10 @@ FILE_BATCH_S = 600.0                #: a recording to a file is sent in batches 
                                     #: one chunk per entity and batch, <= 100 chunks for the demo
 _AXIS_COLORS = {"n": (220, 60, 60), "e": (60, 170, 60), "d": (60, 110, 230),
                 "roll": (220, 60, 60), "pitch": (60, 170, 60), "yaw": (60, 110, 230)}
+#: one colour per rotor, the same in every view (the view names give the key: no legend over the data)
+_ROTOR_COLORS = ((220, 60, 60), (60, 170, 60), (60, 110, 230), (230, 150, 20), (150, 70, 200), (20, 170, 180),
+                 (120, 120, 120), (200, 90, 150))
+_ROTOR_COLOR_NAMES = ("red", "green", "blue", "orange", "purple", "teal", "grey", "pink")
 
 # common.xml values, here without pymavlink (this module reads messages, it never encodes one)
 _SAFETY_ARMED = 128                 # MAV_MODE_FLAG_SAFETY_ARMED
@@ -88,7 +92,9 @@ _MAV_TYPE_GCS = 6
 _MAV_AUTOPILOT_INVALID = 8
 _RPM_TO_RAD_S = 2.0 * math.pi / 60.0
 
-#: series groups whose y axis is set to their range while armed (the disarmed zeros stay outside)
+_AIRBORNE_M = 0.1                   #: above this height the vehicle counts as in the air
+#: series groups whose y axis is set to their range while armed and in the air (the zeros on
+#: the ground stay outside)
 _IN_AIR_RANGE = ("telemetry/throttle_pct", "telemetry/rotor_speed_rad_s", "telemetry/tilt_deg")
 
 _SEVERITY_LEVEL = {0: "CRITICAL", 1: "CRITICAL", 2: "CRITICAL", 3: "ERROR", 4: "WARN", 5: "INFO",
@@ -299,7 +305,9 @@ class TelemetryRecorder:
         self._armed: bool | None = None
         self._mode: int | None = None
         self._ghost_logged = False
-        self._ranges: dict[str, tuple[float, float]] = {}     # series group -> (min, max) while armed
+        self._ranges: dict[str, tuple[float, float]] = {}     # series group -> (min, max) armed, in the air
+        self._airborne = False            # the estimate above _AIRBORNE_M (home at the origin)
+        self._t_range = [math.inf, -math.inf]                   # first and last sample time
         self._bounds = [np.full(3, np.inf), np.full(3, -np.inf)]   # estimated positions: min, max
 
         self._handlers = {
@@ -313,6 +321,7 @@ class TelemetryRecorder:
             "HEARTBEAT": self._on_heartbeat,
             "STATUSTEXT": self._on_statustext,
         }
+        self._styles = self._series_styles()
         self._log_static()
 
     # -- input ----------------------------------------------------------------------------------
@@ -336,6 +345,9 @@ class TelemetryRecorder:
 
     def _time(self, seconds: float) -> float:
         self._t_now = seconds
+        if math.isfinite(seconds):
+            self._t_range[0] = min(self._t_range[0], seconds)
+            self._t_range[1] = max(self._t_range[1], seconds)
         if seconds > self._t_max:
             self._t_max = seconds
             if self._t_flushed == -math.inf:
@@ -346,10 +358,13 @@ class TelemetryRecorder:
         s = self._series.get(path)
         if s is None:
             s = self._series[path] = _Series()
+            style = self._styles.get(path)
+            if style is not None:
+                self.recording.log(path, style, static=True)
         value = float(value)
         s.add(t, value)
         group = path.rsplit("/", 1)[0]
-        if self._armed and math.isfinite(value) and group in _IN_AIR_RANGE:
+        if self._armed and self._airborne and math.isfinite(value) and group in _IN_AIR_RANGE:
             lo, hi = self._ranges.get(group, (math.inf, -math.inf))
             self._ranges[group] = (min(lo, value), max(hi, value))
 
@@ -359,6 +374,7 @@ class TelemetryRecorder:
         for axis, v in zip("ned", p):
             self._add(f"telemetry/position/{axis}", t, v)
         if _finite(*p):
+            self._airborne = p[2] < -_AIRBORNE_M
             self._bounds[0] = np.minimum(self._bounds[0], p)
             self._bounds[1] = np.maximum(self._bounds[1], p)
             self._pend_poserr.append((t, p))
@@ -487,17 +503,26 @@ class TelemetryRecorder:
         rec.log("world/vehicle/body", rr.ViewCoordinates.FRD, static=True)
         rec.log("world/vehicle/body", rr.Boxes3D(half_sizes=[self._body_half_sizes()], colors=[_BODY_COLOR]),
                 static=True)
-        for group, names in (("telemetry/position", "ned"), ("telemetry/attitude_deg", ("roll", "pitch", "yaw"))):
-            for name in names:
-                c = _AXIS_COLORS[name]
-                rec.log(f"{group}/{name}", rr.SeriesLines(colors=[c], widths=[2.0], names=[name]), static=True)
-                rec.log(f"{group}/{name}_setpoint", rr.SeriesLines(colors=[tuple(int(0.55 * x + 115) for x in c)],
-                                                                   widths=[1.0], names=[f"{name} setpoint"]),
-                        static=True)
         rec.log("world/vehicle/arms",
                 rr.LineStrips3D([[[0.0, 0.0, 0.0], list(p)] for p in self._origins], colors=[_ARM_COLOR],
                                 radii=0.008, labels=self._labels),
                 static=True)
+
+    def _series_styles(self) -> dict[str, rr.SeriesLines]:
+        """The static line style of each known series (logged when the series first gets a sample:
+        a message type that never arrives gives no entity)."""
+        styles = {}
+        for group, names in (("telemetry/position", "ned"), ("telemetry/attitude_deg", ("roll", "pitch", "yaw"))):
+            for name in names:
+                c = _AXIS_COLORS[name]
+                styles[f"{group}/{name}"] = rr.SeriesLines(colors=[c], widths=[2.0], names=[name])
+                styles[f"{group}/{name}_setpoint"] = rr.SeriesLines(
+                    colors=[tuple(int(0.55 * x + 115) for x in c)], widths=[1.0], names=[f"{name} setpoint"])
+        for group in ("telemetry/throttle_pct", "telemetry/tilt_deg", "telemetry/rotor_speed_rad_s"):
+            for i, label in enumerate(self._labels):
+                styles[f"{group}/{label}"] = rr.SeriesLines(colors=[_ROTOR_COLORS[i % len(_ROTOR_COLORS)]],
+                                                            names=[label])
+        return styles
 
     def _body_half_sizes(self) -> list[float]:
         ext = np.max(np.abs(self._origins), axis=0) if self._n else np.zeros(3)
@@ -626,7 +651,8 @@ class TelemetryRecorder:
         the throttle, tilt and rotor-speed axes on their range while armed."""
         lo, hi = self._bounds
         bounds = (lo, hi) if np.all(np.isfinite(lo)) else None
-        return default_blueprint(self.airframe, bounds, dict(self._ranges))
+        t_range = tuple(self._t_range) if self._t_range[0] < self._t_range[1] else None
+        return default_blueprint(self.airframe, bounds, dict(self._ranges), t_range)
 
 
 # --------------------------------------------------------------------------------------------
@@ -657,35 +683,45 @@ def _y_axis(ranges: dict[str, tuple[float, float]], group: str) -> rrb.ScalarAxi
 
 
 def default_blueprint(airframe: Airframe, bounds: tuple[np.ndarray, np.ndarray] | None = None,
-                      ranges: dict[str, tuple[float, float]] | None = None) -> rrb.Blueprint:
-    """3D view of ``world``, the time series of the thesis figures (setpoints beside the
-    measured series), the event log. Every time-series view shows the whole recording; the
-    legends sit in a corner (and only where a view has several series); the side panels are
-    collapsed. ``bounds`` (min, max of the path, m NED) aims the 3D eye; ``ranges`` fixes the y
-    axes of the series groups ``_IN_AIR_RANGE`` (their range while armed)."""
+                      ranges: dict[str, tuple[float, float]] | None = None,
+                      t_range: tuple[float, float] | None = None) -> rrb.Blueprint:
+    """The 3D view of ``world`` (left), the time series of the thesis figures with the setpoints
+    beside the measured series and the event log (right, a 2-column grid). No legend covers the
+    data: the view names give the colour keys (every rotor has one colour in every view). The
+    side panels are collapsed. Fitted to a flight (``TelemetryRecorder.blueprint``): ``bounds``
+    (min, max of the path, m NED) aims the 3D eye; ``ranges`` fixes the y axes of the series
+    groups ``_IN_AIR_RANGE`` (armed, in the air); ``t_range`` (s) is every plot's x axis, the
+    whole recording."""
     ranges = ranges or {}
     whole = rrb.VisibleTimeRange(TIMELINE, start=rrb.TimeRangeBoundary.infinite(),
                                  end=rrb.TimeRangeBoundary.infinite())
+    axis_x = None
+    if t_range is not None:
+        from rerun.encodings import TimeRange, TimeRangeBoundary
 
-    def series(origin: str, name: str, legend: bool = True) -> rrb.TimeSeriesView:
-        return rrb.TimeSeriesView(origin=origin, name=name, time_ranges=[whole], axis_y=_y_axis(ranges, origin),
-                                  plot_legend=rrb.PlotLegend(corner=rrb.Corner2D.LeftBottom, visible=legend))
+        axis_x = rrb.TimeAxis(view_range=TimeRange(start=TimeRangeBoundary.absolute(seconds=float(t_range[0])),
+                                                   end=TimeRangeBoundary.absolute(seconds=float(t_range[1]))))
+    rotors = ", ".join(f"m{i + 1} {_ROTOR_COLOR_NAMES[i % len(_ROTOR_COLOR_NAMES)]}" for i in range(airframe.n_rotors))
+    tilting = ", ".join(f"m{i + 1} {_ROTOR_COLOR_NAMES[i % len(_ROTOR_COLOR_NAMES)]}" for i in airframe.tilting_rotors)
+
+    def series(origin: str, name: str) -> rrb.TimeSeriesView:
+        return rrb.TimeSeriesView(origin=origin, name=name, time_ranges=[whole], axis_x=axis_x,
+                                  axis_y=_y_axis(ranges, origin), plot_legend=rrb.PlotLegend(visible=False))
     plots = [
-        series("telemetry/position", "Position and setpoint (m, NED)"),
-        series("telemetry/position_error_m", "Position error (m)", legend=False),
-        series("telemetry/attitude_deg", "Attitude and setpoint (deg, Z-Y-X)"),
-        series("telemetry/attitude_error_deg", "Attitude error (deg)", legend=False),
-        series("telemetry/throttle_pct", "Throttle (%)"),
+        series("telemetry/position", "Position (m, NED): n red, e green, d blue; setpoints pale"),
+        series("telemetry/position_error_m", "Position error (m)"),
+        series("telemetry/attitude_deg", "Attitude (deg, Z-Y-X): roll red, pitch green, yaw blue; setpoints pale"),
+        series("telemetry/attitude_error_deg", "Attitude error (deg)"),
+        series("telemetry/throttle_pct", f"Throttle (%): {rotors}"),
+        series("telemetry/rotor_speed_rad_s", f"Rotor speed (rad/s): {rotors}"),
     ]
     if airframe.n_tilts:
-        plots.append(series("telemetry/tilt_deg", "Tilt (deg)"))
-    plots.append(series("telemetry/rotor_speed_rad_s", "Rotor speed (rad/s)"))
+        plots.append(series("telemetry/tilt_deg", f"Tilt (deg): {tilting}"))
+    plots.append(rrb.TextLogView(origin="events", name="Events"))
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Vertical(rrb.Spatial3DView(origin="world", name=f"{airframe.name} (NED)", eye_controls=eye_for(bounds)),
-                         rrb.TextLogView(origin="events", name="Events"),
-                         row_shares=[3, 1]),
-            rrb.Grid(*plots),
+            rrb.Spatial3DView(origin="world", name=f"{airframe.name} (NED)", eye_controls=eye_for(bounds)),
+            rrb.Grid(*plots, grid_columns=2),
             column_shares=[1, 1],
         ),
         collapse_panels=True,

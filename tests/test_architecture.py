@@ -216,3 +216,15 @@ def test_every_module_is_installed():
             mod = importlib.import_module(".".join(parts))
             assert mod.__file__ is not None
     assert (Path(importlib.import_module("params").__file__).parent / "airframes" / "tiltarm.toml").is_file()
+
+
+def test_the_command_lines_share_one_parser_and_one_set_of_argument_types():
+    """``tiltsitl`` and ``tiltgcs`` build their parsers on ``params.cli.Parser`` (one-line usage
+    errors) and take numbers, ports, files and JSON options from ``params.cli``: no command
+    line defines its own number parser or JSON writer."""
+    clis = sorted((ROOT / "sim" / "cli").glob("*.py")) + [ROOT / "gcs" / "cli.py"]
+    for path in clis:
+        text = path.read_text()
+        assert "argparse.ArgumentParser(" not in text, f"{path}: use params.cli.Parser"
+        assert "json.dump(" not in text, f"{path}: write JSON with params.cli.emit_json"
+        assert not re.search(r"def _number\(|def _port\(", text), f"{path}: use params.cli.number / port"

@@ -194,3 +194,16 @@ def test_the_deprecated_json_file_still_writes_and_warns(tmp_path, capsys, monke
     err = capsys.readouterr().err
     assert "--json FILE is deprecated" in err and "--json-out FILE" in err
     assert json.loads(out.read_text())["channels"]
+
+
+def test_docs_cli_md_is_the_parsers_reference():
+    """docs/cli.md lists every command with its options: generated from the parsers, kept current."""
+    import importlib.util
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location("cli_reference", root / "docs" / "cli_reference.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert (root / "docs" / "cli.md").read_text(encoding="utf-8") == mod.reference(), \
+        "docs/cli.md is stale: python docs/cli_reference.py > docs/cli.md"

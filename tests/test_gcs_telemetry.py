@@ -290,8 +290,8 @@ def _blueprint_parts(path):
 
 def test_blueprint_is_fitted_to_the_flight(recorded):
     """At close: the 3D eye looks at the centre of the flown path from 35 deg above it, every
-    time series shows the whole recording, the actuator axes span their range while armed (not
-    the disarmed zeros), the side panels are collapsed."""
+    time series shows the whole recording (data and x axis), the actuator axes span their range
+    while armed and in the air (not the zeros on the ground), the side panels are collapsed."""
     path, ent, msgs, _ = recorded
     origins, parts = _blueprint_parts(path)
     eye = parts[f"/view/{origins['world']}/EyeControls3D"]
@@ -307,6 +307,9 @@ def test_blueprint_is_fitted_to_the_flight(recorded):
             ranges = parts[f"/view/{vid}/VisibleTimeRanges"].column("VisibleTimeRanges:ranges").to_pylist()[0]
             # both boundaries infinite (a cursor-relative or absolute one encodes its time here)
             assert ranges == [{"timeline": "sim_time", "range": {"start": None, "end": None}}], (origin, ranges)
+            # and the x axis opens on the whole flight: first to last sample (ns of sim time)
+            view_range = parts[f"/view/{vid}/TimeAxis"].column("TimeAxis:view_range").to_pylist()[0]
+            assert view_range == [{"start": 0, "end": round((N - 1) / RATE_HZ * 1e9)}], (origin, view_range)
     armed_from = 0.98                                        # the test flight's arming heartbeat
     for group in ("throttle_pct", "rotor_speed_rad_s"):
         vals = np.concatenate([scalars(ent, f"/telemetry/{group}/m{i}")[1][scalars(ent, f"/telemetry/{group}/m{i}")[0]

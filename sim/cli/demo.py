@@ -75,10 +75,13 @@ def demo_sitl(args: argparse.Namespace) -> int:
     from sim.inprocess.demo import sitl_demo_result
 
     with tempfile.TemporaryDirectory() as tmp:
-        t_start = time.time()
+        def stamp():
+            return (os.stat(args.output).st_mtime_ns, os.stat(args.output).st_size) if os.path.exists(args.output) \
+                else None
+        before = stamp()
         rc, gcs_result, log, aplog, wall = _fly_sitl_demo(args, tmp)
         if rc == 130:
-            fresh = os.path.exists(args.output) and os.path.getmtime(args.output) >= t_start - 1.0
+            fresh = stamp() is not None and stamp() != before
             partial = f" (the partial recording: {args.output})" if fresh else ""
             print(f"demo: interrupted{partial}", file=sys.stderr)
             return 130
