@@ -358,9 +358,6 @@ class TelemetryRecorder:
         s = self._series.get(path)
         if s is None:
             s = self._series[path] = _Series()
-            style = self._styles.get(path)
-            if style is not None:
-                self.recording.log(path, style, static=True)
         value = float(value)
         s.add(t, value)
         group = path.rsplit("/", 1)[0]
@@ -508,20 +505,20 @@ class TelemetryRecorder:
                                 radii=0.008, labels=self._labels),
                 static=True)
 
-    def _series_styles(self) -> dict[str, rr.SeriesLines]:
-        """The static line style of each known series (logged when the series first gets a sample:
-        a message type that never arrives gives no entity)."""
+    def _series_styles(self) -> dict[str, tuple[int, float]]:
+        """The line colour (packed 0xRRGGBBAA) and width of each known series, sent as columns
+        beside its samples (not as a static chunk per series: the file stays compact)."""
+        def packed(c) -> int:
+            return (int(c[0]) << 24) | (int(c[1]) << 16) | (int(c[2]) << 8) | 0xFF
         styles = {}
         for group, names in (("telemetry/position", "ned"), ("telemetry/attitude_deg", ("roll", "pitch", "yaw"))):
             for name in names:
                 c = _AXIS_COLORS[name]
-                styles[f"{group}/{name}"] = rr.SeriesLines(colors=[c], widths=[2.0], names=[name])
-                styles[f"{group}/{name}_setpoint"] = rr.SeriesLines(
-                    colors=[tuple(int(0.55 * x + 115) for x in c)], widths=[1.0], names=[f"{name} setpoint"])
+                styles[f"{group}/{name}"] = (packed(c), 2.0)
+                styles[f"{group}/{name}_setpoint"] = (packed(tuple(int(0.55 * x + 115) for x in c)), 1.0)
         for group in ("telemetry/throttle_pct", "telemetry/tilt_deg", "telemetry/rotor_speed_rad_s"):
             for i, label in enumerate(self._labels):
-                styles[f"{group}/{label}"] = rr.SeriesLines(colors=[_ROTOR_COLORS[i % len(_ROTOR_COLORS)]],
-                                                            names=[label])
+                styles[f"{group}/{label}"] = (packed(_ROTOR_COLORS[i % len(_ROTOR_COLORS)]), 1.5)
         return styles
 
     def _body_half_sizes(self) -> list[float]:
@@ -602,7 +599,13 @@ class TelemetryRecorder:
             self._resolve_all(final)
             for path, s in self._series.items():
                 if s.t:
-                    self._send(path, s.t, rr.Scalars.columns(scalars=np.asarray(s.v, dtype=float)))
+                    cols = list(rr.Scalars.columns(scalars=np.asarray(s.v, dtype=float)))
+                    style = self._styles.get(path)
+                    if style is not None:
+                        n = len(s.t)
+                        cols += list(rr.SeriesLines.columns(colors=np.full(n, style[0], dtype=np.uint32),
+                                                            widths=np.full(n, style[1], dtype=np.float32)))
+                    self._send(path, s.t, cols)
                     s.t, s.v = [], []
             t, p, q = self._pose_rows
             if t:
@@ -686,37 +689,37 @@ def default_blueprint(airframe: Airframe, bounds: tuple[np.ndarray, np.ndarray] 
                       ranges: dict[str, tuple[float, float]] | None = None,
                       t_range: tuple[float, float] | None = None) -> rrb.Blueprint:
     """The 3D view of ``world`` (left), the time series of the thesis figures with the setpoints
-    beside the measured series and the event log (right, a 2-column grid). No legend covers the
-    data: the view names give the colour keys (every rotor has one colour in every view). The
+    beside the measured series, pale and thin, and the event log (right, a 2-column grid). No
+    legend covers the data: the view names give the colour keys (every rotor has one colour in
+    every view; Z-Y-X Euler angles, NED). The
     side panels are collapsed. Fitted to a flight (``TelemetryRecorder.blueprint``): ``bounds``
     (min, max of the path, m NED) aims the 3D eye; ``ranges`` fixes the y axes of the series
     groups ``_IN_AIR_RANGE`` (armed, in the air); ``t_range`` (s) is every plot's x axis, the
     whole recording."""
     ranges = ranges or {}
-    whole = rrb.VisibleTimeRange(TIMELINE, start=rrb.TimeRangeBoundary.infinite(),
-                                 end=rrb.TimeRangeBoundary.infinite())
     axis_x = None
     if t_range is not None:
         from rerun.encodings import TimeRange, TimeRangeBoundary
 
         axis_x = rrb.TimeAxis(view_range=TimeRange(start=TimeRangeBoundary.absolute(seconds=float(t_range[0])),
                                                    end=TimeRangeBoundary.absolute(seconds=float(t_range[1]))))
-    rotors = ", ".join(f"m{i + 1} {_ROTOR_COLOR_NAMES[i % len(_ROTOR_COLOR_NAMES)]}" for i in range(airframe.n_rotors))
-    tilting = ", ".join(f"m{i + 1} {_ROTOR_COLOR_NAMES[i % len(_ROTOR_COLOR_NAMES)]}" for i in airframe.tilting_rotors)
+    # short names: a view's title bar is ~45 characters wide in a 1600 px window
+    rotors = " ".join(f"m{i + 1} {_ROTOR_COLOR_NAMES[i % len(_ROTOR_COLOR_NAMES)]}" for i in range(airframe.n_rotors))
+    tilting = " ".join(f"m{i + 1} {_ROTOR_COLOR_NAMES[i % len(_ROTOR_COLOR_NAMES)]}" for i in airframe.tilting_rotors)
 
     def series(origin: str, name: str) -> rrb.TimeSeriesView:
-        return rrb.TimeSeriesView(origin=origin, name=name, time_ranges=[whole], axis_x=axis_x,
+        return rrb.TimeSeriesView(origin=origin, name=name, axis_x=axis_x,
                                   axis_y=_y_axis(ranges, origin), plot_legend=rrb.PlotLegend(visible=False))
     plots = [
-        series("telemetry/position", "Position (m, NED): n red, e green, d blue; setpoints pale"),
-        series("telemetry/position_error_m", "Position error (m)"),
-        series("telemetry/attitude_deg", "Attitude (deg, Z-Y-X): roll red, pitch green, yaw blue; setpoints pale"),
-        series("telemetry/attitude_error_deg", "Attitude error (deg)"),
-        series("telemetry/throttle_pct", f"Throttle (%): {rotors}"),
-        series("telemetry/rotor_speed_rad_s", f"Rotor speed (rad/s): {rotors}"),
+        series("telemetry/position", "Position m: n red e green d blue"),
+        series("telemetry/position_error_m", "Position error m"),
+        series("telemetry/attitude_deg", "Attitude deg: roll red pitch green yaw blue"),
+        series("telemetry/attitude_error_deg", "Attitude error deg"),
+        series("telemetry/throttle_pct", f"Throttle %: {rotors}"),
+        series("telemetry/rotor_speed_rad_s", f"Rotor rad/s: {rotors}"),
     ]
     if airframe.n_tilts:
-        plots.append(series("telemetry/tilt_deg", f"Tilt (deg): {tilting}"))
+        plots.append(series("telemetry/tilt_deg", f"Tilt deg: {tilting}"))
     plots.append(rrb.TextLogView(origin="events", name="Events"))
     return rrb.Blueprint(
         rrb.Horizontal(

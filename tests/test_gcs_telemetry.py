@@ -290,7 +290,7 @@ def _blueprint_parts(path):
 
 def test_blueprint_is_fitted_to_the_flight(recorded):
     """At close: the 3D eye looks at the centre of the flown path from 35 deg above it, every
-    time series shows the whole recording (data and x axis), the actuator axes span their range
+    time series opens on the whole recording (its x axis), the actuator axes span their range
     while armed and in the air (not the zeros on the ground), the side panels are collapsed."""
     path, ent, msgs, _ = recorded
     origins, parts = _blueprint_parts(path)
@@ -304,10 +304,7 @@ def test_blueprint_is_fitted_to_the_flight(recorded):
     assert np.linalg.norm(offset) == pytest.approx(1.6 * max(np.ptp(pos, axis=0).max(), 2.0), rel=1e-5)
     for origin, vid in origins.items():
         if origin.startswith("telemetry/"):
-            ranges = parts[f"/view/{vid}/VisibleTimeRanges"].column("VisibleTimeRanges:ranges").to_pylist()[0]
-            # both boundaries infinite (a cursor-relative or absolute one encodes its time here)
-            assert ranges == [{"timeline": "sim_time", "range": {"start": None, "end": None}}], (origin, ranges)
-            # and the x axis opens on the whole flight: first to last sample (ns of sim time)
+            # the x axis opens on the whole flight: first to last sample (ns of sim time)
             view_range = parts[f"/view/{vid}/TimeAxis"].column("TimeAxis:view_range").to_pylist()[0]
             assert view_range == [{"start": 0, "end": round((N - 1) / RATE_HZ * 1e9)}], (origin, view_range)
     armed_from = 0.98                                        # the test flight's arming heartbeat
