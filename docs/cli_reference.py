@@ -51,17 +51,22 @@ def _options(p: argparse.ArgumentParser) -> list[str]:
     return rows
 
 
+def _section(p: argparse.ArgumentParser, heading: str, column: str, out: list[str]) -> None:
+    """A heading, the parser's description and its options' table."""
+    out.append(heading + "\n")
+    if p.description:
+        out.append(" ".join(p.description.split()) + "\n")
+    rows = _options(p)
+    if rows:
+        out.append(f"| {column} | meaning |\n|---|---|")
+        out.extend(rows)
+        out.append("")
+
+
 def _walk(p: argparse.ArgumentParser, words: list[str], out: list[str]) -> None:
     subs = [a for a in p._actions if isinstance(a, argparse._SubParsersAction)]
     if not subs:
-        out.append(f"### `{' '.join(words)}`\n")
-        if p.description:
-            out.append(" ".join(p.description.split()) + "\n")
-        rows = _options(p)
-        if rows:
-            out.append("| argument | meaning |\n|---|---|")
-            out.extend(rows)
-            out.append("")
+        _section(p, f"### `{' '.join(words)}`", "argument", out)
         return
     for name, child in subs[0].choices.items():
         _walk(child, [*words, name], out)
@@ -74,14 +79,7 @@ def reference() -> str:
     out = [HEADER]
     for title, parser in (("`tiltsitl`: launcher, flights, analysis, campaigns", sitl_parser()),
                           ("`tiltgcs`: the ground station", gcs_parser())):
-        out.append(f"## {title}\n")
-        if parser.description:
-            out.append(" ".join(parser.description.split()) + "\n")
-        top = _options(parser)
-        if top:
-            out.append("| global argument | meaning |\n|---|---|")
-            out.extend(top)
-            out.append("")
+        _section(parser, f"## {title}", "global argument", out)
         _walk(parser, [parser.prog], out)
     return "\n".join(out).rstrip() + "\n"
 
