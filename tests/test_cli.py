@@ -83,6 +83,4 @@ def test_help(capsys, argv):
 
 
 def test_no_command_is_usage_error(capsys):
-    with pytest.raises(SystemExit) as info:
-        main([])
-    assert info.value.code == 2
+    assert main([]) == 2                                 # main returns the code (--help still exits 0)

@@ -349,7 +349,7 @@ def test_mavproxy_flies_params_takeoff_mission_land(tmp_path):
         print(sitl_out)
 
     assert mp.proc.returncode is not None
-    assert sitl.returncode == 0, sitl_out
+    assert sitl.returncode == 130, sitl_out              # stopped with SIGINT, as a terminal's Ctrl-C
     assert children_of_this_process() == []
 
     # MAVProxy's own state: the parameter file of the full download

@@ -114,7 +114,7 @@ def test_fly_cli_json_and_plot(tmp_path, capsys):
     (["fly", "hover", "--airframe", "tandem", "--controller", "geometric"], "rank 5"),
 ])
 def test_fly_refusals_exit_2(argv, fragment, capsys):
-    assert main(argv) == 2
+    assert main(argv) == 2                           # usage errors too: main returns, it does not exit
     assert fragment in capsys.readouterr().err
 
 

@@ -86,9 +86,42 @@ def test_ctrl_c_on_the_process_group_writes_both_logs(tmp_path, seed):
         os.killpg(proc.pid, signal.SIGINT)             # what a terminal's Ctrl-C does
     finally:
         out = _finish(proc, hil, sock)
-    assert proc.returncode in (0, 130), out
+    assert proc.returncode == 130, out                # a shell's code for an interrupted command
     assert "stopped after" in out, out
     _check_logs(logs, t_stop, out)
+
+
+def test_ctrl_c_on_the_demo_exits_130_with_one_line_and_a_readable_partial_recording(tmp_path):
+    """Ctrl-C on `tiltsitl demo` (its terminal's process group: the launcher, both SITL processes
+    and the ground station) once the ground station records: exit 130, no traceback, one line
+    saying so and where the partial recording is, which Rerun reads."""
+    import select
+
+    from rerun.chunk import RrdReader
+
+    rrd = tmp_path / "flight.rrd"
+    proc = subprocess.Popen([sys.executable, "-m", "sim.cli", "demo", "--verbose", "-o", str(rrd)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        lines = []
+        while not any("SITL running" in line for line in lines):      # the launcher's message
+            ready, _, _ = select.select([proc.stdout], [], [], 120.0)
+            assert ready and proc.poll() is None, "".join(lines)
+            lines.append(proc.stdout.readline())
+        t_guard = time.monotonic() + 120.0
+        while not (rrd.exists() and rrd.stat().st_size > 0):       # the ground station is recording
+            assert time.monotonic() < t_guard and proc.poll() is None
+            time.sleep(0.05)
+        os.killpg(proc.pid, signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 130, (out, err)
+    assert "Traceback" not in out + err, out + err
+    assert err.strip().splitlines()[-1] == f"demo: interrupted (the partial recording: {rrd})", err
+    assert sum(1 for _ in RrdReader(rrd).stream()) > 0
 
 
 def test_sigterm_to_the_launcher_writes_both_logs(tmp_path):

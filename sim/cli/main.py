@@ -235,7 +235,12 @@ def _library_errors() -> tuple[type[BaseException], ...]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:                # a usage error returns 2, as tiltgcs; --help still exits 0
+        if exc.code in (0, None):
+            raise
+        return 2
     args.stdout = sys.stdout                 # --json: the document goes here, the text to stderr
     try:
         resolve_json(args, "tiltsitl")
