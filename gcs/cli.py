@@ -38,8 +38,8 @@ from typing import Sequence
 
 from autopilot.mavlink.endpoints import parse_endpoint
 from autopilot.mavlink.px4 import FORCE_DISARM
-from params.cli import (OutputPathError, Parser, add_json, airframe, emit_json, input_file, json_mode, number,
-                        output_file, port, resolve_json)
+from params.cli import (OutputPathError, Parser, Terminated, add_json, airframe, emit_json, handle_stop_signals,
+                        input_file, json_mode, number, output_file, port, resolve_json)
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_TIMEOUT = 0, 1, 2, 3
 
@@ -683,6 +683,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         return EXIT_USAGE
     args.stdout = sys.stdout                 # --json: the document goes here, the text to stderr
+    if argv is None:                         # a process of its own (not a test calling main)
+        handle_stop_signals()
     with contextlib.redirect_stdout(sys.stderr) if json_mode(args) else contextlib.nullcontext():
         return _dispatch(args)
 
@@ -717,9 +719,8 @@ def _dispatch(args: argparse.Namespace) -> int:
     except (InputError, OutputPathError) as exc:
         print(f"tiltgcs: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt:
-        print("tiltgcs: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        return _interrupted(exc)
     url = args.url or DEFAULT_URL
     try:
         with Vehicle.connect(url, args.timeout) as v:
@@ -736,9 +737,14 @@ def _dispatch(args: argparse.Namespace) -> int:
     except OSError as exc:
         print(f"tiltgcs: error: cannot use {url}: {exc.strerror or exc}", file=sys.stderr)
         return EXIT_FAILED
-    except KeyboardInterrupt:
-        print("tiltgcs: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        return _interrupted(exc)
+
+
+def _interrupted(exc: KeyboardInterrupt) -> int:
+    terminated = isinstance(exc, Terminated)
+    print(f"tiltgcs: {'terminated' if terminated else 'interrupted'}", file=sys.stderr)
+    return 143 if terminated else 130
 
 
 if __name__ == "__main__":

@@ -189,3 +189,33 @@ def airframe(text: str) -> str:
     except AirframeError as exc:
         raise argparse.ArgumentTypeError(" ".join(str(exc).split())) from None
     return text
+
+
+# -- stopping -----------------------------------------------------------------------------------
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread like a Ctrl-C: the command closes its files and exits
+    (143) instead of dying with them half written."""
+
+
+def handle_stop_signals() -> None:
+    """For a command's process: SIGTERM raises :class:`Terminated` (when nobody handles it yet),
+    and a Ctrl-C that lands inside a C callback (numba compiling a kernel: Python can only print
+    "Exception ignored" and drop it) is delivered again to the main thread a moment later,
+    instead of a traceback and a lost interrupt."""
+    import _thread
+    import signal
+    import threading
+
+    def term(signum, frame):
+        raise Terminated()
+    if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
+        signal.signal(signal.SIGTERM, term)
+    default_hook = sys.unraisablehook
+
+    def unraisable(hook_args):
+        if isinstance(hook_args.exc_value, KeyboardInterrupt):
+            threading.Timer(0.05, _thread.interrupt_main).start()
+            return
+        default_hook(hook_args)
+    sys.unraisablehook = unraisable

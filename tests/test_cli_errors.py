@@ -207,3 +207,38 @@ def test_docs_cli_md_is_the_parsers_reference():
     spec.loader.exec_module(mod)
     assert (root / "docs" / "cli.md").read_text(encoding="utf-8") == mod.reference(), \
         "docs/cli.md is stale: python docs/cli_reference.py > docs/cli.md"
+
+
+def test_a_ctrl_c_inside_a_c_callback_is_delivered_and_sigterm_closes(tmp_path):
+    """``params.cli.handle_stop_signals``: a KeyboardInterrupt raised where Python can only drop
+    it (a ctypes callback, as numba's compiler calls; the default prints a traceback and loses
+    the Ctrl-C) reaches the main thread; SIGTERM becomes ``Terminated``."""
+    import subprocess
+    import sys
+
+    script = tmp_path / "stop.py"
+    script.write_text('''
+import ctypes, os, signal, time
+from params.cli import Terminated, handle_stop_signals
+handle_stop_signals()
+def cb():
+    raise KeyboardInterrupt
+callback = ctypes.CFUNCTYPE(None)(cb)
+try:
+    callback()                                   # swallowed by ctypes: "Exception ignored ..."
+    guard = time.monotonic() + 10.0
+    while time.monotonic() < guard:
+        time.sleep(0.01)
+    print("lost")
+except KeyboardInterrupt:
+    print("delivered")
+try:
+    os.kill(os.getpid(), signal.SIGTERM)
+    time.sleep(10.0)
+    print("not terminated")
+except Terminated:
+    print("terminated")
+''')
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=60)
+    assert done.stdout.split() == ["delivered", "terminated"], done.stdout + done.stderr
+    assert "Traceback" not in done.stderr and "Exception ignored" not in done.stderr, done.stderr

@@ -274,7 +274,11 @@ def launch(airframe: str, controller: str, scenario: str | None, hil_port: int =
         if client is not None:
             if client.poll() is None:
                 client.terminate()
-            client_code = client.wait()
+            try:
+                client_code = client.wait(timeout=10.0)        # it closes its files on SIGTERM
+            except subprocess.TimeoutExpired:
+                client.kill()
+                client_code = client.wait()
             client_out.seek(0)
             print(client_out.read(), end="", flush=True)
             client_out.close()

@@ -10,7 +10,8 @@ import sys
 from typing import Sequence
 
 from params import AirframeError
-from params.cli import Parser, add_json, airframe, json_mode, number, output_file, port, resolve_json, seed
+from params.cli import (Parser, Terminated, add_json, airframe, handle_stop_signals, json_mode, number, output_file,
+                        port, resolve_json, seed)
 from sim.cli.analyze import register as register_analysis
 from sim.cli.airframe import cmd_airframe_list, cmd_airframe_show
 from sim.cli.campaign import register as register_campaign
@@ -242,13 +243,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         return 2
     args.stdout = sys.stdout                 # --json: the document goes here, the text to stderr
+    if argv is None:                         # a process of its own (not a test calling main)
+        handle_stop_signals()
     try:
         resolve_json(args, "tiltsitl")
         with contextlib.redirect_stdout(sys.stderr) if json_mode(args) else contextlib.nullcontext():
             return args.func(args)
-    except KeyboardInterrupt:
-        print("tiltsitl: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        terminated = isinstance(exc, Terminated)
+        print(f"tiltsitl: {'terminated' if terminated else 'interrupted'}", file=sys.stderr)
+        return 143 if terminated else 130
     except BrokenPipeError:          # e.g. `tiltsitl airframe show tiltarm | head`
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
