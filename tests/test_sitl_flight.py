@@ -158,8 +158,10 @@ class Gcs:
 def test_gcs_mission_arm_takeoff_hold_goto_roll_land_disarm(tmp_path):
     gport, hil = free_udp_port(), free_udp_port()
     gcs = Gcs(gport)
+    # real time x2, not lockstep: this GCS streams one setpoint per message it reads, and in
+    # lockstep a stall of the test process of ~0.1 s wall outran COM_OF_LOSS_T (1 s of sim time)
     proc = subprocess.Popen([sys.executable, "-m", "sim.cli", "run", "--hil-port", str(hil), "--gcs",
-                             f"udpout:127.0.0.1:{gport}", "--duration", "400", "--seed", "4", "--lockstep"],
+                             f"udpout:127.0.0.1:{gport}", "--duration", "400", "--seed", "4", "--speed", "2"],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         gcs.until(lambda: gcs.position is not None and gcs.heartbeat is not None)
