@@ -80,3 +80,28 @@ def test_seeded_and_checked():
     with pytest.raises(ValueError, match="rate_hz must be positive"):
         GnssSpec(rate_hz=0.0)
     assert check_home(*ORIGIN) == ORIGIN
+
+
+def test_hil_gps_round_trip_and_refusals():
+    """A fix through HIL_GPS (autopilot.mavlink.hil): geodetic integers exact, velocity to 1 cm/s,
+    accuracies to 1 cm, course over ground from the velocity; bad fields refused."""
+    from autopilot.mavlink.dialect import mavlink
+    from autopilot.mavlink.hil import HilError, decode_gps, encode_gps
+
+    g = Gnss(GnssSpec(), np.random.default_rng(5))
+    f = g.fix(0.0, _x((3.0, 4.0, -2.5), (1.234, -0.5, 0.25)))
+    tx, rx = mavlink.MAVLink(None, 1, 1), mavlink.MAVLink(None)
+    msg = encode_gps(tx, 123_456, f.fix_type, f.lat_e7, f.lon_e7, f.alt_mm, f.vel_ned_m_s, f.eph_m, f.epv_m,
+                     f.satellites)
+    back = decode_gps(rx.decode(bytearray(msg.pack(tx))))
+    assert (back.time_usec, back.fix_type, back.lat_e7, back.lon_e7, back.alt_mm, back.satellites) == \
+        (123_456, 3, f.lat_e7, f.lon_e7, f.alt_mm, 12)
+    np.testing.assert_allclose(back.velocity, f.vel_ned_m_s, atol=0.005)
+    assert (back.eph_m, back.epv_m) == (0.6, 1.0)
+    assert msg.cog == round(math.degrees(math.atan2(msg.ve, msg.vn)) * 100) % 36000
+    assert msg.vel == round(math.hypot(msg.vn, msg.ve))
+    for field, value, text in (("fix_type", 9, "fix type"), ("lat", 910_000_000, "latitude")):
+        bad = encode_gps(tx, 0, 3, f.lat_e7, f.lon_e7, f.alt_mm, (0, 0, 0), 0.6, 1.0, 12)
+        setattr(bad, field, value)
+        with pytest.raises(HilError, match=text):
+            decode_gps(bad)

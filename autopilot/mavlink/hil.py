@@ -119,6 +119,52 @@ def decode_position(m) -> PositionFrame:
     return PositionFrame(m.time_usec, np.array([m.x, m.y, m.z]), np.array([m.vx, m.vy, m.vz]))
 
 
+# -- HIL_GPS (the GNSS receiver, issue 14) -------------------------------------------------------
+
+class GpsFrame(NamedTuple):
+    """One GNSS fix as HIL_GPS carries it (1e-7 deg, mm AMSL, cm/s, cm)."""
+
+    time_usec: int
+    fix_type: int              #: GPS_FIX_TYPE (3: 3D fix)
+    lat_e7: int
+    lon_e7: int
+    alt_mm: int                #: AMSL
+    velocity: np.ndarray       #: m/s, NED (cm/s resolution)
+    eph_m: float               #: horizontal accuracy (1 sigma), m; NaN when unknown
+    epv_m: float
+    satellites: int
+
+
+def _cm_u16(v: float) -> int:
+    return 65535 if not math.isfinite(v) else max(0, min(65534, int(round(v * 100.0))))
+
+
+def encode_gps(mav, time_usec: int, fix_type: int, lat_e7: int, lon_e7: int, alt_mm: int, velocity,
+               eph_m: float, epv_m: float, satellites: int):
+    """HIL_GPS of a fix (``sim.gnss.GnssFix``): velocity NED m/s -> cm/s, ground speed and course
+    over ground (cdeg, 0 north) from it; no yaw (0: not available)."""
+    vn, ve, vd = (int(round(_clip(float(v) * 100.0, -32767.0, 32767.0))) for v in velocity)
+    speed = math.hypot(vn, ve)
+    cog = int(round(math.degrees(math.atan2(ve, vn)) * 100.0)) % 36000 if speed > 0 else 65535
+    return mav.hil_gps_encode(time_usec, fix_type, lat_e7, lon_e7, alt_mm, _cm_u16(eph_m), _cm_u16(epv_m),
+                              min(65534, int(round(speed))), vn, ve, vd, cog, satellites)
+
+
+def _clip(v: float, lo: float, hi: float) -> float:
+    return lo if v < lo else hi if v > hi else v
+
+
+def decode_gps(m) -> GpsFrame:
+    if not 0 <= m.fix_type <= 8:
+        raise HilError(f"HIL_GPS with fix type {m.fix_type} (GPS_FIX_TYPE is 0-8)")
+    if not (abs(m.lat) <= 900_000_000 and abs(m.lon) <= 1_800_000_000):
+        raise HilError(f"HIL_GPS with latitude {m.lat * 1e-7:g} / longitude {m.lon * 1e-7:g} out of range")
+    unknown = float("nan")
+    return GpsFrame(m.time_usec, m.fix_type, m.lat, m.lon, m.alt, np.array([m.vn, m.ve, m.vd]) * 0.01,
+                    unknown if m.eph == 65535 else m.eph * 0.01, unknown if m.epv == 65535 else m.epv * 0.01,
+                    m.satellites_visible)
+
+
 # -- HIL_STATE_QUATERNION (the ground truth) ----------------------------------------------------
 
 class TruthFrame(NamedTuple):
