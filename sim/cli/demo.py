@@ -28,7 +28,10 @@ def cmd_demo(args: argparse.Namespace) -> int:
             raise ValueError(f"{', '.join(sitl_only)}: the SITL demo's (the in-process demo is noiseless, "
                              "unrecorded and not paced)")
         return demo_in_process(args)
-    args.output = args.output or "flight.rrd"
+    if args.output is None:                      # the default is checked like a given path
+        from params.cli import check_output
+
+        args.output = str(check_output("flight.rrd", "-o/--output", (".rrd",)))
     args.speed = 2.0 if args.speed is None else args.speed
     args.seed = 0 if args.seed is None else args.seed
     if args.airframe not in (None, "tiltarm"):
