@@ -79,12 +79,16 @@ def demo_sitl(args: argparse.Namespace) -> int:
 
     with tempfile.TemporaryDirectory() as tmp:
         def stamp():
-            return (os.stat(args.output).st_mtime_ns, os.stat(args.output).st_size) if os.path.exists(args.output) \
-                else None
+            try:
+                st = os.stat(args.output)
+            except FileNotFoundError:
+                return None
+            return st.st_mtime_ns, st.st_size
         before = stamp()
         rc, gcs_result, log, aplog, wall = _fly_sitl_demo(args, tmp)
         if rc == 130:
-            fresh = stamp() is not None and stamp() != before
+            after = stamp()
+            fresh = after is not None and after != before
             partial = f" (the partial recording: {args.output})" if fresh else ""
             print(f"demo: interrupted{partial}", file=sys.stderr)
             return 130
