@@ -1,8 +1,8 @@
 """``python -m autopilot``: the flight-control process of the SITL - only the process shell.
 
 The flight stack itself is :class:`autopilot.core.FlightCore` (pure: no sockets, files or
-clocks); this module wires it to UDP, keeps the link timeouts (the only use of the wall clock),
-writes the log and parses the command line. One UDP socket serves every link, told apart by
+clocks); this module wires it to UDP, keeps the link timeouts (with the signing start timestamp,
+the only uses of the wall clock), writes the log and parses the command line. One UDP socket serves every link, told apart by
 the sender's address:
 
 - **HIL** (``--hil udpout:127.0.0.1:4560``, the physics): each datagram is one sensor sample
@@ -14,6 +14,10 @@ the sender's address:
   is dropped.
 - **GCS and API** (``--gcs udpout:127.0.0.1:14550``, ``--gcs udpout:127.0.0.1:14540``, PX4's
   ports): ``autopilot.mavlink.gcs_link.GcsLink`` (telemetry, commands, offboard, PARAM, MISSION).
+  ``--signing-key FILE``: MAVLink 2 signing on these links (``autopilot.mavlink.signing``).
+- ``--hil-fault SPEC``: this side's HIL sends go through a seeded impairment in simulated time
+  (``autopilot.mavlink.linkfault.HilImpairment``); a duplicate or re-sent sample is answered
+  again, a stale one dropped.
 
 Feedback: the estimate (default), or ``--truth``: the ground truth HIL_STATE_QUATERNION (for
 A/B checks; its ~1 cm and 1 cm/s quantization moves the `eight` metrics by < 0.5 %).
@@ -47,6 +51,8 @@ from autopilot.mavlink import hil
 from autopilot.mavlink.dialect import mavlink, packer, parse_datagram, parser
 from autopilot.mavlink.endpoints import parse_endpoint
 from autopilot.mavlink.gcs_link import GcsLink
+from autopilot.mavlink.linkfault import HIL_FAULT_FLIGHT_STACK, FaultSpec, HilImpairment, check_hil_fault, parse_fault
+from autopilot.mavlink.signing import timestamp_of
 from autopilot.mavlink.tlog import TlogWriter
 from autopilot.mavlink.shell import PeerProbe, StopSignal, atomic_savez, udp_socket
 from autopilot.messages import VehicleState
@@ -55,6 +61,7 @@ from params.cli import home as home_type, vector3
 from autopilot.references import REFERENCES
 from autopilot.rotation import quat_to_rot
 from params import AirframeError, load_airframe
+from params.signing import read_key, write_key
 from params.parameters import ParameterError, read_parameter_file, write_parameter_file
 
 
@@ -82,7 +89,8 @@ class FlightStackProcess:
     """The UDP shell around one :class:`FlightCore`."""
 
     def __init__(self, core: FlightCore, hil_url: str, gcs: Sequence[str] = (), local_port: int = 0,
-                 params_file: str | None = None, sysid: int = 1, tlogs: Sequence[str] = ()):
+                 params_file: str | None = None, sysid: int = 1, tlogs: Sequence[str] = (),
+                 hil_fault: FaultSpec | None = None, fault_seed: int = 0):
         self.core = core
         _, host, port = parse_endpoint(hil_url, ("udpout",))
         self.peer = (socket.gethostbyname(host), port)
@@ -97,7 +105,10 @@ class FlightStackProcess:
         self.mav = packer(1, 1)                  # the HIL link (its own port per instance): system 1
         self.gcs_mav = packer(sysid, 1)
         self.rx = parser()
+        self.gcs_rx = parser()                   # its own parser: signing state is the GCS links' only
         self.amap = hil.ActuatorMap.of(core.af)
+        self.hil_fault = (None if hil_fault is None
+                          else HilImpairment(hil_fault, fault_seed, HIL_FAULT_FLIGHT_STACK))
         if len(tlogs) > len(self.gcs_peers):
             raise ValueError(f"{len(tlogs)} --tlog files for {len(self.gcs_peers)} --gcs links")
         self.tlogs = {peer: TlogWriter(path) for peer, path in zip(self.gcs_peers, tlogs)}
@@ -166,7 +177,7 @@ class FlightStackProcess:
         t_us = sensor.time_usec
         if t_us == core.t_us:                   # the physics re-sent the sample: same answer
             self.duplicates += 1
-            self.sock.sendto(self.last_answer, self.peer)
+            self._answer(t_us)
             return
         if t_us < core.t_us:
             self.dropped += 1
@@ -185,9 +196,16 @@ class FlightStackProcess:
                         battery, sensor.baro_alt_m)
         self.last_answer = self.amap.encode(self.mav, t_us, out.throttle_pct, out.servo_cmd_rad,
                                             out.armed).pack(self.mav)
-        self.sock.sendto(self.last_answer, self.peer)
+        self._answer(t_us)
         self.answered += 1
         self.gcs.telemetry(t_us)
+
+    def _answer(self, t_us: int) -> None:
+        if self.hil_fault is None:
+            self.sock.sendto(self.last_answer, self.peer)
+            return
+        for data in self.hil_fault.send(t_us, self.last_answer):
+            self.sock.sendto(data, self.peer)
 
     def forward_sim_parameters(self) -> None:
         """Send the physics' parameters (``SIM_*``, changed by a ground station) over the HIL link."""
@@ -203,8 +221,10 @@ class FlightStackProcess:
         if not is_hil and addr not in self.gcs_peers:
             self.dropped += 1                 # not one of our links
             return
-        good, bad = parse_datagram(self.rx, data)
+        good, bad = parse_datagram(self.rx if is_hil else self.gcs_rx, data)
         self.dropped += bad
+        if not is_hil:
+            good = self.gcs.authenticate(good)
         if not good:
             return
         if is_hil:
@@ -295,7 +315,20 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--log-every", type=int, default=1, metavar="K", help="with --log: every K-th tick (default 1)")
     ap.add_argument("--tlog", action="append", default=[], metavar="FILE.tlog",
                     help="telemetry log of the i-th --gcs link (both directions, simulation-time stamps; repeatable)")
+    ap.add_argument("--hil-fault", type=_hil_fault, default=None, metavar="SPEC",
+                    help="impair this side of the HIL link in simulated time (autopilot.mavlink.linkfault)")
+    ap.add_argument("--fault-seed", type=int, default=0, help="seed of --hil-fault (default 0)")
+    ap.add_argument("--signing-key", metavar="FILE", default=None,
+                    help="MAVLink 2 signing on the GCS links with the 32-byte key of FILE (params.signing); "
+                         "SETUP_SIGNING rewrites FILE")
     return ap
+
+
+def _hil_fault(text: str):
+    try:
+        return check_hil_fault(parse_fault(text))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def build_flight_stack(args: argparse.Namespace) -> FlightStackProcess:
@@ -322,7 +355,15 @@ def build_flight_stack(args: argparse.Namespace) -> FlightStackProcess:
         err = core.set_parameter("MIS_TAKEOFF_ALT", args.takeoff_alt)
         if err:
             raise ValueError(f"--takeoff-alt: {err}")
-    return FlightStackProcess(core, args.hil, args.gcs, args.local_port, args.params, args.sysid, args.tlog)
+    fs = FlightStackProcess(core, args.hil, args.gcs, args.local_port, args.params, args.sysid, args.tlog,
+                            args.hil_fault, args.fault_seed)
+    if args.signing_key is not None:
+        path = args.signing_key
+        # the signing timestamp is wall time by the protocol's definition (10 us since 2015): read
+        # once here, in the shell; from then on it only counts frames and follows received ones
+        fs.gcs.require_signing(read_key(path), timestamp_of(time.time()),
+                               on_new_key=lambda key: write_key(path, key, overwrite=True))
+    return fs
 
 
 def main(argv: Sequence[str] | None = None) -> int:

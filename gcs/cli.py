@@ -38,7 +38,8 @@ from typing import Sequence
 from autopilot.mavlink.endpoints import parse_endpoint
 from autopilot.mavlink.px4 import FORCE_DISARM
 from params.cli import (OutputPathError, Parser, Terminated, add_json, airframe, emit_json, handle_stop_signals,
-                        input_file, json_mode, number, output_file, port, resolve_json)
+                        input_file, json_mode, number, output_file, port, resolve_json, signing_key)
+from params.signing import read_key
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_TIMEOUT = 0, 1, 2, 3
 
@@ -580,6 +581,9 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--sysid", type=number(1, 254, integer=True), default=None if default else argparse.SUPPRESS,
                        metavar="N", help="the vehicle's MAVLink system id (several vehicles share 14550: `tiltsitl "
                                          "run -i N` is system N+1; default: the first autopilot heard)")
+        p.add_argument("--signing-key", type=signing_key, default=None if default else argparse.SUPPRESS,
+                       metavar="FILE", help="sign with the 32-byte MAVLink 2 key of FILE (`tiltgcs key new FILE`; "
+                                            "the vehicle's `tiltsitl run --signing-key FILE`)")
     link_options(parser, True)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
@@ -589,6 +593,15 @@ def build_parser() -> argparse.ArgumentParser:
         link_options(p, False)
         return p
 
+    p_key = sub.add_parser("key", help="MAVLink 2 signing keys", description="MAVLink 2 signing keys.")
+    sub_key = p_key.add_subparsers(dest="key_command", metavar="COMMAND", required=True)
+    p = sub_key.add_parser("new", help="write a new random 32-byte signing key to FILE",
+                           description="Write a new 32-byte MAVLink 2 signing key from the operating system's "
+                                       "random source to FILE (64 hexadecimal digits, mode 0600); give it to "
+                                       "`tiltsitl run --signing-key FILE` and `tiltgcs --signing-key FILE`.")
+    p.add_argument("file", type=output_file(), metavar="FILE", help="the key file to write (not overwritten)")
+    p.add_argument("--force", action="store_true", help="overwrite FILE if it exists")
+    p.set_defaults(func=_key_new, vehicle=False)
     p = sub.add_parser("replay", help="turn a flight log or a telemetry log into a Rerun recording",
                        description="Convert a flight log (.npz, from `tiltsitl demo --log`) or a MAVLink telemetry "
                                    "log (.tlog: a `tiltsitl run` folder's, or one of QGroundControl, MAVProxy, a "
@@ -752,7 +765,8 @@ def _dispatch(args: argparse.Namespace) -> int:
         return _interrupted(exc)
     url = args.url or DEFAULT_URL
     try:
-        with Vehicle.connect(url, args.timeout, sysid=getattr(args, "sysid", None)) as v:
+        key = None if args.signing_key is None else read_key(args.signing_key)
+        with Vehicle.connect(url, args.timeout, sysid=getattr(args, "sysid", None), signing_key=key) as v:
             return args.func(v, args)
     except (InputError, BadInput) as exc:
         print(f"tiltgcs: error: {exc}", file=sys.stderr)
@@ -768,6 +782,18 @@ def _dispatch(args: argparse.Namespace) -> int:
         return EXIT_FAILED
     except KeyboardInterrupt as exc:
         return _interrupted(exc)
+
+
+def _key_new(args: argparse.Namespace) -> int:
+    from params.signing import new_key, write_key
+
+    try:
+        write_key(args.file, new_key(), overwrite=args.force)
+    except FileExistsError as exc:
+        raise InputError(f"{exc} or give --force") from None
+    print(f"tiltgcs: a new MAVLink 2 signing key in {args.file} (keep it secret: whoever has it may command "
+          "the vehicle)")
+    return EXIT_OK
 
 
 def _interrupted(exc: KeyboardInterrupt) -> int:

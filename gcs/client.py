@@ -33,8 +33,8 @@ class Vehicle(Offboard, Params, Mission):
     (:class:`gcs.mission.Mission`)."""
 
     def __init__(self, url: str = DEFAULT_URL, timeout: float = 10.0, param_encoding: str = "auto",
-                 sysid: int | None = None):
-        super().__init__(url, timeout, param_encoding, sysid)
+                 sysid: int | None = None, signing_key: bytes | None = None):
+        super().__init__(url, timeout, param_encoding, sysid, signing_key)
 
 
 __all__ = ["DEFAULT_URL", "GCS_COMPONENT", "GCS_SYSTEM", "MISSION_KINDS", "PX4_MODES", "RESEND_S", "RETRIES",

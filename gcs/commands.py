@@ -1,7 +1,8 @@
 """Vehicle commands: COMMAND_LONG with its COMMAND_ACK, and the commands built on it.
 
-COMMAND_LONG is answered by COMMAND_ACK matched on the command id; re-sent up to 3 times at
-0.5 s (``confirmation`` incremented), as MAVSDK does. MAV_RESULT_IN_PROGRESS waits on.
+COMMAND_LONG is answered by COMMAND_ACK matched on the command id; re-sent up to 6 times, the
+waits growing from 0.5 s (MAVSDK's period) to 2 s (``gcs.link.RESEND_PERIODS``; ``confirmation``
+incremented), then given up on with the command's name. MAV_RESULT_IN_PROGRESS waits on.
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ import time
 
 from autopilot.mavlink.dialect import mavlink
 from autopilot.mavlink.px4 import FORCE_DISARM
-from gcs.link import (GCS_SYSTEM, MODES, RESEND_S, RETRIES, BadInput, Link, Rejected, VehicleError, VehicleTimeout,
+from gcs.link import (GCS_SYSTEM, MODES, RESEND_PERIODS, RETRIES, BadInput, Link, Rejected, VehicleError, VehicleTimeout,
                       enum_name, finite)
 
 
@@ -20,8 +21,8 @@ class Commands(Link):
 
     def command(self, cmd: int, *params: float) -> tuple[int, list[str]]:
         """Send COMMAND_LONG ``cmd`` (up to 7 params, the rest 0) and wait for its COMMAND_ACK;
-        re-sent up to 3 times at 0.5 s. Returns (MAV_RESULT, STATUSTEXTs received meanwhile
-        and right after the ACK). :class:`VehicleTimeout` without an ACK."""
+        re-sent up to 6 times with back-off (:data:`~gcs.link.RESEND_PERIODS`). Returns
+        (MAV_RESULT, STATUSTEXTs received meanwhile and right after the ACK). :class:`VehicleTimeout` without an ACK."""
         if len(params) > 7:
             raise BadInput("COMMAND_LONG has 7 params")
         p = [float(x) for x in params] + [0.0] * (7 - len(params))
@@ -31,9 +32,9 @@ class Commands(Link):
         def is_ack(m):
             return m.command == cmd and m.target_system in (0, GCS_SYSTEM)
         ack = None
-        for confirmation in range(RETRIES + 1):
-            self.mav.command_long_send(ts, tc, cmd, confirmation, *p)
-            ack = self.recv(["COMMAND_ACK"], RESEND_S, is_ack)
+        for confirmation, wait in enumerate(RESEND_PERIODS):
+            self.mav.command_long_send(ts, tc, cmd, min(confirmation, 255), *p)
+            ack = self.recv(["COMMAND_ACK"], wait, is_ack)
             if ack is not None:
                 break
         if ack is None:

@@ -35,8 +35,14 @@ from autopilot.rotation import euler_to_rot, quat_to_rot, rot_to_euler
 
 DEFAULT_URL = "udpin:0.0.0.0:14550"
 GCS_SYSTEM, GCS_COMPONENT = 255, 190
-RESEND_S = 0.5                 #: COMMAND_LONG / protocol re-send period (MAVSDK)
-RETRIES = 3                    #: re-sends after the first send
+RESEND_S = 0.5                 #: the first re-send period of every request (MAVSDK's 0.5 s)
+RETRIES = 6                    #: re-sends after the first send
+BACKOFF = 1.5                  #: each wait is 1.5 times the last ...
+MAX_RESEND_S = 2.0             #: ... up to 2 s
+#: the waits for an answer before each re-send: 0.5, 0.75, 1.1, 1.7, 2, 2, 2 s (10 s in all).
+#: A lossy link (30 % each way: a round trip fails one time in two) is outlasted 99 times in
+#: 100 by 7 sends; a dead one is given up on after 10 s, naming the request.
+RESEND_PERIODS = tuple(min(RESEND_S * BACKOFF ** k, MAX_RESEND_S) for k in range(RETRIES + 1))
 
 #: the command line's mode names -> PX4 (main mode, sub mode) (numbers: ``autopilot.mavlink.px4``)
 MODES = {"hold": px4.PX4_MODES["AUTO.LOITER"], "takeoff": px4.PX4_MODES["AUTO.TAKEOFF"],
@@ -125,9 +131,12 @@ class Link:
     """One MAVLink connection to a PX4-dialect vehicle (the GCS is system 255/190): receiving,
     tracking the vehicle's state, the GCS heartbeat."""
 
-    def __init__(self, url: str = DEFAULT_URL, timeout: float = 10.0, sysid: int | None = None):
+    def __init__(self, url: str = DEFAULT_URL, timeout: float = 10.0, sysid: int | None = None,
+                 signing_key: bytes | None = None):
         """``sysid``: talk to that vehicle only (several share the GCS port 14550, PX4's multi-
-        vehicle SITL); None: the first autopilot heard."""
+        vehicle SITL); None: the first autopilot heard. ``signing_key``: MAVLink 2 signing with
+        this 32-byte secret (pymavlink's): every frame sent is signed, frames that are not signed
+        with it are not read."""
         if not (math.isfinite(timeout) and timeout > 0):
             raise BadInput(f"timeout must be positive, got {timeout!r}")
         if sysid is not None and not 1 <= sysid <= 254:
@@ -142,6 +151,10 @@ class Link:
         except ValueError as exc:
             raise BadInput(f"bad URL {url!r}: {exc}") from None
         self.mav = self.conn.mav
+        if signing_key is not None:
+            if len(signing_key) != 32:
+                raise BadInput(f"a MAVLink 2 signing key is 32 bytes, got {len(signing_key)}")
+            self.conn.setup_signing(bytes(signing_key), sign_outgoing=True)
         self.sysid: int | None = sysid
         self.compid: int | None = None
         self.heartbeat = None

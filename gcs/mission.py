@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 from autopilot.mavlink.dialect import mavlink
 from gcs.commands import Commands
-from gcs.link import GCS_SYSTEM, RESEND_S, RETRIES, BadInput, VehicleError, VehicleTimeout, enum_name, finite
+from gcs.link import GCS_SYSTEM, RESEND_PERIODS, RETRIES, BadInput, VehicleError, VehicleTimeout, enum_name, finite
 
 #: mission item kinds and their MAV_CMD
 MISSION_KINDS = {"waypoint": mavlink.MAV_CMD_NAV_WAYPOINT, "takeoff": mavlink.MAV_CMD_NAV_TAKEOFF,
@@ -64,22 +64,35 @@ class Mission(Commands):
 
     def mission_upload(self, items: Sequence[Waypoint]) -> None:
         """MISSION_COUNT, then answer every MISSION_REQUEST_INT (repeats included: the vehicle
-        re-requests what it lost) until the MISSION_ACK."""
+        re-requests what it lost) until the MISSION_ACK. Lost messages are re-sent with back-off
+        (:data:`~gcs.link.RESEND_PERIODS`): the count until the first request, the last item
+        until the ACK (the vehicle acknowledges a repeated last item again)."""
         wps = _checked_items(items)
         ts, tc = self._target()
         n_texts = len(self.texts)
         self.mav.mission_count_send(ts, tc, len(wps), _MISSION)
-        sends = 1
-        requested = False
+        sends = 1                             # of the count, then of the last item
+        last = None                           # the seq last sent
         while True:
-            m = self._mission_msg(["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"],
-                                  self.timeout if requested else RESEND_S)
+            if last is None or last == len(wps) - 1:
+                wait = RESEND_PERIODS[min(sends - 1, RETRIES)]
+            else:
+                wait = self.timeout           # between items the vehicle drives (and re-requests)
+            m = self._mission_msg(["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], wait)
             if m is None:
-                if not requested and sends <= RETRIES:
+                if last is not None and last < len(wps) - 1:
+                    raise VehicleTimeout(f"mission upload: the vehicle stopped asking for items after item {last}",
+                                         self.texts[n_texts:])
+                if sends > RETRIES:
+                    what = "MISSION_COUNT" if last is None else f"the last item ({last})"
+                    raise VehicleTimeout(f"mission upload: no answer to {what} after {sends} sends",
+                                         self.texts[n_texts:])
+                sends += 1
+                if last is None:
                     self.mav.mission_count_send(ts, tc, len(wps), _MISSION)
-                    sends += 1
-                    continue
-                raise VehicleTimeout("mission upload: the vehicle stopped asking for items", self.texts[n_texts:])
+                else:
+                    self._send_item(last, wps[last])
+                continue
             if m.get_type() == "MISSION_ACK":
                 if m.type != mavlink.MAV_MISSION_ACCEPTED:
                     self._drain_texts()
@@ -88,16 +101,18 @@ class Mission(Commands):
                 return
             if not 0 <= m.seq < len(wps):
                 continue                      # the vehicle will fail the transfer and say so
-            requested = True
+            if m.seq != last:
+                sends = 1
+            last = m.seq
             self._send_item(m.seq, wps[m.seq])
 
     def _download_item(self, seq: int, n_texts: int) -> Waypoint:
-        """MISSION_REQUEST_INT item ``seq`` (re-asked at 0.5 s) as a :class:`Waypoint`."""
+        """MISSION_REQUEST_INT item ``seq`` (re-asked with back-off) as a :class:`Waypoint`."""
         ts, tc = self._target()
         item = None
-        for _ in range(RETRIES + 1):
+        for wait in RESEND_PERIODS:
             self.mav.mission_request_int_send(ts, tc, seq, _MISSION)
-            item = self._mission_msg(["MISSION_ITEM_INT", "MISSION_ACK"], RESEND_S,
+            item = self._mission_msg(["MISSION_ITEM_INT", "MISSION_ACK"], wait,
                                      lambda m: m.get_type() == "MISSION_ACK" or m.seq == seq)
             if item is not None:
                 break
@@ -117,13 +132,13 @@ class Mission(Commands):
 
     def mission_download(self) -> list[Waypoint]:
         """MISSION_REQUEST_LIST -> MISSION_COUNT, then MISSION_REQUEST_INT each item (re-asked
-        at 0.5 s), then MISSION_ACK."""
+        with back-off), then MISSION_ACK."""
         ts, tc = self._target()
         n_texts = len(self.texts)
         count = None
-        for _ in range(RETRIES + 1):
+        for wait in RESEND_PERIODS:
             self.mav.mission_request_list_send(ts, tc, _MISSION)
-            count = self._mission_msg(["MISSION_COUNT"], RESEND_S)
+            count = self._mission_msg(["MISSION_COUNT"], wait)
             if count is not None:
                 break
         if count is None:
@@ -135,9 +150,9 @@ class Mission(Commands):
     def mission_clear(self) -> None:
         ts, tc = self._target()
         n_texts = len(self.texts)
-        for _ in range(RETRIES + 1):
+        for wait in RESEND_PERIODS:
             self.mav.mission_clear_all_send(ts, tc, _MISSION)
-            ack = self._mission_msg(["MISSION_ACK"], RESEND_S)
+            ack = self._mission_msg(["MISSION_ACK"], wait)
             if ack is not None:
                 if ack.type != mavlink.MAV_MISSION_ACCEPTED:
                     self._drain_texts()

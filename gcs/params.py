@@ -12,7 +12,7 @@ import struct
 
 from autopilot.mavlink.dialect import mavlink
 from gcs.commands import Commands
-from gcs.link import DEFAULT_URL, RESEND_S, RETRIES, BadInput, VehicleError, VehicleTimeout, finite
+from gcs.link import DEFAULT_URL, RESEND_PERIODS, RESEND_S, RETRIES, BadInput, VehicleError, VehicleTimeout, finite
 
 PARAM_ENCODINGS = ("auto", "bytewise", "cast")
 _REAL = (mavlink.MAV_PARAM_TYPE_REAL32, mavlink.MAV_PARAM_TYPE_REAL64)
@@ -32,10 +32,10 @@ class Params(Commands):
     """A :class:`~gcs.commands.Commands` that reads and writes the vehicle's parameters."""
 
     def __init__(self, url: str = DEFAULT_URL, timeout: float = 10.0, param_encoding: str = "auto",
-                 sysid: int | None = None):
+                 sysid: int | None = None, signing_key: bytes | None = None):
         if param_encoding not in PARAM_ENCODINGS:
             raise BadInput(f"param_encoding must be 'auto', 'bytewise' or 'cast', got {param_encoding!r}")
-        super().__init__(url, timeout, sysid)
+        super().__init__(url, timeout, sysid, signing_key)
         self.param_encoding = param_encoding
         self.param_types: dict[str, int] = {}
         self._asked_version = False
@@ -102,7 +102,8 @@ class Params(Commands):
         def is_value(m):
             return m.param_count > 0 and 0 <= m.param_index < m.param_count
         while count is None or len(got) < count:
-            m = self.recv(["PARAM_VALUE"], RESEND_S if count is not None else 2 * RESEND_S, is_value)
+            m = self.recv(["PARAM_VALUE"], RESEND_PERIODS[min(idle_rounds if count is not None else sends, RETRIES)],
+                          is_value)
             if m is not None:
                 count = m.param_count
                 if m.param_index not in got:
@@ -130,13 +131,13 @@ class Params(Commands):
         return out
 
     def _read(self, name: str):
-        """PARAM_VALUE of ``name`` (re-asked at 0.5 s; None when the vehicle never answers, or
+        """PARAM_VALUE of ``name`` (re-asked with back-off; None when the vehicle never answers, or
         answers with a STATUSTEXT only: an unknown name)."""
         ts, tc = self._target()
         n_texts = len(self.texts)
-        for _ in range(RETRIES + 1):
+        for wait in RESEND_PERIODS:
             self.mav.param_request_read_send(ts, tc, name.encode(), -1)
-            m = self.recv(["PARAM_VALUE"], RESEND_S, lambda m: m.param_id == name)
+            m = self.recv(["PARAM_VALUE"], wait, lambda m: m.param_id == name)
             if m is not None:
                 self.param_types[name] = m.param_type
                 return m
@@ -169,9 +170,9 @@ class Params(Commands):
         wire = self._encode_param(name, value, ptype)
         ts, tc = self._target()
         m = None
-        for _ in range(RETRIES + 1):
+        for wait in RESEND_PERIODS:
             self.mav.param_set_send(ts, tc, name.encode(), wire, ptype)
-            m = self.recv(["PARAM_VALUE"], RESEND_S, lambda m: m.param_id == name)
+            m = self.recv(["PARAM_VALUE"], wait, lambda m: m.param_id == name)
             if m is not None:
                 break
         if m is None:

@@ -92,6 +92,18 @@ def input_file(text: str) -> str:
     return text
 
 
+def signing_key(text: str) -> str:
+    """Argument type: a readable MAVLink 2 signing key file (``params.signing``); the path."""
+    from params.signing import KeyFileError, read_key
+
+    input_file(text)
+    try:
+        read_key(text)
+    except KeyFileError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
 def number(lo: float = -math.inf, hi: float = math.inf, *, lo_open: bool = False,
            integer: bool = False) -> Callable[[str], float]:
     """Argument type: a finite number in [lo, hi] (``(lo, hi]`` with ``lo_open``); a whole one

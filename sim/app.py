@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import gc
+import json
 import math
 import sys
 import time
@@ -37,6 +38,7 @@ from autopilot.mavlink import hil
 from autopilot.mavlink.dialect import SIM_COMPONENT, packer, parse_datagram, parser
 from autopilot.mavlink.endpoints import parse_endpoint
 from autopilot.mavlink.geodetic import ORIGIN
+from autopilot.mavlink.linkfault import HIL_FAULT_PHYSICS, FaultSpec, HilImpairment, check_hil_fault, parse_fault
 from autopilot.mavlink.shell import LINKED, READY, PeerProbe, StopSignal, announce, atomic_savez, udp_socket
 from params import AirframeError, load_airframe
 from params.cli import home as home_type, vector3
@@ -69,7 +71,7 @@ class PhysicsServer:
                  airborne: bool = False, disturbance: str | None = None, truth_rate: float | None = None,
                  home: tuple[float, float, float] = ORIGIN, position_source: str = "both",
                  battery_capacity_ah: float | None = None, wind=(0.0, 0.0, 0.0), gusts: float = 0.0,
-                 gnss_rate: float = 10.0):
+                 gnss_rate: float = 10.0, hil_fault: FaultSpec | None = None, fault_seed: int = 0):
         af = load_airframe(airframe)
         if position_source not in POSITION_SOURCES:
             raise ValueError(f"--position must be one of {', '.join(POSITION_SOURCES)}, got {position_source!r}")
@@ -128,7 +130,10 @@ class PhysicsServer:
         self._tilt_prev = StateView(self.p, self.x).tilt.tolist()
         self.dropped = 0
         self.resends = 0
+        self.stale = 0                             #: answers for an earlier sample (late, duplicated)
         self.samples = 0
+        # --hil-fault: this side's sends through the seeded impairment, in simulated time
+        self.hil_fault = None if hil_fault is None else HilImpairment(hil_fault, fault_seed, HIL_FAULT_PHYSICS)
         self.lateness: list[float] = []
         self.run_wall_s = float("nan")
         self.t_now = 0.0
@@ -274,7 +279,7 @@ class PhysicsServer:
                     raise TimeoutError(f"the flight stack stopped answering at t = {t_us * 1e-6:.3f} s "
                                        f"({self.reply_timeout:g} s without a reply)")
                 self.resends += 1
-                self.sock.sendto(sample, self.peer)
+                self._send_sample(sample, t_us)
                 t_wait = time.monotonic() + self.resend
                 continue
             if addr != self.peer:
@@ -289,8 +294,11 @@ class PhysicsServer:
                     name = m.param_id.split("\x00", 1)[0] if isinstance(m.param_id, str) else ""
                     if not self.set_wind(name, m.param_value):
                         self.dropped += 1
-                elif kind == "HIL_ACTUATOR_CONTROLS" and m.time_usec == t_us:
-                    got = self._apply(m) or got
+                elif kind == "HIL_ACTUATOR_CONTROLS":
+                    if m.time_usec == t_us:
+                        got = self._apply(m) or got
+                    else:
+                        self.stale += 1        # the answer to an earlier sample: late or duplicated
             if got:
                 self._last_reply = time.monotonic()
                 return
@@ -313,7 +321,7 @@ class PhysicsServer:
                     _wait_until(deadline)
                     self.lateness.append(max(0.0, time.monotonic() - deadline))   # wake-up overshoot included
                 sample = self._sample_bytes(k)
-                self.sock.sendto(sample, self.peer)
+                self._send_sample(sample, t_us)
                 self.t_now = t_us * 1e-6
                 if k % self.log_every == 0:
                     self.log_t.append(self.t_now)
@@ -328,6 +336,13 @@ class PhysicsServer:
         finally:
             self.run_wall_s = time.monotonic() - wall0
         self.power_off()
+
+    def _send_sample(self, sample: bytes, t_us: int) -> None:
+        if self.hil_fault is None:
+            self.sock.sendto(sample, self.peer)
+            return
+        for data in self.hil_fault.send(t_us, sample):
+            self.sock.sendto(data, self.peer)
 
     def _drain(self, dt: float) -> None:
         """The battery over one sample period, at the power the actuators of the new state draw
@@ -358,7 +373,9 @@ class PhysicsServer:
                             battery_voltage_v=bat[:, 0], battery_current_a=bat[:, 1], battery_power_w=bat[:, 2],
                             battery_remaining=bat[:, 3],
                             wind_ned_m_s=np.array(self.log_wind) if self.log_wind else np.empty((0, 3)),
-                            dropped=self.dropped, resends=self.resends, lateness_s=np.array(self.lateness),
+                            dropped=self.dropped, resends=self.resends, stale=self.stale,
+                            hil_fault=np.array(json.dumps(self.hil_fault.counts if self.hil_fault else {})),
+                            lateness_s=np.array(self.lateness),
                             run_wall_s=self.run_wall_s)
 
     def close(self) -> None:
@@ -444,7 +461,19 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--link-timeout", type=float, default=30.0, help="s to wait for the flight stack (default 30)")
     ap.add_argument("--log", metavar="FILE.npz", help="write the truth states (sensor rate) to FILE.npz")
     ap.add_argument("--log-every", type=int, default=1, metavar="K", help="with --log: every K-th sample (default 1)")
+    ap.add_argument("--resend-ms", type=float, default=200.0, metavar="MS",
+                    help="lockstep: wall ms without an answer before the sample is sent again (default 200)")
+    ap.add_argument("--hil-fault", type=_hil_fault, default=None, metavar="SPEC",
+                    help="impair this side of the HIL link in simulated time (autopilot.mavlink.linkfault)")
+    ap.add_argument("--fault-seed", type=int, default=0, help="seed of --hil-fault (default 0)")
     return ap
+
+
+def _hil_fault(text: str):
+    try:
+        return check_hil_fault(parse_fault(text))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def _serve(srv: PhysicsServer, args: argparse.Namespace, stop: StopSignal) -> int:
@@ -475,7 +504,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                             start_quaternion=tuple(args.start_quaternion), airborne=args.airborne,
                             disturbance=args.disturbance, truth_rate=args.truth_rate, home=args.home,
                             position_source=args.position, battery_capacity_ah=args.battery_capacity,
-                            wind=args.wind, gusts=args.gusts, gnss_rate=args.gnss_rate)
+                            wind=args.wind, gusts=args.gusts, gnss_rate=args.gnss_rate,
+                            resend_ms=args.resend_ms, hil_fault=args.hil_fault, fault_seed=args.fault_seed)
+        if not (math.isfinite(args.resend_ms) and 0.1 <= args.resend_ms <= 10_000):
+            raise ValueError(f"--resend-ms must be in [0.1, 10000], got {args.resend_ms!r}")
         if args.log_every < 1:
             raise ValueError(f"--log-every must be >= 1, got {args.log_every}")
         srv.log_every = args.log_every
@@ -489,7 +521,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         srv.close()
         if args.log:
             srv.save_log(args.log)
-    print(f"sim: {srv.samples} samples, {srv.resends} resends, {srv.dropped} datagrams dropped", flush=True)
+    print(f"sim: {srv.samples} samples, {srv.resends} resends, {srv.dropped} datagrams dropped"
+          + (f", {srv.stale} stale answers" if srv.stale else "")
+          + ("" if srv.hil_fault is None else ", HIL fault " + ", ".join(
+              f"{k} {v}" for k, v in srv.hil_fault.counts.items() if v)), flush=True)
     return code
 
 

@@ -90,3 +90,36 @@ class LinkProxy:
     def close(self) -> None:
         self.client_sock.close()
         self.target_sock.close()
+
+
+class ProxyThread:
+    """A :class:`LinkProxy` pumped by a daemon thread until :meth:`stop` (``tiltsitl run
+    --gcs-fault/--api-fault``: the launcher puts one in front of a link)."""
+
+    def __init__(self, proxy: LinkProxy, name: str):
+        import threading
+
+        self.proxy = proxy
+        self.name = name
+        self.url = f"udpout:127.0.0.1:{proxy.port}"      #: where the flight stack sends this link
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, name=f"linkfault-{name}", daemon=True)
+        self._thread.start()
+
+    def _loop(self) -> None:
+        while not self._stop.is_set():
+            self.proxy.pump(0.05)
+
+    def stop(self) -> dict[str, dict[str, int]]:
+        """Stop pumping, close the sockets; the counters of both directions."""
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        counts = self.proxy.counts()
+        self.proxy.close()
+        return counts
+
+
+def fault_seed(seed: int, link: int) -> int:
+    """The proxy seed of link ``link`` (0 GCS, 1 API) of a run seeded ``seed``: a child stream,
+    so the links' impairments are independent of each other and of the sensor noise."""
+    return int(np.random.SeedSequence(seed, spawn_key=(15, link)).generate_state(1)[0])

@@ -171,7 +171,13 @@ def test_no_function_over_80_lines():
 
 
 #: modules that read the calendar for a name, never for logic
-WALL_CLOCK_NAMES = {"sim/cli/run.py": "the run folder logs/YYYY-MM-DD/HH-MM-SS (PX4's log folders are dated too)"}
+#: where the wall clock may be read, the expression allowed there, and why
+WALL_CLOCK_NAMES = {
+    "sim/cli/run.py": ("datetime.datetime.now().strftime",
+                       "the run folder logs/YYYY-MM-DD/HH-MM-SS (PX4's log folders are dated too)"),
+    "autopilot/app.py": ("timestamp_of(time.time())",
+                         "MAVLink 2 signing's start timestamp is wall time by the protocol's definition"),
+}
 
 
 def test_no_global_rng_or_wall_clock_in_logic():
@@ -179,8 +185,10 @@ def test_no_global_rng_or_wall_clock_in_logic():
     for pkg in ("autopilot", "sim", "params"):
         for path in sources(pkg):
             text = path.read_text()
-            if str(path.relative_to(ROOT)) in WALL_CLOCK_NAMES:
-                text = text.replace("datetime.datetime.now().strftime", "")
+            allowed = WALL_CLOCK_NAMES.get(str(path.relative_to(ROOT)))
+            if allowed is not None:
+                assert allowed[0] in text, f"{path.relative_to(ROOT)}: the allowed {allowed[0]} is gone: update"
+                text = text.replace(allowed[0], "")
             assert not pattern.search(text), f"{path.relative_to(ROOT)}: global RNG or wall clock"
 
 

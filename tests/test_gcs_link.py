@@ -162,11 +162,14 @@ def test_mission_upload_and_download():
 
 def test_mission_upload_retries_on_simulated_time_then_cancels():
     b = Bench()
+    from autopilot.mavlink.gcs_link import MISSION_RETRIES, MISSION_RETRY_S
+
     b.send(b.gcs.mission_count_encode(1, 1, 3))                 # then silence
-    got = b.fly(3.2, heartbeat=False)
+    got = b.fly((MISSION_RETRIES + 1) * MISSION_RETRY_S + 0.2, heartbeat=False)
     requests = [m for m in got if m.get_type() == "MISSION_REQUEST_INT"]
     acks = [m for m in got if m.get_type() == "MISSION_ACK"]
-    assert len(requests) == 5 and {m.seq for m in requests} == {0}          # every 0.5 s of sim time
+    assert (MISSION_RETRIES, MISSION_RETRY_S) == (10, 0.5)
+    assert len(requests) == 10 and {m.seq for m in requests} == {0}         # every 0.5 s of sim time
     assert len(acks) == 1 and acks[0].type == mavlink.MAV_MISSION_OPERATION_CANCELLED
     assert "mission upload timed out" in _texts(got)
 

@@ -45,6 +45,11 @@ nothing to do) in MAV_FRAME_LOCAL_NED (x, y in
 local frame's geodetic origin, ``autopilot.navigation``; altitude relative to home or AMSL;
 DENIED before the first good fix); param4 = yaw in degrees (NaN keeps the heading).
 Downloads return them in LOCAL_NED.
+
+Signing (:meth:`GcsLink.require_signing`, ``autopilot.mavlink.signing``): every frame sent is
+signed, :meth:`GcsLink.authenticate` passes on only frames signed with the key (RADIO_STATUS may
+come unsigned), counts the refused ones by reason (unsigned, bad signature, replay) and says so
+in a STATUSTEXT at most every 5 simulated seconds; SETUP_SIGNING (itself signed) sets a new key.
 """
 
 from __future__ import annotations
@@ -56,6 +61,7 @@ from autopilot.mavlink import px4
 from autopilot.mavlink.dialect import mavlink
 from autopilot.mavlink.hil import ActuatorMap, accuracy_cm, course_cdeg, encode_battery
 from autopilot.mavlink.px4 import ACCEPTED, DENIED, FAILED, FORCE_DISARM, SEV_INFO, SEV_WARNING, UNSUPPORTED
+from autopilot.mavlink.signing import Verifier, sign_with
 from autopilot.modes import LAND_ITEM, TAKEOFF_ITEM, WAYPOINT, Mode, Result, Waypoint
 from autopilot.modes.base import NOOP_ITEM, RTL_ITEM, SPEED_ITEM
 from autopilot.rotation import quat_to_rot, rot_to_euler, rot_to_quat
@@ -94,8 +100,9 @@ _NOOP_CMDS = frozenset((M.MAV_CMD_DO_MOUNT_CONTROL, M.MAV_CMD_DO_GIMBAL_MANAGER_
                         M.MAV_CMD_DO_SET_CAM_TRIGG_DIST, M.MAV_CMD_IMAGE_START_CAPTURE, M.MAV_CMD_IMAGE_STOP_CAPTURE,
                         M.MAV_CMD_VIDEO_START_CAPTURE, M.MAV_CMD_VIDEO_STOP_CAPTURE, M.MAV_CMD_SET_CAMERA_MODE,
                         M.MAV_CMD_SET_CAMERA_ZOOM, M.MAV_CMD_SET_CAMERA_FOCUS))
+SIGNING_SAY_US = 5_000_000     # simulation µs between two STATUSTEXTs about refused (unsigned ...) frames
 MISSION_RETRY_S = 0.5          # simulation seconds before an item is requested again
-MISSION_RETRIES = 5
+MISSION_RETRIES = 10          # a request lost on a lossy link is asked again; 5.5 s in all
 
 
 class VehicleCore(Protocol):
@@ -137,10 +144,44 @@ class GcsLink:
         self.intervals = dict(DEFAULT_INTERVALS_US)
         self._next: dict[int, int] = {}
         self._upload: dict | None = None           # the mission upload in progress
+        self._uploaded: tuple | None = None        # (addr, count, result) of the last one completed
         self.rejected = 0
         self.dropped = 0
         self._landed_sent = None
         self._status_builders = self._builders()
+        self.signing: Verifier | None = None        #: MAVLink 2 signing (:meth:`require_signing`)
+        self.on_new_key: Callable[[bytes], None] | None = None
+        self._signing_said_us: int | None = None
+        self._signing_told = 0
+
+    # -- signing -------------------------------------------------------------------------------------
+    def require_signing(self, key: bytes, timestamp: int, on_new_key: Callable[[bytes], None] | None = None) -> None:
+        """Sign every frame sent with ``key`` from ``timestamp`` (10 µs since 2015) and refuse
+        received frames that are not signed with it (``autopilot.mavlink.signing``);
+        ``on_new_key`` keeps a key that ``SETUP_SIGNING`` sets."""
+        sign_with(self.mav, key, timestamp)
+        self.signing = Verifier(key, self.mav)
+        self.on_new_key = on_new_key
+
+    def authenticate(self, msgs) -> list:
+        """The messages that pass the signing check (all of them without a key); the refused
+        ones are counted, and said in a STATUSTEXT at most every :data:`SIGNING_SAY_US` of
+        simulated time."""
+        v = self.signing
+        if v is None:
+            return list(msgs)
+        good = [m for m in msgs if v.check(m.get_msgbuf(), m.get_msgId(), m.get_srcSystem(),
+                                           m.get_srcComponent()) is None]
+        if v.refused > self._signing_told:
+            t_us = self.fs.t_us
+            if self._signing_said_us is None or t_us - self._signing_said_us >= SIGNING_SAY_US:
+                c = v.counts
+                # within STATUSTEXT's 50 characters up to 9999 of each
+                self.fs.commander.say(SEV_WARNING, f"signing refused {c['unsigned']} unsigned, "
+                                                   f"{c['bad_signature']} bad, {c['replay']} replay")
+                self._signing_said_us = t_us
+                self._signing_told = v.refused
+        return good
 
     # -- sending -------------------------------------------------------------------------------------
     def _to(self, msg, addr) -> None:
@@ -549,6 +590,10 @@ class GcsLink:
         if m.count > 1000:
             self._mission_ack(m, addr, M.MAV_MISSION_NO_SPACE)
             return
+        u = self._upload
+        if u is not None and u["addr"] == addr and len(u["items"]) == m.count and u["next"] == 0:
+            self._request_item()                     # a repeated count (our request was lost): ask again
+            return
         self._upload = {"addr": addr, "sys": m.get_srcSystem(), "comp": m.get_srcComponent(),
                         "items": [None] * m.count, "next": 0, "t": t, "tries": 0}
         self._request_item()
@@ -572,6 +617,10 @@ class GcsLink:
 
     def _on_mission_item_int(self, t, m, addr):
         u = self._upload
+        done = self._uploaded
+        if u is None and done is not None and done[0] == addr and m.seq == done[1] - 1:
+            self._mission_ack(m, addr, done[2])      # the last item again: our ACK was lost, say it again
+            return
         if u is None or addr != u["addr"] or m.seq != u["next"]:
             return                                   # a stray or repeated item: the request stands
         item = self._decode_item(m)
@@ -587,7 +636,9 @@ class GcsLink:
             return
         self._upload = None
         res = self.fs.commander.set_mission(t, u["items"])
-        self._mission_ack(m, addr, M.MAV_MISSION_ACCEPTED if res.ok else M.MAV_MISSION_DENIED)
+        result = M.MAV_MISSION_ACCEPTED if res.ok else M.MAV_MISSION_DENIED
+        self._uploaded = (addr, len(u["items"]), result)
+        self._mission_ack(m, addr, result)
         if res.ok:
             self.fs.commander.say(SEV_INFO, f"mission of {len(u['items'])} items uploaded")
 
@@ -669,6 +720,24 @@ class GcsLink:
         """The PING protocol: answer a request (target 0) addressed to everyone or to us."""
         if m.target_system == 0:
             self._to(self.mav.ping_encode(m.time_usec, m.seq, m.get_srcSystem(), m.get_srcComponent()), addr)
+
+    def _on_setup_signing(self, t, m, addr):
+        """A new key from a GCS whose frame passed the current key (PX4: from a signed link)."""
+        if self.signing is None:
+            self._reject(0, "SETUP_SIGNING refused: signing is off")
+            return
+        key = bytes(m.secret_key)
+        if len(key) != 32 or not any(key):
+            self._reject(0, "SETUP_SIGNING refused: an all-zero key")
+            return
+        self.signing.set_key(key, int(m.initial_timestamp))
+        try:
+            if self.on_new_key is not None:
+                self.on_new_key(key)
+        except OSError:
+            self.fs.commander.say(SEV_WARNING, "signing: new key set, but not saved")
+            return
+        self.fs.commander.say(SEV_INFO, "signing: new key set")
 
     def _on_mission_clear_all(self, t, m, addr):
         res = self.fs.commander.set_mission(t, ())

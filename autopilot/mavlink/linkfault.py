@@ -172,10 +172,13 @@ class Impairment:
         self.counts = {"in": 0, "out": 0, "dropped": 0, "burst_dropped": 0, "blackout_dropped": 0,
                        "rate_dropped": 0, "duplicated": 0, "corrupted": 0, "mutated": 0, "reordered": 0}
 
-    def push(self, t: float, data: bytes) -> None:
-        """A datagram sent at time ``t`` (s, the caller's clock)."""
+    def push(self, t: float, data: bytes, rng: np.random.Generator | None = None, step_chain: bool = True) -> None:
+        """A datagram sent at time ``t`` (s, the caller's clock); ``rng`` replaces the
+        generator for this datagram's draws, ``step_chain`` False leaves the Gilbert-Elliott
+        state where it is (:class:`HilImpairment`)."""
         s = self.spec
         c = self.counts
+        rng = self.rng if rng is None else rng
         c["in"] += 1
         if any(a <= t < b for a, b in s.blackouts):
             c["blackout_dropped"] += 1
@@ -189,9 +192,10 @@ class Impairment:
                 c["rate_dropped"] += 1
                 return
             self._tokens -= bits
-        u = self.rng.random(8)
+        u = rng.random(8)
         if s.ge_enter > 0.0:
-            self._bad = (u[0] >= s.ge_leave) if self._bad else (u[0] < s.ge_enter)
+            if step_chain:
+                self._bad = (u[0] >= s.ge_leave) if self._bad else (u[0] < s.ge_enter)
             if self._bad and u[1] < s.ge_loss:
                 c["burst_dropped"] += 1
                 return
@@ -199,10 +203,10 @@ class Impairment:
             c["dropped"] += 1
             return
         if u[3] < s.corrupt:
-            data = flip_bits(data, self.rng)
+            data = flip_bits(data, rng)
             c["corrupted"] += 1
         elif u[4] < s.mutate:
-            data = mutate_frames(data, self.rng)
+            data = mutate_frames(data, rng)
             c["mutated"] += 1
         t_out = t + s.delay_s + s.jitter_s * u[5]
         if u[6] < s.reorder:
@@ -228,6 +232,62 @@ class Impairment:
     def next_time(self) -> float | None:
         """When the next datagram is due (None: nothing queued)."""
         return self._queue[0][0] if self._queue else None
+
+
+#: what a lockstep HIL link can be given: the physics waits for every answer, so a delay, a
+#: blackout or a rate limit in simulated time would only stall it (simulated time stands still
+#: while it waits); loss, bursts, duplicates, reordering and corruption are what it must survive
+HIL_FAULT_PHYSICS = 0         #: the key stream of the physics' sends (samples)
+HIL_FAULT_FLIGHT_STACK = 1    #: the key stream of the flight stack's sends (answers)
+
+def check_hil_fault(spec: FaultSpec) -> FaultSpec:
+    """``spec`` if a lockstep HIL link can be given it, else ValueError naming the field."""
+    for name in ("delay_s", "jitter_s"):
+        if getattr(spec, name):
+            raise ValueError(f"--hil-fault: no {name[:-2]} on the lockstep HIL link (simulated time stands still "
+                             "while the physics waits: use reorder=P, reorder_gap=T to deliver late)")
+    if spec.blackouts:
+        raise ValueError("--hil-fault: no blackout on the lockstep HIL link (simulated time would stand still "
+                         "in it; use ge=ENTER/LEAVE for bursts of loss)")
+    if math.isfinite(spec.rate_bps):
+        raise ValueError("--hil-fault: no rate limit on the lockstep HIL link")
+    return spec
+
+
+class HilImpairment:
+    """One side of the lockstep HIL link under a :class:`FaultSpec`, in simulated time and
+    deterministic under its seed however the wall clock runs.
+
+    Each datagram is keyed by the sample time it belongs to (``t_us``) and its attempt number at
+    that time (0 for the first send, 1, 2 ... for the re-sends of a lost sample or re-answers of
+    a re-sent one): its draws come from a generator seeded with ``(seed, stream, t_us, attempt)``,
+    and the Gilbert-Elliott chain steps once per sample time (on attempt 0). So a re-send caused
+    by a slow wall clock (a spurious time-out) changes no later draw: the same seed gives the
+    same deliveries, and the same flight. A datagram held back (reordering, a duplicate's copy)
+    goes out with the first send whose sample time has reached its delivery time: it arrives
+    stale, and the receiver drops it by ``time_usec``.
+    """
+
+    def __init__(self, spec: FaultSpec, seed: int, stream: int):
+        self.imp = Impairment(check_hil_fault(spec), np.random.default_rng(0))
+        self.key = (int(seed), int(stream))
+        self._t_us = -1
+        self._attempt = 0
+
+    def send(self, t_us: int, data: bytes) -> list[bytes]:
+        """The datagrams to put on the wire now for ``data`` sent at sample time ``t_us``."""
+        if t_us == self._t_us:
+            self._attempt += 1
+        else:
+            self._t_us, self._attempt = t_us, 0
+        rng = np.random.default_rng([*self.key, int(t_us), self._attempt])
+        t = t_us * 1e-6
+        self.imp.push(t, data, rng=rng, step_chain=self._attempt == 0)
+        return self.imp.due(t)
+
+    @property
+    def counts(self) -> dict[str, int]:
+        return self.imp.counts
 
 
 def flip_bits(data: bytes, rng: np.random.Generator) -> bytes:

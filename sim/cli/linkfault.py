@@ -18,6 +18,12 @@ def _fault(text: str):
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
+def fault_text(text: str) -> str:
+    """An argparse type: a valid link-fault SPEC, kept as written (it is passed on to children)."""
+    _fault(text)
+    return text.strip()
+
+
 def _target(text: str) -> tuple[str, int]:
     host, sep, p = text.rpartition(":")
     if not sep or not host:

@@ -11,7 +11,7 @@ from typing import Sequence
 
 from params import AirframeError
 from params.cli import (Parser, Terminated, add_json, airframe, handle_stop_signals, json_mode, number, output_file,
-                        port, resolve_json, seed)
+                        port, resolve_json, seed, signing_key)
 from sim.cli.analyze import register as register_analysis
 from sim.cli.airframe import cmd_airframe_list, cmd_airframe_show
 from sim.cli.campaign import register as register_campaign
@@ -162,6 +162,7 @@ def _add_run(sub) -> None:
     p_run.add_argument("--no-gcs", action="store_true", help="no ground station link")
     p_run.add_argument("--no-api", action="store_true", help="no API link")
     _add_world(p_run)
+    _add_link_faults(p_run)
     p_run.add_argument("--seed", type=seed, default=0,
                        help="sensor-noise seed (default 0)")
     p_run.add_argument("--params", metavar="FILE", help="the flight stack's parameter file (loaded if it exists; "
@@ -186,6 +187,27 @@ def _add_run(sub) -> None:
                        help="with --metrics: count control ticks from T s on (default 0)")
     add_json(p_run, "the --metrics figures")
     p_run.set_defaults(func=cmd_run)
+
+
+def _add_link_faults(p) -> None:
+    """``tiltsitl run``'s link impairments and signing (issue 15)."""
+    from sim.cli.linkfault import fault_text
+
+    spec = ("SPEC: a preset (lossy10, lossy30, lte, satcom) or key=value pairs, e.g. "
+            "drop=0.3,jitter=100ms (see `tiltsitl linkfault --help`)")
+    p.add_argument("--gcs-fault", type=fault_text, default=None, metavar="SPEC",
+                   help="impair the GCS link both ways through a seeded proxy on 127.0.0.1 (wall clock); " + spec)
+    p.add_argument("--api-fault", type=fault_text, default=None, metavar="SPEC",
+                   help="impair the API link the same way")
+    p.add_argument("--hil-fault", type=fault_text, default=None, metavar="SPEC",
+                   help="impair the HIL link inside both processes in simulated time (lockstep: drop, dup, "
+                        "reorder, ge, corrupt, mutate; deterministic under --fault-seed); the physics re-sends "
+                        "what is lost")
+    p.add_argument("--fault-seed", type=seed, default=None, metavar="N",
+                   help="seed of the link impairments (default: --seed)")
+    p.add_argument("--signing-key", type=signing_key, default=None, metavar="FILE",
+                   help="MAVLink 2 signing on the GCS and API links with this 32-byte secret (`tiltgcs key new "
+                        "FILE` makes one): unsigned frames (but RADIO_STATUS), other keys and replays are refused")
 
 
 def _add_world(p) -> None:

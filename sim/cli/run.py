@@ -64,6 +64,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     args.metrics_from = args.metrics_from or 0.0
     n = _instance(args)
     links = links_of(args, n)
+    link_fault_specs(args, links)
     gcs = [url for _, url in links]
     # without a scenario PX4's SITL runs in real time (a ground station's timers, COM_DL_LOSS_T
     # and COM_OF_LOSS_T, and MAVSDK's are wall clock); --lockstep asks for lockstep anyway
@@ -75,6 +76,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if abs(ratio - round(ratio)) > 1e-9:
         raise ValueError(f"the GNSS rate {args.gnss_rate:g} Hz must divide the sensor rate {args.sensor_rate:g} Hz")
     extra_sim, extra_ap, start_q = world_options(args, n)
+    extra_sim, extra_ap = link_options(args, extra_sim, extra_ap)
     if start_q is not None:
         extra_sim += ["--start-quaternion", *(repr(v) for v in start_q)]
     folder = None if args.no_logs else run_folder(args.log_dir, args.log_stamp,
@@ -94,13 +96,18 @@ def cmd_run(args: argparse.Namespace) -> int:
         if args.params:
             extra_ap += ["--params", args.params]
         wall0 = time.monotonic()
-        rc = launcher.launch(airframe=args.airframe, controller=args.controller, scenario=args.scenario,
-                             hil_port=hil_port, sensor_rate=args.sensor_rate, control_rate=args.rate,
-                             speed=speed, duration=args.duration, log=log, gcs=gcs, seed=args.seed,
-                             noise=args.noise, truth=args.truth, autopilot_log=aplog, extra_sim=extra_sim,
-                             extra_autopilot=extra_ap)
+        proxies = start_link_faults(args, links)
+        try:
+            rc = launcher.launch(airframe=args.airframe, controller=args.controller, scenario=args.scenario,
+                                 hil_port=hil_port, sensor_rate=args.sensor_rate, control_rate=args.rate,
+                                 speed=speed, duration=args.duration, log=log,
+                                 gcs=[proxies[name].url if name in proxies else url for name, url in links],
+                                 seed=args.seed, noise=args.noise, truth=args.truth, autopilot_log=aplog,
+                                 extra_sim=extra_sim, extra_autopilot=extra_ap)
+        finally:
+            faults = stop_link_faults(proxies)
         if folder:
-            _write_run_record(folder, args, n, gcs, speed, rc, time.monotonic() - wall0, log)
+            _write_run_record(folder, args, n, gcs, speed, rc, time.monotonic() - wall0, log, faults)
         if rc != 0 or not args.metrics:
             return rc
         from sim.inprocess.metrics import sitl_metrics
@@ -146,7 +153,82 @@ def world_options(args, n: int) -> tuple[list[str], list[str], tuple | None]:
     return sim, ap, start_q
 
 
-def _write_run_record(folder, args, n, gcs, speed, rc, wall_s, sim_log) -> None:
+HIL_FAULT_RESEND_MS = 5.0    #: with --hil-fault: the physics re-sends a sample after 5 wall ms of silence
+
+
+def link_options(args, extra_sim: list, extra_ap: list) -> tuple[list, list]:
+    """The processes' options of --hil-fault (both sides, one seed; the physics re-sends after
+    :data:`HIL_FAULT_RESEND_MS` instead of 200 ms, the answer of a lockstep step takes well under
+    one) and --signing-key (the flight stack)."""
+    from autopilot.mavlink.linkfault import check_hil_fault, parse_fault
+
+    if args.hil_fault is not None:
+        check_hil_fault(parse_fault(args.hil_fault))
+        fseed = str(args.seed if args.fault_seed is None else args.fault_seed)
+        extra_sim = [*extra_sim, "--hil-fault", args.hil_fault, "--fault-seed", fseed,
+                     "--resend-ms", repr(HIL_FAULT_RESEND_MS)]
+        extra_ap = [*extra_ap, "--hil-fault", args.hil_fault, "--fault-seed", fseed]
+    if args.signing_key is not None:
+        extra_ap = [*extra_ap, "--signing-key", os.path.abspath(args.signing_key)]
+    return extra_sim, extra_ap
+
+
+def link_fault_specs(args, links) -> dict:
+    """{link name: FaultSpec} of --gcs-fault / --api-fault; ValueError for a fault on a link
+    that the run does not have."""
+    from autopilot.mavlink.linkfault import parse_fault
+
+    names = {name for name, _ in links}
+    specs = {}
+    for name in ("gcs", "api"):
+        spec = getattr(args, f"{name}_fault", None)
+        if spec is None:
+            continue
+        if name not in names:
+            raise ValueError(f"--{name}-fault: this run has no {name.upper()} link (--{name} URL, or the PX4 "
+                             "default without --scenario)")
+        specs[name] = parse_fault(spec)
+    return specs
+
+
+def start_link_faults(args, links) -> dict:
+    """A seeded impairment proxy (``sim.linkproxy``) in front of each link with a fault: the
+    flight stack sends to the proxy's port on 127.0.0.1, the proxy to the link's URL; its seed
+    is a child stream of --fault-seed (default --seed) per link."""
+    from autopilot.mavlink.endpoints import parse_endpoint
+    from sim.linkproxy import LinkProxy, ProxyThread, fault_seed
+
+    specs = link_fault_specs(args, links)
+    index = {"gcs": 0, "api": 1}
+    base = args.seed if args.fault_seed is None else args.fault_seed
+    out = {}
+    try:
+        for name, url in links:
+            if name not in specs:
+                continue
+            _, host, p = parse_endpoint(url, ("udpout",))
+            proxy = LinkProxy(0, (host, p), specs[name], specs[name], fault_seed(base, index[name]))
+            out[name] = ProxyThread(proxy, name)
+            print(f"tiltsitl: {name.upper()} link through an impairment proxy on 127.0.0.1:{proxy.port} -> "
+                  f"{host}:{p} (fault seed {base})", flush=True)
+    except BaseException:
+        stop_link_faults(out)
+        raise
+    return out
+
+
+def stop_link_faults(proxies: dict) -> dict:
+    """Stop the proxies; {link: {up: counters, down: counters}}, printed."""
+    faults = {}
+    for name, thread in proxies.items():
+        faults[name] = thread.stop()
+        for way, c in faults[name].items():
+            print(f"tiltsitl: {name} link {'vehicle -> peer' if way == 'up' else 'peer -> vehicle'}: "
+                  + ", ".join(f"{k} {v}" for k, v in c.items() if v), flush=True)
+    return faults
+
+
+def _write_run_record(folder, args, n, gcs, speed, rc, wall_s, sim_log, faults=None) -> None:
     """``run.json``: what flew, how, how it ended (``tiltsitl logs`` reads it)."""
     from params.cli import write_json_atomic
 
@@ -160,7 +242,7 @@ def _write_run_record(folder, args, n, gcs, speed, rc, wall_s, sim_log) -> None:
         "instance": n, "sysid": n + 1, "airframe": args.airframe, "controller": args.controller,
         "scenario": args.scenario, "speed": speed, "links": gcs, "position": args.position,
         "home": list(args.home) if args.home is not None else None, "seed": args.seed, "exit_code": rc,
-        "simulated_s": simulated, "wall_s": round(wall_s, 3)})
+        "simulated_s": simulated, "wall_s": round(wall_s, 3), "link_faults": faults or {}})
 
 
 def _run_many(args) -> int:
@@ -219,7 +301,9 @@ def instance_options(args, n: int) -> list[str]:
     lat_e7, lon_e7, _ = local_to_geodetic(0.0, n * args.spacing, 0.0, (lat, lon, alt))
     out += [f"--home={lat_e7 * 1e-7!r},{lon_e7 * 1e-7!r},{alt!r},{yaw!r}"]
     for flag, value in (("--scenario", args.scenario), ("--speed", args.speed), ("--duration", args.duration),
-                        ("--gcs", args.gcs)):
+                        ("--gcs", args.gcs), ("--gcs-fault", args.gcs_fault), ("--api-fault", args.api_fault),
+                        ("--hil-fault", args.hil_fault), ("--signing-key", args.signing_key),
+                        ("--fault-seed", None if args.fault_seed is None else args.fault_seed + n)):
         if value is not None:
             out += [flag, str(value)]
     if args.wind is not None:
