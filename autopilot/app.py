@@ -2,8 +2,8 @@
 
 The flight stack itself is :class:`autopilot.core.FlightCore` (pure: no sockets, files or
 clocks); this module wires it to UDP, keeps the link timeouts (with the signing start timestamp,
-the only uses of the wall clock), writes the log and parses the command line. One UDP socket serves every link, told apart by
-the sender's address:
+the only uses of the wall clock), writes the log and parses the command line. One UDP socket
+serves every link, told apart by the sender's address:
 
 - **HIL** (``--hil udpout:127.0.0.1:4560``, the physics): each datagram is one sensor sample
   (``autopilot.mavlink.hil``: the position source ODOMETRY on position samples, the
@@ -83,6 +83,9 @@ def truth_state(frame: hil.TruthFrame, g: float) -> VehicleState:
     return VehicleState(t=frame.time_usec * 1e-6, position=frame.position, velocity=frame.velocity,
                         quaternion=frame.quaternion, angular_velocity=frame.angular_velocity,
                         acceleration=quat_to_rot(frame.quaternion) @ frame.specific_force + np.array([0.0, 0.0, g]))
+
+
+MAX_SAMPLE_STEP_US = 1_000_000    #: a sample more than 1 s after the last one (or the first after 1 s) is refused
 
 
 class FlightStackProcess:
@@ -179,7 +182,9 @@ class FlightStackProcess:
             self.duplicates += 1
             self._answer(t_us)
             return
-        if t_us < core.t_us:
+        if t_us < core.t_us or t_us - max(core.t_us, 0) > MAX_SAMPLE_STEP_US:
+            # older than the last (stale), or a jump no physics makes (a corrupted or hostile
+            # frame that would otherwise lock out every later sample as stale): dropped
             self.dropped += 1
             return
         t = t_us * 1e-6

@@ -349,8 +349,8 @@ def _mission_clear(v, args) -> int:
 
 
 def _mission_start(v, args) -> int:
-    _texts(v.mission_start())
-    print("mission started")
+    _texts(v.mission_start(wait=args.wait, max_time=args.max_time))
+    print("mission complete" if args.wait else "mission started")
     return 0
 
 
@@ -673,7 +673,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = vehicle_cmd(m_sub, "download", _mission_download, "download the mission (CSV to FILE or stdout)")
     p.add_argument("file", nargs="?", type=output_file(), metavar="FILE", help="write here (default: stdout)")
     vehicle_cmd(m_sub, "clear", _mission_clear, "clear the mission (MISSION_CLEAR_ALL)")
-    vehicle_cmd(m_sub, "start", _mission_start, "start the mission (mode AUTO.MISSION)")
+    p = vehicle_cmd(m_sub, "start", _mission_start, "start the mission (mode AUTO.MISSION)")
+    p.add_argument("--wait", action="store_true", help="until the vehicle says the mission is complete")
+    p.add_argument("--max-time", type=number(0.1, 1e5), default=None, metavar="S",
+                   help="with --wait: give up after S s of vehicle time (default: no bound)")
 
     p_p = sub.add_parser("param", help="list, get, set, save, load parameters",
                          description="The vehicle's parameters (MAVLink parameter protocol).")
@@ -753,6 +756,8 @@ def _dispatch(args: argparse.Namespace) -> int:
             raise InputError("--verbose shows rerun's own output: with FILE.rrd only")
         if args.func in (_takeoff, _land) and args.no_wait and args.max_time is not None:
             raise InputError("--max-time bounds the wait: it has no meaning with --no-wait")
+        if args.func is _mission_start and args.max_time is not None and not args.wait:
+            raise InputError("--max-time bounds the wait: give --wait too")
         if getattr(args, "rrd", None):
             return _view_file(args)
         if not args.vehicle:

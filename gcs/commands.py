@@ -12,8 +12,8 @@ import time
 
 from autopilot.mavlink.dialect import mavlink
 from autopilot.mavlink.px4 import FORCE_DISARM
-from gcs.link import (GCS_SYSTEM, MODES, RESEND_PERIODS, RETRIES, BadInput, Link, Rejected, VehicleError, VehicleTimeout,
-                      enum_name, finite)
+from gcs.link import (GCS_SYSTEM, MODES, RESEND_PERIODS, RETRIES, BadInput, Link, Rejected, VehicleError,
+                      VehicleTimeout, enum_name, finite)
 
 
 class Commands(Link):

@@ -170,6 +170,7 @@ class Link:
         self.texts: list[str] = []
         self.sim_time_ms: int | None = None
         self.capabilities: int | None = None     # AUTOPILOT_VERSION.capabilities, once received
+        self.mission_current = None              # MISSION_CURRENT (seq, total, mission_state)
         self.on_message: Callable | None = None          # called with every tracked message
         self._streamer: Callable[[], None] | None = None  # the active setpoint stream (gcs.offboard)
         self._next_gcs_hb = 0.0
@@ -252,6 +253,8 @@ class Link:
             self.texts.append(m.text)
         elif kind == "AUTOPILOT_VERSION":
             self.capabilities = int(m.capabilities)
+        elif kind == "MISSION_CURRENT":
+            self.mission_current = m
         if self.on_message is not None:
             self.on_message(m)
         return True

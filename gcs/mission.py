@@ -161,6 +161,20 @@ class Mission(Commands):
                 return
         raise VehicleTimeout("mission clear: no MISSION_ACK", self.texts[n_texts:])
 
-    def mission_start(self) -> list[str]:
-        """DO_SET_MODE AUTO.MISSION (4/4)."""
-        return self.set_mode("mission")
+    def mission_start(self, wait: bool = False, max_time: float | None = None) -> list[str]:
+        """DO_SET_MODE AUTO.MISSION (4/4); with ``wait``, until MISSION_CURRENT says the
+        mission is complete (``mission_state`` 5, as PX4 and MAVSDK read it) - a single lost
+        MISSION_ITEM_REACHED does not hide the end: MISSION_CURRENT comes every second."""
+        texts = self.set_mode("mission")
+        if wait:
+            seq = self._rx_seq
+
+            def done():
+                m = self.mission_current
+                if self._hb_seq > seq and not self.armed:
+                    raise VehicleError("mission: the vehicle disarmed", self.texts[-5:])
+                return (m is not None and self._rx_seq > seq
+                        and getattr(m, "mission_state", 0) == mavlink.MISSION_STATE_COMPLETE)
+            self.mission_current = None
+            self.wait_until(done, "mission", max_time)
+        return texts

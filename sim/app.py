@@ -282,26 +282,32 @@ class PhysicsServer:
                 self._send_sample(sample, t_us)
                 t_wait = time.monotonic() + self.resend
                 continue
-            if addr != self.peer:
-                self.dropped += 1
-                continue
-            got = False
-            for m in self._parse(data):
-                kind = m.get_type()
-                if m.get_srcSystem() != 1 or kind not in hil.FLIGHT_STACK_MESSAGES:
-                    self.dropped += 1          # another system, or not a message of this link
-                elif kind == "PARAM_SET":
-                    name = m.param_id.split("\x00", 1)[0] if isinstance(m.param_id, str) else ""
-                    if not self.set_wind(name, m.param_value):
-                        self.dropped += 1
-                elif kind == "HIL_ACTUATOR_CONTROLS":
-                    if m.time_usec == t_us:
-                        got = self._apply(m) or got
-                    else:
-                        self.stale += 1        # the answer to an earlier sample: late or duplicated
-            if got:
+            if self.handle_datagram(data, addr, t_us):
                 self._last_reply = time.monotonic()
                 return
+
+    def handle_datagram(self, data: bytes, addr, t_us: int) -> bool:
+        """One datagram received while waiting for the answer to sample ``t_us``: True when it
+        held that answer (applied). Anything else changes nothing but the counters (or the wind,
+        for a valid SIM_WIND_N/E/D PARAM_SET)."""
+        if addr != self.peer:
+            self.dropped += 1
+            return False
+        got = False
+        for m in self._parse(data):
+            kind = m.get_type()
+            if m.get_srcSystem() != 1 or kind not in hil.FLIGHT_STACK_MESSAGES:
+                self.dropped += 1          # another system, or not a message of this link
+            elif kind == "PARAM_SET":
+                name = m.param_id.split("\x00", 1)[0] if isinstance(m.param_id, str) else ""
+                if not self.set_wind(name, m.param_value):
+                    self.dropped += 1
+            elif kind == "HIL_ACTUATOR_CONTROLS":
+                if m.time_usec == t_us:
+                    got = self._apply(m) or got
+                else:
+                    self.stale += 1        # the answer to an earlier sample: late or duplicated
+        return got
 
     def run(self, duration: float, stop: StopSignal) -> None:
         """Simulate ``duration`` s, or until ``stop`` (after the current sample)."""

@@ -52,6 +52,11 @@ SITL_CASES = [
     (["run"], ["--sensor-rate", "-5"], "argument --sensor-rate: must be in [1, 10000], got -5"),
     (["run"], ["--sensor-rate", "100", "--rate", "30"], "must be a whole multiple of the control rate 30 Hz"),
     (["run"], ["--gcs", "tcp:127.0.0.1:5760"], "expected udpout:HOST:PORT"),
+    (["run"], ["--gcs-fault", "drop=2"], "link fault drop must be a probability in [0, 1], got 2.0"),
+    (["run"], ["--api-fault", "lossy99"], "not a preset (lossy10, lossy30, lte, satcom) nor key=value pairs"),
+    (["run"], ["--hil-fault", "delay=20ms"], "--hil-fault: no delay on the lockstep HIL link"),
+    (["run"], ["--scenario", "hover", "--gcs-fault", "lossy10"], "--gcs-fault: this run has no GCS link"),
+    (["run"], ["--signing-key", f"{NOWHERE}/k.key"], "no such file"),
     (["run"], ["--api", "udpout:127.0.0.1:99999"], "port out of range"),
     (["run"], ["--log", f"{NOWHERE}/s.npz"], f"directory {NOWHERE} does not exist"),
     (["run"], ["--autopilot-log", "ap.txt"], "must end in .npz"),
@@ -100,6 +105,9 @@ SITL_CASES = [
 
 URL = "udpin:127.0.0.1:1"          # never reached: the argument errors come first
 GCS_CASES = [
+    (["key", "new"], [f"{NOWHERE}/k.key"], f"directory {NOWHERE} does not exist"),
+    (["mission", "start"], ["--max-time", "5"], "--max-time bounds the wait: give --wait too"),
+    (["status"], ["--signing-key", f"{NOWHERE}/k.key"], "no such file"),
     (["replay"], [f"{NOWHERE}/log.npz"], "no such file"),
     (["replay"], ["log.npz", "-o", f"{NOWHERE}/a.rrd"], f"directory {NOWHERE} does not exist"),
     (["status"], ["--url", "udpin:0.0.0.0:99999"], "port out of range"),

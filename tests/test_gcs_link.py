@@ -168,8 +168,8 @@ def test_mission_upload_retries_on_simulated_time_then_cancels():
     got = b.fly((MISSION_RETRIES + 1) * MISSION_RETRY_S + 0.2, heartbeat=False)
     requests = [m for m in got if m.get_type() == "MISSION_REQUEST_INT"]
     acks = [m for m in got if m.get_type() == "MISSION_ACK"]
-    assert (MISSION_RETRIES, MISSION_RETRY_S) == (10, 0.5)
-    assert len(requests) == 10 and {m.seq for m in requests} == {0}         # every 0.5 s of sim time
+    assert (MISSION_RETRIES, MISSION_RETRY_S) == (30, 0.5)
+    assert len(requests) == 30 and {m.seq for m in requests} == {0}         # every 0.5 s of sim time
     assert len(acks) == 1 and acks[0].type == mavlink.MAV_MISSION_OPERATION_CANCELLED
     assert "mission upload timed out" in _texts(got)
 

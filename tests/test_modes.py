@@ -94,6 +94,10 @@ def test_takeoff_climbs_smoothly_to_the_default_altitude_then_holds():
     yaw = np.array([r[4][2] for r in sim.log])
     np.testing.assert_allclose(yaw, 0.3, atol=1e-9)                 # keeps the heading
     assert com.takeoff(sim.t, 3.0).code == DENIED                   # already flying
+    # a re-send arriving after the take-off ended (its ACK was lost on a lossy link): done
+    res = com.takeoff(sim.t, float("nan"))
+    assert (res.code, res.reason) == (ACCEPTED, "already at take-off altitude") and com.mode is Mode.HOLD
+    assert com.takeoff(sim.t, 2.2).code == DENIED                   # 0.3 m off: a new take-off, denied
     assert px4_custom_mode(Mode.HOLD) == (4 << 16) | (3 << 24)
     assert px4_custom_mode(Mode.OFFBOARD) == 6 << 16
 

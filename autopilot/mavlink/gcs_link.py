@@ -102,7 +102,7 @@ _NOOP_CMDS = frozenset((M.MAV_CMD_DO_MOUNT_CONTROL, M.MAV_CMD_DO_GIMBAL_MANAGER_
                         M.MAV_CMD_SET_CAMERA_ZOOM, M.MAV_CMD_SET_CAMERA_FOCUS))
 SIGNING_SAY_US = 5_000_000     # simulation µs between two STATUSTEXTs about refused (unsigned ...) frames
 MISSION_RETRY_S = 0.5          # simulation seconds before an item is requested again
-MISSION_RETRIES = 10          # a request lost on a lossy link is asked again; 5.5 s in all
+MISSION_RETRIES = 30          # a request lost on a lossy link is asked again: 15 s in all (PX4: 5 s)
 
 
 class VehicleCore(Protocol):
@@ -308,7 +308,7 @@ class GcsLink:
     def _state_message(self, msg_id: int, t_us: int, s):
         """The messages of the estimate, the setpoint and the outputs (``s``: the estimate)."""
         fs = self.fs
-        ms = max(t_us, 0) // 1000
+        ms = (max(t_us, 0) // 1000) & 0xFFFFFFFF          # time_boot_ms is uint32 (49 days)
         if msg_id == M.MAVLINK_MSG_ID_ATTITUDE:
             eul = rot_to_euler(quat_to_rot(s.quaternion))
             w = s.angular_velocity
@@ -362,7 +362,7 @@ class GcsLink:
             norm = self.amap.normalized_tilt(tilt)
             for j in range(min(n_t, 8 - min(n_r, 8))):
                 pwm[n_r + j] = int(round(1500 + 500 * norm[j]))
-            return self.mav.servo_output_raw_encode(t_us, 0, *pwm)
+            return self.mav.servo_output_raw_encode(t_us & 0xFFFFFFFF, 0, *pwm)   # uint32 us: wraps at 71 min
         if msg_id == M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS:
             vals = [0.0] * 32
             vals[:n_r] = [float(v) for v in thr]

@@ -14,6 +14,8 @@ from autopilot.modes.base import FlightMode, Mode, ModeOutput, Result
 from autopilot.modes.plans import transition
 from autopilot.rotation import yaw_only
 
+TAKEOFF_DONE_TOL_M = 0.2      #: a take-off repeated within this of its altitude, holding, is done
+
 
 class ModeTakeoff(FlightMode):
     def start(self, t: float, altitude_m: float | None = None) -> Result:
@@ -26,6 +28,11 @@ class ModeTakeoff(FlightMode):
             return Result(ACCEPTED, "already taking off")
         if not com.armed:
             return com._deny(DENIED, "takeoff denied: not armed")
+        if com.mode is Mode.HOLD and com.home is not None and com._state is not None and abs(
+                float(com._state.position[2]) - (com.home[2] - alt)) <= TAKEOFF_DONE_TOL_M:
+            # a re-sent take-off (its ACK was lost) that arrives once the take-off has ended:
+            # the vehicle is where it asks for, so the command is done, as a re-send must be
+            return Result(ACCEPTED, "already at take-off altitude")
         if com.mode is not Mode.IDLE:
             return com._deny(DENIED, f"takeoff denied: already flying ({com.mode.value})")
         s = com._state

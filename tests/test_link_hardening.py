@@ -1,0 +1,489 @@
+"""Bad links, hostile input and signing, end to end over loopback (issue 15): real clients
+(MAVSDK, tiltgcs, pymavlink) fly the SITL through the seeded impairment proxy
+(``sim.linkproxy``), the lockstep HIL link under ``--hil-fault``, the data-link-loss failsafe
+through a GCS blackout, and MAVLink 2 signing with and without a proxy in between.
+
+The SITL runs in real time (sped up where the client's wall-clock timers allow it); every wait
+has a wall-clock bound that fails the test, the figures come from the messages and the logs."""
+
+import asyncio
+import json
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sitl_helpers import children_of_this_process
+
+pytestmark = [pytest.mark.e2e, pytest.mark.slow]
+
+ROOT = Path(__file__).resolve().parents[1]
+HOME = (47.397742, 8.545594, 488.0)
+
+
+def _free_ports(n: int) -> list[int]:
+    socks = []
+    for _ in range(n):
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        s.bind(("127.0.0.1", 0))
+        socks.append(s)
+    ports = [s.getsockname()[1] for s in socks]
+    for s in socks:
+        s.close()
+    return ports
+
+
+def _fixed_ports(n: int, start: int = 24540) -> list[int]:
+    """``n`` free UDP ports below the ephemeral range (so a socket bound to port 0 later, e.g.
+    a proxy's, cannot take one of them)."""
+    out = []
+    for port in range(start, start + 200):
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                continue
+        out.append(port)
+        if len(out) == n:
+            return out
+    pytest.fail(f"no {n} free UDP ports from {start}")
+
+
+def _sitl(*args, env=None) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "sim.cli", "run", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, env=dict(env or os.environ, PYTHONUNBUFFERED="1"),
+                            start_new_session=True)
+
+
+def _stop(proc: subprocess.Popen, timeout: float = 60) -> str:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+    try:
+        out, _ = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        out, _ = proc.communicate()
+    return out or ""
+
+
+class Proxy:
+    """A seeded impairment proxy pumped by a thread (the one ``tiltsitl run --api-fault`` uses)."""
+
+    def __init__(self, listen: int, target: int, spec, seed: int):
+        from sim.linkproxy import LinkProxy, ProxyThread
+
+        self.thread = ProxyThread(LinkProxy(listen, ("127.0.0.1", target), spec, spec, seed), f"seed {seed}")
+
+    def close(self) -> dict:
+        return self.thread.stop()
+
+
+# -- MAVSDK through lossy30 -----------------------------------------------------------------------
+
+def _mission_items(mission_mod):
+    """Three waypoints 2 m apart, 1.5 m up, 2 m/s: a short global-frame mission."""
+    lat0, lon0, _ = HOME
+    dlat, dlon = 2.0 / 111_195.0, 2.0 / (111_195.0 * math.cos(math.radians(lat0)))
+    pts = [(lat0 + dlat, lon0), (lat0 + dlat, lon0 + dlon), (lat0, lon0 + dlon)]
+    nan = float("nan")
+    MI = mission_mod.MissionItem
+    return [MI(latitude_deg=la, longitude_deg=lo, relative_altitude_m=1.5, speed_m_s=2.0, is_fly_through=False,
+               gimbal_pitch_deg=nan, gimbal_yaw_deg=nan, camera_action=MI.CameraAction.NONE, loiter_time_s=nan,
+               camera_photo_interval_s=nan, acceptance_radius_m=nan, yaw_deg=nan, camera_photo_distance_m=nan,
+               vehicle_action=MI.VehicleAction.NONE) for la, lo in pts]
+
+
+#: MAVSDK's results that a script for a lossy link tries again: its own re-sends exhausted, or a
+#: transfer the vehicle cancelled or that a reordered message upset
+RETRYABLE = ("TIMEOUT", "TRANSFER_CANCELLED", "PROTOCOL_ERROR")
+
+
+async def _retry(what: str, call, fig: dict, attempts: int = 6):
+    """``await call()``, again when MAVSDK gives up with TIMEOUT (its own re-sends are fixed: 3
+    for a command, 5 for a mission item; a round trip through lossy30 fails one time in two, so
+    a script for a lossy link retries, as one for a real radio does). Other errors fail."""
+    for k in range(attempts):
+        try:
+            return await call()
+        except Exception as exc:                   # ActionError / MissionError / ParamError
+            result = getattr(exc, "_result", None) or getattr(exc, "result", None)
+            if not any(w in f"{result} {exc}" for w in RETRYABLE) or k == attempts - 1:
+                raise
+            fig["retries"] = fig.get("retries", 0) + 1
+            fig.setdefault("retried", []).append(what)
+
+
+async def _mavsdk_try(port: int, wall_limit: float, phase: dict) -> dict:
+    """Arm, take off, upload the mission, start it, see it finished, land, disarm."""
+    from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+    from mavsdk.asyncio.plugins import mission as mission_mod
+    from mavsdk.asyncio.plugins.action import ActionAsync
+    from mavsdk.asyncio.plugins.mission import MissionAsync, MissionPlan
+    from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+
+    t0 = time.monotonic()
+    fig = phase
+    async with Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION)) as sdk:
+        await sdk.add_any_connection(f"udpin://127.0.0.1:{port}")
+        fig["phase"] = "connect"
+        drone = await sdk.first_autopilot(timeout_s=30.0)
+        assert drone is not None
+        tel, action, mission = TelemetryAsync(drone), ActionAsync(drone), MissionAsync(drone)
+        fig["phase"] = "health"
+        async for h in tel.subscribe_health():
+            if h.is_global_position_ok and h.is_home_position_ok:
+                break
+        await _retry("takeoff altitude", lambda: action.set_takeoff_altitude(1.5), fig)
+        for attempt in range(3):
+            # sped up, the vehicle's auto-disarm (10 s of its time without a take-off) comes
+            # sooner in wall time than MAVSDK's re-sends of a lost arm or take-off: arm again
+            await _retry("arm", action.arm, fig)
+            try:
+                await _retry("takeoff", action.takeoff, fig)
+                break
+            except Exception as exc:
+                if "COMMAND_DENIED" not in str(exc) or attempt == 2:
+                    raise
+                fig.setdefault("retried", []).append("arm+takeoff after auto-disarm")
+        async for pos in tel.subscribe_position():
+            if pos.relative_altitude_m > 1.3:
+                break
+        fig["airborne_s"] = round(time.monotonic() - t0, 1)
+        fig["phase"] = "mission"
+        plan = MissionPlan(_mission_items(mission_mod))
+        await _retry("upload", lambda: mission.upload_mission(plan), fig)
+        await _retry("start", mission.start_mission, fig)
+        async for progress in mission.subscribe_mission_progress():
+            if progress.total and progress.current == progress.total:
+                break
+            assert time.monotonic() - t0 < wall_limit
+        assert await mission.is_mission_finished()
+        fig["finished_s"] = round(time.monotonic() - t0, 1)
+        fig["phase"] = "land"
+        await _retry("land", action.land, fig)
+        async for armed in tel.subscribe_armed():
+            if not armed:
+                break
+        fig["disarmed_s"] = round(time.monotonic() - t0, 1)
+        fig["phase"] = "done"
+    return fig
+
+
+def _mavsdk_through_lossy30(tmp_path, seeds) -> dict:
+    pytest.importorskip("mavsdk")
+    from autopilot.mavlink.linkfault import PRESETS
+
+    spec = PRESETS["lossy30"]
+    assert (spec.drop, spec.jitter_s) == (0.30, 0.10)
+    hil, listen, *clients = _fixed_ports(2 + len(seeds))
+    sitl = _sitl("--hil-port", str(hil), "--no-gcs", "--api", f"udpout:127.0.0.1:{listen}", "--speed", "4",
+                 "--log-dir", str(tmp_path / "logs"))
+    figures, counts = {}, {}
+    try:
+        for seed, port in zip(seeds, clients):
+            proxy = Proxy(listen, port, spec, seed)
+            figures[seed] = {}
+            try:
+                asyncio.run(asyncio.wait_for(_mavsdk_try(port, 60.0, figures[seed]), 90.0))
+                print(seed, figures[seed], flush=True)
+            finally:
+                counts[seed] = proxy.close()
+    finally:
+        out = _stop(sitl)
+        print("tries (wall s):", figures)
+        print("SITL:", out[-2000:])
+    assert [f["phase"] for f in figures.values()] == ["done"] * len(seeds)
+    for way in ("up", "down"):               # the link really was that bad, both ways (4 sigma)
+        n = sum(c[way]["in"] for c in counts.values())
+        lost = sum(c[way]["dropped"] for c in counts.values()) / n
+        assert abs(lost - 0.30) < 4 * math.sqrt(0.21 / n), (way, n, lost)
+    assert "Traceback" not in out
+    assert children_of_this_process() == []
+    return figures
+
+
+def test_mavsdk_flies_a_global_mission_through_lossy30(tmp_path):
+    """Three proxy seeds (CI); ``-m soak`` runs ten."""
+    _mavsdk_through_lossy30(tmp_path, [0, 1, 2])
+
+
+@pytest.mark.soak
+def test_mavsdk_flies_a_global_mission_through_lossy30_ten_seeds_of_ten(tmp_path):
+    _mavsdk_through_lossy30(tmp_path, list(range(10, 20)))
+
+
+# -- tiltgcs through `tiltsitl run --gcs-fault lossy30` ----------------------------------------------
+
+def _run_folder(logs: Path) -> Path:
+    (folder,) = [p for p in logs.glob("????-??-??/*") if p.is_dir()]
+    return folder
+
+
+def test_tiltgcs_flies_the_mission_through_the_launchers_lossy30_proxy(tmp_path):
+    from gcs.client import Vehicle, Waypoint
+
+    hil, gcs_port = _fixed_ports(2, start=24800)
+    logs = tmp_path / "logs"
+    sitl = _sitl("--hil-port", str(hil), "--no-api", "--gcs", f"udpout:127.0.0.1:{gcs_port}", "--gcs-fault", "lossy30",
+                 "--fault-seed", "7", "--speed", "4", "--log-dir", str(logs))
+    fig = {}
+    try:
+        with Vehicle.connect(f"udpin:127.0.0.1:{gcs_port}", timeout=20.0) as v:
+            v.arm()
+            v.takeoff(1.5, max_time=30.0)
+            v.mission_upload([Waypoint(2.0, 0.0, -1.5), Waypoint(2.0, 2.0, -1.5), Waypoint(0.0, 2.0, -1.5)])
+            v.mission_start(wait=True, max_time=60.0)
+            fig["end"] = [round(float(x), 2) for x in v.position]
+            v.land(max_time=60.0)
+            fig["armed"] = v.armed
+    finally:
+        out = _stop(sitl)
+        print(fig, out[-1500:])
+    assert fig["armed"] is False
+    assert math.dist(fig["end"], (0.0, 2.0, -1.5)) < 0.3, fig
+    run = json.loads((_run_folder(logs) / "run.json").read_text())
+    faults = run["link_faults"]["gcs"]
+    for way in ("up", "down"):                                # 30 % lost each way (4 sigma)
+        c = faults[way]
+        assert c["in"] > 30 and abs(c["dropped"] / c["in"] - 0.30) < 4 * math.sqrt(0.21 / c["in"]), (way, c)
+    assert "Traceback" not in out and children_of_this_process() == []
+
+
+# -- the data-link-loss failsafe through a 12 s blackout ---------------------------------------------
+
+def _tlog_texts_and_modes(path: Path, src: int = 1):
+    """(time s, STATUSTEXT) sent by the vehicle and (time s, custom_mode) of its HEARTBEATs, and
+    the times of the GCS heartbeats it received, from a run's tlog."""
+    from autopilot.mavlink.dialect import mavlink as M
+
+    raw = path.read_bytes()
+    rx = M.MAVLink(None)
+    rx.robust_parsing = True
+    texts, modes, gcs_hb = [], [], []
+    i = 0
+    while i + 8 < len(raw):
+        t = int.from_bytes(raw[i:i + 8], "big") * 1e-6
+        n = raw[i + 9] + 12 if raw[i + 8] == 0xFD else raw[i + 9] + 8
+        for m in rx.parse_buffer(raw[i + 8:i + 8 + n]) or []:
+            kind = m.get_type()
+            if kind == "STATUSTEXT" and m.get_srcSystem() == src:
+                texts.append((t, m.text))
+            elif kind == "HEARTBEAT" and m.get_srcSystem() == src:
+                modes.append((t, m.custom_mode))
+            elif kind == "HEARTBEAT" and m.get_srcSystem() == 255:
+                gcs_hb.append(t)
+        i += 8 + n
+    return texts, modes, gcs_hb
+
+
+def test_a_12_s_gcs_blackout_holds_then_returns_and_the_gcs_takes_over_again(tmp_path):
+    import dataclasses
+
+    from autopilot.mavlink import px4
+    from autopilot.mavlink.linkfault import FaultSpec
+    from gcs.client import Vehicle
+
+    hil, listen, gcs_port = _fixed_ports(3, start=24900)
+    logs = tmp_path / "logs"
+    speed = 4.0
+    sitl = _sitl("--hil-port", str(hil), "--no-api", "--gcs", f"udpout:127.0.0.1:{listen}", "--speed", str(speed),
+                 "--log-dir", str(logs))
+    proxy = Proxy(listen, gcs_port, FaultSpec(), 0)
+    fig = {}
+    try:
+        with Vehicle.connect(f"udpin:127.0.0.1:{gcs_port}", timeout=20.0) as v:
+            assert v.param_set("NAV_DLL_ACT", 2) == 2            # hold, then return
+            assert v.param_set("TS_DLL_LAND_T", 1.0) == 1.0      # the hold lasts 1 s
+            v.arm()
+            v.takeoff(2.0, max_time=30.0)
+            v.goto(2.0, 0.0, -2.0, max_time=30.0)
+            p = proxy.thread.proxy
+            t0 = p.now()
+            blackout = ((t0, t0 + 12.0 / speed),)                # 12 s of simulated time, both ways
+            for imp in (p.up, p.down):
+                imp.spec = dataclasses.replace(imp.spec, blackouts=blackout)
+            while p.now() < blackout[0][1]:                      # the proxy's own window (wall clock)
+                v.pump(0.05)
+            v.wait_heartbeat(5.0)
+            fig["mode_after"] = v.mode
+            v.goto(0.0, 1.0, -2.0, max_time=30.0)                # the GCS flies it again
+            fig["recovered"] = [round(float(x), 2) for x in v.position]
+            v.land(max_time=60.0)
+    finally:
+        counts = proxy.close()
+        out = _stop(sitl)
+        print(fig, counts, out[-1500:])
+    assert counts["up"]["blackout_dropped"] > 50 and counts["down"]["blackout_dropped"] >= 2   # GCS: 1 Hz wall
+    assert math.dist(fig["recovered"], (0.0, 1.0, -2.0)) < 0.15
+    texts, modes, gcs_hb = _tlog_texts_and_modes(_run_folder(logs) / "gcs.tlog")
+    (t_hold,) = [t for t, s in texts if s == "ground station link lost: holding"]
+    (t_rtl,) = [t for t, s in texts if s == "ground station link lost: returning"]
+    last_hb = max(t for t in gcs_hb if t < t_hold)
+    assert 10.0 <= t_hold - last_hb <= 10.5                     # COM_DL_LOSS_T
+    assert 1.0 <= t_rtl - t_hold <= 1.2                         # TS_DLL_LAND_T
+    first_back = min(t for t in gcs_hb if t > t_hold)
+    assert 10.5 <= first_back - last_hb <= 13.5                 # the blackout: 12 s of simulated time
+    rtl = px4.custom_mode(*px4.PX4_MODES["AUTO.RTL"])
+    assert any(m == rtl for t, m in modes if t_rtl <= t < first_back)
+    assert any(s == "ground station link regained" for t, s in texts if t >= first_back)
+    assert fig["mode_after"] == "rtl"                            # still returning when the link came back
+    assert "Traceback" not in out and children_of_this_process() == []
+
+
+# -- the lockstep HIL link under --hil-fault ---------------------------------------------------------
+
+def test_lockstep_eight_through_hil_loss_duplicates_and_reordering_is_bounded_and_repeatable(tmp_path):
+    fault = "drop=0.05,dup=0.02,reorder=0.02"
+    runs = []
+    for k in range(2):
+        sim, ap = tmp_path / f"s{k}.npz", tmp_path / f"a{k}.npz"
+        hil, = _fixed_ports(1, start=25000 + 10 * k)
+        p = subprocess.run([sys.executable, "-m", "sim.cli", "run", "--scenario", "eight", "--duration", "10",
+                            "--hil-port", str(hil), "--hil-fault", fault, "--seed", "3", "--no-logs",
+                            "--log", str(sim), "--autopilot-log", str(ap), "--metrics", "--json"],
+                           capture_output=True, text=True, timeout=120)
+        assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-2000:]
+        runs.append((json.loads(p.stdout), np.load(sim), np.load(ap)))
+    (m, s0, a0), (_, s1, a1) = runs
+    hil_counts = json.loads(str(s0["hil_fault"]))
+    print(m, hil_counts, int(s0["resends"]), int(s0["stale"]))
+    n = hil_counts["in"]
+    assert abs(hil_counts["dropped"] / n - 0.05) < 4 * math.sqrt(0.05 * 0.95 / n)
+    assert hil_counts["duplicated"] > 0 and hil_counts["reordered"] > 0
+    assert int(s0["resends"]) >= hil_counts["dropped"]          # every lost sample was sent again
+    assert int(s0["stale"]) > 0                                 # late and duplicated answers, dropped
+    assert m["pos_err_max_m"] <= 0.08 * 1.5 and m["att_err_max_deg"] <= 6.0 * 1.5, m   # the SITL bounds
+    assert np.array_equal(s0["x"], s1["x"])                     # the same seed: the same flight
+    for key in ("position", "quaternion", "throttle_pct"):
+        assert np.array_equal(a0[key], a1[key], equal_nan=True), key
+    assert str(s0["hil_fault"]) == str(s1["hil_fault"])
+
+
+# -- MAVLink 2 signing, direct and through a proxy ----------------------------------------------------
+
+class SignedClient:
+    """A pymavlink ground station on a raw socket (system 255): signed with ``key`` or not."""
+
+    def __init__(self, port: int, key: bytes | None):
+        from autopilot.mavlink.dialect import packer, parser
+        from autopilot.mavlink.signing import sign_with, timestamp_of
+
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", port))
+        self.sock.settimeout(0.2)
+        self.mav = packer(255, 190)
+        if key is not None:
+            sign_with(self.mav, key, timestamp_of(time.time()))
+        self.rx = parser()
+        self.peer = None
+        self.texts: list[str] = []
+
+    def wait_peer(self, timeout: float = 20.0) -> None:
+        t_end = time.monotonic() + timeout
+        while self.peer is None and time.monotonic() < t_end:
+            self.recv(0.2)
+        assert self.peer is not None
+
+    def recv(self, duration: float) -> list:
+        out = []
+        t_end = time.monotonic() + duration
+        while time.monotonic() < t_end:
+            try:
+                data, addr = self.sock.recvfrom(4096)
+            except TimeoutError:
+                continue
+            self.peer = addr
+            for m in self.rx.parse_buffer(data) or []:
+                if m.get_type() == "STATUSTEXT":
+                    self.texts.append(m.text)
+                out.append(m)
+        return out
+
+    def send(self, data: bytes) -> None:
+        self.sock.sendto(data, self.peer)
+
+    def command(self, data: bytes, wait: float = 1.0):
+        """Send one packed COMMAND_LONG (up to 4 times); the COMMAND_ACK or None."""
+        for _ in range(4):
+            self.send(data)
+            acks = [m for m in self.recv(wait / 4) if m.get_type() == "COMMAND_ACK"]
+            if acks:
+                return acks[0]
+        return None
+
+    def close(self):
+        self.sock.close()
+
+
+def test_signing_accepts_signed_commands_and_refuses_unsigned_other_key_and_replays(tmp_path):
+    from autopilot.mavlink.dialect import mavlink as M
+    from params.signing import write_key
+
+    key, other = bytes(range(32)), bytes(range(100, 132))
+    key_file = tmp_path / "vehicle.key"
+    write_key(str(key_file), key)
+    hil, gcs_port, api_port = _fixed_ports(3, start=25100)
+    logs = tmp_path / "logs"
+    sitl = _sitl("--hil-port", str(hil), "--gcs", f"udpout:127.0.0.1:{gcs_port}", "--api",
+                 f"udpout:127.0.0.1:{api_port}", "--api-fault", "delay=2ms,jitter=2ms", "--signing-key",
+                 str(key_file), "--speed", "2", "--log-dir", str(logs))
+    results = {}
+    try:
+        for name, port in (("direct", gcs_port), ("proxy", api_port)):
+            good, plain, wrong = SignedClient(port, key), None, None
+            try:
+                good.wait_peer()
+                arm = good.mav.command_long_encode(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
+                disarm = good.mav.command_long_encode(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 0, 0, 0, 0, 0, 0)
+                signed_arm = arm.pack(good.mav)
+                r = {"signed arm": good.command(signed_arm)}
+                r["signed disarm"] = good.command(disarm.pack(good.mav))
+                r["replayed arm"] = good.command(signed_arm, wait=1.0)          # the same bytes again
+                good.sock.close()
+                plain = SignedClient(port, None)
+                plain.peer = good.peer
+                r["unsigned arm"] = plain.command(arm.pack(plain.mav))
+                plain.sock.close()
+                wrong = SignedClient(port, other)
+                wrong.peer = good.peer
+                r["other-key arm"] = wrong.command(arm.pack(wrong.mav))
+                wrong.sock.close()
+                check = SignedClient(port, key)
+                check.wait_peer()
+                check.recv(3.0)                                                 # STATUSTEXT every 5 s sim
+                said = good.texts + plain.texts + wrong.texts + check.texts       # to every client
+                r["texts"] = [t for t in said if t.startswith("signing refused")]
+                heartbeat = [m for m in check.recv(1.5) if m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 1]
+                r["armed"] = bool(heartbeat[-1].base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+                check.close()
+                results[name] = r
+            finally:
+                for c in (good, plain, wrong):
+                    if c is not None:
+                        c.sock.close()
+    finally:
+        out = _stop(sitl)
+        print(results, out[-1500:])
+    for name, r in results.items():
+        assert r["signed arm"] is not None and r["signed arm"].result == M.MAV_RESULT_ACCEPTED, name
+        assert r["signed disarm"] is not None and r["signed disarm"].result == M.MAV_RESULT_ACCEPTED, name
+        for refused in ("replayed arm", "unsigned arm", "other-key arm"):
+            assert r[refused] is None, (name, refused)            # not even read: no ACK
+        assert r["armed"] is False, name
+        assert r["texts"], name
+    # the counts the vehicle said: at least 1 replay, 1 unsigned, 1 other key per link (re-sends add)
+    last = results["proxy"]["texts"][-1]
+    nums = [int(w) for w in last.replace(",", " ").split() if w.isdigit()]
+    assert len(nums) == 3 and all(n >= 1 for n in nums), last
+    folder = _run_folder(logs)
+    for tlog in ("gcs.tlog", "api.tlog"):
+        raw = (folder / tlog).read_bytes()
+        assert key not in raw and key.hex().encode() not in raw
+    assert "Traceback" not in out and children_of_this_process() == []
