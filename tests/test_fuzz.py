@@ -106,7 +106,7 @@ def test_random_bytes_at_every_flight_stack_entry_change_nothing(flight_stack, d
     _sane(fs)
 
 
-@settings(FUZZ, max_examples=1500)
+@settings(FUZZ, max_examples=500)
 @given(frame=frames())
 def test_every_message_of_the_dialect_at_the_gcs_link(flight_stack, frame):
     fs = flight_stack

@@ -160,6 +160,31 @@ def test_mission_upload_and_download():
     assert (item.x, item.y, item.z) == (10000, 20000, pytest.approx(-2.5))
 
 
+def test_mission_upload_is_idempotent_under_duplicates_reordering_and_a_lost_ack():
+    b = Bench()
+    count = b.gcs.mission_count_encode(1, 1, 2)
+    (req,) = b.send(count)
+    (again,) = b.send(count)                                       # duplicated: the request again
+    assert (req.seq, again.seq) == (0, 0)
+    first, second = _item(b, 0, 1.0, 0.0, -2.0), _item(b, 1, 2.0, 0.0, -2.0)
+    assert b.send(second) == []                                     # overtook item 0: ignored
+    (req,) = b.send(first)
+    assert req.seq == 1
+    assert b.send(first) == []                                      # item 0 duplicated: harmless
+    (req,) = b.send(count)                                          # a late copy of the count:
+    assert req.seq == 1                                             # the transfer goes on
+    (ack,) = [m for m in b.send(second) if m.get_type() == "MISSION_ACK"]
+    assert ack.type == mavlink.MAV_MISSION_ACCEPTED
+    (ack2,) = [m for m in b.send(second) if m.get_type() == "MISSION_ACK"]   # our ACK was lost: again
+    assert ack2.type == mavlink.MAV_MISSION_ACCEPTED
+    mission = b.core.commander.mission
+    assert [w.position for w in mission] == [pytest.approx((1.0, 0.0, -2.0)), pytest.approx((2.0, 0.0, -2.0))]
+    value = b.send(b.gcs.param_set_encode(1, 1, b"MPC_XY_CRUISE", 3.0, mavlink.MAV_PARAM_TYPE_REAL32))
+    again = b.send(b.gcs.param_set_encode(1, 1, b"MPC_XY_CRUISE", 3.0, mavlink.MAV_PARAM_TYPE_REAL32))
+    assert [m.param_value for m in value + again] == [3.0, 3.0]      # a repeated PARAM_SET: same answer
+    assert b.core.params.values["MPC_XY_CRUISE"] == 3.0
+
+
 def test_mission_upload_retries_on_simulated_time_then_cancels():
     b = Bench()
     from autopilot.mavlink.gcs_link import MISSION_RETRIES, MISSION_RETRY_S

@@ -591,8 +591,10 @@ class GcsLink:
             self._mission_ack(m, addr, M.MAV_MISSION_NO_SPACE)
             return
         u = self._upload
-        if u is not None and u["addr"] == addr and len(u["items"]) == m.count and u["next"] == 0:
-            self._request_item()                     # a repeated count (our request was lost): ask again
+        if u is not None and u["addr"] == addr and len(u["items"]) == m.count:
+            # a repeated count (our request was lost, or a late duplicate): the transfer goes on,
+            # asking for the item it needs (restarting it would confuse the sender)
+            self._request_item()
             return
         self._upload = {"addr": addr, "sys": m.get_srcSystem(), "comp": m.get_srcComponent(),
                         "items": [None] * m.count, "next": 0, "t": t, "tries": 0}
