@@ -126,7 +126,8 @@ class FlightStackProcess:
 
     @property
     def dropped_total(self) -> int:
-        return self.dropped + self.gcs.dropped + self.core.rejected_samples
+        refused = 0 if self.gcs.signing is None else self.gcs.signing.refused
+        return self.dropped + self.gcs.dropped + self.core.rejected_samples + refused
 
     def heartbeat(self, peers) -> None:
         msg = self.gcs.heartbeat_msg()

@@ -1,6 +1,6 @@
 """Benchmark: a million valid-CRC random MAVLink frames sprayed at a flying SITL (issue 15).
 
-    python bench/fuzz.py [--frames 1000000] [--pool 20000] [--duration 120] [--seed 0] [--json FILE]
+    python bench/fuzz.py [--frames 1000000] [--pool 20000] [--rate 5000] [--duration 600] [--seed 0] [--json FILE]
 
 The SITL flies the `hover` scenario in lockstep (``tiltsitl run --scenario hover``) with a GCS and
 an API link. Three runs of the same seed, in this order:
@@ -15,8 +15,9 @@ an API link. Three runs of the same seed, in this order:
    (target 0 or 1), unsigned: every one must be refused.
 
 After each spray the sprayer asks for a parameter (PARAM_REQUEST_READ) and times the answer: the
-vehicle still answers. Reported per run: frames sent per port and per second, the flight stack's
-refused-frame counter, crashes (a process that did not exit 0, or a traceback: must be 0), and the
+vehicle still answers. Reported per run: frames sent per port and per second (paced at ``--rate``
+per port, what the flight stack reads beside its lockstep loop), the flight stack's refused-frame
+counter (foreign targets, unknown messages, bad signatures: it shows the frames arrived), crashes (a process that did not exit 0, or a traceback: must be 0), and the
 hover error (truth against the setpoint, RMS and max over the run, mm), which must equal the
 baseline's to the bit: the physics' truth trajectories are compared array for array. The frames
 are a pool of distinct random frames, sent round-robin (generating a random frame costs ~0.3 ms).
@@ -80,7 +81,8 @@ def sitl_command(ports: dict, seed: int, duration: float, log: str, aplog: str, 
     return cmd + (["--signing-key", key] if key else [])
 
 
-def spray(ports: dict, pools, n_frames: int, stop: threading.Event, key: bytes | None = None) -> dict:
+def spray(ports: dict, pools, n_frames: int, stop: threading.Event, key: bytes | None = None,
+          rate: float = 5000.0) -> dict:
     """Send ``n_frames`` round-robin: GCS peer -> flight stack, API peer -> flight stack,
     stranger -> physics; then ask for a parameter and time the answer."""
     gcs_frames, hil_frames = pools
@@ -109,7 +111,11 @@ def spray(ports: dict, pools, n_frames: int, stop: threading.Event, key: bytes |
                 pass                                            # the run ended
         k += 3
         if k % 300 == 0:
-            time.sleep(0.0005)      # let the vehicle drain its socket (a flood only measures the kernel)
+            # paced at ``rate`` frames/s per port: a flood faster than the flight stack reads
+            # would only measure the kernel dropping datagrams from a full socket buffer
+            ahead = t0 + (k / 3) / rate - time.perf_counter()
+            if ahead > 0:
+                time.sleep(ahead)
             for s in socks.values():
                 _drain(s)
     wall = time.perf_counter() - t0
@@ -168,7 +174,7 @@ def one_run(label: str, args, pools, key: str | None, tmp: str) -> dict:
         if pools is not None:
             from params.signing import read_key
 
-            res.update(spray(ports, pools, args.frames, stop, None if key is None else read_key(key)))
+            res.update(spray(ports, pools, args.frames, stop, None if key is None else read_key(key), args.rate))
         proc.wait(timeout=3600)
     finally:
         stop.set()
@@ -195,7 +201,9 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=1_000_000, help="frames per spray run, all ports (default 1e6)")
     ap.add_argument("--pool", type=int, default=20_000, help="distinct random frames (default 20000)")
-    ap.add_argument("--duration", type=float, default=120.0, help="simulated seconds of hover (default 120)")
+    ap.add_argument("--duration", type=float, default=600.0,
+                    help="simulated seconds of hover: longer than the spray lasts (default 600)")
+    ap.add_argument("--rate", type=float, default=5000.0, help="frames per second per port (default 5000)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", metavar="FILE")
     args = ap.parse_args()
@@ -216,7 +224,7 @@ def main() -> int:
         r["same_flight_as_baseline"] = bool(np.array_equal(r.pop("x"), base))
         print(json.dumps(r), flush=True)
     ok = all(r["crashes"] == 0 and r["same_flight_as_baseline"] for r in runs) and all(
-        r.get("param_answer_ms") is not None for r in runs[1:])
+        r.get("param_answer_ms") is not None and sum(r["sent"].values()) >= args.frames for r in runs[1:])
     print("verdict:", "0 crashes, the same flight to the bit, the vehicle answers" if ok else "FAILED")
     if args.json:
         Path(args.json).write_text(json.dumps({"runs": runs}, indent=2))
