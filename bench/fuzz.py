@@ -1,6 +1,7 @@
 """Benchmark: a million valid-CRC random MAVLink frames sprayed at a flying SITL (issue 15).
 
-    python bench/fuzz.py [--frames 1000000] [--pool 20000] [--rate 5000] [--duration 600] [--seed 0] [--json FILE]
+    python bench/fuzz.py [--frames 1000000] [--pool 20000] [--rate 5000] [--duration 600] [--seed 0]
+                         [--json FILE]
 
 The SITL flies the `hover` scenario in lockstep (``tiltsitl run --scenario hover``) with a GCS and
 an API link. Three runs of the same seed, in this order:
@@ -15,12 +16,18 @@ an API link. Three runs of the same seed, in this order:
    (target 0 or 1), unsigned: every one must be refused.
 
 After each spray the sprayer asks for a parameter (PARAM_REQUEST_READ) and times the answer: the
-vehicle still answers. Reported per run: frames sent per port and per second (paced at ``--rate``
-per port, what the flight stack reads beside its lockstep loop), the flight stack's refused-frame
-counter (foreign targets, unknown messages, bad signatures: it shows the frames arrived), crashes (a process that did not exit 0, or a traceback: must be 0), and the
-hover error (truth against the setpoint, RMS and max over the run, mm), which must equal the
-baseline's to the bit: the physics' truth trajectories are compared array for array. The frames
-are a pool of distinct random frames, sent round-robin (generating a random frame costs ~0.3 ms).
+vehicle still answers. Reported per run:
+
+- frames sent per port and per second, paced at ``--rate`` per port (what the flight stack
+  reads beside its lockstep loop);
+- the flight stack's refused-frame counter (foreign targets, unknown messages, bad signatures:
+  it shows that the frames arrived);
+- crashes (a process that did not exit 0, or a traceback: must be 0);
+- the hover error (truth against the setpoint, RMS and max over the run, mm), which must equal
+  the baseline's to the bit: the physics' truth trajectories are compared array for array.
+
+The frames are a pool of distinct random frames, sent round-robin (generating a random frame
+costs ~0.3 ms).
 """
 
 from __future__ import annotations
@@ -43,16 +50,11 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 
 from autopilot.mavlink.dialect import SIM_COMPONENT, packer, parse_datagram, parser  # noqa: E402
+from autopilot.mavlink.shell import free_udp_port  # noqa: E402
 from fuzz_frames import MESSAGES, fields_of, pack, random_message  # noqa: E402
 from sim.inprocess.metrics import sitl_metrics  # noqa: E402
 
 FOREIGN = 42                      #: the target system of the frames of run 2 (not this vehicle)
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def frame_pool(n: int, seed: int, target: str) -> tuple[list[bytes], list[bytes]]:
@@ -161,7 +163,7 @@ def _ask_param(sock, vehicle, key: bytes | None, name: str = "COM_DL_LOSS_T") ->
 
 
 def one_run(label: str, args, pools, key: str | None, tmp: str) -> dict:
-    ports = {"hil": free_port(), "gcs": free_port(), "api": free_port()}
+    ports = {"hil": free_udp_port(), "gcs": free_udp_port(), "api": free_udp_port()}
     log, aplog = os.path.join(tmp, f"{label}.npz"), os.path.join(tmp, f"{label}-ap.npz")
     proc = subprocess.Popen(sitl_command(ports, args.seed, args.duration, log, aplog, key), stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)

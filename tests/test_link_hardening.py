@@ -28,18 +28,6 @@ ROOT = Path(__file__).resolve().parents[1]
 HOME = (47.397742, 8.545594, 488.0)
 
 
-def _free_ports(n: int) -> list[int]:
-    socks = []
-    for _ in range(n):
-        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        s.bind(("127.0.0.1", 0))
-        socks.append(s)
-    ports = [s.getsockname()[1] for s in socks]
-    for s in socks:
-        s.close()
-    return ports
-
-
 def _fixed_ports(n: int, start: int = 24540) -> list[int]:
     """``n`` free UDP ports below the ephemeral range (so a socket bound to port 0 later, e.g.
     a proxy's, cannot take one of them)."""
