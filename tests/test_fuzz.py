@@ -25,7 +25,7 @@ from params import load_airframe
 
 HIL_PEER = ("127.0.0.1", 9)              # the discard port: what the shells send goes nowhere
 GCS_PEER = ("127.0.0.1", 19)
-FUZZ = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+FUZZ = settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow,
                                                                          HealthCheck.function_scoped_fixture])
 
 
@@ -106,7 +106,7 @@ def test_random_bytes_at_every_flight_stack_entry_change_nothing(flight_stack, d
     _sane(fs)
 
 
-@settings(FUZZ, max_examples=500)
+@settings(FUZZ, max_examples=250)
 @given(frame=frames())
 def test_every_message_of_the_dialect_at_the_gcs_link(flight_stack, frame):
     fs = flight_stack

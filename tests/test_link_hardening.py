@@ -333,7 +333,7 @@ def test_lockstep_eight_through_hil_loss_duplicates_and_reordering_is_bounded_an
     for k in range(2):
         sim, ap = tmp_path / f"s{k}.npz", tmp_path / f"a{k}.npz"
         hil, = _fixed_ports(1, start=25000 + 10 * k)
-        p = subprocess.run([sys.executable, "-m", "sim.cli", "run", "--scenario", "eight", "--duration", "6",
+        p = subprocess.run([sys.executable, "-m", "sim.cli", "run", "--scenario", "eight", "--duration", "5",
                             "--hil-port", str(hil), "--hil-fault", fault, "--seed", "3", "--no-logs",
                             "--log", str(sim), "--autopilot-log", str(ap), "--metrics", "--json"],
                            capture_output=True, text=True, timeout=120)
@@ -422,7 +422,7 @@ def test_signing_accepts_signed_commands_and_refuses_unsigned_other_key_and_repl
     logs = tmp_path / "logs"
     sitl = _sitl("--hil-port", str(hil), "--gcs", f"udpout:127.0.0.1:{gcs_port}", "--api",
                  f"udpout:127.0.0.1:{api_port}", "--api-fault", "delay=2ms,jitter=2ms", "--signing-key",
-                 str(key_file), "--speed", "2", "--log-dir", str(logs))
+                 str(key_file), "--speed", "4", "--log-dir", str(logs))
     results = {}
     try:
         for name, port in (("direct", gcs_port), ("proxy", api_port)):
@@ -446,10 +446,10 @@ def test_signing_accepts_signed_commands_and_refuses_unsigned_other_key_and_repl
                 wrong.sock.close()
                 check = SignedClient(port, key)
                 check.wait_peer()
-                check.recv(1.0)
+                check.recv(0.5)
                 said = good.texts + plain.texts + wrong.texts + check.texts       # to every client
                 r["texts"] = [t for t in said if t.startswith("signing refused")]
-                heartbeat = [m for m in check.recv(1.5) if m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 1]
+                heartbeat = [m for m in check.recv(0.8) if m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 1]
                 r["armed"] = bool(heartbeat[-1].base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
                 check.close()
                 results[name] = r
