@@ -163,6 +163,10 @@ def test_land_descends_at_land_speed_detects_landing_and_disarms():
     t_ground = next(r[0] for r in rows if r[2][2] >= 0.0)
     t_disarm = next(r[0] for r in rows if r[1] is Mode.DISARMED)
     assert 1.0 <= t_disarm - t_ground <= 1.5                         # land_disarm_s after touching down
+    # a re-sent land (its ACK lost on a lossy link) after the landing ended: done, not denied
+    res = com.land(t_disarm + 2.0)
+    assert (res.code, res.reason) == (ACCEPTED, "already landed") and com.mode is Mode.DISARMED
+    assert com.land(t_disarm + 11.0).code == DENIED                  # long after: not flying
 
 
 def test_forced_disarm_and_position_loss_failsafe():

@@ -15,6 +15,9 @@ from autopilot.modes.base import FlightMode, Mode, ModeOutput, Result
 from autopilot.modes.plans import Plan, descent
 
 
+LAND_RESEND_S = 10.0          #: a land command this soon after a landing ended is that landing's re-send
+
+
 class ModeLand(FlightMode):
     """LAND and FAILSAFE (one object: they fly the same descent and land detector)."""
 
@@ -22,6 +25,7 @@ class ModeLand(FlightMode):
         super().__init__(commander)
         self.t_entry = 0.0
         self.landed_since: float | None = None     #: when the land detector first said landed
+        self.landed_at: float | None = None        #: when a landing last ended (disarmed)
 
     def start(self, t: float) -> Result:
         """The land command (on the ground in IDLE it disarms)."""
@@ -29,9 +33,13 @@ class ModeLand(FlightMode):
         if com.mode in (Mode.LAND, Mode.FAILSAFE):
             return Result(ACCEPTED, "already landing")
         if not com.armed:
+            if self.landed_at is not None and 0.0 <= t - self.landed_at <= LAND_RESEND_S:
+                # a re-sent land (its ACK was lost) that arrives after the landing ended: done
+                return Result(ACCEPTED, "already landed")
             return com._deny(DENIED, "land denied: not flying")
         if com.mode is Mode.IDLE:
             com._disarm(t, "landed: disarmed")
+            self.landed_at = t
             return Result(ACCEPTED)
         com._enter(Mode.LAND, t, com._state)
         com.say(SEV_INFO, "landing")
@@ -55,6 +63,7 @@ class ModeLand(FlightMode):
                 self.landed_since = t
             elif t - self.landed_since >= com.cfg.land_disarm_s:
                 com._disarm(t, "landed: disarmed")
+                self.landed_at = t
                 return None
         else:
             self.landed_since = None
