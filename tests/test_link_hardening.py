@@ -197,13 +197,10 @@ def _mavsdk_through_lossy30(tmp_path, seeds) -> dict:
     return figures
 
 
-def test_mavsdk_flies_a_global_mission_through_lossy30(tmp_path):
-    """One proxy seed (CI's time); ``-m soak`` runs ten others."""
-    _mavsdk_through_lossy30(tmp_path, [0])
-
-
 @pytest.mark.soak
 def test_mavsdk_flies_a_global_mission_through_lossy30_ten_seeds_of_ten(tmp_path):
+    """Ten proxy seeds, about two minutes: ``pytest -m soak`` (CI's 15 minutes do not hold it;
+    tiltgcs flies the same mission through lossy30 in the default run)."""
     _mavsdk_through_lossy30(tmp_path, list(range(10, 20)))
 
 
