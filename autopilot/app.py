@@ -49,12 +49,13 @@ from autopilot.core import FlightCore
 from autopilot.estimator import ImuSample, PositionSample
 from autopilot.mavlink import hil
 from autopilot.mavlink.dialect import mavlink, packer, parse_datagram, parser
+from autopilot.mavlink.wire import Framer
 from autopilot.mavlink.endpoints import parse_endpoint
 from autopilot.mavlink.gcs_link import GcsLink
 from autopilot.mavlink.linkfault import HIL_FAULT_FLIGHT_STACK, FaultSpec, HilImpairment, check_hil_fault, parse_fault
 from autopilot.mavlink.signing import timestamp_of
 from autopilot.mavlink.tlog import TlogWriter
-from autopilot.mavlink.shell import PeerProbe, StopSignal, atomic_savez, udp_socket
+from autopilot.mavlink.shell import PeerProbe, Receiver, StopSignal, atomic_savez, udp_socket
 from autopilot.messages import VehicleState
 from autopilot.navigation import SOURCES
 from params.cli import home as home_type, vector3
@@ -106,8 +107,9 @@ class FlightStackProcess:
         self.sock = udp_socket(host, local_port, f"the MAVLink port {host}:{local_port}")
         self.probe = PeerProbe(self.peer)
         self.mav = packer(1, 1)                  # the HIL link (its own port per instance): system 1
+        self.framer = Framer(1, 1)               # its per-sample answers (autopilot.mavlink.wire)
         self.gcs_mav = packer(sysid, 1)
-        self.rx = parser()
+        self.hil_rx = hil.HilParser()
         self.gcs_rx = parser()                   # its own parser: signing state is the GCS links' only
         self.amap = hil.ActuatorMap.of(core.af)
         self.hil_fault = (None if hil_fault is None
@@ -122,7 +124,7 @@ class FlightStackProcess:
         self.answered = 0
         self.duplicates = 0
         self.finished = False
-        self.amap.encode(self.mav, 0, np.zeros(core.af.n_rotors), np.zeros(core.af.n_tilts), False)   # warm-up
+        self.amap.encode(Framer(1, 1), 0, np.zeros(core.af.n_rotors), np.zeros(core.af.n_tilts), False)  # warm-up
 
     @property
     def dropped_total(self) -> int:
@@ -146,35 +148,42 @@ class FlightStackProcess:
             log.write(self.core.t_us, data)
 
     # -- the HIL link ---------------------------------------------------------------------------
-    def _decode(self, msgs):
-        """(sensor, position, truth message, GNSS fix, battery) of one datagram; the rest is
-        dropped and counted."""
+    def _decode(self, known, other):
+        """(sensor, position, truth payload, GNSS fix, battery) of one datagram's frames (as
+        :class:`~autopilot.mavlink.hil.HilParser` gives them); the rest is dropped and counted."""
         sensor = truth = pos = gps = battery = None
-        for m in msgs:
+        for lay, system, _, v in known:
+            if system != 1 or lay is hil.ACTUATORS:
+                self.dropped += 1
+            elif lay is hil.TRUTH:
+                truth = v                           # decoded only when it is used (it costs ~15 us)
+            else:
+                try:
+                    if lay is hil.SENSOR:
+                        sensor = hil.decode_sensor(v)
+                    else:
+                        pos = hil.decode_position(v)
+                except hil.HilError:
+                    self.dropped += 1
+        for m in other:
             kind = m.get_type()
             if kind not in hil.PHYSICS_MESSAGES or m.get_srcSystem() != 1:
                 self.dropped += 1
             elif kind == "HEARTBEAT":
                 if m.system_status == mavlink.MAV_STATE_POWEROFF:
                     self.finished = True            # the physics ended the run
-            elif kind == "HIL_STATE_QUATERNION":
-                truth = m                           # decoded only when it is used (it costs ~15 us)
             else:
                 try:
-                    if kind == "HIL_SENSOR":
-                        sensor = hil.decode_sensor(m)
-                    elif kind == "HIL_GPS":
+                    if kind == "HIL_GPS":
                         gps = hil.decode_gps(m)
-                    elif kind == "BATTERY_STATUS":
-                        battery = hil.decode_battery(m)
                     else:
-                        pos = hil.decode_position(m)
+                        battery = hil.decode_battery(m)
                 except hil.HilError:
                     self.dropped += 1
         return sensor, pos, truth, gps, battery
 
-    def handle_hil(self, msgs) -> None:
-        sensor, pos, truth_msg, gps, battery = self._decode(msgs)
+    def handle_hil(self, known, other=()) -> None:
+        sensor, pos, truth_msg, gps, battery = self._decode(known, other)
         if sensor is None:
             return
         core = self.core
@@ -193,15 +202,14 @@ class FlightStackProcess:
         psample = (PositionSample(t, pos.position, pos.velocity) if pos is not None and pos.time_usec == t_us
                    else None)
         truth = None
-        if truth_msg is not None and truth_msg.time_usec == t_us and core.needs_truth:
+        if truth_msg is not None and truth_msg[0] == t_us and core.needs_truth:
             try:
                 truth = truth_state(hil.decode_truth(truth_msg), core.g)
             except hil.HilError:
                 self.dropped += 1
         out = core.step(t_us, imu, psample, truth, gps if gps is not None and gps.time_usec == t_us else None,
                         battery, sensor.baro_alt_m)
-        self.last_answer = self.amap.encode(self.mav, t_us, out.throttle_pct, out.servo_cmd_rad,
-                                            out.armed).pack(self.mav)
+        self.last_answer = self.amap.encode(self.framer, t_us, out.throttle_pct, out.servo_cmd_rad, out.armed)
         self._answer(t_us)
         self.answered += 1
         self.gcs.telemetry(t_us)
@@ -227,15 +235,16 @@ class FlightStackProcess:
         if not is_hil and addr not in self.gcs_peers:
             self.dropped += 1                 # not one of our links
             return
-        good, bad = parse_datagram(self.rx if is_hil else self.gcs_rx, data)
-        self.dropped += bad
-        if not is_hil:
-            good = self.gcs.authenticate(good)
-        if not good:
-            return
         if is_hil:
-            self.handle_hil(good)
-        else:
+            known, other, bad = self.hil_rx.parse(data)
+            self.dropped += bad
+            if known or other:
+                self.handle_hil(known, other)
+            return
+        good, bad = parse_datagram(self.gcs_rx, data)
+        self.dropped += bad
+        good = self.gcs.authenticate(good)
+        if good:
             log = self.tlogs.get(addr)
             if log is not None:
                 for m in good:
@@ -249,11 +258,10 @@ class FlightStackProcess:
         linked = False
         t_start = time.monotonic()      # wall clock only for the link timeouts
         last_rx = t_start
-        self.sock.settimeout(0.2)
+        receiver = Receiver(self.sock)
         while not stop.is_set():
-            try:
-                data, addr = self.sock.recvfrom(4096)
-            except TimeoutError:
+            data, addr = receiver.recv(0.2)
+            if data is None:
                 now = time.monotonic()
                 if not linked:
                     if now - t_start > link_timeout:

@@ -25,7 +25,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from autopilot.app import build_flight_stack, build_parser  # noqa: E402
 from autopilot.mavlink import hil  # noqa: E402
-from autopilot.mavlink.dialect import SIM_COMPONENT, packer  # noqa: E402
+from autopilot.mavlink.dialect import SIM_COMPONENT  # noqa: E402
+from autopilot.mavlink.wire import Framer  # noqa: E402
 
 
 class _Nowhere:
@@ -37,7 +38,7 @@ class _Nowhere:
 
 
 def datagrams(n: int) -> list[bytes]:
-    mav = packer(1, SIM_COMPONENT)
+    mav = Framer(1, SIM_COMPONENT)
     rng = np.random.default_rng(0)
     g = 9.80665
     out = []
@@ -45,12 +46,12 @@ def datagrams(n: int) -> list[bytes]:
         t_us = k * 4000
         parts = []
         if k % 5 == 0:
-            parts.append(hil.encode_position(mav, t_us, [0.0, 0.0, -2.5], [0.0, 0.0, 0.0]).pack(mav))
+            parts.append(hil.encode_position(mav, t_us, [0.0, 0.0, -2.5], [0.0, 0.0, 0.0]))
             parts.append(hil.encode_truth(mav, t_us, [0.0, 0.0, -2.5], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0],
-                                          [0.0, 0.0, 0.0], [0.0, 0.0, -g]).pack(mav))
+                                          [0.0, 0.0, 0.0], [0.0, 0.0, -g]))
         a = rng.normal(0.0, 0.05, 3) + [0.0, 0.0, -g]
         w = rng.normal(0.0, 0.005, 3)
-        parts.append(hil.encode_sensor(mav, t_us, a, w, [0.2, 0.0, 0.4], 2.5).pack(mav))
+        parts.append(hil.encode_sensor(mav, t_us, a, w, [0.2, 0.0, 0.4], 2.5))
         out.append(b"".join(parts))
     return out
 

@@ -35,11 +35,12 @@ from typing import Sequence
 import numpy as np
 
 from autopilot.mavlink import hil
-from autopilot.mavlink.dialect import SIM_COMPONENT, packer, parse_datagram, parser
+from autopilot.mavlink.dialect import SIM_COMPONENT, packer
+from autopilot.mavlink.wire import Framer
 from autopilot.mavlink.endpoints import parse_endpoint
 from autopilot.mavlink.geodetic import ORIGIN
 from autopilot.mavlink.linkfault import HIL_FAULT_PHYSICS, FaultSpec, HilImpairment, check_hil_fault, parse_fault
-from autopilot.mavlink.shell import LINKED, READY, PeerProbe, StopSignal, announce, atomic_savez, udp_socket
+from autopilot.mavlink.shell import LINKED, READY, PeerProbe, Receiver, StopSignal, announce, atomic_savez, udp_socket
 from params import AirframeError, load_airframe
 from params.cli import home as home_type, vector3
 from sim.disturbances import DISTURBANCES
@@ -121,8 +122,10 @@ class PhysicsServer:
         self.reply_timeout = reply_timeout
         _, host, port = parse_endpoint(hil_url, ("udpin",))
         self.sock = udp_socket(host, port, hil_url)
+        self.receiver = Receiver(self.sock)
         self.mav = packer(1, SIM_COMPONENT)
-        self.rx = parser()
+        self.framer = Framer(1, SIM_COMPONENT)     # the per-sample messages (autopilot.mavlink.wire)
+        self.rx = hil.HilParser()
         self.peer = None
         self.probe: PeerProbe | None = None
         self._initial_state(start, start_quaternion, airborne)
@@ -165,17 +168,13 @@ class PhysicsServer:
         self._sample_bytes(0, np.random.default_rng(0))
 
     def _datagrams(self, timeout: float):
-        self.sock.settimeout(max(timeout, 1e-4))
-        try:
-            data, addr = self.sock.recvfrom(4096)
-        except TimeoutError:
-            return None, None
-        return data, addr
+        return self.receiver.recv(max(timeout, 1e-4))
 
     def _parse(self, data: bytes):
-        msgs, bad = parse_datagram(self.rx, data)
+        """(struct-decoded frames, pymavlink messages) of a datagram; bad frames counted."""
+        known, other, bad = self.rx.parse(data)
         self.dropped += bad
-        return msgs
+        return known, other
 
     def wait_for_peer(self, timeout: float, stop: StopSignal) -> bool:
         """Wait for the flight stack's HEARTBEAT; False when stopped first."""
@@ -186,7 +185,7 @@ class PhysicsServer:
             data, addr = self._datagrams(0.2)
             if data is None:
                 continue
-            for m in self._parse(data):
+            for m in self._parse(data)[1]:
                 if m.get_type() == "HEARTBEAT":
                     self.peer = addr
                     self.probe = PeerProbe(addr)
@@ -204,7 +203,7 @@ class PhysicsServer:
         parts = []
         if self.mocap and k % self.pos_every == 0:
             pos, vel = sensors.position(x)
-            parts.append(hil.encode_position(self.mav, t_us, pos, vel).pack(self.mav))
+            parts.append(hil.encode_position(self.framer, t_us, pos, vel))
         if k % self.battery_every == 0:
             b = self.battery
             parts.append(hil.encode_battery(self.mav, b.voltage_v, b.current_a, b.consumed_mah, b.energy_wh_used,
@@ -216,14 +215,13 @@ class PhysicsServer:
                                         fx.eph_m, fx.epv_m, fx.satellites).pack(self.mav))
         imu, specific_force = sensors.measure(x, xdot)
         if k % self.truth_every == 0:
-            parts.append(hil.encode_truth(self.mav, t_us, x[0:3], x[3:6], x[6:10], x[10:13],
-                                          specific_force).pack(self.mav))
-        parts.append(hil.encode_sensor(self.mav, t_us, imu.accel, imu.gyro, imu.mag, imu.baro_alt_m).pack(self.mav))
+            parts.append(hil.encode_truth(self.framer, t_us, x[0:3], x[3:6], x[6:10], x[10:13], specific_force))
+        parts.append(hil.encode_sensor(self.framer, t_us, imu.accel, imu.gyro, imu.mag, imu.baro_alt_m))
         return b"".join(parts)
 
-    def _apply(self, msg) -> bool:
+    def _apply(self, v) -> bool:
         try:
-            thr, tilt, armed = self.amap.decode(msg)
+            thr, tilt, armed = self.amap.decode(v)
         except hil.HilError:
             self.dropped += 1
             return False
@@ -263,10 +261,11 @@ class PhysicsServer:
         """Receive until the HIL_ACTUATOR_CONTROLS of sample ``t_us`` has been applied (lockstep:
         re-sending on silence; real time: until the next sample is due). PeerGone when the
         flight stack's process is gone, TimeoutError after ``reply_timeout`` of silence."""
-        t_wait = time.monotonic() + self._reply_deadline(wall0, t_us)
+        timeout = self._reply_deadline(wall0, t_us)      # lockstep: the same every step (no setsockopt)
+        t_wait = time.monotonic() + timeout
         t_give_up = time.monotonic() + self.reply_timeout
         while True:
-            data, addr = self._datagrams(t_wait - time.monotonic())
+            data, addr = self._datagrams(timeout)
             if data is None:
                 if stop.is_set():
                     return                         # stopped (the flight stack may be stopping too)
@@ -280,11 +279,13 @@ class PhysicsServer:
                                        f"({self.reply_timeout:g} s without a reply)")
                 self.resends += 1
                 self._send_sample(sample, t_us)
-                t_wait = time.monotonic() + self.resend
+                timeout = self.resend
+                t_wait = time.monotonic() + timeout
                 continue
             if self.handle_datagram(data, addr, t_us):
                 self._last_reply = time.monotonic()
                 return
+            timeout = t_wait - time.monotonic()
 
     def handle_datagram(self, data: bytes, addr, t_us: int) -> bool:
         """One datagram received while waiting for the answer to sample ``t_us``: True when it
@@ -294,19 +295,22 @@ class PhysicsServer:
             self.dropped += 1
             return False
         got = False
-        for m in self._parse(data):
+        known, other = self._parse(data)
+        for lay, system, _, v in known:
+            if system != 1 or lay is not hil.ACTUATORS:
+                self.dropped += 1          # another system, or not a message of this link
+            elif v[0] == t_us:
+                got = self._apply(v) or got
+            else:
+                self.stale += 1            # the answer to an earlier sample: late or duplicated
+        for m in other:
             kind = m.get_type()
             if m.get_srcSystem() != 1 or kind not in hil.FLIGHT_STACK_MESSAGES:
-                self.dropped += 1          # another system, or not a message of this link
+                self.dropped += 1
             elif kind == "PARAM_SET":
                 name = m.param_id.split("\x00", 1)[0] if isinstance(m.param_id, str) else ""
                 if not self.set_wind(name, m.param_value):
                     self.dropped += 1
-            elif kind == "HIL_ACTUATOR_CONTROLS":
-                if m.time_usec == t_us:
-                    got = self._apply(m) or got
-                else:
-                    self.stale += 1        # the answer to an earlier sample: late or duplicated
         return got
 
     def run(self, duration: float, stop: StopSignal) -> None:

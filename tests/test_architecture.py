@@ -123,6 +123,8 @@ ONCE = {
     "rotvec_to_rot": "autopilot/rotation.py", "hat": "autopilot/rotation.py", "vee": "autopilot/rotation.py",
     "local_to_geodetic": "autopilot/mavlink/geodetic.py", "geodetic_to_local": "autopilot/mavlink/geodetic.py",
     "parse_endpoint": "autopilot/mavlink/endpoints.py", "ActuatorMap": "autopilot/mavlink/hil.py",
+    "Framer": "autopilot/mavlink/wire.py", "FrameParser": "autopilot/mavlink/wire.py",
+    "Layout": "autopilot/mavlink/wire.py", "HilParser": "autopilot/mavlink/hil.py",
     "mode_name": "autopilot/mavlink/px4.py", "free_udp_port": "autopilot/mavlink/shell.py",
     "free_port": "autopilot/mavlink/shell.py",
     "TomlTable": "params/tables.py", "load_inertia_sets": "params/campaign.py",
@@ -140,14 +142,17 @@ def test_each_maths_helper_codec_and_table_is_defined_once():
                     seen.setdefault(node.name, []).append(path.relative_to(ROOT).as_posix())
     for name, where in seen.items():
         assert where == [ONCE[name]], f"{name} is defined in {where}"
-    # the HIL encoders are called only by the MAVLink contract (and the tests that attack it)
+    # the per-sample HIL messages have one codec, the struct codec (autopilot.mavlink.wire, used
+    # by autopilot.mavlink.hil): pymavlink's encoders of them only in the bare-library ceiling (and
+    # the tests that use pymavlink as the reference); the MAVLink 2 CRC and framing only in wire.py
     for pkg in ("autopilot", "sim", "gcs", "bench"):
         for path in sources(pkg):
             rel = path.relative_to(ROOT).as_posix()
             text = path.read_text()
             for codec in ("hil_sensor_encode", "hil_state_quaternion_encode", "hil_actuator_controls_encode",
                           "odometry_encode"):
-                assert codec not in text or rel.startswith(("autopilot/mavlink/", "bench/")), f"{rel}: {codec}"
+                assert codec not in text or rel == "autopilot/mavlink/ceiling.py", f"{rel}: {codec}"
+            assert "mcrf4xx" not in text or rel == "autopilot/mavlink/wire.py", f"{rel}: a second MAVLink framing"
             magic = [n for n in ast.walk(ast.parse(text)) if isinstance(n, ast.Constant) and n.value == 21196]
             assert not magic or rel == "autopilot/mavlink/px4.py", f"{rel}: FORCE_DISARM written again"
 

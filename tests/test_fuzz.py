@@ -20,6 +20,7 @@ from autopilot.core import FlightCore
 from autopilot.estimator import MAG_NED
 from autopilot.mavlink import hil
 from autopilot.mavlink.dialect import SIM_COMPONENT, mavlink as M, packer, parse_datagram, parser
+from autopilot.mavlink.wire import Framer
 from fuzz_frames import INT_RANGES, MESSAGES, SPECIAL_FLOATS, TARGETS, fields_of, pack
 from params import load_airframe
 
@@ -67,13 +68,13 @@ def flight_stack():
 
 def _step(fs, seconds: float) -> None:
     """Sensor samples of a vehicle at rest through the real HIL path (encode, datagram, handle)."""
-    mav = packer(1, SIM_COMPONENT)
+    framer = Framer(1, SIM_COMPONENT)
     g = fs.core.g
     t_us = max(fs.core.t_us, 0) + 4000
     for _ in range(int(round(seconds * 250))):
-        parts = [hil.encode_position(mav, t_us, np.zeros(3), np.zeros(3)).pack(mav)] if t_us % 20_000 == 0 else []
-        parts.append(hil.encode_sensor(mav, t_us, np.array([0.0, 0.0, -g]), np.zeros(3), np.array(MAG_NED),
-                                       0.0).pack(mav))
+        parts = [hil.encode_position(framer, t_us, np.zeros(3), np.zeros(3))] if t_us % 20_000 == 0 else []
+        parts.append(hil.encode_sensor(framer, t_us, np.array([0.0, 0.0, -g]), np.zeros(3), np.array(MAG_NED),
+                                       0.0))
         fs.handle(b"".join(parts), HIL_PEER)
         t_us += 4000
 
@@ -87,9 +88,9 @@ def _sane(fs) -> None:
 
 
 def _answer_ok(fs) -> bool:
-    msgs, bad = parse_datagram(parser(), fs.last_answer)
-    assert bad == 0 and [m.get_type() for m in msgs] == ["HIL_ACTUATOR_CONTROLS"]
-    thr, tilt, _ = fs.amap.decode(msgs[0])                   # HilError if NaN or out of range
+    known, other, bad = hil.HilParser().parse(fs.last_answer)
+    assert bad == 0 and not other and [k[0].name for k in known] == ["HIL_ACTUATOR_CONTROLS"]
+    thr, tilt, _ = fs.amap.decode(known[0][3])               # HilError if NaN or out of range
     assert np.all((0.0 <= thr) & (thr <= 100.0)) and np.all(np.isfinite(tilt))
     return True
 

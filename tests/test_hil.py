@@ -9,6 +9,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from autopilot.mavlink import hil
 from autopilot.mavlink.geodetic import ORIGIN, geodetic_to_local, local_to_geodetic
 from autopilot.mavlink.hil import ActuatorMap, HilError, isa
+from autopilot.mavlink.wire import Framer
 from autopilot.rotation import euler_to_quat
 from sim.dynamics import f
 from sim.sensors import MAG_NED, NoiseSpec, Sensors
@@ -27,11 +28,20 @@ def truth_message(mav, t_us, x, force):
 position_message = hil.encode_position
 
 
-def roundtrip(msg, mav):
+def roundtrip(data: bytes, framer=None):
+    """The frame through pymavlink's parser (the reference: it must accept the struct codec's
+    bytes)."""
     rx = mavlink.MAVLink(None)
-    out = rx.parse_buffer(msg.pack(mav))
-    assert len(out) == 1
+    out = rx.parse_buffer(data)
+    assert len(out) == 1 and out[0].get_type() != "BAD_DATA"
     return out[0]
+
+
+def payload(data: bytes):
+    """The flat payload of one frame, through the HIL link's own parser."""
+    known, other, bad = hil.HilParser().parse(data)
+    assert bad == 0 and not other and len(known) == 1
+    return known[0][3]
 
 
 def _exact_imu(p, x, u):
@@ -40,7 +50,7 @@ def _exact_imu(p, x, u):
 
 def test_sensor_message_at_rest_and_in_flight(tiltarm_plant):
     p = tiltarm_plant
-    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    mav = Framer(1, 1)
     x = initial_state(p)
     u = pack_input(p, np.zeros(4), np.zeros(4), armed=False)
     m = roundtrip(sensor_message(mav, 4000, _exact_imu(p, x, u)), mav)
@@ -64,7 +74,7 @@ def test_sensor_message_at_rest_and_in_flight(tiltarm_plant):
 
 def test_truth_and_position_messages(tiltarm_plant):
     p = tiltarm_plant
-    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    mav = Framer(1, 1)
     x = initial_state(p, position=(1.5, -2.0, -3.25), velocity=(0.1, 0.2, -0.3),
                       quaternion=euler_to_quat(0.1, 0.2, 0.3), angular_velocity=(0.01, 0.02, 0.03))
     u = pack_input(p, np.zeros(4), np.zeros(4), armed=False)
@@ -111,17 +121,17 @@ def test_sensor_noise_is_seeded_and_has_the_documented_sizes(tiltarm_plant):
 
 def test_actuator_mapping_round_trip(tiltarm):
     amap = ActuatorMap.of(tiltarm)
-    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    mav = Framer(1, 1)
     thr = np.array([10.0, 55.5, 99.0, 0.0])
     tilt = np.radians([-80.0, -10.0, 0.0, 45.0])
     m = roundtrip(amap.encode(mav, 4000, thr, tilt, True), mav)
     assert m.time_usec == 4000 and m.flags == 1 and m.mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
     assert m.controls[4] == pytest.approx(-1.0) and m.controls[6] == pytest.approx(0.0)
-    t2, a2, armed = amap.decode(m)
+    t2, a2, armed = amap.decode(payload(amap.encode(mav, 4000, thr, tilt, True)))
     np.testing.assert_allclose(t2, thr, atol=1e-4)
     np.testing.assert_allclose(a2, tilt, atol=1e-6)
     assert armed
-    assert amap.decode(roundtrip(amap.encode(mav, 0, thr, tilt, False), mav))[2] is False
+    assert amap.decode(payload(amap.encode(mav, 0, thr, tilt, False)))[2] is False
 
 
 @pytest.mark.parametrize("bad", [float("nan"), 1.5, -0.5])
@@ -132,7 +142,7 @@ def test_bad_actuator_values_are_rejected(tiltarm, bad):
     controls[2] = bad
     msg = mav.hil_actuator_controls_encode(0, controls, 128, 1)
     with pytest.raises(HilError):
-        amap.decode(msg)
+        amap.decode(payload(msg.pack(mav)))
 
 
 @pytest.mark.parametrize("url,msg", [("udp:127.0.0.1:4560", "expected udpin"), ("udpin:127.0.0.1:x", "number"),

@@ -10,22 +10,28 @@ import numpy as np
 import pytest
 
 from autopilot.mavlink import hil, px4
-from autopilot.mavlink.dialect import packer, parse_datagram, parser
+from autopilot.mavlink.wire import Framer
 from autopilot.mavlink.geodetic import geodetic_to_local, local_to_geodetic
 from autopilot.mavlink.shell import PeerProbe, StopSignal, announce, atomic_savez, parse_token, udp_socket
 from autopilot.rotation import euler_to_quat
 
 
-def _wire(msg, mav):
-    """The message as bytes and back, through the project's own parser."""
-    msgs, bad = parse_datagram(parser(), msg.pack(mav))
-    assert bad == 0 and len(msgs) == 1
-    return msgs[0]
+def _wire(data: bytes, framer=None):
+    """The frame's payload back, through the HIL link's own parser."""
+    known, other, bad = hil.HilParser().parse(data)
+    assert bad == 0 and not other and len(known) == 1
+    return known[0][3]
+
+
+def _with(payload, layout, field: str, value):
+    v = list(payload)
+    v[layout.index(field)] = value
+    return tuple(v)
 
 
 @pytest.fixture
 def mav():
-    return packer(1, 1)
+    return Framer(1, 1)
 
 
 def test_sensor_round_trip(mav):
@@ -74,16 +80,14 @@ def test_actuator_round_trip(mav, tiltarm):
 @pytest.mark.parametrize("field,value", [("xacc", math.nan), ("zgyro", math.inf)])
 def test_non_finite_sensor_values_are_refused(mav, field, value):
     m = _wire(hil.encode_sensor(mav, 0, np.zeros(3), np.zeros(3), np.zeros(3), 0.0), mav)
-    setattr(m, field, value)
     with pytest.raises(hil.HilError, match="non-finite"):
-        hil.decode_sensor(m)
+        hil.decode_sensor(_with(m, hil.SENSOR, field, value))
 
 
 def test_zero_quaternion_truth_is_refused(mav):
     m = _wire(hil.encode_truth(mav, 0, np.zeros(3), np.zeros(3), [1.0, 0, 0, 0], np.zeros(3), np.zeros(3)), mav)
-    m.attitude_quaternion = [0.0, 0.0, 0.0, 0.0]
     with pytest.raises(hil.HilError):
-        hil.decode_truth(m)
+        hil.decode_truth(_with(m, hil.TRUTH, "attitude_quaternion[0]", 0.0))
 
 
 def test_px4_modes_round_trip():

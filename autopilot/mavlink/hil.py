@@ -34,6 +34,14 @@ forwarded from a ground station, when one changes; ``HIL_ACTUATOR_CONTROLS`` sta
 (:class:`ActuatorMap`); ``mode`` has MAV_MODE_FLAG_SAFETY_ARMED when armed; ``flags`` bit 0 =
 lockstep.
 
+The four per-sample messages (HIL_SENSOR, ODOMETRY, HIL_STATE_QUATERNION,
+HIL_ACTUATOR_CONTROLS) go through the struct codec of :mod:`autopilot.mavlink.wire`: each
+encoder takes a :class:`~autopilot.mavlink.wire.Framer` and returns the frame's bytes, each
+decoder takes the flat payload tuple :class:`HilParser` unpacked (wire order, the field
+positions below are computed from pymavlink's declarations). HIL_GPS and BATTERY_STATUS (10 Hz)
+and the rare HEARTBEAT and PARAM_SET stay pymavlink messages: :class:`HilParser` hands their
+frames to pymavlink's parser.
+
 Each decoder checks what it returns (finite, in range) and raises :class:`HilError` otherwise.
 The decoded frames are NamedTuples (immutable, and four times cheaper to build than frozen
 dataclasses on this per-sample path).
@@ -47,8 +55,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from autopilot.mavlink.dialect import SIM_COMPONENT, mavlink
+from autopilot.mavlink.dialect import SIM_COMPONENT, mavlink, parse_datagram, parser
 from autopilot.mavlink.geodetic import ORIGIN, geodetic_to_local, local_to_geodetic
+from autopilot.mavlink.wire import FrameParser, Layout
 
 LOCKSTEP_FLAG = 1
 FIELDS_ALL = (1 << 13) - 1
@@ -58,8 +67,19 @@ PHYSICS_MESSAGES = frozenset(("HIL_SENSOR", "HIL_STATE_QUATERNION", "ODOMETRY", 
                               "HEARTBEAT"))
 #: the messages of the flight stack's side of the link
 FLIGHT_STACK_MESSAGES = frozenset(("HIL_ACTUATOR_CONTROLS", "HEARTBEAT", "PARAM_SET"))
-_NAN4 = [float("nan")] * 4
-_NAN21 = [float("nan")] + [0.0] * 20
+_NAN = float("nan")
+#: the struct layouts of the four per-sample messages (``autopilot.mavlink.wire``)
+SENSOR = Layout("HIL_SENSOR")
+POSITION = Layout("ODOMETRY")
+TRUTH = Layout("HIL_STATE_QUATERNION")
+ACTUATORS = Layout("HIL_ACTUATOR_CONTROLS")
+HIL_LAYOUTS = (SENSOR, POSITION, TRUTH, ACTUATORS)
+#: ODOMETRY's payload after the NED position, for the position source: no attitude (q NaN), the
+#: NED velocity, no rates, covariances unknown (first element NaN), frames LOCAL_NED, MOCAP
+_ODOMETRY_Q = (_NAN,) * 4
+_ODOMETRY_TAIL = ((_NAN,) * 3 + (_NAN,) + (0.0,) * 20 + (_NAN,) + (0.0,) * 20
+                  + (mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_LOCAL_NED, 0,
+                     mavlink.MAV_ESTIMATOR_TYPE_MOCAP, 100))
 
 
 class HilError(ValueError):
@@ -89,19 +109,22 @@ class SensorFrame(NamedTuple):
     baro_alt_m: float          #: m above the origin (pressure altitude - origin altitude)
 
 
-def encode_sensor(mav, time_usec: int, accel, gyro, mag, baro_alt_m: float):
+def encode_sensor(framer, time_usec: int, accel, gyro, mag, baro_alt_m: float) -> bytes:
     """HIL_SENSOR of one IMU sample (see :class:`SensorFrame` for units and frames)."""
     alt = ORIGIN[2] + baro_alt_m
     p, temp = isa(alt)
-    return mav.hil_sensor_encode(time_usec, accel[0], accel[1], accel[2], gyro[0], gyro[1], gyro[2],
-                                 mag[0], mag[1], mag[2], p, 0.0, alt, temp, FIELDS_ALL, 0)
+    return framer.frame(SENSOR, (time_usec, accel[0], accel[1], accel[2], gyro[0], gyro[1], gyro[2],
+                                 mag[0], mag[1], mag[2], p, 0.0, alt, temp, FIELDS_ALL, 0))
 
 
-def decode_sensor(m) -> SensorFrame:
-    if not _finite(m.xacc, m.yacc, m.zacc, m.xgyro, m.ygyro, m.zgyro, m.xmag, m.ymag, m.zmag):
+_S_ALT = SENSOR.index("pressure_alt")
+
+
+def decode_sensor(v) -> SensorFrame:
+    """The IMU sample of a HIL_SENSOR payload (``v``: wire order, ``SENSOR.fields``)."""
+    if not _finite(*v[1:10]):
         raise HilError("HIL_SENSOR with a non-finite IMU value")
-    return SensorFrame(m.time_usec, np.array([m.xacc, m.yacc, m.zacc]), np.array([m.xgyro, m.ygyro, m.zgyro]),
-                       np.array([m.xmag, m.ymag, m.zmag]), m.pressure_alt - ORIGIN[2])
+    return SensorFrame(v[0], np.array(v[1:4]), np.array(v[4:7]), np.array(v[7:10]), v[_S_ALT] - ORIGIN[2])
 
 
 # -- ODOMETRY (the position source) -------------------------------------------------------------
@@ -114,18 +137,21 @@ class PositionFrame(NamedTuple):
     velocity: np.ndarray       #: m/s, world NED
 
 
-def encode_position(mav, time_usec: int, position, velocity):
+def encode_position(framer, time_usec: int, position, velocity) -> bytes:
     """ODOMETRY of the position source (MOCAP, LOCAL_NED; no attitude)."""
-    return mav.odometry_encode(time_usec, mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_LOCAL_NED,
-                               position[0], position[1], position[2], _NAN4, velocity[0], velocity[1],
-                               velocity[2], float("nan"), float("nan"), float("nan"), _NAN21, _NAN21, 0,
-                               mavlink.MAV_ESTIMATOR_TYPE_MOCAP, 100)
+    return framer.frame(POSITION, (time_usec, position[0], position[1], position[2], *_ODOMETRY_Q, velocity[0],
+                                   velocity[1], velocity[2], *_ODOMETRY_TAIL))
 
 
-def decode_position(m) -> PositionFrame:
-    if not _finite(m.x, m.y, m.z, m.vx, m.vy, m.vz):
+_P_VX = POSITION.index("vx")
+
+
+def decode_position(v) -> PositionFrame:
+    """The position-source sample of an ODOMETRY payload (wire order, ``POSITION.fields``)."""
+    pos, vel = v[1:4], v[_P_VX:_P_VX + 3]
+    if not _finite(*pos, *vel):
         raise HilError("ODOMETRY with a non-finite position or velocity")
-    return PositionFrame(m.time_usec, np.array([m.x, m.y, m.z]), np.array([m.vx, m.vy, m.vz]))
+    return PositionFrame(v[0], np.array(pos), np.array(vel))
 
 
 # -- HIL_GPS (the GNSS receiver, issue 14) -------------------------------------------------------
@@ -228,26 +254,30 @@ def _i16(v: float) -> int:
     return max(-32767, min(32767, int(round(v))))
 
 
-def encode_truth(mav, time_usec: int, position, velocity, quaternion, angular_velocity, specific_force):
+def encode_truth(framer, time_usec: int, position, velocity, quaternion, angular_velocity, specific_force) -> bytes:
     """HIL_STATE_QUATERNION of the true state (see :class:`TruthFrame`)."""
     lat, lon, alt = local_to_geodetic(position[0], position[1], position[2])
     f_mg = [float(v) * (1000.0 / G0) for v in specific_force]
     vx, vy, vz = (float(v) for v in velocity)
     speed = min(int(round(math.sqrt(vx * vx + vy * vy + vz * vz) * 100.0)), 65535)
-    return mav.hil_state_quaternion_encode(time_usec, [float(v) for v in quaternion], angular_velocity[0],
-                                           angular_velocity[1], angular_velocity[2], lat, lon, alt,
-                                           _i16(vx * 100.0), _i16(vy * 100.0), _i16(vz * 100.0), speed, speed,
-                                           _i16(f_mg[0]), _i16(f_mg[1]), _i16(f_mg[2]))
+    return framer.frame(TRUTH, (time_usec, float(quaternion[0]), float(quaternion[1]), float(quaternion[2]),
+                                float(quaternion[3]), angular_velocity[0], angular_velocity[1], angular_velocity[2],
+                                lat, lon, alt, _i16(vx * 100.0), _i16(vy * 100.0), _i16(vz * 100.0), speed, speed,
+                                _i16(f_mg[0]), _i16(f_mg[1]), _i16(f_mg[2])))
 
 
-def decode_truth(m) -> TruthFrame:
-    q = np.array(m.attitude_quaternion, dtype=float)
-    if not (_finite(*q, m.rollspeed, m.pitchspeed, m.yawspeed) and any(q)):
+_T_LAT = TRUTH.index("lat")
+
+
+def decode_truth(v) -> TruthFrame:
+    """The ground truth of a HIL_STATE_QUATERNION payload (wire order, ``TRUTH.fields``)."""
+    q = np.array(v[1:5], dtype=float)
+    if not (_finite(*v[1:8]) and any(v[1:5])):
         raise HilError("HIL_STATE_QUATERNION with a non-finite or zero attitude")
     q /= np.linalg.norm(q)
-    return TruthFrame(m.time_usec, geodetic_to_local(m.lat, m.lon, m.alt), np.array([m.vx, m.vy, m.vz]) * 0.01,
-                      q, np.array([m.rollspeed, m.pitchspeed, m.yawspeed]),
-                      np.array([m.xacc, m.yacc, m.zacc]) * (G0 / 1000.0))
+    i = _T_LAT
+    return TruthFrame(v[0], geodetic_to_local(v[i], v[i + 1], v[i + 2]), np.array(v[i + 3:i + 6]) * 0.01,
+                      q, np.array(v[5:8]), np.array(v[i + 8:i + 11]) * (G0 / 1000.0))
 
 
 # -- HIL_ACTUATOR_CONTROLS ----------------------------------------------------------------------
@@ -259,6 +289,9 @@ class ActuatorFrame(NamedTuple):
     throttle_pct: np.ndarray     #: % per rotor, [0, 100]
     servo_cmd_rad: np.ndarray    #: rad per tilt servo, within its range
     armed: bool
+
+
+_A_MODE = ACTUATORS.index("mode")
 
 
 @dataclass(frozen=True)
@@ -284,43 +317,42 @@ class ActuatorMap:
         object.__setattr__(self, "_lo", [float(v) for v in self.tilt_min])
         object.__setattr__(self, "_span", [float(b - a) for a, b in zip(self.tilt_min, self.tilt_max)])
 
-    def encode(self, mav, time_usec: int, throttle_pct, servo_cmd_rad, armed: bool, lockstep: bool = True):
+    def encode(self, framer, time_usec: int, throttle_pct, servo_cmd_rad, armed: bool, lockstep: bool = True) -> bytes:
+        """The HIL_ACTUATOR_CONTROLS frame of an answer (see the module's docstring)."""
         n = self.n_rotors
         controls = [0.0] * 16
         for i in range(n):
             controls[i] = min(1.0, max(0.0, float(throttle_pct[i]) / 100.0))
         controls[n:n + len(self._lo)] = self.normalized_tilt(servo_cmd_rad)
         mode = mavlink.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0
-        return mav.hil_actuator_controls_encode(time_usec, controls, mode, LOCKSTEP_FLAG if lockstep else 0)
+        return framer.frame(ACTUATORS, (time_usec, LOCKSTEP_FLAG if lockstep else 0, *controls, mode))
 
     def normalized_tilt(self, servo_cmd_rad) -> list[float]:
         """Tilt commands mapped onto [-1, 1] over each servo's range (as in ``encode``)."""
         return [min(1.0, max(-1.0, 2.0 * (float(v) - lo) / span - 1.0))
                 for v, lo, span in zip(servo_cmd_rad, self._lo, self._span)]
 
-    def decode(self, msg) -> tuple[np.ndarray, np.ndarray, bool]:
-        """(throttle %, servo commands rad, armed) from a HIL_ACTUATOR_CONTROLS; HilError if bad."""
-        c = msg.controls
+    def decode(self, v) -> tuple[np.ndarray, np.ndarray, bool]:
+        """(throttle %, servo commands rad, armed) from a HIL_ACTUATOR_CONTROLS payload (wire
+        order: time_usec, flags, controls[16], mode); HilError if bad."""
         n = self.n_rotors
         k = len(self._lo)
-        if len(c) != 16:
-            raise HilError("HIL_ACTUATOR_CONTROLS with the wrong number of controls")
-        thr = c[:n]
-        til = c[n:n + k]
-        for v in thr:
-            if not -1e-6 <= v <= 1 + 1e-6:      # also False for NaN
+        thr = v[2:2 + n]
+        til = v[2 + n:2 + n + k]
+        for c in thr:
+            if not -1e-6 <= c <= 1 + 1e-6:      # also False for NaN
                 raise HilError("HIL_ACTUATOR_CONTROLS with a motor control out of [0, 1] or NaN")
-        for v in til:
-            if not -1 - 1e-6 <= v <= 1 + 1e-6:
+        for c in til:
+            if not -1 - 1e-6 <= c <= 1 + 1e-6:
                 raise HilError("HIL_ACTUATOR_CONTROLS with a tilt control out of [-1, 1] or NaN")
-        throttle = np.array([min(1.0, max(0.0, v)) * 100.0 for v in thr])
-        tilt = np.array([lo + (min(1.0, max(-1.0, v)) + 1.0) * 0.5 * span
-                         for v, lo, span in zip(til, self._lo, self._span)])
-        return throttle, tilt, bool(msg.mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        throttle = np.array([min(1.0, max(0.0, c)) * 100.0 for c in thr])
+        tilt = np.array([lo + (min(1.0, max(-1.0, c)) + 1.0) * 0.5 * span
+                         for c, lo, span in zip(til, self._lo, self._span)])
+        return throttle, tilt, bool(v[_A_MODE] & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
 
-    def decode_frame(self, msg) -> ActuatorFrame:
-        thr, tilt, armed = self.decode(msg)
-        return ActuatorFrame(msg.time_usec, thr, tilt, armed)
+    def decode_frame(self, v) -> ActuatorFrame:
+        thr, tilt, armed = self.decode(v)
+        return ActuatorFrame(v[0], thr, tilt, armed)
 
 
 def sim_parameter(mav, name: str, value: float):
@@ -332,3 +364,26 @@ def power_off(mav):
     """HEARTBEAT with MAV_STATE_POWEROFF: the physics tells the flight stack the run is over."""
     return mav.heartbeat_encode(mavlink.MAV_TYPE_GENERIC, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
                                 mavlink.MAV_STATE_POWEROFF)
+
+
+class HilParser:
+    """The HIL link's receiver: the four per-sample messages through the struct codec
+    (:class:`~autopilot.mavlink.wire.FrameParser`), every other frame through pymavlink's parser
+    (HIL_GPS, BATTERY_STATUS, HEARTBEAT, PARAM_SET, and whatever a stranger sends)."""
+
+    __slots__ = ("frames", "rx")
+
+    def __init__(self):
+        self.frames = FrameParser(HIL_LAYOUTS)
+        self.rx = parser()
+
+    def parse(self, data: bytes) -> tuple[list, list, int]:
+        """``(known, other, bad)``: ``known`` as :meth:`FrameParser.parse` gives them ``(layout,
+        system, component, payload)``, ``other`` pymavlink messages, ``bad`` rejected frames."""
+        known, raw, bad = self.frames.parse(data)
+        other = []
+        for frame in raw:
+            msgs, b = parse_datagram(self.rx, frame)
+            other.extend(msgs)
+            bad += b
+        return known, other, bad

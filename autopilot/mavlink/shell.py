@@ -16,6 +16,7 @@ from __future__ import annotations
 import errno
 import signal
 import socket
+import struct
 
 import numpy as np
 
@@ -95,6 +96,37 @@ def udp_socket(host: str, port: int, what: str) -> socket.socket:
         raise ValueError(f"cannot bind {what}: {exc.strerror}"
                          + (" (port in use?)" if exc.errno == 98 else "")) from None
     return sock
+
+
+class Receiver:
+    """A UDP socket's receive side at one system call per datagram (issue 16).
+
+    A Python socket with a timeout polls before every receive (``poll`` then ``recvfrom``);
+    this one keeps the socket blocking and gives the kernel the timeout instead
+    (``SO_RCVTIMEO``, set again only when it changes: never in lockstep), receiving into one
+    preallocated buffer. :meth:`recv` returns ``(None, None)`` when the timeout passes."""
+
+    __slots__ = ("sock", "buf", "timeout")
+
+    def __init__(self, sock: socket.socket, size: int = 4096):
+        sock.settimeout(None)
+        self.sock = sock
+        self.buf = bytearray(size)
+        self.timeout = -1.0
+
+    def recv(self, timeout: float):
+        """``(data, address)`` of the next datagram within ``timeout`` seconds (at least 1 us;
+        datagrams longer than the buffer are cut, as ``recvfrom(size)`` cuts them)."""
+        if timeout != self.timeout:
+            self.timeout = timeout
+            us = max(1, int(timeout * 1e6))
+            self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVTIMEO, struct.pack("ll", us // 1_000_000,
+                                                                                     us % 1_000_000))
+        try:
+            n, addr = self.sock.recvfrom_into(self.buf)
+        except BlockingIOError:
+            return None, None
+        return bytes(self.buf[:n]), addr
 
 
 class PeerProbe:
