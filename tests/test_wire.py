@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 from autopilot.mavlink import hil
 from autopilot.mavlink.dialect import SIM_COMPONENT, mavlink as M, packer
 from autopilot.mavlink.wire import MAGIC_V2, FrameParser, Framer, Layout
-from fuzz_frames import MESSAGES, fields_of, pack, random_message
+from fuzz_frames import MESSAGES, pack, random_message
 
 PROPS = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 HIL_NAMES = [lay.name for lay in hil.HIL_LAYOUTS]
