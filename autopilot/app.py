@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import argparse
 import gc
+import json
 import os
 import socket
 import sys
@@ -46,7 +47,6 @@ import numpy as np
 from autopilot.allocation import AllocationError
 from autopilot.control import CONTROLLERS
 from autopilot.core import FlightCore
-from autopilot.estimator import ImuSample, PositionSample
 from autopilot.mavlink import hil
 from autopilot.mavlink.dialect import mavlink, packer, parse_datagram, parser
 from autopilot.mavlink.wire import Framer
@@ -55,7 +55,7 @@ from autopilot.mavlink.gcs_link import GcsLink
 from autopilot.mavlink.linkfault import HIL_FAULT_FLIGHT_STACK, FaultSpec, HilImpairment, check_hil_fault, parse_fault
 from autopilot.mavlink.signing import timestamp_of
 from autopilot.mavlink.tlog import TlogWriter
-from autopilot.mavlink.shell import PeerProbe, Receiver, StopSignal, atomic_savez, udp_socket
+from autopilot.mavlink.shell import PeerProbe, Receiver, StageClock, StopSignal, atomic_savez, udp_socket
 from autopilot.messages import VehicleState
 from autopilot.navigation import SOURCES
 from params.cli import home as home_type, vector3
@@ -86,6 +86,8 @@ def truth_state(frame: hil.TruthFrame, g: float) -> VehicleState:
                         acceleration=quat_to_rot(frame.quaternion) @ frame.specific_force + np.array([0.0, 0.0, g]))
 
 
+#: the flight stack's stages under ``--profile`` (``other``: the core's own bookkeeping, the log)
+STAGES = ("syscalls", "codec", "estimator", "modes", "controller", "allocation", "other", "gcs")
 MAX_SAMPLE_STEP_US = 1_000_000    #: a sample more than 1 s after the last one (or the first after 1 s) is refused
 
 
@@ -124,6 +126,13 @@ class FlightStackProcess:
         self.answered = 0
         self.duplicates = 0
         self.finished = False
+        self.clock: StageClock | None = None     #: ``--profile``: the loop's CPU by stage (see :data:`STAGES`)
+        # the per-sample receive buffers the core reads (``FlightCore.step_arrays``): the IMU
+        # (accelerometer, gyro, magnetometer, barometric altitude) and the position source
+        self._imu = np.zeros(10)
+        self._pos = np.zeros(6)
+        self._imu_views = (self._imu[0:3], self._imu[3:6], self._imu[6:9])
+        self._pos_views = (self._pos[0:3], self._pos[3:6])
         self.amap.encode(Framer(1, 1), 0, np.zeros(core.af.n_rotors), np.zeros(core.af.n_tilts), False)  # warm-up
 
     @property
@@ -149,22 +158,18 @@ class FlightStackProcess:
 
     # -- the HIL link ---------------------------------------------------------------------------
     def _decode(self, known, other):
-        """(sensor, position, truth payload, GNSS fix, battery) of one datagram's frames (as
+        """(sensor, position and truth payloads, GNSS fix, battery) of one datagram's frames (as
         :class:`~autopilot.mavlink.hil.HilParser` gives them); the rest is dropped and counted."""
         sensor = truth = pos = gps = battery = None
         for lay, system, _, v in known:
             if system != 1 or lay is hil.ACTUATORS:
                 self.dropped += 1
+            elif lay is hil.SENSOR:
+                sensor = v                          # payloads: decoded into the buffers when used
             elif lay is hil.TRUTH:
-                truth = v                           # decoded only when it is used (it costs ~15 us)
+                truth = v
             else:
-                try:
-                    if lay is hil.SENSOR:
-                        sensor = hil.decode_sensor(v)
-                    else:
-                        pos = hil.decode_position(v)
-                except hil.HilError:
-                    self.dropped += 1
+                pos = v
         for m in other:
             kind = m.get_type()
             if kind not in hil.PHYSICS_MESSAGES or m.get_srcSystem() != 1:
@@ -187,7 +192,7 @@ class FlightStackProcess:
         if sensor is None:
             return
         core = self.core
-        t_us = sensor.time_usec
+        t_us = sensor[0]
         if t_us == core.t_us:                   # the physics re-sent the sample: same answer
             self.duplicates += 1
             self._answer(t_us)
@@ -197,22 +202,39 @@ class FlightStackProcess:
             # frame that would otherwise lock out every later sample as stale): dropped
             self.dropped += 1
             return
-        t = t_us * 1e-6
-        imu = ImuSample(t, sensor.accel, sensor.gyro, sensor.mag)
-        psample = (PositionSample(t, pos.position, pos.velocity) if pos is not None and pos.time_usec == t_us
-                   else None)
+        try:
+            hil.sensor_into(sensor, self._imu)
+            has_pos = pos is not None and pos[0] == t_us
+            if has_pos:
+                hil.position_into(pos, self._pos)
+        except hil.HilError:
+            self.dropped += 1
+            return
         truth = None
         if truth_msg is not None and truth_msg[0] == t_us and core.needs_truth:
             try:
                 truth = truth_state(hil.decode_truth(truth_msg), core.g)
             except hil.HilError:
                 self.dropped += 1
-        out = core.step(t_us, imu, psample, truth, gps if gps is not None and gps.time_usec == t_us else None,
-                        battery, sensor.baro_alt_m)
+        clk = self.clock
+        if clk is not None:
+            clk.mark("codec")
+        pv = self._pos_views if has_pos else (None, None)
+        out = core.step_arrays(t_us, *self._imu_views, float(self._imu[9]), *pv, truth,
+                               gps if gps is not None and gps.time_usec == t_us else None, battery)
+        if clk is not None:
+            clk.mark("other")
         self.last_answer = self.amap.encode(self.framer, t_us, out.throttle_pct, out.servo_cmd_rad, out.armed)
+        if clk is not None:
+            clk.mark("codec")
         self._answer(t_us)
+        if clk is not None:
+            clk.mark("syscalls")
         self.answered += 1
         self.gcs.telemetry(t_us)
+        if clk is not None:
+            clk.mark("gcs")
+            clk.steps += 1
 
     def _answer(self, t_us: int) -> None:
         if self.hil_fault is None:
@@ -252,6 +274,8 @@ class FlightStackProcess:
             self.gcs.handle(good, addr)
             if self.core.sim_changes:
                 self.forward_sim_parameters()
+        if self.clock is not None:
+            self.clock.mark("gcs")
 
     def run(self, link_timeout: float, idle_timeout: float, stop: StopSignal) -> None:
         """Serve until the physics ends the run, falls silent or closes its port, or ``stop``."""
@@ -261,6 +285,8 @@ class FlightStackProcess:
         receiver = Receiver(self.sock)
         while not stop.is_set():
             data, addr = receiver.recv(0.2)
+            if self.clock is not None:
+                self.clock.mark("syscalls")
             if data is None:
                 now = time.monotonic()
                 if not linked:
@@ -275,15 +301,23 @@ class FlightStackProcess:
                     return
                 continue
             if addr == self.peer:
+                if not linked and self.clock is not None:
+                    self.clock.reset()
                 linked = True
                 last_rx = time.monotonic()
             self.handle(data, addr)
             if self.finished:
                 return
 
+    def profile(self, on: bool = True) -> None:
+        """Account the loop's CPU by stage (:data:`STAGES`; ``--profile``)."""
+        self.clock = StageClock(STAGES) if on else None
+        self.core.clock = self.clock
+
     def save_log(self, path: str) -> str:
+        prof = {} if self.clock is None else self.clock.split_us()
         return atomic_savez(path, **self.core.log_arrays(), dropped=self.dropped_total, duplicates=self.duplicates,
-                            airframe=np.array(self.core.af.name))
+                            airframe=np.array(self.core.af.name), profile_us=np.array(json.dumps(prof)))
 
     def close(self) -> None:
         self.sock.close()
@@ -332,6 +366,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--hil-fault", type=_hil_fault, default=None, metavar="SPEC",
                     help="impair this side of the HIL link in simulated time (autopilot.mavlink.linkfault)")
     ap.add_argument("--fault-seed", type=int, default=0, help="seed of --hil-fault (default 0)")
+    ap.add_argument("--profile", action="store_true",
+                    help="account the loop's CPU per sample by stage (syscalls, codec, estimator, modes, controller, "
+                         "allocation, GCS); printed at exit and written to --log as profile_us")
     ap.add_argument("--signing-key", metavar="FILE", default=None,
                     help="MAVLink 2 signing on the GCS links with the 32-byte key of FILE (params.signing); "
                          "SETUP_SIGNING rewrites FILE")
@@ -371,6 +408,7 @@ def build_flight_stack(args: argparse.Namespace) -> FlightStackProcess:
             raise ValueError(f"--takeoff-alt: {err}")
     fs = FlightStackProcess(core, args.hil, args.gcs, args.local_port, args.params, args.sysid, args.tlog,
                             args.hil_fault, args.fault_seed)
+    fs.profile(args.profile)
     if args.signing_key is not None:
         path = args.signing_key
         # the signing timestamp is wall time by the protocol's definition (10 us since 2015): read
@@ -407,6 +445,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             fs.save_log(args.log)
     print(f"autopilot: {fs.answered} samples answered, {fs.core.ticks} control ticks, {fs.dropped_total} dropped",
           flush=True)
+    if fs.clock is not None:
+        print("autopilot: CPU per sample, us: " + ", ".join(f"{k} {v:.1f}" for k, v in fs.clock.split_us().items()),
+              flush=True)
     return code
 
 

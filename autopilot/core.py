@@ -140,6 +140,10 @@ class FlightCore:
         self.log = [] if log else None
         self.log_every = 1                   #: keep every k-th control tick in the log
         self.sim_changes = False             #: a ``sim.*`` parameter changed since the shell last forwarded them
+        #: profiling only (``tiltsitl bench sitl --profile``): an object whose ``mark(stage)`` the
+        #: step calls after the estimator, the modes, the controller and the allocation (the
+        #: shell's ``autopilot.mavlink.shell.StageClock``); the core itself reads no clock
+        self.clock = None
         self._warm_up()
 
     def _init_outputs(self) -> None:
@@ -192,25 +196,48 @@ class FlightCore:
         outputs to apply until the next sample. ValueError when flying on the truth without it.
         Flying on the truth, ``imu`` may be None (a campaign's thesis-style flight: the estimator,
         unused then, is not run)."""
+        pos = None if position is None else (position.position, position.velocity, position.t)
+        if imu is None:
+            return self._step(t_us, None, None, None, baro_alt_m, pos, truth, gps, battery)
+        return self._step(t_us, imu.accel, imu.gyro, imu.mag, baro_alt_m, pos, truth, gps, battery)
+
+    def step_arrays(self, t_us: int, accel: np.ndarray, gyro: np.ndarray, mag: np.ndarray, baro_alt_m: float,
+                    position: np.ndarray | None = None, velocity: np.ndarray | None = None,
+                    truth: VehicleState | None = None, gps=None, battery=None) -> ActuatorOutputs:
+        """:meth:`step` on plain arrays, the SITL's per-sample path (no sample objects built):
+        the IMU sample's ``accel``, ``gyro``, ``mag`` (float64 3-vectors, e.g. views into the
+        shell's one receive buffer; see ``Estimator.update_arrays``) and the position source's
+        ``position`` and ``velocity`` of the same time, or None."""
+        pos = None if position is None else (position, velocity, None)
+        return self._step(t_us, accel, gyro, mag, baro_alt_m, pos, truth, gps, battery)
+
+    def _step(self, t_us: int, accel, gyro, mag, baro_alt_m, pos, truth, gps, battery) -> ActuatorOutputs:
+        """The one step behind :meth:`step` and :meth:`step_arrays`; ``pos``: (position,
+        velocity, time or None for ``t``) or None."""
         self.t_us = t_us
         t = t_us * 1e-6
         if battery is not None:
             self.battery = battery
             self.commander.battery(t, battery.remaining)
         if self.nav.source == "gps":
-            position = None                  # flying on GNSS: a motion-capture sample is not used
+            pos = None                       # flying on GNSS: a motion-capture sample is not used
         if gps is not None:
             from_gps = self.nav.fix(t, gps, None if self.state is None else self.state.position, baro_alt_m)
             if from_gps is not None:
-                position = from_gps
-        if imu is not None:
+                pos = (from_gps.position, from_gps.velocity, from_gps.t)
+        if accel is not None:
             try:
-                self.estimator.update(imu, position)
+                if pos is None:
+                    self.estimator.update_arrays(t, accel, gyro, mag)
+                else:
+                    self.estimator.update_arrays(t, accel, gyro, mag, pos[0], pos[1], pos[2])
             except ValueError:
                 self.rejected_samples += 1
         elif self.feedback != "truth":
             raise ValueError(f"sample t = {t:.6f} s has no IMU sample: the estimator needs one on every sample")
         self.truth = truth
+        if self.clock is not None:
+            self.clock.mark("estimator")
         if self.feedback == "truth":
             if truth is None:
                 raise ValueError(f"sample t = {t:.6f} s has no ground truth: flying on the truth needs "
@@ -219,7 +246,7 @@ class FlightCore:
             self.commander.position_received(t)
         else:
             self.state = self.estimator.state() if self.estimator.initialized else None
-            if position is not None and self.state is not None:
+            if pos is not None and self.state is not None:
                 self.commander.position_received(t)
         com = self.commander
         if com.home is None and self.state is not None and not com.armed:
@@ -234,6 +261,9 @@ class FlightCore:
         if self.ref is not None and self.ticks == 0 and com.mode is Mode.DISARMED:
             com.start_trajectory(t, arm=True, state=state, clock_start=0.0)
         out = com.step(t, state)
+        clk = self.clock
+        if clk is not None:
+            clk.mark("modes")
         if com.arming_count != self._arming_seen:            # a new arming: fresh controller state
             self._arming_seen = com.arming_count
             self.ctrl.reset()
@@ -247,9 +277,14 @@ class FlightCore:
         else:
             feed_allocation(self.ctrl, self.last_allocation)
             try:
-                a = allocate(self.alloc, self.ctrl.update(state, out.setpoint))
+                command = self.ctrl.update(state, out.setpoint)
+                if clk is not None:
+                    clk.mark("controller")
+                a = allocate(self.alloc, command)
             except AllocationError:
                 return                   # keep the last command: a NaN from a bad sample is not flown
+            if clk is not None:
+                clk.mark("allocation")
             self.last_allocation = a
             self.outputs = ActuatorOutputs(a.throttle_pct, a.servo_command_rad, True, a.rotor_speed_rad_s)
         if self.log is not None and self.ticks % self.log_every == 0:

@@ -569,45 +569,56 @@ class Estimator:
         interval ``dt`` <= 0 (or > ``max_dt`` once initialized), or on a position sample whose
         time differs from ``imu.t`` by more than ``pos_time_tolerance``.
         """
+        if pos is None:
+            self.update_arrays(imu.t, imu.accel, imu.gyro, imu.mag)
+        else:
+            self.update_arrays(imu.t, imu.accel, imu.gyro, imu.mag, pos.position, pos.velocity, pos.t)
+
+    def update_arrays(self, t: float, accel: np.ndarray, gyro: np.ndarray, mag: np.ndarray,
+                      position: np.ndarray | None = None, velocity: np.ndarray | None = None,
+                      position_t: float | None = None) -> None:
+        """:meth:`update` on plain arrays (the SITL's per-sample path: no sample objects built):
+        ``accel``, ``gyro``, ``mag`` and ``position``, ``velocity`` as the fields of
+        :class:`ImuSample` and :class:`PositionSample` (float64 3-vectors, C-contiguous and
+        writeable: views into one buffer do), ``position_t`` the position sample's time
+        (default ``t``). The same checks and errors."""
+        has_pos = position is not None
         if not self._initialized:
-            self._update_uninitialized(imu, pos)
+            self._update_uninitialized(t, accel, gyro, mag, position, velocity, t if position_t is None else position_t)
             return
-        t = imu.t
         dt = t - self._t
         if not (0.0 < dt <= self._max_dt):
             raise ValueError(f"IMU interval dt = {dt!r} s (t = {t!r} after {self._t!r}) must be "
                              f"finite, > 0 and <= max_dt = {self._max_dt} s")
-        if pos is None:
-            code = _step(self._x, self._P, self._last, self._out, imu.accel, imu.gyro, imu.mag,
+        if not has_pos:
+            code = _step(self._x, self._P, self._last, self._out, accel, gyro, mag,
                          dt, False, self._dummy, self._dummy, self._prm)
         else:
-            if not abs(pos.t - t) <= self._tol:
-                raise ValueError(f"position sample at t = {pos.t!r} s does not match the IMU "
+            if position_t is not None and not abs(position_t - t) <= self._tol:
+                raise ValueError(f"position sample at t = {position_t!r} s does not match the IMU "
                                  f"sample at t = {t!r} s (tolerance {self._tol} s)")
-            code = _step(self._x, self._P, self._last, self._out, imu.accel, imu.gyro, imu.mag,
-                         dt, True, pos.position, pos.velocity, self._prm)
+            code = _step(self._x, self._P, self._last, self._out, accel, gyro, mag,
+                         dt, True, position, velocity, self._prm)
         if code:
             raise ValueError(f"non-finite IMU or position sample at t = {t!r} s (ignored)")
         self._t = t
 
-    def _update_uninitialized(self, imu: ImuSample, pos: PositionSample | None) -> None:
-        t = imu.t
-        vecs = [imu.accel, imu.gyro, imu.mag]
-        if pos is not None:
-            vecs += [pos.position, pos.velocity]
+    def _update_uninitialized(self, t: float, accel, gyro, mag, position, velocity, position_t: float) -> None:
+        has_pos = position is not None
+        vecs = [accel, gyro, mag] + ([position, velocity] if has_pos else [])
         if not (math.isfinite(t) and all(np.all(np.isfinite(v)) for v in vecs)
-                and (pos is None or math.isfinite(pos.t))):
+                and (not has_pos or math.isfinite(position_t))):
             raise ValueError(f"non-finite IMU or position sample at t = {t!r} s (ignored)")
         if self._t is not None and not t > self._t:
             raise ValueError(f"IMU interval dt = {t - self._t!r} s (t = {t!r} after "
                              f"{self._t!r}) must be > 0")
-        if pos is not None and not abs(pos.t - t) <= self._tol:
-            raise ValueError(f"position sample at t = {pos.t!r} s does not match the IMU "
+        if has_pos and not abs(position_t - t) <= self._tol:
+            raise ValueError(f"position sample at t = {position_t!r} s does not match the IMU "
                              f"sample at t = {t!r} s (tolerance {self._tol} s)")
-        self._acc_sum += imu.accel
-        self._mag_sum += imu.mag
+        self._acc_sum += accel
+        self._mag_sum += mag
         self._n_sum += 1
-        if pos is None or self._n_sum < self.config.init_samples:
+        if not has_pos or self._n_sum < self.config.init_samples:
             self._t = t
             return
         q = self._triad(self._acc_sum / self._n_sum, self._mag_sum / self._n_sum)
@@ -617,8 +628,8 @@ class Estimator:
             self._n_sum = 0
             raise ValueError(f"cannot initialize at t = {t!r} s: the accelerometer or the "
                              "tilt-compensated magnetometer has no usable direction")
-        self._x[0:3] = pos.position
-        self._x[3:6] = pos.velocity
+        self._x[0:3] = position
+        self._x[3:6] = velocity
         self._x[6:10] = q
         self._x[10:16] = 0.0
         c = self.config
@@ -631,8 +642,8 @@ class Estimator:
         P[9:12, 9:12] = np.eye(3) * c.init_gyro_bias_std ** 2
         P[12:15, 12:15] = np.eye(3) * c.init_accel_bias_std ** 2
         self._P = 0.5 * (P + P.T)
-        self._last[0:3] = imu.accel
-        self._last[3:6] = imu.gyro
+        self._last[0:3] = accel
+        self._last[3:6] = gyro
         _output(self._x, self._last, self._out, self.gravity)
         self._t = t
         self._initialized = True

@@ -40,7 +40,8 @@ from autopilot.mavlink.wire import Framer
 from autopilot.mavlink.endpoints import parse_endpoint
 from autopilot.mavlink.geodetic import ORIGIN
 from autopilot.mavlink.linkfault import HIL_FAULT_PHYSICS, FaultSpec, HilImpairment, check_hil_fault, parse_fault
-from autopilot.mavlink.shell import LINKED, READY, PeerProbe, Receiver, StopSignal, announce, atomic_savez, udp_socket
+from autopilot.mavlink.shell import (LINKED, READY, PeerProbe, Receiver, StageClock, StopSignal, announce, atomic_savez,
+                                     udp_socket)
 from params import AirframeError, load_airframe
 from params.cli import home as home_type, vector3
 from sim.disturbances import DISTURBANCES
@@ -53,6 +54,8 @@ from sim.sensors import NoiseSpec, Sensors
 from sim.trim import TrimError, hover_trim
 
 SPIN_S = 0.002
+#: the physics' stages under ``--profile`` (``physics``: wind, disturbance and the RK4 steps)
+STAGES = ("sensors", "codec", "syscalls", "log", "physics", "battery")
 POSITION_SOURCES = ("mocap", "gps", "both")
 _ZERO3 = (0.0, 0.0, 0.0)
 BATTERY_RATE_HZ = 10.0        #: BATTERY_STATUS to the flight stack (PX4's battery_status rate)
@@ -138,6 +141,7 @@ class PhysicsServer:
         # --hil-fault: this side's sends through the seeded impairment, in simulated time
         self.hil_fault = None if hil_fault is None else HilImpairment(hil_fault, fault_seed, HIL_FAULT_PHYSICS)
         self.lateness: list[float] = []
+        self.clock: StageClock | None = None       #: ``--profile``: the loop's CPU by stage (:data:`STAGES`)
         self.run_wall_s = float("nan")
         self.t_now = 0.0
         self.log_every = 1                         #: log every k-th sample (``--log-every``)
@@ -200,23 +204,30 @@ class PhysicsServer:
         x = self.x
         xdot = f(0.0, x, self.u, self.p)
         sensors = self.sensors if rng is None else Sensors(self.sensors.spec, rng, self.af.gravity_m_s2)
+        # the measurements first (in the seeded draws' order: position source, GNSS, IMU), then
+        # their frames
+        pv = sensors.position(x) if self.mocap and k % self.pos_every == 0 else None
+        gnss = self.gnss if rng is None or self.gnss is None else Gnss(self.gnss.spec, rng, self.home)
+        fx = gnss.fix(t_us * 1e-6, x) if gnss is not None and gnss.due(t_us * 1e-6) else None
+        imu, specific_force = sensors.measure(x, xdot)
+        clk = self.clock
+        if clk is not None:
+            clk.mark("sensors")
         parts = []
-        if self.mocap and k % self.pos_every == 0:
-            pos, vel = sensors.position(x)
-            parts.append(hil.encode_position(self.framer, t_us, pos, vel))
+        if pv is not None:
+            parts.append(hil.encode_position(self.framer, t_us, pv[0], pv[1]))
         if k % self.battery_every == 0:
             b = self.battery
             parts.append(hil.encode_battery(self.mav, b.voltage_v, b.current_a, b.consumed_mah, b.energy_wh_used,
                                             b.remaining).pack(self.mav))
-        gnss = self.gnss if rng is None or self.gnss is None else Gnss(self.gnss.spec, rng, self.home)
-        if gnss is not None and gnss.due(t_us * 1e-6):
-            fx = gnss.fix(t_us * 1e-6, x)
+        if fx is not None:
             parts.append(hil.encode_gps(self.mav, t_us, fx.fix_type, fx.lat_e7, fx.lon_e7, fx.alt_mm, fx.vel_ned_m_s,
                                         fx.eph_m, fx.epv_m, fx.satellites).pack(self.mav))
-        imu, specific_force = sensors.measure(x, xdot)
         if k % self.truth_every == 0:
             parts.append(hil.encode_truth(self.framer, t_us, x[0:3], x[3:6], x[6:10], x[10:13], specific_force))
         parts.append(hil.encode_sensor(self.framer, t_us, imu.accel, imu.gyro, imu.mag, imu.baro_alt_m))
+        if clk is not None:
+            clk.mark("codec")
         return b"".join(parts)
 
     def _apply(self, v) -> bool:
@@ -282,7 +293,12 @@ class PhysicsServer:
                 timeout = self.resend
                 t_wait = time.monotonic() + timeout
                 continue
-            if self.handle_datagram(data, addr, t_us):
+            if self.clock is not None:
+                self.clock.mark("syscalls")
+            got = self.handle_datagram(data, addr, t_us)
+            if self.clock is not None:
+                self.clock.mark("codec")
+            if got:
                 self._last_reply = time.monotonic()
                 return
             timeout = t_wait - time.monotonic()
@@ -317,6 +333,9 @@ class PhysicsServer:
         """Simulate ``duration`` s, or until ``stop`` (after the current sample)."""
         n_samples = int(math.floor(duration * 1e6 / self.period_us + 1e-9))
         wall0 = self._last_reply = time.monotonic()
+        clk = self.clock
+        if clk is not None:
+            clk.reset()
         try:
             for k in range(n_samples):
                 if stop.is_set():
@@ -326,12 +345,16 @@ class PhysicsServer:
                     self.air = self.wind.step()
                 if self.disturbance is not None or self.air is not None:
                     self.u = pack_input(self.p, self.thr, self.tilt, self.armed, *self._external(t_us * 1e-6))
+                if clk is not None:
+                    clk.mark("physics")
                 if self.speed is not None:
                     deadline = wall0 + t_us * 1e-6 / self.speed
                     _wait_until(deadline)
                     self.lateness.append(max(0.0, time.monotonic() - deadline))   # wake-up overshoot included
                 sample = self._sample_bytes(k)
                 self._send_sample(sample, t_us)
+                if clk is not None:
+                    clk.mark("syscalls")
                 self.t_now = t_us * 1e-6
                 if k % self.log_every == 0:
                     self.log_t.append(self.t_now)
@@ -339,10 +362,17 @@ class PhysicsServer:
                     b = self.battery
                     self.log_battery.append((b.voltage_v, b.current_a, b.power_w, b.remaining))
                     self.log_wind.append(_ZERO3 if self.air is None else tuple(self.air))
+                if clk is not None:
+                    clk.mark("log")
                 self._await_reply(sample, t_us, wall0, stop)
                 self.x, _ = integrate(self.x, self.u, self.dt, self.sub, self.p)
+                if clk is not None:
+                    clk.mark("physics")
                 self._drain(self.period_us * 1e-6)
                 self.samples += 1
+                if clk is not None:
+                    clk.mark("battery")
+                    clk.steps += 1
         finally:
             self.run_wall_s = time.monotonic() - wall0
         self.power_off()
@@ -386,6 +416,7 @@ class PhysicsServer:
                             dropped=self.dropped, resends=self.resends, stale=self.stale,
                             hil_fault=np.array(json.dumps(self.hil_fault.counts if self.hil_fault else {})),
                             lateness_s=np.array(self.lateness),
+                            profile_us=np.array(json.dumps({} if self.clock is None else self.clock.split_us())),
                             run_wall_s=self.run_wall_s)
 
     def close(self) -> None:
@@ -476,6 +507,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--hil-fault", type=_hil_fault, default=None, metavar="SPEC",
                     help="impair this side of the HIL link in simulated time (autopilot.mavlink.linkfault)")
     ap.add_argument("--fault-seed", type=int, default=0, help="seed of --hil-fault (default 0)")
+    ap.add_argument("--profile", action="store_true",
+                    help="account the loop's CPU per sample by stage (sensors, codec, syscalls, physics, battery, "
+                         "log); printed at exit and written to --log as profile_us")
     return ap
 
 
@@ -521,6 +555,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.log_every < 1:
             raise ValueError(f"--log-every must be >= 1, got {args.log_every}")
         srv.log_every = args.log_every
+        if args.profile:
+            srv.clock = StageClock(STAGES)
     except (ValueError, AirframeError, TrimError) as exc:
         print(f"sim: error: {exc}", file=sys.stderr)
         return 2
@@ -535,6 +571,9 @@ def main(argv: Sequence[str] | None = None) -> int:
           + (f", {srv.stale} stale answers" if srv.stale else "")
           + ("" if srv.hil_fault is None else ", HIL fault " + ", ".join(
               f"{k} {v}" for k, v in srv.hil_fault.counts.items() if v)), flush=True)
+    if srv.clock is not None:
+        print("sim: CPU per sample, us: " + ", ".join(f"{k} {v:.1f}" for k, v in srv.clock.split_us().items()),
+              flush=True)
     return code
 
 

@@ -1,10 +1,15 @@
-"""The ceiling the SITL's lockstep speed is measured against: a bare two-process pymavlink
-ping-pong over UDP loopback, one HIL_SENSOR packed and sent, one HIL_ACTUATOR_CONTROLS parsed,
-packed and answered per step, no other work (``tiltsitl bench sitl``, ``bench/sitl.py``).
+"""The ceilings the SITL's lockstep speed is measured against: a bare two-process ping-pong
+over UDP loopback, one HIL_SENSOR packed and sent, one HIL_ACTUATOR_CONTROLS parsed, packed and
+answered per step, no other work (``tiltsitl bench sitl``, ``bench/sitl.py``).
 
-It calls pymavlink's encoders directly on purpose (not the project's codecs in
-:mod:`autopilot.mavlink.hil`): it is the bare library's speed. ``python -m
-autopilot.mavlink.ceiling --pong PORT`` is the answering end.
+- ``codec="pymavlink"``: pymavlink's encoders and parser called directly, sockets with a
+  timeout (poll, then recvfrom): the bare library's speed, the issue's reference.
+- ``codec="struct"``: the project's struct codec (:mod:`autopilot.mavlink.wire`) and one
+  ``recvfrom_into`` per datagram (:class:`autopilot.mavlink.shell.Receiver`): the bare loop of
+  the SITL's own link layer, what the SITL would reach if its flight stack and physics cost
+  nothing.
+
+``python -m autopilot.mavlink.ceiling --pong PORT [struct]`` is the answering end.
 """
 
 from __future__ import annotations
@@ -16,7 +21,32 @@ import sys
 import time
 
 from autopilot.mavlink.dialect import mavlink
-from autopilot.mavlink.shell import free_udp_port
+from autopilot.mavlink.shell import Receiver, free_udp_port
+from autopilot.mavlink.wire import FrameParser, Framer, Layout
+
+CODECS = ("pymavlink", "struct")
+_SENSOR_ARGS = (0.1, 0.2, -9.8, 0.01, 0.02, 0.03, 0.2, 0.0, 0.4, 950.0, 0.0, 488.0, 15.0, 8191, 0)
+
+
+def pong_struct(port: int) -> None:
+    """The answering end on the struct codec: parse each HIL_SENSOR, answer its time."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", port))
+    rx = Receiver(sock)
+    sensor, actuators = Layout("HIL_SENSOR"), Layout("HIL_ACTUATOR_CONTROLS")
+    frames = FrameParser((sensor, actuators))
+    tx = Framer(1, 1)
+    controls = (0.5,) * 16
+    print("ready", flush=True)
+    while True:
+        data, addr = rx.recv(60.0)
+        if data is None:
+            return
+        known, other, _ = frames.parse(data)
+        if other:
+            return                                   # the HEARTBEAT that ends the run
+        for _lay, _s, _c, v in known:
+            sock.sendto(tx.frame(actuators, (v[0], 1, *controls, 128)), addr)
 
 
 def pong(port: int) -> None:
@@ -35,12 +65,15 @@ def pong(port: int) -> None:
             sock.sendto(mav.hil_actuator_controls_encode(m.time_usec, controls, 128, 1).pack(mav), addr)
 
 
-def ceiling(seconds: float, pin: bool = True, python: str = sys.executable) -> float:
+def ceiling(seconds: float, pin: bool = True, python: str = sys.executable, codec: str = "pymavlink") -> float:
     """Bare ping-pong exchanges per second over ``seconds`` of wall time; with ``pin`` both ends
-    on one CPU, as the launcher places the lockstep SITL (``sim.cli.launcher``)."""
+    on one CPU, as the launcher places the lockstep SITL (``sim.cli.launcher``); ``codec``: see
+    the module's docstring."""
+    if codec not in CODECS:
+        raise ValueError(f"codec must be one of {', '.join(CODECS)}, got {codec!r}")
     port = free_udp_port()
-    proc = subprocess.Popen([python, "-m", "autopilot.mavlink.ceiling", "--pong", str(port)], stdout=subprocess.PIPE,
-                            text=True)
+    proc = subprocess.Popen([python, "-m", "autopilot.mavlink.ceiling", "--pong", str(port), codec],
+                            stdout=subprocess.PIPE, text=True)
     mask = os.sched_getaffinity(0)
     if pin:
         cpu = max(mask)
@@ -48,25 +81,13 @@ def ceiling(seconds: float, pin: bool = True, python: str = sys.executable) -> f
         os.sched_setaffinity(0, {cpu})
     try:
         proc.stdout.readline()
-        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        sock.settimeout(5.0)
         mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=200)
-        rx = mavlink.MAVLink(None)
         peer = ("127.0.0.1", port)
-        n = 0
-        t0 = time.monotonic()
-        t_end = t0 + seconds
-        while True:
-            msg = mav.hil_sensor_encode(n * 4000, 0.1, 0.2, -9.8, 0.01, 0.02, 0.03, 0.2, 0.0, 0.4,
-                                        950.0, 0.0, 488.0, 15.0, 8191, 0)
-            sock.sendto(msg.pack(mav), peer)
-            data, _ = sock.recvfrom(4096)
-            rx.parse_buffer(data)
-            n += 1
-            if n % 256 == 0 and time.monotonic() >= t_end:
-                break
-        rate = n / (time.monotonic() - t0)
-        sock.sendto(mav.heartbeat_encode(0, 0, 0, 0, 0).pack(mav), peer)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+            t0 = time.monotonic()
+            n = (_ping_struct if codec == "struct" else _ping_pymavlink)(sock, peer, t0 + seconds)
+            rate = n / (time.monotonic() - t0)
+            sock.sendto(mav.heartbeat_encode(0, 0, 0, 0, 0).pack(mav), peer)
         proc.wait(timeout=10)
         return rate
     finally:
@@ -76,10 +97,41 @@ def ceiling(seconds: float, pin: bool = True, python: str = sys.executable) -> f
             proc.wait()
 
 
+def _ping_pymavlink(sock, peer, t_end: float) -> int:
+    sock.settimeout(5.0)
+    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=200)
+    rx = mavlink.MAVLink(None)
+    n = 0
+    while True:
+        sock.sendto(mav.hil_sensor_encode(n * 4000, *_SENSOR_ARGS).pack(mav), peer)
+        data, _ = sock.recvfrom(4096)
+        rx.parse_buffer(data)
+        n += 1
+        if n % 256 == 0 and time.monotonic() >= t_end:
+            return n
+
+
+def _ping_struct(sock, peer, t_end: float) -> int:
+    rx = Receiver(sock)
+    sensor, actuators = Layout("HIL_SENSOR"), Layout("HIL_ACTUATOR_CONTROLS")
+    frames = FrameParser((sensor, actuators))
+    tx = Framer(1, 200)
+    n = 0
+    while True:
+        sock.sendto(tx.frame(sensor, (n * 4000, *_SENSOR_ARGS)), peer)
+        data, _ = rx.recv(5.0)
+        if data is None:
+            raise TimeoutError("the ceiling's answering end fell silent")
+        frames.parse(data)
+        n += 1
+        if n % 256 == 0 and time.monotonic() >= t_end:
+            return n
+
+
 if __name__ == "__main__":
-    if len(sys.argv) == 3 and sys.argv[1] == "--pong":
-        pong(int(sys.argv[2]))
+    if len(sys.argv) in (3, 4) and sys.argv[1] == "--pong":
+        (pong_struct if sys.argv[3:] == ["struct"] else pong)(int(sys.argv[2]))
     else:
-        print("usage: python -m autopilot.mavlink.ceiling --pong PORT (the ceiling's answering end; "
+        print("usage: python -m autopilot.mavlink.ceiling --pong PORT [struct] (the ceiling's answering end; "
               "use `tiltsitl bench sitl`)", file=sys.stderr)
         sys.exit(2)

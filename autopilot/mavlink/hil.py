@@ -120,11 +120,22 @@ def encode_sensor(framer, time_usec: int, accel, gyro, mag, baro_alt_m: float) -
 _S_ALT = SENSOR.index("pressure_alt")
 
 
-def decode_sensor(v) -> SensorFrame:
-    """The IMU sample of a HIL_SENSOR payload (``v``: wire order, ``SENSOR.fields``)."""
-    if not _finite(*v[1:10]):
+def sensor_into(v, out: np.ndarray) -> None:
+    """A HIL_SENSOR payload (``v``: wire order, ``SENSOR.fields``) into ``out`` (float64, 10):
+    accelerometer, gyro, magnetometer (3 each, see :class:`SensorFrame`), barometric altitude;
+    HilError, ``out`` untouched, if an IMU value is not finite."""
+    imu = v[1:10]
+    if not _finite(*imu):
         raise HilError("HIL_SENSOR with a non-finite IMU value")
-    return SensorFrame(v[0], np.array(v[1:4]), np.array(v[4:7]), np.array(v[7:10]), v[_S_ALT] - ORIGIN[2])
+    out[0:9] = imu
+    out[9] = v[_S_ALT] - ORIGIN[2]
+
+
+def decode_sensor(v) -> SensorFrame:
+    """The IMU sample of a HIL_SENSOR payload as a :class:`SensorFrame` (:func:`sensor_into`)."""
+    buf = np.empty(10)
+    sensor_into(v, buf)
+    return SensorFrame(v[0], buf[0:3], buf[3:6], buf[6:9], float(buf[9]))
 
 
 # -- ODOMETRY (the position source) -------------------------------------------------------------
@@ -146,12 +157,21 @@ def encode_position(framer, time_usec: int, position, velocity) -> bytes:
 _P_VX = POSITION.index("vx")
 
 
-def decode_position(v) -> PositionFrame:
-    """The position-source sample of an ODOMETRY payload (wire order, ``POSITION.fields``)."""
+def position_into(v, out: np.ndarray) -> None:
+    """An ODOMETRY payload (wire order, ``POSITION.fields``) into ``out`` (float64, 6): NED
+    position and velocity; HilError, ``out`` untouched, if one is not finite."""
     pos, vel = v[1:4], v[_P_VX:_P_VX + 3]
     if not _finite(*pos, *vel):
         raise HilError("ODOMETRY with a non-finite position or velocity")
-    return PositionFrame(v[0], np.array(pos), np.array(vel))
+    out[0:3] = pos
+    out[3:6] = vel
+
+
+def decode_position(v) -> PositionFrame:
+    """The position-source sample of an ODOMETRY payload as a :class:`PositionFrame`."""
+    buf = np.empty(6)
+    position_into(v, buf)
+    return PositionFrame(v[0], buf[0:3], buf[3:6])
 
 
 # -- HIL_GPS (the GNSS receiver, issue 14) -------------------------------------------------------
@@ -294,6 +314,17 @@ class ActuatorFrame(NamedTuple):
 _A_MODE = ACTUATORS.index("mode")
 
 
+def _clip01(x: float) -> float:
+    """``min(1, max(0, x))`` without the two calls (NaN -> 0, as there)."""
+    return x if 0.0 <= x <= 1.0 else (1.0 if x > 1.0 else 0.0)
+
+
+def _clip11(x: float) -> float:
+    """``min(1, max(-1, x))`` without the two calls (NaN -> -1, as there)."""
+    return x if -1.0 <= x <= 1.0 else (1.0 if x > 1.0 else -1.0)
+_ZEROS16 = [0.0] * 16
+
+
 @dataclass(frozen=True)
 class ActuatorMap:
     """How an airframe's actuators sit in HIL_ACTUATOR_CONTROLS.controls."""
@@ -319,18 +350,17 @@ class ActuatorMap:
 
     def encode(self, framer, time_usec: int, throttle_pct, servo_cmd_rad, armed: bool, lockstep: bool = True) -> bytes:
         """The HIL_ACTUATOR_CONTROLS frame of an answer (see the module's docstring)."""
-        n = self.n_rotors
-        controls = [0.0] * 16
-        for i in range(n):
-            controls[i] = min(1.0, max(0.0, float(throttle_pct[i]) / 100.0))
-        controls[n:n + len(self._lo)] = self.normalized_tilt(servo_cmd_rad)
+        thr = throttle_pct.tolist() if type(throttle_pct) is np.ndarray else throttle_pct
+        controls = [_clip01(float(v) / 100.0) for v in thr[:self.n_rotors]]
+        controls += self.normalized_tilt(servo_cmd_rad)
+        controls += _ZEROS16[len(controls):]
         mode = mavlink.MAV_MODE_FLAG_SAFETY_ARMED if armed else 0
         return framer.frame(ACTUATORS, (time_usec, LOCKSTEP_FLAG if lockstep else 0, *controls, mode))
 
     def normalized_tilt(self, servo_cmd_rad) -> list[float]:
         """Tilt commands mapped onto [-1, 1] over each servo's range (as in ``encode``)."""
-        return [min(1.0, max(-1.0, 2.0 * (float(v) - lo) / span - 1.0))
-                for v, lo, span in zip(servo_cmd_rad, self._lo, self._span)]
+        cmd = servo_cmd_rad.tolist() if type(servo_cmd_rad) is np.ndarray else servo_cmd_rad
+        return [_clip11(2.0 * (float(v) - lo) / span - 1.0) for v, lo, span in zip(cmd, self._lo, self._span)]
 
     def decode(self, v) -> tuple[np.ndarray, np.ndarray, bool]:
         """(throttle %, servo commands rad, armed) from a HIL_ACTUATOR_CONTROLS payload (wire
@@ -345,9 +375,8 @@ class ActuatorMap:
         for c in til:
             if not -1 - 1e-6 <= c <= 1 + 1e-6:
                 raise HilError("HIL_ACTUATOR_CONTROLS with a tilt control out of [-1, 1] or NaN")
-        throttle = np.array([min(1.0, max(0.0, c)) * 100.0 for c in thr])
-        tilt = np.array([lo + (min(1.0, max(-1.0, c)) + 1.0) * 0.5 * span
-                         for c, lo, span in zip(til, self._lo, self._span)])
+        throttle = np.array([_clip01(c) * 100.0 for c in thr])
+        tilt = np.array([lo + (_clip11(c) + 1.0) * 0.5 * span for c, lo, span in zip(til, self._lo, self._span)])
         return throttle, tilt, bool(v[_A_MODE] & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
 
     def decode_frame(self, v) -> ActuatorFrame:

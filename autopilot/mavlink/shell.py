@@ -17,6 +17,7 @@ import errno
 import signal
 import socket
 import struct
+import time
 
 import numpy as np
 
@@ -127,6 +128,42 @@ class Receiver:
         except BlockingIOError:
             return None, None
         return bytes(self.buf[:n]), addr
+
+
+class StageClock:
+    """The CPU time of a process's loop split by stage (``tiltsitl bench sitl --profile``).
+
+    :meth:`mark` charges the thread's CPU time since the previous mark (user and system: the
+    kernel's side of a ``sendto`` or ``recvfrom_into`` included, the time blocked in it not) to
+    a stage. The loop marks after each piece of work; what a process does between its named
+    stages goes to the stage it marks next. A mark costs one ``clock_gettime`` (about 0.3 us),
+    so profiled runs are that much slower; the flight core is handed one only when profiling
+    (``FlightCore.clock``) and never reads it."""
+
+    __slots__ = ("ns", "last", "steps")
+
+    def __init__(self, stages):
+        self.ns = dict.fromkeys(stages, 0)
+        self.reset()
+
+    def reset(self) -> None:
+        """Start the accounts again from now (at link-up: start-up is not a step)."""
+        for k in self.ns:
+            self.ns[k] = 0
+        self.last = time.thread_time_ns()
+        self.steps = 0
+
+    def mark(self, stage: str) -> None:
+        now = time.thread_time_ns()
+        self.ns[stage] += now - self.last
+        self.last = now
+
+    def split_us(self) -> dict:
+        """Microseconds of CPU per step by stage, and their total."""
+        n = max(self.steps, 1)
+        out = {k: v / n / 1000.0 for k, v in self.ns.items()}
+        out["total"] = sum(self.ns.values()) / n / 1000.0
+        return out
 
 
 class PeerProbe:

@@ -299,6 +299,9 @@ def _add_bench(sub) -> None:
                       help="simulated seconds of lockstep flight (default 20)")
     p_bs.add_argument("--rt-seconds", type=number(0.0, 1e5, lo_open=True), default=10.0,
                       help="simulated (= wall) seconds at --speed 1 (default 10)")
+    p_bs.add_argument("--profile", action="store_true",
+                      help="also run the lockstep flight with both processes' CPU accounted by stage (codec, "
+                           "estimator, modes, controller, allocation, physics, syscalls) and report it")
     add_json(p_bs, "the figures")
     p_bs.set_defaults(func=cmd_bench_sitl)
 

@@ -368,7 +368,7 @@ def cmd_bench_sitl(args: argparse.Namespace) -> int:
 
     if not (args.seconds > 0 and args.rt_seconds > 0):
         raise ValueError("--seconds and --rt-seconds must be positive")
-    r = bench_sitl(args.seconds, args.rt_seconds)
+    r = bench_sitl(args.seconds, args.rt_seconds, profile=args.profile)
     emit_json(args, r)
     if json_mode(args):
         return 0
@@ -378,6 +378,13 @@ def cmd_bench_sitl(args: argparse.Namespace) -> int:
           f"({r['lockstep_resends']} resends)")
     print(f"  bare pymavlink ping-pong ceiling: {r['ceiling_steps_per_s']:,.0f} steps/s on one CPU "
           f"({r['ceiling_unpinned_steps_per_s']:,.0f} on two); ratio {r['ratio_to_ceiling']:.2f}")
+    print(f"  bare ping-pong on the SITL's struct codec: {r['ceiling_struct_steps_per_s']:,.0f} steps/s; "
+          f"ratio {r['ratio_to_struct_ceiling']:.2f}")
     print(f"real time --speed 1 ({r['realtime_sim_s']:g} s of `hover`): step lateness p50 "
           f"{r['lateness_p50_ms']:.3f} ms, p99 {r['lateness_p99_ms']:.3f} ms")
+    if "profile" in r:
+        p = r["profile"]
+        print(f"CPU per step by stage, us (profiled lockstep run: {p['steps_per_s']:,.0f} steps/s):")
+        for side in ("flight_stack_us", "physics_us"):
+            print(f"  {side[:-3].replace('_', ' ')}: " + ", ".join(f"{k} {v:.1f}" for k, v in p[side].items()))
     return 0
