@@ -22,11 +22,17 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 
 
-def skewed_once(jobs: int) -> float:
+def skewed_once(jobs: int) -> tuple[float, float]:
+    """(wall s, CPU use: the command's user + sys CPU seconds, its children's included, over
+    its wall seconds) of one ``analyze skewed --models paper --jobs N``."""
+    before = os.times()
     t0 = time.perf_counter()
     subprocess.run([sys.executable, "-m", "sim.cli", "analyze", "skewed", "--models", "paper", "--jobs", str(jobs)],
                    cwd=ROOT, check=True, stdout=subprocess.DEVNULL, env=dict(os.environ, PYTHONPATH=ROOT))
-    return time.perf_counter() - t0
+    wall = time.perf_counter() - t0
+    after = os.times()
+    cpu = (after.children_user - before.children_user) + (after.children_system - before.children_system)
+    return wall, cpu / wall
 
 
 def gevp_times(reps: int = 5) -> tuple[float, float]:
@@ -59,12 +65,16 @@ def main() -> int:
     one, many = gevp_times()
     print(f"one D-G upper bound (19 x 19, method of centers, tol 1e-3): median {one:.3f} s with 1 BLAS thread, "
           f"{many:.3f} s with the default threads")
-    times = [skewed_once(2) for _ in range(args.runs)]
-    serial = skewed_once(1)
+    runs = [skewed_once(2) for _ in range(args.runs)]
+    serial, serial_cpu = skewed_once(1)
+    times = [w for w, _ in runs]
     med = statistics.median(times)
+    cpu = statistics.median(c for _, c in runs)
     print(f"tiltsitl analyze skewed --models paper: median {med:.1f} s over {args.runs} runs "
-          f"(range {min(times):.1f}-{max(times):.1f} s) with 2 workers; budget 60 s: {med / 60.0:.2f} of it")
-    print(f"  baseline --jobs 1 (serial), same run: {serial:.1f} s; speed-up {serial / med:.2f}x")
+          f"(range {min(times):.1f}-{max(times):.1f} s) with 2 workers, CPU use {cpu * 100:.0f} % "
+          f"(user+sys over wall); budget 60 s: {med / 60.0:.2f} of it")
+    print(f"  baseline --jobs 1 (serial), same run: {serial:.1f} s, CPU use {serial_cpu * 100:.0f} %; "
+          f"speed-up {serial / med:.2f}x (target >= 1.8x)")
     return 0
 
 

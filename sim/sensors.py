@@ -108,9 +108,15 @@ class Sensors:
 
     def measure(self, x: np.ndarray, xdot: np.ndarray) -> tuple[ImuReading, np.ndarray]:
         """(the IMU reading, the true specific force in body FRD) in one compiled pass."""
-        o = _measure(x, xdot, self.g, self.rng.standard_normal(10), self._imu_sigma, self.gyro_bias,
-                     self.accel_bias, MAG_NED)
+        o = self.measure_array(x, xdot)
         return ImuReading(accel=o[3:6], gyro=o[6:9], mag=o[9:12], baro_alt_m=float(o[12])), o[0:3]
+
+    def measure_array(self, x: np.ndarray, xdot: np.ndarray) -> np.ndarray:
+        """:meth:`measure` as one array (no reading object, for per-sample loops): the true
+        specific force [0:3], accelerometer [3:6], gyro [6:9], magnetometer [9:12], barometric
+        altitude [12]; the same draws."""
+        return _measure(x, xdot, self.g, self.rng.standard_normal(10), self._imu_sigma, self.gyro_bias,
+                        self.accel_bias, MAG_NED)
 
     def position(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(position NED m, velocity NED m/s) of the position source, Table 4.1 noise."""

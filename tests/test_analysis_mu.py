@@ -269,3 +269,33 @@ def test_mu_sweep_peak_and_crossing(tandem):
     assert sw.lower[j] == pytest.approx(1.0 / des.k)
     assert sw.lower[j] <= sw.upper[j] <= 1.02 * sw.lower[j]
     assert sw.peak_upper >= sw.upper.max() - 1e-12
+
+
+def test_skewed_grid_gives_the_full_bound_minimum_whatever_the_checks_return():
+    """The grid split of a model (issue 16: its frequencies are independent pool tasks): the
+    checks at k_check only certify k > k_check, yet the minimum and its (D, G) are a full
+    bound's, the same as computing every frequency in full."""
+    from autopilot.analysis.robustness import skewed_first, skewed_grid
+
+    true_k = np.array([3.1, 2.7, 2.2, 4.0, 2.05, 3.3, 2.9, 5.0])
+    calls = []
+
+    def bounds(js, k_check=None):
+        calls.append((tuple(js), k_check))
+        # a check stops early just above k_check (a certified k, not the bound); a full one is exact
+        return [(true_k[j] if k_check is None or true_k[j] < k_check else k_check + 0.01, ("DG", j)) for j in js]
+
+    class P:
+        def __init__(self, v):
+            self.value = v
+    plain = [P(v) for v in (0.30, 0.35, 0.41, 0.20, 0.38, 0.28, 0.31, 0.1)]   # largest mu: 2, 4, 1
+    full, rest = skewed_first(plain)
+    assert full == [2, 4, 1] and sorted(full + rest) == list(range(8))
+    ks, warm = skewed_grid(bounds, full, rest)
+    assert ks.min() == 2.05 and int(np.argmin(ks)) == 4 and warm == ("DG", 4)
+    assert calls[1] == (tuple(rest), 2.05)             # the checks at the full bounds' minimum
+    # a frequency outside the first three holding the minimum is computed in full again
+    true_k[6] = 1.9
+    calls.clear()
+    ks, warm = skewed_grid(bounds, full, rest)
+    assert ks.min() == 1.9 and warm == ("DG", 6) and calls[-1] == ((6,), None)

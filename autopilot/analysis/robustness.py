@@ -329,35 +329,78 @@ def plain_grid(loop: UncertainLoop, freqs: np.ndarray, tol: float = 1e-3) -> lis
     return sols
 
 
-def skewed_model(loop: UncertainLoop, model: int, fixed: tuple[int, ...], freqs: np.ndarray, plain: list,
-                 rng: np.random.Generator, tol: float = 1e-3) -> SkewedResult:
-    """Table 2 model ``model`` (``fixed``: 1-based numbers in Delta_f)."""
-    t0 = time.perf_counter()
-    npar = len(loop.sizes)
+def skewed_varying(npar: int, fixed: tuple[int, ...]) -> np.ndarray:
+    """The mask of the varying parameters of a Table 2 model (``fixed``: 1-based numbers)."""
     var = np.ones(npar, bool)
     var[[i - 1 for i in fixed]] = False
+    return var
+
+
+def skewed_at(loop: UncertainLoop, fixed: tuple[int, ...], freqs: np.ndarray, plain: list, js,
+              k_check: float | None = None, tol: float = 1e-3) -> list:
+    """The skewed bound's ``(k, (D, G))`` of a model at the grid frequencies ``js`` (indices):
+    full bounds, or with ``k_check`` stopped as soon as some k > k_check is certified. Each
+    frequency is independent of the others (no warm start crosses them): the grid of a model
+    can be split among worker processes (``sim.inprocess.analysis.skewed_analysis``)."""
+    var = skewed_varying(len(loop.sizes), fixed)
+    pr = MuProblem(real_blocks(loop.sizes), tol=tol)
+    return [pr.skewed(loop.m11(freqs[j]), var, plain[j], k_check=k_check) for j in js]
+
+
+def skewed_first(plain: list, n_full: int = 3) -> tuple[list, list]:
+    """(the grid indices whose skewed bound is computed in full first: the ``n_full`` where the
+    plain mu is largest, the rest), the split of :func:`skewed_model`."""
+    order = [int(j) for j in np.argsort(-np.array([p.value for p in plain]))]
+    return order[:n_full], order[n_full:]
+
+
+def skewed_model(loop: UncertainLoop, model: int, fixed: tuple[int, ...], freqs: np.ndarray, plain: list,
+                 rng: np.random.Generator, tol: float = 1e-3) -> SkewedResult:
+    """Table 2 model ``model`` (``fixed``: 1-based numbers in Delta_f), in one process: the
+    grid (:func:`skewed_grid`) then the refinement and the destabilizing delta
+    (:func:`skewed_finish`)."""
+    t0 = time.perf_counter()
+    full, rest = skewed_first(plain)
+    ks, warm = skewed_grid(lambda js, k_check=None: skewed_at(loop, fixed, freqs, plain, js, k_check, tol),
+                           full, rest)
+    res = skewed_finish(loop, model, fixed, freqs, plain, ks, warm, rng, tol)
+    res.seconds = time.perf_counter() - t0
+    return res
+
+
+def skewed_grid(bounds, full: list, rest: list) -> tuple[np.ndarray, tuple]:
+    """(k at each grid frequency, the (D, G) where k is smallest): full bounds at ``full``, the
+    ``rest`` certified at the smallest of those (k_check), and the full bound again wherever a
+    check finds a smaller k. ``bounds(js, k_check=None)`` computes a list of grid points (in
+    this process, or in a pool's workers). The smallest k and its (D, G) are always a full
+    bound's: the same whatever the split."""
+    n = len(full) + len(rest)
+    ks = np.full(n, np.inf)
+    xs: dict[int, tuple] = {}
+    for j, (k, x) in zip(full, bounds(full)):
+        ks[j], xs[j] = k, x
+    k_min = float(np.min(ks[full]))
+    for j, (k, _) in zip(rest, bounds(rest, k_check=k_min)):
+        ks[j] = k
+    again = [j for j in rest if ks[j] < k_min]
+    for j, (k, x) in zip(again, bounds(again) if again else []):
+        ks[j], xs[j] = k, x
+    return ks, xs[int(np.argmin(ks))]
+
+
+def skewed_finish(loop: UncertainLoop, model: int, fixed: tuple[int, ...], freqs: np.ndarray, plain: list,
+                  ks: np.ndarray, warm: tuple, rng: np.random.Generator, tol: float = 1e-3) -> SkewedResult:
+    """A model's result from its grid (``ks``, and ``warm``: the (D, G) at the smallest): the
+    certified size refined between the neighbours of the grid's minimum, the frequency-domain
+    skewed lower bound there made a destabilizing delta in the state space, and the crossing
+    frequency of that delta certified too."""
+    t0 = time.perf_counter()
+    npar = len(loop.sizes)
+    var = skewed_varying(npar, fixed)
     blocks = real_blocks(loop.sizes)
     pr = MuProblem(blocks, tol=tol)
-    ks = np.full(len(freqs), np.inf)
-    xs: dict[int, tuple] = {}
-
-    def k_at(j: int, k_check: float | None = None) -> float:
-        k, x = pr.skewed(loop.m11(freqs[j]), var, plain[j], k_check=k_check)
-        xs[j] = x
-        return k
-    # full bounds where plain mu is largest, then certify the others at the running minimum
-    order = np.argsort(-np.array([p.value for p in plain]))
-    for j in order[:3]:
-        ks[j] = k_at(j)
-    k_min = float(np.min(ks))
-    for j in order[3:]:
-        kj = k_at(j, k_check=k_min)
-        ks[j] = kj
-        if kj < k_min:
-            k_min = k_at(j)
-            ks[j] = k_min
     j = int(np.argmin(ks))
-    state = {"warm": xs.get(j)}
+    state = {"warm": warm}
 
     plain_pr = MuProblem(blocks, tol=tol)
 

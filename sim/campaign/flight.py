@@ -37,7 +37,6 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from autopilot.core import FlightCore
-from autopilot.estimator import ImuSample, PositionSample
 from sim.wind import AIR_DENSITY_KG_M3, drag_force_ned
 from autopilot.references import build_reference
 from autopilot.rotation import rot_to_quat
@@ -194,18 +193,19 @@ class Lockstep:
             force = force + drag_force_ned(self.x[3:6], self.wind, self.drag)
         return force, (self.torque if t >= prm["torque_from_s"] else _ZERO3)
 
-    def _sample(self, k: int, t: float):
-        """What the flight stack receives at sample k: (imu, position sample, truth)."""
+    def _step(self, k: int, t_us: int):
+        """The flight stack's step on sample k: the truth (with the thesis' noise, or not), or
+        the sensors' readings through the SITL's array path (``FlightCore.step_arrays``)."""
+        t = t_us * 1e-6
         xdot = f(t, self.x, self.u, self.truth) if self.accelerations else None
-        truth = vehicle_state(t, self.x, xdot, copy=False)      # integrate never writes into x
         if self.sensors is None:
-            return None, None, truth if self.noise is None else self.noise(truth)
-        pos = None
+            truth = vehicle_state(t, self.x, xdot, copy=False)      # integrate never writes into x
+            return self.core.step(t_us, None, None, truth if self.noise is None else self.noise(truth))
+        pn = vn = None
         if k % self.pos_every == 0:
             pn, vn = self.sensors.position(self.x)
-            pos = PositionSample(t, pn, vn)
-        reading, _ = self.sensors.measure(self.x, xdot)
-        return ImuSample(t, reading.accel, reading.gyro, reading.mag), pos, None
+        o = self.sensors.measure_array(self.x, xdot)
+        return self.core.step_arrays(t_us, o[3:6], o[6:9], o[9:12], float(o[12]), pn, vn)
 
     def run(self) -> FlightLog:
         n = int(round(self.plan.duration_s * self.plan.rate_hz))
@@ -215,8 +215,7 @@ class Lockstep:
         for k in range(n):
             t_us = k * self.period_us
             t = t_us * 1e-6
-            imu, pos, fed = self._sample(k, t)
-            out = self.core.step(t_us, imu, pos, fed)
+            out = self._step(k, t_us)
             cmd = (out.throttle_pct, out.servo_cmd_rad, out.armed)
             if self.delay:
                 self.queue.append(cmd)

@@ -9,6 +9,7 @@ inertia (and optionally mass) with a static law linearized at hover
 
 from __future__ import annotations
 
+import functools
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
@@ -141,7 +142,9 @@ def sensitivity_analysis(lp, desc: dict, names, points: int, seed: int, eps: flo
 # ---------------------------------------------------------------------------------------------
 
 
+@functools.lru_cache(maxsize=4)
 def _tandem_loop(airframe: str, sigma: float, exact: bool):
+    """The uncertain loop, built once per worker process (every task of a run needs the same)."""
     from autopilot.analysis.uncertain import UncertainTandem
     return UncertainTandem.from_airframe(load_airframe(airframe), sigma_c=sigma).loop(exact)
 
@@ -154,13 +157,21 @@ def _plain_worker(job):
         return plain_grid(_tandem_loop(airframe, sigma, exact), np.asarray(freqs))
 
 
-def _skewed_worker(job):
-    """One Table 2 model in a worker process (single-threaded BLAS)."""
-    airframe, sigma, exact, freqs, plain, model, fixed, seed = job
-    from autopilot.analysis.robustness import skewed_model
+def _grid_worker(job):
+    """A model's skewed bound at some grid frequencies, in a worker process."""
+    airframe, sigma, exact, freqs, plain, fixed, js, k_check = job
+    from autopilot.analysis.robustness import skewed_at
     with _single_thread():
-        lp = _tandem_loop(airframe, sigma, exact)
-        return skewed_model(lp, model, fixed, np.asarray(freqs), plain, np.random.default_rng([seed, model]))
+        return skewed_at(_tandem_loop(airframe, sigma, exact), fixed, np.asarray(freqs), plain, js, k_check)
+
+
+def _finish_worker(job):
+    """A model's refinement and destabilizing delta from its grid, in a worker process."""
+    airframe, sigma, exact, freqs, plain, model, fixed, ks, warm, seed = job
+    from autopilot.analysis.robustness import skewed_finish
+    with _single_thread():
+        return skewed_finish(_tandem_loop(airframe, sigma, exact), model, fixed, np.asarray(freqs), plain, ks, warm,
+                             np.random.default_rng([seed, model]))
 
 
 def _skewed_row(r) -> dict:
@@ -184,6 +195,47 @@ def _gather(ex, fn, jobs: list, bar) -> list:
     return [f.result() for f in futures]
 
 
+#: the plain bound's grid is cut into this many runs of frequencies, whatever the number of
+#: workers: each run warm-starts frequency to frequency, so the cut moves the bounds within their
+#: tolerance, and a fixed cut gives the same figures with ``--jobs 1`` as with 2 or more
+PLAIN_CHUNKS = 4
+
+
+def _plain_on_pool(ex, airframe: str, sigma: float, exact: bool, freqs: np.ndarray) -> list:
+    """The plain bound on the grid (shared by the six models), in :data:`PLAIN_CHUNKS` tasks."""
+    chunks = [c for c in np.array_split(freqs, PLAIN_CHUNKS) if len(c)]
+    futures = [ex.submit(_plain_worker, (airframe, sigma, exact, c.tolist())) for c in chunks]
+    return [p for f in futures for p in f.result()]
+
+
+def _grids_on_pool(ex, common: tuple, bar) -> tuple[dict, dict, float]:
+    """Every model's grid (``robustness.skewed_grid``) with each grid frequency a task of its
+    own, all models' tasks in the pool at once: the two workers share ~100 tasks of 0.1-1.5 s
+    instead of six models of 10-20 s (issue 16). Returns, per model, k on the grid and the (D,
+    G) at its smallest, and the phase's wall seconds."""
+    from autopilot.analysis.robustness import PAPER_MODELS, skewed_first, skewed_grid
+
+    airframe, sigma, exact, freqs, plain = common
+    full, rest = skewed_first(plain)
+    t0 = time.perf_counter()
+    # the full bounds of every model first (their minimum is each model's k_check), then the checks
+    first = {m: [ex.submit(_grid_worker, (*common, f, [j], None)) for j in full] for m, f in PAPER_MODELS.items()}
+    k_min = {m: min(fu.result()[0][0] for fu in fus) for m, fus in first.items()}
+    checks = {m: [ex.submit(_grid_worker, (*common, f, [j], k_min[m])) for j in rest] for m, f in PAPER_MODELS.items()}
+    ks, warm = {}, {}
+    for m, f in PAPER_MODELS.items():
+        done = {j: fu.result()[0] for j, fu in zip(full, first[m])}
+        done.update({j: fu.result()[0] for j, fu in zip(rest, checks[m])})
+
+        def bounds(js, k_check=None, m=m, f=f, done=done):
+            if js and all(j in done for j in js) and (k_check is None) == all(j in full for j in js):
+                return [done[j] for j in js]
+            return [p for fu in [ex.submit(_grid_worker, (*common, f, list(js), k_check))] for p in fu.result()]
+        ks[m], warm[m] = skewed_grid(bounds, full, rest)
+        bar.update()
+    return ks, warm, time.perf_counter() - t0
+
+
 def skewed_analysis(airframe: str, sigma: float | None, exact: bool, points: int, jobs: int, seed: int,
                     progress: bool = True) -> dict:
     """Skewed mu of Table 2's six models on the tandem, in ``jobs`` worker processes: per model
@@ -197,18 +249,18 @@ def skewed_analysis(airframe: str, sigma: float | None, exact: bool, points: int
     t0 = time.perf_counter()
     freqs = default_frequencies(points)
     workers = max(1, jobs)
-    # 1. the plain bound on the grid (shared by the six models), the grid split among the workers;
-    # 2. the models, one job each
-    chunks = [c for c in np.array_split(freqs, workers) if len(c)]
-    pjobs = [(airframe, sigma, exact, c.tolist()) for c in chunks]
     with ProcessPoolExecutor(max_workers=workers) as ex, \
-            Progress("skewed mu", len(pjobs) + len(PAPER_MODELS), "job", enabled=progress) as bar:
-        parts = _gather(ex, _plain_worker, pjobs, bar)
-        plain = [p for part in parts for p in part]
+            Progress("skewed mu", 2 * len(PAPER_MODELS) + 1, "phase", enabled=progress) as bar:
+        plain = _plain_on_pool(ex, airframe, sigma, exact, freqs)
+        bar.update()
         t_plain = time.perf_counter() - t0
-        mjobs = [(airframe, sigma, exact, freqs.tolist(), plain, m, f, seed) for m, f in PAPER_MODELS.items()]
-        results = _gather(ex, _skewed_worker, mjobs, bar)
+        ks, warm, t_grid = _grids_on_pool(ex, (airframe, sigma, exact, freqs.tolist(), plain), bar)
+        fjobs = [(airframe, sigma, exact, freqs.tolist(), plain, m, f, ks[m], warm[m], seed)
+                 for m, f in PAPER_MODELS.items()]
+        results = _gather(ex, _finish_worker, fjobs, bar)
     total = time.perf_counter() - t0
+    for r in results:
+        r.seconds += t_grid / len(results)      # the grids ran interleaved: each model its share
     rows = [_skewed_row(r) for r in results]
     unverified = [row["model"] for row in rows if not row["verified"]]
     return {"form": "exact" if exact else "first-order (Remark R1)", "sigma_c": sigma, "models": rows,
