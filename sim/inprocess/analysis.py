@@ -201,11 +201,11 @@ def _gather(ex, fn, jobs: list, bar) -> list:
 PLAIN_CHUNKS = 4
 
 
-def _plain_on_pool(ex, airframe: str, sigma: float, exact: bool, freqs: np.ndarray) -> list:
+def _plain_on_pool(ex, airframe: str, sigma: float, exact: bool, freqs: np.ndarray, bar) -> list:
     """The plain bound on the grid (shared by the six models), in :data:`PLAIN_CHUNKS` tasks."""
     chunks = [c for c in np.array_split(freqs, PLAIN_CHUNKS) if len(c)]
-    futures = [ex.submit(_plain_worker, (airframe, sigma, exact, c.tolist())) for c in chunks]
-    return [p for f in futures for p in f.result()]
+    return [p for part in _gather(ex, _plain_worker, [(airframe, sigma, exact, c.tolist()) for c in chunks], bar)
+            for p in part]
 
 
 def _grids_on_pool(ex, common: tuple, bar) -> tuple[dict, dict, float]:
@@ -220,8 +220,10 @@ def _grids_on_pool(ex, common: tuple, bar) -> tuple[dict, dict, float]:
     t0 = time.perf_counter()
     # the full bounds of every model first (their minimum is each model's k_check), then the checks
     first = {m: [ex.submit(_grid_worker, (*common, f, [j], None)) for j in full] for m, f in PAPER_MODELS.items()}
+    _tick(first, bar)
     k_min = {m: min(fu.result()[0][0] for fu in fus) for m, fus in first.items()}
     checks = {m: [ex.submit(_grid_worker, (*common, f, [j], k_min[m])) for j in rest] for m, f in PAPER_MODELS.items()}
+    _tick(checks, bar)
     ks, warm = {}, {}
     for m, f in PAPER_MODELS.items():
         done = {j: fu.result()[0] for j, fu in zip(full, first[m])}
@@ -232,8 +234,13 @@ def _grids_on_pool(ex, common: tuple, bar) -> tuple[dict, dict, float]:
                 return [done[j] for j in js]
             return [p for fu in [ex.submit(_grid_worker, (*common, f, list(js), k_check))] for p in fu.result()]
         ks[m], warm[m] = skewed_grid(bounds, full, rest)
-        bar.update()
     return ks, warm, time.perf_counter() - t0
+
+
+def _tick(futures: dict, bar) -> None:
+    """Tick ``bar`` as each of the models' futures ends."""
+    for _ in as_completed([fu for fus in futures.values() for fu in fus]):
+        bar.update()
 
 
 def skewed_analysis(airframe: str, sigma: float | None, exact: bool, points: int, jobs: int, seed: int,
@@ -249,10 +256,10 @@ def skewed_analysis(airframe: str, sigma: float | None, exact: bool, points: int
     t0 = time.perf_counter()
     freqs = default_frequencies(points)
     workers = max(1, jobs)
+    n_tasks = PLAIN_CHUNKS + len(PAPER_MODELS) * (len(freqs) + 1)
     with ProcessPoolExecutor(max_workers=workers) as ex, \
-            Progress("skewed mu", 2 * len(PAPER_MODELS) + 1, "phase", enabled=progress) as bar:
-        plain = _plain_on_pool(ex, airframe, sigma, exact, freqs)
-        bar.update()
+            Progress("skewed mu", n_tasks, "task", enabled=progress) as bar:
+        plain = _plain_on_pool(ex, airframe, sigma, exact, freqs, bar)
         t_plain = time.perf_counter() - t0
         ks, warm, t_grid = _grids_on_pool(ex, (airframe, sigma, exact, freqs.tolist(), plain), bar)
         fjobs = [(airframe, sigma, exact, freqs.tolist(), plain, m, f, ks[m], warm[m], seed)
