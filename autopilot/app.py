@@ -36,6 +36,7 @@ from __future__ import annotations
 import argparse
 import gc
 import json
+import math
 import os
 import socket
 import sys
@@ -277,12 +278,13 @@ class FlightStackProcess:
         if self.clock is not None:
             self.clock.mark("gcs")
 
-    def run(self, link_timeout: float, idle_timeout: float, stop: StopSignal) -> None:
-        """Serve until the physics ends the run, falls silent or closes its port, or ``stop``."""
+    def run(self, link_timeout: float, idle_timeout: float, stop: StopSignal, spin_s: float = 0.0) -> None:
+        """Serve until the physics ends the run, falls silent or closes its port, or ``stop``;
+        ``spin_s``: see :class:`autopilot.mavlink.shell.Receiver`."""
         linked = False
         t_start = time.monotonic()      # wall clock only for the link timeouts
         last_rx = t_start
-        receiver = Receiver(self.sock)
+        receiver = Receiver(self.sock, spin_s=spin_s)
         while not stop.is_set():
             data, addr = receiver.recv(0.2)
             if self.clock is not None:
@@ -366,6 +368,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--hil-fault", type=_hil_fault, default=None, metavar="SPEC",
                     help="impair this side of the HIL link in simulated time (autopilot.mavlink.linkfault)")
     ap.add_argument("--fault-seed", type=int, default=0, help="seed of --hil-fault (default 0)")
+    ap.add_argument("--spin-us", type=float, default=0.0, metavar="US",
+                    help="poll for each datagram for up to US microseconds before blocking (the launcher's lockstep "
+                         "on two or more CPUs; autopilot.mavlink.shell.Receiver; default 0: block at once)")
     ap.add_argument("--profile", action="store_true",
                     help="account the loop's CPU per sample by stage (syscalls, codec, estimator, modes, controller, "
                          "allocation, GCS); printed at exit and written to --log as profile_us")
@@ -399,6 +404,8 @@ def build_flight_stack(args: argparse.Namespace) -> FlightStackProcess:
         raise
     if args.log_every < 1:
         raise ValueError(f"--log-every must be >= 1, got {args.log_every}")
+    if not (math.isfinite(args.spin_us) and 0.0 <= args.spin_us <= 100_000.0):
+        raise ValueError(f"--spin-us must be in [0, 100000], got {args.spin_us!r}")
     for name, v in zip(("SIM_WIND_N", "SIM_WIND_E", "SIM_WIND_D"), args.wind or ()):
         core.params.set(name, v)                   # the physics starts with it: nothing to forward
     core.log_every = args.log_every
@@ -433,7 +440,7 @@ def main(argv: Sequence[str] | None = None) -> int:
               + "".join(f", GCS to {g}" for g in args.gcs)
               + f", local port {fs.sock.getsockname()[1]}", flush=True)
         gc.freeze()        # the start-up objects (tables, compiled code) leave the collector's sweeps
-        fs.run(args.link_timeout, args.idle_timeout, stop)
+        fs.run(args.link_timeout, args.idle_timeout, stop, args.spin_us * 1e-6)
         code = stop.exit_code
     except (TimeoutError, ValueError) as exc:
         print(f"autopilot: error: {exc}", file=sys.stderr, flush=True)

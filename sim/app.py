@@ -75,7 +75,8 @@ class PhysicsServer:
                  airborne: bool = False, disturbance: str | None = None, truth_rate: float | None = None,
                  home: tuple[float, float, float] = ORIGIN, position_source: str = "both",
                  battery_capacity_ah: float | None = None, wind=(0.0, 0.0, 0.0), gusts: float = 0.0,
-                 gnss_rate: float = 10.0, hil_fault: FaultSpec | None = None, fault_seed: int = 0):
+                 gnss_rate: float = 10.0, hil_fault: FaultSpec | None = None, fault_seed: int = 0,
+                 spin_us: float = 0.0):
         af = load_airframe(airframe)
         if position_source not in POSITION_SOURCES:
             raise ValueError(f"--position must be one of {', '.join(POSITION_SOURCES)}, got {position_source!r}")
@@ -125,7 +126,9 @@ class PhysicsServer:
         self.reply_timeout = reply_timeout
         _, host, port = parse_endpoint(hil_url, ("udpin",))
         self.sock = udp_socket(host, port, hil_url)
-        self.receiver = Receiver(self.sock)
+        if not (math.isfinite(spin_us) and 0.0 <= spin_us <= 100_000.0):
+            raise ValueError(f"--spin-us must be in [0, 100000], got {spin_us!r}")
+        self.receiver = Receiver(self.sock, spin_s=spin_us * 1e-6)
         self.mav = packer(1, SIM_COMPONENT)
         self.framer = Framer(1, SIM_COMPONENT)     # the per-sample messages (autopilot.mavlink.wire)
         self.rx = hil.HilParser()
@@ -507,6 +510,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--hil-fault", type=_hil_fault, default=None, metavar="SPEC",
                     help="impair this side of the HIL link in simulated time (autopilot.mavlink.linkfault)")
     ap.add_argument("--fault-seed", type=int, default=0, help="seed of --hil-fault (default 0)")
+    ap.add_argument("--spin-us", type=float, default=0.0, metavar="US",
+                    help="poll for each answer for up to US microseconds before blocking (the launcher's lockstep "
+                         "on two or more CPUs; autopilot.mavlink.shell.Receiver; default 0: block at once)")
     ap.add_argument("--profile", action="store_true",
                     help="account the loop's CPU per sample by stage (sensors, codec, syscalls, physics, battery, "
                          "log); printed at exit and written to --log as profile_us")
@@ -549,7 +555,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                             disturbance=args.disturbance, truth_rate=args.truth_rate, home=args.home,
                             position_source=args.position, battery_capacity_ah=args.battery_capacity,
                             wind=args.wind, gusts=args.gusts, gnss_rate=args.gnss_rate,
-                            resend_ms=args.resend_ms, hil_fault=args.hil_fault, fault_seed=args.fault_seed)
+                            resend_ms=args.resend_ms, hil_fault=args.hil_fault, fault_seed=args.fault_seed,
+                            spin_us=args.spin_us)
         if not (math.isfinite(args.resend_ms) and 0.1 <= args.resend_ms <= 10_000):
             raise ValueError(f"--resend-ms must be in [0.1, 10000], got {args.resend_ms!r}")
         if args.log_every < 1:

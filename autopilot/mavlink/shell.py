@@ -105,19 +105,38 @@ class Receiver:
     A Python socket with a timeout polls before every receive (``poll`` then ``recvfrom``);
     this one keeps the socket blocking and gives the kernel the timeout instead
     (``SO_RCVTIMEO``, set again only when it changes: never in lockstep), receiving into one
-    preallocated buffer. :meth:`recv` returns ``(None, None)`` when the timeout passes."""
+    preallocated buffer. :meth:`recv` returns ``(None, None)`` when the timeout passes.
 
-    __slots__ = ("sock", "buf", "timeout")
+    ``spin_s`` > 0 (the lockstep SITL on two or more CPUs, ``sim.cli.launcher``): first poll the
+    socket without blocking for up to ``spin_s`` seconds, then block. Each process then waits
+    for its peer's answer on its own CPU awake: on a virtual machine a blocked process's vCPU
+    halts, and waking it (an inter-processor interrupt, cold caches) cost more than the step's
+    work here (``BENCHMARKS.md``). The spin turns itself off when it stops paying: when fewer
+    than :data:`SPIN_MIN_HITS` of :data:`SPIN_WINDOW` receives were caught spinning (the peer
+    is slow, or shares the CPU), the next :data:`SPIN_REST` receives block at once."""
 
-    def __init__(self, sock: socket.socket, size: int = 4096):
+    __slots__ = ("sock", "buf", "timeout", "spin_s", "tries", "hits", "rest")
+
+    def __init__(self, sock: socket.socket, size: int = 4096, spin_s: float = 0.0):
+        if not (0.0 <= spin_s <= 0.1):
+            raise ValueError(f"the receive spin must be in [0, 100] ms, got {spin_s * 1e3:g} ms")
         sock.settimeout(None)
         self.sock = sock
         self.buf = bytearray(size)
         self.timeout = -1.0
+        self.spin_s = spin_s
+        self.tries = self.hits = self.rest = 0
 
     def recv(self, timeout: float):
         """``(data, address)`` of the next datagram within ``timeout`` seconds (at least 1 us;
         datagrams longer than the buffer are cut, as ``recvfrom(size)`` cuts them)."""
+        if self.spin_s:
+            if self.rest:
+                self.rest -= 1
+            else:
+                got = self._spin(min(self.spin_s, timeout))
+                if got is not None:
+                    return got
         if timeout != self.timeout:
             self.timeout = timeout
             us = max(1, int(timeout * 1e6))
@@ -128,6 +147,33 @@ class Receiver:
         except BlockingIOError:
             return None, None
         return bytes(self.buf[:n]), addr
+
+    def _spin(self, window: float):
+        sock, buf = self.sock, self.buf
+        t_end = time.perf_counter() + window
+        self.tries += 1
+        while True:
+            try:
+                n, addr = sock.recvfrom_into(buf, 0, socket.MSG_DONTWAIT)
+            except BlockingIOError:
+                if time.perf_counter() < t_end:
+                    continue
+                got = None
+            else:
+                self.hits += 1
+                got = bytes(buf[:n]), addr
+            if self.tries >= SPIN_WINDOW:
+                if self.hits < SPIN_MIN_HITS:
+                    self.rest = SPIN_REST
+                self.tries = self.hits = 0
+            return got
+
+
+#: the receive spin's accounting (:class:`Receiver`): of every SPIN_WINDOW spins, at least
+#: SPIN_MIN_HITS must catch the datagram, or the next SPIN_REST receives do not spin
+SPIN_WINDOW = 256
+SPIN_MIN_HITS = 192
+SPIN_REST = 8192
 
 
 class StageClock:

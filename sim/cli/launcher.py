@@ -121,6 +121,24 @@ def _commands(airframe, controller, scenario, hil, sensor_rate, control_rate, sp
     return sim_cmd, ap_cmd
 
 
+#: the lockstep children's receive spin on two or more CPUs (``--spin-us``): a step's answer
+#: comes back in 0.2-0.4 ms on the 2-core machine; 1 ms covers it with room
+LOCKSTEP_SPIN_US = 1000.0
+
+
+def placement(speed: float | None, pin: bool | None = None, spin_us: float | None = None) -> tuple[bool, float]:
+    """(pin both children to one CPU, their receive spin in us) for a run: given values are kept
+    (a pinned pair never spins: the spinner would hold the CPU its peer needs); by default, in
+    lockstep, unpinned and spinning with two or more CPUs, pinned and blocking with one; in real
+    time neither."""
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    if pin is None:
+        pin = speed is None and cpus < 2
+    if spin_us is None:
+        spin_us = LOCKSTEP_SPIN_US if speed is None and not pin and cpus >= 2 else 0.0
+    return pin, (0.0 if pin else float(spin_us))
+
+
 def check_launch(airframe, controller, scenario, duration, sensor_rate, control_rate, gcs, hil_port, speed) -> float:
     """The run's duration; ValueError for bad arguments before any process starts (in well under
     a second: no law, no numba kernel is loaded here)."""
@@ -218,7 +236,7 @@ def launch(airframe: str, controller: str, scenario: str | None, hil_port: int =
            on_running: Callable[[], None] | None = None, gcs: Sequence[str] = (), seed: int = 0,
            noise: str = "default", truth: bool = False, autopilot_log: str | None = None,
            extra_sim: Sequence[str] = (), extra_autopilot: Sequence[str] = (), pin: bool | None = None,
-           client_cmd: Sequence[str] | None = None) -> int:
+           client_cmd: Sequence[str] | None = None, spin_us: float | None = None) -> int:
     """Run the SITL until the physics has simulated ``duration`` (default: the scenario's, or
     until stopped without one: a GCS flies the vehicle); returns the exit code.
 
@@ -228,16 +246,20 @@ def launch(airframe: str, controller: str, scenario: str | None, hil_port: int =
     ``client_cmd``: a client process (e.g. a ground-station script) started once the SITL is
     linked; when it exits the SITL is stopped and its exit code is the launcher's.
 
-    ``pin`` (default: in lockstep) puts both children on one CPU. In lockstep exactly one of
-    the two works at any time, so nothing is lost, and each hand-over becomes a context switch
-    on the same core instead of a cross-core wake-up: on the 2-core VM a bare UDP ping-pong
-    goes from 18k to 67k exchanges/s and the pymavlink one from 7k to 17k.
+    Where the two children run (``pin``, ``spin_us``; by default :func:`placement`): in
+    lockstep exactly one of the two works at any time. With two CPUs or more each gets its own
+    and polls for its peer's answer for up to ``spin_us`` before blocking (``--spin-us``,
+    ``autopilot.mavlink.shell.Receiver``): no vCPU halts and wakes per hand-over. With one CPU
+    (or ``pin=True``) both are pinned to it and block: each hand-over is a context switch on
+    the same core. In real time neither (the physics paces itself).
     """
     dur = check_launch(airframe, controller, scenario, duration, sensor_rate, control_rate, gcs, hil_port, speed)
     hil = f"127.0.0.1:{hil_port}"
+    pin, spin_us = placement(speed, pin, spin_us)
+    spin = ["--spin-us", repr(float(spin_us))] if spin_us else []
     sim_cmd, ap_cmd = _commands(airframe, controller, scenario, hil, sensor_rate, control_rate, speed, dur, log,
-                                python, gcs, seed, noise, truth, autopilot_log, extra_sim, extra_autopilot)
-    pin = speed is None if pin is None else pin
+                                python, gcs, seed, noise, truth, autopilot_log, [*spin, *extra_sim],
+                                [*spin, *extra_autopilot])
     cpu = max(os.sched_getaffinity(0)) if pin and hasattr(os, "sched_setaffinity") else None
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     children: list[_Child] = []
