@@ -124,16 +124,7 @@ class PhysicsServer:
         self.speed = speed
         self.resend = resend_ms / 1000.0
         self.reply_timeout = reply_timeout
-        _, host, port = parse_endpoint(hil_url, ("udpin",))
-        self.sock = udp_socket(host, port, hil_url)
-        if not (math.isfinite(spin_us) and 0.0 <= spin_us <= 100_000.0):
-            raise ValueError(f"--spin-us must be in [0, 100000], got {spin_us!r}")
-        self.receiver = Receiver(self.sock, spin_s=spin_us * 1e-6)
-        self.mav = packer(1, SIM_COMPONENT)
-        self.framer = Framer(1, SIM_COMPONENT)     # the per-sample messages (autopilot.mavlink.wire)
-        self.rx = hil.HilParser()
-        self.peer = None
-        self.probe: PeerProbe | None = None
+        self._open(hil_url, spin_us)
         self._initial_state(start, start_quaternion, airborne)
         self._tilt_rows, self._tilt_lo, self._tilt_hi = _servo_outputs(self.p)
         self._tilt_prev = StateView(self.p, self.x).tilt.tolist()
@@ -151,6 +142,19 @@ class PhysicsServer:
         self.log_t: list[float] = []
         self.log_x: list[np.ndarray] = []
         self._warm_up()
+
+    def _open(self, hil_url: str, spin_us: float) -> None:
+        """The HIL socket, its receiver and codecs (no peer yet: the first HEARTBEAT names it)."""
+        if not (math.isfinite(spin_us) and 0.0 <= spin_us <= 100_000.0):
+            raise ValueError(f"--spin-us must be in [0, 100000], got {spin_us!r}")
+        _, host, port = parse_endpoint(hil_url, ("udpin",))
+        self.sock = udp_socket(host, port, hil_url)
+        self.receiver = Receiver(self.sock, spin_s=spin_us * 1e-6)
+        self.mav = packer(1, SIM_COMPONENT)
+        self.framer = Framer(1, SIM_COMPONENT)     # the per-sample messages (autopilot.mavlink.wire)
+        self.rx = hil.HilParser()
+        self.peer = None
+        self.probe: PeerProbe | None = None
 
     def _initial_state(self, start, start_quaternion, airborne: bool) -> None:
         """On the ground with the motors stopped, or (``airborne``) in the air at the truth's own
