@@ -29,6 +29,19 @@ class VehicleState:
         _as_float_fields(self, ("position", "velocity", "quaternion", "angular_velocity",
                                 "acceleration", "angular_acceleration"))
 
+    @classmethod
+    def of_arrays(cls, t: float, position: np.ndarray, velocity: np.ndarray, quaternion: np.ndarray,
+                  angular_velocity: np.ndarray, acceleration: np.ndarray | None = None) -> "VehicleState":
+        """A state from arrays the caller guarantees are C-contiguous float64 and its own (e.g.
+        views of one fresh copy of the estimator's output): the same object as the constructor
+        builds, without its conversions (the flight core's per-tick path)."""
+        s = object.__new__(cls)
+        for name, v in (("t", float(t)), ("position", position), ("velocity", velocity), ("quaternion", quaternion),
+                        ("angular_velocity", angular_velocity), ("acceleration", acceleration),
+                        ("angular_acceleration", None)):
+            object.__setattr__(s, name, v)
+        return s
+
     @property
     def rotation(self) -> np.ndarray:
         """Rotation matrix body FRD -> world NED."""

@@ -216,7 +216,7 @@ class PhysicsServer:
         pv = sensors.position(x) if self.mocap and k % self.pos_every == 0 else None
         gnss = self.gnss if rng is None or self.gnss is None else Gnss(self.gnss.spec, rng, self.home)
         fx = gnss.fix(t_us * 1e-6, x) if gnss is not None and gnss.due(t_us * 1e-6) else None
-        imu, specific_force = sensors.measure(x, xdot)
+        o = sensors.measure_array(x, xdot)              # true specific force, IMU (sim.sensors)
         clk = self.clock
         if clk is not None:
             clk.mark("sensors")
@@ -231,8 +231,8 @@ class PhysicsServer:
             parts.append(hil.encode_gps(self.mav, t_us, fx.fix_type, fx.lat_e7, fx.lon_e7, fx.alt_mm, fx.vel_ned_m_s,
                                         fx.eph_m, fx.epv_m, fx.satellites).pack(self.mav))
         if k % self.truth_every == 0:
-            parts.append(hil.encode_truth(self.framer, t_us, x[0:3], x[3:6], x[6:10], x[10:13], specific_force))
-        parts.append(hil.encode_sensor(self.framer, t_us, imu.accel, imu.gyro, imu.mag, imu.baro_alt_m))
+            parts.append(hil.encode_truth(self.framer, t_us, x[0:3], x[3:6], x[6:10], x[10:13], o[0:3]))
+        parts.append(hil.encode_sensor(self.framer, t_us, o[3:6], o[6:9], o[9:12], float(o[12])))
         if clk is not None:
             clk.mark("codec")
         return b"".join(parts)
@@ -244,7 +244,7 @@ class PhysicsServer:
             self.dropped += 1
             return False
         self.thr, self.tilt, self.armed = thr, tilt, armed
-        self.u = pack_input(self.p, thr, tilt, armed, *self._external(self.t_now))
+        self.u = pack_input(self.p, thr, tilt, armed, *self._external(self.t_now), out=self.u)
         return True
 
     def _external(self, t: float):
