@@ -343,6 +343,8 @@ class PhysicsServer:
         clk = self.clock
         if clk is not None:
             clk.reset()
+        dt = self.period_us * 1e-6
+        drain = False      # the battery over the last period: drained once the next sample is out
         try:
             for k in range(n_samples):
                 if stop.is_set():
@@ -358,10 +360,20 @@ class PhysicsServer:
                     deadline = wall0 + t_us * 1e-6 / self.speed
                     _wait_until(deadline)
                     self.lateness.append(max(0.0, time.monotonic() - deadline))   # wake-up overshoot included
+                if drain and k % self.battery_every == 0:
+                    self._drain(dt)                  # this sample reports the battery
+                    drain = False
                 sample = self._sample_bytes(k)
                 self._send_sample(sample, t_us)
                 if clk is not None:
                     clk.mark("syscalls")
+                if drain:
+                    # while the flight stack steps (its own CPU, in lockstep on two or more): the
+                    # same state, period and order as right after the integration
+                    self._drain(dt)
+                    drain = False
+                    if clk is not None:
+                        clk.mark("battery")
                 self.t_now = t_us * 1e-6
                 if k % self.log_every == 0:
                     self.log_t.append(self.t_now)
@@ -373,13 +385,13 @@ class PhysicsServer:
                     clk.mark("log")
                 self._await_reply(sample, t_us, wall0, stop)
                 self.x, _ = integrate(self.x, self.u, self.dt, self.sub, self.p)
-                if clk is not None:
-                    clk.mark("physics")
-                self._drain(self.period_us * 1e-6)
+                drain = True
                 self.samples += 1
                 if clk is not None:
-                    clk.mark("battery")
+                    clk.mark("physics")
                     clk.steps += 1
+            if drain:
+                self._drain(dt)
         finally:
             self.run_wall_s = time.monotonic() - wall0
         self.power_off()
