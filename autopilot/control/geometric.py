@@ -26,13 +26,18 @@ import numpy as np
 
 from autopilot.control.base import Integrator, SaturationAware
 from autopilot.messages import Setpoint, VehicleState, WrenchSetpoint
-from autopilot.rotation import vee
+from autopilot.rotation import quat_to_rot_nb, vee
 from params import Airframe
 
 
 @nb.njit(cache=True)
-def _geometric(r, e_p, e_v, w, acc_d, rd, wd, wdd, m, g, kp, kv, kr, kw, inertia, int_p, int_r, ki_p, ki_r):
-    """(3.16)-(3.18) (+ the integral terms of geometric-int); returns (f_c, tau_c, R_d^T e_R)."""
+def _geometric(q, p, v, w, p_d, v_d, acc_d, rd, wd, wdd, m, g, kp, kv, kr, kw, inertia, int_p, int_r, ki_p, ki_r):
+    """(3.16)-(3.18) (+ the integral terms of geometric-int) from the state (quaternion,
+    position, velocity, body rates) and the setpoint; returns (f_c, tau_c, R_d^T e_R). The
+    errors and R are formed in here: one compiled call per tick."""
+    r = quat_to_rot_nb(q)
+    e_p = p - p_d
+    e_v = v - v_d
     f_d = -kp * e_p - kv * e_v + m * (acc_d - np.array([0.0, 0.0, g])) - ki_p * int_p   # (3.18)
     e_r = vee(kr @ (r @ rd.T))                                      # (3.3), (3.9)
     e_rb = rd.T @ e_r
@@ -60,9 +65,8 @@ class Geometric:
 
     def _wrench(self, state: VehicleState, sp: Setpoint, int_p, int_r, ki_p: float, ki_r: float):
         f, tau, e_rb = _geometric(
-            state.rotation, state.position - sp.position, state.velocity - sp.velocity,
-            np.ascontiguousarray(state.angular_velocity, dtype=float), sp.acceleration,
-            np.ascontiguousarray(sp.rotation, dtype=float), sp.angular_velocity, sp.angular_acceleration,
+            state.quaternion, state.position, state.velocity, state.angular_velocity, sp.position, sp.velocity,
+            sp.acceleration, sp.rotation, sp.angular_velocity, sp.angular_acceleration,
             self.mass, self.g, self.kp, self.kv, self.kr, self.kw, self.inertia, int_p, int_r, ki_p, ki_r)
         return WrenchSetpoint(t=state.t, force=f, torque=tau), e_rb
 
