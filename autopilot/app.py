@@ -128,6 +128,7 @@ class FlightStackProcess:
         self.duplicates = 0
         self.finished = False
         self.clock: StageClock | None = None     #: ``--profile``: the loop's CPU by stage (see :data:`STAGES`)
+        self.receiver: Receiver | None = None     #: the loop's, while it runs
         # the per-sample receive buffers the core reads (``FlightCore.step_arrays``): the IMU
         # (accelerometer, gyro, magnetometer, barometric altitude) and the position source
         self._imu = np.zeros(10)
@@ -284,7 +285,7 @@ class FlightStackProcess:
         linked = False
         t_start = time.monotonic()      # wall clock only for the link timeouts
         last_rx = t_start
-        receiver = Receiver(self.sock, spin_s=spin_s)
+        self.receiver = receiver = Receiver(self.sock, spin_s=spin_s)
         while not stop.is_set():
             data, addr = receiver.recv(0.2)
             if self.clock is not None:
@@ -450,8 +451,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         fs.close()
         if args.log:
             fs.save_log(args.log)
-    print(f"autopilot: {fs.answered} samples answered, {fs.core.ticks} control ticks, {fs.dropped_total} dropped",
-          flush=True)
+    spin = "" if fs.receiver is None else fs.receiver.spin_summary()
+    print(f"autopilot: {fs.answered} samples answered, {fs.core.ticks} control ticks, {fs.dropped_total} dropped"
+          + (f", {spin}" if spin else ""), flush=True)
     if fs.clock is not None:
         print("autopilot: CPU per sample, us: " + ", ".join(f"{k} {v:.1f}" for k, v in fs.clock.split_us().items()),
               flush=True)

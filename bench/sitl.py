@@ -3,10 +3,12 @@
     python bench/sitl.py [--runs 5] [--seconds 20] [--rt-seconds 10] [--json FILE]
 
 Each run measures, in the same run: the bare two-process pymavlink ping-pong ceiling (one CPU,
-and two), the lockstep throughput of the tilt-arm SITL with the geometric law and the estimator
-on the `eight` (250 Hz control, 1 kHz physics), and the step lateness at --speed 1 on `hover`.
-Prints the median of each figure over the runs and its range. Targets (issue 4): lockstep
->= 10,000 control steps/s and >= 0.5 of the ceiling; real-time p99 lateness <= 2 ms.
+and two), the same ping-pong on the SITL's own link layer (struct codec, placed as the launcher
+places the SITL), the lockstep throughput of the tilt-arm SITL with the geometric law and the
+estimator on the `eight` (250 Hz control, 1 kHz physics), and the step lateness at --speed 1 on
+`hover`. Prints the median of each figure over the runs and its range. Targets (issue 16):
+lockstep >= 0.6 of the one-CPU pymavlink ceiling (``ratio_to_ceiling``); real-time p99
+lateness <= 2 ms (issue 4).
 """
 
 from __future__ import annotations
@@ -22,7 +24,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from sim.cli.sitl_bench import bench_sitl  # noqa: E402
 
 KEYS = ("steps_per_s", "real_time_factor", "ceiling_steps_per_s", "ceiling_unpinned_steps_per_s",
-        "ratio_to_ceiling", "lateness_p50_ms", "lateness_p99_ms")
+        "ratio_to_ceiling", "ceiling_struct_steps_per_s", "ratio_to_struct_ceiling", "lateness_p50_ms",
+        "lateness_p99_ms")
 
 
 def main() -> int:

@@ -592,6 +592,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             srv.save_log(args.log)
     print(f"sim: {srv.samples} samples, {srv.resends} resends, {srv.dropped} datagrams dropped"
           + (f", {srv.stale} stale answers" if srv.stale else "")
+          + (f", {srv.receiver.spin_summary()}" if srv.receiver.spin_s else "")
           + ("" if srv.hil_fault is None else ", HIL fault " + ", ".join(
               f"{k} {v}" for k, v in srv.hil_fault.counts.items() if v)), flush=True)
     if srv.clock is not None:

@@ -5,11 +5,11 @@ answered per step, no other work (``tiltsitl bench sitl``, ``bench/sitl.py``).
 - ``codec="pymavlink"``: pymavlink's encoders and parser called directly, sockets with a
   timeout (poll, then recvfrom): the bare library's speed, the issue's reference.
 - ``codec="struct"``: the project's struct codec (:mod:`autopilot.mavlink.wire`) and one
-  ``recvfrom_into`` per datagram (:class:`autopilot.mavlink.shell.Receiver`): the bare loop of
-  the SITL's own link layer, what the SITL would reach if its flight stack and physics cost
-  nothing.
+  ``recvfrom_into`` per datagram (:class:`autopilot.mavlink.shell.Receiver`, with ``spin_us``
+  its receive spin): the bare loop of the SITL's own link layer, placed as the launcher places
+  the SITL, what the SITL would reach if its flight stack and physics cost nothing.
 
-``python -m autopilot.mavlink.ceiling --pong PORT [struct]`` is the answering end.
+``python -m autopilot.mavlink.ceiling --pong PORT [struct [SPIN_US]]`` is the answering end.
 """
 
 from __future__ import annotations
@@ -28,11 +28,11 @@ CODECS = ("pymavlink", "struct")
 _SENSOR_ARGS = (0.1, 0.2, -9.8, 0.01, 0.02, 0.03, 0.2, 0.0, 0.4, 950.0, 0.0, 488.0, 15.0, 8191, 0)
 
 
-def pong_struct(port: int) -> None:
+def pong_struct(port: int, spin_us: float = 0.0) -> None:
     """The answering end on the struct codec: parse each HIL_SENSOR, answer its time."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", port))
-    rx = Receiver(sock)
+    rx = Receiver(sock, spin_s=spin_us * 1e-6)
     sensor, actuators = Layout("HIL_SENSOR"), Layout("HIL_ACTUATOR_CONTROLS")
     frames = FrameParser((sensor, actuators))
     tx = Framer(1, 1)
@@ -65,14 +65,16 @@ def pong(port: int) -> None:
             sock.sendto(mav.hil_actuator_controls_encode(m.time_usec, controls, 128, 1).pack(mav), addr)
 
 
-def ceiling(seconds: float, pin: bool = True, python: str = sys.executable, codec: str = "pymavlink") -> float:
+def ceiling(seconds: float, pin: bool = True, python: str = sys.executable, codec: str = "pymavlink",
+            spin_us: float = 0.0) -> float:
     """Bare ping-pong exchanges per second over ``seconds`` of wall time; with ``pin`` both ends
-    on one CPU, as the launcher places the lockstep SITL (``sim.cli.launcher``); ``codec``: see
-    the module's docstring."""
+    on one CPU; ``codec`` and ``spin_us`` (struct codec only): see the module's docstring."""
     if codec not in CODECS:
         raise ValueError(f"codec must be one of {', '.join(CODECS)}, got {codec!r}")
+    if spin_us and codec != "struct":
+        raise ValueError("the receive spin is the struct codec's link layer (codec='struct')")
     port = free_udp_port()
-    proc = subprocess.Popen([python, "-m", "autopilot.mavlink.ceiling", "--pong", str(port), codec],
+    proc = subprocess.Popen([python, "-m", "autopilot.mavlink.ceiling", "--pong", str(port), codec, repr(spin_us)],
                             stdout=subprocess.PIPE, text=True)
     mask = os.sched_getaffinity(0)
     if pin:
@@ -85,7 +87,10 @@ def ceiling(seconds: float, pin: bool = True, python: str = sys.executable, code
         peer = ("127.0.0.1", port)
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
             t0 = time.monotonic()
-            n = (_ping_struct if codec == "struct" else _ping_pymavlink)(sock, peer, t0 + seconds)
+            if codec == "struct":
+                n = _ping_struct(sock, peer, t0 + seconds, spin_us)
+            else:
+                n = _ping_pymavlink(sock, peer, t0 + seconds)
             rate = n / (time.monotonic() - t0)
             sock.sendto(mav.heartbeat_encode(0, 0, 0, 0, 0).pack(mav), peer)
         proc.wait(timeout=10)
@@ -111,8 +116,8 @@ def _ping_pymavlink(sock, peer, t_end: float) -> int:
             return n
 
 
-def _ping_struct(sock, peer, t_end: float) -> int:
-    rx = Receiver(sock)
+def _ping_struct(sock, peer, t_end: float, spin_us: float = 0.0) -> int:
+    rx = Receiver(sock, spin_s=spin_us * 1e-6)
     sensor, actuators = Layout("HIL_SENSOR"), Layout("HIL_ACTUATOR_CONTROLS")
     frames = FrameParser((sensor, actuators))
     tx = Framer(1, 200)
@@ -129,9 +134,12 @@ def _ping_struct(sock, peer, t_end: float) -> int:
 
 
 if __name__ == "__main__":
-    if len(sys.argv) in (3, 4) and sys.argv[1] == "--pong":
-        (pong_struct if sys.argv[3:] == ["struct"] else pong)(int(sys.argv[2]))
+    if len(sys.argv) in (3, 4, 5) and sys.argv[1] == "--pong":
+        if sys.argv[3:4] == ["struct"]:
+            pong_struct(int(sys.argv[2]), float(sys.argv[4]) if len(sys.argv) == 5 else 0.0)
+        else:
+            pong(int(sys.argv[2]))
     else:
-        print("usage: python -m autopilot.mavlink.ceiling --pong PORT [struct] (the ceiling's answering end; "
+        print("usage: python -m autopilot.mavlink.ceiling --pong PORT [struct [SPIN_US]] (the ceiling's answering end; "
               "use `tiltsitl bench sitl`)", file=sys.stderr)
         sys.exit(2)

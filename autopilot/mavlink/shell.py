@@ -115,7 +115,7 @@ class Receiver:
     than :data:`SPIN_MIN_HITS` of :data:`SPIN_WINDOW` receives were caught spinning (the peer
     is slow, or shares the CPU), the next :data:`SPIN_REST` receives block at once."""
 
-    __slots__ = ("sock", "buf", "timeout", "spin_s", "tries", "hits", "rest")
+    __slots__ = ("sock", "buf", "timeout", "spin_s", "tries", "hits", "rest", "spun", "caught", "rests")
 
     def __init__(self, sock: socket.socket, size: int = 4096, spin_s: float = 0.0):
         if not (0.0 <= spin_s <= 0.1):
@@ -126,6 +126,7 @@ class Receiver:
         self.timeout = -1.0
         self.spin_s = spin_s
         self.tries = self.hits = self.rest = 0
+        self.spun = self.caught = self.rests = 0     #: totals: spins, datagrams caught spinning, rests
 
     def recv(self, timeout: float):
         """``(data, address)`` of the next datagram within ``timeout`` seconds (at least 1 us;
@@ -163,10 +164,20 @@ class Receiver:
                 self.hits += 1
                 got = bytes(buf[:n]), addr
             if self.tries >= SPIN_WINDOW:
+                self.spun += self.tries
+                self.caught += self.hits
                 if self.hits < SPIN_MIN_HITS:
                     self.rest = SPIN_REST
+                    self.rests += 1
                 self.tries = self.hits = 0
             return got
+
+    def spin_summary(self) -> str:
+        """How the spin did (for the processes' exit lines), or '' without one."""
+        if not self.spin_s:
+            return ""
+        spun, caught = self.spun + self.tries, self.caught + self.hits
+        return f"spin {caught} of {spun} caught" + (f", rested {self.rests}x" if self.rests else "")
 
 
 #: the receive spin's accounting (:class:`Receiver`): of every SPIN_WINDOW spins, at least

@@ -63,7 +63,10 @@ def bench_sitl(seconds: float = 20.0, rt_seconds: float = 10.0, ceiling_seconds:
     control_rate, physics_rate = 250.0, 1000.0
     ceil = ceiling(ceiling_seconds, pin=True)
     ceil_unpinned = ceiling(ceiling_seconds, pin=False)
-    ceil_struct = ceiling(ceiling_seconds, pin=True, codec="struct")
+    from sim.cli.launcher import placement
+
+    pin, spin_us = placement(None)                # where the launcher puts the lockstep SITL
+    ceil_struct = ceiling(ceiling_seconds, pin=pin, codec="struct", spin_us=spin_us)
     run = _sitl_run("eight", seconds, None)
     steps = run["samples"] / run["wall_s"]
     rt = _sitl_run("hover", rt_seconds, 1.0)
@@ -72,6 +75,7 @@ def bench_sitl(seconds: float = 20.0, rt_seconds: float = 10.0, ceiling_seconds:
            "real_time_factor": steps / control_rate, "ceiling_steps_per_s": ceil,
            "ratio_to_ceiling": steps / ceil, "ceiling_unpinned_steps_per_s": ceil_unpinned,
            "ceiling_struct_steps_per_s": ceil_struct, "ratio_to_struct_ceiling": steps / ceil_struct,
+           "lockstep_pinned": pin, "lockstep_spin_us": spin_us,
            "lateness_p50_ms": float(np.percentile(late, 50)),
            "lateness_p99_ms": float(np.percentile(late, 99)), "lockstep_sim_s": seconds,
            "lockstep_resends": run["resends"], "realtime_sim_s": rt_seconds}
