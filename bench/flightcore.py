@@ -6,8 +6,8 @@ One flight of the `eight` (45 s) as a campaign flies it with ``feedback = "estim
 (``sim.campaign.flight.Lockstep``): the 1 kHz physics, the IMU at the sample rate and the
 position source at 50 Hz with the default sensor noise (``sim.sensors.NoiseSpec``), the
 estimator, the flight modes, the law and the allocation at the sample rate, the metrics; at
-100 Hz (the campaigns' rate, ``params/campaigns/*.toml``) and at 250 Hz (the SITL's). Timed with ``time.process_time`` (CPU
-of this process: one core), best and median of ``--runs``; the real-time factor is simulated
+100 Hz (the campaigns' rate, ``params/campaigns/*.toml``) and at 250 Hz (the SITL's). Timed
+with ``time.process_time`` (CPU of this process: one core), best and median of ``--runs``; the real-time factor is simulated
 seconds over CPU seconds. Beside it, in the same run, the baseline of ``bench/physics.py``: one
 6x8 @ 8 numpy matmul, so that the figure can be compared across machines of different speed.
 
