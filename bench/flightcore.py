@@ -7,13 +7,14 @@ One flight of the `eight` (45 s) as a campaign flies it with ``feedback = "estim
 position source at 50 Hz with the default sensor noise (``sim.sensors.NoiseSpec``), the
 estimator, the flight modes, the law and the allocation at the sample rate, the metrics; at
 100 Hz (the campaigns' rate, ``params/campaigns/*.toml``) and at 250 Hz (the SITL's). Timed
-with ``time.process_time`` (CPU of this process: one core), best and median of ``--runs``; the real-time factor is simulated
-seconds over CPU seconds. Beside it, in the same run, the baseline of ``bench/physics.py``: one
-6x8 @ 8 numpy matmul, so that the figure can be compared across machines of different speed.
+with ``time.process_time`` (CPU of this process: one core), best and median of ``--runs``; the
+real-time factor is simulated seconds over CPU seconds. Beside it, in the same run, the baseline
+of ``bench/physics.py``: one 6x8 @ 8 numpy matmul, so that the figure can be compared across
+machines of different speed.
 
 ``--profile``: one more flight with the core's stages accounted
 (``autopilot.mavlink.shell.StageClock``: estimator, modes, controller, allocation, and the rest of
-the loop: physics, sensors, recording), in microseconds per 4 ms sample.
+the loop: physics, sensors, recording), in microseconds per sample.
 
 Target (issue 16): >= 100x real time per core (at the campaigns' 100 Hz).
 """
