@@ -1,0 +1,145 @@
+"""The per-sample fast paths of issue 16 against the typed ones they stand beside: the array
+step of the flight core and the estimator, the receiver (one system call, the spin and its
+self-disabling), the stage clock, the launcher's placement, and ``--profile`` end to end."""
+
+from __future__ import annotations
+
+import json
+import socket
+
+import numpy as np
+import pytest
+
+from autopilot.core import FlightCore
+from autopilot.estimator import Estimator, ImuSample, PositionSample
+from autopilot.mavlink import shell
+from autopilot.mavlink.shell import Receiver, StageClock
+from params import load_airframe
+from sim.cli import launcher
+from sitl_helpers import children_of_this_process, free_udp_port
+
+
+def _samples(n: int, seed: int = 3):
+    """IMU and position-source samples of a vehicle at rest with noise (position every 5th)."""
+    rng = np.random.default_rng(seed)
+    for k in range(n):
+        t_us = (k + 1) * 4000
+        acc = np.array([0.0, 0.0, -9.80665]) + rng.normal(0, 0.05, 3)
+        gyr, mag = rng.normal(0, 0.005, 3), np.array([0.21, 0.0, 0.43]) + rng.normal(0, 0.002, 3)
+        pos = (rng.normal(0, 0.001, 3), rng.normal(0, 0.01, 3)) if k % 5 == 0 else None
+        yield t_us, acc, gyr, mag, pos
+
+
+def test_step_arrays_is_step_bit_for_bit():
+    af = load_airframe("tiltarm")
+    typed, arrays = FlightCore(af, "geometric", scenario="eight"), FlightCore(af, "geometric", scenario="eight")
+    buf = np.zeros(9)
+    for t_us, acc, gyr, mag, pos in _samples(600):
+        t = t_us * 1e-6
+        a = typed.step(t_us, ImuSample(t, acc, gyr, mag), None if pos is None else PositionSample(t, *pos), None,
+                       None, None, 2.5)
+        buf[0:3], buf[3:6], buf[6:9] = acc, gyr, mag                    # the shell's one buffer, reused
+        b = arrays.step_arrays(t_us, buf[0:3], buf[3:6], buf[6:9], 2.5, *(pos if pos is not None else (None, None)))
+        np.testing.assert_array_equal(a.throttle_pct, b.throttle_pct)
+        np.testing.assert_array_equal(a.servo_cmd_rad, b.servo_cmd_rad)
+    assert typed.ticks == arrays.ticks > 500
+    np.testing.assert_array_equal(typed.state.position, arrays.state.position)
+
+
+def test_estimator_update_arrays_keeps_the_checks():
+    est = Estimator()
+    with pytest.raises(ValueError, match="non-finite"):
+        est.update_arrays(0.004, np.array([np.nan, 0.0, -9.8]), np.zeros(3), np.array([0.2, 0.0, 0.4]))
+    with pytest.raises(ValueError, match="does not match"):
+        est.update_arrays(0.004, np.array([0.0, 0.0, -9.8]), np.zeros(3), np.array([0.2, 0.0, 0.4]),
+                          np.zeros(3), np.zeros(3), 0.5)
+    assert not est.initialized
+
+
+def _pair():
+    a, b = socket.socket(socket.AF_INET, socket.SOCK_DGRAM), socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    a.bind(("127.0.0.1", 0))
+    b.bind(("127.0.0.1", 0))
+    return a, b
+
+
+def test_receiver_blocks_with_a_kernel_timeout_and_catches_spinning():
+    a, b = _pair()
+    try:
+        rx = Receiver(a)
+        assert a.gettimeout() is None                            # blocking: no poll before a receive
+        assert rx.recv(0.01) == (None, None)                     # SO_RCVTIMEO: the timeout passes
+        b.sendto(b"x" * 10, a.getsockname())
+        assert rx.recv(1.0) == (b"x" * 10, b.getsockname())
+        spin = Receiver(a, spin_s=0.002)
+        b.sendto(b"abc", a.getsockname())
+        assert spin.recv(1.0)[0] == b"abc" and spin.hits == 1    # caught while spinning
+        assert spin.recv(0.005) == (None, None) and spin.tries == 2 and spin.hits == 1
+        with pytest.raises(ValueError, match="receive spin"):
+            Receiver(a, spin_s=1.0)
+    finally:
+        a.close()
+        b.close()
+
+
+def test_a_spin_that_stops_paying_rests(monkeypatch):
+    monkeypatch.setattr(shell, "SPIN_WINDOW", 4)
+    monkeypatch.setattr(shell, "SPIN_MIN_HITS", 3)
+    monkeypatch.setattr(shell, "SPIN_REST", 5)
+    a, b = _pair()
+    try:
+        rx = Receiver(a, spin_s=0.0005)
+        for _ in range(4):                                       # four spins, nothing caught
+            assert rx.recv(0.001) == (None, None)
+        assert rx.rest == 5 and rx.rests == 1 and rx.spun == 4 and rx.caught == 0
+        b.sendto(b"late", a.getsockname())
+        assert rx.recv(1.0)[0] == b"late" and rx.rest == 4 and rx.tries == 0   # received blocking
+        assert "spin 0 of 4 caught, rested 1x" == rx.spin_summary()
+    finally:
+        a.close()
+        b.close()
+
+
+def test_stage_clock_accounts_every_ns_once():
+    clk = StageClock(("a", "b"))
+    x = 0.0
+    for _ in range(3):
+        for i in range(20000):
+            x += i
+        clk.mark("a")
+        clk.mark("b")
+        clk.steps += 1
+    split = clk.split_us()
+    assert split["a"] > split["b"] >= 0.0
+    assert split["total"] == pytest.approx(split["a"] + split["b"])
+    clk.reset()
+    assert clk.steps == 0 and all(v == 0 for v in clk.ns.values())
+
+
+def test_placement(monkeypatch):
+    monkeypatch.setattr(launcher.os, "sched_getaffinity", lambda pid: {0, 1})
+    assert launcher.placement(None) == (False, launcher.LOCKSTEP_SPIN_US)      # lockstep, 2 CPUs
+    assert launcher.placement(1.0) == (False, 0.0)                             # real time
+    assert launcher.placement(None, pin=True) == (True, 0.0)                   # pinned never spins
+    assert launcher.placement(None, spin_us=0.0) == (False, 0.0)
+    monkeypatch.setattr(launcher.os, "sched_getaffinity", lambda pid: {1})
+    assert launcher.placement(None) == (True, 0.0)                             # one CPU: pinned, blocking
+
+
+@pytest.mark.e2e
+def test_profile_splits_both_processes_by_stage(tmp_path, capsys):
+    from autopilot.app import STAGES as FLIGHT_STAGES
+    from sim.app import STAGES as PHYSICS_STAGES
+
+    log, aplog = tmp_path / "sim.npz", tmp_path / "ap.npz"
+    rc = launcher.launch("tiltarm", "geometric", "eight", hil_port=free_udp_port(), duration=2.0, log=str(log),
+                         autopilot_log=str(aplog), extra_sim=["--profile"], extra_autopilot=["--profile"])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    for path, stages in ((log, PHYSICS_STAGES), (aplog, FLIGHT_STAGES)):
+        split = json.loads(str(np.load(path)["profile_us"]))
+        assert set(split) == {*stages, "total"}
+        assert split["total"] == pytest.approx(sum(split[s] for s in stages))
+        assert split["total"] > 0 and split["codec"] > 0 and split["syscalls"] > 0
+    assert "autopilot: CPU per sample, us: syscalls" in out and "sim: CPU per sample, us: sensors" in out
+    assert children_of_this_process() == []
