@@ -135,9 +135,13 @@ class Receiver:
             if self.rest:
                 self.rest -= 1
             else:
-                got = self._spin(min(self.spin_s, timeout))
+                window = min(self.spin_s, timeout)
+                got = self._spin(window)
                 if got is not None:
                     return got
+                timeout -= window                # the whole wait stays ``timeout``
+                if timeout <= 0.0:
+                    return None, None
         if timeout != self.timeout:
             self.timeout = timeout
             us = max(1, int(timeout * 1e6))
