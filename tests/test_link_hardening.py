@@ -93,16 +93,17 @@ def _mission_items(mission_mod):
 RETRYABLE = ("TIMEOUT", "TRANSFER_CANCELLED", "PROTOCOL_ERROR")
 
 
-async def _retry(what: str, call, fig: dict, attempts: int = 6):
+async def _retry(what: str, call, fig: dict, attempts: int = 6, also: tuple[str, ...] = ()):
     """``await call()``, again when MAVSDK gives up with TIMEOUT (its own re-sends are fixed: 3
     for a command, 5 for a mission item; a round trip through lossy30 fails one time in two, so
-    a script for a lossy link retries, as one for a real radio does). Other errors fail."""
+    a script for a lossy link retries, as one for a real radio does), or with one of ``also``.
+    Other errors fail."""
     for k in range(attempts):
         try:
             return await call()
         except Exception as exc:                   # ActionError / MissionError / ParamError
             result = getattr(exc, "_result", None) or getattr(exc, "result", None)
-            if not any(w in f"{result} {exc}" for w in RETRYABLE) or k == attempts - 1:
+            if not any(w in f"{result} {exc}" for w in RETRYABLE + also) or k == attempts - 1:
                 raise
             fig["retries"] = fig.get("retries", 0) + 1
             fig.setdefault("retried", []).append(what)
@@ -128,7 +129,10 @@ async def _mavsdk_try(port: int, wall_limit: float, phase: dict) -> dict:
         async for h in tel.subscribe_health():
             if h.is_global_position_ok and h.is_home_position_ok:
                 break
-        await _retry("takeoff altitude", lambda: action.set_takeoff_altitude(1.5), fig)
+        # MAVSDK reports its own PARAM_SET timeout (six sends lost, 2 % through lossy30) as
+        # PARAMETER_ERROR ("Retrying failed set param timeout"); 1.5 m is within MIS_TAKEOFF_ALT's
+        # range, so the vehicle never refuses it: a script tries again
+        await _retry("takeoff altitude", lambda: action.set_takeoff_altitude(1.5), fig, also=("PARAMETER_ERROR",))
         for attempt in range(3):
             # sped up, the vehicle's auto-disarm (10 s of its time without a take-off) comes
             # sooner in wall time than MAVSDK's re-sends of a lost arm or take-off: arm again
