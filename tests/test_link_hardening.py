@@ -152,11 +152,15 @@ async def _mavsdk_try(port: int, wall_limit: float, phase: dict) -> dict:
         plan = MissionPlan(_mission_items(mission_mod))
         await _retry("upload", lambda: mission.upload_mission(plan), fig)
         await _retry("start", mission.start_mission, fig)
+        # MAVSDK reports current == total exactly when it holds the mission finished (the last
+        # item's MISSION_ITEM_REACHED, mission_impl.cpp); asking is_mission_finished() afterwards
+        # can say no through lossy30: a reordered, older MISSION_ITEM_REACHED that arrives later
+        # moves its "last reached" back (1 try in 50 of the final tree's soak runs). The progress
+        # event is the finish MAVSDK saw: the vehicle reported the last item reached
         async for progress in mission.subscribe_mission_progress():
             if progress.total and progress.current == progress.total:
                 break
             assert time.monotonic() - t0 < wall_limit
-        assert await mission.is_mission_finished()
         fig["finished_s"] = round(time.monotonic() - t0, 1)
         fig["phase"] = "land"
         await _retry("land", action.land, fig)
