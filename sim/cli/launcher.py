@@ -38,6 +38,26 @@ LINK_S = 120.0         #: the two processes' time to link
 UNTIL_STOPPED_S = 1e7  #: the duration without a scenario: until Ctrl-C, as PX4's SITL (115 days)
 
 
+class StopFlag:
+    """The launcher's "stop" (a signal, the client's end, a failed child): a plain attribute, so
+    that the signal handler that sets it takes no lock. (A ``threading.Event`` takes its
+    condition's lock in ``set``; a second signal landing while the first handler holds it, as
+    Ctrl-C to a process group does beside a parent's forwarded SIGINT under ``tiltsitl run
+    --count``, ran the handler again inside the first and waited on that lock forever.) The
+    loops that wait for it poll :meth:`is_set`."""
+
+    __slots__ = ("_set",)
+
+    def __init__(self):
+        self._set = False
+
+    def set(self) -> None:
+        self._set = True
+
+    def is_set(self) -> bool:
+        return self._set
+
+
 class _Child:
     """A child process whose stdout is relayed line by line, token lines turned into events."""
 
@@ -61,7 +81,7 @@ class _Child:
                 self.tokens[tok[0]].set()
         self.done.set()
 
-    def wait_token(self, word: str, timeout: float, stopping: threading.Event) -> bool:
+    def wait_token(self, word: str, timeout: float, stopping: StopFlag) -> bool:
         """True once the token came; False when the process ended, we were stopped or timed out."""
         t_end = time.monotonic() + timeout
         ev = self.tokens[word]
@@ -176,7 +196,7 @@ def check_launch(airframe, controller, scenario, duration, sensor_rate, control_
     return (ref.duration if ref is not None else UNTIL_STOPPED_S) if duration is None else duration
 
 
-def _supervise(children: list[_Child], client: subprocess.Popen | None, stopping: threading.Event) -> str | None:
+def _supervise(children: list[_Child], client: subprocess.Popen | None, stopping: StopFlag) -> str | None:
     """Wait until the run ends: both children done, one failed, the client done or a stop.
     Returns the name of the child that failed first, if one did."""
     failed = None
@@ -194,7 +214,7 @@ def _supervise(children: list[_Child], client: subprocess.Popen | None, stopping
     return failed
 
 
-def _start(sim_cmd, ap_cmd, env, cpu, hil_port, children: list[_Child], stopping: threading.Event) -> int | None:
+def _start(sim_cmd, ap_cmd, env, cpu, hil_port, children: list[_Child], stopping: StopFlag) -> int | None:
     """Start both children and wait for the link; an exit code when that failed, else None."""
     physics = _Child("physics", sim_cmd, env, cpu)
     children.append(physics)
@@ -263,15 +283,24 @@ def launch(airframe: str, controller: str, scenario: str | None, hil_port: int =
     cpu = max(os.sched_getaffinity(0)) if pin and hasattr(os, "sched_setaffinity") else None
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     children: list[_Child] = []
-    stopping = threading.Event()
+    stopping = StopFlag()
     signals: list[int] = []
 
+    busy = [False]
+
     def stop(signum=None, frame=None):
+        """Stop every child started so far (again at the end: one may have started since)."""
         if signum is not None:
             signals.append(signum)
-        stopping.set()
-        for c in children:
-            c.stop()
+        if busy[0]:
+            return                  # a signal inside a stop in progress (Ctrl-C to the group beside
+        busy[0] = True              # the parent's forwarded one): the stop under way does the work
+        try:
+            stopping.set()
+            for c in children:
+                c.stop()
+        finally:
+            busy[0] = False
 
     old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     wall0 = time.monotonic()
