@@ -58,6 +58,30 @@ class StopFlag:
         return self._set
 
 
+class _Stopper:
+    """The launcher's SIGINT / SIGTERM handler, also called once at the end: stops every child
+    started so far (again at the end: one may have started since). A signal that lands while a
+    stop is under way (Ctrl-C to the group beside the parent's forwarded one) returns at once:
+    the stop under way does the work."""
+
+    def __init__(self, children: list, stopping: StopFlag, signals: list):
+        self.children, self.stopping, self.signals = children, stopping, signals
+        self.busy = False
+
+    def __call__(self, signum=None, frame=None) -> None:
+        if signum is not None:
+            self.signals.append(signum)
+        if self.busy:
+            return
+        self.busy = True
+        try:
+            self.stopping.set()
+            for c in self.children:
+                c.stop()
+        finally:
+            self.busy = False
+
+
 class _Child:
     """A child process whose stdout is relayed line by line, token lines turned into events."""
 
@@ -285,23 +309,7 @@ def launch(airframe: str, controller: str, scenario: str | None, hil_port: int =
     children: list[_Child] = []
     stopping = StopFlag()
     signals: list[int] = []
-
-    busy = [False]
-
-    def stop(signum=None, frame=None):
-        """Stop every child started so far (again at the end: one may have started since)."""
-        if signum is not None:
-            signals.append(signum)
-        if busy[0]:
-            return                  # a signal inside a stop in progress (Ctrl-C to the group beside
-        busy[0] = True              # the parent's forwarded one): the stop under way does the work
-        try:
-            stopping.set()
-            for c in children:
-                c.stop()
-        finally:
-            busy[0] = False
-
+    stop = _Stopper(children, stopping, signals)
     old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     wall0 = time.monotonic()
     client = client_out = None
