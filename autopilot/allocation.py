@@ -18,6 +18,7 @@ Pure maths: no I/O, no clocks.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
@@ -88,8 +89,7 @@ class HoverTrim:
     wrench: np.ndarray
 
 
-@dataclass(frozen=True, eq=False)
-class Allocation:
+class Allocation(NamedTuple):
     """Actuator setpoints for a wrench request and the wrench they actually produce.
 
     ``wrench`` differs from ``requested`` when a rotor speed or a tilt hit its limit (or the
@@ -101,6 +101,9 @@ class Allocation:
     ``tilt_rad`` is the tilt angle wanted; ``servo_command_rad`` the reference to send to the
     servo for it, ``tilt_rad / dc_gain`` of the (belief) servo model (1.3) (DC gain 1.0043 for
     the thesis' HS-485HB), as a calibrated servo output would.
+
+    A named tuple: one is built per control tick, and a frozen dataclass of eight fields costs
+    four times as much. Never compare two: the fields are arrays.
     """
 
     rotor_speed_rad_s: np.ndarray
@@ -232,9 +235,7 @@ class Allocator:
             self._tilt_f)
         if not ok:
             raise AllocationError(f"wrench request must be 6 finite numbers (Fx Fy Fz L M N), got {w!r}")
-        return Allocation(rotor_speed_rad_s=speed, throttle_pct=thr, tilt_rad=tilt,
-                          servo_command_rad=tilt / self._servo_dc, wrench=ach, requested=w.copy(),
-                          rotor_saturated=rsat, tilt_saturated=tsat)
+        return Allocation(speed, thr, tilt, tilt / self._servo_dc, ach, w.copy(), rsat, tsat)
 
     def from_actuators(self, rotor_speed_rad_s: np.ndarray, tilt_rad: np.ndarray) -> Allocation:
         """An actuator-level command (e.g. of fl-dynext) through the same limits and outputs.

@@ -49,7 +49,7 @@ from sim.battery import Battery, electrical_power_w
 from sim.dynamics import f, integrate
 from sim.wind import DEFAULT_DRAG_COEF_N_S2_M2, MAX_WIND_M_S, Wind, WindSpec, drag_force_ned
 from sim.gnss import Gnss, GnssSpec, check_home
-from sim.model import BASE, StateView, initial_state, pack_input, pack_params
+from sim.model import BASE, StateView, initial_state, pack_input, pack_params, set_commands, set_external
 from sim.sensors import NoiseSpec, Sensors
 from sim.trim import TrimError, hover_trim
 
@@ -159,17 +159,26 @@ class PhysicsServer:
     def _initial_state(self, start, start_quaternion, airborne: bool) -> None:
         """On the ground with the motors stopped, or (``airborne``) in the air at the truth's own
         hover trim (``sim.trim``), holding the trim until the first command."""
-        self.thr = np.zeros(self.af.n_rotors)
-        self.tilt = np.zeros(self.af.n_tilts)
+        thr, tilt = np.zeros(self.af.n_rotors), np.zeros(self.af.n_tilts)
         self.armed = False
         q = np.asarray(start_quaternion, dtype=float)
         if airborne:
             trim = hover_trim(self.p)
             self.x = trim.state(self.p, position=start, quaternion=q)
-            self.thr, self.tilt, self.armed = trim.throttle_pct, trim.tilt_rad, True
+            thr, tilt, self.armed = trim.throttle_pct, trim.tilt_rad, True
         else:
             self.x = initial_state(self.p, position=start, quaternion=q)
-        self.u = pack_input(self.p, self.thr, self.tilt, armed=self.armed)
+        self.u = pack_input(self.p, thr, tilt, armed=self.armed)
+
+    @property
+    def thr(self) -> np.ndarray:
+        """The motors' throttle commands (%) being flown (a view of the input vector)."""
+        return self.u[:self.af.n_rotors]
+
+    @property
+    def tilt(self) -> np.ndarray:
+        """The servos' commands (rad) being flown (a view of the input vector)."""
+        return self.u[self.af.n_rotors:self.af.n_rotors + self.af.n_tilts]
 
     def _warm_up(self) -> None:
         """Compile (or load from cache) every kernel before the link exists, so that no sample
@@ -209,14 +218,13 @@ class PhysicsServer:
         generator (the warm-up must not consume the seeded draws)."""
         t_us = k * self.period_us
         x = self.x
-        xdot = f(0.0, x, self.u, self.p)
         sensors = self.sensors if rng is None else Sensors(self.sensors.spec, rng, self.af.gravity_m_s2)
         # the measurements first (in the seeded draws' order: position source, GNSS, IMU), then
         # their frames
         pv = sensors.position(x) if self.mocap and k % self.pos_every == 0 else None
         gnss = self.gnss if rng is None or self.gnss is None else Gnss(self.gnss.spec, rng, self.home)
         fx = gnss.fix(t_us * 1e-6, x) if gnss is not None and gnss.due(t_us * 1e-6) else None
-        o = sensors.measure_array(x, xdot)              # true specific force, IMU (sim.sensors)
+        o = sensors.measure_plant(x, self.u, self.p)    # true specific force, IMU (sim.sensors)
         clk = self.clock
         if clk is not None:
             clk.mark("sensors")
@@ -238,14 +246,23 @@ class PhysicsServer:
         return b"".join(parts)
 
     def _apply(self, v) -> bool:
+        """A HIL_ACTUATOR_CONTROLS payload into the input vector (``sim.model.pack_input``'s
+        layout, written in place: the commands, armed, and the external force and torque over
+        the sample); False, nothing changed, if it is bad."""
         try:
-            thr, tilt, armed = self.amap.decode(v)
+            values, armed = self.amap.values(v)
         except hil.HilError:
             self.dropped += 1
             return False
-        self.thr, self.tilt, self.armed = thr, tilt, armed
-        self.u = pack_input(self.p, thr, tilt, armed, *self._external(self.t_now), out=self.u)
+        set_commands(self.p, self.u, values, armed)
+        self.armed = armed
+        if self.disturbance is not None or self.air is not None:
+            self._set_external(self.t_now)
         return True
+
+    def _set_external(self, t: float) -> None:
+        """The input vector's external force and torque over the sample from ``t``."""
+        set_external(self.p, self.u, *self._external(t))
 
     def _external(self, t: float):
         """The external force (world NED) and torque (body FRD) over the sample from ``t``: the
@@ -353,7 +370,7 @@ class PhysicsServer:
                 if self.wind_on:
                     self.air = self.wind.step()
                 if self.disturbance is not None or self.air is not None:
-                    self.u = pack_input(self.p, self.thr, self.tilt, self.armed, *self._external(t_us * 1e-6))
+                    self._set_external(t_us * 1e-6)
                 if clk is not None:
                     clk.mark("physics")
                 if self.speed is not None:

@@ -255,6 +255,11 @@ def _integrate(x, u, dt, n_steps, scal, rot, inertia, inertia_inv, sa, sb, sc, s
     return x, hist
 
 
+#: the compiled state derivative, for other compiled kernels (``sim.sensors``' one-pass sample):
+#: ``deriv_nb(x, u, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, out, contact)``
+deriv_nb = _deriv
+
+
 def _checked(x, u, p: PlantParams) -> tuple[np.ndarray, np.ndarray]:
     """Float64, contiguous state and input of the airframe's sizes (ValueError otherwise)."""
     x = np.ascontiguousarray(x, dtype=np.float64)

@@ -167,9 +167,23 @@ def pack_input(p: PlantParams, throttle_pct, tilt_cmd_rad=(), armed: bool = True
     u[:n_r] = throttle_pct
     u[n_r:n_r + n_t] = tilt_cmd_rad
     u[n_r + n_t] = 1.0 if armed else 0.0
-    u[n_r + n_t + 1:n_r + n_t + 4] = force_ned
-    u[n_r + n_t + 4:n_r + n_t + 7] = torque_frd
+    set_external(p, u, force_ned, torque_frd)
     return u
+
+
+def set_commands(p: PlantParams, u: np.ndarray, commands, armed: bool) -> None:
+    """Write ``u``'s commands in place: ``commands`` the throttles (%) then the tilt commands
+    (rad) as one sequence (what ``pack_input`` writes first), and the armed flag."""
+    n = p.n_rotors + p.n_tilts
+    u[:n] = commands
+    u[n] = 1.0 if armed else 0.0
+
+
+def set_external(p: PlantParams, u: np.ndarray, force_ned, torque_frd) -> None:
+    """Write ``u``'s external force (world NED, N) and torque (body FRD, N*m) in place."""
+    n = p.n_rotors + p.n_tilts
+    u[n + 1:n + 4] = force_ned
+    u[n + 4:n + 7] = torque_frd
 
 
 class StateView:

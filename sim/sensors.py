@@ -30,6 +30,8 @@ import numba as nb
 import numpy as np
 
 from autopilot.rotation import quat_to_rot_nb
+from sim.dynamics import deriv_nb
+from sim.model import PlantParams
 from params.noise import TABLE_4_1
 
 #: Earth field in NED (gauss) of the simulated world: 0.47 G, inclination 63 deg, declination
@@ -87,6 +89,15 @@ def _measure(x, xdot, g, noise, sigma, gyro_bias, accel_bias, mag_ned):
     return out
 
 
+
+@nb.njit(cache=True)
+def _measure_plant(x, u, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, contact, g, noise, sigma, gyro_bias,
+                   accel_bias, mag_ned):
+    """:func:`_measure` of the derivative f(x, u) (``sim.dynamics``), in the same compiled call."""
+    xdot = np.empty(x.shape[0])
+    deriv_nb(x, u, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, xdot, contact)
+    return _measure(x, xdot, g, noise, sigma, gyro_bias, accel_bias, mag_ned)
+
 class Sensors:
     """Noisy measurements of a state ``x`` (layout of ``sim.model``) and its derivative."""
 
@@ -117,6 +128,15 @@ class Sensors:
         altitude [12]; the same draws."""
         return _measure(x, xdot, self.g, self.rng.standard_normal(10), self._imu_sigma, self.gyro_bias,
                         self.accel_bias, MAG_NED)
+
+    def measure_plant(self, x: np.ndarray, u: np.ndarray, p: PlantParams, ground: bool = True) -> np.ndarray:
+        """:meth:`measure_array` of the state ``x`` under the input ``u`` (its derivative
+        ``sim.dynamics.f(x, u, p, ground)`` is formed in the same compiled call: the physics'
+        per-sample path); ``x`` and ``u`` must be float64 arrays of the airframe's sizes, as the
+        physics' own are (not checked here: see ``sim.dynamics.f``)."""
+        return _measure_plant(x, u, p.scalars, p.rotor, p.inertia, p.inertia_inv, p.servo_a, p.servo_b, p.servo_c,
+                              p.servo_meta, ground, self.g, self.rng.standard_normal(10), self._imu_sigma,
+                              self.gyro_bias, self.accel_bias, MAG_NED)
 
     def position(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(position NED m, velocity NED m/s) of the position source, Table 4.1 noise."""

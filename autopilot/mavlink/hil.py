@@ -87,7 +87,9 @@ class HilError(ValueError):
 
 
 def _finite(*values) -> bool:
-    return all(math.isfinite(v) for v in values)
+    """All finite, by one sum: a NaN or an infinity makes it non-finite, and the float32 and
+    integer fields of a payload cannot overflow a float64 sum."""
+    return math.isfinite(sum(values, 0.0))
 
 
 def isa(altitude_m: float) -> tuple[float, float]:
@@ -365,6 +367,14 @@ class ActuatorMap:
     def decode(self, v) -> tuple[np.ndarray, np.ndarray, bool]:
         """(throttle %, servo commands rad, armed) from a HIL_ACTUATOR_CONTROLS payload (wire
         order: time_usec, flags, controls[16], mode); HilError if bad."""
+        values, armed = self.values(v)
+        n = self.n_rotors
+        return np.array(values[:n]), np.array(values[n:]), armed
+
+    def values(self, v) -> tuple[list[float], bool]:
+        """(throttle % of each motor then servo command rad of each servo, as one list; armed)
+        of a HIL_ACTUATOR_CONTROLS payload, as :meth:`decode` gives them (the physics writes the
+        list into its input vector in one assignment); HilError if bad."""
         n = self.n_rotors
         k = len(self._lo)
         thr = v[2:2 + n]
@@ -375,9 +385,9 @@ class ActuatorMap:
         for c in til:
             if not -1 - 1e-6 <= c <= 1 + 1e-6:
                 raise HilError("HIL_ACTUATOR_CONTROLS with a tilt control out of [-1, 1] or NaN")
-        throttle = np.array([_clip01(c) * 100.0 for c in thr])
-        tilt = np.array([lo + (_clip11(c) + 1.0) * 0.5 * span for c, lo, span in zip(til, self._lo, self._span)])
-        return throttle, tilt, bool(v[_A_MODE] & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        values = [_clip01(c) * 100.0 for c in thr]
+        values += [lo + (_clip11(c) + 1.0) * 0.5 * span for c, lo, span in zip(til, self._lo, self._span)]
+        return values, bool(v[_A_MODE] & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
 
     def decode_frame(self, v) -> ActuatorFrame:
         thr, tilt, armed = self.decode(v)
