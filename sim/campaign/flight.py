@@ -197,14 +197,14 @@ class Lockstep:
         """The flight stack's step on sample k: the truth (with the thesis' noise, or not), or
         the sensors' readings through the SITL's array path (``FlightCore.step_arrays``)."""
         t = t_us * 1e-6
-        xdot = f(t, self.x, self.u, self.truth) if self.accelerations else None
         if self.sensors is None:
+            xdot = f(t, self.x, self.u, self.truth) if self.accelerations else None
             truth = vehicle_state(t, self.x, xdot, copy=False)      # integrate never writes into x
             return self.core.step(t_us, None, None, truth if self.noise is None else self.noise(truth))
         pn = vn = None
         if k % self.pos_every == 0:
             pn, vn = self.sensors.position(self.x)
-        o = self.sensors.measure_array(self.x, xdot)
+        o = self.sensors.measure_plant(self.x, self.u, self.truth)   # f(x, u) inside, as the SITL's physics
         return self.core.step_arrays(t_us, o[3:6], o[6:9], o[9:12], float(o[12]), pn, vn)
 
     def run(self) -> FlightLog:
