@@ -38,6 +38,17 @@ def test_an_instance_of_count_gets_its_home_seed_and_parameter_file():
     # every forwarded option parses as tiltsitl run's own (a negative latitude or wind included)
     again = build_parser().parse_args(["run", "-i", "2", *opts])
     assert again.home[:2] == pytest.approx((lat, lon)) and again.wind == (-2.0, 1.0, 0.0)
+    assert again.spin_us is None                        # not given: each instance places itself
+    spun = instance_options(run_args("--count", "2", "--spin-us", "0"), 1)
+    assert build_parser().parse_args(["run", "-i", "1", *spun]).spin_us == 0.0
+
+
+def test_spin_us_out_of_range_is_a_usage_error(capsys):
+    for bad in ("-1", "200000", "nan"):
+        with pytest.raises(SystemExit) as e:
+            build_parser().parse_args(["run", "--spin-us", bad])
+        assert e.value.code == 2
+    assert "--spin-us" in capsys.readouterr().err
 
 
 def test_world_options_reach_both_processes():

@@ -143,3 +143,23 @@ def test_profile_splits_both_processes_by_stage(tmp_path, capsys):
         assert split["total"] > 0 and split["codec"] > 0 and split["syscalls"] > 0
     assert "autopilot: CPU per sample, us: syscalls" in out and "sim: CPU per sample, us: sensors" in out
     assert children_of_this_process() == []
+
+
+@pytest.mark.e2e
+def test_run_spin_us_sets_both_processes_receive(tmp_path, capsys):
+    """``tiltsitl run --spin-us``: 0 blocks at once (no spin line in either exit line); a given
+    spin is what both processes do, and they say how it went."""
+    import re
+
+    from sim.cli.main import main as tiltsitl
+
+    base = ["run", "--scenario", "hover", "--duration", "1", "--no-logs", "--hil-port"]
+    assert tiltsitl([*base, str(free_udp_port()), "--spin-us", "0"]) == 0
+    out = capsys.readouterr().out
+    assert "sim: " in out and "autopilot: " in out and "caught" not in out
+    assert tiltsitl([*base, str(free_udp_port()), "--spin-us", "2000"]) == 0
+    out = capsys.readouterr().out
+    spins = [(int(a), int(b)) for a, b in re.findall(r"spin (\d+) of (\d+) caught", out)]
+    assert len(spins) == 2                             # the physics and the flight stack
+    assert all(0 <= a <= b and b >= 250 for a, b in spins), spins    # 1 s at 250 Hz: a spin per step
+    assert children_of_this_process() == []

@@ -139,6 +139,10 @@ def _add_run(sub) -> None:
     mode.add_argument("--lockstep", action="store_true",
                       help="lockstep (the default with --scenario; without one the default is real time, --speed 1)")
     mode.add_argument("--speed", type=number(0.1, 50.0), help="real time times SPEED (0.1-50)")
+    p_run.add_argument("--spin-us", type=number(0.0, 100_000.0), default=None, metavar="US",
+                       help="lockstep: each process polls for its peer's answer for up to US microseconds before "
+                            "blocking (default: 1000 with two or more CPUs, where it is faster, and 0 with one; 0 "
+                            "blocks at once: one receive call per step, for a machine shared with other work)")
     p_run.add_argument("-i", "--instance", type=_instance, default=None, metavar="N",
                        help="PX4's instance N: system id N+1, HIL port 4560+N, API link to 14540+N, the GCS link "
                             "to 14550 (shared), its own log folder (default: a single vehicle, instance 0)")

@@ -103,7 +103,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                                  speed=speed, duration=args.duration, log=log,
                                  gcs=[proxies[name].url if name in proxies else url for name, url in links],
                                  seed=args.seed, noise=args.noise, truth=args.truth, autopilot_log=aplog,
-                                 extra_sim=extra_sim, extra_autopilot=extra_ap)
+                                 extra_sim=extra_sim, extra_autopilot=extra_ap, spin_us=args.spin_us)
         finally:
             faults = stop_link_faults(proxies)
         if folder:
@@ -303,6 +303,7 @@ def instance_options(args, n: int) -> list[str]:
     for flag, value in (("--scenario", args.scenario), ("--speed", args.speed), ("--duration", args.duration),
                         ("--gcs", args.gcs), ("--gcs-fault", args.gcs_fault), ("--api-fault", args.api_fault),
                         ("--hil-fault", args.hil_fault), ("--signing-key", args.signing_key),
+                        ("--spin-us", args.spin_us),
                         ("--fault-seed", None if args.fault_seed is None else args.fault_seed + n)):
         if value is not None:
             out += [flag, str(value)]
