@@ -12,11 +12,33 @@ Wrench rows: ``Fx Fy Fz L M N`` in body FRD (N, N*m), about the centre of mass.
 Virtual inputs: the vertical component of every rotor in rotor order, then the lateral
 component of every tilting rotor in rotor order (the f_u of (1.64)).
 
+Strategies (:class:`AllocationConfig`, the ``CA_*`` parameters; the thesis' future work, its
+Conclusions and §1.5):
+
+- the pseudo-inverse of (1.65)-(1.66), ``v = W^+ w``: the minimum-norm virtual inputs
+  (``CA_METHOD`` 0, weights 1);
+- the weighted pseudo-inverse ``W^+_Q = Q^(-1/2) (W Q^(-1/2))^+``, the v of least ``v^T Q v``
+  that gives w (for a full-row-rank W, ``Q^-1 W^T (W Q^-1 W^T)^-1``): ``CA_W_LAT`` weighs the
+  lateral inputs (tilt) against the vertical ones (rotor speed), ``CA_W_ENERGY`` weighs each
+  rotor by its shaft power per newton at hover (``P/f = sigma Omega``, from P = Kq Omega^3 and
+  f = Kt Omega^2);
+- sequential desaturation with axis priorities (``CA_METHOD`` 1, after PX4's
+  ``ControlAllocationSequentialDesaturation``): when the request saturates an actuator, the
+  lateral force is cut back toward the trim's first, then the thrust, and the moments last, each
+  by the least that makes the request feasible (bisection), so that the moments are met exactly
+  while thrust alone saturates;
+- a secondary objective in the two redundant degrees (``CA_NULL``), ``v = W^+_Q w + N z`` with
+  ``N = I - W^+_Q W`` (so W N = 0: the wrench does not change), z from a few descent steps on
+  H(v): minimum total rotor power ``sum Kq_i (f_i/Kt_i)^(3/2)`` (1), or the tilts farthest from
+  their limits ``sum ((alpha_j - mid_j) / half_j)^2`` (2), in the spirit of the null-space
+  energy term (2.24)-(2.29) of the dynamic-extension law.
+
 Pure maths: no I/O, no clocks.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -31,6 +53,49 @@ _RCOND = 1e-10   # relative singular-value cut-off for the effectiveness' rank a
 
 class AllocationError(ValueError):
     """The airframe or the request cannot be allocated (the message says why)."""
+
+
+#: CA_METHOD's values
+METHODS = {0: "pseudo-inverse", 1: "sequential desaturation"}
+#: CA_NULL's values
+NULL_OBJECTIVES = {0: "none", 1: "minimum rotor power", 2: "tilts away from their limits"}
+#: descent steps of the null-space objective per allocation (each with its own line search)
+NULL_STEPS = 8
+#: bisection steps of the sequential desaturation per axis group (resolution 2^-14)
+DESAT_STEPS = 14
+
+
+@dataclass(frozen=True)
+class AllocationConfig:
+    """How the allocation solves (the ``CA_*`` parameters; see the module docstring)."""
+
+    method: int = 0                 #: CA_METHOD: 0 pseudo-inverse, 1 sequential desaturation
+    lateral_weight: float = 1.0     #: CA_W_LAT: weight of the lateral (tilt) inputs, vertical ones 1
+    energy_weight: int = 0          #: CA_W_ENERGY: 1 weighs each rotor by its power per newton
+    null_objective: int = 0         #: CA_NULL: 0 none, 1 minimum rotor power, 2 tilts from limits
+    fault_aware: int = 1            #: CA_FAULT_AWARE: 1 re-solves over the actuators that work
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise AllocationError(f"CA_METHOD must be one of {', '.join(f'{k} ({v})' for k, v in METHODS.items())}, "
+                                  f"got {self.method!r}")
+        if self.null_objective not in NULL_OBJECTIVES:
+            known = ", ".join(f"{k} ({v})" for k, v in NULL_OBJECTIVES.items())
+            raise AllocationError(f"CA_NULL must be one of {known}, got {self.null_objective!r}")
+        if not (math.isfinite(self.lateral_weight) and 1e-3 <= self.lateral_weight <= 1e3):
+            raise AllocationError(f"CA_W_LAT must be in [0.001, 1000], got {self.lateral_weight!r}")
+        if self.energy_weight not in (0, 1) or self.fault_aware not in (0, 1):
+            raise AllocationError("CA_W_ENERGY and CA_FAULT_AWARE are 0 or 1")
+
+
+def weighted_pinv(e: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """``W^+_Q = Q^(-1/2) (W Q^(-1/2))^+`` for Q = diag(weights) > 0: the solution of least
+    ``v^T Q v`` among those of least ``|W v - w|`` (the plain pinv, thesis (1.19), for Q = I)."""
+    q = np.asarray(weights, dtype=float)
+    if q.shape != (e.shape[1],) or not np.all(np.isfinite(q)) or np.any(q <= 0.0):
+        raise AllocationError(f"allocation weights must be {e.shape[1]} positive numbers, got {q!r}")
+    s = 1.0 / np.sqrt(q)
+    return s[:, None] * np.linalg.pinv(e * s[None, :], rcond=_RCOND)
 
 
 @dataclass(frozen=True, eq=False)
@@ -131,8 +196,12 @@ class Allocator:
     range, and the achieved wrench from those clamped values.
     """
 
-    def __init__(self, airframe: Airframe):
+    def __init__(self, airframe: Airframe, config: AllocationConfig | None = None, weights=None,
+                 strict: bool = True):
         self.airframe = airframe
+        #: why the airframe cannot hover level (``strict=False`` only), or None
+        self.hover_problem: str | None = None
+        self.config = AllocationConfig() if config is None else config
         self.eff = effectiveness(airframe)
         e = self.eff.matrix
         self.matrix = np.ascontiguousarray(e)          # read-only, shared with ``eff``
@@ -156,14 +225,46 @@ class Allocator:
         self._rotor_f = np.ascontiguousarray(np.vstack([self._kt, self._speed_lo, self._speed_hi,
                                                         self._slope, self._offset]))
         self._servo_dc = np.array([rotors[i].tilt.servo.dc_gain for i in self._tilting])
-        self.trim = self._hover_trim()
+        self.trim = self._hover_trim(check=strict)
         self._v0 = self.trim.virtual
         self._w0 = self.trim.wrench
         self._tilt_f = np.ascontiguousarray(
             np.vstack([self._tilt_lo, self._tilt_hi, self.trim.tilt_rad]).reshape(3, -1))
+        self.weights = self._virtual_weights(weights)
+        #: the solve of every allocation: ``pinv`` (1.66), or ``W^+_Q`` with :attr:`weights`
+        self.solver = self.pinv if np.all(self.weights == 1.0) else weighted_pinv(e, self.weights)
+        self.solver.flags.writeable = False
+        k = e.shape[1]
+        self._null_kind = int(self.config.null_objective)
+        #: the null-space projector N = I - W^+_Q W (W N = 0), used with CA_NULL
+        self.null_projector = np.ascontiguousarray(np.eye(k) - self.solver @ e)
+        self._null_p = self.null_projector if self._null_kind else np.zeros((1, 1))
+        self._null_c = np.array([r.drag_coef_n_m_s2 / r.thrust_coef_n_s2 ** 1.5 for r in rotors])
+
+    def _virtual_weights(self, weights) -> np.ndarray:
+        """The weights of the virtual inputs: given, or from the config (CA_W_LAT on the lateral
+        inputs; CA_W_ENERGY: each rotor's inputs times its hover power per newton, sigma Omega,
+        normalised to a mean of 1 over the rotors)."""
+        k = self.matrix.shape[1]
+        if weights is not None:
+            q = np.array(weights, dtype=float)
+            if q.shape != (k,) or not np.all(np.isfinite(q)) or np.any(q <= 0.0):
+                raise AllocationError(f"allocation weights must be {k} positive numbers (one per virtual "
+                                      f"input: {', '.join(self.eff.inputs)}), got {weights!r}")
+            return q
+        q = np.ones(k)
+        c = self.config
+        if c.energy_weight:
+            per = np.array([r.torque_ratio_m for r in self.airframe.rotors]) * self.trim.rotor_speed_rad_s
+            per = per / per.mean()
+            q[self._vi] = per
+            q[self._li] = per[self._tilting]
+        if c.lateral_weight != 1.0:
+            q[self._li] = q[self._li] * c.lateral_weight
+        return q
 
     # -- trim ----------------------------------------------------------------------------
-    def _hover_trim(self) -> HoverTrim:
+    def _hover_trim(self, check: bool = True) -> HoverTrim:
         """Level hover: wrench (0, 0, -m g, 0, 0, 0); rotors with ``hover_speed_rad_s`` pinned.
 
         A pinned rotor hovers at that speed and at zero tilt. The free virtual inputs are the
@@ -171,7 +272,10 @@ class Allocator:
         residual above 1e-9 of the weight, a rotor that would have to push downwards, a speed
         outside the motor's range or a tilt outside the servo's limits, i.e. an airframe that
         cannot hover level. For the tandem, pinning w_eq2 = w_eq4 = 110^2 gives w_eq1 = w_eq3
-        from the thrust balance.
+        from the thrust balance. ``check=False`` (``strict=False``: an airframe with an actuator
+        out, which may not hover level) records the first problem in :attr:`hover_problem`
+        instead and returns the least-squares trim with its speeds and tilts clamped to their
+        ranges.
         """
         af = self.airframe
         e = self.matrix
@@ -188,27 +292,35 @@ class Allocator:
         v[free] = np.linalg.lstsq(e[:, free], rhs, rcond=None)[0]
         v[np.abs(v) < 1e-12 * af.weight_n] = 0.0          # round-off of the solve, not a force
         residual = float(np.linalg.norm(e @ v - w0))
+        problems = []
         if residual > 1e-9 * af.weight_n:
-            raise AllocationError(f"airframe {af.name!r} cannot hover level: wrench residual "
-                                  f"{residual:.3g} N with the pinned hover speeds")
+            problems.append(f"airframe {af.name!r} cannot hover level: wrench residual "
+                            f"{residual:.3g} N with the pinned hover speeds")
         speed, tilt, f = self._virtual_to_actuators(v)
         names = [r.name for r in af.rotors]
         vert = v[self._vi]
         fixed = np.setdiff1d(np.arange(af.n_rotors), self._tilting)
         down = [names[i] for i in fixed if vert[i] < -1e-12 * af.weight_n]
         if down:
-            raise AllocationError(f"airframe {af.name!r} cannot hover level: rotor(s) {', '.join(down)} "
-                                  f"would have to push downwards")
+            problems.append(f"airframe {af.name!r} cannot hover level: rotor(s) {', '.join(down)} "
+                            f"would have to push downwards")
         if np.any(speed < self._speed_lo - 1e-9) or np.any(speed > self._speed_hi + 1e-9):
-            raise AllocationError(f"airframe {af.name!r}: hover rotor speeds {np.round(speed, 2)} rad/s "
-                                  f"are outside the motors' range")
+            problems.append(f"airframe {af.name!r}: hover rotor speeds {np.round(speed, 2)} rad/s "
+                            f"are outside the motors' range")
         if np.any(tilt < self._tilt_lo - 1e-12) or np.any(tilt > self._tilt_hi + 1e-12):
-            raise AllocationError(f"airframe {af.name!r}: hover tilts {np.round(np.degrees(tilt), 3)} deg "
-                                  f"are outside the servo limits")
-        residual = float(np.linalg.norm(self.wrench_from_actuators(speed, tilt) - w0))
-        if residual > 1e-9 * af.weight_n:
-            raise AllocationError(f"airframe {af.name!r} cannot hover level: the actuators miss the "
-                                  f"hover wrench by {residual:.3g}")
+            problems.append(f"airframe {af.name!r}: hover tilts {np.round(np.degrees(tilt), 3)} deg "
+                            f"are outside the servo limits")
+        if not problems:
+            residual = float(np.linalg.norm(self.wrench_from_actuators(speed, tilt) - w0))
+            if residual > 1e-9 * af.weight_n:
+                problems.append(f"airframe {af.name!r} cannot hover level: the actuators miss the "
+                                f"hover wrench by {residual:.3g}")
+        if problems:
+            if check:
+                raise AllocationError(problems[0])
+            self.hover_problem = problems[0]
+            speed = np.clip(speed, self._speed_lo, self._speed_hi)
+            tilt = np.clip(tilt, self._tilt_lo, self._tilt_hi)
         for arr in (speed, tilt, v, w0):
             arr.flags.writeable = False
         thr = (speed - self._offset) / self._slope
@@ -226,16 +338,59 @@ class Allocator:
 
     # -- allocation ----------------------------------------------------------------------
     def allocate(self, wrench: np.ndarray) -> Allocation:
-        """Mixer (1.65)-(1.69) with saturation; ``wrench`` = (Fx, Fy, Fz, L, M, N) body FRD."""
+        """Mixer (1.65)-(1.69) with saturation; ``wrench`` = (Fx, Fy, Fz, L, M, N) body FRD,
+        solved as :attr:`config` says (see the module docstring)."""
         w = wrench if type(wrench) is np.ndarray and wrench.dtype == np.float64 else np.asarray(wrench, dtype=float)
         if w.shape != (6,):
             raise AllocationError(f"wrench request must be 6 finite numbers (Fx Fy Fz L M N), got {w!r}")
-        ok, speed, thr, tilt, ach, rsat, tsat = _allocate(
-            w, self._v0, self._w0, self.pinv, self.matrix, self._vi, self._tilt_idx, self._rotor_f,
-            self._tilt_f)
-        if not ok:
+        r = self._solve(w)
+        if not r[0]:
             raise AllocationError(f"wrench request must be 6 finite numbers (Fx Fy Fz L M N), got {w!r}")
+        if self.config.method == 1 and (r[5].any() or r[6].any()):
+            r = self._desaturate(w, r)
+        _, speed, thr, tilt, ach, rsat, tsat = r
         return Allocation(speed, thr, tilt, tilt / self._servo_dc, ach, w.copy(), rsat, tsat)
+
+    def _solve(self, w: np.ndarray):
+        return _allocate(w, self._v0, self._w0, self.solver, self.matrix, self._vi, self._tilt_idx, self._rotor_f,
+                         self._tilt_f, self._null_p, self._null_kind, self._null_c)
+
+    def _desaturate(self, w: np.ndarray, r):
+        """Sequential desaturation (CA_METHOD 1): the lateral force, then the thrust, then the
+        moments are moved toward the trim's, each by the least fraction (bisection, to 2^-14)
+        that leaves no actuator saturated; the higher-priority axes are kept as requested."""
+        w0 = self._w0
+        groups = ((0, 1), (2,), (3, 4, 5))
+        target = w.copy()
+        for g, axes in enumerate(groups):
+            def at(lam, target=target, axes=axes):
+                c = target.copy()
+                for a in axes:
+                    c[a] = w0[a] + lam * (target[a] - w0[a])
+                return c
+            low = self._solve(at(0.0))
+            if g < len(groups) - 1 and (low[5].any() or low[6].any()):
+                target = at(0.0)              # this group at the trim's is not enough: the next too
+                continue
+            lo, hi, best = 0.0, 1.0, low
+            for _ in range(DESAT_STEPS):
+                mid = 0.5 * (lo + hi)
+                cand = self._solve(at(mid))
+                if cand[5].any() or cand[6].any():
+                    hi = mid
+                else:
+                    lo, best = mid, cand
+            return best
+        return r
+
+    def throttle(self, rotor_speed_rad_s) -> np.ndarray:
+        """The throttle (%) of rotor speeds (rad/s) on the motors' map (1.2), unclamped."""
+        return (np.asarray(rotor_speed_rad_s, dtype=float) - self._offset) / self._slope
+
+    @property
+    def servo_dc_gain(self) -> np.ndarray:
+        """The tilt servos' DC gains (1.3): ``servo_command_rad = tilt_rad / servo_dc_gain``."""
+        return self._servo_dc
 
     def from_actuators(self, rotor_speed_rad_s: np.ndarray, tilt_rad: np.ndarray) -> Allocation:
         """An actuator-level command (e.g. of fl-dynext) through the same limits and outputs.
@@ -282,8 +437,73 @@ class Allocator:
 
 
 @nb.njit(cache=True, nogil=True)
-def _allocate(w, v0, w0, pinv, e, vi, tilt_idx, rotor_f, tilt_f):
+def _null_cost(v, kind, vi, tilt_idx, kt, null_c, tilt_f):
+    """H(v) of the null-space objective ``kind`` (1: rotor power, 2: tilts from their limits)."""
+    h = 0.0
+    if kind == 1:
+        lat = np.zeros(vi.shape[0])
+        for j in range(tilt_idx.shape[1]):
+            lat[tilt_idx[0, j]] = v[tilt_idx[1, j]]
+        for i in range(vi.shape[0]):
+            f = np.hypot(v[vi[i]], lat[i])
+            h += null_c[i] * f * np.sqrt(f)          # Kq (f/Kt)^(3/2): P = Kq Omega^3
+    else:
+        for j in range(tilt_idx.shape[1]):
+            a = np.arctan2(v[tilt_idx[1, j]], v[vi[tilt_idx[0, j]]])
+            mid = 0.5 * (tilt_f[0, j] + tilt_f[1, j])
+            half = 0.5 * (tilt_f[1, j] - tilt_f[0, j])
+            h += ((a - mid) / half) ** 2
+    return h
+
+
+@nb.njit(cache=True, nogil=True)
+def _null_descent(v, null_p, kind, vi, tilt_idx, kt, null_c, tilt_f):
+    """v moved inside the null space (v + N z) by NULL_STEPS projected-gradient steps on H, each
+    with a backtracking (Armijo) line search; the wrench W v does not change (W N = 0)."""
+    k = v.shape[0]
+    g = np.empty(k)
+    for _ in range(NULL_STEPS):
+        h0 = _null_cost(v, kind, vi, tilt_idx, kt, null_c, tilt_f)
+        scale = 0.0
+        for m in range(k):
+            scale += v[m] * v[m]
+        scale = np.sqrt(scale)
+        eps = 1e-6 * scale + 1e-9
+        for m in range(k):                          # central differences: H is smooth here
+            old = v[m]
+            v[m] = old + eps
+            hp = _null_cost(v, kind, vi, tilt_idx, kt, null_c, tilt_f)
+            v[m] = old - eps
+            hm = _null_cost(v, kind, vi, tilt_idx, kt, null_c, tilt_f)
+            v[m] = old
+            g[m] = (hp - hm) / (2.0 * eps)
+        d = -(null_p @ g)
+        dn = np.sqrt(np.sum(d * d))
+        if not dn > 0.0 or not np.isfinite(dn):
+            break
+        slope = np.sum(g * d)
+        if slope >= 0.0:
+            break
+        step = 0.1 * scale / dn                     # at most a tenth of |v| per step
+        moved = False
+        for _ in range(30):
+            cand = v + step * d
+            if _null_cost(cand, kind, vi, tilt_idx, kt, null_c, tilt_f) <= h0 + 1e-4 * step * slope:
+                v[:] = cand
+                moved = True
+                break
+            step *= 0.5
+        if not moved:
+            break
+    return v
+
+
+@nb.njit(cache=True, nogil=True)
+def _allocate(w, v0, w0, pinv, e, vi, tilt_idx, rotor_f, tilt_f, null_p, null_kind, null_c):
     """Compiled core of :meth:`Allocator.allocate`; returns ok=False for a non-finite request.
+
+    ``pinv`` is the solve (the pinv of (1.66) or W^+_Q); ``null_kind`` > 0 moves the solution in
+    the null space ``null_p`` (the CA_NULL objective, ``null_c`` the rotors' Kq / Kt^(3/2)).
 
     ``tilt_idx`` rows: tilting rotor index, its lateral column. ``rotor_f`` rows: Kt, speed
     min, speed max, map slope, map offset. ``tilt_f`` rows: tilt min, tilt max, trim tilt.
@@ -314,6 +534,8 @@ def _allocate(w, v0, w0, pinv, e, vi, tilt_idx, rotor_f, tilt_f):
         for m in range(6):
             acc += pinv[k, m] * (w[m] - w0[m])
         v[k] = acc
+    if null_kind != 0:
+        v = _null_descent(v, null_p, null_kind, vi, tilt_idx, kt, null_c, tilt_f)
     f = np.empty(n_r)
     for i in range(n_r):
         f[i] = v[vi[i]]

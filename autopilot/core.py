@@ -27,13 +27,15 @@ import numpy as np
 from autopilot.allocation import Allocation, AllocationError, Allocator
 from autopilot.control import make_controller
 from autopilot.estimator import Estimator, EstimatorConfig, ImuSample, PositionSample
+from autopilot.faults import FaultedAllocator, level_setpoint
 from autopilot.messages import Setpoint, VehicleState, WrenchSetpoint
-from autopilot.modes import Commander, CommanderConfig, Mode
+from autopilot.modes import SEV_CRITICAL, Commander, CommanderConfig, Mode
 from autopilot.navigation import GlobalPosition
 from autopilot.parameters import Parameters
 from autopilot.references import build_reference
 from autopilot.trajectory import SampledTrajectory, hold
 from params import Airframe
+from params.faults import ActuatorFault
 from params.parameters import ParameterError
 
 
@@ -117,7 +119,8 @@ class FlightCore:
                 raise ValueError(f"unknown parameter {name!r}")
             self.params.set(name, v)
         self.af = self.params.belief_airframe(airframe)
-        self.alloc = Allocator(self.af)
+        self.faults: list[ActuatorFault] = []     #: the actuator faults announced, in order
+        self._build_allocator()
         self.ctrl = make_controller(controller, self.af, self.alloc, **{**self.params.controller_options(), **opts})
         if getattr(self.ctrl, "needs_airborne_start", False) and not (self.ref is not None and self.ref.airborne):
             raise ValueError(f"controller {controller!r} needs an airborne start (a scenario that starts "
@@ -256,6 +259,39 @@ class FlightCore:
             self.next_control_us = t_us + self.period_us
         return self.outputs
 
+    def _build_allocator(self) -> None:
+        """The allocation of the belief airframe with the ``CA_*`` parameters, over the actuators
+        that work when faults are announced (CA_FAULT_AWARE 1, ``autopilot.faults``)."""
+        self.base_alloc = Allocator(self.af, self.params.allocation_config())
+        self.alloc = self.base_alloc
+        if self.faults and self.base_alloc.config.fault_aware:
+            last = self.last_allocation if hasattr(self, "last_allocation") else None
+            self.alloc = FaultedAllocator(self.base_alloc, self.faults,
+                                          None if last is None else last.rotor_speed_rad_s,
+                                          None if last is None else last.tilt_rad)
+
+    def announce_fault(self, fault: ActuatorFault) -> str:
+        """An actuator fault the flight stack now knows (a ``--fault`` schedule it was told, an
+        injected failure it forwarded): with CA_FAULT_AWARE 1 the allocation is re-solved over
+        the actuators that work (from the last commanded speeds and tilts) and the attitude is
+        levelled when they cannot hold it; a vehicle that can no longer hover lands. Says it in
+        a STATUSTEXT (critical) and returns the text."""
+        self.faults.append(fault)
+        self._build_allocator()
+        t = max(self.t_us, 0) * 1e-6
+        com = self.commander
+        if not self.base_alloc.config.fault_aware:
+            text = f"{fault.describe()}: the allocation is not re-solved (CA_FAULT_AWARE 0)"
+        elif isinstance(self.alloc, FaultedAllocator):
+            text = f"{fault.describe()}: {self.alloc.authority()}"
+            flying = com.armed and com.mode not in (Mode.IDLE, Mode.LAND, Mode.DISARMED)
+            if not self.alloc.can_hover and flying:
+                com.land(t)
+        else:
+            text = f"{fault.describe()}: every actuator works again"
+        com.say(SEV_CRITICAL, text)
+        return text
+
     def _control(self, t: float, state: VehicleState) -> None:
         com = self.commander
         if self.ref is not None and self.ticks == 0 and com.mode is Mode.DISARMED:
@@ -269,6 +305,7 @@ class FlightCore:
             self.ctrl.reset()
         n_r, n_t = self.af.n_rotors, self.af.n_tilts
         self.last_setpoint = None if out.idle else out.setpoint
+        sp = out.setpoint
         if out.idle:
             self.ctrl.reset()
             self.last_allocation = None
@@ -276,8 +313,10 @@ class FlightCore:
                                            self.idle_speed if out.armed else np.zeros(n_r))
         else:
             feed_allocation(self.ctrl, self.last_allocation)
+            if self.faults and getattr(self.alloc, "level_only", False):
+                sp = self.last_setpoint = level_setpoint(sp)     # what the remaining actuators can fly
             try:
-                command = self.ctrl.update(state, out.setpoint)
+                command = self.ctrl.update(state, sp)
                 if clk is not None:
                     clk.mark("controller")
                 a = allocate(self.alloc, command)
@@ -288,7 +327,7 @@ class FlightCore:
             self.last_allocation = a
             self.outputs = ActuatorOutputs(a.throttle_pct, a.servo_command_rad, True, a.rotor_speed_rad_s)
         if self.log is not None and self.ticks % self.log_every == 0:
-            self._log_row(t, out.setpoint, state)
+            self._log_row(t, sp, state)
         self.ticks += 1
 
     def _log_row(self, t: float, sp: Setpoint, state: VehicleState) -> None:
@@ -334,9 +373,13 @@ class FlightCore:
         if kind == "commander":
             self.commander.cfg = self.params.commander_config()
             return
+        if kind == "allocation":
+            self._build_allocator()               # the law keeps its state: only the mixing changes
+            self.last_allocation = None
+            return
         if kind == "belief":
             self.af = self.params.belief_airframe(self.airframe_file)
-            self.alloc = Allocator(self.af)
+            self._build_allocator()
         opts = {**self.params.controller_options(), **self.scenario_options}
         self.ctrl = make_controller(self.controller_name, self.af, self.alloc, **opts)
         self.last_allocation = None

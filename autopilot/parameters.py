@@ -10,6 +10,8 @@ a rejected value changes nothing. What the values configure:
 - ``belief.*``: the belief airframe (``inertia_kg_m2[i]`` = the i-th diagonal entry;
   ``thrust_coef_scale`` / ``drag_coef_scale`` multiply every rotor's Kt / Kq); a NaN default
   means the airframe file's value. They may change only while disarmed;
+- ``allocation.*``: fields of :class:`autopilot.allocation.AllocationConfig` (the strategy, the
+  weights, the null-space objective, fault awareness);
 - ``sim.*``: the physics' world (``SIM_WIND_N/E/D``): the flight stack does not use them, it
   forwards each change to the physics over the HIL link (``autopilot.app``).
 
@@ -24,6 +26,7 @@ import math
 
 import numpy as np
 
+from autopilot.allocation import AllocationConfig
 from autopilot.modes import CommanderConfig
 from params import Airframe
 from params.parameters import ParameterError, ParamSpec, load_parameter_specs
@@ -33,7 +36,7 @@ class Parameters:
     def __init__(self, controller: str, airframe: Airframe, specs: dict[str, list[ParamSpec]] | None = None):
         groups = load_parameter_specs() if specs is None else specs
         self.specs: list[ParamSpec] = [*groups.get("commander", []), *groups.get(f"controller.{controller}", []),
-                                       *groups.get("belief", []), *groups.get("sim", [])]
+                                       *groups.get("belief", []), *groups.get("allocation", []), *groups.get("sim", [])]
         self._by_name = {s.name: s for s in self.specs}
         self.values: dict[str, float] = {}
         for s in self.specs:
@@ -68,6 +71,13 @@ class Parameters:
             if s.kind == "commander":
                 kw[s.field] = int(self.values[s.name]) if s.type == "int" else self.values[s.name]
         return dataclasses.replace(CommanderConfig(), **kw)
+
+    def allocation_config(self) -> AllocationConfig:
+        kw = {}
+        for s in self.specs:
+            if s.kind == "allocation":
+                kw[s.field] = int(self.values[s.name]) if s.type == "int" else self.values[s.name]
+        return AllocationConfig(**kw)
 
     def controller_options(self) -> dict:
         opts: dict = {}

@@ -104,6 +104,36 @@ def signing_key(text: str) -> str:
     return text
 
 
+def fault_text(text: str):
+    """Argument type: an actuator fault, ``ACTUATOR N FAULT [VALUE] at T`` (``params.faults``)."""
+    from params.faults import FaultError, parse_fault
+
+    try:
+        return parse_fault(text)
+    except FaultError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def allocation_param(text: str) -> tuple[str, float]:
+    """Argument type: ``CA_NAME=VALUE``, one of the ``[allocation]`` parameters of
+    ``params/parameters.toml``, the value checked against its declaration."""
+    from params.parameters import ParameterError, load_parameter_specs
+
+    specs = {s.name: s for s in load_parameter_specs().get("allocation", [])}
+    name, eq, value = text.partition("=")
+    if not eq or name.strip().upper() not in specs:
+        raise argparse.ArgumentTypeError(f"expected CA_NAME=VALUE with CA_NAME one of {', '.join(specs)}, got {text!r}")
+    spec = specs[name.strip().upper()]
+    try:
+        number = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{spec.name}: {value.strip()!r} is not a number") from None
+    try:
+        return spec.name, spec.check(number)
+    except ParameterError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def number(lo: float = -math.inf, hi: float = math.inf, *, lo_open: bool = False,
            integer: bool = False) -> Callable[[str], float]:
     """Argument type: a finite number in [lo, hi] (``(lo, hi]`` with ``lo_open``); a whole one

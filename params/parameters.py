@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 PARAMETERS_FILE = Path(__file__).with_name("parameters.toml")
-_TARGET = re.compile(r"^(commander|controller|belief|sim)\.([a-z_][a-z0-9_]*)(?:\[(\d)\])?$")
+_TARGET = re.compile(r"^(commander|controller|belief|allocation|sim)\.([a-z_][a-z0-9_]*)(?:\[(\d)\])?$")
 
 
 class ParameterError(ValueError):
@@ -24,7 +24,8 @@ class ParameterError(ValueError):
 class ParamSpec:
     name: str                 #: <= 16 characters
     group: str                #: "commander", "controller.<law>" or "belief"
-    kind: str                 #: "commander", "controller", "belief" or "sim" (the physics': forwarded over HIL)
+    #: "commander", "controller", "belief", "allocation" or "sim" (the physics': forwarded over HIL)
+    kind: str
     field: str                #: the attribute / constructor option it sets
     index: int | None         #: element of a tuple option (or diagonal entry of a matrix)
     type: str                 #: "float" or "int"
@@ -84,7 +85,8 @@ def _spec(path: Path, group: str, name: str, val) -> ParamSpec:
         raise ParameterError(f"{where}: keys must be exactly {sorted(keys)}, got {sorted(val)}")
     m = _TARGET.match(str(val["target"]))
     if m is None:
-        raise ParameterError(f"{where}: target {val['target']!r} is not commander.X, controller.X, belief.X or sim.X")
+        raise ParameterError(f"{where}: target {val['target']!r} is not commander.X, controller.X, belief.X, "
+                             "allocation.X or sim.X")
     kind, field, index = m.group(1), m.group(2), m.group(3)
     if not (group == kind or group.startswith("controller.") and kind == "controller"):
         raise ParameterError(f"{where}: a {kind} target in group [{group}]")

@@ -49,7 +49,8 @@ from sim.battery import Battery, electrical_power_w
 from sim.dynamics import f, integrate
 from sim.wind import DEFAULT_DRAG_COEF_N_S2_M2, MAX_WIND_M_S, Wind, WindSpec, drag_force_ned
 from sim.gnss import Gnss, GnssSpec, check_home
-from sim.model import BASE, StateView, initial_state, pack_input, pack_params, set_commands, set_external
+from sim.model import (BASE, SV_HOLD, StateView, initial_state, pack_input, pack_params, set_commands,
+                       set_external)
 from sim.sensors import NoiseSpec, Sensors
 from sim.trim import TrimError, hover_trim
 
@@ -468,7 +469,7 @@ def _servo_outputs(p) -> tuple[np.ndarray, list[float], list[float]]:
     lo, hi = np.zeros(p.n_tilts), np.zeros(p.n_tilts)
     base = p.servo_offset
     for j, s in enumerate(p.servos):
-        off, _, lo[j], hi[j] = p.servo_meta[j]
+        off, _, lo[j], hi[j] = p.servo_meta[j, :SV_HOLD]
         rows[j, base + int(off):base + int(off) + s.order] = s.c
     return rows, lo.tolist(), hi.tolist()
 

@@ -40,9 +40,10 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from sim.model import (BASE, R_AXIS, R_IPROP, R_KQ, R_KT, R_LAT, R_OFFSET, R_POS, R_SLOPE,
-                       R_SPIN, R_TAU, R_THR_MAX, R_THR_MIN, R_TILT, S_DAMP, S_G, S_GYRO, S_MASS, S_REACT,
-                       S_NR, S_NT, S_SERVO_OFF, SV_MAX, SV_MIN, SV_N, SV_OFF, PlantParams)
+from sim.model import (BASE, R_AXIS, R_EFF, R_FAIL, R_IPROP, R_KQ, R_KT, R_LAT, R_OFF, R_OFFSET, R_POS,
+                       R_SLOPE, R_SPIN, R_STUCK, R_TAU, R_THR_MAX, R_THR_MIN, R_TILT, S_DAMP, S_G, S_GYRO,
+                       S_MASS, S_REACT, S_NR, S_NT, S_SERVO_OFF, SV_HOLD, SV_MAX, SV_MIN, SV_N, SV_OFF,
+                       SV_RATE, PlantParams)
 
 _JIT = dict(cache=True, fastmath=False, nogil=True)
 
@@ -91,13 +92,22 @@ def _deriv(x, u, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, out, contac
             ref = smeta[j, SV_MAX]
         alpha = 0.0
         rate = 0.0
+        hold = smeta[j, SV_HOLD] != 0.0
         for k in range(n):
-            acc = sb[j, k] * ref
-            for m in range(n):
-                acc += sa[j, k, m] * x[off + m]
+            acc = 0.0
+            if not hold:                  # a frozen servo (sim.faults): its states stand still
+                acc = sb[j, k] * ref
+                for m in range(n):
+                    acc += sa[j, k, m] * x[off + m]
             out[off + k] = acc
             alpha += sc[j, k] * x[off + k]
             rate += sc[j, k] * acc
+        if abs(rate) > smeta[j, SV_RATE]:
+            # a slew-limited servo (sim.faults): its state moves along the same direction, slower
+            scale = smeta[j, SV_RATE] / abs(rate)
+            for k in range(n):
+                out[off + k] *= scale
+            rate *= scale
         if alpha <= smeta[j, SV_MIN]:
             alpha = smeta[j, SV_MIN]
             rate = 0.0
@@ -122,7 +132,10 @@ def _deriv(x, u, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, out, contac
             target = rot[i, R_SLOPE] * th + rot[i, R_OFFSET]
         else:
             target = 0.0
-        om_dot = (target - om) / rot[i, R_TAU]
+        fail = rot[i, R_FAIL]
+        if fail == R_OFF:
+            target = 0.0                  # a stopped motor (sim.faults) spins down
+        om_dot = 0.0 if fail == R_STUCK else (target - om) / rot[i, R_TAU]
         out[BASE + i] = om_dot
         j = int(rot[i, R_TILT])
         tx = rot[i, R_AXIS]
@@ -145,14 +158,15 @@ def _deriv(x, u, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, out, contac
             ty = ca * ty + sn * ey
             tz = ca * tz + sn * ez
         om2 = om * abs(om)
-        f = rot[i, R_KT] * om2
+        eff = rot[i, R_EFF]               # 1 when healthy: the products below are then exact
+        f = rot[i, R_KT] * eff * om2
         px = rot[i, R_POS]
         py = rot[i, R_POS + 1]
         pz = rot[i, R_POS + 2]
         fx += f * tx
         fy += f * ty
         fz += f * tz
-        dq = rot[i, R_SPIN] * rot[i, R_KQ] * om2
+        dq = rot[i, R_SPIN] * rot[i, R_KQ] * eff * om2
         mx += py * f * tz - pz * f * ty + dq * tx
         my += pz * f * tx - px * f * tz + dq * ty
         mz += px * f * ty - py * f * tx + dq * tz

@@ -30,12 +30,18 @@ from params import Airframe
 # columns of PlantParams.rotor
 R_POS, R_AXIS, R_LAT = 0, 3, 6
 R_KT, R_KQ, R_SPIN, R_IPROP, R_SLOPE, R_OFFSET, R_TAU, R_THR_MIN, R_THR_MAX, R_TILT = range(9, 19)
-ROTOR_COLS = 19
+# the actuator-fault columns (``sim.faults``): effectiveness (thrust and drag torque times it,
+# 1 = healthy) and the motor's failure (R_OK, R_OFF: commanded to 0 rad/s, R_STUCK: speed held)
+R_EFF, R_FAIL = 19, 20
+ROTOR_COLS = 21
+R_OK, R_OFF, R_STUCK = 0.0, 1.0, 2.0
 # entries of PlantParams.scalars
 S_MASS, S_G, S_GYRO, S_NR, S_NT, S_DAMP, S_REACT, S_SERVO_OFF = 0, 1, 2, 3, 4, 5, 8, 9
 N_SCALARS = 10
-# columns of PlantParams.servo_meta
-SV_OFF, SV_N, SV_MIN, SV_MAX = 0, 1, 2, 3
+# columns of PlantParams.servo_meta; SV_HOLD (1: the servo is frozen where it is) and SV_RATE
+# (the output's slew limit, rad/s; inf when healthy) are the actuator-fault columns (``sim.faults``)
+SV_OFF, SV_N, SV_MIN, SV_MAX, SV_HOLD, SV_RATE = 0, 1, 2, 3, 4, 5
+SERVO_COLS = 6
 
 BASE = 13  # position, velocity, quaternion, angular velocity
 
@@ -124,6 +130,8 @@ def pack_params(airframe: Airframe, gyroscopic: bool | None = None,
         rot[i, R_THR_MIN] = r.motor.throttle_min_pct
         rot[i, R_THR_MAX] = r.motor.throttle_max_pct
         rot[i, R_TILT] = tilt_index.get(i, -1)
+        rot[i, R_EFF] = 1.0
+        rot[i, R_FAIL] = R_OK
     servos = tuple(servo_state_space(airframe.rotors[i].tilt.servo.numerator,
                                      airframe.rotors[i].tilt.servo.denominator)
                    for i in airframe.tilting_rotors)
@@ -131,14 +139,15 @@ def pack_params(airframe: Airframe, gyroscopic: bool | None = None,
     sa = np.zeros((max(n_t, 1), n_max, n_max))
     sb = np.zeros((max(n_t, 1), n_max))
     sc = np.zeros((max(n_t, 1), n_max))
-    meta = np.zeros((max(n_t, 1), 4))
+    meta = np.zeros((max(n_t, 1), SERVO_COLS))
+    meta[:, SV_RATE] = np.inf
     off = 0
     for j, (i, s) in enumerate(zip(airframe.tilting_rotors, servos)):
         n = s.order
         sa[j, :n, :n] = s.a
         sb[j, :n] = s.b
         sc[j, :n] = s.c
-        meta[j] = (off, n, airframe.rotors[i].tilt.min_rad, airframe.rotors[i].tilt.max_rad)
+        meta[j, :SV_HOLD] = (off, n, airframe.rotors[i].tilt.min_rad, airframe.rotors[i].tilt.max_rad)
         off += n
     gyro = airframe.gyroscopic if gyroscopic is None else gyroscopic
     react = airframe.rotor_reaction if rotor_reaction is None else rotor_reaction
@@ -229,7 +238,7 @@ class StateView:
         out = np.empty(self.p.n_tilts)
         base = self.p.servo_offset
         for j, s in enumerate(self.p.servos):
-            off, n, lo, hi = self.p.servo_meta[j]
+            off, n, lo, hi = self.p.servo_meta[j, :SV_HOLD]
             y = float(s.c @ self.x[base + int(off):base + int(off) + s.order])
             out[j] = min(max(y, lo), hi)
         return out
@@ -242,7 +251,7 @@ def tilts(p: PlantParams, xs: np.ndarray) -> np.ndarray:
     out = np.empty((len(xs), p.n_tilts))
     base = p.servo_offset
     for j, s in enumerate(p.servos):
-        off, n, lo, hi = p.servo_meta[j]
+        off, n, lo, hi = p.servo_meta[j, :SV_HOLD]
         y = xs[:, base + int(off):base + int(off) + s.order] @ s.c
         out[:, j] = np.minimum(np.maximum(y, lo), hi)
     return out

@@ -82,6 +82,7 @@ class CommanderConfig:
     battery_low: float = 0.15         #: PX4 BAT_LOW_THR: remaining fraction -> warning
     battery_critical: float = 0.07    #: PX4 BAT_CRIT_THR
     battery_emergency: float = 0.05   #: PX4 BAT_EMERGEN_THR
+    failure_injection: int = 0        #: PX4 SYS_FAILURE_EN: 1 accepts MAV_CMD_INJECT_FAILURE
 
 
 @dataclass(frozen=True)

@@ -14,16 +14,28 @@ def cmd_fly(args: argparse.Namespace) -> int:
         raise ValueError("--seed seeds the --noise generator: give --noise thesis too")
     gyro = None if args.gyroscopic is None else args.gyroscopic == "on"
     args.seed = 0 if args.seed is None else args.seed
-    res, log = fly_scenario(args.scenario, args.airframe, args.controller, args.noise, args.seed, gyro)
+    if args.fault_unaware and not args.fault:
+        raise ValueError("--fault-unaware is about the --fault given: give a --fault too")
+    res, log = fly_scenario(args.scenario, args.airframe, args.controller, args.noise, args.seed, gyro,
+                            faults=args.fault, fault_aware=not args.fault_unaware,
+                            allocation=allocation_config(args.param))
     print(f"{res['scenario']} on {res['airframe']} with {res['controller']}"
           f"{' (noise: ' + args.noise + f', seed {args.seed})' if args.noise else ''}: "
           f"{'stable' if res['stable'] else 'NOT STABLE'}")
+    for t, fault, said in log.faults:
+        print(f"  t = {t:.2f} s: {fault.describe()}: "
+              + (said if said else "the allocation is not told (--fault-unaware)"))
     print(f"  position error max {res['pos_err_max_m']:.4f} m, rms {res['pos_err_rms_m']:.4f} m, "
           f"final {res['final_pos_err_m']:.4f} m")
     print(f"  attitude error max {res['att_err_max_deg']:.3f} deg, rms {res['att_err_rms_deg']:.3f} deg, "
           f"final {res['final_att_err_deg']:.3f} deg")
     print(f"  tilt max {res['tilt_max_deg']:.2f} deg, rotor speeds {res['rotor_speed_min_rad_s']:.1f}.."
           f"{res['rotor_speed_max_rad_s']:.1f} rad/s, throttle saturated: {res['throttle_saturated']}")
+    if log.faults:
+        print(f"  from the first fault (t = {res['fault_t_s']:.2f} s): position error max "
+              f"{res['pos_err_after_fault_max_m']:.4f} m, rms {res['pos_err_after_fault_rms_m']:.4f} m; attitude "
+              f"error max {res['att_err_after_fault_max_deg']:.3f} deg, "
+              f"rms {res['att_err_after_fault_rms_deg']:.3f} deg")
     print(f"  {res['sim_time_s']:.0f} s simulated in {res['wall_time_s']:.2f} s wall")
     emit_json(args, res)
     if args.plot:
@@ -32,6 +44,21 @@ def cmd_fly(args: argparse.Namespace) -> int:
         plot_flight(log, args.plot, f"{res['scenario']}: {res['airframe']}, {res['controller']}")
         print(f"wrote {args.plot}")
     return 0 if res["stable"] else 1
+
+
+def allocation_config(params):
+    """An ``AllocationConfig`` of ``--param CA_NAME=VALUE`` pairs (None: the default)."""
+    if not params:
+        return None
+    from autopilot.allocation import AllocationConfig
+    from params.parameters import load_parameter_specs
+
+    fields = {s.name: s for s in load_parameter_specs()["allocation"]}
+    kw = {}
+    for name, value in params:
+        spec = fields[name]
+        kw[spec.field] = int(value) if spec.type == "int" else float(value)
+    return AllocationConfig(**kw)
 
 
 def cmd_results(args: argparse.Namespace) -> int:

@@ -10,8 +10,8 @@ import sys
 from typing import Sequence
 
 from params import AirframeError
-from params.cli import (Parser, Terminated, add_json, airframe, handle_stop_signals, json_mode, number, output_file,
-                        port, resolve_json, seed, signing_key)
+from params.cli import (Parser, Terminated, add_json, airframe, allocation_param, fault_text, handle_stop_signals,
+                        json_mode, number, output_file, port, resolve_json, seed, signing_key)
 from sim.cli.analyze import register as register_analysis
 from sim.cli.airframe import cmd_airframe_list, cmd_airframe_show
 from sim.cli.campaign import register as register_campaign
@@ -83,6 +83,17 @@ def _add_fly(sub) -> None:
     p_fly.add_argument("--seed", type=seed, default=None, help="seed of the noise generator (default: 0)")
     p_fly.add_argument("--gyroscopic", choices=["on", "off"],
                        help="override the airframe file's rotor gyroscopic torque switch (truth model)")
+    p_fly.add_argument("--fault", type=fault_text, action="append", default=[], metavar="FAULT",
+                       help='an actuator fault of the truth, "ACTUATOR N FAULT [VALUE] at T" (repeatable), e.g. '
+                            '"motor 2 loss 0.3 at 10", "motor 1 off at 12", "servo 3 stuck at 10", '
+                            '"servo 3 stuck 0deg at 10", "servo 1 rate 30deg/s at 5", "servo 2 lag 50ms at 5"; '
+                            'announced to the flight stack when it acts')
+    p_fly.add_argument("--fault-unaware", action="store_true",
+                       help="the allocation is not re-solved when a fault acts (CA_FAULT_AWARE 0)")
+    p_fly.add_argument("--param", type=allocation_param, action="append", default=[], metavar="CA_NAME=VALUE",
+                       help="an allocation parameter (repeatable): CA_METHOD (0 pseudo-inverse, 1 sequential "
+                            "desaturation), CA_W_LAT, CA_W_ENERGY, CA_NULL (0, 1 minimum rotor power, 2 tilts "
+                            "from their limits)")
     add_json(p_fly, "the metrics", legacy_file=True)
     p_fly.add_argument("--plot", type=output_file(".png"), metavar="FILE.png",
                        help="write the thesis-style figure to FILE.png")

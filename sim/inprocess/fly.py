@@ -24,9 +24,19 @@ FLY_KEYS = ("scenario", "airframe", "controller", "seed", "stable", "pos_err_max
 NOISE_MODELS = ("thesis",)
 
 
+#: the figures a flight with actuator faults adds (``tiltsitl fly --fault``)
+FAULT_KEYS = ("fault_t_s", "pos_err_after_fault_max_m", "pos_err_after_fault_rms_m", "att_err_after_fault_max_deg",
+              "att_err_after_fault_rms_deg")
+
+
 def fly_scenario(scenario: str, airframe: str, controller: str, noise: str | None = None,
-                 seed: int = 0, gyroscopic: bool | None = None):
-    """Fly a scenario in-process; returns (metrics dict with the FLY_KEYS, flight log)."""
+                 seed: int = 0, gyroscopic: bool | None = None, faults=(), fault_aware: bool = True,
+                 allocation=None):
+    """Fly a scenario in-process; returns (metrics dict with the FLY_KEYS, flight log).
+
+    ``faults``: ``params.faults.ActuatorFault`` of the truth (announced when they act; the
+    allocation re-solved over what works when ``fault_aware``), adding the FAULT_KEYS;
+    ``allocation``: an ``autopilot.allocation.AllocationConfig`` (default: the pseudo-inverse)."""
     from autopilot.control import make_controller
     from sim.inprocess.harness import fly
     from sim.inprocess.metrics import flight_metrics
@@ -34,9 +44,12 @@ def fly_scenario(scenario: str, airframe: str, controller: str, noise: str | Non
     from sim.inprocess.scenarios import build_scenario
     from sim.model import pack_params
 
+    from params.faults import check_faults
+
     sc = build_scenario(scenario)
     af = load_airframe(airframe)
-    al = Allocator(af)
+    faults = check_faults(faults, af)
+    al = Allocator(af, allocation)
     ctrl = make_controller(controller, af, al, **sc.options_for(controller))
     if getattr(ctrl, "needs_airborne_start", False) and not sc.airborne:
         raise ValueError(f"controller {controller!r} needs an airborne start and scenario {scenario!r} "
@@ -50,8 +63,9 @@ def fly_scenario(scenario: str, airframe: str, controller: str, noise: str | Non
         sense = ThesisNoise(np.random.default_rng(seed))
     wall0 = time.perf_counter()
     log = fly(truth, ctrl, al, sc.reference, sc.duration, sc.initial_state(truth, al),
-              disturbance=sc.disturbance, sense=sense)
+              disturbance=sc.disturbance, sense=sense, faults=faults, fault_aware=fault_aware)
     wall = time.perf_counter() - wall0
     m = flight_metrics(log, wall)
     m.update(scenario=scenario, airframe=af.name, controller=controller, seed=seed)
-    return {k: m[k] for k in FLY_KEYS}, log
+    keys = FLY_KEYS + (FAULT_KEYS if log.faults else ())
+    return {k: m[k] for k in keys}, log

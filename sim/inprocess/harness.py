@@ -13,16 +13,19 @@ both; the physics modules themselves never import the flight stack's logic.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Callable, Protocol
+from dataclasses import dataclass, field
+from typing import Callable, Protocol, Sequence
 
 import numpy as np
 
 from autopilot.allocation import Allocator
 from autopilot.core import allocate, feed_allocation
+from autopilot.faults import FaultedAllocator, level_setpoint
 from autopilot.messages import Setpoint, VehicleState, WrenchSetpoint
+from params.faults import ActuatorFault
 from sim.disturbances import Disturbance
 from sim.dynamics import f, integrate
+from sim.faults import PlantFaults
 from sim.model import PlantParams, StateView, pack_input
 
 
@@ -53,6 +56,8 @@ class FlightLog:
     tilt_cmd_rad: np.ndarray
     armed: np.ndarray
     saturated: np.ndarray
+    #: the actuator faults as they took effect: (time s, fault, what the allocation said or "")
+    faults: tuple = field(default=())
 
     def state(self, k: int) -> StateView:
         """Typed view of the k-th recorded physics state."""
@@ -82,12 +87,74 @@ def fly(truth: PlantParams, controller: WrenchController, allocator: Allocator,
         reference: Callable[[float], Setpoint], duration: float, x0: np.ndarray,
         dt: float = 1e-3, control_rate_hz: float = 100.0,
         disturbance: Disturbance | None = None,
-        sense: Callable[[VehicleState], VehicleState] | None = None) -> FlightLog:
+        sense: Callable[[VehicleState], VehicleState] | None = None,
+        faults: Sequence[ActuatorFault] = (), fault_aware: bool = True) -> FlightLog:
     """Fly ``reference`` for ``duration`` seconds from ``x0``; returns the :class:`FlightLog`.
 
     ``sense`` maps the true sampled state to what the controller is fed (e.g. measurement
     noise, ``sim.inprocess.noise.ThesisNoise``); by default the controller sees the truth.
+    ``faults``: actuator faults of the truth (``sim.faults``) from their times on; each is
+    announced at once, and with ``fault_aware`` the allocation is re-solved over the actuators
+    that work (``autopilot.faults.FaultedAllocator``, from the last commanded speeds and tilts)
+    and, when it says so, the attitude reference is levelled (``level_setpoint``; the logged
+    setpoint is the one flown).
     """
+    sub, n_ticks, x0 = _checked_run(truth, duration, x0, dt, control_rate_hz)
+    n_r, n_t = truth.n_rotors, truth.n_tilts
+    xs = np.empty((n_ticks * sub + 1, truth.n_state))
+    xs[0] = x0
+    t_ctrl = np.arange(n_ticks) * (sub * dt)
+    sp_pos = np.empty((n_ticks, 3))
+    sp_rot = np.empty((n_ticks, 3, 3))
+    w_req = np.empty((n_ticks, 6))
+    w_ach = np.empty((n_ticks, 6))
+    thr = np.empty((n_ticks, n_r))
+    tilt = np.empty((n_ticks, n_t))
+    armed = np.empty(n_ticks, dtype=bool)
+    sat = np.empty(n_ticks, dtype=bool)
+    x = x0
+    zeros3 = np.zeros(3)
+    u = alloc = None
+    plant = PlantFaults(truth, faults)
+    p_now = truth
+    events: list[tuple[float, ActuatorFault, str]] = []
+    period = sub * dt
+    for k in range(n_ticks):
+        t = t_ctrl[k]
+        sp = reference(t)
+        xdot = f(t, x, u, p_now) if u is not None else None       # accelerations under the held input
+        truth_now = vehicle_state(t, x, xdot)
+        fed = truth_now if sense is None else sense(truth_now)
+        if plant.any:
+            allocator = _announce(plant, t, allocator, alloc, fault_aware, events)
+            if getattr(allocator, "level_only", False):
+                sp = level_setpoint(sp)           # what the remaining actuators can fly
+        feed_allocation(controller, alloc)        # the previous tick's saturation (anti-windup)
+        alloc = allocate(allocator, controller.update(fed, sp))
+        force, torque = disturbance(t) if disturbance is not None else (zeros3, zeros3)
+        throttle = alloc.throttle_pct if sp.armed else np.zeros(n_r)
+        u = pack_input(truth, throttle, alloc.servo_command_rad, sp.armed, force, torque)
+        if plant.any:
+            p_now = plant.apply(t, u, period)
+        x, hist = integrate(x, u, dt, sub, p_now, True, True)
+        xs[k * sub + 1:(k + 1) * sub + 1] = hist
+        sp_pos[k] = sp.position
+        sp_rot[k] = sp.rotation
+        w_req[k] = alloc.requested
+        w_ach[k] = alloc.wrench
+        thr[k] = throttle
+        tilt[k] = alloc.servo_command_rad
+        armed[k] = sp.armed
+        sat[k] = alloc.saturated
+    t_phys = np.arange(n_ticks * sub + 1) * dt
+    return FlightLog(params=truth, dt=dt, t=t_phys, x=xs, t_ctrl=t_ctrl, setpoint_position=sp_pos,
+                     setpoint_rotation=sp_rot, wrench_requested=w_req, wrench_allocated=w_ach,
+                     throttle_pct=thr, tilt_cmd_rad=tilt, armed=armed, saturated=sat, faults=tuple(events))
+
+
+def _checked_run(truth: PlantParams, duration: float, x0, dt: float, control_rate_hz: float):
+    """(physics steps per control tick, control ticks, x0 as float64) of a run; ValueError
+    naming what is wrong otherwise."""
     if not (np.isfinite(duration) and duration > 0.0):
         raise ValueError(f"duration must be a positive number of seconds, got {duration!r}")
     if not (np.isfinite(dt) and dt > 0.0):
@@ -107,43 +174,23 @@ def fly(truth: PlantParams, controller: WrenchController, allocator: Allocator,
     if abs(n_ticks - duration * control_rate_hz) > 1e-6 or n_ticks < 1:
         raise ValueError(f"duration {duration:g} s must be a whole number of control periods "
                          f"(1/{control_rate_hz:g} s)")
-    n_r, n_t = truth.n_rotors, truth.n_tilts
-    xs = np.empty((n_ticks * sub + 1, truth.n_state))
-    xs[0] = x0
-    t_ctrl = np.arange(n_ticks) * (sub * dt)
-    sp_pos = np.empty((n_ticks, 3))
-    sp_rot = np.empty((n_ticks, 3, 3))
-    w_req = np.empty((n_ticks, 6))
-    w_ach = np.empty((n_ticks, 6))
-    thr = np.empty((n_ticks, n_r))
-    tilt = np.empty((n_ticks, n_t))
-    armed = np.empty(n_ticks, dtype=bool)
-    sat = np.empty(n_ticks, dtype=bool)
-    x = x0
-    zeros3 = np.zeros(3)
-    u = alloc = None
-    for k in range(n_ticks):
-        t = t_ctrl[k]
-        sp = reference(t)
-        xdot = f(t, x, u, truth) if u is not None else None       # accelerations under the held input
-        truth_now = vehicle_state(t, x, xdot)
-        fed = truth_now if sense is None else sense(truth_now)
-        feed_allocation(controller, alloc)        # the previous tick's saturation (anti-windup)
-        alloc = allocate(allocator, controller.update(fed, sp))
-        force, torque = disturbance(t) if disturbance is not None else (zeros3, zeros3)
-        throttle = alloc.throttle_pct if sp.armed else np.zeros(n_r)
-        u = pack_input(truth, throttle, alloc.servo_command_rad, sp.armed, force, torque)
-        x, hist = integrate(x, u, dt, sub, truth, True, True)
-        xs[k * sub + 1:(k + 1) * sub + 1] = hist
-        sp_pos[k] = sp.position
-        sp_rot[k] = sp.rotation
-        w_req[k] = alloc.requested
-        w_ach[k] = alloc.wrench
-        thr[k] = throttle
-        tilt[k] = alloc.servo_command_rad
-        armed[k] = sp.armed
-        sat[k] = alloc.saturated
-    t_phys = np.arange(n_ticks * sub + 1) * dt
-    return FlightLog(params=truth, dt=dt, t=t_phys, x=xs, t_ctrl=t_ctrl, setpoint_position=sp_pos,
-                     setpoint_rotation=sp_rot, wrench_requested=w_req, wrench_allocated=w_ach,
-                     throttle_pct=thr, tilt_cmd_rad=tilt, armed=armed, saturated=sat)
+    return sub, n_ticks, x0
+
+
+def _announce(plant: PlantFaults, t: float, allocator, alloc, aware: bool, events: list):
+    """The faults due at ``t`` announced to the flight stack: the allocator to fly with next
+    (re-solved over what works when ``aware``), each fault recorded in ``events``."""
+    due = [flt for flt in plant.pending if flt.t_s <= t + 1e-9]
+    if not due:
+        return allocator
+
+    base = getattr(allocator, "full", allocator)
+    known = [flt for _, flt, _ in events] + due
+    said = ""
+    if aware:
+        speed = None if alloc is None else alloc.rotor_speed_rad_s
+        tilt = None if alloc is None else alloc.tilt_rad
+        allocator = FaultedAllocator(base, known, speed, tilt)
+        said = allocator.authority()
+    events.extend((t, flt, said) for flt in due)
+    return allocator

@@ -6,7 +6,8 @@ the largest error over the last second. Tilts are the servo outputs (deg); rotor
 over the ticks in flight (armed and off the ground, z < -0.01 m). ``throttle_saturated`` is true
 if an in-flight throttle command sat at the motor's 0 % or 100 %. ``stable`` means every state is
 finite, the position error never exceeded 2 m, the attitude error never exceeded 90 deg and the
-final position error is below 0.5 m.
+final position error is below 0.5 m. A flight with actuator faults also has the errors from the
+first fault on (``pos_err_after_fault_max_m``, ...) and that fault's time (``fault_t_s``).
 """
 
 from __future__ import annotations
@@ -89,4 +90,9 @@ def flight_metrics(log, wall_time_s: float | None = None) -> dict:
                          and out["final_pos_err_m"] < 0.5)
     if wall_time_s is not None:
         out["wall_time_s"] = float(wall_time_s)
+    if log.faults:
+        after = log.t_ctrl >= log.faults[0][0] - 1e-9
+        out["fault_t_s"] = float(log.faults[0][0])
+        out.update({k.replace("_err_", "_err_after_fault_", 1): v
+                    for k, v in _summary(pos_err[after], att_err[after]).items()})
     return out
