@@ -59,7 +59,7 @@ from autopilot.mavlink.tlog import TlogWriter
 from autopilot.mavlink.shell import PeerProbe, Receiver, StageClock, StopSignal, atomic_savez, udp_socket
 from autopilot.messages import VehicleState
 from autopilot.navigation import SOURCES
-from params.cli import home as home_type, vector3
+from params.cli import fault_text, home as home_type, parameter_assignment, vector3
 from autopilot.references import REFERENCES
 from autopilot.rotation import quat_to_rot
 from params import AirframeError, load_airframe
@@ -253,6 +253,13 @@ class FlightStackProcess:
             if spec.kind == "sim":
                 self.sock.sendto(hil.sim_parameter(self.mav, spec.name, ps.values[spec.name]).pack(self.mav), self.peer)
 
+    def forward_failures(self) -> None:
+        """Send the failures a ground station injected (MAV_CMD_INJECT_FAILURE, one actuator
+        each) to the physics over the HIL link."""
+        for fault in self.core.injected:
+            self.sock.sendto(hil.failure_command(self.mav, fault).pack(self.mav), self.peer)
+        self.core.injected.clear()
+
     # -- the loop -------------------------------------------------------------------------------
     def handle(self, data: bytes, addr) -> None:
         is_hil = addr == self.peer
@@ -276,6 +283,8 @@ class FlightStackProcess:
             self.gcs.handle(good, addr)
             if self.core.sim_changes:
                 self.forward_sim_parameters()
+            if self.core.injected:
+                self.forward_failures()
         if self.clock is not None:
             self.clock.mark("gcs")
 
@@ -369,6 +378,12 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--hil-fault", type=_hil_fault, default=None, metavar="SPEC",
                     help="impair this side of the HIL link in simulated time (autopilot.mavlink.linkfault)")
     ap.add_argument("--fault-seed", type=int, default=0, help="seed of --hil-fault (default 0)")
+    ap.add_argument("--param", type=parameter_assignment, action="append", default=[], metavar="NAME=VALUE",
+                    help="a parameter at start (repeatable), after --params' file")
+    ap.add_argument("--fault", type=fault_text, action="append", default=[], metavar="FAULT",
+                    help='an actuator fault the flight stack is told of, "ACTUATOR N FAULT [VALUE] at T" '
+                         "(repeatable; announced at T: the allocation re-solved, a STATUSTEXT; the physics' own "
+                         "--fault makes it happen)")
     ap.add_argument("--spin-us", type=float, default=0.0, metavar="US",
                     help="poll for each datagram for up to US microseconds before blocking (the launcher's lockstep "
                          "on two or more CPUs; autopilot.mavlink.shell.Receiver; default 0: block at once)")
@@ -410,6 +425,13 @@ def build_flight_stack(args: argparse.Namespace) -> FlightStackProcess:
     for name, v in zip(("SIM_WIND_N", "SIM_WIND_E", "SIM_WIND_D"), args.wind or ()):
         core.params.set(name, v)                   # the physics starts with it: nothing to forward
     core.log_every = args.log_every
+    for name, value in args.param:
+        if name not in core.params:
+            raise ValueError(f"--param {name}: not a parameter of the {args.controller} flight stack")
+        err = core.set_parameter(name, value)
+        if err:
+            raise ValueError(f"--param {name}: {err}")
+    core.schedule_faults(args.fault)
     if args.takeoff_alt is not None:
         err = core.set_parameter("MIS_TAKEOFF_ALT", args.takeoff_alt)
         if err:

@@ -35,7 +35,7 @@ from autopilot.parameters import Parameters
 from autopilot.references import build_reference
 from autopilot.trajectory import SampledTrajectory, hold
 from params import Airframe
-from params.faults import ActuatorFault
+from params.faults import ActuatorFault, check_faults
 from params.parameters import ParameterError
 
 
@@ -120,6 +120,8 @@ class FlightCore:
             self.params.set(name, v)
         self.af = self.params.belief_airframe(airframe)
         self.faults: list[ActuatorFault] = []     #: the actuator faults announced, in order
+        self.fault_schedule: list[ActuatorFault] = []   #: told in advance, not yet due (``schedule_faults``)
+        self.injected: list[ActuatorFault] = []   #: injected, not yet forwarded to the physics (the shell's)
         self._build_allocator()
         self.ctrl = make_controller(controller, self.af, self.alloc, **{**self.params.controller_options(), **opts})
         if getattr(self.ctrl, "needs_airborne_start", False) and not (self.ref is not None and self.ref.airborne):
@@ -219,6 +221,8 @@ class FlightCore:
         velocity, time or None for ``t``) or None."""
         self.t_us = t_us
         t = t_us * 1e-6
+        while self.fault_schedule and self.fault_schedule[0].t_s <= t + 1e-9:
+            self.announce_fault(self.fault_schedule.pop(0))
         if battery is not None:
             self.battery = battery
             self.commander.battery(t, battery.remaining)
@@ -269,6 +273,17 @@ class FlightCore:
             self.alloc = FaultedAllocator(self.base_alloc, self.faults,
                                           None if last is None else last.rotor_speed_rad_s,
                                           None if last is None else last.tilt_rad)
+
+    def schedule_faults(self, faults) -> None:
+        """Actuator faults the flight stack is told in advance (``--fault``): each is announced
+        (:meth:`announce_fault`) at the first sample at or after its time."""
+        self.fault_schedule = sorted([*self.fault_schedule, *check_faults(faults, self.af)], key=lambda f: f.t_s)
+
+    def inject_fault(self, fault: ActuatorFault) -> str:
+        """An injected failure (MAV_CMD_INJECT_FAILURE): announced now, and queued in
+        :attr:`injected` for the process shell to forward to the physics."""
+        self.injected.append(fault)
+        return self.announce_fault(fault)
 
     def announce_fault(self, fault: ActuatorFault) -> str:
         """An actuator fault the flight stack now knows (a ``--fault`` schedule it was told, an

@@ -168,6 +168,7 @@ class Link:
         self.position_target = None
         self.attitude_target = None
         self.texts: list[str] = []
+        self._assembler = px4.TextAssembler()     # chunked STATUSTEXTs back into their texts
         self.sim_time_ms: int | None = None
         self.capabilities: int | None = None     # AUTOPILOT_VERSION.capabilities, once received
         self.mission_current = None              # MISSION_CURRENT (seq, total, mission_state)
@@ -250,7 +251,10 @@ class Link:
         elif kind == "ATTITUDE_TARGET":
             self.attitude_target = m
         elif kind == "STATUSTEXT":
-            self.texts.append(m.text)
+            text = self._assembler.add(m.get_srcSystem(), m.text, getattr(m, "id", 0) or 0,
+                                       getattr(m, "chunk_seq", 0) or 0)
+            if text is not None:
+                self.texts.append(text)
         elif kind == "AUTOPILOT_VERSION":
             self.capabilities = int(m.capabilities)
         elif kind == "MISSION_CURRENT":

@@ -117,12 +117,24 @@ def fault_text(text: str):
 def allocation_param(text: str) -> tuple[str, float]:
     """Argument type: ``CA_NAME=VALUE``, one of the ``[allocation]`` parameters of
     ``params/parameters.toml``, the value checked against its declaration."""
+    return _assignment(text, ("allocation",), "CA_NAME")
+
+
+def parameter_assignment(text: str) -> tuple[str, float]:
+    """Argument type: ``NAME=VALUE``, a flight-stack parameter of ``params/parameters.toml``
+    (any group; a law's own parameters are checked by the flight stack, which knows its law),
+    the value checked against its declaration."""
+    return _assignment(text, None, "NAME")
+
+
+def _assignment(text: str, groups, what: str) -> tuple[str, float]:
     from params.parameters import ParameterError, load_parameter_specs
 
-    specs = {s.name: s for s in load_parameter_specs().get("allocation", [])}
+    specs = {s.name: s for g, ss in load_parameter_specs().items() if groups is None or g in groups for s in ss}
     name, eq, value = text.partition("=")
     if not eq or name.strip().upper() not in specs:
-        raise argparse.ArgumentTypeError(f"expected CA_NAME=VALUE with CA_NAME one of {', '.join(specs)}, got {text!r}")
+        known = ", ".join(sorted(specs)) if groups is not None else "see params/parameters.toml"
+        raise argparse.ArgumentTypeError(f"expected {what}=VALUE with {what} a parameter ({known}), got {text!r}")
     spec = specs[name.strip().upper()]
     try:
         number = float(value)

@@ -35,7 +35,7 @@ from typing import Sequence
 import numpy as np
 
 from autopilot.mavlink import hil
-from autopilot.mavlink.dialect import SIM_COMPONENT, packer
+from autopilot.mavlink.dialect import SIM_COMPONENT, mavlink, packer
 from autopilot.mavlink.wire import Framer
 from autopilot.mavlink.endpoints import parse_endpoint
 from autopilot.mavlink.geodetic import ORIGIN
@@ -43,11 +43,13 @@ from autopilot.mavlink.linkfault import HIL_FAULT_PHYSICS, FaultSpec, HilImpairm
 from autopilot.mavlink.shell import (LINKED, READY, PeerProbe, Receiver, StageClock, StopSignal, announce, atomic_savez,
                                      udp_socket)
 from params import AirframeError, load_airframe
-from params.cli import home as home_type, vector3
+from params.cli import fault_text, home as home_type, vector3
+from params.faults import ActuatorFault, FaultError, check_faults
 from sim.disturbances import DISTURBANCES
 from sim.battery import Battery, electrical_power_w
 from sim.dynamics import f, integrate
 from sim.wind import DEFAULT_DRAG_COEF_N_S2_M2, MAX_WIND_M_S, Wind, WindSpec, drag_force_ned
+from sim.faults import PlantFaults
 from sim.gnss import Gnss, GnssSpec, check_home
 from sim.model import (BASE, SV_HOLD, StateView, initial_state, pack_input, pack_params, set_commands,
                        set_external)
@@ -77,7 +79,7 @@ class PhysicsServer:
                  home: tuple[float, float, float] = ORIGIN, position_source: str = "both",
                  battery_capacity_ah: float | None = None, wind=(0.0, 0.0, 0.0), gusts: float = 0.0,
                  gnss_rate: float = 10.0, hil_fault: FaultSpec | None = None, fault_seed: int = 0,
-                 spin_us: float = 0.0):
+                 spin_us: float = 0.0, faults: Sequence[ActuatorFault] = ()):
         af = load_airframe(airframe)
         if position_source not in POSITION_SOURCES:
             raise ValueError(f"--position must be one of {', '.join(POSITION_SOURCES)}, got {position_source!r}")
@@ -127,6 +129,11 @@ class PhysicsServer:
         self.reply_timeout = reply_timeout
         self._open(hil_url, spin_us)
         self._initial_state(start, start_quaternion, airborne)
+        # the actuator faults (sim.faults): scheduled (--fault) or injected (MAV_CMD_INJECT_FAILURE
+        # forwarded by the flight stack); the plant and the input flown, the healthy ones until then
+        self.faults = PlantFaults(self.p, faults)
+        self.p_now = self.p
+        self.u_fly = self.u
         self._tilt_rows, self._tilt_lo, self._tilt_hi = _servo_outputs(self.p)
         self._tilt_prev = StateView(self.p, self.x).tilt.tolist()
         self.dropped = 0
@@ -225,7 +232,7 @@ class PhysicsServer:
         pv = sensors.position(x) if self.mocap and k % self.pos_every == 0 else None
         gnss = self.gnss if rng is None or self.gnss is None else Gnss(self.gnss.spec, rng, self.home)
         fx = gnss.fix(t_us * 1e-6, x) if gnss is not None and gnss.due(t_us * 1e-6) else None
-        o = sensors.measure_plant(x, self.u, self.p)    # true specific force, IMU (sim.sensors)
+        o = sensors.measure_plant(x, self.u_fly, self.p_now)    # true specific force, IMU (sim.sensors)
         clk = self.clock
         if clk is not None:
             clk.mark("sensors")
@@ -328,6 +335,26 @@ class PhysicsServer:
                 return
             timeout = t_wait - time.monotonic()
 
+    def _faulty_input(self, t: float, dt: float) -> None:
+        """The plant and the input the faulty actuators fly over the sample from ``t`` (the
+        commands as received stay in ``u``: a lag filters each received command once)."""
+        if self.u_fly is self.u:
+            self.u_fly = self.u.copy()
+        self.u_fly[:] = self.u
+        self.p_now = self.faults.apply(t, self.u_fly, dt)
+
+    def inject_failure(self, m) -> bool:
+        """A MAV_CMD_INJECT_FAILURE the flight stack forwarded: its fault acts from this
+        sample on; False (counted as dropped) if it does not fit the airframe."""
+        try:
+            faults = check_faults(hil.failure_faults(m.param1, m.param2, m.param3, m.param4, self.af.n_rotors,
+                                                     self.af.n_tilts, self.t_now, m.param5), self.af)
+        except FaultError:
+            return False
+        for fault in faults:
+            self.faults.inject(fault, self.t_now, self.u)
+        return True
+
     def handle_datagram(self, data: bytes, addr, t_us: int) -> bool:
         """One datagram received while waiting for the answer to sample ``t_us``: True when it
         held that answer (applied). Anything else changes nothing but the counters (or the wind,
@@ -351,6 +378,9 @@ class PhysicsServer:
             elif kind == "PARAM_SET":
                 name = m.param_id.split("\x00", 1)[0] if isinstance(m.param_id, str) else ""
                 if not self.set_wind(name, m.param_value):
+                    self.dropped += 1
+            elif kind == "COMMAND_LONG":
+                if m.command != mavlink.MAV_CMD_INJECT_FAILURE or not self.inject_failure(m):
                     self.dropped += 1
         return got
 
@@ -402,7 +432,9 @@ class PhysicsServer:
                 if clk is not None:
                     clk.mark("log")
                 self._await_reply(sample, t_us, wall0, stop)
-                self.x, _ = integrate(self.x, self.u, self.dt, self.sub, self.p)
+                if self.faults.any:
+                    self._faulty_input(t_us * 1e-6, dt)
+                self.x, _ = integrate(self.x, self.u_fly, self.dt, self.sub, self.p_now)
                 drain = True
                 self.samples += 1
                 if clk is not None:
@@ -454,7 +486,7 @@ class PhysicsServer:
                             hil_fault=np.array(json.dumps(self.hil_fault.counts if self.hil_fault else {})),
                             lateness_s=np.array(self.lateness),
                             profile_us=np.array(json.dumps({} if self.clock is None else self.clock.split_us())),
-                            run_wall_s=self.run_wall_s)
+                            run_wall_s=self.run_wall_s, faults=np.array(self.faults.describe(), dtype=str))
 
     def close(self) -> None:
         self.sock.close()
@@ -499,6 +531,8 @@ def _whole_ratio(fast: float, slow: float, fast_name: str, slow_name: str) -> in
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m sim", description="tiltsitl physics process (HIL over MAVLink/UDP).")
+    ap.add_argument("--fault", type=fault_text, action="append", default=[], metavar="FAULT",
+                    help='an actuator fault of the truth, "ACTUATOR N FAULT [VALUE] at T" (repeatable; sim.faults)')
     ap.add_argument("--airframe", default="tiltarm", help="truth airframe name or file (default: tiltarm)")
     ap.add_argument("--hil", default="udpin:127.0.0.1:4560", help="HIL endpoint (default: udpin:127.0.0.1:4560)")
     ap.add_argument("--physics-rate", type=float, default=1000.0, help="Hz (default 1000)")
@@ -590,7 +624,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                             position_source=args.position, battery_capacity_ah=args.battery_capacity,
                             wind=args.wind, gusts=args.gusts, gnss_rate=args.gnss_rate,
                             resend_ms=args.resend_ms, hil_fault=args.hil_fault, fault_seed=args.fault_seed,
-                            spin_us=args.spin_us)
+                            spin_us=args.spin_us, faults=args.fault)
         if not (math.isfinite(args.resend_ms) and 0.1 <= args.resend_ms <= 10_000):
             raise ValueError(f"--resend-ms must be in [0.1, 10000], got {args.resend_ms!r}")
         if args.log_every < 1:
@@ -613,6 +647,8 @@ def main(argv: Sequence[str] | None = None) -> int:
           + (f", {srv.receiver.spin_summary()}" if srv.receiver.spin_s else "")
           + ("" if srv.hil_fault is None else ", HIL fault " + ", ".join(
               f"{k} {v}" for k, v in srv.hil_fault.counts.items() if v)), flush=True)
+    for line in srv.faults.describe():
+        print(f"sim: actuator fault at {line.removeprefix('t = ')}", flush=True)
     if srv.clock is not None:
         print("sim: CPU per sample, us: " + ", ".join(f"{k} {v:.1f}" for k, v in srv.clock.split_us().items()),
               flush=True)

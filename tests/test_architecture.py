@@ -11,7 +11,7 @@ PROJECT = {"autopilot", "sim", "gcs", "params"}
 #: the physics and its process: from the flight stack only the rotation maths and the MAVLink
 #: contract; from sim only each other
 PHYSICS = {"sim/app.py", "sim/__main__.py", "sim/dynamics.py", "sim/model.py", "sim/sensors.py",
-           "sim/disturbances.py", "sim/trim.py", "sim/gnss.py", "sim/battery.py", "sim/wind.py"}
+           "sim/disturbances.py", "sim/trim.py", "sim/gnss.py", "sim/battery.py", "sim/wind.py", "sim/faults.py"}
 #: where pymavlink may be imported: the MAVLink contract, the ground station's link, benchmarks
 PYMAVLINK_HOMES = ("autopilot/mavlink/", "gcs/link.py", "bench/")
 #: what gcs/ may import from the flight stack

@@ -97,7 +97,7 @@ def test_cli_flies_the_sitl_status_arm_takeoff_goto_roll_fly_land_disarm(capsys,
         assert re.search(r"out of range", capsys.readouterr().err)
         assert gcs(["--url", url, "param", "list"]) == 0
         listed = dict(line.split() for line in capsys.readouterr().out.strip().splitlines())
-        assert len(listed) == 35 and float(listed["MPC_XY_CRUISE"]) == 1.5 and float(listed["GEO_KP"]) == 12.0
+        assert len(listed) == 41 and float(listed["MPC_XY_CRUISE"]) == 1.5 and float(listed["GEO_KP"]) == 12.0
         # a mission on the real vehicle: upload, download, start, completed where it ends
         mfile = tmp_path / "square.csv"
         mfile.write_text("n,e,d,yaw_deg\n1.5,1.0,-2.5,0\n1.0,1.0,-2.5,0\n")

@@ -157,3 +157,23 @@ def test_peer_probe_and_bind_errors():
     peer.close()
     assert probe.gone()
     probe.close()
+
+
+def test_a_long_statustext_goes_in_chunks_and_comes_back_whole():
+    from autopilot.mavlink.px4 import MAX_CHUNKS, TEXT_FIELD, TextAssembler, statustext_chunks
+
+    short = "motor 2 loss 30%"
+    assert statustext_chunks(short, 7) == [(short.encode(), 0, 0)]
+    for n in (51, 100, 120, 150):
+        text = "".join(chr(ord("a") + k % 26) for k in range(n))
+        chunks = statustext_chunks(text, 9)
+        assert [c[1] for c in chunks] == [9] * len(chunks) and [c[2] for c in chunks] == list(range(len(chunks)))
+        assert all(len(c[0]) == TEXT_FIELD for c in chunks[:-1]) and len(chunks[-1][0]) < TEXT_FIELD
+        assert b"".join(c[0] for c in chunks).decode() == text
+        asm = TextAssembler()
+        out = [asm.add(1, c[0].decode(), c[1], c[2]) for c in reversed(chunks)]     # any order
+        assert out[:-1] == [None] * (len(chunks) - 1) and out[-1] == text
+    cut = statustext_chunks("x" * 1000, 1)
+    assert len(cut) == MAX_CHUNKS and b"".join(c[0] for c in cut).endswith(b"...")
+    with pytest.raises(ValueError, match="1-65535"):
+        statustext_chunks("y" * 60, 0)

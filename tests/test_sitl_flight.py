@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
+from autopilot.mavlink.px4 import TextAssembler
 from sim.inprocess.fly import fly_scenario
 from sim.cli.launcher import launch
 from sim.inprocess.metrics import sitl_metrics
@@ -87,6 +88,7 @@ class Gcs:
         self.position = None
         self.attitude = None
         self.texts: list[str] = []
+        self.assembler = TextAssembler()          # chunked STATUSTEXTs (MAVLink 2) as whole texts
         self.acks: list = []
         self.params: dict = {}
         self.other: list = []
@@ -106,7 +108,9 @@ class Gcs:
             elif kind == "ATTITUDE":
                 self.attitude = m
             elif kind == "STATUSTEXT":
-                self.texts.append(m.text)
+                text = self.assembler.add(m.get_srcSystem(), m.text, m.id, m.chunk_seq)
+                if text is not None:
+                    self.texts.append(text)
             elif kind == "COMMAND_ACK":
                 self.acks.append(m)
             elif kind == "PARAM_VALUE":
@@ -246,8 +250,9 @@ def test_real_time_mode_flies_and_paces_on_the_wall_clock(tmp_path):
 def _launch_gcs(tmp_path, gport, hil, *extra):
     # real time x4: in lockstep (10-15x here) a busy test process falls behind the telemetry and
     # the kernel drops datagrams, which would blur the timing checks below
+    # --no-api: the PX4 API port 14540 is another test's (a MAVSDK example listens there)
     return subprocess.Popen([sys.executable, "-m", "sim.cli", "run", "--hil-port", str(hil), "--gcs",
-                             f"udpout:127.0.0.1:{gport}", "--duration", "3600", "--speed", "4", *extra],
+                             f"udpout:127.0.0.1:{gport}", "--no-api", "--duration", "3600", "--speed", "4", *extra],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
@@ -275,7 +280,7 @@ def test_gcs_params_messages_mission_and_link_loss(tmp_path):
         gcs.until(lambda: len(gcs.params) >= 1)
         count = next(iter(gcs.params.values())).param_count
         gcs.until(lambda: len(gcs.params) == count)
-        assert count == 35 and {"GEO_KP", "MIS_TAKEOFF_ALT", "AF_MASS", "NAV_DLL_ACT", "SIM_WIND_N",
+        assert count == 41 and {"GEO_KP", "MIS_TAKEOFF_ALT", "AF_MASS", "NAV_DLL_ACT", "SIM_WIND_N", "CA_METHOD",
                                 "COM_LOW_BAT_ACT", "RTL_RETURN_ALT"} <= set(gcs.params)
         assert sorted(p.param_index for p in gcs.params.values()) == list(range(count))
         assert gcs.params["GEO_KP"].param_value == pytest.approx(12.0)
@@ -353,3 +358,60 @@ def test_gcs_params_messages_mission_and_link_loss(tmp_path):
     finally:
         _stop(proc, gcs)
     assert children_of_this_process() == []
+
+
+def test_inject_failure_during_an_offboard_hold(tmp_path):
+    """PX4's ``failure servo stuck -i 3`` over MAVLink: refused while SYS_FAILURE_EN is 0; then
+    the physics' servo freezes, the flight stack says which actuator is out and what it still
+    does, re-solves the allocation, and holds the offboard position."""
+    gport, hil = free_udp_port(), free_udp_port()
+    gcs = Gcs(gport)
+    proc = _launch_gcs(tmp_path, gport, hil, "--no-logs")
+    M = mavlink
+    OK = M.MAV_RESULT_ACCEPTED
+    target = (0.0, 0.0, -2.5)
+
+    def stream():
+        gcs.send(gcs.mav.set_position_target_local_ned_encode(
+            gcs.t_ms, 1, 1, M.MAV_FRAME_LOCAL_NED, 0b0000_1001_1111_1000, *target, 0, 0, 0, 0, 0, 0, 0.0, 0.0))
+
+    stuck = (M.FAILURE_UNIT_SYSTEM_SERVO, M.FAILURE_TYPE_STUCK, 3)
+    try:
+        gcs.until(lambda: gcs.position is not None)
+        gcs.heartbeats = True
+        assert gcs.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == OK
+        assert gcs.command(M.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 7) == OK
+        gcs.until(lambda: gcs.px4_mode == (4, 3) and gcs.pos()[2] < -2.4)
+        t0 = gcs.t_ms
+        gcs.until(lambda: gcs.t_ms >= t0 + 300, stream)
+        assert gcs.command(M.MAV_CMD_DO_SET_MODE, 1, 6, 0) == OK
+        gcs.until(lambda: gcs.px4_mode == (6, 0), stream)
+        # refused while failure injection is off, as PX4
+        assert gcs.command(M.MAV_CMD_INJECT_FAILURE, *stuck) == M.MAV_RESULT_DENIED
+        gcs.until(lambda: any("SYS_FAILURE_EN 0" in t for t in gcs.texts), stream)
+        n = len(gcs.other)
+        gcs.send(gcs.mav.param_set_encode(1, 1, b"SYS_FAILURE_EN", 1.0, M.MAV_PARAM_TYPE_REAL32))
+        assert gcs.wait_for("PARAM_VALUE", lambda m: m.param_id == "SYS_FAILURE_EN", start=n).param_value == 1.0
+        assert gcs.command(M.MAV_CMD_INJECT_FAILURE, M.FAILURE_UNIT_SENSOR_GPS, 1, 1) == \
+            M.MAV_RESULT_UNSUPPORTED                                          # not a simulated actuator
+        assert gcs.command(M.MAV_CMD_INJECT_FAILURE, M.FAILURE_UNIT_SYSTEM_SERVO, 2, 9) == M.MAV_RESULT_DENIED
+        assert gcs.command(M.MAV_CMD_INJECT_FAILURE, *stuck) == OK
+        gcs.until(lambda: any("servo 3 stuck: servo 3 (stuck at" in t for t in gcs.texts), stream)
+        said = next(t for t in gcs.texts if "servo 3 stuck:" in t)
+        t0 = gcs.t_ms
+        rows = []
+        gcs.until(lambda: gcs.t_ms >= t0 + 5000, lambda: (stream(), rows.append(gcs.pos())))
+        assert np.linalg.norm(np.array(rows) - target, axis=1).max() <= 0.05       # the hold goes on
+        assert gcs.px4_mode == (6, 0) and gcs.armed
+    finally:
+        proc.send_signal(signal.SIGINT)
+        try:
+            out = proc.communicate(timeout=60)[0]
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+            gcs.sock.close()
+    assert "7 actuators left, every axis, attitude held level" in said, said
+    assert "sim: actuator fault at" in out and "servo 3 stuck" in out, out[-2000:]
+    assert children_of_this_process() == [] and proc.returncode in (0, 130)

@@ -57,7 +57,7 @@ from __future__ import annotations
 import math
 from typing import Callable, Protocol
 
-from autopilot.mavlink import px4
+from autopilot.mavlink import hil, px4
 from autopilot.mavlink.dialect import mavlink
 from autopilot.mavlink.hil import ActuatorMap, accuracy_cm, course_cdeg, encode_battery
 from autopilot.mavlink.px4 import ACCEPTED, DENIED, FAILED, FORCE_DISARM, SEV_INFO, SEV_WARNING, UNSUPPORTED
@@ -65,6 +65,7 @@ from autopilot.mavlink.signing import Verifier, sign_with
 from autopilot.modes import LAND_ITEM, TAKEOFF_ITEM, WAYPOINT, Mode, Result, Waypoint
 from autopilot.modes.base import NOOP_ITEM, RTL_ITEM, SPEED_ITEM
 from autopilot.rotation import quat_to_rot, rot_to_euler, rot_to_quat
+from params.faults import FaultError, check_faults
 from params.parameters import ParameterError
 
 M = mavlink
@@ -147,6 +148,7 @@ class GcsLink:
         self._uploaded: tuple | None = None        # (addr, count, result) of the last one completed
         self.rejected = 0
         self.dropped = 0
+        self._text_id = 0                    # the id of the last chunked STATUSTEXT (1-65535)
         self._landed_sent = None
         self._status_builders = self._builders()
         self.signing: Verifier | None = None        #: MAVLink 2 signing (:meth:`require_signing`)
@@ -197,7 +199,10 @@ class GcsLink:
         msgs = self.fs.commander.messages
         while msgs:
             sev, text = msgs.pop(0)
-            self.broadcast(self.mav.statustext_encode(sev, text.encode()[:50]))
+            if len(text.encode("utf-8", "replace")) > px4.TEXT_FIELD:
+                self._text_id = self._text_id % 0xFFFF + 1
+            for chunk, text_id, seq in px4.statustext_chunks(text, self._text_id):
+                self.broadcast(self.mav.statustext_encode(sev, chunk, text_id, seq))
         events = self.fs.commander.events
         while events:
             kind, seq = events.pop(0)
@@ -486,6 +491,8 @@ class GcsLink:
                 self.intervals[msg_id] = us
             self._next.pop(msg_id, None)
             return Result(ACCEPTED)
+        if cmd == M.MAV_CMD_INJECT_FAILURE:
+            return self._inject_failure(t, p)
         if cmd == M.MAV_CMD_PREFLIGHT_STORAGE:
             if p[0] == 1.0:
                 return self.save_parameters()
@@ -493,6 +500,23 @@ class GcsLink:
                 return self.load_parameters()
             return self._reject(UNSUPPORTED, "storage: param1 must be 0 (load) or 1 (save)")
         return self._reject(UNSUPPORTED, f"command {cmd} not supported")
+
+    def _inject_failure(self, t: float, p: tuple) -> Result:
+        """MAV_CMD_INJECT_FAILURE (PX4's ``failure motor off -i 2``): refused unless
+        SYS_FAILURE_EN is 1; the actuator faults it names (``hil.failure_faults``) are announced
+        to the flight core and forwarded to the physics."""
+        fs = self.fs
+        if not fs.commander.cfg.failure_injection:
+            return self._reject(DENIED, "failure injection disabled: SYS_FAILURE_EN 0")
+        try:
+            faults = check_faults(hil.failure_faults(p[0], p[1], p[2], p[3], fs.af.n_rotors, fs.af.n_tilts, t, p[4]),
+                                  fs.af)
+        except FaultError as exc:
+            return self._reject(UNSUPPORTED if "not simulated" in str(exc) else DENIED,
+                                str(exc).removeprefix("inject failure: "))
+        for fault in faults:
+            fs.inject_fault(fault)
+        return Result(ACCEPTED)
 
     def save_parameters(self) -> Result:
         if self.storage is None:

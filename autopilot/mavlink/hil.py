@@ -28,7 +28,10 @@ this order:
    temperature degC); ``fields_updated`` has bits 0-12 set. It comes last: it closes the sample.
 
 Flight stack -> physics: ``PARAM_SET`` of the physics' own parameters (``SIM_WIND_N/E/D``),
-forwarded from a ground station, when one changes; ``HIL_ACTUATOR_CONTROLS`` stamped with the
+forwarded from a ground station, when one changes; ``COMMAND_LONG`` MAV_CMD_INJECT_FAILURE, an
+actuator failure a ground station injected, forwarded one actuator at a time
+(:func:`failure_command`; PX4's units and types, see :func:`failure_faults`);
+``HIL_ACTUATOR_CONTROLS`` stamped with the
 ``time_usec`` of the sample it answers: ``controls[0:R]`` motor throttles in [0, 1],
 ``controls[R:R+T]`` tilt commands in [-1, 1] mapped linearly onto each servo's [min, max]
 (:class:`ActuatorMap`); ``mode`` has MAV_MODE_FLAG_SAFETY_ARMED when armed; ``flags`` bit 0 =
@@ -58,6 +61,7 @@ import numpy as np
 from autopilot.mavlink.dialect import SIM_COMPONENT, mavlink, parse_datagram, parser
 from autopilot.mavlink.geodetic import ORIGIN, geodetic_to_local, local_to_geodetic
 from autopilot.mavlink.wire import FrameParser, Layout
+from params.faults import SLOW_FACTOR, ActuatorFault, FaultError
 
 LOCKSTEP_FLAG = 1
 FIELDS_ALL = (1 << 13) - 1
@@ -66,7 +70,7 @@ G0 = 9.80665                          #: m/s^2 per g (the mG of HIL_STATE_QUATER
 PHYSICS_MESSAGES = frozenset(("HIL_SENSOR", "HIL_STATE_QUATERNION", "ODOMETRY", "HIL_GPS", "BATTERY_STATUS",
                               "HEARTBEAT"))
 #: the messages of the flight stack's side of the link
-FLIGHT_STACK_MESSAGES = frozenset(("HIL_ACTUATOR_CONTROLS", "HEARTBEAT", "PARAM_SET"))
+FLIGHT_STACK_MESSAGES = frozenset(("HIL_ACTUATOR_CONTROLS", "HEARTBEAT", "PARAM_SET", "COMMAND_LONG"))
 _NAN = float("nan")
 #: the struct layouts of the four per-sample messages (``autopilot.mavlink.wire``)
 SENSOR = Layout("HIL_SENSOR")
@@ -392,6 +396,74 @@ class ActuatorMap:
     def decode_frame(self, v) -> ActuatorFrame:
         thr, tilt, armed = self.decode(v)
         return ActuatorFrame(v[0], thr, tilt, armed)
+
+
+# -- MAV_CMD_INJECT_FAILURE ----------------------------------------------------------------------
+
+MOTOR_UNIT = mavlink.FAILURE_UNIT_SYSTEM_MOTOR
+SERVO_UNIT = mavlink.FAILURE_UNIT_SYSTEM_SERVO
+#: (unit, MAVLink failure type) -> (fault kind, param4's unit: the ActuatorFault value = param4 x it,
+#: the default when param4 is 0 or NaN, None: a value is required / none is taken)
+FAILURES = {
+    (MOTOR_UNIT, mavlink.FAILURE_TYPE_OK): ("ok", None, None),
+    (MOTOR_UNIT, mavlink.FAILURE_TYPE_OFF): ("off", None, None),
+    (MOTOR_UNIT, mavlink.FAILURE_TYPE_STUCK): ("stuck", None, None),
+    (MOTOR_UNIT, mavlink.FAILURE_TYPE_SLOW): ("slow", 1.0, SLOW_FACTOR),
+    (MOTOR_UNIT, mavlink.FAILURE_TYPE_WRONG): ("loss", 1.0, None),
+    (SERVO_UNIT, mavlink.FAILURE_TYPE_OK): ("ok", None, None),
+    (SERVO_UNIT, mavlink.FAILURE_TYPE_STUCK): ("stuck", math.pi / 180.0, _NAN),
+    (SERVO_UNIT, mavlink.FAILURE_TYPE_SLOW): ("rate", math.pi / 180.0, 30.0),
+    (SERVO_UNIT, mavlink.FAILURE_TYPE_DELAYED): ("lag", 1.0, 0.1),
+}
+
+
+def failure_faults(unit: float, ftype: float, instance: float, param4: float, n_motors: int, n_servos: int,
+                   t_s: float = 0.0, param5: float = 0.0) -> list[ActuatorFault]:
+    """The actuator faults of a MAV_CMD_INJECT_FAILURE (param1 ``unit``, param2 ``ftype``,
+    param3 ``instance``: 1-based, 0 = every actuator of the unit, as PX4; param4 our value).
+
+    Motors (FAILURE_UNIT_SYSTEM_MOTOR): OK, OFF, STUCK (the speed it has), SLOW (lag time
+    constant times param4, default 5), WRONG (loss of effectiveness, param4 the lost fraction
+    in (0, 1]). Servos (FAILURE_UNIT_SYSTEM_SERVO): OK, STUCK (where it is, or at param4 deg),
+    SLOW (slews at most param4 deg/s, default 30), DELAYED (an extra lag of param4 s, default
+    0.1). A param4 of 0 or NaN means the default (PX4 leaves param4 unused: clients send 0),
+    unless ``param5`` is 1: then param4 is the value as it is (a servo stuck at exactly 0 deg).
+    FaultError saying why for anything else (the caller answers UNSUPPORTED or DENIED)."""
+    if not all(math.isfinite(v) for v in (unit, ftype, instance)):
+        raise FaultError("inject failure: unit, type and instance must be finite")
+    key = (int(unit), int(ftype))
+    if key not in FAILURES:
+        units = {MOTOR_UNIT: "motor", SERVO_UNIT: "servo"}
+        if key[0] not in units:
+            raise FaultError(f"inject failure: unit {key[0]} is not simulated (motors {MOTOR_UNIT}, "
+                             f"servos {SERVO_UNIT})")
+        raise FaultError(f"inject failure: type {key[1]} is not simulated for a {units[key[0]]}")
+    kind, scale, default = FAILURES[key]
+    what = "motor" if key[0] == MOTOR_UNIT else "servo"
+    count = n_motors if what == "motor" else n_servos
+    n = int(instance)
+    if not 0 <= n <= count or instance != n:
+        raise FaultError(f"inject failure: {what} instance {instance:g} not in 1-{count} (0: all)")
+    value = None
+    if scale is not None:
+        given = param4 if math.isfinite(param4) and (param4 != 0.0 or param5 == 1.0) else default
+        if given is None:
+            raise FaultError(f"inject failure: a {what} {kind} needs param4")
+        value = None if math.isnan(given) else float(given) * scale
+    return [ActuatorFault(what, i, kind, value, t_s) for i in (range(count) if n == 0 else [n - 1])]
+
+
+def failure_command(mav, fault: ActuatorFault):
+    """COMMAND_LONG MAV_CMD_INJECT_FAILURE of one actuator fault, to the physics (the inverse
+    of :func:`failure_faults` for a single instance)."""
+    unit = MOTOR_UNIT if fault.unit == "motor" else SERVO_UNIT
+    ftype, scale = next((t, sc) for (u, t), (k, sc, _) in FAILURES.items() if u == unit and k == fault.kind)
+    param4 = 0.0 if fault.value is None or scale is None else fault.value / scale
+    if fault.kind == "stuck" and fault.unit == "servo" and fault.value is None:
+        param4 = _NAN
+    exact = 0.0 if math.isnan(param4) or scale is None else 1.0           # param5: param4 as it is
+    return mav.command_long_encode(1, SIM_COMPONENT, mavlink.MAV_CMD_INJECT_FAILURE, 0, float(unit), float(ftype),
+                                   float(fault.index + 1), param4, exact, 0.0, 0.0)
 
 
 def sim_parameter(mav, name: str, value: float):

@@ -79,3 +79,53 @@ def mode_name(custom: int) -> str:
 def px4_custom_mode(mode_value: str) -> int:
     """HEARTBEAT.custom_mode of one of the flight stack's modes (``Mode.value``)."""
     return custom_mode(*PX4_MODES[MODE_TO_PX4[mode_value]])
+
+
+# -- STATUSTEXT chunks (MAVLink 2: a text longer than the 50-byte field is sent in chunks) --------
+
+#: the text field of one STATUSTEXT, bytes
+TEXT_FIELD = 50
+#: the most chunks one text is sent in (200 bytes: a longer text is cut, with "...")
+MAX_CHUNKS = 4
+
+
+def statustext_chunks(text: str, text_id: int) -> list[tuple[bytes, int, int]]:
+    """(text bytes, id, chunk_seq) of each STATUSTEXT of ``text``: one with id 0 when it fits
+    the field; else chunks of 50 bytes sharing ``text_id`` (1-65535), indexed from 0, the last
+    one shorter than 50 (an empty one after an exact multiple: a NUL ends the text), as the
+    message's ``id`` and ``chunk_seq`` fields define (QGroundControl and MAVProxy put them
+    together)."""
+    data = text.encode("utf-8", "replace")
+    if len(data) <= TEXT_FIELD:
+        return [(data, 0, 0)]
+    if not 1 <= text_id <= 0xFFFF:
+        raise ValueError(f"a chunked STATUSTEXT's id must be 1-65535, got {text_id}")
+    limit = TEXT_FIELD * MAX_CHUNKS - 1
+    if len(data) > limit:
+        data = data[:limit - 3] + b"..."
+    chunks = [data[i:i + TEXT_FIELD] for i in range(0, len(data), TEXT_FIELD)]
+    if len(chunks[-1]) == TEXT_FIELD:
+        chunks.append(b"")
+    return [(c, text_id, k) for k, c in enumerate(chunks)]
+
+
+class TextAssembler:
+    """STATUSTEXTs back into whole texts: :meth:`add` returns a text when it is complete (at
+    once for id 0), None while chunks are missing."""
+
+    def __init__(self):
+        self._parts: dict[tuple[int, int], dict[int, str]] = {}
+
+    def add(self, source: int, text: str, text_id: int = 0, chunk_seq: int = 0) -> str | None:
+        text = text.split("\x00", 1)[0]
+        if not text_id:
+            return text
+        parts = self._parts.setdefault((source, text_id), {})
+        parts[chunk_seq] = text
+        last = next((k for k, v in parts.items() if len(v.encode("utf-8", "replace")) < TEXT_FIELD), None)
+        if last is None or any(k not in parts for k in range(last)):
+            if len(self._parts) > 64:                  # chunks of texts that never ended
+                self._parts.pop(next(iter(self._parts)))
+            return None
+        del self._parts[(source, text_id)]
+        return "".join(parts[k] for k in range(last + 1))

@@ -123,7 +123,8 @@ class Commander:
         self._last_position_t = t
 
     def say(self, severity: int, text: str) -> None:
-        self.messages.append((severity, text[:50]))
+        """A STATUSTEXT to send (the GCS link sends a text over 50 bytes in MAVLink 2 chunks)."""
+        self.messages.append((severity, text))
 
     @property
     def _ob_pos(self) -> PositionTarget | None:

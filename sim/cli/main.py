@@ -11,7 +11,7 @@ from typing import Sequence
 
 from params import AirframeError
 from params.cli import (Parser, Terminated, add_json, airframe, allocation_param, fault_text, handle_stop_signals,
-                        json_mode, number, output_file, port, resolve_json, seed, signing_key)
+                        json_mode, number, output_file, parameter_assignment, port, resolve_json, seed, signing_key)
 from sim.cli.analyze import register as register_analysis
 from sim.cli.airframe import cmd_airframe_list, cmd_airframe_show
 from sim.cli.campaign import register as register_campaign
@@ -150,6 +150,7 @@ def _add_run(sub) -> None:
     mode.add_argument("--lockstep", action="store_true",
                       help="lockstep (the default with --scenario; without one the default is real time, --speed 1)")
     mode.add_argument("--speed", type=number(0.1, 50.0), help="real time times SPEED (0.1-50)")
+    _add_faults(p_run)
     p_run.add_argument("--spin-us", type=number(0.0, 100_000.0), default=None, metavar="US",
                        help="lockstep: each process polls for its peer's answer for up to US microseconds before "
                             "blocking (default: 1000 with two or more CPUs, where it is faster, and 0 with one; 0 "
@@ -202,6 +203,19 @@ def _add_run(sub) -> None:
                        help="with --metrics: count control ticks from T s on (default 0)")
     add_json(p_run, "the --metrics figures")
     p_run.set_defaults(func=cmd_run)
+
+
+def _add_faults(p) -> None:
+    """``tiltsitl run``'s actuator faults and flight-stack parameters."""
+    p.add_argument("--fault", type=fault_text, action="append", default=[], metavar="FAULT",
+                       help='an actuator fault, "ACTUATOR N FAULT [VALUE] at T" (repeatable; e.g. "motor 2 loss 0.3 at '
+                            '10", "servo 3 stuck 0deg at 10"): the physics breaks the actuator at T s of simulated '
+                            "time and the flight stack is told then (see --fault-unaware)")
+    p.add_argument("--fault-unaware", action="store_true",
+                       help="the flight stack's allocation is not re-solved when a fault acts (CA_FAULT_AWARE 0)")
+    p.add_argument("--param", type=parameter_assignment, action="append", default=[], metavar="NAME=VALUE",
+                       help="a flight-stack parameter at start (repeatable; e.g. SYS_FAILURE_EN=1 to accept "
+                            "MAV_CMD_INJECT_FAILURE, CA_METHOD=1); checked against its declaration")
 
 
 def _add_link_faults(p) -> None:

@@ -147,6 +147,11 @@ def world_options(args, n: int) -> tuple[list[str], list[str], tuple | None]:
         ap += [f"--gps-origin={lat!r},{lon!r},{alt!r}"]
     if args.wind is not None:
         ap += ["--wind=" + ",".join(repr(float(v)) for v in args.wind)]
+    for fault in args.fault:                    # the physics breaks it, the flight stack is told
+        sim += ["--fault", str(fault)]
+        ap += ["--fault", str(fault)]
+    for name, value in [*args.param, *([("CA_FAULT_AWARE", 0.0)] if args.fault_unaware else [])]:
+        ap += [f"--param={name}={value!r}"]
     start_q = None
     if yaw and args.scenario is None:
         start_q = tuple(float(v) for v in euler_to_quat(0.0, 0.0, math.radians(yaw)))
@@ -313,7 +318,9 @@ def instance_options(args, n: int) -> list[str]:
         out += ["--battery-capacity", repr(float(args.battery_capacity))]
     if args.params:
         out += ["--params", args.params if n == 0 else f"{args.params}-i{n}"]
-    for flag in ("lockstep", "truth", "no_gcs", "no_api", "no_logs"):
+    out += [arg for fault in args.fault for arg in ("--fault", str(fault))]
+    out += [f"--param={name}={value!r}" for name, value in args.param]
+    for flag in ("lockstep", "truth", "no_gcs", "no_api", "no_logs", "fault_unaware"):
         if getattr(args, flag):
             out.append("--" + flag.replace("_", "-"))
     return out
