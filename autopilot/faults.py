@@ -38,7 +38,7 @@ from autopilot.messages import Setpoint
 from params.faults import ActuatorFault
 
 #: the weight factor of a slow actuator's virtual inputs (rate-limited, lagging servo; slow motor)
-SLOW_WEIGHT = 10.0
+SLOW_WEIGHT = 3.0
 
 
 class FaultedAllocator:

@@ -27,7 +27,10 @@ Top-level keys (``docs/campaigns.md`` has the whole format with examples):
   optional ``labels``), ``"seeds"`` (``n`` replicates that differ only in their seed), or a
   distribution of one parameter drawn ``samples`` times: ``"uniform"`` (``low``, ``high``),
   ``"normal"`` (``mean``, ``std``, optional ``low``/``high`` clip), ``"loguniform"``
-  (``low``, ``high`` > 0).
+  (``low``, ``high`` > 0). ``kind = "faults"``: ``values``, each a fault text
+  (``"motor 2 loss 0.3 at 10"``, ``params.faults``), a list of them (faults together), or
+  ``"none"``; optional ``labels`` (default: the texts). The physics breaks the actuators and the
+  flight stack is told when each acts (``fault_aware`` 1 re-solves its allocation).
 - ``[claims]``: per law, the thesis' claim the summary sets beside the measured figures.
 
 Unknown keys, bad distributions and empty sets are a :class:`CampaignSpecError` naming the file
@@ -50,7 +53,7 @@ INERTIA_FILE = Path(__file__).resolve().parent / "inertia_sets.toml"
 FEEDBACKS = ("truth", "truth+noise", "estimator")
 SAMPLE_KINDS = ("sets", "seeds")
 DISTRIBUTIONS = ("uniform", "normal", "loguniform")
-KINDS = ("grid",) + SAMPLE_KINDS + DISTRIBUTIONS
+KINDS = ("grid", "faults") + SAMPLE_KINDS + DISTRIBUTIONS
 SET_SOURCES = ("appendix_b",)
 
 
@@ -111,7 +114,12 @@ PARAMETERS: dict[str, ParameterSpec] = {p.name: p for p in (
     _p("wind_from_deg", 0.0, -360.0, 360.0, "direction the wind blows from, deg (0 = from north)"),
     _p("drag_area_m2", 0.04, 0.0, 2.0, "the vehicle's drag area Cd*A for the wind force, m^2"),
     _p("delay_samples", 0, 0, 100, "extra control delay, samples"),
+    _p("fault_aware", 1, 0, 1, "1: an actuator fault is announced to the flight stack, which re-solves the "
+                               "allocation (CA_FAULT_AWARE); 0: announced, not re-solved"),
 )}
+#: the ``faults`` dimension's parameter: the flight's actuator faults, a tuple of
+#: ``params.faults`` texts (none by default); not a number, so not among PARAMETERS' ranges
+FAULTS = "faults"
 
 
 @dataclass(frozen=True)
@@ -313,6 +321,32 @@ def _grid(t: TomlTable, where: str) -> Dimension:
     return Dimension("grid", spec.name, checked, labels)
 
 
+def _faults(t: TomlTable) -> Dimension:
+    """A ``faults`` dimension: per point, the fault texts (canonical: as ``str`` of the parsed
+    fault) flown together; "none" is the healthy flight."""
+    from params.faults import FaultError, parse_fault
+
+    values = t.data.get("values")
+    t.used.add("values")
+    if not isinstance(values, list) or not values:
+        raise t.err("values", f"must be a non-empty list of fault texts (or lists of them, or 'none'), got {values!r}")
+    points = []
+    for i, v in enumerate(values):
+        texts = [] if v == "none" else [v] if isinstance(v, str) else v
+        if not isinstance(texts, list) or not all(isinstance(x, str) for x in texts):
+            raise t.err(f"values[{i}]", f"must be a fault text, a list of them or 'none', got {v!r}")
+        try:
+            points.append(tuple(str(parse_fault(x)) for x in texts))
+        except FaultError as exc:
+            raise t.err(f"values[{i}]", str(exc)) from None
+    labels = _strings(t, "labels", required=False) or tuple(", ".join(p) or "no fault" for p in points)
+    if len(labels) != len(points):
+        raise t.err("labels", f"has {len(labels)} labels for {len(points)} values")
+    if len(set(points)) != len(points):
+        raise t.err("values", "lists the same faults twice")
+    return Dimension("faults", FAULTS, tuple(points), tuple(labels))
+
+
 def _distribution(t: TomlTable, kind: str) -> Dimension:
     spec = _parameter(t, "parameter", allow_vector=False)
     big = 1e9
@@ -347,6 +381,8 @@ def _dimension(data: Any, where: str, file: str, set_names: tuple[str, ...]) -> 
         d = Dimension("sets", values=names, source=source)
     elif kind == "seeds":
         d = Dimension("seeds", n=_integer(t, "n", 1, 1_000_000, None))
+    elif kind == "faults":
+        d = _faults(t)
     else:
         d = _distribution(t, kind)
     t.done()

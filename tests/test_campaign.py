@@ -70,6 +70,10 @@ def _spec(tmp_path, text, name="user.toml"):
     ("[fixed]\nkt_scale = 9.0\n", "fixed.kt_scale", "[0.2, 5]"),
     ("samples = 10\n", "samples", "no dimension is a distribution"),
     ("delay_samples = [0, -1]\n", "delay_samples", "integers in [0, 100]"),
+    ("[[dimensions]]\nkind = \"faults\"\nvalues = [\"none\", \"motor 1 explode at 3\"]\n", "dimensions[0].values[1]",
+     "a motor fault is one of"),
+    ("[[dimensions]]\nkind = \"faults\"\nvalues = [\"none\", \"none\"]\n", "dimensions[0].values", "twice"),
+    ("[[dimensions]]\nkind = \"faults\"\nvalues = [3]\n", "dimensions[0].values[0]", "a fault text"),
 ])
 def test_bad_specs_are_refused_naming_file_and_key(tmp_path, extra, key, what):
     p = _spec(tmp_path, BASE + extra)
@@ -104,10 +108,11 @@ def test_unknown_campaign_and_missing_file_exit_2(tmp_path, capsys):
 # -- the built-ins and their expansion ---------------------------------------------------------------
 
 def test_builtin_campaigns_and_their_flight_counts(capsys):
-    assert set(builtin_campaigns()) == {"inertia", "noise", "disturbance", "montecarlo"}
+    assert set(builtin_campaigns()) == {"inertia", "noise", "disturbance", "montecarlo", "faults", "faults-hover"}
     assert tiltsitl(["campaign", "list", "--json"]) == 0
     counts = {r["name"]: r["flights"] for r in json.loads(capsys.readouterr().out)}
-    assert counts == {"inertia": 180, "noise": 120, "disturbance": 45, "montecarlo": 300}
+    assert counts == {"inertia": 180, "noise": 120, "disturbance": 45, "montecarlo": 300, "faults": 200,
+                      "faults-hover": 200}
     assert len(expand(load_campaign("inertia"), delays=[0, 1, 2], deep=False)) == 540
     assert len(expand(load_campaign("montecarlo"), n=7, deep=False)) == 21
 
@@ -267,3 +272,18 @@ def test_a_flight_that_raises_is_recorded_failed_and_the_campaign_goes_on(tmp_pa
     lines = [json.loads(x) for x in (tmp_path / "o" / "results.jsonl").read_text().splitlines()]
     assert [("error" in r) for r in lines] == [False, True, False]
     assert "pos_err_max_m" not in lines[1] and lines[2]["stable"] in (True, False)
+
+
+def test_the_faults_dimension_and_the_flights_it_makes():
+    plans = expand(load_campaign("faults"), deep=False)
+    assert len(plans) == 4 * 25 * 2
+    faults = {tuple(p.coords["faults"]) for p in plans}
+    assert () in faults and ("servo 3 stuck 0deg at 10",) in faults and ("motor 4 off at 10",) in faults
+    assert {p.coords["fault_aware"] for p in plans} == {0.0, 1.0}
+    pick = {(tuple(p.coords["faults"]), p.coords["fault_aware"]): p for p in plans if p.law == "geometric"}
+    aware, _ = fly_plan(pick[(("servo 3 stuck 0deg at 10",), 1.0)])
+    unaware, _ = fly_plan(pick[(("servo 3 stuck 0deg at 10",), 0.0)])
+    healthy, _ = fly_plan(pick[((), 1.0)])
+    # the campaign's criteria: 0.5 m, 20 deg, 0.2 m at the end (against the levelled reference)
+    assert aware["stable"] and aware["pos_err_max_m"] < healthy["pos_err_max_m"] + 0.01
+    assert not unaware["stable"]

@@ -81,11 +81,14 @@ class Bench:
         out = self.send(self.gcs.command_long_encode(1, 1, cmd, 0, *p))
         acks = [m for m in out if m.get_type() == "COMMAND_ACK"]
         assert len(acks) == 1 and acks[0].command == cmd
-        return acks[0].result, [m.text for m in out if m.get_type() == "STATUSTEXT"]
+        return acks[0].result, _texts(out)
 
 
 def _texts(msgs):
-    return [m.text for m in msgs if m.get_type() == "STATUSTEXT"]
+    """The STATUSTEXTs' texts, chunked ones put together (MAVLink 2)."""
+    asm = px4.TextAssembler()
+    texts = (asm.add(1, m.text, m.id, m.chunk_seq) for m in msgs if m.get_type() == "STATUSTEXT")
+    return [t for t in texts if t is not None]
 
 
 def test_param_list_and_read():
@@ -236,3 +239,38 @@ def test_foreign_targets_and_unknown_messages_are_dropped():
     assert b.send(b.gcs.system_time_encode(0, 0)) == []
     assert b.link.dropped == 2
     assert b.core.commander.mode is Mode.DISARMED
+
+
+def test_inject_failure_needs_sys_failure_en_and_names_what_is_out():
+    b = Bench()
+    M = mavlink
+    servo_stuck = (M.FAILURE_UNIT_SYSTEM_SERVO, M.FAILURE_TYPE_STUCK, 2, 5.0)
+    res, texts = b.command(M.MAV_CMD_INJECT_FAILURE, *servo_stuck)
+    assert res == M.MAV_RESULT_DENIED and any("SYS_FAILURE_EN 0" in t for t in texts)
+    assert b.core.faults == [] and b.core.injected == []                    # nothing changed
+    assert b.core.set_parameter("SYS_FAILURE_EN", 1) == ""
+    res, texts = b.command(M.MAV_CMD_INJECT_FAILURE, M.FAILURE_UNIT_SENSOR_GYRO, M.FAILURE_TYPE_OFF, 1)
+    assert res == M.MAV_RESULT_UNSUPPORTED and any("not simulated" in t for t in texts)
+    res, texts = b.command(M.MAV_CMD_INJECT_FAILURE, M.FAILURE_UNIT_SYSTEM_MOTOR, M.FAILURE_TYPE_OFF, 7)
+    assert res == M.MAV_RESULT_DENIED and any("motor instance 7 not in 1-4" in t for t in texts)
+    res, texts = b.command(M.MAV_CMD_INJECT_FAILURE, M.FAILURE_UNIT_SYSTEM_SERVO, M.FAILURE_TYPE_STUCK, 2, 95.0)
+    assert res == M.MAV_RESULT_DENIED and any("moves in [-80, 80] deg" in t for t in texts)
+    assert b.core.faults == []
+    res, _ = b.command(M.MAV_CMD_INJECT_FAILURE, *servo_stuck)
+    assert res == M.MAV_RESULT_ACCEPTED
+    (fault,) = b.core.faults
+    assert (fault.unit, fault.index, fault.kind, fault.value) == ("servo", 1, "stuck", pytest.approx(math.radians(5)))
+    assert b.core.injected == [fault]                         # for the shell to forward to the physics
+    assert b.core.alloc.held_tilt == {1: pytest.approx(math.radians(5))}
+    # the whole STATUSTEXT, over 50 bytes: MAVLink 2 chunks with one id
+    b.sent.clear()
+    b.core.announce_fault(fault)
+    b.link.statustexts()
+    chunks = [m for m in b.received() if m.get_type() == "STATUSTEXT"]
+    assert len(chunks) >= 2 and len({m.id for m in chunks}) == 1 and chunks[0].id != 0
+    text = "".join(m.text for m in sorted(chunks, key=lambda m: m.chunk_seq))
+    assert text == "servo 2 stuck 5deg: servo 2 (stuck at 5.0 deg): 7 actuators left, every axis, attitude held " \
+                   "level: allocation re-solved"
+    # every motor at once (instance 0), as PX4
+    res, _ = b.command(M.MAV_CMD_INJECT_FAILURE, M.FAILURE_UNIT_SYSTEM_MOTOR, M.FAILURE_TYPE_OK, 0)
+    assert res == M.MAV_RESULT_ACCEPTED and [f.index for f in b.core.faults[-4:]] == [0, 1, 2, 3]

@@ -41,8 +41,10 @@ from sim.wind import AIR_DENSITY_KG_M3, drag_force_ned
 from autopilot.references import build_reference
 from autopilot.rotation import rot_to_quat
 from params import Airframe, ServoModel, load_airframe
-from params.campaign import PARAMETERS
+from params.campaign import FAULTS, PARAMETERS
+from params.faults import check_faults, parse_fault
 from sim.dynamics import f, integrate
+from sim.faults import PlantFaults
 from sim.inprocess.fly import FLY_KEYS
 from sim.inprocess.harness import FlightLog, vehicle_state
 from sim.inprocess.metrics import flight_metrics
@@ -75,7 +77,7 @@ class FlightPlan(NamedTuple):
 
 
 def default_parameters() -> dict[str, Any]:
-    return {name: spec.default for name, spec in PARAMETERS.items()}
+    return {**{name: spec.default for name, spec in PARAMETERS.items()}, FAULTS: ()}
 
 
 def _servo(s: ServoModel, wn_scale: float, zeta_scale: float) -> ServoModel:
@@ -142,6 +144,13 @@ class Lockstep:
         self.truth = pack_params(truth_airframe(belief, p))
         self.core = FlightCore(belief, plan.law, plan.rate_hz, plan.scenario, feedback="estimator"
                                if plan.feedback == "estimator" else "truth")
+        # actuator faults: the truth breaks (sim.faults), the flight stack is told at the time
+        faults = check_faults([parse_fault(text) for text in p.get(FAULTS, ())], belief)
+        self.faults = PlantFaults(self.truth, faults)
+        self.p_now = self.truth
+        if faults:
+            self.core.set_parameter("CA_FAULT_AWARE", int(p["fault_aware"]))
+            self.core.schedule_faults(faults)
         self.period_us = int(round(1e6 / plan.rate_hz))
         self.sub = int(round(PHYSICS_RATE_HZ / plan.rate_hz))
         if self.sub < 1 or abs(self.sub * plan.rate_hz - PHYSICS_RATE_HZ) > 1e-6:
@@ -198,13 +207,13 @@ class Lockstep:
         the sensors' readings through the SITL's array path (``FlightCore.step_arrays``)."""
         t = t_us * 1e-6
         if self.sensors is None:
-            xdot = f(t, self.x, self.u, self.truth) if self.accelerations else None
+            xdot = f(t, self.x, self.u, self.p_now) if self.accelerations else None
             truth = vehicle_state(t, self.x, xdot, copy=False)      # integrate never writes into x
             return self.core.step(t_us, None, None, truth if self.noise is None else self.noise(truth))
         pn = vn = None
         if k % self.pos_every == 0:
             pn, vn = self.sensors.position(self.x)
-        o = self.sensors.measure_plant(self.x, self.u, self.truth)   # f(x, u) inside, as the SITL's physics
+        o = self.sensors.measure_plant(self.x, self.u, self.p_now)   # f(x, u) inside, as the SITL's physics
         return self.core.step_arrays(t_us, o[3:6], o[6:9], o[9:12], float(o[12]), pn, vn)
 
     def run(self) -> FlightLog:
@@ -222,8 +231,10 @@ class Lockstep:
                 cmd = self.queue.popleft()
             force, torque = self._external(t)
             self.u = u = pack_input(p, cmd[0], cmd[1], cmd[2], force, torque, out=u)
+            if self.faults.any:                  # the faulty actuators' input (u is rebuilt each sample)
+                self.p_now = self.faults.apply(t, u, self.period_us * 1e-6)
             rec.row(k, t, self.x, cmd)
-            self.x, _ = integrate(self.x, u, self.dt, self.sub, p)
+            self.x, _ = integrate(self.x, u, self.dt, self.sub, self.p_now)
             if k % DIVERGENCE_CHECK == 0 and not math.isfinite(float(self.x.sum())):
                 break                           # diverged: the rows left stay NaN
         else:

@@ -26,7 +26,8 @@ from typing import Any
 import numpy as np
 
 from params import list_airframes, load_airframe
-from params.campaign import DISTRIBUTIONS, PARAMETERS, CampaignSpec, CampaignSpecError, check_delays, load_inertia_sets
+from params.campaign import (DISTRIBUTIONS, FAULTS, PARAMETERS, CampaignSpec, CampaignSpecError, check_delays,
+                             load_inertia_sets)
 from sim.campaign.flight import FlightPlan, default_parameters
 
 
@@ -105,6 +106,8 @@ def _axes(spec: CampaignSpec, n_samples: int | None):
         if dim.kind == "grid":
             labels = dim.labels or tuple(f"{dim.parameter}={canonical(v)}" for v in dim.values)
             axes.append([(lab, None, {dim.parameter: v}) for lab, v in zip(labels, dim.values)])
+        elif dim.kind == "faults":
+            axes.append([(lab, None, {FAULTS: v}) for lab, v in zip(dim.labels, dim.values)])
         elif dim.kind == "sets":
             axes.append([(name, k + 1, dict(zip(("ixx_kg_m2", "iyy_kg_m2", "izz_kg_m2"), diag)))
                          for name in dim.values for k, diag in enumerate(sets[name].diagonals)])
@@ -170,7 +173,7 @@ def expand(spec: CampaignSpec, n: int | None = None, delays=None, seed: int | No
             params.update(drawn)
             params["delay_samples"] = delay
             coords.update({"set": " ".join(labels) or "all", "sample": sample, "delay_samples": delay})
-            coords.update({name: params[name] for name in PARAMETERS if name in _varied(spec)})
+            coords.update({name: params[name] for name in (*PARAMETERS, FAULTS) if name in _varied(spec)})
             coords = canonical(coords)
             plans.append(FlightPlan(flight_id(defining, coords, seed_k), spec.airframe, spec.scenario, law,
                                     spec.feedback, spec.rate_hz, duration, tuple(defining["stable"]), params,
