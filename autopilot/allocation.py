@@ -201,7 +201,8 @@ class Allocator:
         self.airframe = airframe
         #: why the airframe cannot hover level (``strict=False`` only), or None
         self.hover_problem: str | None = None
-        self.config = AllocationConfig() if config is None else config
+        #: by default the airframe file's ``[allocation]`` choice (``params.airframe``)
+        self.config = AllocationConfig(**airframe.allocation) if config is None else config
         self.eff = effectiveness(airframe)
         e = self.eff.matrix
         self.matrix = np.ascontiguousarray(e)          # read-only, shared with ``eff``

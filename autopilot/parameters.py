@@ -43,6 +43,8 @@ class Parameters:
             v = s.default
             if s.kind == "belief" and math.isnan(v):
                 v = _airframe_value(airframe, s)
+            elif s.kind == "allocation":
+                v = airframe.allocation.get(s.field, v)      # the airframe file's [allocation] choice
             self.values[s.name] = float(v)
 
     def __len__(self) -> int:

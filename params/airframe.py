@@ -29,6 +29,12 @@ Conventions (see ``shared/design.md`` §3):
 An optional ``[battery]`` table describes the flight pack and the electrical loads that are not
 in the rotor model (:class:`BatterySpec`); without it the loader uses ``BatterySpec()``'s defaults.
 Warning thresholds (low / critical / emergency) are flight-stack parameters, not airframe data.
+
+An optional ``[allocation]`` table chooses the airframe's allocation strategy
+(``autopilot.allocation``; the defaults of its ``CA_*`` parameters, which a ground station may
+still change): ``method`` (``"pseudo-inverse"`` or ``"desaturation"``), ``lateral_weight`` (the
+lateral inputs' weight, 0.001-1000), ``energy_weight`` (true: each rotor weighed by its power per
+newton), ``null_objective`` (``"none"``, ``"power"`` or ``"tilt-limits"``). Every key is optional.
 """
 
 from __future__ import annotations
@@ -258,6 +264,8 @@ class Airframe:
     motors: dict[str, MotorModel] = field(default_factory=dict)
     servos: dict[str, ServoModel] = field(default_factory=dict)
     battery: BatterySpec | None = None
+    #: the ``[allocation]`` table: AllocationConfig field -> value (none: the defaults)
+    allocation: dict[str, float] = field(default_factory=dict)
 
     @property
     def n_rotors(self) -> int:
@@ -415,6 +423,30 @@ def _load_battery(data: Any, file: str) -> BatterySpec:
     return BatterySpec(cells=cells, **values)
 
 
+#: the ``[allocation]`` table's words for the strategies (``autopilot.allocation``'s numbers)
+ALLOCATION_METHODS = {"pseudo-inverse": 0, "desaturation": 1}
+NULL_OBJECTIVES = {"none": 0, "power": 1, "tilt-limits": 2}
+
+
+def _load_allocation(data: Any, file: str) -> dict[str, float]:
+    """The ``[allocation]`` table (every key optional) as AllocationConfig fields."""
+    t = TomlTable(data, "allocation", file, AirframeError)
+    out: dict[str, float] = {}
+    method = t.string("method", tuple(ALLOCATION_METHODS), required=False)
+    if method is not None:
+        out["method"] = ALLOCATION_METHODS[method]
+    weight = t.number("lateral_weight", "", 1e-3, 1e3, required=False)
+    if weight is not None:
+        out["lateral_weight"] = weight
+    if "energy_weight" in t.data:
+        out["energy_weight"] = int(t.boolean("energy_weight"))
+    null = t.string("null_objective", tuple(NULL_OBJECTIVES), required=False)
+    if null is not None:
+        out["null_objective"] = NULL_OBJECTIVES[null]
+    t.done()
+    return out
+
+
 def parse_airframe(data: dict[str, Any], file: str) -> Airframe:
     """Validate a parsed TOML document and build the :class:`Airframe` (no I/O)."""
     top = TomlTable(data, "", file, AirframeError)
@@ -452,6 +484,8 @@ def parse_airframe(data: dict[str, Any], file: str) -> Airframe:
         raise top.err("rotors", f"rotor names must be unique, repeated: {', '.join(dupes)}")
     battery_data = top.table("battery", required=False)
     battery = BatterySpec() if battery_data is None else _load_battery(battery_data, file)
+    alloc_data = top.table("allocation", required=False)
+    allocation = {} if alloc_data is None else _load_allocation(alloc_data, file)
     top.done()
     for kind, defined, used in (("motors", motors, {r.motor.name for r in rotors}),
                                 ("servos", servos, {r.tilt.servo.name for r in rotors if r.tilt})):
@@ -463,7 +497,7 @@ def parse_airframe(data: dict[str, Any], file: str) -> Airframe:
                     inertia_kg_m2=_frozen_array(inertia, (3, 3)),
                     rate_damping_n_m_s=_frozen_array(damping, (3,)), gravity_m_s2=gravity,
                     gyroscopic=gyroscopic, rotor_reaction=rotor_reaction, rotors=rotors, motors=motors, servos=servos,
-                    battery=battery)
+                    battery=battery, allocation=allocation)
 
 
 def list_airframes() -> list[str]:

@@ -195,3 +195,27 @@ def test_eight_with_a_weak_motor_aware_against_unaware():
     healthy, _ = fly_scenario("eight", "tiltarm", "geometric")
     assert aware["stable"] and aware["pos_err_after_fault_max_m"] < healthy["pos_err_max_m"] + 0.005
     assert unaware["final_pos_err_m"] > 0.05 > aware["final_pos_err_m"]       # a steady offset unaware
+
+
+def test_an_airframe_file_chooses_its_allocation(tmp_path):
+    from autopilot.parameters import Parameters
+    from params import AIRFRAME_DIR, AirframeError, load_airframe
+
+    text = (AIRFRAME_DIR / "tiltarm.toml").read_text()
+    path = tmp_path / "tiltarm-desat.toml"
+    path.write_text(text + '\n[allocation]\nmethod = "desaturation"\nlateral_weight = 2.5\nnull_objective = "power"\n')
+    af = load_airframe(str(path))
+    cfg = Allocator(af).config
+    assert (cfg.method, cfg.lateral_weight, cfg.energy_weight, cfg.null_objective) == (1, 2.5, 0, 1)
+    params = Parameters("geometric", af)
+    assert (params.values["CA_METHOD"], params.values["CA_W_LAT"], params.values["CA_NULL"]) == (1.0, 2.5, 1.0)
+    core = FlightCore(af, "geometric")
+    assert core.alloc.config == cfg                       # and a ground station may still change it
+    assert core.set_parameter("CA_METHOD", 0) == "" and core.alloc.config.method == 0
+    assert Allocator(load_airframe("tiltarm")).config == AllocationConfig()
+    for bad, key, what in (('method = "magic"', "allocation.method", "'pseudo-inverse', 'desaturation'"),
+                           ("lateral_weight = 0.0", "allocation.lateral_weight", "[0.001, 1000]"),
+                           ("weights = 3", "allocation.weights", "unknown key")):
+        path.write_text(text + f"\n[allocation]\n{bad}\n")
+        with pytest.raises(AirframeError, match=r"'" + key.replace(".", r"\.") + r"'.*" + what.replace("[", r"\[")):
+            load_airframe(str(path))
