@@ -417,20 +417,18 @@ def test_inject_failure_during_an_offboard_hold(tmp_path):
     assert children_of_this_process() == [] and proc.returncode in (0, 130)
 
 
-def test_a_scheduled_fault_over_the_sitl_aware_against_unaware(tmp_path):
+def test_a_scheduled_fault_over_the_sitl(tmp_path):
     """``tiltsitl run --fault``: the physics freezes servo 3 at 0 deg at 10 s of the eight, the
-    flight stack is told then; re-solved it stays within the SITL's bounds, unaware it does not."""
+    flight stack is told then and, re-solved, stays within the SITL's bounds for the next 15 s
+    (unaware it tumbles: the in-process and campaign tests fly that side)."""
     from sim.cli.main import main as tiltsitl
 
-    fault = ["--fault", "servo 3 stuck 0deg at 10"]
-    out = {}
-    for name, extra in (("aware", []), ("unaware", ["--fault-unaware"])):
-        log, aplog = tmp_path / f"{name}.npz", tmp_path / f"{name}-ap.npz"
-        assert tiltsitl(["run", "--scenario", "eight", "--truth", "--hil-port", str(free_udp_port()), "--no-logs",
-                         "--log", str(log), "--autopilot-log", str(aplog), *fault, *extra]) == 0
-        d = np.load(log)
-        assert [str(v) for v in d["faults"]] == ["t = 10.000 s: servo 3 stuck 0deg"]
-        out[name] = sitl_metrics(d, np.load(aplog), t_from=10.0)
-    assert out["aware"]["pos_err_max_m"] <= 0.06 and out["aware"]["att_err_max_deg"] <= 9.0     # the SITL bounds
-    assert out["unaware"]["att_err_max_deg"] > 90.0                                             # it tumbles
+    log, aplog = tmp_path / "sim.npz", tmp_path / "ap.npz"
+    assert tiltsitl(["run", "--scenario", "eight", "--truth", "--duration", "25", "--hil-port", str(free_udp_port()),
+                     "--no-logs", "--log", str(log), "--autopilot-log", str(aplog),
+                     "--fault", "servo 3 stuck 0deg at 10"]) == 0
+    d = np.load(log)
+    assert [str(v) for v in d["faults"]] == ["t = 10.000 s: servo 3 stuck 0deg"]
+    m = sitl_metrics(d, np.load(aplog), t_from=10.0)
+    assert m["pos_err_max_m"] <= 0.06 and m["att_err_max_deg"] <= 9.0                  # the SITL bounds
     assert children_of_this_process() == []
