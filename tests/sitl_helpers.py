@@ -3,6 +3,7 @@
 (pytest puts this directory on sys.path, so the test modules import it as ``sitl_helpers``.)
 """
 
+import contextlib
 import os
 
 from autopilot.mavlink.shell import free_udp_port  # noqa: F401  (the project's one free-port helper)
@@ -40,3 +41,23 @@ def descendants_of_this_process() -> list[str]:
         frontier = {pid for pid, ppid, _ in procs if ppid in frontier} - below
         below |= frontier
     return [cmd for pid, _, cmd in procs if pid in below and ("-m sim" in cmd or "-m autopilot" in cmd)]
+
+
+@contextlib.contextmanager
+def mavsdk_plugins(system, *plugins):
+    """MAVSDK-Python 4 plugins of ``system``, destroyed with it on the event loop's thread
+    when the block ends.
+
+    Left to the garbage collector, a plugin's last reference can die in the thread pool that
+    ran its last call: its ``__del__`` destroys it there, and the System it holds after it,
+    while ``Mavsdk.__aexit__`` destroys the instance on the loop's thread; the native library
+    then aborts the whole process (CI, 2026-12-18: ``Fatal Python error: Aborted`` in
+    ``mavsdk_destroy`` beside ``telemetry.__del__``). Destroyed here first, in order, the late
+    ``__del__`` calls find nothing to do."""
+    try:
+        yield plugins
+    finally:
+        for plugin in plugins:
+            plugin.destroy()
+        # the asyncio System wraps the native one and has no destroy() of its own
+        getattr(system, "_system", system).destroy()

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sitl_helpers import children_of_this_process
+from sitl_helpers import children_of_this_process, mavsdk_plugins
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 
@@ -124,51 +124,52 @@ async def _mavsdk_try(port: int, wall_limit: float, phase: dict) -> dict:
         fig["phase"] = "connect"
         drone = await sdk.first_autopilot(timeout_s=30.0)
         assert drone is not None
-        tel, action, mission = TelemetryAsync(drone), ActionAsync(drone), MissionAsync(drone)
-        fig["phase"] = "health"
-        async for h in tel.subscribe_health():
-            if h.is_global_position_ok and h.is_home_position_ok:
-                break
-        # MAVSDK reports its own PARAM_SET timeout (six sends lost, 2 % through lossy30) as
-        # PARAMETER_ERROR ("Retrying failed set param timeout"); 1.5 m is within MIS_TAKEOFF_ALT's
-        # range, so the vehicle never refuses it: a script tries again
-        await _retry("takeoff altitude", lambda: action.set_takeoff_altitude(1.5), fig, also=("PARAMETER_ERROR",))
-        for attempt in range(3):
-            # sped up, the vehicle's auto-disarm (10 s of its time without a take-off) comes
-            # sooner in wall time than MAVSDK's re-sends of a lost arm or take-off: arm again
-            await _retry("arm", action.arm, fig)
-            try:
-                await _retry("takeoff", action.takeoff, fig)
-                break
-            except Exception as exc:
-                if "COMMAND_DENIED" not in str(exc) or attempt == 2:
-                    raise
-                fig.setdefault("retried", []).append("arm+takeoff after auto-disarm")
-        async for pos in tel.subscribe_position():
-            if pos.relative_altitude_m > 1.3:
-                break
-        fig["airborne_s"] = round(time.monotonic() - t0, 1)
-        fig["phase"] = "mission"
-        plan = MissionPlan(_mission_items(mission_mod))
-        await _retry("upload", lambda: mission.upload_mission(plan), fig)
-        await _retry("start", mission.start_mission, fig)
-        # MAVSDK reports current == total exactly when it holds the mission finished (the last
-        # item's MISSION_ITEM_REACHED, mission_impl.cpp); asking is_mission_finished() afterwards
-        # can say no through lossy30: a reordered, older MISSION_ITEM_REACHED that arrives later
-        # moves its "last reached" back (1 try in 50 of the final tree's soak runs). The progress
-        # event is the finish MAVSDK saw: the vehicle reported the last item reached
-        async for progress in mission.subscribe_mission_progress():
-            if progress.total and progress.current == progress.total:
-                break
-            assert time.monotonic() - t0 < wall_limit
-        fig["finished_s"] = round(time.monotonic() - t0, 1)
-        fig["phase"] = "land"
-        await _retry("land", action.land, fig)
-        async for armed in tel.subscribe_armed():
-            if not armed:
-                break
-        fig["disarmed_s"] = round(time.monotonic() - t0, 1)
-        fig["phase"] = "done"
+        plugins = TelemetryAsync(drone), ActionAsync(drone), MissionAsync(drone)
+        with mavsdk_plugins(drone, *plugins) as (tel, action, mission):
+            fig["phase"] = "health"
+            async for h in tel.subscribe_health():
+                if h.is_global_position_ok and h.is_home_position_ok:
+                    break
+            # MAVSDK reports its own PARAM_SET timeout (six sends lost, 2 % through lossy30) as
+            # PARAMETER_ERROR ("Retrying failed set param timeout"); 1.5 m is within MIS_TAKEOFF_ALT's
+            # range, so the vehicle never refuses it: a script tries again
+            await _retry("takeoff altitude", lambda: action.set_takeoff_altitude(1.5), fig, also=("PARAMETER_ERROR",))
+            for attempt in range(3):
+                # sped up, the vehicle's auto-disarm (10 s of its time without a take-off) comes
+                # sooner in wall time than MAVSDK's re-sends of a lost arm or take-off: arm again
+                await _retry("arm", action.arm, fig)
+                try:
+                    await _retry("takeoff", action.takeoff, fig)
+                    break
+                except Exception as exc:
+                    if "COMMAND_DENIED" not in str(exc) or attempt == 2:
+                        raise
+                    fig.setdefault("retried", []).append("arm+takeoff after auto-disarm")
+            async for pos in tel.subscribe_position():
+                if pos.relative_altitude_m > 1.3:
+                    break
+            fig["airborne_s"] = round(time.monotonic() - t0, 1)
+            fig["phase"] = "mission"
+            plan = MissionPlan(_mission_items(mission_mod))
+            await _retry("upload", lambda: mission.upload_mission(plan), fig)
+            await _retry("start", mission.start_mission, fig)
+            # MAVSDK reports current == total exactly when it holds the mission finished (the last
+            # item's MISSION_ITEM_REACHED, mission_impl.cpp); asking is_mission_finished() afterwards
+            # can say no through lossy30: a reordered, older MISSION_ITEM_REACHED that arrives later
+            # moves its "last reached" back (1 try in 50 of the final tree's soak runs). The progress
+            # event is the finish MAVSDK saw: the vehicle reported the last item reached
+            async for progress in mission.subscribe_mission_progress():
+                if progress.total and progress.current == progress.total:
+                    break
+                assert time.monotonic() - t0 < wall_limit
+            fig["finished_s"] = round(time.monotonic() - t0, 1)
+            fig["phase"] = "land"
+            await _retry("land", action.land, fig)
+            async for armed in tel.subscribe_armed():
+                if not armed:
+                    break
+            fig["disarmed_s"] = round(time.monotonic() - t0, 1)
+            fig["phase"] = "done"
     return fig
 
 

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sitl_helpers import children_of_this_process, descendants_of_this_process
+from sitl_helpers import children_of_this_process, descendants_of_this_process, mavsdk_plugins
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 
@@ -197,23 +197,24 @@ async def _two_vehicles(fig: dict) -> None:
     async def fly(port: int, sdk) -> None:
         drone = await sdk.first_autopilot(timeout_s=60.0)
         assert drone is not None, f"no autopilot on {port}"
-        tel, action, offboard = TelemetryAsync(drone), ActionAsync(drone), OffboardAsync(drone)
-        async for h in tel.subscribe_health():
-            if h.is_global_position_ok and h.is_home_position_ok:
-                break
-        await action.arm()
-        await offboard.set_position_ned(PositionNedYaw(0.0, 0.0, 0.0, 0.0))
-        await offboard.start()
-        await offboard.set_position_ned(PositionNedYaw(*targets[port], 0.0))
-        t0 = time.monotonic()
-        while True:
-            pv = await tel.position_velocity_ned()
-            p = (pv.position.north_m, pv.position.east_m, pv.position.down_m)
-            if math.dist(p, targets[port]) < 0.1:
-                break
-            assert time.monotonic() - t0 < 40, (port, p)
-            await asyncio.sleep(0.1)
-        fig[port] = {"reached_s": round(time.monotonic() - t0, 1)}
+        plugins = TelemetryAsync(drone), ActionAsync(drone), OffboardAsync(drone)
+        with mavsdk_plugins(drone, *plugins) as (tel, action, offboard):
+            async for h in tel.subscribe_health():
+                if h.is_global_position_ok and h.is_home_position_ok:
+                    break
+            await action.arm()
+            await offboard.set_position_ned(PositionNedYaw(0.0, 0.0, 0.0, 0.0))
+            await offboard.start()
+            await offboard.set_position_ned(PositionNedYaw(*targets[port], 0.0))
+            t0 = time.monotonic()
+            while True:
+                pv = await tel.position_velocity_ned()
+                p = (pv.position.north_m, pv.position.east_m, pv.position.down_m)
+                if math.dist(p, targets[port]) < 0.1:
+                    break
+                assert time.monotonic() - t0 < 40, (port, p)
+                await asyncio.sleep(0.1)
+            fig[port] = {"reached_s": round(time.monotonic() - t0, 1)}
 
     sdks = []
     for port in targets:
