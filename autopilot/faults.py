@@ -89,7 +89,6 @@ class FaultedAllocator:
         self._dc = full.servo_dc_gain
         self.trim = self._map_trim(inner.trim)
 
-
     def _reduce(self, state: dict, speed: np.ndarray, tilt: np.ndarray, servo_of: dict):
         """The rotors that still work (as the allocation should see them), their indices, their
         (vertical, lateral) weight factors, and the known wrench of the stuck motors; fills

@@ -83,17 +83,7 @@ def _add_fly(sub) -> None:
     p_fly.add_argument("--seed", type=seed, default=None, help="seed of the noise generator (default: 0)")
     p_fly.add_argument("--gyroscopic", choices=["on", "off"],
                        help="override the airframe file's rotor gyroscopic torque switch (truth model)")
-    p_fly.add_argument("--fault", type=fault_text, action="append", default=[], metavar="FAULT",
-                       help='an actuator fault of the truth, "ACTUATOR N FAULT [VALUE] at T" (repeatable), e.g. '
-                            '"motor 2 loss 0.3 at 10", "motor 1 off at 12", "servo 3 stuck at 10", '
-                            '"servo 3 stuck 0deg at 10", "servo 1 rate 30deg/s at 5", "servo 2 lag 50ms at 5"; '
-                            'announced to the flight stack when it acts')
-    p_fly.add_argument("--fault-unaware", action="store_true",
-                       help="the allocation is not re-solved when a fault acts (CA_FAULT_AWARE 0)")
-    p_fly.add_argument("--param", type=allocation_param, action="append", default=[], metavar="CA_NAME=VALUE",
-                       help="an allocation parameter (repeatable): CA_METHOD (0 pseudo-inverse, 1 sequential "
-                            "desaturation), CA_W_LAT, CA_W_ENERGY, CA_NULL (0, 1 minimum rotor power, 2 tilts "
-                            "from their limits)")
+    _add_faults(p_fly, *_FLY_FAULTS)
     add_json(p_fly, "the metrics", legacy_file=True)
     p_fly.add_argument("--plot", type=output_file(".png"), metavar="FILE.png",
                        help="write the thesis-style figure to FILE.png")
@@ -150,7 +140,7 @@ def _add_run(sub) -> None:
     mode.add_argument("--lockstep", action="store_true",
                       help="lockstep (the default with --scenario; without one the default is real time, --speed 1)")
     mode.add_argument("--speed", type=number(0.1, 50.0), help="real time times SPEED (0.1-50)")
-    _add_faults(p_run)
+    _add_faults(p_run, *_RUN_FAULTS)
     p_run.add_argument("--spin-us", type=number(0.0, 100_000.0), default=None, metavar="US",
                        help="lockstep: each process polls for its peer's answer for up to US microseconds before "
                             "blocking (default: 1000 with two or more CPUs, where it is faster, and 0 with one; 0 "
@@ -205,17 +195,35 @@ def _add_run(sub) -> None:
     p_run.set_defaults(func=cmd_run)
 
 
-def _add_faults(p) -> None:
-    """``tiltsitl run``'s actuator faults and flight-stack parameters."""
-    p.add_argument("--fault", type=fault_text, action="append", default=[], metavar="FAULT",
-                       help='an actuator fault, "ACTUATOR N FAULT [VALUE] at T" (repeatable; e.g. "motor 2 loss 0.3 at '
-                            '10", "servo 3 stuck 0deg at 10"): the physics breaks the actuator at T s of simulated '
-                            "time and the flight stack is told then (see --fault-unaware)")
+# the --fault and --param help of `tiltsitl fly` (in process) and `tiltsitl run` (the SITL)
+_FLY_FAULTS = (
+    'an actuator fault of the truth, "ACTUATOR N FAULT [VALUE] at T" (repeatable), e.g. '
+    '"motor 2 loss 0.3 at 10", "motor 1 off at 12", "servo 3 stuck at 10", "servo 3 stuck 0deg '
+    'at 10", "servo 1 rate 30deg/s at 5", "servo 2 lag 50ms at 5"; announced to the flight stack '
+    "when it acts",
+    (allocation_param, "CA_NAME=VALUE",
+     "an allocation parameter (repeatable): CA_METHOD (0 pseudo-inverse, 1 sequential desaturation), "
+     "CA_W_LAT, CA_W_ENERGY, CA_NULL (0, 1 minimum rotor power, 2 tilts from their limits)"),
+)
+_RUN_FAULTS = (
+    'an actuator fault, "ACTUATOR N FAULT [VALUE] at T" (repeatable; e.g. "motor 2 loss 0.3 at '
+    '10", "servo 3 stuck 0deg at 10"): the physics breaks the actuator at T s of simulated time '
+    "and the flight stack is told then (see --fault-unaware)",
+    (parameter_assignment, "NAME=VALUE",
+     "a flight-stack parameter at start (repeatable; e.g. SYS_FAILURE_EN=1 to accept "
+     "MAV_CMD_INJECT_FAILURE, CA_METHOD=1); checked against its declaration"),
+)
+
+
+def _add_faults(p, fault_help: str, param: tuple) -> None:
+    """--fault, --fault-unaware and --param of ``tiltsitl fly`` and ``tiltsitl run``; ``param`` is
+    the (type, metavar, help) of --param (allocation parameters in process, any flight-stack
+    parameter for the SITL)."""
+    p.add_argument("--fault", type=fault_text, action="append", default=[], metavar="FAULT", help=fault_help)
     p.add_argument("--fault-unaware", action="store_true",
-                       help="the flight stack's allocation is not re-solved when a fault acts (CA_FAULT_AWARE 0)")
-    p.add_argument("--param", type=parameter_assignment, action="append", default=[], metavar="NAME=VALUE",
-                       help="a flight-stack parameter at start (repeatable; e.g. SYS_FAILURE_EN=1 to accept "
-                            "MAV_CMD_INJECT_FAILURE, CA_METHOD=1); checked against its declaration")
+                   help="the flight stack's allocation is not re-solved when a fault acts (CA_FAULT_AWARE 0)")
+    kind, metavar, text = param
+    p.add_argument("--param", type=kind, action="append", default=[], metavar=metavar, help=text)
 
 
 def _add_link_faults(p) -> None:
