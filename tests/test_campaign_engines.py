@@ -264,3 +264,33 @@ def test_dask_cluster_gives_the_serial_lines_and_survives_a_dead_worker(spec, se
     s = json.loads(stdout)
     assert s["failed"] == [] and s["engine"] == "dask"
     assert _content(out) == _content(serial["longer"])
+
+
+def test_a_pool_worker_dies_on_sigterm_under_the_campaigns_stop_handler():
+    """``ProcessPoolExecutor`` cleans up a broken pool by ``terminate()`` (SIGTERM) of the other
+    workers and then joins them. A worker forked from the campaign, whose process holds SIGTERM
+    (``StopSignal``), would inherit that handler, live on, and hang the join forever when the
+    killed worker died holding the task queue's lock (CI, 2026-12-24: the killed-worker test
+    above hung 120 s at 1 flight of 24). The workers' initializer gives SIGTERM back its
+    default action."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures.process import BrokenProcessPool
+
+    from autopilot.mavlink.shell import StopSignal
+    from sim.campaign.engines import worker_init
+
+    stop = StopSignal()
+    pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork"), initializer=worker_init)
+    try:
+        pid = pool.submit(os.getpid).result(timeout=GUARD_S)
+        busy = pool.submit(time.sleep, 2 * GUARD_S)
+        os.kill(pid, signal.SIGTERM)
+        with pytest.raises(BrokenProcessPool):
+            busy.result(timeout=GUARD_S)
+        assert not stop.is_set()                 # the worker's SIGTERM was not the campaign's
+    finally:
+        if not busy.done():                      # the worker lived on (not reaped: still ours)
+            os.kill(pid, signal.SIGKILL)
+        pool.shutdown()
+        stop.restore()

@@ -20,7 +20,9 @@ recorded as failed:
   cluster; the scheduler's own setting for ``--address``) comes back as ``KilledWorker``.
 
 Workers run one thread each (BLAS, numba) and ignore SIGINT: Ctrl-C is the caller's, which
-stops submitting, lets the running flights finish (and records them), and returns.
+stops submitting, lets the running flights finish (and records them), and returns. SIGTERM
+kills a ``local`` worker (the pool's own clean-up relies on it; a SIGTERM to the whole process
+group loses the running flights, which ``--resume`` flies).
 """
 
 from __future__ import annotations
@@ -41,7 +43,6 @@ from sim.campaign.flight import FlightPlan, fly_plan
 
 RETRIES = 2
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
-
 
 
 class EngineError(ValueError):
@@ -101,11 +102,21 @@ def one_thread_each() -> None:
         os.environ.setdefault(var, "1")
 
 
-def _worker_init() -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)        # Ctrl-C is for the campaign's own process
+def _quiet_single_thread() -> None:
+    """A worker of ours: Ctrl-C is for the campaign's own process, one BLAS thread."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     from threadpoolctl import threadpool_limits
 
     threadpool_limits(1)                                # a forked worker inherits the parent's BLAS
+
+
+def worker_init() -> None:
+    """A ``local`` pool's worker: as :func:`_quiet_single_thread`, and SIGTERM kills it. Forked,
+    it would otherwise inherit the campaign's SIGTERM handler (``StopSignal``, which only sets a
+    flag) and outlive the ``terminate()`` with which ``ProcessPoolExecutor`` clears a broken
+    pool: the pool's join then hangs for ever when the dead worker held the task queue's lock."""
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    _quiet_single_thread()
 
 
 def warm_up(plans: list[FlightPlan]) -> None:
@@ -149,7 +160,7 @@ def run_local(plans: list[FlightPlan], done: Done, stop, workers: int) -> int:
         warm_up(plans)
     ctx = multiprocessing.get_context("fork" if fork else "spawn")
     while todo and not stop.is_set():
-        pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init)
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=worker_init)
         running: dict = {}
         broken = False
         try:
@@ -218,7 +229,7 @@ def run_dask(plans: list[FlightPlan], done: Done, stop, workers: int, address: s
             raise EngineError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
     try:
         if cluster is not None:
-            client.run(_worker_init)         # our own workers; a user's cluster keeps its settings
+            client.run(_quiet_single_thread)   # our own workers; a user's cluster keeps its settings
         by_key = {}
         futures = []
         for plan in plans:
