@@ -40,7 +40,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import NamedTuple, Protocol
 
 import numba as nb
 import numpy as np
@@ -185,6 +185,22 @@ class Allocation(NamedTuple):
         return bool(self.rotor_saturated.any() or self.tilt_saturated.any())
 
 
+class AllocationStrategy(Protocol):
+    """What the flight core needs of an allocation: :class:`Allocator`, or
+    ``autopilot.faults.FaultedAllocator`` over the actuators that work."""
+
+    rank: int                   #: rank of the effectiveness (6: fully actuated)
+    trim: "HoverTrim"           #: the hover trim
+    #: True when the actuators left fly the body level only (``autopilot.faults.level_setpoint``)
+    level_only: bool
+
+    def allocate(self, wrench: np.ndarray) -> "Allocation": ...
+
+    def from_actuators(self, rotor_speed_rad_s: np.ndarray, tilt_rad: np.ndarray) -> "Allocation": ...
+
+    def wrench_from_actuators(self, rotor_speed_rad_s: np.ndarray, tilt_rad: np.ndarray) -> np.ndarray: ...
+
+
 class Allocator:
     """Saturation-aware allocation for one airframe; the pseudo-inverse is computed once.
 
@@ -195,6 +211,8 @@ class Allocator:
     direction (never negative), the speed sqrt(f/Kt) (1.67)-(1.68) clamped to the motor's armed
     range, and the achieved wrench from those clamped values.
     """
+
+    level_only = False           #: every actuator works: any attitude the wrench allows
 
     def __init__(self, airframe: Airframe, config: AllocationConfig | None = None, weights=None,
                  strict: bool = True):

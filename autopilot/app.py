@@ -46,7 +46,6 @@ from typing import Sequence
 import numpy as np
 
 from autopilot.allocation import AllocationError
-from autopilot.control import CONTROLLERS
 from autopilot.core import FlightCore
 from autopilot.mavlink import hil
 from autopilot.mavlink.dialect import mavlink, packer, parse_datagram, parser
@@ -341,7 +340,9 @@ class FlightStackProcess:
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m autopilot", description="tiltsitl flight-control process.")
     ap.add_argument("--airframe", default="tiltarm", help="belief airframe name or file (default: tiltarm)")
-    ap.add_argument("--controller", default="geometric", help=", ".join(CONTROLLERS))
+    ap.add_argument("--controller", default="geometric", metavar="LAW",
+                    help="the control law: a registered name (`tiltsitl controller list`), FILE.py:Class or "
+                         "package.module:Class (default: geometric)")
     ap.add_argument("--scenario", help="fly this reference from the first sample (" + ", ".join(REFERENCES)
                     + "); without it, wait for a GCS")
     ap.add_argument("--hil", default="udpout:127.0.0.1:4560", help="physics endpoint (default: udpout:127.0.0.1:4560)")
@@ -427,7 +428,8 @@ def build_flight_stack(args: argparse.Namespace) -> FlightStackProcess:
     core.log_every = args.log_every
     for name, value in args.param:
         if name not in core.params:
-            raise ValueError(f"--param {name}: not a parameter of the {args.controller} flight stack")
+            raise ValueError(f"--param {name}: not a parameter of the flight stack flying {core.law.name} (its "
+                             f"parameters: {', '.join(s.name for s in core.law.parameters) or 'none'})")
         err = core.set_parameter(name, value)
         if err:
             raise ValueError(f"--param {name}: {err}")
@@ -458,7 +460,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     code = 0
     try:
-        print(f"autopilot: {fs.core.af.name}, {args.controller} at {args.rate:g} Hz on the {args.feedback}, "
+        law = fs.core.law
+        print(f"autopilot: {fs.core.af.name}, {law.name} ({law.source.describe()}) at {args.rate:g} Hz on the "
+              f"{args.feedback}, "
               f"{'scenario ' + args.scenario if args.scenario else 'waiting for a GCS'}, HIL to {args.hil}"
               + "".join(f", GCS to {g}" for g in args.gcs)
               + f", local port {fs.sock.getsockname()[1]}", flush=True)

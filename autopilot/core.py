@@ -24,11 +24,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from autopilot.allocation import Allocation, AllocationError, Allocator
-from autopilot.control import make_controller
+from autopilot.allocation import Allocation, AllocationError, AllocationStrategy, Allocator
+from autopilot.control.registry import LawError, LawFailure, LawFault, LawInfo, hover_fallback, law_fault, load_law
 from autopilot.estimator import Estimator, EstimatorConfig, ImuSample, PositionSample
 from autopilot.faults import FaultedAllocator, level_setpoint
-from autopilot.messages import Setpoint, VehicleState, WrenchSetpoint
+from autopilot.messages import ActuatorSetpoint, Setpoint, VehicleState, WrenchSetpoint
 from autopilot.modes import SEV_CRITICAL, Commander, CommanderConfig, Mode
 from autopilot.navigation import GlobalPosition
 from autopilot.parameters import Parameters
@@ -46,20 +46,21 @@ from params.parameters import ParameterError
 GPS_FUSION = {"position_std": (0.41, 0.41, 0.1), "velocity_std": (0.05, 0.05, 0.05)}
 
 
-def allocate(allocator: Allocator, command) -> Allocation:
+def allocate(allocator: AllocationStrategy, command) -> Allocation:
     """The one controller -> allocation dispatch: a ``WrenchSetpoint`` through the allocation's
-    pseudo-inverse, an actuator-level command (rotor speeds and tilts, ``fl-dynext``) through
-    ``from_actuators``. AllocationError for a non-finite request."""
+    pseudo-inverse, an ``ActuatorSetpoint`` (rotor speeds and tilts, ``fl-dynext``) through
+    ``from_actuators``. AllocationError for a non-finite request or another type."""
     if isinstance(command, WrenchSetpoint):
-        return allocator.allocate(command.vector)
-    return allocator.from_actuators(command.rotor_speed_rad_s, command.tilt_rad)
-
-
-def feed_allocation(controller, allocation: Allocation | None) -> None:
-    """Give a controller the previous tick's allocation (saturation flags), if it takes it."""
-    fb = getattr(controller, "allocation_feedback", None)
-    if fb is not None:
-        fb(allocation)
+        try:
+            vector = command.vector
+        except ValueError:
+            raise AllocationError(f"a wrench request is a 3-vector force and a 3-vector torque, got "
+                                  f"{command.force!r} and {command.torque!r}") from None
+        return allocator.allocate(vector)
+    if isinstance(command, ActuatorSetpoint):
+        return allocator.from_actuators(command.rotor_speed_rad_s, command.tilt_rad)
+    raise AllocationError(f"a law's update returns a WrenchSetpoint or an ActuatorSetpoint, not "
+                          f"{type(command).__name__}")
 
 
 @functools.lru_cache(maxsize=16)
@@ -89,28 +90,39 @@ LOG_COLUMNS = ("t", "mode", "position", "velocity", "quaternion", "truth_positio
 class FlightCore:
     """The flight stack of one vehicle, stepped once per sensor sample."""
 
-    def __init__(self, airframe: Airframe, controller: str, rate_hz: float = 250.0, scenario: str | None = None,
-                 feedback: str = "estimator", config: CommanderConfig | None = None, log: bool = False,
-                 parameters: dict | None = None, position_source: str = "both", gps_origin=None):
-        """``airframe``: the *belief* airframe; ``scenario``: a reference flight flown from the
+    def __init__(self, airframe: Airframe, controller: str | LawInfo, rate_hz: float = 250.0,
+                 scenario: str | None = None, feedback: str = "estimator", config: CommanderConfig | None = None,
+                 log: bool = False, parameters: dict | None = None, position_source: str = "both", gps_origin=None,
+                 on_law_fault: str = "fallback"):
+        """``airframe``: the *belief* airframe; ``controller``: a law spec (a registered name,
+        ``FILE.py:Class``, ``package.module:Class``; ``autopilot.control.registry``) or a loaded
+        law; ``scenario``: a reference flight flown from the
         first sample (armed at once), or None to wait for commands; ``parameters``: values
         (by name) applied over the defaults, e.g. a parameter file's; ``log``: keep a row per
         control tick (:meth:`log_arrays`); ``position_source``: ``mocap``, ``gps`` or ``both``
         (``autopilot.navigation``: what the estimator fuses, and whether a global position exists);
         ``gps_origin``: the local frame's geodetic origin (lat, lon deg, alt m), or None to place
-        it at the first good fix."""
+        it at the first good fix; ``on_law_fault``: what a law that raises or returns what cannot
+        be flown does (:meth:`_law_failed`): ``fallback`` (the SITL, as PX4: a built-in hover law
+        flies and the vehicle lands) or ``raise`` (``LawFailure``: a campaign's or an in-process
+        flight ends as failed)."""
         if not (math.isfinite(rate_hz) and rate_hz > 0):
             raise ValueError(f"--rate must be positive, got {rate_hz!r}")
         if feedback not in ("estimator", "truth"):
             raise ValueError(f"feedback must be 'estimator' or 'truth', got {feedback!r}")
+        if on_law_fault not in ("fallback", "raise"):
+            raise ValueError(f"on_law_fault must be 'fallback' or 'raise', got {on_law_fault!r}")
         self.airframe_file = airframe
-        self.controller_name = controller
+        self.law = controller if isinstance(controller, LawInfo) else load_law(controller)
+        self.controller_name = self.law.name
+        self.rate_hz = float(rate_hz)
+        self.on_law_fault = on_law_fault
+        self.law_faults: list[LawFault] = []     #: the law's faults in flight (at most one: then the fallback)
+        self.fallback: LawInfo | None = None     #: the hover law flying after a fault
         self.ref = build_reference(scenario) if scenario is not None else None
-        opts = self.ref.options_for(controller) if self.ref is not None else {}
-        if controller == "loopshaping":
-            opts["rate_hz"] = rate_hz
+        opts = self.ref.options_for(self.law.name) if self.ref is not None else {}
         self.scenario_options = dict(opts)
-        self.params = Parameters(controller, airframe)
+        self.params = Parameters(self.law.parameters, airframe)
         for name, spec in [(s.name, s) for s in self.params.specs if s.kind == "controller"]:
             if spec.field in opts and spec.index is None:
                 self.params.set(name, opts[spec.field])      # the scenario's option is the value flown
@@ -122,11 +134,12 @@ class FlightCore:
         self.faults: list[ActuatorFault] = []     #: the actuator faults announced, in order
         self.fault_schedule: list[ActuatorFault] = []   #: told in advance, not yet due (``schedule_faults``)
         self.injected: list[ActuatorFault] = []   #: injected, not yet forwarded to the physics (the shell's)
+        self.last_allocation: Allocation | None = None
         self._build_allocator()
-        self.ctrl = make_controller(controller, self.af, self.alloc, **{**self.params.controller_options(), **opts})
-        if getattr(self.ctrl, "needs_airborne_start", False) and not (self.ref is not None and self.ref.airborne):
-            raise ValueError(f"controller {controller!r} needs an airborne start (a scenario that starts "
-                             "in the air)")
+        self.ctrl = self._make_law()
+        if self.law.capabilities.airborne_start and not (self.ref is not None and self.ref.airborne):
+            raise LawError(f"controller {self.law.name!r} needs an airborne start (a scenario that starts "
+                           "in the air)")
         self.feedback = feedback
         self.period_us = int(round(1e6 / rate_hz))
         self.g = self.af.gravity_m_s2
@@ -170,13 +183,23 @@ class FlightCore:
         self.rejected_samples = 0
         self._arming_seen = 0
 
+    def _make_law(self):
+        """The flying law, built from the belief airframe, its allocation, the loop's rate, its
+        parameters' values and the scenario's options."""
+        return self.law.make(self.af, self.alloc, self.rate_hz,
+                             **{**self.params.controller_options(), **self.scenario_options})
+
     def _warm_up(self) -> None:
         """Compile (or load from cache) every kernel before a link exists: a first sample must
-        not wait on the compiler."""
+        not wait on the compiler. A law that fails here fails before the flight (LawError)."""
         state = VehicleState(t=0.0, position=np.zeros(3), velocity=np.zeros(3),
                              quaternion=np.array([1.0, 0.0, 0.0, 0.0]), angular_velocity=np.zeros(3))
-        allocate(self.alloc, self.ctrl.update(state, self.ref.trajectory(0.0) if self.ref is not None
-                                              else hold((0, 0, 0))(0.0)))
+        sp = self.ref.trajectory(0.0) if self.ref is not None else hold((0, 0, 0))(0.0)
+        try:
+            allocate(self.alloc, self.ctrl.update(state, sp))
+        except Exception as exc:            # noqa: BLE001 - a user's law: reported with its line, one error
+            raise LawError(law_fault(self.law, 0.0, exc).describe().replace("failed at t = 0.000 s",
+                                                                            "failed before the flight")) from None
         self.alloc.wrench_from_actuators(self.alloc.trim.rotor_speed_rad_s, self.alloc.trim.tilt_rad)
         est = Estimator(gravity=self.g)
         imu = ImuSample(0.0, np.array([0.0, 0.0, -self.g]), np.zeros(3), np.array([0.2, 0.0, 0.4]))
@@ -269,7 +292,7 @@ class FlightCore:
         self.base_alloc = Allocator(self.af, self.params.allocation_config())
         self.alloc = self.base_alloc
         if self.faults and self.base_alloc.config.fault_aware:
-            last = self.last_allocation if hasattr(self, "last_allocation") else None
+            last = self.last_allocation
             self.alloc = FaultedAllocator(self.base_alloc, self.faults,
                                           None if last is None else last.rotor_speed_rad_s,
                                           None if last is None else last.tilt_rad)
@@ -299,8 +322,7 @@ class FlightCore:
             text = f"{fault.describe()}: the allocation is not re-solved (CA_FAULT_AWARE 0)"
         elif isinstance(self.alloc, FaultedAllocator):
             text = f"{fault.describe()}: {self.alloc.authority()}"
-            flying = com.armed and com.mode not in (Mode.IDLE, Mode.LAND, Mode.DISARMED)
-            if not self.alloc.can_hover and flying:
+            if not self.alloc.can_hover and self._flying():
                 com.land(t)
         else:
             text = f"{fault.describe()}: every actuator works again"
@@ -327,16 +349,26 @@ class FlightCore:
             self.outputs = ActuatorOutputs(np.zeros(n_r), np.zeros(n_t), out.armed,
                                            self.idle_speed if out.armed else np.zeros(n_r))
         else:
-            feed_allocation(self.ctrl, self.last_allocation)
-            if self.faults and getattr(self.alloc, "level_only", False):
+            if self._feedback:
+                self.ctrl.allocation_feedback(self.last_allocation)
+            if self.faults and self.alloc.level_only:
                 sp = self.last_setpoint = level_setpoint(sp)     # what the remaining actuators can fly
             try:
                 command = self.ctrl.update(state, sp)
-                if clk is not None:
-                    clk.mark("controller")
+            except Exception as exc:        # noqa: BLE001 - any error of the law is its fault (PX4 too)
+                command = self._law_failed(t, state, sp, exc)
+            if clk is not None:
+                clk.mark("controller")
+            try:
                 a = allocate(self.alloc, command)
-            except AllocationError:
-                return                   # keep the last command: a NaN from a bad sample is not flown
+            except AllocationError as exc:
+                if self.fallback is not None:
+                    return               # the fallback's command cannot be flown: keep the last one
+                command = self._law_failed(t, state, sp, None, f"its output cannot be flown: {exc}")
+                try:
+                    a = allocate(self.alloc, command)
+                except AllocationError:
+                    return
             if clk is not None:
                 clk.mark("allocation")
             self.last_allocation = a
@@ -344,6 +376,36 @@ class FlightCore:
         if self.log is not None and self.ticks % self.log_every == 0:
             self._log_row(t, sp, state)
         self.ticks += 1
+
+    @property
+    def _feedback(self) -> bool:
+        """Whether the flying law takes the previous tick's allocation (it declares so)."""
+        law = self.fallback or self.law
+        return law.capabilities.allocation_feedback
+
+    def _flying(self) -> bool:
+        com = self.commander
+        return com.armed and com.mode not in (Mode.IDLE, Mode.LAND, Mode.DISARMED)
+
+    def _law_failed(self, t: float, state: VehicleState, sp: Setpoint, exc: BaseException | None,
+                    reason: str | None = None):
+        """The law raised ``exc`` or returned what cannot be flown (``reason``): recorded in
+        :attr:`law_faults`; with ``on_law_fault="raise"`` the flight ends (``LawFailure``); else, as
+        PX4 on a controller fault, a built-in hover law (``hover_fallback``) flies from now on, a
+        flying vehicle lands, a critical STATUSTEXT says it. Returns the fallback's command."""
+        fault = law_fault(self.law, t, exc, reason)
+        self.law_faults.append(fault)
+        if self.on_law_fault == "raise":
+            raise LawFailure(fault)
+        self.fallback = hover_fallback(self.af, self.alloc)
+        self.ctrl = self.fallback.make(self.af, self.alloc, self.rate_hz)
+        com = self.commander
+        landing = self._flying()
+        if landing:
+            com.land(t)
+        com.say(SEV_CRITICAL, f"{fault.describe()}; flying {self.fallback.name}"
+                + (", landing" if landing else ""))
+        return self.ctrl.update(state, sp)
 
     def _log_row(self, t: float, sp: Setpoint, state: VehicleState) -> None:
         tr = self.truth
@@ -395,6 +457,8 @@ class FlightCore:
         if kind == "belief":
             self.af = self.params.belief_airframe(self.airframe_file)
             self._build_allocator()
-        opts = {**self.params.controller_options(), **self.scenario_options}
-        self.ctrl = make_controller(self.controller_name, self.af, self.alloc, **opts)
+        if self.fallback is not None:
+            self.ctrl = self.fallback.make(self.af, self.alloc, self.rate_hz)   # the faulty law stays out
+        else:
+            self.ctrl = self._make_law()
         self.last_allocation = None

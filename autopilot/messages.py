@@ -101,3 +101,13 @@ class WrenchSetpoint:
     def vector(self) -> np.ndarray:
         """(Fx, Fy, Fz, L, M, N), the allocation's row order."""
         return np.concatenate([self.force, self.torque])
+
+
+@dataclass(frozen=True, eq=False)
+class ActuatorSetpoint:
+    """Actuator-level command of a law that does its own mixing (``fl-dynext``): rotor speeds
+    (rad/s) and tilt angles (rad), for the allocation's ``from_actuators``."""
+
+    t: float
+    rotor_speed_rad_s: np.ndarray
+    tilt_rad: np.ndarray

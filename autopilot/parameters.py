@@ -6,7 +6,8 @@ a rejected value changes nothing. What the values configure:
 
 - ``commander.*``: fields of :class:`autopilot.modes.CommanderConfig`;
 - ``controller.*``: constructor options of the law that flies (``X[i]`` = element i of a tuple
-  option); only the flying law's parameters are served;
+  option), declared beside the law's class (``autopilot.control.registry``); only the flying
+  law's parameters are served;
 - ``belief.*``: the belief airframe (``inertia_kg_m2[i]`` = the i-th diagonal entry;
   ``thrust_coef_scale`` / ``drag_coef_scale`` multiply every rotor's Kt / Kq); a NaN default
   means the airframe file's value. They may change only while disarmed;
@@ -23,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Sequence
 
 import numpy as np
 
@@ -33,10 +35,21 @@ from params.parameters import ParameterError, ParamSpec, load_parameter_specs
 
 
 class Parameters:
-    def __init__(self, controller: str, airframe: Airframe, specs: dict[str, list[ParamSpec]] | None = None):
+    """The flight stack's parameters: the commander's, the flying law's (``law``: its declared
+    ``ParamSpec`` list, see ``LawInfo.parameters``), the belief's, the allocation's and the
+    physics'. A law parameter whose name is one of the flight stack's is refused."""
+
+    def __init__(self, law: Sequence[ParamSpec], airframe: Airframe, specs: dict[str, list[ParamSpec]] | None = None):
         groups = load_parameter_specs() if specs is None else specs
-        self.specs: list[ParamSpec] = [*groups.get("commander", []), *groups.get(f"controller.{controller}", []),
-                                       *groups.get("belief", []), *groups.get("allocation", []), *groups.get("sim", [])]
+        stack = [*groups.get("commander", []), *groups.get("belief", []), *groups.get("allocation", []),
+                 *groups.get("sim", [])]
+        taken = {s.name for s in stack}
+        for s in law:
+            if s.name in taken:
+                raise ParameterError(f"{s.group}: parameter {s.name} is one of the flight stack's; a law's "
+                                     "parameters need names of their own")
+        self.specs: list[ParamSpec] = [*groups.get("commander", []), *law, *groups.get("belief", []),
+                                       *groups.get("allocation", []), *groups.get("sim", [])]
         self._by_name = {s.name: s for s in self.specs}
         self.values: dict[str, float] = {}
         for s in self.specs:

@@ -25,7 +25,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from autopilot.allocation import Allocator  # noqa: E402
-from autopilot.control import CONTROLLERS, make_controller  # noqa: E402
+from autopilot.control import make_controller, registered  # noqa: E402
 from params import load_airframe  # noqa: E402
 from sim.inprocess.fly import fly_scenario  # noqa: E402
 from sim.inprocess.harness import vehicle_state  # noqa: E402
@@ -59,7 +59,7 @@ def bench(calls: int) -> dict:
     out["baseline_matmul_6x8_us"] = per_call(lambda: (lambda k: a68 @ v8))
     af = load_airframe("tiltarm")
     al = Allocator(af)
-    for name in CONTROLLERS:
+    for name in registered():
         if name == "loopshaping":
             continue
 
@@ -98,7 +98,7 @@ def main(argv=None) -> int:
     print(f"median us per call over {args.calls} calls; baseline numpy 6x8 @ 8: {base:.3f} us")
     targets = {"geometric": 30, "fl": 30, "geometric-int": 30, "fl-dynext": 80, "geometric-cone": 80}
     ok = True
-    for name in list(CONTROLLERS):
+    for name in list(registered()):
         tgt = targets.get(name)
         flag = "" if tgt is None else (" (target <= %d us: %s)" % (tgt, "met" if r[name] <= tgt else "NOT met"))
         ok &= tgt is None or r[name] <= tgt

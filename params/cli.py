@@ -122,8 +122,9 @@ def allocation_param(text: str) -> tuple[str, float]:
 
 def parameter_assignment(text: str) -> tuple[str, float]:
     """Argument type: ``NAME=VALUE``, a flight-stack parameter of ``params/parameters.toml``
-    (any group; a law's own parameters are checked by the flight stack, which knows its law),
-    the value checked against its declaration."""
+    (any group), the value checked against its declaration; or a name of the same form (1-16 of
+    A-Z, 0-9, _) that only the law knows (a law's own parameters are declared beside it: the
+    command checks them against the law it flies, before any work)."""
     return _assignment(text, None, "NAME")
 
 
@@ -132,8 +133,17 @@ def _assignment(text: str, groups, what: str) -> tuple[str, float]:
 
     specs = {s.name: s for g, ss in load_parameter_specs().items() if groups is None or g in groups for s in ss}
     name, eq, value = text.partition("=")
+    if eq and groups is None and name.strip().upper() not in specs and re.fullmatch(r"[A-Z][A-Z0-9_]{0,15}",
+                                                                                     name.strip().upper()):
+        try:
+            number = float(value)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name.strip().upper()}: {value.strip()!r} is not a number") from None
+        if not math.isfinite(number):
+            raise argparse.ArgumentTypeError(f"{name.strip().upper()}: {value.strip()!r} is not finite")
+        return name.strip().upper(), number           # a law's parameter: checked against its declaration later
     if not eq or name.strip().upper() not in specs:
-        known = ", ".join(sorted(specs)) if groups is not None else "see params/parameters.toml"
+        known = ", ".join(sorted(specs)) if groups is not None else "see `tiltsitl controller list --params`"
         raise argparse.ArgumentTypeError(f"expected {what}=VALUE with {what} a parameter ({known}), got {text!r}")
     spec = specs[name.strip().upper()]
     try:

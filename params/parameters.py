@@ -64,6 +64,9 @@ def load_parameter_specs(path: str | Path = PARAMETERS_FILE) -> dict[str, list[P
         for key, val in table.items():
             if isinstance(val, dict) and "target" not in val:
                 walk(f"{prefix}.{key}" if prefix else key, val)
+            elif prefix.split(".")[0] == "controller":
+                raise ParameterError(f"{path}: [{prefix}] {key}: a control law's parameters are declared beside "
+                                     "its class (@control_law(..., parameters=[Param(...)]), autopilot.control)")
             else:
                 groups.setdefault(prefix, []).append(_spec(path, prefix, key, val))
     walk("", data)
@@ -75,11 +78,17 @@ def load_parameter_specs(path: str | Path = PARAMETERS_FILE) -> dict[str, list[P
 
 
 def _spec(path: Path, group: str, name: str, val) -> ParamSpec:
-    where = f"{path}: [{group}] {name}"
+    return make_spec(f"{path}: [{group}] {name}", group, name, val)
+
+
+def make_spec(where: str, group: str, name: str, val) -> ParamSpec:
+    """One declaration checked: ``val`` holds exactly ``target``, ``type``, ``default``, ``min``,
+    ``max``, ``unit`` and ``description``; ``where`` starts each error (the file and table, or
+    the law that declares it). ParameterError names what is wrong."""
     if not isinstance(val, dict):
         raise ParameterError(f"{where}: expected an inline table")
-    if not re.fullmatch(r"[A-Z][A-Z0-9_]{0,15}", name):
-        raise ParameterError(f"{where}: names are 1-16 characters A-Z, 0-9, _")
+    if not isinstance(name, str) or not re.fullmatch(r"[A-Z][A-Z0-9_]{0,15}", name):
+        raise ParameterError(f"{where}: names are 1-16 characters A-Z, 0-9, _ (starting with a letter)")
     keys = {"target", "type", "default", "min", "max", "unit", "description"}
     if set(val) != keys:
         raise ParameterError(f"{where}: keys must be exactly {sorted(keys)}, got {sorted(val)}")
@@ -92,11 +101,16 @@ def _spec(path: Path, group: str, name: str, val) -> ParamSpec:
         raise ParameterError(f"{where}: a {kind} target in group [{group}]")
     if val["type"] not in ("float", "int"):
         raise ParameterError(f"{where}: type must be float or int")
-    lo, hi, default = (float(val[k]) for k in ("min", "max", "default"))
+    try:
+        lo, hi, default = (float(val[k]) for k in ("min", "max", "default"))
+    except (TypeError, ValueError):
+        raise ParameterError(f"{where}: min, max and default must be numbers") from None
     if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
         raise ParameterError(f"{where}: bad range [{lo}, {hi}]")
     if not (math.isnan(default) and kind == "belief") and not lo <= default <= hi:
         raise ParameterError(f"{where}: default {default} outside [{lo}, {hi}]")
+    if val["type"] == "int" and default != round(default):
+        raise ParameterError(f"{where}: the default {default} of an int parameter is not an integer")
     return ParamSpec(name, group, kind, field, None if index is None else int(index), val["type"], default,
                      lo, hi, str(val["unit"]), str(val["description"]))
 

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from autopilot.control import registered
 from autopilot.allocation import (AllocationConfig, AllocationError, Allocator, hover_wrench_at_attitude,
                                   weighted_pinv)
 from autopilot.core import FlightCore
@@ -207,7 +208,7 @@ def test_an_airframe_file_chooses_its_allocation(tmp_path):
     af = load_airframe(str(path))
     cfg = Allocator(af).config
     assert (cfg.method, cfg.lateral_weight, cfg.energy_weight, cfg.null_objective) == (1, 2.5, 0, 1)
-    params = Parameters("geometric", af)
+    params = Parameters(registered()["geometric"].parameters, af)
     assert (params.values["CA_METHOD"], params.values["CA_W_LAT"], params.values["CA_NULL"]) == (1.0, 2.5, 1.0)
     core = FlightCore(af, "geometric")
     assert core.alloc.config == cfg                       # and a ground station may still change it

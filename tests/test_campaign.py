@@ -85,7 +85,7 @@ def test_bad_specs_are_refused_naming_file_and_key(tmp_path, extra, key, what):
 
 @pytest.mark.parametrize("text, key, what", [
     (BASE.replace('["geometric"]', '[]'), "laws", "empty"),
-    (BASE.replace('["geometric"]', '["geometric", "pid"]'), "laws[1]", "unknown law"),
+    (BASE.replace('["geometric"]', '["geometric", "pid"]'), "laws[1]", "unknown controller 'pid'"),
     (BASE.replace('"hover"', '"loop"'), "scenario", "unknown scenario"),
     (BASE.replace('["geometric"]', '["fl-dynext"]'), "laws[0]", "needs an airborne start"),
     (BASE.replace("duration_s = 2.0", "duration_ms = 2000"), "duration_ms", "did you mean 'duration_s'"),

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from autopilot.control import CONTROLLERS, make_controller
+from autopilot.control import make_controller, registered
 from autopilot.control.base import Integrator, gains_from_roots
 from autopilot.control.fl import FeedbackLinearization
 from autopilot.control.fl_dynext import ActuatorSetpoint, FeedbackLinearizationDynExt, energy_gradient
@@ -108,7 +108,7 @@ def test_integrator_clamp_and_restart():
 
 
 def test_registry_and_refusals(tiltarm, tiltarm_alloc, tandem, tandem_alloc):
-    for name in CONTROLLERS:
+    for name in registered():
         ctrl = make_controller(name, tiltarm, tiltarm_alloc)
         out = ctrl.update(state(), sp())
         if isinstance(out, ActuatorSetpoint):      # fl-dynext works at actuator level

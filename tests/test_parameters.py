@@ -1,5 +1,6 @@
 """Parameter declarations, the parameter set, parameter files and applying values to the flight stack."""
 
+import dataclasses
 import inspect
 import math
 
@@ -7,11 +8,7 @@ import numpy as np
 import pytest
 
 from autopilot.app import build_flight_stack, build_parser
-from autopilot.control import CONTROLLERS
-from autopilot.control.fl import FeedbackLinearization
-from autopilot.control.geometric import Geometric, GeometricIntegral
-from autopilot.control.geometric_cone import GeometricCone
-from autopilot.control.hover_hold import HoverHold
+from autopilot.control import registered
 from autopilot.modes import CommanderConfig
 from autopilot.parameters import Parameters
 from params.parameters import (ParameterError, load_parameter_specs, read_parameter_file,
@@ -19,31 +16,40 @@ from params.parameters import (ParameterError, load_parameter_specs, read_parame
 
 
 def test_declarations_are_valid_and_match_the_code_defaults(tiltarm):
+    """The stack's declarations match CommanderConfig; every registered law's declared defaults
+    match its constructor's (read off the law's own classes: no list kept here)."""
     groups = load_parameter_specs()
     cfg = CommanderConfig()
     for s in groups["commander"]:
         assert len(s.name) <= 16
         assert getattr(cfg, s.field) == pytest.approx(s.default), s.name
-    from autopilot.control.fl_dynext import FeedbackLinearizationDynExt
-    from autopilot.control.loopshaping import LoopShaping
-    classes = {"geometric": Geometric, "geometric-int": GeometricIntegral, "fl": FeedbackLinearization,
-               "geometric-cone": GeometricCone, "hover-hold": HoverHold, "fl-dynext": FeedbackLinearizationDynExt,
-               "loopshaping": LoopShaping}
-    assert set(classes) == set(CONTROLLERS)                  # every law's gains are parameters
-    for law, cls in classes.items():
-        assert law in CONTROLLERS
+    assert not [g for g in groups if g.startswith("controller")]       # laws declare theirs beside them
+    laws = registered()
+    assert {"geometric", "fl", "loopshaping"} <= set(laws)
+    for name, info in laws.items():
+        assert info.parameters, f"{name} declares no parameter"
         sig = {}
-        for c in cls.__mro__:
+        for c in info.cls.__mro__:
             if "__init__" in c.__dict__:
                 for k, p in inspect.signature(c.__init__).parameters.items():
                     sig.setdefault(k, p.default)
-        for s in groups[f"controller.{law}"]:
+        for s in info.parameters:
+            assert s.group == f"controller.{name}" and s.kind == "controller" and len(s.name) <= 16
             d = sig[s.field]
-            assert (d[s.index] if s.index is not None else d) == pytest.approx(s.default), (law, s.name)
+            assert (d[s.index] if s.index is not None else d) == pytest.approx(s.default), (name, s.name)
+
+
+def test_a_law_may_not_take_a_flight_stack_parameter_name(tiltarm):
+    from autopilot.control import Param, control_law, load_law  # noqa: F401
+
+    specs = registered()["geometric"].parameters
+    with pytest.raises(ParameterError, match="MPC_XY_CRUISE is one of the flight stack's"):
+        clash = [dataclasses.replace(specs[0], name="MPC_XY_CRUISE")]
+        Parameters(clash, tiltarm)
 
 
 def test_values_are_checked_and_a_refusal_changes_nothing(tiltarm):
-    ps = Parameters("geometric", tiltarm)
+    ps = Parameters(registered()["geometric"].parameters, tiltarm)
     assert ps.values["AF_MASS"] == pytest.approx(tiltarm.mass_kg)
     assert ps.values["AF_IYY"] == pytest.approx(np.asarray(tiltarm.inertia_kg_m2)[1, 1])
     for bad, why in [(5000.0, "out of range"), (math.nan, "not finite"), ("3", "not a number"), (True, "not a number")]:
@@ -59,7 +65,8 @@ def test_values_are_checked_and_a_refusal_changes_nothing(tiltarm):
     af = ps.belief_airframe(tiltarm)
     assert np.asarray(af.inertia_kg_m2)[0, 0] == 0.05 and np.asarray(af.inertia_kg_m2)[1, 1] == pytest.approx(
         np.asarray(tiltarm.inertia_kg_m2)[1, 1])
-    assert Parameters("fl", tiltarm).controller_options()["position_roots"] == (-0.3, -0.5, -1.5)
+    fl = Parameters(registered()["fl"].parameters, tiltarm)
+    assert fl.controller_options()["position_roots"] == (-0.3, -0.5, -1.5)
 
 
 def test_parameter_files_round_trip_atomically(tmp_path):

@@ -25,6 +25,7 @@ import numba as nb
 import numpy as np
 
 from autopilot.control.base import Integrator, SaturationAware, gains_from_roots
+from autopilot.control.registry import Param, control_law
 from autopilot.messages import Setpoint, VehicleState, WrenchSetpoint
 from autopilot.rotation import vee
 from params import Airframe
@@ -41,6 +42,14 @@ def _fl(r, w, e_p, e_v, acc_d, rd, wd, wdd, int_p, int_r, kp, kw, m, g, inertia)
     return force, torque, e_r
 
 
+@control_law("fl", "feedback linearization with integral action, thesis §2.2 (2.45)-(2.58)", parameters=(
+    Param("FL_P_ROOT1", -0.3, -50.0, -0.01, "1/s", "position loop closed-loop root 1 ((2.57))", "position_roots", 0),
+    Param("FL_P_ROOT2", -0.5, -50.0, -0.01, "1/s", "position loop closed-loop root 2", "position_roots", 1),
+    Param("FL_P_ROOT3", -1.5, -50.0, -0.01, "1/s", "position loop closed-loop root 3", "position_roots", 2),
+    Param("FL_A_ROOT1", -0.1, -100.0, -0.01, "1/s", "attitude loop closed-loop root 1 ((2.58))", "attitude_roots", 0),
+    Param("FL_A_ROOT2", -3.0, -100.0, -0.01, "1/s", "attitude loop closed-loop root 2", "attitude_roots", 1),
+    Param("FL_A_ROOT3", -7.0, -100.0, -0.01, "1/s", "attitude loop closed-loop root 3", "attitude_roots", 2),
+), full_actuation=True, allocation_feedback=True)
 class FeedbackLinearization(SaturationAware):
     name = "fl"
 

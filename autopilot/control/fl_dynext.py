@@ -33,25 +33,19 @@ quadratic above it; Table 2.1: Omega_min = 120 rad/s, k_h1 = 1e10, k_h2 = 4.5, k
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numba as nb
 import numpy as np
 
 from autopilot.allocation import Allocator, wrench_and_jacobian
 from autopilot.control.base import gains_from_roots
-from autopilot.messages import Setpoint, VehicleState
+from autopilot.control.registry import Param, control_law
+from autopilot.messages import ActuatorSetpoint, Setpoint, VehicleState
 from autopilot.rotation import vee
 from params import Airframe
 
 
-@dataclass(frozen=True, eq=False)
-class ActuatorSetpoint:
-    """Actuator-level command: rotor speeds (rad/s) and tilt angles (rad), for the allocation."""
-
-    t: float
-    rotor_speed_rad_s: np.ndarray
-    tilt_rad: np.ndarray
+__all__ = ["ActuatorSetpoint", "FeedbackLinearizationDynExt", "energy_gradient"]
 
 
 @nb.njit(cache=True)
@@ -98,14 +92,32 @@ def _rates(u, r, w, acc, wdot, have_acc, p_err, v_err, acc_d, jerk_d, e_r, w_err
     return a_pinv @ rhs + z - a_pinv @ (a @ z)                    # (2.17)
 
 
+@control_law("fl-dynext", "feedback linearization with dynamic extension and energy optimisation, thesis §2.1",
+             parameters=(
+                 Param("FLD_P_ROOT1", -0.5, -50.0, -0.01, "1/s", "position loop closed-loop root 1 (thesis "
+                       "(2.35)-(2.39))", "position_roots", 0),
+                 Param("FLD_P_ROOT2", -1.0, -50.0, -0.01, "1/s", "position loop closed-loop root 2",
+                       "position_roots", 1),
+                 Param("FLD_P_ROOT3", -1.2, -50.0, -0.01, "1/s", "position loop closed-loop root 3",
+                       "position_roots", 2),
+                 Param("FLD_A_ROOT1", -0.5, -100.0, -0.01, "1/s", "attitude loop closed-loop root 1",
+                       "attitude_roots", 0),
+                 Param("FLD_A_ROOT2", -3.0, -100.0, -0.01, "1/s", "attitude loop closed-loop root 2",
+                       "attitude_roots", 1),
+                 Param("FLD_A_ROOT3", -5.0, -100.0, -0.01, "1/s", "attitude loop closed-loop root 3",
+                       "attitude_roots", 2),
+                 Param("FLD_OMEGA_MIN", 120.0, 0.0, 600.0, "rad/s", "rotor speed floor of the energy optimisation",
+                       "omega_min"),
+                 Param("FLD_KH", 1e-4, 0.0, 1.0, "", "energy optimisation gain k_H (0 = off)", "kh")),
+             full_actuation=True, airborne_start=True, reads_accelerations=True,
+             build=lambda cls, ctx, **o: cls(ctx.airframe, ctx.allocator, **o))
 class FeedbackLinearizationDynExt:
-    """Thesis §2.1. Needs an airborne start (``needs_airborne_start``): from the ground its
-    integrated actuator states wind up while the ground holds the vehicle (the measured
-    accelerations stay zero), so the scenario runner refuses that pairing."""
+    """Thesis §2.1. Declared ``airborne_start``: from the ground its integrated actuator states
+    wind up while the ground holds the vehicle (the measured accelerations stay zero), so every
+    runner refuses that pairing. It reads the measured linear and angular accelerations
+    (``reads_accelerations``)."""
 
     name = "fl-dynext"
-    needs_airborne_start = True
-    reads_accelerations = True       #: feeds back the measured linear and angular accelerations
 
     def __init__(self, airframe: Airframe, allocator: Allocator,
                  position_roots=(-0.5, -1.0, -1.2), attitude_roots=(-0.5, -3.0, -5.0),

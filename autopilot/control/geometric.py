@@ -25,6 +25,7 @@ import numba as nb
 import numpy as np
 
 from autopilot.control.base import Integrator, SaturationAware
+from autopilot.control.registry import Param, control_law
 from autopilot.messages import Setpoint, VehicleState, WrenchSetpoint
 from autopilot.rotation import quat_to_rot_nb, vee
 from params import Airframe
@@ -45,6 +46,17 @@ def _geometric(q, p, v, w, p_d, v_d, acc_d, rd, wd, wdd, m, g, kp, kv, kr, kw, i
     return r.T @ f_d, tau, e_rb                                      # (3.16)
 
 
+#: the gains of (3.16)-(3.18), thesis Table 3.1 (per unit mass for k_x, k_v)
+GAINS = (
+    Param("GEO_KP", 12.0, 0.0, 500.0, "1/s^2", "position gain k_x (thesis Table 3.1, per unit mass)", option="kp"),
+    Param("GEO_KV", 8.0, 0.0, 500.0, "1/s", "velocity gain k_v (Table 3.1)", option="kv"),
+    Param("GEO_KR", 0.4, 0.0, 50.0, "N m/rad", "attitude gain k_R (Table 3.1)", option="kr"),
+    Param("GEO_KW", 0.15, 0.0, 50.0, "N m s/rad", "rate gain k_Omega (Table 3.1)", option="kw"),
+)
+
+
+@control_law("geometric", "geometric control, fully actuated case, thesis §3.1 (3.1)-(3.18), Table 3.1",
+             parameters=GAINS, full_actuation=True)
 class Geometric:
     """Thesis (3.16)-(3.18) with Table 3.1 gains by default."""
 
@@ -74,6 +86,11 @@ class Geometric:
         return self._wrench(state, sp, self._zero, self._zero, 0.0, 0.0)[0]
 
 
+@control_law("geometric-int", "geometric control with integral action (thesis future work 1)",
+             parameters=GAINS + (
+                 Param("GEO_KI_P", 6.0, 0.0, 100.0, "1/s^3", "position integral gain", option="ki_p"),
+                 Param("GEO_KI_R", 0.4, 0.0, 50.0, "N m/(rad s)", "attitude integral gain", option="ki_r")),
+             full_actuation=True, allocation_feedback=True)
 class GeometricIntegral(SaturationAware, Geometric):
     """(3.16)-(3.18) plus clamped integral action on e_p and on the body attitude error."""
 

@@ -40,6 +40,7 @@ import math
 import numba as nb
 import numpy as np
 
+from autopilot.control.registry import Param, control_law
 from autopilot.messages import Setpoint, VehicleState, WrenchSetpoint
 from autopilot.rotation import hat, vee
 from params import Airframe
@@ -173,6 +174,15 @@ def _step(r, e_x, e_v, w, acc_d, jerk_d, snap_d, rd, wd, wdd, r_dc_prev, w_rel_p
     return f_c, tau, r_dc, w_dc
 
 
+@control_law("geometric-cone", "geometric control with dynamic reference attitude and thrust cone, thesis §3.2",
+             parameters=(
+                 Param("GC_KX", 16.0, 0.0, 500.0, "1/s^2", "position gain (thesis Table 3.2)", option="kx"),
+                 Param("GC_KV", 4.0, 0.0, 500.0, "1/s", "velocity gain", option="kv"),
+                 Param("GC_KR", 0.75, 0.0, 50.0, "N m/rad", "attitude gain", option="kr"),
+                 Param("GC_KW", 0.1875, 0.0, 50.0, "N m s/rad", "rate gain", option="kw"),
+                 Param("GC_THETA_M", 0.5235987755982988, 0.01, 1.5, "rad", "thrust-cone half-angle (30 deg)",
+                       option="theta_m")),
+             full_actuation=True)
 class GeometricCone:
     """Thesis §3.2 with Table 3.2 gains; ``theta_m`` is the cone half-angle (30 deg default)."""
 

@@ -11,11 +11,18 @@ from __future__ import annotations
 
 import numpy as np
 
+from autopilot.control.registry import Param, control_law
 from autopilot.messages import Setpoint, VehicleState, WrenchSetpoint
 from autopilot.rotation import cross, vee
 from params import Airframe
 
 
+@control_law("hover-hold", "simple PD pose hold (demo; the SITL's fallback on a fully actuated airframe)",
+             parameters=(
+                 Param("HH_POS_WN", 2.0, 0.1, 20.0, "rad/s", "position loop natural frequency", option="pos_wn"),
+                 Param("HH_ATT_WN", 5.0, 0.1, 50.0, "rad/s", "attitude loop natural frequency", option="att_wn")),
+             full_actuation=True, hover_fallback=True,
+             build=lambda cls, ctx, **o: cls(ctx.airframe, ctx.allocator.rank, **o))
 class HoverHold:
     """PD pose hold; ``update`` is pure apart from its construction-time constants."""
 

@@ -41,6 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from autopilot.control.registry import Param, control_law
 from autopilot.messages import Setpoint, VehicleState, WrenchSetpoint
 from autopilot.rotation import rot_to_euler
 from params import Airframe
@@ -108,6 +109,16 @@ class _DiscreteSISO:
         return u
 
 
+@control_law("loopshaping", "paper §4.5 PI + lead per axis with T_u decoupling, outer position loop (tandem)",
+             parameters=(
+                 Param("LS_POS_WN", 1.2, 0.05, 10.0, "rad/s", "outer position loop natural frequency (tandem)",
+                       "pos_wn"),
+                 Param("LS_POS_ZETA", 0.9, 0.1, 3.0, "", "outer position loop damping", "pos_zeta"),
+                 Param("LS_MAX_TILT", 0.4363323129985824, 0.01, 1.2, "rad",
+                       "largest body tilt the outer loop asks (25 deg)", "max_tilt_rad")),
+             hover_fallback=True,
+             # its compensators are discretised at the loop's rate (Tustin)
+             build=lambda cls, ctx, **o: cls(ctx.airframe, rate_hz=ctx.rate_hz, **o))
 class LoopShaping:
     """Paper §4.5 inner loops + an outer horizontal position loop; returns a wrench request."""
 

@@ -36,6 +36,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from autopilot.control.registry import LawFailure, load_law
 from autopilot.core import FlightCore
 from sim.wind import AIR_DENSITY_KG_M3, drag_force_ned
 from autopilot.references import build_reference
@@ -74,6 +75,9 @@ class FlightPlan(NamedTuple):
     params: dict                           #: every PARAMETERS value of the flight
     coords: dict                           #: the flight's coordinates in the campaign
     seed: int
+    #: a ``FILE.py:Class`` law's (source text, SHA-256): a worker, local or on a cluster, loads
+    #: this code, not whatever the path holds there (``autopilot.control.registry.load_law``)
+    law_code: tuple[str, str] | None = None
 
 
 def default_parameters() -> dict[str, Any]:
@@ -142,8 +146,9 @@ class Lockstep:
         self.plan = plan
         self.ref = build_reference(plan.scenario)
         self.truth = pack_params(truth_airframe(belief, p))
-        self.core = FlightCore(belief, plan.law, plan.rate_hz, plan.scenario, feedback="estimator"
-                               if plan.feedback == "estimator" else "truth")
+        law = load_law(plan.law, *plan.law_code) if plan.law_code is not None else load_law(plan.law)
+        self.core = FlightCore(belief, law, plan.rate_hz, plan.scenario, feedback="estimator"
+                               if plan.feedback == "estimator" else "truth", on_law_fault="raise")
         # actuator faults: the truth breaks (sim.faults), the flight stack is told at the time
         faults = check_faults([parse_fault(text) for text in p.get(FAULTS, ())], belief)
         self.faults = PlantFaults(self.truth, faults)
@@ -177,7 +182,7 @@ class Lockstep:
         self.drag = 0.5 * AIR_DENSITY_KG_M3 * p["drag_area_m2"]
         self.delay = int(p["delay_samples"])
         # the true accelerations cost a derivative per sample: only for a law that reads them
-        self.accelerations = self.sensors is not None or getattr(self.core.ctrl, "reads_accelerations", False)
+        self.accelerations = self.sensors is not None or law.capabilities.reads_accelerations
         self._start_state()
 
     def _start_state(self) -> None:
@@ -221,10 +226,15 @@ class Lockstep:
         p = self.truth
         rec = _Recorder(n, p, self.core)
         u = self.u
+        self.law_fault = None
         for k in range(n):
             t_us = k * self.period_us
             t = t_us * 1e-6
-            out = self._step(k, t_us)
+            try:
+                out = self._step(k, t_us)
+            except LawFailure as exc:
+                self.law_fault = exc.fault      # the flight ends: the rows left stay NaN
+                break
             cmd = (out.throttle_pct, out.servo_cmd_rad, out.armed)
             if self.delay:
                 self.queue.append(cmd)
@@ -239,7 +249,8 @@ class Lockstep:
                 break                           # diverged: the rows left stay NaN
         else:
             rec.x[n] = self.x
-        return rec.log(self.period_us * 1e-6)
+        log = rec.log(self.period_us * 1e-6)
+        return log if self.law_fault is None else dataclasses.replace(log, law_fault=self.law_fault)
 
 
 class _Recorder:
@@ -287,14 +298,17 @@ def fly_plan(plan: FlightPlan) -> tuple[dict, FlightLog]:
     ``stable`` follows the campaign's criteria (the plan's ``stable``): finite states, the
     position error below ``pos_err_max_m``, the attitude error below ``att_err_max_deg`` and the
     last second's position error below ``final_pos_err_m``. A diverged flight (NaN states) is
-    not an error: it is a flight that is not stable, with infinite errors."""
+    not an error: it is a flight that is not stable, with infinite errors; nor is a law that
+    raised or returned what cannot be flown: the flight ends there, not stable, with its
+    ``law_fault`` (time, reason, source line) among the figures."""
     belief = load_airframe(plan.airframe)
     wall0 = time.perf_counter()
-    log = Lockstep(plan, belief).run()
+    flight = Lockstep(plan, belief)
+    log = flight.run()
     m = flight_metrics(log, time.perf_counter() - wall0)
     finite = bool(np.all(np.isfinite(log.x)))
     pos_max, att_max, final_max = plan.stable
     m["stable"] = bool(finite and m["pos_err_max_m"] < pos_max and m["att_err_max_deg"] < att_max
-                       and m["final_pos_err_m"] < final_max)
-    m.update(scenario=plan.scenario, airframe=belief.name, controller=plan.law, seed=plan.seed)
-    return {k: m[k] for k in FLY_KEYS}, log
+                       and m["final_pos_err_m"] < final_max and log.law_fault is None)
+    m.update(scenario=plan.scenario, airframe=belief.name, controller=flight.core.law.name, seed=plan.seed)
+    return {k: m[k] for k in FLY_KEYS + (("law_fault",) if log.law_fault is not None else ())}, log

@@ -47,11 +47,36 @@ def _digest(obj: Any) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
+def load_laws(spec: CampaignSpec) -> list:
+    """The campaign's laws (``autopilot.control.registry.LawInfo``), each loaded from its spec (a
+    registered name, ``FILE.py:Class`` or ``package.module:Class``); CampaignSpecError naming
+    the ``laws`` entry otherwise. Two entries may not declare the same name."""
+    from autopilot.control import LawError, load_law
+
+    out, names = [], {}
+    for i, law in enumerate(spec.laws):
+        try:
+            info = load_law(law)
+        except LawError as exc:
+            raise spec.error(f"laws[{i}]", str(exc)) from None
+        if info.name in names:
+            raise spec.error(f"laws[{i}]", f"{law!r} declares the name {info.name!r}, as laws[{names[info.name]}] does")
+        names[info.name] = i
+        out.append(info)
+    return out
+
+
+def law_sources(laws) -> dict:
+    """The sources of the laws that are not registered (files, modules): name -> where from (the
+    campaign's defining part records them, with a file's SHA-256)."""
+    return {info.name: info.source.as_dict() for info in laws if info.source.kind in ("file", "module")}
+
+
 def _check_names(spec: CampaignSpec, deep: bool = True) -> float:
-    """Laws, scenario and airframe exist (and, ``deep``, fit together: each law's flight core
-    is built once); returns the flight duration."""
+    """Laws, scenario and airframe exist (and, ``deep``, fit together: each law is built once
+    for the airframe); returns the flight duration."""
     from autopilot.allocation import Allocator
-    from autopilot.control import CONTROLLERS, make_controller
+    from autopilot.control import LawError
     from autopilot.references import REFERENCES, build_reference
 
     if spec.scenario not in REFERENCES:
@@ -61,18 +86,16 @@ def _check_names(spec: CampaignSpec, deep: bool = True) -> float:
     except (ValueError, OSError) as exc:
         raise spec.error("airframe", f"{exc} (built-ins: {', '.join(list_airframes())})") from None
     ref = build_reference(spec.scenario)
-    for i, law in enumerate(spec.laws):
-        if law not in CONTROLLERS:
-            raise spec.error(f"laws[{i}]", f"unknown law {law!r}; known: {', '.join(CONTROLLERS)}")
+    for i, info in enumerate(load_laws(spec)):
+        if info.capabilities.airborne_start and not ref.airborne:
+            raise spec.error(f"laws[{i}]", f"{info.name!r} needs an airborne start and {spec.scenario!r} starts on "
+                                           "the ground")
         if not deep:
             continue
         try:
-            ctrl = make_controller(law, belief, Allocator(belief), **ref.options_for(law))
-        except ValueError as exc:
-            raise spec.error(f"laws[{i}]", f"{law!r} cannot fly {belief.name!r}: {exc}") from None
-        if getattr(ctrl, "needs_airborne_start", False) and not ref.airborne:
-            raise spec.error(f"laws[{i}]", f"{law!r} needs an airborne start and {spec.scenario!r} starts on "
-                                           "the ground")
+            info.make(belief, Allocator(belief), spec.rate_hz, **ref.options_for(info.name))
+        except LawError as exc:
+            raise spec.error(f"laws[{i}]", f"{info.name!r} cannot fly {belief.name!r}: {exc}") from None
     duration = ref.duration
     if spec.duration_s is not None:
         if spec.duration_s > duration + 1e-9:
@@ -158,11 +181,13 @@ def expand(spec: CampaignSpec, n: int | None = None, delays=None, seed: int | No
     seeds = _seeds(spec, root, axes)
     base = default_parameters()
     base.update(spec.fixed)
-    defining = defining_part(spec, duration)
+    laws = load_laws(spec)
+    defining = defining_part(spec, duration, laws)
     plans = []
-    for law, delay in itertools.product(spec.laws, delays):
+    for law, delay in itertools.product(laws, delays):
+        code = (law.source.text, law.source.sha256) if law.source.kind == "file" else None
         for point in itertools.product(*axes):
-            coords, params, labels, sample = {"law": law}, dict(base), [], 0
+            coords, params, labels, sample = {"law": law.name}, dict(base), [], 0
             for label, k, values in point:
                 if label is not None:
                     labels.append(label)
@@ -175,18 +200,23 @@ def expand(spec: CampaignSpec, n: int | None = None, delays=None, seed: int | No
             coords.update({"set": " ".join(labels) or "all", "sample": sample, "delay_samples": delay})
             coords.update({name: params[name] for name in (*PARAMETERS, FAULTS) if name in _varied(spec)})
             coords = canonical(coords)
-            plans.append(FlightPlan(flight_id(defining, coords, seed_k), spec.airframe, spec.scenario, law,
+            plans.append(FlightPlan(flight_id(defining, coords, seed_k), spec.airframe, spec.scenario, law.spec,
                                     spec.feedback, spec.rate_hz, duration, tuple(defining["stable"]), params,
-                                    coords, seed_k))
+                                    coords, seed_k, code))
     return plans
 
 
-def defining_part(spec: CampaignSpec, duration: float) -> dict:
-    """What every flight of the campaign depends on besides its coordinates and seed."""
-    return canonical({"airframe": spec.airframe, "scenario": spec.scenario, "feedback": spec.feedback,
-                      "rate_hz": spec.rate_hz, "duration_s": duration, "fixed": spec.fixed,
-                      "stable": [spec.stable.pos_err_max_m, spec.stable.att_err_max_deg,
-                                 spec.stable.final_pos_err_m]})
+def defining_part(spec: CampaignSpec, duration: float, laws=None) -> dict:
+    """What every flight of the campaign depends on besides its coordinates and seed; with laws
+    that are not registered (``laws``: the loaded laws), where each came from (``laws``: name ->
+    kind, spec, and a file's path and SHA-256): a law's code is part of what its flights are."""
+    out = {"airframe": spec.airframe, "scenario": spec.scenario, "feedback": spec.feedback,
+           "rate_hz": spec.rate_hz, "duration_s": duration, "fixed": spec.fixed,
+           "stable": [spec.stable.pos_err_max_m, spec.stable.att_err_max_deg, spec.stable.final_pos_err_m]}
+    sources = law_sources(laws if laws is not None else load_laws(spec))
+    if sources:
+        out["laws"] = sources
+    return canonical(out)
 
 
 def flight_id(defining: dict, coords: dict, seed: int) -> str:
@@ -210,9 +240,20 @@ def plan_from_record(defining: dict, record: dict) -> FlightPlan:
     if fid != record["id"]:
         raise CampaignSpecError(f"flight {record['id']!r}: its coordinates and seed hash to {fid}: the line "
                                 "or the campaign.json beside it was edited")
-    return FlightPlan(fid, defining["airframe"], defining["scenario"], record["law"], defining["feedback"],
+    law, code = record["law"], None
+    source = defining.get("laws", {}).get(law)
+    if source is not None:
+        from autopilot.control import LawError, load_law
+
+        try:
+            info = load_law(source["spec"], sha256=source.get("sha256"))
+        except LawError as exc:
+            raise CampaignSpecError(f"flight {record['id']!r}: law {law!r}: {exc}") from None
+        law = info.spec
+        code = (info.source.text, info.source.sha256) if info.source.kind == "file" else None
+    return FlightPlan(fid, defining["airframe"], defining["scenario"], law, defining["feedback"],
                       defining["rate_hz"], defining["duration_s"], tuple(defining["stable"]), params, coords,
-                      record["seed"])
+                      record["seed"], code)
 
 
 def _varied(spec: CampaignSpec) -> set[str]:

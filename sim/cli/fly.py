@@ -16,12 +16,15 @@ def cmd_fly(args: argparse.Namespace) -> int:
     args.seed = 0 if args.seed is None else args.seed
     if args.fault_unaware and not args.fault:
         raise ValueError("--fault-unaware is about the --fault given: give a --fault too")
+    alloc, law_opts = split_parameters(args.controller, args.param)
     res, log = fly_scenario(args.scenario, args.airframe, args.controller, args.noise, args.seed, gyro,
                             faults=args.fault, fault_aware=not args.fault_unaware,
-                            allocation=allocation_config(args.param))
+                            allocation=allocation_config(alloc), law_options=law_opts)
     print(f"{res['scenario']} on {res['airframe']} with {res['controller']}"
           f"{' (noise: ' + args.noise + f', seed {args.seed})' if args.noise else ''}: "
           f"{'stable' if res['stable'] else 'NOT STABLE'}")
+    if log.law_fault is not None:
+        print(f"  the flight ended: {log.law_fault.describe()}")
     for t, fault, said in log.faults:
         print(f"  t = {t:.2f} s: {fault.describe()}: "
               + (said if said else "the allocation is not told (--fault-unaware)"))
@@ -44,6 +47,38 @@ def cmd_fly(args: argparse.Namespace) -> int:
         plot_flight(log, args.plot, f"{res['scenario']}: {res['airframe']}, {res['controller']}")
         print(f"wrote {args.plot}")
     return 0 if res["stable"] else 1
+
+
+def split_parameters(controller: str, params) -> tuple[list, dict]:
+    """``--param NAME=VALUE`` pairs of an in-process flight: (the allocation's pairs, the law's
+    constructor options), each value checked against its declaration; ValueError for a name
+    that is neither an allocation parameter nor one the law declares."""
+    from autopilot.control import load_law
+    from params.parameters import load_parameter_specs
+
+    law = load_law(controller)
+    alloc_names = {s.name for s in load_parameter_specs()["allocation"]}
+    mine = {s.name: s for s in law.parameters}
+    alloc, values = [], {}
+    for name, value in params:
+        if name in alloc_names:
+            alloc.append((name, value))
+        elif name in mine:
+            values[name] = mine[name].check(value)
+        else:
+            raise ValueError(f"--param {name}: not an allocation parameter nor one of law {law.name!r} "
+                             f"({', '.join(mine) or 'it declares none'})")
+    opts: dict = {}
+    for s in law.parameters:
+        if s.name in values:
+            v = int(values[s.name]) if s.type == "int" else values[s.name]
+            if s.index is None:
+                opts[s.field] = v
+            else:
+                cur = list(opts.get(s.field) or law.options()[s.field])
+                cur[s.index] = v
+                opts[s.field] = tuple(cur)
+    return alloc, opts
 
 
 def allocation_config(params):

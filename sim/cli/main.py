@@ -10,11 +10,12 @@ import sys
 from typing import Sequence
 
 from params import AirframeError
-from params.cli import (Parser, Terminated, add_json, airframe, allocation_param, fault_text, handle_stop_signals,
+from params.cli import (Parser, Terminated, add_json, airframe, fault_text, handle_stop_signals,
                         json_mode, number, output_file, parameter_assignment, port, resolve_json, seed, signing_key)
 from sim.cli.analyze import register as register_analysis
 from sim.cli.airframe import cmd_airframe_list, cmd_airframe_show
 from sim.cli.campaign import register as register_campaign
+from sim.cli.controller import register as register_controller
 from sim.cli.linkfault import register as register_linkfault
 from sim.cli.demo import cmd_demo
 from sim.cli.design import cmd_analyze_linearize, cmd_analyze_margins, cmd_design
@@ -64,21 +65,45 @@ def _add_demo(sub) -> None:
     p_demo.set_defaults(func=cmd_demo)
 
 
+def law_spec(text: str) -> str:
+    """Argument type of ``--controller``: a law spec (a registered name, ``FILE.py:Class``,
+    ``package.module:Class``) that loads and keeps the contract, checked at parse time (a missing
+    file, an import error with its line, no such class: one line, exit 2). A file's spec comes back
+    with its absolute path (the launcher's children and a campaign's workers load the same)."""
+    from autopilot.control import LawError, load_law
+
+    try:
+        info = load_law(text)
+    except LawError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return info.spec if info.source.kind == "file" else text
+
+
+def law_help(default: str | None = "geometric") -> str:
+    """The ``--controller`` help: the registered laws with their one-line descriptions (from
+    their declarations) and the forms a user's law takes."""
+    from autopilot.control import registered
+
+    laws = "; ".join(f"{name}: {info.description}" for name, info in registered().items())
+    return (f"the control law: a registered name ({laws}), or your own as FILE.py:Class or package.module:Class "
+            "(`tiltsitl controller new` writes one)" + ("" if default is None else f" (default: {default})"))
+
+
 def _add_fly(sub) -> None:
     """``tiltsitl fly``."""
-    from autopilot.names import CONTROLLER_INFO as CONTROLLERS, REFERENCE_NAMES as SCENARIOS
+    from autopilot.names import REFERENCE_NAMES as SCENARIOS
     from params.cli import choice
 
     p_fly = sub.add_parser("fly", help="fly a scenario in-process and report its metrics",
                            description="Fly SCENARIO in-process (1 kHz physics, 100 Hz controller fed the "
                                        "true state, or the state with the thesis' Table 4.1 noise). "
                                        "Exit 0 if the flight is stable, 1 if not, 2 for bad input. "
-                                       f"Scenarios: {', '.join(SCENARIOS)}. Controllers: "
-                                       + "; ".join(f"{k}: {v[1]}" for k, v in CONTROLLERS.items()) + ".")
+                                       f"Scenarios: {', '.join(SCENARIOS)}. --controller takes a "
+                                       "registered law or your own (FILE.py:Class), see `tiltsitl controller "
+                                       "list`.")
     p_fly.add_argument("scenario", type=choice(SCENARIOS, "scenario"), metavar="SCENARIO", help=", ".join(SCENARIOS))
     p_fly.add_argument("--airframe", type=airframe, default="tiltarm", help="airframe name or file (default: tiltarm)")
-    p_fly.add_argument("--controller", type=choice(CONTROLLERS, "controller"), default="geometric",
-                       help=f"{', '.join(CONTROLLERS)} (default: geometric)")
+    p_fly.add_argument("--controller", type=law_spec, default="geometric", metavar="LAW", help=law_help())
     p_fly.add_argument("--noise", choices=["thesis"], help="measurement noise on the fed-back state (Table 4.1)")
     p_fly.add_argument("--seed", type=seed, default=None, help="seed of the noise generator (default: 0)")
     p_fly.add_argument("--gyroscopic", choices=["on", "off"],
@@ -126,13 +151,14 @@ def _add_run(sub) -> None:
                                        "in lockstep and exits. Every run writes its logs (a .tlog per link, the "
                                        "physics and flight-stack logs) under --log-dir. Ctrl-C stops and reaps "
                                        "every process.")
-    from autopilot.names import CONTROLLER_INFO, REFERENCE_NAMES
+    from autopilot.names import REFERENCE_NAMES
     from params.cli import choice
 
     p_run.add_argument("--airframe", type=airframe, default="tiltarm",
                        help="airframe (truth and belief; default: tiltarm)")
-    p_run.add_argument("--controller", type=choice(CONTROLLER_INFO, "controller"), default="geometric",
-                       help=f"flight controller: {', '.join(CONTROLLER_INFO)} (default: geometric)")
+    p_run.add_argument("--controller", type=law_spec, default="geometric", metavar="LAW",
+                       help=law_help() + "; the flight-control process loads it, a ground station reads and sets "
+                            "its declared parameters over MAVLink")
     p_run.add_argument("--scenario", type=choice(REFERENCE_NAMES, "scenario"),
                        help=f"fly this reference flight from t = 0: {', '.join(REFERENCE_NAMES)} (default: none, "
                             "a GCS or an API flies the vehicle)")
@@ -201,9 +227,10 @@ _FLY_FAULTS = (
     '"motor 2 loss 0.3 at 10", "motor 1 off at 12", "servo 3 stuck at 10", "servo 3 stuck 0deg '
     'at 10", "servo 1 rate 30deg/s at 5", "servo 2 lag 50ms at 5"; announced to the flight stack '
     "when it acts",
-    (allocation_param, "CA_NAME=VALUE",
-     "an allocation parameter (repeatable): CA_METHOD (0 pseudo-inverse, 1 sequential desaturation), "
-     "CA_W_LAT, CA_W_ENERGY, CA_NULL (0, 1 minimum rotor power, 2 tilts from their limits)"),
+    (parameter_assignment, "NAME=VALUE",
+     "an allocation parameter or one the law declares (repeatable): CA_METHOD (0 pseudo-inverse, 1 sequential "
+     "desaturation), CA_W_LAT, CA_W_ENERGY, CA_NULL (0, 1 minimum rotor power, 2 tilts from their limits), or "
+     "e.g. GEO_KP=10 for the geometric law (`tiltsitl controller list --params`)"),
 )
 _RUN_FAULTS = (
     'an actuator fault, "ACTUATOR N FAULT [VALUE] at T" (repeatable; e.g. "motor 2 loss 0.3 at '
@@ -360,8 +387,7 @@ def build_parser() -> argparse.ArgumentParser:
                                                  "Conventions: docs/cli.md.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for add in (_add_airframe, _add_demo, _add_fly, _add_run, _add_logs, _add_design, _add_analyze, _add_bench,
-                _add_results, register_linkfault,
-                register_campaign):
+                _add_results, register_linkfault, register_campaign, register_controller):
         add(sub)
     return parser
 

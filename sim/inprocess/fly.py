@@ -31,13 +31,17 @@ FAULT_KEYS = ("fault_t_s", "pos_err_after_fault_max_m", "pos_err_after_fault_rms
 
 def fly_scenario(scenario: str, airframe: str, controller: str, noise: str | None = None,
                  seed: int = 0, gyroscopic: bool | None = None, faults=(), fault_aware: bool = True,
-                 allocation=None):
+                 allocation=None, law_options: dict | None = None):
     """Fly a scenario in-process; returns (metrics dict with the FLY_KEYS, flight log).
 
+    ``controller``: a law spec (a registered name, ``FILE.py:Class``, ``package.module:Class``);
+    ``law_options``: its constructor options (from its declared parameters' ``--param`` values);
     ``faults``: ``params.faults.ActuatorFault`` of the truth (announced when they act; the
     allocation re-solved over what works when ``fault_aware``), adding the FAULT_KEYS;
-    ``allocation``: an ``autopilot.allocation.AllocationConfig`` (default: the pseudo-inverse)."""
-    from autopilot.control import make_controller
+    ``allocation``: an ``autopilot.allocation.AllocationConfig`` (default: the pseudo-inverse).
+    A law that raises or returns what cannot be flown ends the flight: ``LawFailure``."""
+    law_options = law_options or {}
+    from autopilot.control import LawError, load_law
     from sim.inprocess.harness import fly
     from sim.inprocess.metrics import flight_metrics
     from sim.inprocess.noise import ThesisNoise
@@ -50,11 +54,12 @@ def fly_scenario(scenario: str, airframe: str, controller: str, noise: str | Non
     af = load_airframe(airframe)
     faults = check_faults(faults, af)
     al = Allocator(af, allocation)
-    ctrl = make_controller(controller, af, al, **sc.options_for(controller))
-    if getattr(ctrl, "needs_airborne_start", False) and not sc.airborne:
-        raise ValueError(f"controller {controller!r} needs an airborne start and scenario {scenario!r} "
-                         f"starts on the ground (its integrated actuator states wind up while the "
-                         f"ground holds the vehicle; the thesis flies it from hover)")
+    law = load_law(controller)
+    if law.capabilities.airborne_start and not sc.airborne:
+        raise LawError(f"controller {law.name!r} needs an airborne start and scenario {scenario!r} "
+                       f"starts on the ground (its integrated actuator states wind up while the "
+                       f"ground holds the vehicle; the thesis flies it from hover)")
+    ctrl = law.make(af, al, 100.0, **{**law_options, **sc.options_for(law.name)})
     truth = pack_params(af, gyroscopic=gyroscopic)
     sense = None
     if noise is not None:
@@ -66,6 +71,6 @@ def fly_scenario(scenario: str, airframe: str, controller: str, noise: str | Non
               disturbance=sc.disturbance, sense=sense, faults=faults, fault_aware=fault_aware)
     wall = time.perf_counter() - wall0
     m = flight_metrics(log, wall)
-    m.update(scenario=scenario, airframe=af.name, controller=controller, seed=seed)
-    keys = FLY_KEYS + (FAULT_KEYS if log.faults else ())
+    m.update(scenario=scenario, airframe=af.name, controller=law.name, seed=seed)
+    keys = FLY_KEYS + (FAULT_KEYS if log.faults else ()) + (("law_fault",) if log.law_fault is not None else ())
     return {k: m[k] for k in keys}, log

@@ -14,23 +14,20 @@ both; the physics modules themselves never import the flight stack's logic.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable, Protocol, Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
-from autopilot.allocation import Allocator
-from autopilot.core import allocate, feed_allocation
+from autopilot.allocation import AllocationError, Allocator
+from autopilot.control.registry import ControlLaw, LawFailure, LawInfo, LawSource, law_fault
+from autopilot.core import allocate
 from autopilot.faults import FaultedAllocator, level_setpoint
-from autopilot.messages import Setpoint, VehicleState, WrenchSetpoint
+from autopilot.messages import Setpoint, VehicleState
 from params.faults import ActuatorFault
 from sim.disturbances import Disturbance
 from sim.dynamics import f, integrate
 from sim.faults import PlantFaults
 from sim.model import PlantParams, StateView, pack_input
-
-
-class WrenchController(Protocol):
-    def update(self, state: VehicleState, sp: Setpoint) -> WrenchSetpoint: ...
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,6 +55,8 @@ class FlightLog:
     saturated: np.ndarray
     #: the actuator faults as they took effect: (time s, fault, what the allocation said or "")
     faults: tuple = field(default=())
+    #: the law's fault that ended the flight (``autopilot.control.registry.LawFault``), or None
+    law_fault: object = None
 
     def state(self, k: int) -> StateView:
         """Typed view of the k-th recorded physics state."""
@@ -83,7 +82,7 @@ def vehicle_state(t: float, x: np.ndarray, xdot: np.ndarray | None = None, copy:
                         angular_acceleration=None if xdot is None else c(xdot[10:13]))
 
 
-def fly(truth: PlantParams, controller: WrenchController, allocator: Allocator,
+def fly(truth: PlantParams, controller: ControlLaw, allocator: Allocator,
         reference: Callable[[float], Setpoint], duration: float, x0: np.ndarray,
         dt: float = 1e-3, control_rate_hz: float = 100.0,
         disturbance: Disturbance | None = None,
@@ -119,6 +118,8 @@ def fly(truth: PlantParams, controller: WrenchController, allocator: Allocator,
     p_now = truth
     events: list[tuple[float, ActuatorFault, str]] = []
     period = sub * dt
+    feeds = controller.LAW.capabilities.allocation_feedback
+    fault = None
     for k in range(n_ticks):
         t = t_ctrl[k]
         sp = reference(t)
@@ -127,10 +128,15 @@ def fly(truth: PlantParams, controller: WrenchController, allocator: Allocator,
         fed = truth_now if sense is None else sense(truth_now)
         if plant.any:
             allocator = _announce(plant, t, allocator, alloc, fault_aware, events)
-            if getattr(allocator, "level_only", False):
+            if allocator.level_only:
                 sp = level_setpoint(sp)           # what the remaining actuators can fly
-        feed_allocation(controller, alloc)        # the previous tick's saturation (anti-windup)
-        alloc = allocate(allocator, controller.update(fed, sp))
+        if feeds:
+            controller.allocation_feedback(alloc)     # the previous tick's saturation (anti-windup)
+        try:
+            alloc = _step_law(controller, fed, sp, allocator, t)
+        except LawFailure as exc:
+            fault, n_ticks = exc.fault, k          # the flight ends here: what was flown is kept
+            break
         force, torque = disturbance(t) if disturbance is not None else (zeros3, zeros3)
         throttle = alloc.throttle_pct if sp.armed else np.zeros(n_r)
         u = pack_input(truth, throttle, alloc.servo_command_rad, sp.armed, force, torque)
@@ -146,10 +152,32 @@ def fly(truth: PlantParams, controller: WrenchController, allocator: Allocator,
         tilt[k] = alloc.servo_command_rad
         armed[k] = sp.armed
         sat[k] = alloc.saturated
+    if fault is not None:
+        xs, t_ctrl = xs[:n_ticks * sub + 1], t_ctrl[:n_ticks]
+        sp_pos, sp_rot, w_req, w_ach = sp_pos[:n_ticks], sp_rot[:n_ticks], w_req[:n_ticks], w_ach[:n_ticks]
+        thr, tilt, armed, sat = thr[:n_ticks], tilt[:n_ticks], armed[:n_ticks], sat[:n_ticks]
     t_phys = np.arange(n_ticks * sub + 1) * dt
     return FlightLog(params=truth, dt=dt, t=t_phys, x=xs, t_ctrl=t_ctrl, setpoint_position=sp_pos,
                      setpoint_rotation=sp_rot, wrench_requested=w_req, wrench_allocated=w_ach,
-                     throttle_pct=thr, tilt_cmd_rad=tilt, armed=armed, saturated=sat, faults=tuple(events))
+                     throttle_pct=thr, tilt_cmd_rad=tilt, armed=armed, saturated=sat, faults=tuple(events),
+                     law_fault=fault)
+
+
+def _step_law(controller: ControlLaw, state: VehicleState, sp: Setpoint, allocator, t: float):
+    """The law's command allocated; LawFailure (the flight ends, failed) when the law raises or
+    returns what cannot be flown."""
+    try:
+        command = controller.update(state, sp)
+    except Exception as exc:            # noqa: BLE001 - any error of the law ends its flight, with its line
+        raise LawFailure(law_fault(_info(controller), t, exc)) from exc
+    try:
+        return allocate(allocator, command)
+    except AllocationError as exc:
+        raise LawFailure(law_fault(_info(controller), t, reason=f"its output cannot be flown: {exc}")) from None
+
+
+def _info(controller: ControlLaw) -> LawInfo:
+    return LawInfo(type(controller), controller.LAW, LawSource("module", type(controller).__module__))
 
 
 def _checked_run(truth: PlantParams, duration: float, x0, dt: float, control_rate_hz: float):
@@ -184,7 +212,7 @@ def _announce(plant: PlantFaults, t: float, allocator, alloc, aware: bool, event
     if not due:
         return allocator
 
-    base = getattr(allocator, "full", allocator)
+    base = allocator.full if isinstance(allocator, FaultedAllocator) else allocator
     known = [flt for _, flt, _ in events] + due
     said = ""
     if aware:

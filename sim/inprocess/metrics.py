@@ -7,7 +7,9 @@ over the ticks in flight (armed and off the ground, z < -0.01 m). ``throttle_sat
 if an in-flight throttle command sat at the motor's 0 % or 100 %. ``stable`` means every state is
 finite, the position error never exceeded 2 m, the attitude error never exceeded 90 deg and the
 final position error is below 0.5 m. A flight with actuator faults also has the errors from the
-first fault on (``pos_err_after_fault_max_m``, ...) and that fault's time (``fault_t_s``).
+first fault on (``pos_err_after_fault_max_m``, ...) and that fault's time (``fault_t_s``). A
+flight whose law failed (``FlightLog.law_fault``) is not stable, has its figures over what was
+flown, and its ``law_fault`` (time, reason, source line).
 """
 
 from __future__ import annotations
@@ -35,6 +37,8 @@ def errors(position: np.ndarray, quaternion: np.ndarray, sp_position: np.ndarray
 
 
 def _summary(pos_err: np.ndarray, att_err: np.ndarray) -> dict:
+    if not len(pos_err):                 # nothing flown (a law that failed on its first tick)
+        return {"pos_err_max_m": np.inf, "pos_err_rms_m": np.inf, "att_err_max_deg": np.inf, "att_err_rms_deg": np.inf}
     return {"pos_err_max_m": float(pos_err.max()), "pos_err_rms_m": float(np.sqrt(np.mean(pos_err ** 2))),
             "att_err_max_deg": float(att_err.max()), "att_err_rms_deg": float(np.sqrt(np.mean(att_err ** 2)))}
 
@@ -75,21 +79,24 @@ def flight_metrics(log, wall_time_s: float | None = None) -> dict:
     thr = log.throttle_pct[flying]
     lo = np.array([r.motor.throttle_min_pct for r in p.airframe.rotors])
     hi = np.array([r.motor.throttle_max_pct for r in p.airframe.rotors])
-    last = log.t_ctrl >= log.t_ctrl[-1] - 1.0 + 1e-9
+    last = log.t_ctrl >= (log.t_ctrl[-1] if len(log.t_ctrl) else 0.0) - 1.0 + 1e-9
     out = {
         **_summary(pos_err, att_err),
         "tilt_max_deg": float(np.degrees(np.abs(tilt).max())) if p.n_tilts else 0.0,
         "rotor_speed_min_rad_s": float(speeds[flying].min()) if flying.any() else 0.0,
         "rotor_speed_max_rad_s": float(speeds[flying].max()) if flying.any() else 0.0,
         "throttle_saturated": bool(np.any(thr <= lo + 1e-9) or np.any(thr >= hi - 1e-9)),
-        "final_pos_err_m": float(pos_err[last].max()),
-        "final_att_err_deg": float(att_err[last].max()),
+        "final_pos_err_m": float(pos_err[last].max()) if last.any() else np.inf,
+        "final_att_err_deg": float(att_err[last].max()) if last.any() else np.inf,
         "sim_time_s": float(log.t[-1]),
     }
     out["stable"] = bool(finite and out["pos_err_max_m"] < 2.0 and out["att_err_max_deg"] < 90.0
                          and out["final_pos_err_m"] < 0.5)
     if wall_time_s is not None:
         out["wall_time_s"] = float(wall_time_s)
+    if log.law_fault is not None:
+        out["stable"] = False
+        out["law_fault"] = log.law_fault.as_dict()
     if log.faults:
         after = log.t_ctrl >= log.faults[0][0] - 1e-9
         out["fault_t_s"] = float(log.faults[0][0])
