@@ -55,7 +55,9 @@ from autopilot.mavlink.gcs_link import GcsLink
 from autopilot.mavlink.linkfault import HIL_FAULT_FLIGHT_STACK, FaultSpec, HilImpairment, check_hil_fault, parse_fault
 from autopilot.mavlink.signing import timestamp_of
 from autopilot.mavlink.tlog import TlogWriter
-from autopilot.mavlink.shell import PeerProbe, Receiver, StageClock, StopSignal, atomic_savez, udp_socket
+from autopilot.control.registry import LAW_BUDGET_SHARE
+from autopilot.mavlink.shell import (LawBudget, PeerProbe, Receiver, StageClock, StopSignal, atomic_savez,
+                                     udp_socket)
 from autopilot.messages import VehicleState
 from autopilot.navigation import SOURCES
 from params.cli import fault_text, home as home_type, parameter_assignment, vector3
@@ -127,6 +129,7 @@ class FlightStackProcess:
         self.duplicates = 0
         self.finished = False
         self.clock: StageClock | None = None     #: ``--profile``: the loop's CPU by stage (see :data:`STAGES`)
+        self.budget: LawBudget | None = None     #: the law's calls against its budget (``profile`` installs it)
         self.receiver: Receiver | None = None     #: the loop's, while it runs
         # the per-sample receive buffers the core reads (``FlightCore.step_arrays``): the IMU
         # (accelerometer, gyro, magnetometer, barometric altitude) and the position source
@@ -323,7 +326,7 @@ class FlightStackProcess:
     def profile(self, on: bool = True) -> None:
         """Account the loop's CPU by stage (:data:`STAGES`; ``--profile``)."""
         self.clock = StageClock(STAGES) if on else None
-        self.core.clock = self.clock
+        self.core.clock = self.budget = LawBudget(LAW_BUDGET_SHARE / self.core.rate_hz, self.clock)
 
     def save_log(self, path: str) -> str:
         prof = {} if self.clock is None else self.clock.split_us()
@@ -478,8 +481,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.log:
             fs.save_log(args.log)
     spin = "" if fs.receiver is None else fs.receiver.spin_summary()
+    over = fs.budget.summary() if fs.budget is not None else ""
     print(f"autopilot: {fs.answered} samples answered, {fs.core.ticks} control ticks, {fs.dropped_total} dropped"
-          + (f", {spin}" if spin else ""), flush=True)
+          + (f", {spin}" if spin else "") + (f"; {over}" if over else ""), flush=True)
+    for fault in fs.core.law_faults:
+        print(f"autopilot: {fault.describe()}; {fs.core.fallback.name} flew from then on", flush=True)
     if fs.clock is not None:
         print("autopilot: CPU per sample, us: " + ", ".join(f"{k} {v:.1f}" for k, v in fs.clock.split_us().items()),
               flush=True)

@@ -5,6 +5,6 @@ import sys
 # two of numba and numpy) would print a traceback. The launcher stops us with SIGTERM anyway.
 signal.signal(signal.SIGINT, signal.SIG_IGN)
 
-from sim.app import main  # noqa: E402 - after the signal disposition, on purpose
+from sim.process import main  # noqa: E402 - after the signal disposition, on purpose
 
 sys.exit(main())

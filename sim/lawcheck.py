@@ -30,12 +30,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from autopilot.allocation import Allocator
-from autopilot.control.registry import LawError, LawInfo
+from autopilot.control.registry import LAW_BUDGET_SHARE, LawError, LawInfo
 from autopilot.messages import ActuatorSetpoint, Setpoint, VehicleState, WrenchSetpoint
 from autopilot.rotation import euler_to_quat, euler_to_rot
 
 LOOP_HZ = 250.0                  #: the SITL's control rate: its budget per tick is 4 ms
-BUDGET_SHARE = 0.25              #: of a tick a law may take
+BUDGET_SHARE = LAW_BUDGET_SHARE  #: of a tick a law may take
 N_RANDOM = 10_000
 N_REPEAT = 500
 BOUND = 50.0                     #: force bound in m g, torque bound in m g l

@@ -10,8 +10,8 @@ ROOT = Path(__file__).resolve().parents[1]
 PROJECT = {"autopilot", "sim", "gcs", "params"}
 #: the physics and its process: from the flight stack only the rotation maths and the MAVLink
 #: contract; from sim only each other
-PHYSICS = {"sim/app.py", "sim/__main__.py", "sim/dynamics.py", "sim/model.py", "sim/sensors.py",
-           "sim/disturbances.py", "sim/trim.py", "sim/gnss.py", "sim/battery.py", "sim/wind.py", "sim/faults.py"}
+PHYSICS = {"sim/app.py", "sim/__main__.py", "sim/process.py", "sim/dynamics.py", "sim/model.py", "sim/sensors.py",
+           "sim/world.py", "sim/trim.py", "sim/gnss.py", "sim/battery.py", "sim/wind.py", "sim/faults.py"}
 #: where pymavlink may be imported: the MAVLink contract, the ground station's link, benchmarks
 PYMAVLINK_HOMES = ("autopilot/mavlink/", "gcs/link.py", "bench/")
 #: what gcs/ may import from the flight stack
@@ -248,3 +248,49 @@ def test_the_command_lines_share_one_parser_and_one_set_of_argument_types():
         assert "argparse.ArgumentParser(" not in text, f"{path}: use params.cli.Parser"
         assert "json.dump(" not in text, f"{path}: write JSON with params.cli.emit_json"
         assert not re.search(r"def _number\(|def _port\(", text), f"{path}: use params.cli.number / port"
+
+
+#: where the RK4 integrator may be called: the world (every loop's one step), the hover trim and
+#: the numerical linearization (design-time maths on the model); the dynamics module defines it
+INTEGRATOR_CALLERS = {"sim/world.py", "sim/trim.py", "sim/inprocess/linearize.py", "sim/dynamics.py"}
+
+
+def _calls(path: Path, names: set[str]) -> list[int]:
+    tree = ast.parse(path.read_text(), filename=str(path))
+    out = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Call):
+            fn = node.func
+            name = fn.id if isinstance(fn, ast.Name) else fn.attr if isinstance(fn, ast.Attribute) else None
+            if name in names:
+                out.append(node.lineno)
+    return out
+
+
+def test_only_the_world_trim_and_linearization_call_the_integrator():
+    """One world step under every loop (issue 26): the SITL's physics process, the campaigns'
+    lockstep and the in-process flights all advance the truth through ``sim.world.World``."""
+    bad = []
+    for pkg in sorted(PROJECT):
+        for path in sources(pkg):
+            rel = path.relative_to(ROOT).as_posix()
+            if rel not in INTEGRATOR_CALLERS:
+                bad += [f"{rel}:{line}" for line in _calls(path, {"integrate", "rk4_step", "_integrate", "_rk4"})]
+    assert not bad, bad
+
+
+def test_one_wind_drag_and_one_disturbance_model():
+    """The drag of the wind is applied in the world only; the disturbance schedules are the
+    world's ``StepDisturbance``; no second wind or disturbance module."""
+    bad = []
+    for pkg in sorted(PROJECT):
+        for path in sources(pkg):
+            rel = path.relative_to(ROOT).as_posix()
+            if rel not in ("sim/world.py", "sim/wind.py"):
+                bad += [f"{rel}:{line}" for line in _calls(path, {"drag_force_ned"})]
+    assert not bad, bad
+    assert not (ROOT / "sim" / "disturbances.py").exists()
+    from sim.inprocess.scenarios import build_scenario
+    from sim.world import StepDisturbance
+
+    assert isinstance(build_scenario("disturbance").disturbance, StepDisturbance)

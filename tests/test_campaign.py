@@ -188,12 +188,14 @@ def _plan(scenario, law, duration, feedback="truth", **params):
 
 
 def test_the_wind_blows_from_its_direction_through_the_drag_area(tiltarm):
-    loop = Lockstep(_plan("hover", "geometric", 1.0, wind_speed_m_s=5.0, wind_from_deg=90.0), tiltarm)
-    loop.x[3:6] = 0.0
-    force, torque = loop._external(0.0)
+    world = Lockstep(_plan("hover", "geometric", 1.0, wind_speed_m_s=5.0, wind_from_deg=90.0), tiltarm).world
+    world.air = world.wind.step()                       # the period's sample (no gusts: the mean)
+    np.testing.assert_allclose(world.air, [0.0, -5.0, 0.0], atol=1e-15)
+    world.x[3:6] = 0.0
+    force, torque = world.external(0.0)
     np.testing.assert_allclose(force, [0.0, -0.5 * 1.225 * 0.04 * 25.0, 0.0], atol=1e-12)   # from east: west
-    loop.x[3:6] = [0.0, -5.0, 0.0]                      # moving with the air: no drag
-    np.testing.assert_allclose(loop._external(0.0)[0], 0.0, atol=1e-12)
+    world.x[3:6] = [0.0, -5.0, 0.0]                      # moving with the air: no drag
+    np.testing.assert_allclose(world.external(0.0)[0], 0.0, atol=1e-12)
     np.testing.assert_array_equal(torque, 0.0)
 
 

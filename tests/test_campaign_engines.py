@@ -22,9 +22,9 @@ pytestmark = [pytest.mark.e2e]
 
 WALL = ("wall_s", "wall_time_s")
 SPEC = """name = "tiny"
-description = "two laws, random masses and noise, a short tilted hover"
+description = "two laws and a user's, random masses and noise, a short tilted hover"
 scenario = "hover-attitude"
-laws = ["fl", "geometric"]
+laws = ["fl", "geometric", "{law}"]
 feedback = "truth+noise"
 duration_s = {duration}
 seed = 12
@@ -86,10 +86,13 @@ def _wait_lines(proc, out: Path, n: int) -> None:
 @pytest.fixture(scope="module")
 def spec(tmp_path_factory):
     d = tmp_path_factory.mktemp("campaign")
+    laws = tmp_path_factory.mktemp("laws")          # a user's law, outside the package: its code goes to
+    assert tiltsitl(["controller", "new", "mylaw", "--dir", str(laws)]) == 0       # every worker with the plans
+    law = f"{laws / 'mylaw.py'}:Mylaw"
     short = d / "tiny.toml"
-    short.write_text(SPEC.format(duration=2.0, n=6))
+    short.write_text(SPEC.format(duration=2.0, n=6, law=law))
     longer = d / "longer.toml"
-    longer.write_text(SPEC.format(duration=6.0, n=12))
+    longer.write_text(SPEC.format(duration=6.0, n=12, law=law))
     return d, short, longer
 
 
@@ -109,14 +112,17 @@ def serial(spec):
 def test_serial_writes_every_flight_with_its_figures(serial):
     assert signal.getsignal(signal.SIGINT) is serial["sigint_before"]     # the in-process runs put it back
     recs = _lines(serial["short"])
-    assert len(recs) == 12
+    assert len(recs) == 18
     for r in recs:
         assert {"id", "law", "set", "sample", "delay_samples", "seed", "mass_scale", "noise_scale", "stable",
                 "pos_err_max_m", "att_err_max_deg", "final_pos_err_m", "wall_time_s", "wall_s"} <= set(r)
         assert r["stable"] and 0.0 < r["pos_err_max_m"] < 0.5 and 0.95 <= r["mass_scale"] <= 1.05
     summary = json.loads((serial["short"] / "summary.json").read_text())
-    assert summary["flights"] == 12 and summary["failed"] == [] and summary["engine"] == "serial"
-    assert [(g["law"], g["n"], g["stable"]) for g in summary["groups"]] == [("fl", 6, 6), ("geometric", 6, 6)]
+    assert summary["flights"] == 18 and summary["failed"] == [] and summary["engine"] == "serial"
+    assert [(g["law"], g["n"], g["stable"]) for g in summary["groups"]] == [("fl", 6, 6), ("geometric", 6, 6),
+                                                                            ("mylaw", 6, 6)]
+    src = json.loads((serial["short"] / "campaign.json").read_text())["defining"]["laws"]["mylaw"]
+    assert src["kind"] == "file" and src["path"].endswith("mylaw.py") and len(src["sha256"]) == 64
 
 
 def _local_workers(pid: int) -> list[int]:

@@ -179,12 +179,13 @@ def test_the_hil_messages_from_the_physics_with_random_fields(flight_stack, fram
 def physics():
     import socket
 
-    from sim.app import PhysicsServer
+    from sim.app import LinkConfig, PhysicsServer
+    from sim.world import WorldConfig
 
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
         probe.bind(("127.0.0.1", 0))
         port = probe.getsockname()[1]
-    srv = PhysicsServer("tiltarm", f"udpin:127.0.0.1:{port}")
+    srv = PhysicsServer(WorldConfig("tiltarm"), LinkConfig(f"udpin:127.0.0.1:{port}"))
     srv.peer = ("127.0.0.1", 9)
     yield srv
     srv.close()
@@ -199,7 +200,7 @@ def test_the_hil_messages_from_the_flight_stack_at_the_physics(physics, frame, t
         return
     srv.handle_datagram(frame, srv.peer, t_us)
     srv.handle_datagram(frame, ("127.0.0.1", 4), t_us)      # a stranger: dropped
-    assert np.all(np.isfinite(srv.u)) and np.all((0.0 <= srv.thr) & (srv.thr <= 100.0))
+    assert np.all(np.isfinite(srv.commands)) and np.all([0.0 <= c <= 100.0 for c in srv.commands[:4]])
     assert np.all(np.isfinite(srv.wind.mean)) and np.all(np.abs(srv.wind.mean) <= 50.0)
 
 
@@ -207,10 +208,10 @@ def test_the_hil_messages_from_the_flight_stack_at_the_physics(physics, frame, t
 @given(data=st.binary(max_size=800))
 def test_random_bytes_at_the_physics(physics, data):
     srv = physics
-    before = srv.u.copy(), srv.wind.mean.copy()
+    before = list(srv.commands), srv.wind.mean.copy()
     assert srv.handle_datagram(data, srv.peer, 0) in (True, False)
     if not parse_datagram(parser(), data)[0]:
-        assert np.array_equal(srv.u, before[0]) and np.array_equal(srv.wind.mean, before[1])
+        assert list(srv.commands) == before[0] and np.array_equal(srv.wind.mean, before[1])
 
 
 def test_every_message_class_of_the_dialect_five_times_each_at_both_flight_stack_entries(flight_stack):

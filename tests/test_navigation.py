@@ -361,16 +361,19 @@ def test_tlog_writer_stamps_frames_with_simulation_time_and_strips_signatures(tm
 @pytest.mark.parametrize("source, rate, kinds", [("both", 10.0, {"ODOMETRY", "HIL_GPS"}), ("gps", 5.0, {"HIL_GPS"}),
                                                  ("mocap", 10.0, {"ODOMETRY"})])
 def test_the_physics_sends_the_chosen_position_sources_at_their_rates(source, rate, kinds):
-    from sim.app import PhysicsServer
+    from sim.app import LinkConfig, PhysicsServer
+    from sim.world import WorldConfig
     from sitl_helpers import free_udp_port
 
-    srv = PhysicsServer("tiltarm", f"udpin:127.0.0.1:{free_udp_port()}", position_source=source, gnss_rate=rate,
-                        home=(-33.8688, 151.2093, 58.0))
+    srv = PhysicsServer(WorldConfig(position_source=source, gnss_rate_hz=rate, home=(-33.8688, 151.2093, 58.0)),
+                        LinkConfig(f"udpin:127.0.0.1:{free_udp_port()}"))
     try:
         counts: dict = {}
         fixes = []
-        for k in range(250):                                    # 1 s of samples at 250 Hz
-            for m in parse_datagram(parser(), srv._sample_bytes(k))[0]:
+        for k in range(250):                                    # 1 s of samples at 250 Hz, on the ground
+            data = srv.sample_bytes()
+            srv.world.fly(srv.commands, False)
+            for m in parse_datagram(parser(), data)[0]:
                 counts[m.get_type()] = counts.get(m.get_type(), 0) + 1
                 if m.get_type() == "HIL_GPS":
                     fixes.append(m)

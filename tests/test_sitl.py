@@ -171,7 +171,7 @@ def test_foreign_and_malformed_datagrams_are_dropped_and_the_flight_unchanged(tm
         t = threading.Thread(target=spray, daemon=True)
         try:
             rc = launch("tiltarm", "geometric", "hover", hil_port=hil, log=str(log), autopilot_log=str(aplog),
-                        seed=11, duration=20.0, extra_autopilot=["--local-port", str(ap)],
+                        seed=11, duration=30.0, extra_autopilot=["--local-port", str(ap)],
                         on_running=t.start if spray_junk else None)
         finally:
             stop.set()

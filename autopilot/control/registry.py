@@ -60,6 +60,12 @@ BUILTIN_LAWS: tuple[str, ...] = (
 )
 
 
+#: the share of a control period a law's call may take (the estimator, the modes, the allocation
+#: and the links need the rest): ``tiltsitl controller check`` fails a slower law, the SITL counts
+#: the calls over it (``autopilot.mavlink.shell.LawBudget``)
+LAW_BUDGET_SHARE = 0.25
+
+
 class LawError(ValueError):
     """A law that cannot be loaded or built: a missing file, an import error (with the file and
     line), no such class, a class without the contract's methods or with a bad declaration, an
@@ -422,7 +428,9 @@ def _load_file(spec: str, head: str, text: str | None, sha256: str | None):
         if sha256 is not None and digest != sha256:
             raise LawError(f"controller {spec!r}: the code carried does not match its sha256")
     resolved = str(path.resolve())
-    name = f"tiltsitl_law_{_safe(path.stem)}_{digest[:12]}"
+    # one module per (path, code): the same code at another path is another module (its lines,
+    # in tracebacks and law faults, are that path's)
+    name = f"tiltsitl_law_{_safe(path.stem)}_{hashlib.sha256((resolved + digest).encode()).hexdigest()[:12]}"
     source = LawSource("file", f"{resolved}:{spec.rpartition(':')[2]}", resolved, digest, text)
     if name in sys.modules:
         return sys.modules[name], source
@@ -502,8 +510,10 @@ def make_controller(spec: str, airframe, allocator, rate_hz: float | None = None
 
 
 def hover_fallback(airframe, allocator) -> LawInfo:
-    """The first registered law that declares ``hover_fallback`` and fits ``airframe``."""
-    for info in registered().values():
+    """The registered law that declares ``hover_fallback`` and fits ``airframe``: one that needs
+    full actuation first (it uses every axis the airframe has), else the first that fits."""
+    laws = sorted(registered().values(), key=lambda i: not i.capabilities.full_actuation)
+    for info in laws:
         if info.capabilities.hover_fallback:
             try:
                 info.check_fits(airframe, allocator)

@@ -227,6 +227,43 @@ class StageClock:
         return out
 
 
+class LawBudget:
+    """Times the flight core's law call (between the ``modes`` and ``controller`` marks of
+    ``FlightCore``) against its budget, on the wall clock (a slow law stalls the loop in wall
+    time); counts the calls over it and keeps the longest. Passes every mark on to ``inner`` (a
+    :class:`StageClock` when profiling). The flight core never reads it: the shell reports it."""
+
+    __slots__ = ("budget_ns", "inner", "over", "calls", "worst_ns", "_t0")
+
+    def __init__(self, budget_s: float, inner: StageClock | None = None):
+        self.budget_ns = int(budget_s * 1e9)
+        self.inner = inner
+        self.over = 0
+        self.calls = 0
+        self.worst_ns = 0
+        self._t0 = 0
+
+    def mark(self, stage: str) -> None:
+        if stage == "modes":
+            self._t0 = time.perf_counter_ns()
+        elif stage == "controller":
+            dt = time.perf_counter_ns() - self._t0
+            self.calls += 1
+            if dt > self.budget_ns:
+                self.over += 1
+            if dt > self.worst_ns:
+                self.worst_ns = dt
+        if self.inner is not None:
+            self.inner.mark(stage)
+
+    def summary(self) -> str:
+        """"" when every call was within the budget, else the exit line's words."""
+        if not self.over:
+            return ""
+        return (f"the law took more than its {self.budget_ns / 1000:.0f} us budget on {self.over} of {self.calls} "
+                f"control ticks (longest {self.worst_ns / 1000:.0f} us)")
+
+
 class PeerProbe:
     """Tells whether the process behind a UDP peer address is still there.
 

@@ -38,21 +38,19 @@ import numpy as np
 
 from autopilot.control.registry import LawFailure, load_law
 from autopilot.core import FlightCore
-from sim.wind import AIR_DENSITY_KG_M3, drag_force_ned
+from sim.wind import AIR_DENSITY_KG_M3, Wind, WindSpec
+from sim.world import StepDisturbance, World, start_state
 from autopilot.references import build_reference
 from autopilot.rotation import rot_to_quat
 from params import Airframe, ServoModel, load_airframe
 from params.campaign import FAULTS, PARAMETERS
 from params.faults import check_faults, parse_fault
-from sim.dynamics import f, integrate
-from sim.faults import PlantFaults
 from sim.inprocess.fly import FLY_KEYS
 from sim.inprocess.harness import FlightLog, vehicle_state
 from sim.inprocess.metrics import flight_metrics
 from sim.inprocess.noise import TABLE_4_1, ThesisNoise
-from sim.model import initial_state, pack_input, pack_params
+from sim.model import pack_params
 from sim.sensors import NoiseSpec, Sensors
-from sim.trim import hover_trim
 
 PHYSICS_RATE_HZ = 1000.0     #: the physics' RK4 rate (as the SITL's default)
 POSITION_RATE_HZ = 50.0      #: the position source's rate with estimator feedback (as the SITL)
@@ -139,7 +137,8 @@ def _wind_vector(p: dict) -> np.ndarray:
 
 
 class Lockstep:
-    """The lockstep in memory: physics, what it measures, the core, the delayed outputs."""
+    """The lockstep in memory: the world (``sim.world``), what it measures, the core, the
+    delayed outputs."""
 
     def __init__(self, plan: FlightPlan, belief: Airframe):
         p = plan.params
@@ -151,81 +150,62 @@ class Lockstep:
                                if plan.feedback == "estimator" else "truth", on_law_fault="raise")
         # actuator faults: the truth breaks (sim.faults), the flight stack is told at the time
         faults = check_faults([parse_fault(text) for text in p.get(FAULTS, ())], belief)
-        self.faults = PlantFaults(self.truth, faults)
-        self.p_now = self.truth
         if faults:
             self.core.set_parameter("CA_FAULT_AWARE", int(p["fault_aware"]))
             self.core.schedule_faults(faults)
         self.period_us = int(round(1e6 / plan.rate_hz))
-        self.sub = int(round(PHYSICS_RATE_HZ / plan.rate_hz))
-        if self.sub < 1 or abs(self.sub * plan.rate_hz - PHYSICS_RATE_HZ) > 1e-6:
+        if abs(round(PHYSICS_RATE_HZ / plan.rate_hz) * plan.rate_hz - PHYSICS_RATE_HZ) > 1e-6:
             raise ValueError(f"rate_hz {plan.rate_hz:g} must divide the physics rate {PHYSICS_RATE_HZ:g} Hz")
-        self.dt = 1.0 / PHYSICS_RATE_HZ
         rng = np.random.default_rng(plan.seed)
         scale = p["noise_scale"]
         self.noise = None
-        self.sensors = None
+        sensors = None
+        pos_every = 0
         if plan.feedback == "truth+noise":
             self.noise = ThesisNoise(rng, {k: v * scale for k, v in TABLE_4_1.items()})
         elif plan.feedback == "estimator":
             spec = NoiseSpec()
             spec = NoiseSpec(*[tuple(v * scale for v in x) if isinstance(x, tuple) else x * scale
                                for x in dataclasses.astuple(spec)])
-            self.sensors = Sensors(spec, rng, belief.gravity_m_s2)
-            self.pos_every = int(round(plan.rate_hz / POSITION_RATE_HZ))
-            if self.pos_every < 1 or abs(self.pos_every * POSITION_RATE_HZ - plan.rate_hz) > 1e-6:
+            sensors = Sensors(spec, rng, belief.gravity_m_s2)
+            pos_every = int(round(plan.rate_hz / POSITION_RATE_HZ))
+            if pos_every < 1 or abs(pos_every * POSITION_RATE_HZ - plan.rate_hz) > 1e-6:
                 raise ValueError(f"rate_hz {plan.rate_hz:g} must be a whole multiple of the position source's "
                                  f"{POSITION_RATE_HZ:g} Hz with estimator feedback")
-        self.force = np.array(p["force_n"], dtype=float)
-        self.torque = np.array(p["torque_n_m"], dtype=float)
-        self.wind = _wind_vector(p)
-        self.drag = 0.5 * AIR_DENSITY_KG_M3 * p["drag_area_m2"]
         self.delay = int(p["delay_samples"])
         # the true accelerations cost a derivative per sample: only for a law that reads them
-        self.accelerations = self.sensors is not None or law.capabilities.reads_accelerations
-        self._start_state()
-
-    def _start_state(self) -> None:
-        """On the ground, or airborne at the truth's own hover trim (as ``python -m sim --airborne``)."""
-        q = rot_to_quat(self.ref.start_rotation)
-        p = self.truth
-        if self.ref.airborne:
-            trim = hover_trim(p)
-            self.x = trim.state(p, position=self.ref.start_position, quaternion=q)
-            first = (trim.throttle_pct, trim.tilt_rad, True)
-        else:
-            self.x = initial_state(p, position=self.ref.start_position, quaternion=q)
-            first = (np.zeros(p.n_rotors), np.zeros(p.n_tilts), False)
-        self.queue = deque([first] * self.delay)
-        self.u = pack_input(p, *first)
-
-    def _external(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """The force (world NED) and torque (body FRD) on the truth over the sample from t."""
-        prm = self.plan.params
-        force = self.force if t >= prm["force_from_s"] else _ZERO3
-        if self.drag > 0.0 and prm["wind_speed_m_s"] > 0.0:
-            force = force + drag_force_ned(self.x[3:6], self.wind, self.drag)
-        return force, (self.torque if t >= prm["torque_from_s"] else _ZERO3)
+        self.accelerations = law.capabilities.reads_accelerations
+        x0, thr, tilt, armed = start_state(self.truth, self.ref.start_position, rot_to_quat(self.ref.start_rotation),
+                                           self.ref.airborne)
+        self.queue = deque([(np.concatenate([thr, tilt]), armed)] * self.delay)
+        # the wind: its mean (no gust: the campaign's is constant), through the drag 1/2 rho CdA
+        drag = 0.5 * AIR_DENSITY_KG_M3 * p["drag_area_m2"]
+        wind = None
+        if drag > 0.0 and p["wind_speed_m_s"] > 0.0:
+            wind = Wind(WindSpec(tuple(_wind_vector(p)), 0.0),
+                        np.random.default_rng(np.random.SeedSequence(plan.seed, spawn_key=(2,))), self.period_us * 1e-6)
+        self.world = World(self.truth, x0, (thr, tilt, armed), plan.rate_hz, PHYSICS_RATE_HZ,
+                           disturbance=StepDisturbance(p["force_n"], p["force_from_s"], p["torque_n_m"],
+                                                       p["torque_from_s"]),
+                           wind=wind, drag_coef=drag, faults=faults, sensors=sensors, position_every=pos_every)
 
     def _step(self, k: int, t_us: int):
         """The flight stack's step on sample k: the truth (with the thesis' noise, or not), or
         the sensors' readings through the SITL's array path (``FlightCore.step_arrays``)."""
-        t = t_us * 1e-6
-        if self.sensors is None:
-            xdot = f(t, self.x, self.u, self.p_now) if self.accelerations else None
-            truth = vehicle_state(t, self.x, xdot, copy=False)      # integrate never writes into x
+        w = self.world
+        if w.sensors is None:
+            xdot = w.derivative() if self.accelerations else None
+            truth = vehicle_state(t_us * 1e-6, w.x, xdot, copy=False)      # the world never writes into x
             return self.core.step(t_us, None, None, truth if self.noise is None else self.noise(truth))
-        pn = vn = None
-        if k % self.pos_every == 0:
-            pn, vn = self.sensors.position(self.x)
-        o = self.sensors.measure_plant(self.x, self.u, self.p_now)   # f(x, u) inside, as the SITL's physics
+        m = w.measure()
+        pn, vn = m.position if m.position is not None else (None, None)
+        o = m.imu
         return self.core.step_arrays(t_us, o[3:6], o[6:9], o[9:12], float(o[12]), pn, vn)
 
     def run(self) -> FlightLog:
         n = int(round(self.plan.duration_s * self.plan.rate_hz))
-        p = self.truth
-        rec = _Recorder(n, p, self.core)
-        u = self.u
+        w = self.world
+        rec = _Recorder(n, self.truth, self.core)
         self.law_fault = None
         for k in range(n):
             t_us = k * self.period_us
@@ -235,20 +215,16 @@ class Lockstep:
             except LawFailure as exc:
                 self.law_fault = exc.fault      # the flight ends: the rows left stay NaN
                 break
-            cmd = (out.throttle_pct, out.servo_cmd_rad, out.armed)
+            cmd, armed = np.concatenate([out.throttle_pct, out.servo_cmd_rad]), out.armed
             if self.delay:
-                self.queue.append(cmd)
-                cmd = self.queue.popleft()
-            force, torque = self._external(t)
-            self.u = u = pack_input(p, cmd[0], cmd[1], cmd[2], force, torque, out=u)
-            if self.faults.any:                  # the faulty actuators' input (u is rebuilt each sample)
-                self.p_now = self.faults.apply(t, u, self.period_us * 1e-6)
-            rec.row(k, t, self.x, cmd)
-            self.x, _ = integrate(self.x, u, self.dt, self.sub, self.p_now)
-            if k % DIVERGENCE_CHECK == 0 and not math.isfinite(float(self.x.sum())):
+                self.queue.append((cmd, armed))
+                cmd, armed = self.queue.popleft()
+            rec.row(k, t, w.x, (cmd, armed))
+            w.fly(cmd, armed)
+            if k % DIVERGENCE_CHECK == 0 and not math.isfinite(float(w.x.sum())):
                 break                           # diverged: the rows left stay NaN
         else:
-            rec.x[n] = self.x
+            rec.x[n] = w.x
         log = rec.log(self.period_us * 1e-6)
         return log if self.law_fault is None else dataclasses.replace(log, law_fault=self.law_fault)
 
@@ -275,14 +251,15 @@ class _Recorder:
         thr, tilt = np.zeros((n, p.n_rotors)), np.zeros((n, p.n_tilts))
         armed, sat = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
         last = first = None
-        for k, (sp, a, cmd) in enumerate(self.rows):
+        n_r = p.n_rotors
+        for k, (sp, a, (cmd, on)) in enumerate(self.rows):
             if sp is not None:
                 first = k if first is None else first
                 last = sp
                 sp_pos[k], sp_rot[k] = sp.position, sp.rotation
             if a is not None:
                 w_req[k], w_ach[k], sat[k] = a.requested, a.wrench, a.saturated
-            thr[k], tilt[k], armed[k] = cmd
+            thr[k], tilt[k], armed[k] = cmd[:n_r], cmd[n_r:], on
         if len(self.rows) < n and last is not None:     # diverged: the rest keep the last setpoint
             sp_pos[len(self.rows):], sp_rot[len(self.rows):] = last.position, last.rotation
         k0 = first or 0

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import subprocess
 import sys
@@ -56,6 +57,11 @@ def cmd_campaign_run(args: argparse.Namespace) -> int:
     from sim.campaign.runner import run_campaign
 
     spec = load_campaign(args.campaign)
+    if args.controller:
+        # the campaign's flights with these laws instead of its own (a claim about a law that
+        # does not fly is dropped)
+        spec = dataclasses.replace(spec, laws=tuple(args.controller),
+                                   claims={k: v for k, v in spec.claims.items() if k in args.controller})
     if args.address is not None and args.engine != "dask":
         raise ValueError("--address is for --engine dask")
     workers = _workers(args)
@@ -104,7 +110,7 @@ def cmd_campaign_replay(args: argparse.Namespace) -> int:
     again, _ = fly_one(plan)
     diff = {k: (line.get(k), again.get(k)) for k in set(line) | set(again)
             if k not in WALL_KEYS and line.get(k) != again.get(k)}
-    print(f"flight {plan.id}: {plan.law} on {plan.scenario}, set {plan.coords['set']}, sample "
+    print(f"flight {plan.id}: {plan.coords['law']} on {plan.scenario}, set {plan.coords['set']}, sample "
           f"{plan.coords['sample']}, delay {plan.coords['delay_samples']}, seed {plan.seed}")
     if diff:
         for k, (a, b) in sorted(diff.items()):
@@ -118,7 +124,7 @@ def cmd_campaign_replay(args: argparse.Namespace) -> int:
         if args.plot:
             from sim.inprocess.plot import plot_flight
 
-            plot_flight(log, args.plot, f"{plan.law} on {plan.scenario}: {plan.coords['set']}, sample "
+            plot_flight(log, args.plot, f"{plan.coords['law']} on {plan.scenario}: {plan.coords['set']}, sample "
                                         f"{plan.coords['sample']}, delay {plan.coords['delay_samples']}")
             print(f"wrote {args.plot}")
         if args.rrd:
@@ -143,6 +149,7 @@ def _write_rrd(log, rrd: str) -> None:
 def register(sub) -> None:
     """``tiltsitl campaign`` and its actions."""
     from sim.campaign import ENGINES
+    from sim.cli.laws import law_spec
 
     p = sub.add_parser("campaign", help="robustness campaigns: many flights, in parallel, summarised",
                        description="Robustness campaigns (thesis chapter 4 and Monte-Carlo): every law of a "
@@ -172,6 +179,10 @@ def register(sub) -> None:
                             "failed ones again)")
     p_run.add_argument("--seed", type=int, help="root seed (default: the spec's)")
     p_run.add_argument("--n", type=int, help="the number of random draws or seed replicates (default: the spec's)")
+    p_run.add_argument("--controller", type=law_spec, action="append", default=[], metavar="LAW",
+                       help="fly this law instead of the campaign's `laws` (repeatable): a registered name, "
+                            "FILE.py:Class or package.module:Class; a file's code and SHA-256 go with the flights "
+                            "to every worker (a Dask cluster's too) and into campaign.json")
     p_run.add_argument("--delay", type=_delays, metavar="LIST",
                        help="extra control delays in samples, e.g. 0,1,2 (default: the spec's)")
     add_json(p_run, "summary.json")

@@ -51,16 +51,28 @@ def cmd_analyze_margins(args: argparse.Namespace) -> int:
     from autopilot.analysis.margins import design_margins
     from autopilot.control.loopshaping import LoopShaping
 
-    af = load_airframe(args.airframe)
-    if args.controller in (None, "loopshaping"):
+    paper = args.controller in (None, "loopshaping")
+    af = load_airframe(args.airframe or ("tandem" if paper else "tiltarm"))
+    eig = None
+    if paper:
         ms = design_margins(LoopShaping(af).designs)
         what = "loop-shaping margins (paper §4.5; L = K(s) g/s^2 per channel of (17))"
+        name = "loopshaping"
     else:
-        from autopilot.analysis.tiltarm_robust import channel_margins
+        from autopilot.analysis.tiltarm_robust import channel_margins, plant_and_gain
+        from autopilot.control import load_law
+
+        name = load_law(args.controller).name
         ms = channel_margins(af, args.controller, lag=not args.no_lag)
-        what = (f"{args.controller} linearized at hover, loop-at-a-time at each wrench request"
+        a, b, k = plant_and_gain(af, args.controller, lag=not args.no_lag)
+        eig = np.linalg.eigvals(a + b @ k)
+        eig = eig[np.lexsort((eig.imag, eig.real))]
+        what = (f"{name} linearized at hover, loop-at-a-time at each wrench request"
                 + ("" if args.no_lag else " (motor lag on the wrench)"))
-    doc = {"airframe": af.name, "controller": args.controller or "loopshaping", "channels": [m.as_dict() for m in ms]}
+    doc = {"airframe": af.name, "controller": name, "channels": [m.as_dict() for m in ms]}
+    if eig is not None:
+        doc["closed_loop_eigenvalues"] = [[float(e.real), float(e.imag)] for e in eig]
+        doc["stable"] = bool(np.all(eig.real < 0.0))
     print(f"{what}, {af.name}:")
     print(f"  {'channel':<8}{'crossover (Hz)':>15}{'phase margin':>14}{'gain margin':>13}{'gain reduction':>16}  "
           f"closed loop")
@@ -69,5 +81,9 @@ def cmd_analyze_margins(args: argparse.Namespace) -> int:
         gr = "none" if m.gain_reduction_margin_db is None else f"{m.gain_reduction_margin_db:.2f} dB"
         print(f"  {m.name:<8}{m.crossover_hz:>15.4f}{m.phase_margin_deg:>10.2f} deg{gm:>13}{gr:>16}  "
               f"{'stable' if m.stable else 'UNSTABLE'}")
+    if eig is not None:
+        print(f"closed loop A + B K ({len(eig)} states): {'stable' if doc['stable'] else 'UNSTABLE'}, eigenvalues "
+              "(1/s): " + ", ".join(f"{e.real:.4g}{e.imag:+.4g}j" if abs(e.imag) > 1e-9 else f"{e.real:.4g}"
+                                    for e in eig))
     emit_json(args, doc)
     return 0

@@ -29,7 +29,7 @@ from autopilot.mavlink.endpoints import parse_endpoint
 from autopilot.mavlink.shell import LINKED, READY, parse_token
 from autopilot.references import build_reference
 from autopilot.rotation import rot_to_quat
-from sim.disturbances import DISTURBANCES
+from sim.world import DISTURBANCES
 
 GRACE_S = 1.0          #: a surviving child's time to exit by itself after its peer failed
 REAP_S = 2.0           #: a stopped child's time to exit before SIGKILL
@@ -185,17 +185,20 @@ def placement(speed: float | None, pin: bool | None = None, spin_us: float | Non
 
 def check_launch(airframe, controller, scenario, duration, sensor_rate, control_rate, gcs, hil_port, speed) -> float:
     """The run's duration; ValueError for bad arguments before any process starts (in well under
-    a second: no law, no numba kernel is loaded here)."""
+    a second: the law is loaded and checked against the airframe, no numba kernel is compiled)."""
     import math
     import socket
 
-    from autopilot.names import CONTROLLER_INFO
+    from autopilot.allocation import Allocator
+    from autopilot.control import LawError, load_law
     from params import load_airframe
 
-    load_airframe(airframe)                                  # AirframeError names what is wrong
-    if controller not in CONTROLLER_INFO:
-        raise ValueError(f"unknown controller {controller!r}; known controllers: {', '.join(CONTROLLER_INFO)}")
+    af = load_airframe(airframe)                             # AirframeError names what is wrong
+    law = load_law(controller)                               # LawError: the file, the import, the class
+    law.check_fits(af, Allocator(af), control_rate)
     ref = build_reference(scenario) if scenario is not None else None   # unknown: fails here, no process
+    if law.capabilities.airborne_start and not (ref is not None and ref.airborne):
+        raise LawError(f"controller {law.name!r} needs an airborne start (a --scenario that starts in the air)")
     for name, rate in (("sensor rate", sensor_rate), ("control rate", control_rate)):
         if not (math.isfinite(rate) and rate > 0):
             raise ValueError(f"the {name} must be positive, got {rate:g} Hz")

@@ -16,6 +16,7 @@ from sim.cli.analyze import register as register_analysis
 from sim.cli.airframe import cmd_airframe_list, cmd_airframe_show
 from sim.cli.campaign import register as register_campaign
 from sim.cli.controller import register as register_controller
+from sim.cli.laws import law_help, law_spec
 from sim.cli.linkfault import register as register_linkfault
 from sim.cli.demo import cmd_demo
 from sim.cli.design import cmd_analyze_linearize, cmd_analyze_margins, cmd_design
@@ -63,30 +64,6 @@ def _add_demo(sub) -> None:
                         help="with --in-process: also write the flight log (100 Hz); the SITL demo refuses it "
                              "(its logs: `tiltsitl run --log/--autopilot-log`)")
     p_demo.set_defaults(func=cmd_demo)
-
-
-def law_spec(text: str) -> str:
-    """Argument type of ``--controller``: a law spec (a registered name, ``FILE.py:Class``,
-    ``package.module:Class``) that loads and keeps the contract, checked at parse time (a missing
-    file, an import error with its line, no such class: one line, exit 2). A file's spec comes back
-    with its absolute path (the launcher's children and a campaign's workers load the same)."""
-    from autopilot.control import LawError, load_law
-
-    try:
-        info = load_law(text)
-    except LawError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
-    return info.spec if info.source.kind == "file" else text
-
-
-def law_help(default: str | None = "geometric") -> str:
-    """The ``--controller`` help: the registered laws with their one-line descriptions (from
-    their declarations) and the forms a user's law takes."""
-    from autopilot.control import registered
-
-    laws = "; ".join(f"{name}: {info.description}" for name, info in registered().items())
-    return (f"the control law: a registered name ({laws}), or your own as FILE.py:Class or package.module:Class "
-            "(`tiltsitl controller new` writes one)" + ("" if default is None else f" (default: {default})"))
 
 
 def _add_fly(sub) -> None:
@@ -341,11 +318,13 @@ def _add_analyze(sub) -> None:
                              description="Crossover, phase margin, gain margin (upper; infinite for a PI + lead "
                                          "on a double integrator) and gain-reduction margin of each channel of "
                                          "the §4.5 loop-shaping design, and closed-loop stability.")
-    p_am.add_argument("--airframe", type=airframe, default="tandem", help="airframe name or file (default: tandem)")
+    p_am.add_argument("--airframe", type=airframe, default=None,
+                      help="airframe name or file (default: tandem for loopshaping, else tiltarm)")
     add_json(p_am, "{\"channels\": [...]} (gain_margin_db null = infinite)", legacy_file=True)
-    p_am.add_argument("--controller", default=None,
-                      help="loopshaping (default; the paper's design) or a static law of a fully actuated airframe "
-                           "linearized at hover (e.g. geometric for the tilt-arm)")
+    p_am.add_argument("--controller", type=law_spec, default=None, metavar="LAW",
+                      help="loopshaping (default; the paper's design) or any static law of a fully actuated airframe "
+                           "(a registered name, FILE.py:Class, package.module:Class), linearized numerically at "
+                           "hover: the margins of each wrench loop and the closed loop's eigenvalues")
     p_am.add_argument("--no-lag", action="store_true", help="with --controller: ideal actuators (no motor lag)")
     p_am.set_defaults(func=cmd_analyze_margins)
     register_analysis(an_sub)

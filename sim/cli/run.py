@@ -72,6 +72,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     hil_port = args.hil_port if args.hil_port is not None else HIL_PORT + n
     launcher.check_launch(args.airframe, args.controller, args.scenario, args.duration, args.sensor_rate, args.rate,
                           gcs, hil_port, speed)         # before any file or process: the errors come first
+    check_parameters(args.controller, args.param)
     ratio = args.sensor_rate / args.gnss_rate
     if abs(ratio - round(ratio)) > 1e-9:
         raise ValueError(f"the GNSS rate {args.gnss_rate:g} Hz must divide the sensor rate {args.sensor_rate:g} Hz")
@@ -233,10 +234,34 @@ def stop_link_faults(proxies: dict) -> dict:
     return faults
 
 
-def _write_run_record(folder, args, n, gcs, speed, rc, wall_s, sim_log, faults=None) -> None:
-    """``run.json``: what flew, how, how it ended (``tiltsitl logs`` reads it)."""
-    from params.cli import write_json_atomic
+def check_parameters(controller: str, params) -> None:
+    """``--param`` names the flight stack will know: its own (``params/parameters.toml``, checked
+    at parse time) or the law's declared ones (checked here, with the range); ValueError before
+    any process starts otherwise."""
+    from autopilot.control import load_law
+    from params.parameters import load_parameter_specs
 
+    law = load_law(controller)
+    stack = {s.name for specs in load_parameter_specs().values() for s in specs}
+    mine = {s.name: s for s in law.parameters}
+    for name, value in params:
+        if name in mine:
+            mine[name].check(value)
+        elif name not in stack:
+            raise ValueError(f"--param {name}: not a parameter of the flight stack nor of law {law.name!r} "
+                             f"({', '.join(mine) or 'it declares none'})")
+
+
+def _write_run_record(folder, args, n, gcs, speed, rc, wall_s, sim_log, faults=None) -> None:
+    """``run.json``: what flew, how, how it ended (``tiltsitl logs`` reads it); a user's law file
+    is copied beside it (``law.py``) and its source and SHA-256 recorded (``law``)."""
+    from autopilot.control import load_law
+    from params.cli import write_json_atomic
+    from params.files import atomic_write
+
+    law = load_law(args.controller)
+    if law.source.kind == "file":
+        atomic_write(os.path.join(folder, "law.py"), lambda fh: fh.write(law.source.text))
     simulated = None
     try:
         with np.load(sim_log) as z:
@@ -244,7 +269,8 @@ def _write_run_record(folder, args, n, gcs, speed, rc, wall_s, sim_log, faults=N
     except (OSError, KeyError, ValueError, TypeError):
         pass
     write_json_atomic(os.path.join(folder, "run.json"), {
-        "instance": n, "sysid": n + 1, "airframe": args.airframe, "controller": args.controller,
+        "instance": n, "sysid": n + 1, "airframe": args.airframe, "controller": law.name,
+        "law": law.source.as_dict(),
         "scenario": args.scenario, "speed": speed, "links": gcs, "position": args.position,
         "home": list(args.home) if args.home is not None else None, "seed": args.seed, "exit_code": rc,
         "simulated_s": simulated, "wall_s": round(wall_s, 3), "link_faults": faults or {}})

@@ -24,10 +24,9 @@ from autopilot.core import allocate
 from autopilot.faults import FaultedAllocator, level_setpoint
 from autopilot.messages import Setpoint, VehicleState
 from params.faults import ActuatorFault
-from sim.disturbances import Disturbance
-from sim.dynamics import f, integrate
 from sim.faults import PlantFaults
-from sim.model import PlantParams, StateView, pack_input
+from sim.model import PlantParams, StateView
+from sim.world import World
 
 
 @dataclass(frozen=True, eq=False)
@@ -85,7 +84,7 @@ def vehicle_state(t: float, x: np.ndarray, xdot: np.ndarray | None = None, copy:
 def fly(truth: PlantParams, controller: ControlLaw, allocator: Allocator,
         reference: Callable[[float], Setpoint], duration: float, x0: np.ndarray,
         dt: float = 1e-3, control_rate_hz: float = 100.0,
-        disturbance: Disturbance | None = None,
+        disturbance=None,
         sense: Callable[[VehicleState], VehicleState] | None = None,
         faults: Sequence[ActuatorFault] = (), fault_aware: bool = True) -> FlightLog:
     """Fly ``reference`` for ``duration`` seconds from ``x0``; returns the :class:`FlightLog`.
@@ -111,23 +110,20 @@ def fly(truth: PlantParams, controller: ControlLaw, allocator: Allocator,
     tilt = np.empty((n_ticks, n_t))
     armed = np.empty(n_ticks, dtype=bool)
     sat = np.empty(n_ticks, dtype=bool)
-    x = x0
-    zeros3 = np.zeros(3)
-    u = alloc = None
-    plant = PlantFaults(truth, faults)
-    p_now = truth
+    world = World(truth, x0, (np.zeros(n_r), np.zeros(n_t), False), control_rate_hz, 1.0 / dt,
+                  disturbance=disturbance, faults=faults)
+    alloc = None
     events: list[tuple[float, ActuatorFault, str]] = []
-    period = sub * dt
     feeds = controller.LAW.capabilities.allocation_feedback
     fault = None
     for k in range(n_ticks):
         t = t_ctrl[k]
         sp = reference(t)
-        xdot = f(t, x, u, p_now) if u is not None else None       # accelerations under the held input
-        truth_now = vehicle_state(t, x, xdot)
+        xdot = world.derivative() if k else None        # accelerations under the held input
+        truth_now = vehicle_state(t, world.x, xdot)
         fed = truth_now if sense is None else sense(truth_now)
-        if plant.any:
-            allocator = _announce(plant, t, allocator, alloc, fault_aware, events)
+        if world.faults.any:
+            allocator = _announce(world.faults, t, allocator, alloc, fault_aware, events)
             if allocator.level_only:
                 sp = level_setpoint(sp)           # what the remaining actuators can fly
         if feeds:
@@ -137,13 +133,9 @@ def fly(truth: PlantParams, controller: ControlLaw, allocator: Allocator,
         except LawFailure as exc:
             fault, n_ticks = exc.fault, k          # the flight ends here: what was flown is kept
             break
-        force, torque = disturbance(t) if disturbance is not None else (zeros3, zeros3)
         throttle = alloc.throttle_pct if sp.armed else np.zeros(n_r)
-        u = pack_input(truth, throttle, alloc.servo_command_rad, sp.armed, force, torque)
-        if plant.any:
-            p_now = plant.apply(t, u, period)
-        x, hist = integrate(x, u, dt, sub, p_now, True, True)
-        xs[k * sub + 1:(k + 1) * sub + 1] = hist
+        xs[k * sub + 1:(k + 1) * sub + 1] = world.fly(np.concatenate([throttle, alloc.servo_command_rad]), sp.armed,
+                                                     record=True)
         sp_pos[k] = sp.position
         sp_rot[k] = sp.rotation
         w_req[k] = alloc.requested

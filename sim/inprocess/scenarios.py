@@ -2,7 +2,7 @@
 the initial state and the disturbances.
 
 ``disturbance``: F = [1, 1, 0] N (world) from 30 s and tau = [0, 0.1, 0] N m (body) from 60 s
-(thesis §4.3, ``sim.disturbances``). The other scenarios have none. See ``autopilot.references``
+(thesis §4.3, ``sim.world.THESIS_DISTURBANCE``). The other scenarios have none. See ``autopilot.references``
 for the flights.
 """
 
@@ -16,14 +16,14 @@ from autopilot.allocation import Allocator
 from autopilot.references import REFERENCES, Reference, build_reference
 from autopilot.rotation import rot_to_quat
 from autopilot.trajectory import Trajectory
-from sim.disturbances import DISTURBANCES, Disturbance
+from sim.world import DISTURBANCES, StepDisturbance
 from sim.model import PlantParams, initial_state
 
 
 @dataclass(frozen=True)
 class Scenario:
     ref: Reference
-    disturbance: Disturbance | None = None
+    disturbance: StepDisturbance | None = None
 
     @property
     def name(self) -> str:

@@ -1,0 +1,241 @@
+"""Your own law, flown everywhere (issue 26): the template written outside the package and changed
+by hand flies in process; ``controller check`` runs the contract; bad laws are one line and
+exit 2 before any work; a throwaway law registered from a temporary module (an entry point) is
+seen by the CLI, the PARAM table and the campaign spec; a law that raises at t = 3 s ends its
+campaign flight as failed naming the line, and in the SITL's flight core the hover fallback lands
+the vehicle."""
+
+import json
+import re
+import textwrap
+
+import numpy as np
+import pytest
+
+from autopilot.control import load_law, registry
+from sim.cli.main import main as tiltsitl
+
+
+def _json(capsys) -> dict:
+    return json.loads(capsys.readouterr().out)
+
+
+@pytest.fixture(scope="module")
+def mylaw(tmp_path_factory):
+    """The template, written in a folder outside the package, changed by hand: its position gain
+    raised from 4 to 5 and a declared altitude offset ``MYLAW_DZ`` added to the setpoint."""
+    d = tmp_path_factory.mktemp("laws")
+    assert tiltsitl(["controller", "new", "mylaw", "--dir", str(d)]) == 0
+    path = d / "mylaw.py"
+    text = path.read_text()
+    text = text.replace('Param("MYLAW_KP", 4.0,', 'Param("MYLAW_KP", 5.0,')
+    dz = 'Param("MYLAW_DZ", 0.0, -2.0, 2.0, "m", "offset of the held altitude (NED z)", option="dz"),'
+    text = text.replace('        Param("MYLAW_KW",', f'        {dz}\n        Param("MYLAW_KW",')
+    text = text.replace("def __init__(self, airframe, kp=4.0, kd=4.0, kr=25.0, kw=10.0):",
+                        "def __init__(self, airframe, kp=5.0, kd=4.0, kr=25.0, kw=10.0, dz=0.0):\n"
+                        "        self.dz = np.array([0.0, 0.0, dz])")
+    text = text.replace("(sp.position - state.position)", "(sp.position + self.dz - state.position)")
+    path.write_text(text)
+    return f"{path}:Mylaw"
+
+
+def test_the_template_changed_by_hand_flies_the_eight_in_process(mylaw, capsys):
+    assert tiltsitl(["fly", "eight", "--controller", mylaw, "--json"]) == 0
+    m = _json(capsys)
+    assert m["controller"] == "mylaw" and m["stable"]
+    assert 0.02 < m["pos_err_max_m"] < 0.12 and 1.0 < m["att_err_max_deg"] < 8.0     # a PD law's eight
+    # its declared parameter set from the command line: the eight flown 0.3 m higher
+    assert tiltsitl(["fly", "eight", "--controller", mylaw, "--param", "MYLAW_DZ=-0.3", "--json"]) == 0
+    high = _json(capsys)
+    assert high["stable"] and 0.29 < high["final_pos_err_m"] < 0.31 and high["pos_err_rms_m"] > 0.25
+
+
+def test_the_template_passes_the_contract_and_a_stateful_law_without_reset_fails_it(mylaw, tmp_path, capsys):
+    assert tiltsitl(["controller", "check", mylaw, "--json"]) == 0
+    rep = _json(capsys)
+    assert rep["ok"] and [c["check"] for c in rep["checks"]] == ["builds", "trim", "bounded", "time", "deterministic",
+                                                                 "reset", "parameters"]
+    assert rep["source"]["kind"] == "file" and len(rep["source"]["sha256"]) == 64
+    assert 0.0 < rep["call_us_median"] < 1000.0
+    bad = tmp_path / "leaky.py"
+    bad.write_text(textwrap.dedent('''
+        import numpy as np
+        from autopilot.control import control_law
+        from autopilot.messages import WrenchSetpoint
+
+        @control_law("leaky", "an integrator that reset() forgets", full_actuation=True)
+        class Leaky:
+            def __init__(self, airframe):
+                self.w = airframe.mass_kg * airframe.gravity_m_s2
+                self.acc = 0.0
+            def reset(self):
+                pass
+            def update(self, state, sp):
+                self.acc += 1e-3 * float(sp.position[2] - state.position[2])
+                return WrenchSetpoint(t=state.t, force=np.array([0.0, 0.0, -self.w + self.acc]), torque=np.zeros(3))
+        '''))
+    assert tiltsitl(["controller", "check", f"{bad}:Leaky", "--json"]) == 1
+    failed = {c["check"] for c in _json(capsys)["checks"] if not c["ok"]}
+    assert failed == {"reset"}
+
+
+@pytest.mark.parametrize("body, cls, what", [
+    ("def broken(:\n", "X", r"broken\.py:1: SyntaxError"),
+    ("import numpy\nraise RuntimeError('no licence')\n", "X", r"broken\.py:2: RuntimeError: no licence"),
+    ("class X:\n    pass\n", "Y", "no class Y in"),
+    ("class X:\n    pass\n", "X", "class X has no law declaration: decorate it with @control_law"),
+    ("from autopilot.control import control_law\n@control_law('x', 'no update')\nclass X:\n"
+     "    def reset(self):\n        pass\n", "X", r"lacks the method\(s\) update"),
+    ("from autopilot.control import Param, control_law\n@control_law('x', 'bad', parameters=[Param('X_KP', 9.0, 0.0, "
+     "1.0)])\nclass X:\n    pass\n", "X", r"parameter X_KP: default 9.0 outside \[0.0, 1.0\]"),
+])
+def test_a_bad_law_is_one_line_and_exit_2_before_any_work(tmp_path, capsys, body, cls, what):
+    path = tmp_path / "broken.py"
+    path.write_text(body)
+    assert tiltsitl(["fly", "hover", "--controller", f"{path}:{cls}"]) == 2
+    err = capsys.readouterr().err
+    assert re.search(what, err) and "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_a_law_that_needs_full_actuation_is_refused_on_the_tandem(mylaw, capsys):
+    assert tiltsitl(["fly", "hover", "--airframe", "tandem", "--controller", mylaw]) == 2
+    assert "needs a fully actuated airframe" in capsys.readouterr().err
+
+
+THROWAWAY = '''
+import numpy as np
+from autopilot.control import Param, control_law
+from autopilot.messages import WrenchSetpoint
+from autopilot.rotation import vee
+
+
+@control_law("throwaway", "a throwaway PD law from a temporary module", full_actuation=True,
+             parameters=[Param("THR_KP", 4.0, 0.0, 50.0, "1/s^2", "position gain", option="kp")])
+class Throwaway:
+    def __init__(self, airframe, kp=4.0):
+        self.m, self.g, self.j, self.kp = airframe.mass_kg, airframe.gravity_m_s2, np.array(airframe.inertia_kg_m2), kp
+
+    def reset(self):
+        pass
+
+    def update(self, state, sp):
+        r = state.rotation
+        acc = self.kp * (sp.position - state.position) + 4.0 * (sp.velocity - state.velocity) - [0.0, 0.0, self.g]
+        e_r = 0.5 * vee(sp.rotation.T @ r - r.T @ sp.rotation)
+        return WrenchSetpoint(t=state.t, force=self.m * r.T @ acc,
+                              torque=self.j @ (-25.0 * e_r - 10.0 * state.angular_velocity))
+'''
+
+
+@pytest.fixture
+def throwaway(tmp_path, monkeypatch):
+    """A module on the path and a distribution that declares it in the entry-point group."""
+    (tmp_path / "throwaway_law.py").write_text(THROWAWAY)
+    dist = tmp_path / "throwaway_law-0.1.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: throwaway-law\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text("[tiltsitl.controllers]\nthrowaway = throwaway_law:Throwaway\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    registry.refresh()
+    yield tmp_path
+    registry.refresh()
+
+
+def test_a_registered_throwaway_law_is_seen_by_the_cli_the_param_table_and_the_campaign(throwaway, tiltarm, capsys):
+    from autopilot.core import FlightCore
+    from params.campaign import parse_campaign
+    from sim.campaign.plan import expand
+
+    assert tiltsitl(["controller", "list", "--json"]) == 0
+    laws = {r["name"]: r for r in _json(capsys)}
+    assert laws["throwaway"]["source"]["kind"] == "entry point" and laws["geometric"]["source"]["kind"] == "builtin"
+    with pytest.raises(SystemExit) as done:
+        tiltsitl(["fly", "--help"])
+    assert done.value.code == 0
+    assert "throwaway: a throwaway PD law from a temporary module" in " ".join(capsys.readouterr().out.split())
+    # the PARAM table: its gain is served and set like the stack's own
+    core = FlightCore(tiltarm, "throwaway", 250.0)
+    assert "THR_KP" in core.params and "GEO_KP" not in core.params
+    assert core.params.index("THR_KP") == len([s for s in core.params.specs if s.kind == "commander"])
+    assert core.set_parameter("THR_KP", 7.5) == "" and core.ctrl.kp == 7.5
+    assert "out of range" in core.set_parameter("THR_KP", 99.0) and core.ctrl.kp == 7.5
+    # a campaign spec names it
+    spec = parse_campaign({"scenario": "hover", "laws": ["throwaway", "geometric"], "feedback": "truth",
+                           "duration_s": 1.0}, "t.toml", "t")
+    plans = expand(spec)
+    assert [p.coords["law"] for p in plans] == ["throwaway", "geometric"] and plans[0].law_code is None
+    # and an in-process flight with its gain from --param
+    assert tiltsitl(["fly", "hover", "--controller", "throwaway", "--param", "THR_KP=6", "--json"]) == 0
+    m = _json(capsys)
+    assert m["stable"] and m["controller"] == "throwaway" and m["pos_err_max_m"] < 0.2
+
+
+RAISER = '''
+from autopilot.control import control_law
+from autopilot.control.hover_hold import HoverHold
+
+
+@control_law("raiser", "hover-hold that divides by zero from t = 3 s", full_actuation=True,
+             build=lambda cls, ctx, **o: cls(ctx.airframe, ctx.allocator.rank))
+class Raiser(HoverHold):
+    def update(self, state, sp):
+        if state.t >= 3.0:
+            return 1.0 / 0.0
+        return super().update(state, sp)
+'''
+
+
+@pytest.fixture
+def raiser(tmp_path):
+    path = tmp_path / "raiser.py"
+    path.write_text(RAISER)
+    line = RAISER.splitlines().index("            return 1.0 / 0.0") + 1
+    return f"{path}:Raiser", f"{path}:{line}"
+
+
+def test_a_law_that_raises_at_3_s_ends_its_campaign_flight_naming_the_line(raiser, tmp_path, capsys):
+    spec, where = raiser
+    toml = tmp_path / "raise.toml"
+    toml.write_text(f'scenario = "hover-attitude"\nlaws = ["{spec}", "geometric"]\nfeedback = "truth"\n'
+                    'duration_s = 5.0\nrate_hz = 100.0\n')
+    out = tmp_path / "out"
+    assert tiltsitl(["campaign", "run", str(toml), "--engine", "serial", "--out", str(out), "--quiet",
+                     "--no-plots"]) == 0
+    lines = [json.loads(x) for x in (out / "results.jsonl").read_text().splitlines()]
+    by_law = {r["law"]: r for r in lines}
+    bad, good = by_law["raiser"], by_law["geometric"]
+    assert bad["stable"] is False and "error" not in bad
+    assert bad["law_fault"]["t_s"] == pytest.approx(3.0) and bad["law_fault"]["where"] == where
+    assert bad["law_fault"]["reason"] == "ZeroDivisionError: float division by zero"
+    assert good["stable"] is True and "law_fault" not in good           # the campaign went on
+    meta = json.loads((out / "campaign.json").read_text())
+    src = meta["defining"]["laws"]["raiser"]
+    assert src["kind"] == "file" and src["path"] == where.rsplit(":", 1)[0] and len(src["sha256"]) == 64
+    # in process: the flight ends there, exit 1, the reason printed
+    assert tiltsitl(["fly", "hover-attitude", "--controller", spec]) == 1
+    text = capsys.readouterr().out
+    assert f"controller 'raiser' failed at t = 3.000 s: ZeroDivisionError: float division by zero ({where})" in text
+
+
+def test_the_flight_core_falls_back_to_the_hover_law_and_lands(raiser, tiltarm):
+    """The SITL's policy (``on_law_fault="fallback"``), flown by the campaign's in-memory lockstep
+    on the estimator: the fault at 3 s of a tilted hover, a critical STATUSTEXT, hover-hold flies
+    and the vehicle lands and disarms."""
+    from autopilot.modes import SEV_CRITICAL, Mode
+    from sim.campaign.flight import FlightPlan, Lockstep, default_parameters
+
+    spec, where = raiser
+    info = load_law(spec)
+    plan = FlightPlan("x", "tiltarm", "hover-attitude", info.spec, "estimator", 250.0, 30.0, (1.0, 90.0, 1.0),
+                      default_parameters(), {"law": "raiser"}, 3, (info.source.text, info.source.sha256))
+    flight = Lockstep(plan, tiltarm)
+    flight.core.on_law_fault = "fallback"
+    log = flight.run()
+    core = flight.core
+    assert [f.t_s for f in core.law_faults] == [pytest.approx(3.0)] and core.fallback.name == "hover-hold"
+    assert log.law_fault is None and np.all(np.isfinite(log.x))
+    said = [t for sev, t in core.commander.messages if sev == SEV_CRITICAL]
+    assert any(f"failed at t = 3.000 s: ZeroDivisionError: float division by zero ({where}); flying hover-hold, "
+               "landing" in t for t in said), said
+    assert core.commander.mode is Mode.DISARMED
+    assert abs(log.x[-1, 2]) < 0.05 and np.linalg.norm(log.x[-1, 0:2]) < 0.3       # on the ground, near home
