@@ -29,7 +29,7 @@ from autopilot.control.registry import LawError, LawFailure, LawFault, LawInfo, 
 from autopilot.estimator import Estimator, EstimatorConfig, ImuSample, PositionSample
 from autopilot.faults import FaultedAllocator, level_setpoint
 from autopilot.messages import ActuatorSetpoint, Setpoint, VehicleState, WrenchSetpoint
-from autopilot.modes import SEV_CRITICAL, Commander, CommanderConfig, Mode
+from autopilot.modes import SEV_CRITICAL, TRAITS, Commander, CommanderConfig, Mode
 from autopilot.navigation import GlobalPosition
 from autopilot.parameters import Parameters
 from autopilot.references import build_reference
@@ -385,7 +385,7 @@ class FlightCore:
 
     def _flying(self) -> bool:
         com = self.commander
-        return com.armed and com.mode not in (Mode.IDLE, Mode.LAND, Mode.DISARMED)
+        return com.armed and TRAITS[com.mode].flying
 
     def _law_failed(self, t: float, state: VehicleState, sp: Setpoint, exc: BaseException | None,
                     reason: str | None = None):

@@ -294,3 +294,26 @@ def test_one_wind_drag_and_one_disturbance_model():
     from sim.world import StepDisturbance
 
     assert isinstance(build_scenario("disturbance").disturbance, StepDisturbance)
+
+
+def test_the_modes_traits_are_one_table():
+    """On the ground, landing, flying, the landed state, the PX4 mode and DO_SET_MODE come from
+    ``autopilot.modes.TRAITS`` (issue 26), not from copies of ``(Mode.DISARMED, Mode.IDLE)``."""
+    from autopilot.mavlink import px4
+    from autopilot.modes import SELECTABLE, TRAITS, Mode, px4_custom_mode
+
+    assert set(TRAITS) == set(Mode)
+    assert {k: m.value for k, m in SELECTABLE.items()} == {(4, 3): "hold", (4, 6): "land", (4, 2): "takeoff",
+                                                           (4, 4): "trajectory", (6, 0): "offboard", (4, 5): "rtl"}
+    assert [m for m in Mode if TRAITS[m].on_ground] == [Mode.DISARMED, Mode.IDLE]
+    assert [m for m in Mode if TRAITS[m].landing] == [Mode.LAND, Mode.FAILSAFE]
+    assert TRAITS[Mode.TAKEOFF].landed_state == "takeoff" and TRAITS[Mode.HOLD].flying
+    assert px4.mode_name(px4_custom_mode(Mode.FAILSAFE)) == "AUTO.LAND"
+    copies = []
+    for pkg in ("autopilot", "sim", "gcs"):
+        for path in sources(pkg):
+            text = path.read_text()
+            for pattern in ("(Mode.DISARMED, Mode.IDLE", "(Mode.IDLE, Mode.LAND", "(Mode.LAND, Mode.FAILSAFE"):
+                if pattern in text:
+                    copies.append(f"{path.relative_to(ROOT)}: {pattern}")
+    assert not copies, copies

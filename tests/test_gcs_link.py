@@ -136,7 +136,7 @@ def test_commands_before_and_after_the_estimate():
     assert b.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)[0] == px4.ACCEPTED     # again: no change
     hb = [m for m in b.fly(1.0) if m.get_type() == "HEARTBEAT"]
     assert hb and hb[-1].base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-    assert hb[-1].custom_mode == px4.px4_custom_mode("idle")
+    assert hb[-1].custom_mode == px4.custom_mode(4, 3)          # idle shows as AUTO.LOITER
     assert b.command(mavlink.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 7)[0] == px4.ACCEPTED  # NaN: MIS_TAKEOFF_ALT
     assert b.core.commander.mode is Mode.TAKEOFF
 

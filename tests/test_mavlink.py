@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from autopilot.mavlink import hil, px4
+from autopilot.modes import Mode, px4_custom_mode
 from autopilot.mavlink.wire import Framer
 from autopilot.mavlink.geodetic import geodetic_to_local, local_to_geodetic
 from autopilot.mavlink.shell import PeerProbe, StopSignal, announce, atomic_savez, parse_token, udp_socket
@@ -95,10 +96,11 @@ def test_px4_modes_round_trip():
         cm = px4.custom_mode(main, sub)
         assert px4.split_custom_mode(cm) == (main, sub)
         assert px4.mode_name(cm) == name
-    assert px4.px4_custom_mode("offboard") == 6 << 16
-    assert px4.px4_custom_mode("hold") == (4 << 16) | (3 << 24)
+    assert px4_custom_mode(Mode.OFFBOARD) == 6 << 16
+    assert px4_custom_mode(Mode.HOLD) == (4 << 16) | (3 << 24)
     assert px4.mode_name(9 << 16) == "MAIN9" and px4.mode_name((4 << 16) | (7 << 24)) == "AUTO.SUB7"
-    assert {px4.MODE_TO_PX4[v] for v in px4.SELECTABLE.values()} <= set(px4.PX4_MODES)
+    from autopilot.modes import TRAITS
+    assert {t.px4 for t in TRAITS.values()} <= set(px4.PX4_MODES)
     # the type masks as MAVLink defines the bits (1 = ignore)
     assert px4.POSITION_ONLY == 0b0000_1001_1111_1000 and px4.TRACKED == 0b0000_1000_0000_0000
     assert px4.ATTITUDE_ONLY == 0b0100_0111 and px4.ATTITUDE_AND_RATES == 0b0100_0000

@@ -62,15 +62,17 @@ from autopilot.mavlink.dialect import mavlink
 from autopilot.mavlink.hil import ActuatorMap, accuracy_cm, course_cdeg, encode_battery
 from autopilot.mavlink.px4 import ACCEPTED, DENIED, FAILED, FORCE_DISARM, SEV_INFO, SEV_WARNING, UNSUPPORTED
 from autopilot.mavlink.signing import Verifier, sign_with
-from autopilot.modes import LAND_ITEM, TAKEOFF_ITEM, WAYPOINT, Mode, Result, Waypoint
+from autopilot.modes import (LAND_ITEM, SELECTABLE, TAKEOFF_ITEM, TRAITS, WAYPOINT, Mode, Result, Waypoint,
+                             px4_custom_mode)
 from autopilot.modes.base import NOOP_ITEM, RTL_ITEM, SPEED_ITEM
 from autopilot.rotation import quat_to_rot, rot_to_euler, rot_to_quat
 from params.faults import FaultError, check_faults
 from params.parameters import ParameterError
 
 M = mavlink
-#: modes a GCS may select with DO_SET_MODE, by PX4 (main, sub)
-SELECTABLE = {key: Mode(value) for key, value in px4.SELECTABLE.items()}
+#: EXTENDED_SYS_STATE's landed state of a mode's (``autopilot.modes.TRAITS``)
+_LANDED = {"on_ground": M.MAV_LANDED_STATE_ON_GROUND, "takeoff": M.MAV_LANDED_STATE_TAKEOFF,
+           "landing": M.MAV_LANDED_STATE_LANDING, "in_air": M.MAV_LANDED_STATE_IN_AIR}
 DEFAULT_INTERVALS_US = {
     M.MAVLINK_MSG_ID_HEARTBEAT: 1_000_000, M.MAVLINK_MSG_ID_SYS_STATUS: 1_000_000,
     M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1_000_000, M.MAVLINK_MSG_ID_MISSION_CURRENT: 1_000_000,
@@ -218,17 +220,10 @@ class GcsLink:
         if com.mode is Mode.FAILSAFE:
             status = M.MAV_STATE_CRITICAL
         return self.mav.heartbeat_encode(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base,
-                                         px4.px4_custom_mode(com.mode.value), status)
+                                         px4_custom_mode(com.mode), status)
 
     def _landed_state(self) -> int:
-        m = self.fs.commander.mode
-        if m in (Mode.DISARMED, Mode.IDLE):
-            return M.MAV_LANDED_STATE_ON_GROUND
-        if m is Mode.TAKEOFF:
-            return M.MAV_LANDED_STATE_TAKEOFF
-        if m in (Mode.LAND, Mode.FAILSAFE):
-            return M.MAV_LANDED_STATE_LANDING
-        return M.MAV_LANDED_STATE_IN_AIR
+        return _LANDED[TRAITS[self.fs.commander.mode].landed_state]
 
     def _message(self, msg_id: int, t_us: int):
         """The message ``msg_id`` now, or None when there is nothing to say yet."""

@@ -16,15 +16,6 @@ PX4_AUTO_SUB = {1: "READY", 2: "TAKEOFF", 3: "LOITER", 4: "MISSION", 5: "RTL", 6
 PX4_MODES = {**{name: (main, 0) for main, name in PX4_MAIN.items() if main != 4},
              **{f"AUTO.{name}": (4, sub) for sub, name in PX4_AUTO_SUB.items()}}
 
-#: the flight stack's modes (``autopilot.modes.Mode`` values) as PX4 modes in HEARTBEAT
-MODE_TO_PX4 = {
-    "disarmed": "AUTO.LOITER", "idle": "AUTO.LOITER", "hold": "AUTO.LOITER",
-    "takeoff": "AUTO.TAKEOFF", "land": "AUTO.LAND", "failsafe": "AUTO.LAND",
-    "trajectory": "AUTO.MISSION", "mission": "AUTO.MISSION", "offboard": "OFFBOARD", "rtl": "AUTO.RTL",
-}
-#: PX4 (main, sub) a GCS may select with DO_SET_MODE -> the flight stack's mode value
-SELECTABLE = {(4, 3): "hold", (4, 6): "land", (4, 2): "takeoff", (4, 4): "trajectory", (6, 0): "offboard",
-              (4, 5): "rtl"}
 
 #: COMPONENT_ARM_DISARM param2 that forces a disarm in the air
 FORCE_DISARM = 21196
@@ -74,11 +65,6 @@ def mode_name(custom: int) -> str:
     elif sub:
         name += f".{sub}"
     return name
-
-
-def px4_custom_mode(mode_value: str) -> int:
-    """HEARTBEAT.custom_mode of one of the flight stack's modes (``Mode.value``)."""
-    return custom_mode(*PX4_MODES[MODE_TO_PX4[mode_value]])
 
 
 # -- STATUSTEXT chunks (MAVLink 2: a text longer than the 50-byte field is sent in chunks) --------

@@ -6,7 +6,7 @@ arming state and the current mode; the flight-control process calls its command 
 and :meth:`Commander.step` once per control tick, which returns the setpoint to fly.
 
 Modes (ArduCopter ``mode.h`` / PX4 navigator style; PX4 custom-mode encoding in
-:data:`autopilot.mavlink.px4.MODE_TO_PX4`), one object each with ``enter`` (ArduCopter
+:data:`autopilot.modes.base.TRAITS`, the one table of what each mode is), one object each with ``enter`` (ArduCopter
 ``init()``) and ``update`` (``run()``), described in their modules:
 
 - :mod:`autopilot.modes.idle` - ``DISARMED`` (motors stopped) and ``IDLE`` (armed on the ground);
@@ -42,6 +42,8 @@ from autopilot.mavlink.px4 import (
 from autopilot.modes.base import (
     LAND_ITEM,
     SELECTABLE,
+    TRAITS,
+    ModeTraits,
     TAKEOFF_ITEM,
     WAYPOINT,
     CommanderConfig,
@@ -68,7 +70,8 @@ from autopilot.modes.takeoff import ModeTakeoff
 from autopilot.modes.trajectory import ModeTrajectory
 
 __all__ = [
-    "ACCEPTED", "DENIED", "FAILED", "LAND_ITEM", "SELECTABLE", "SEV_CRITICAL", "SEV_INFO", "SEV_NOTICE",
+    "ACCEPTED", "DENIED", "FAILED", "LAND_ITEM", "ModeTraits", "SELECTABLE", "TRAITS", "SEV_CRITICAL", "SEV_INFO",
+    "SEV_NOTICE",
     "SEV_WARNING", "STREAM_STEP_RAD", "TAKEOFF_ITEM", "TEMPORARILY_REJECTED", "UNSUPPORTED", "WAYPOINT",
     "AttitudeTarget", "Commander", "CommanderConfig", "FlightMode", "Mode", "ModeHold", "ModeIdle", "ModeLand",
     "ModeMission", "ModeOffboard", "ModeOutput", "ModeTakeoff", "ModeTrajectory", "Plan", "PositionTarget",

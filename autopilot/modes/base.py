@@ -7,7 +7,7 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -33,13 +33,48 @@ class Mode(enum.Enum):
     FAILSAFE = "failsafe"
 
 
-#: modes a GCS may select with DO_SET_MODE, by PX4 (main, sub); sub 0 = any
-SELECTABLE = {k: Mode(v) for k, v in px4.SELECTABLE.items()}
+class ModeTraits(NamedTuple):
+    """What every consumer asks of a mode (the one table, :data:`TRAITS`; never a tuple of modes)."""
+
+    on_ground: bool           #: disarmed or armed at idle on the ground
+    landing: bool             #: descending to land (LAND, the position-loss FAILSAFE)
+    taking_off: bool          #: climbing to the take-off altitude
+    px4: str                  #: the PX4 mode HEARTBEAT shows (MAVSDK, MAVProxy, QGroundControl read it)
+    selectable: bool          #: a GCS may select it with DO_SET_MODE (by its PX4 mode)
+
+    @property
+    def flying(self) -> bool:
+        """In the air and not landing: a failsafe or a fault may still act (hold, return, land)."""
+        return not (self.on_ground or self.landing)
+
+    @property
+    def landed_state(self) -> str:
+        """EXTENDED_SYS_STATE's: ``on_ground``, ``takeoff``, ``landing`` or ``in_air``."""
+        return ("on_ground" if self.on_ground else "takeoff" if self.taking_off else
+                "landing" if self.landing else "in_air")
+
+
+#: the flight modes' traits (on the ground, landing, taking off, PX4 mode, selectable)
+TRAITS: dict[Mode, ModeTraits] = {
+    Mode.DISARMED: ModeTraits(True, False, False, "AUTO.LOITER", False),
+    Mode.IDLE: ModeTraits(True, False, False, "AUTO.LOITER", False),
+    Mode.TAKEOFF: ModeTraits(False, False, True, "AUTO.TAKEOFF", True),
+    Mode.HOLD: ModeTraits(False, False, False, "AUTO.LOITER", True),
+    Mode.OFFBOARD: ModeTraits(False, False, False, "OFFBOARD", True),
+    Mode.TRAJECTORY: ModeTraits(False, False, False, "AUTO.MISSION", True),
+    Mode.MISSION: ModeTraits(False, False, False, "AUTO.MISSION", False),
+    Mode.RTL: ModeTraits(False, False, False, "AUTO.RTL", True),
+    Mode.LAND: ModeTraits(False, True, False, "AUTO.LAND", True),
+    Mode.FAILSAFE: ModeTraits(False, True, False, "AUTO.LAND", False),
+}
+
+#: modes a GCS may select with DO_SET_MODE, by PX4 (main, sub): from :data:`TRAITS`
+SELECTABLE = {px4.PX4_MODES[t.px4]: m for m, t in TRAITS.items() if t.selectable}
 
 
 def px4_custom_mode(mode: Mode) -> int:
-    """HEARTBEAT.custom_mode of a mode (``autopilot.mavlink.px4.MODE_TO_PX4``)."""
-    return px4.px4_custom_mode(mode.value)
+    """HEARTBEAT.custom_mode of a mode (its PX4 mode in :data:`TRAITS`)."""
+    return px4.custom_mode(*px4.PX4_MODES[TRAITS[mode].px4])
 
 
 @dataclass(frozen=True)

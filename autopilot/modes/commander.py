@@ -41,6 +41,7 @@ from autopilot.mavlink.px4 import (
 from autopilot.messages import Setpoint, VehicleState
 from autopilot.modes.base import (
     LAND_ITEM,
+    TRAITS,
     CommanderConfig,
     FlightMode,
     Mode,
@@ -236,7 +237,7 @@ class Commander:
 
     # -- internals (the mode objects use _deny, _disarm, _enter, _last_sp, _state) -------------
     def _failsafe_checks(self, t: float, state: VehicleState) -> None:
-        if self.mode not in (Mode.DISARMED, Mode.IDLE, Mode.FAILSAFE) and self._position_lost(t):
+        if not TRAITS[self.mode].on_ground and self.mode is not Mode.FAILSAFE and self._position_lost(t):
             self._enter(Mode.FAILSAFE, t, state)
             self.say(SEV_CRITICAL, "failsafe: position source lost, landing")
         self._gcs_link_check(t, state)
@@ -251,7 +252,7 @@ class Commander:
         c = self.cfg
         if c.gcs_loss_action == 0 or self._gcs_last is None:
             return
-        flying = self.mode not in (Mode.DISARMED, Mode.IDLE, Mode.LAND, Mode.FAILSAFE)
+        flying = TRAITS[self.mode].flying
         if self._gcs_lost_at is None:
             if t - self._gcs_last > c.gcs_loss_s:
                 self._gcs_lost_at = t
@@ -277,7 +278,7 @@ class Commander:
             return
         self.battery_level = level
         pct = f"{100.0 * r:.0f}%"
-        flying = self.mode not in (Mode.DISARMED, Mode.IDLE, Mode.LAND, Mode.FAILSAFE)
+        flying = TRAITS[self.mode].flying
         act = c.low_battery_action
         if level == 1 or act == 0 or not flying:
             self.say(SEV_WARNING if level == 1 else SEV_CRITICAL,

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from autopilot.mavlink.px4 import ACCEPTED, DENIED
 from autopilot.messages import VehicleState
-from autopilot.modes.base import FlightMode, Mode, Result
+from autopilot.modes.base import TRAITS, FlightMode, Mode, Result
 from autopilot.modes.plans import Plan
 
 
@@ -13,7 +13,7 @@ class ModeHold(FlightMode):
     def start(self, t: float) -> Result:
         """HOLD selected by a ground station (on the ground it is a no-op)."""
         com = self.com
-        if com.mode in (Mode.DISARMED, Mode.IDLE):
+        if TRAITS[com.mode].on_ground:
             return Result(ACCEPTED, "hold on the ground")
         if com.mode is Mode.FAILSAFE:
             return com._deny(DENIED, "mode denied: failsafe active")

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from autopilot.mavlink.px4 import ACCEPTED, DENIED, SEV_INFO
 from autopilot.messages import VehicleState
-from autopilot.modes.base import FlightMode, Mode, ModeOutput, Result
+from autopilot.modes.base import TRAITS, FlightMode, Mode, ModeOutput, Result
 from autopilot.modes.plans import Plan, descent
 
 
@@ -30,7 +30,7 @@ class ModeLand(FlightMode):
     def start(self, t: float) -> Result:
         """The land command (on the ground in IDLE it disarms)."""
         com = self.com
-        if com.mode in (Mode.LAND, Mode.FAILSAFE):
+        if TRAITS[com.mode].landing:
             return Result(ACCEPTED, "already landing")
         if not com.armed:
             if self.landed_at is not None and 0.0 <= t - self.landed_at <= LAND_RESEND_S:

@@ -15,7 +15,7 @@ import numpy as np
 
 from autopilot.mavlink.px4 import ACCEPTED, DENIED, SEV_INFO
 from autopilot.messages import VehicleState
-from autopilot.modes.base import FlightMode, Mode, ModeOutput, Result
+from autopilot.modes.base import TRAITS, FlightMode, Mode, ModeOutput, Result
 from autopilot.modes.plans import Plan, motion_end, transition
 from autopilot.rotation import yaw_only
 
@@ -31,7 +31,7 @@ class ModeRtl(FlightMode):
         com = self.com
         if com.mode is Mode.RTL:
             return Result(ACCEPTED, "already returning")
-        if com.mode in (Mode.DISARMED, Mode.IDLE):
+        if TRAITS[com.mode].on_ground:
             return com._deny(DENIED, "return denied: not flying")
         if com.mode is Mode.FAILSAFE:
             return com._deny(DENIED, "return denied: failsafe active")
