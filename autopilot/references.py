@@ -121,7 +121,48 @@ REFERENCES: dict[str, Callable[[], Reference]] = {
 }
 
 
-def build_reference(name: str) -> Reference:
-    if name not in REFERENCES:
-        raise ValueError(f"unknown scenario {name!r}; known scenarios: {', '.join(REFERENCES)}")
-    return REFERENCES[name]()
+def build_reference(spec: str) -> Reference:
+    """The reference flight ``spec`` names: a built-in (:data:`REFERENCES`), a flight file
+    ``FILE.csv`` (rows ``t,n,e,d[,yaw_deg[,roll_deg,pitch_deg]]``, ``params.flightfile``), or a
+    user's ``FILE.py:NAME`` / ``package.module:NAME`` whose NAME is a :class:`Reference` or a
+    function of no argument that returns one. ValueError (one line: the file, the line) otherwise."""
+    if spec in REFERENCES:
+        return REFERENCES[spec]()
+    if isinstance(spec, str) and spec.lower().endswith(".csv"):
+        return flight_file_reference(spec)
+    if not isinstance(spec, str) or ":" not in spec:
+        raise ValueError(f"unknown scenario {spec!r}; known scenarios: {', '.join(REFERENCES)} (or FILE.csv, "
+                         "FILE.py:NAME, package.module:NAME)")
+    from autopilot.plugins import load_module, split_spec, where
+
+    head, name = split_spec(spec, "scenario")
+    module, source = load_module(spec, head, "scenario")
+    obj = getattr(module, name, None)
+    if obj is None:
+        raise ValueError(f"scenario {spec!r}: no {name} in {source.path or head}")
+    if not isinstance(obj, Reference) and callable(obj):
+        try:
+            obj = obj()
+        except Exception as exc:        # noqa: BLE001 - a user's code: its error, one line
+            raise ValueError(f"scenario {spec!r}: {name}() failed: {where(exc)}") from None
+    if not isinstance(obj, Reference):
+        raise ValueError(f"scenario {spec!r}: {name} is not an autopilot.references.Reference (nor a function that "
+                         f"returns one), it is a {type(obj).__name__}")
+    return obj
+
+
+def flight_file_reference(path: str) -> Reference:
+    """A flight file as a reference flight: its rows' trajectory (``RowTrajectory``), starting at
+    its first row's pose (in the air when that row is above the ground, d < -0.05 m: airborne),
+    for its last row's time rounded up to a tenth of a second."""
+    from pathlib import Path
+
+    from autopilot.trajectory import RowTrajectory
+    from params.flightfile import read_flight_file
+
+    rows = read_flight_file(path)
+    traj = RowTrajectory(rows)
+    rot = traj(0.0).rotation
+    start = tuple(float(v) for v in rows[0, 1:4])
+    return Reference(Path(path).stem, f"flight file {path}", traj, math.ceil(traj.duration * 10.0 - 1e-9) / 10.0,
+                     start, rot, start[2] < -0.05)

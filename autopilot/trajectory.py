@@ -341,3 +341,55 @@ class SampledTrajectory:
         if sp is not None and sp.t == t:
             return sp
         return self.trajectory(t)
+
+
+class RowTrajectory:
+    """A flight file's rows (t, n, e, d[, yaw[, roll, pitch]]) (s, m NED, rad; ``params.flightfile``)
+    as a trajectory: the position linear between rows with the segment's velocity as feed-forward;
+    the Z-Y-X Euler angles linear too (yaw unwrapped), with the matching body rates. Times start at
+    tau = 0 (the first row's t); after the last row it holds the last pose."""
+
+    def __init__(self, rows: np.ndarray):
+        rows = np.asarray(rows, float)
+        if rows.ndim != 2 or rows.shape[0] < 2 or rows.shape[1] not in (4, 5, 7):
+            raise ValueError("a flight needs >= 2 rows of t,n,e,d[,yaw[,roll,pitch]]")
+        if not np.all(np.isfinite(rows)):
+            raise ValueError("a flight holds NaN or infinite values")
+        t = rows[:, 0] - rows[0, 0]
+        if np.any(np.diff(t) <= 0):
+            raise ValueError("a flight's times must be strictly increasing")
+        self.t = t
+        self.p = rows[:, 1:4]
+        self.has_att = rows.shape[1] >= 5
+        self.eul = np.zeros((len(t), 3))
+        if self.has_att:
+            self.eul[:, 2] = np.unwrap(rows[:, 4])
+        if rows.shape[1] == 7:
+            self.eul[:, 0], self.eul[:, 1] = rows[:, 5], rows[:, 6]
+        self.duration = float(t[-1])
+
+    def sample(self, tau: float):
+        """(position, velocity, rotation or None, body rates or None) at ``tau``: no attitude
+        without a yaw column."""
+        t = self.t
+        k = int(np.clip(np.searchsorted(t, tau, side="right") - 1, 0, len(t) - 2))
+        dt = t[k + 1] - t[k]
+        s = min(1.0, max(0.0, (tau - t[k]) / dt))
+        moving = tau < t[-1]
+        vel = (self.p[k + 1] - self.p[k]) / dt if moving else np.zeros(3)
+        pos = self.p[k] + s * (self.p[k + 1] - self.p[k])
+        if not self.has_att:
+            return pos, vel, None, None
+        rate = (self.eul[k + 1] - self.eul[k]) / dt if moving else np.zeros(3)
+        roll, pitch, yaw = self.eul[k] + s * (self.eul[k + 1] - self.eul[k])
+        dr, dp, dy = rate
+        # Z-Y-X Euler rates -> body rates
+        w = np.array([dr - dy * math.sin(pitch),
+                      dp * math.cos(roll) + dy * math.cos(pitch) * math.sin(roll),
+                      -dp * math.sin(roll) + dy * math.cos(pitch) * math.cos(roll)])
+        return pos, vel, euler_to_rot(roll, pitch, yaw), w
+
+    def __call__(self, t: float) -> Setpoint:
+        pos, vel, rot, w = self.sample(t)
+        return Setpoint(t=t, position=pos, rotation=np.eye(3) if rot is None else rot, velocity=vel,
+                        angular_velocity=np.zeros(3) if w is None else w)

@@ -134,28 +134,15 @@ def write_mission(items, out) -> None:
 
 
 def read_flight(path: str):
-    import numpy as np
-
+    """A flight file (``params.flightfile``: CSV t,n,e,d[,yaw_deg[,roll_deg,pitch_deg]]) as the plan
+    to stream."""
     from gcs.client import BadInput, CsvPlan
+    from params.flightfile import FlightFileError, read_flight_file
 
-    rows = []
-    width = None
-    for line, f in _rows(path, "flight file"):
-        if len(f) not in (4, 5, 7):
-            raise InputError(f"{path}:{line}: expected t,n,e,d[,yaw_deg[,roll_deg,pitch_deg]], got {len(f)} fields")
-        if width is not None and len(f) != width:
-            raise InputError(f"{path}:{line}: {len(f)} fields, the first row has {width}")
-        width = len(f)
-        v = [_field(path, line, k, x) for k, x in zip(("t", "n", "e", "d", "yaw_deg", "roll_deg", "pitch_deg"), f)]
-        if any(abs(x) > 1e5 for x in v[1:4]):
-            raise InputError(f"{path}:{line}: coordinates must be within 100 km")
-        if len(v) == 7 and (abs(v[5]) > 90 or abs(v[6]) > 90):
-            raise InputError(f"{path}:{line}: roll and pitch must be within 90 deg")
-        rows.append(v[:4] + [math.radians(x) for x in v[4:]])
     try:
-        return CsvPlan(np.array(rows) if rows else np.zeros((0, 4)))
-    except BadInput as exc:
-        raise InputError(f"{path}: {exc}") from None
+        return CsvPlan(read_flight_file(path))
+    except (FlightFileError, BadInput) as exc:
+        raise InputError(str(exc)) from None
 
 
 def read_params(path: str) -> list[tuple[str, float]]:

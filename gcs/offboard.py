@@ -317,44 +317,19 @@ def reference_plan(name: str) -> tuple[Callable[[float], object], float, str]:
 
 
 class CsvPlan:
-    """Setpoints from rows (t, n, e, d[, yaw[, roll, pitch]]) (s, m, rad): position linear
-    between rows with the segment's velocity as feed-forward; the Euler angles linear too (yaw
-    unwrapped), with the matching body rates. Times start at tau = 0 (the first row's t)."""
+    """Setpoints from rows (t, n, e, d[, yaw[, roll, pitch]]) (s, m, rad): the flight file's
+    trajectory (``autopilot.trajectory.RowTrajectory``) as streamed samples; no attitude target
+    without a yaw column. Times start at tau = 0 (the first row's t)."""
 
     def __init__(self, rows: np.ndarray):
-        rows = np.asarray(rows, float)
-        if rows.ndim != 2 or rows.shape[0] < 2 or rows.shape[1] not in (4, 5, 7):
-            raise BadInput("a flight file needs >= 2 rows of t,n,e,d[,yaw_deg[,roll_deg,pitch_deg]]")
-        if not np.all(np.isfinite(rows)):
-            raise BadInput("a flight file holds NaN or infinite values")
-        t = rows[:, 0] - rows[0, 0]
-        if np.any(np.diff(t) <= 0):
-            raise BadInput("flight file times must be strictly increasing")
-        self.t = t
-        self.p = rows[:, 1:4]
-        self.has_att = rows.shape[1] >= 5
-        self.eul = np.zeros((len(t), 3))
-        if self.has_att:
-            self.eul[:, 2] = np.unwrap(rows[:, 4])
-        if rows.shape[1] == 7:
-            self.eul[:, 0], self.eul[:, 1] = rows[:, 5], rows[:, 6]
-        self.duration = float(t[-1])
+        from autopilot.trajectory import RowTrajectory
+
+        try:
+            self.rows = RowTrajectory(rows)
+        except ValueError as exc:
+            raise BadInput(str(exc).replace("a flight", "a flight file", 1)) from None
+        self.duration = self.rows.duration
 
     def __call__(self, tau: float) -> Sample:
-        t = self.t
-        k = int(np.clip(np.searchsorted(t, tau, side="right") - 1, 0, len(t) - 2))
-        dt = t[k + 1] - t[k]
-        s = min(1.0, max(0.0, (tau - t[k]) / dt))
-        moving = tau < t[-1]
-        vel = (self.p[k + 1] - self.p[k]) / dt if moving else np.zeros(3)
-        pos = self.p[k] + s * (self.p[k + 1] - self.p[k])
-        if not self.has_att:
-            return Sample(pos, vel, np.zeros(3))
-        rate = (self.eul[k + 1] - self.eul[k]) / dt if moving else np.zeros(3)
-        roll, pitch, yaw = self.eul[k] + s * (self.eul[k + 1] - self.eul[k])
-        dr, dp, dy = rate
-        # Z-Y-X Euler rates -> body rates
-        w = np.array([dr - dy * math.sin(pitch),
-                      dp * math.cos(roll) + dy * math.cos(pitch) * math.sin(roll),
-                      -dp * math.sin(roll) + dy * math.cos(pitch) * math.cos(roll)])
-        return Sample(pos, vel, np.zeros(3), euler_to_rot(roll, pitch, yaw), w)
+        pos, vel, rot, w = self.rows.sample(tau)
+        return Sample(pos, vel, np.zeros(3), rot, w)

@@ -31,17 +31,13 @@ with the :class:`LawContext`.
 
 from __future__ import annotations
 
-import hashlib
-import importlib
-import importlib.util
 import inspect
-import linecache
 import math
 import sys
-from dataclasses import dataclass, field
-from pathlib import Path
+from dataclasses import dataclass
 from typing import Any, Callable, ClassVar, NamedTuple, Protocol, Sequence
 
+from autopilot.plugins import PluginError, Source, is_path_spec, is_user_module, load_module, split_spec, where
 from params.parameters import ParameterError, ParamSpec, make_spec
 
 #: the entry-point group of installed packages' laws (``importlib.metadata``)
@@ -198,30 +194,8 @@ def _param_spec(law: str, p) -> ParamSpec:
         raise LawError(str(exc)) from None
 
 
-# -- where a law came from ----------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class LawSource:
-    """Where a law's code came from: ``kind`` ``builtin``, ``entry point``, ``module`` or
-    ``file``; ``spec`` what was asked for; for a file its resolved ``path``, ``sha256`` and
-    ``text`` (carried to a campaign's workers, which load the same code; see :func:`load_law`)."""
-
-    kind: str
-    spec: str
-    path: str | None = None
-    sha256: str | None = None
-    text: str | None = field(default=None, repr=False, compare=False)
-
-    def describe(self) -> str:
-        if self.kind == "file":
-            return f"{self.path} (sha256 {self.sha256[:12]})"
-        return f"{self.kind} {self.spec}"
-
-    def as_dict(self) -> dict:
-        out = {"kind": self.kind, "spec": self.spec}
-        if self.kind == "file":
-            out.update(path=self.path, sha256=self.sha256)
-        return out
+#: where a law came from (``autopilot.plugins.Source``)
+LawSource = Source
 
 
 @dataclass(frozen=True, eq=False)
@@ -338,12 +312,6 @@ def law_info(cls, source: LawSource) -> LawInfo:
 _CACHE: dict[tuple, LawInfo] = {}
 
 
-def is_path_spec(spec: str) -> bool:
-    """Whether ``spec`` names a file (``FILE.py:Class``) rather than a module or a name."""
-    head = spec.rpartition(":")[0] if ":" in spec else spec
-    return head.endswith(".py") or "/" in head or "\\" in head
-
-
 def load_law(spec: str, text: str | None = None, sha256: str | None = None) -> LawInfo:
     """The law ``spec`` names (see the module docstring); LawError, one line, for anything wrong.
 
@@ -362,15 +330,11 @@ def load_law(spec: str, text: str | None = None, sha256: str | None = None) -> L
             raise LawError(f"unknown controller {spec!r}; known controllers: {', '.join(registered())} "
                            "(or FILE.py:Class, package.module:Class)")
         return info
-    head, _, cls_name = spec.rpartition(":")
-    if not head or not cls_name.isidentifier():
-        raise LawError(f"controller {spec!r}: expected FILE.py:Class or package.module:Class (a class name after "
-                       "the colon)")
-    if is_path_spec(head):
-        module, source = _load_file(spec, head, text, sha256)
-    else:
-        module = _import(head, spec)
-        source = LawSource("module", spec)
+    try:
+        head, cls_name = split_spec(spec, "controller")
+        module, source = load_module(spec, head, "controller", text, sha256)
+    except PluginError as exc:
+        raise LawError(str(exc)) from None
     cls = getattr(module, cls_name, None)
     if cls is None:
         classes = sorted(n for n, v in vars(module).items() if inspect.isclass(v) and isinstance(
@@ -380,80 +344,6 @@ def load_law(spec: str, text: str | None = None, sha256: str | None = None) -> L
     info = law_info(cls, source)
     _CACHE[key] = info
     return info
-
-
-def _import(module: str, spec: str):
-    try:
-        return importlib.import_module(module)
-    except ModuleNotFoundError as exc:
-        if exc.name and module.startswith(exc.name):
-            raise LawError(f"controller {spec!r}: no module {module!r} (not installed, not on the path)") from None
-        raise LawError(f"controller {spec!r}: importing {module} failed: {_where(exc)}") from None
-    except Exception as exc:            # noqa: BLE001 - any error in a user's module is reported, one line
-        raise LawError(f"controller {spec!r}: importing {module} failed: {_where(exc)}") from None
-
-
-def _where(exc: BaseException) -> str:
-    """``file:line: Type: message`` of the innermost frame of ``exc`` (a SyntaxError's own line)."""
-    if isinstance(exc, SyntaxError):
-        return f"{exc.filename}:{exc.lineno}: SyntaxError: {exc.msg}"
-    tb = exc.__traceback__
-    last = None
-    while tb is not None:
-        last = tb
-        tb = tb.tb_next
-    loc = "" if last is None else f"{last.tb_frame.f_code.co_filename}:{last.tb_lineno}: "
-    return f"{loc}{type(exc).__name__}: {exc}"
-
-
-def _load_file(spec: str, head: str, text: str | None, sha256: str | None):
-    path = Path(head).expanduser()
-    if text is None:
-        try:
-            data = path.read_bytes()
-        except FileNotFoundError:
-            raise LawError(f"controller {spec!r}: no file {head}") from None
-        except OSError as exc:
-            raise LawError(f"controller {spec!r}: cannot read {head}: {exc.strerror}") from None
-        digest = hashlib.sha256(data).hexdigest()
-        try:
-            text = data.decode("utf-8")
-        except UnicodeDecodeError:
-            raise LawError(f"controller {spec!r}: {head} is not UTF-8 Python source") from None
-        if sha256 is not None and digest != sha256:
-            raise LawError(f"controller {spec!r}: {head} has changed (sha256 {digest[:12]}, the plan's "
-                           f"{sha256[:12]})")
-    else:
-        digest = hashlib.sha256(text.encode("utf-8")).hexdigest()
-        if sha256 is not None and digest != sha256:
-            raise LawError(f"controller {spec!r}: the code carried does not match its sha256")
-    resolved = str(path.resolve())
-    # one module per (path, code): the same code at another path is another module (its lines,
-    # in tracebacks and law faults, are that path's)
-    name = f"tiltsitl_law_{_safe(path.stem)}_{hashlib.sha256((resolved + digest).encode()).hexdigest()[:12]}"
-    source = LawSource("file", f"{resolved}:{spec.rpartition(':')[2]}", resolved, digest, text)
-    if name in sys.modules:
-        return sys.modules[name], source
-    try:
-        code = compile(text, resolved, "exec")
-    except SyntaxError as exc:
-        raise LawError(f"controller {spec!r}: {_where(exc)}") from None
-    # the lines for tracebacks and the in-flight fault's source line, even where the file is not
-    linecache.cache[resolved] = (len(text), None, text.splitlines(True), resolved)
-    mod_spec = importlib.util.spec_from_loader(name, loader=None, origin=resolved)
-    module = importlib.util.module_from_spec(mod_spec)
-    module.__file__ = resolved
-    sys.modules[name] = module
-    try:
-        exec(code, module.__dict__)
-    except Exception as exc:            # noqa: BLE001 - a user's module: reported with its file and line
-        del sys.modules[name]
-        raise LawError(f"controller {spec!r}: loading {head} failed: {_where(exc)}") from None
-    return module, source
-
-
-def _safe(stem: str) -> str:
-    return "".join(c if c.isalnum() else "_" for c in stem)
 
 
 _REGISTERED: dict[str, LawInfo] | None = None
@@ -474,8 +364,8 @@ def registered() -> dict[str, LawInfo]:
         try:
             cls = ep.load()
         except Exception as exc:        # noqa: BLE001 - an installed package's error, one line
-            raise LawError(f"entry point {ep.name} = {ep.value} ({ENTRY_POINT_GROUP}): {_where(exc)}") from None
-        info = law_info(cls, LawSource("entry point", ep.name, ep.value))
+            raise LawError(f"entry point {ep.name} = {ep.value} ({ENTRY_POINT_GROUP}): {where(exc)}") from None
+        info = law_info(cls, LawSource("entry point", ep.name))
         if info.name != ep.name:
             raise LawError(f"entry point {ep.name} = {ep.value}: the class declares the name {info.name!r}")
         _add(out, info, ep.value)
@@ -552,7 +442,7 @@ def law_fault(info: LawInfo, t: float, exc: BaseException | None = None, reason:
     """The :class:`LawFault` of ``info``'s law at ``t``: of the exception ``exc`` it raised (the
     line is the innermost frame in the law's own file, else the innermost frame), or of a bad
     output (``reason``; the line is its ``update``'s)."""
-    law_file = inspect.getsourcefile(info.cls) if not info.cls.__module__.startswith("tiltsitl_law_") else None
+    law_file = inspect.getsourcefile(info.cls) if not is_user_module(info.cls.__module__) else None
     law_file = law_file or getattr(sys.modules.get(info.cls.__module__), "__file__", None)
     if exc is not None:
         frames = []

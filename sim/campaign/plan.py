@@ -77,15 +77,16 @@ def _check_names(spec: CampaignSpec, deep: bool = True) -> float:
     for the airframe); returns the flight duration."""
     from autopilot.allocation import Allocator
     from autopilot.control import LawError
-    from autopilot.references import REFERENCES, build_reference
+    from autopilot.references import build_reference
 
-    if spec.scenario not in REFERENCES:
-        raise spec.error("scenario", f"unknown scenario {spec.scenario!r}; known: {', '.join(REFERENCES)}")
+    try:
+        ref = build_reference(spec.scenario)
+    except ValueError as exc:
+        raise spec.error("scenario", str(exc)) from None
     try:
         belief = load_airframe(spec.airframe)
     except (ValueError, OSError) as exc:
         raise spec.error("airframe", f"{exc} (built-ins: {', '.join(list_airframes())})") from None
-    ref = build_reference(spec.scenario)
     for i, info in enumerate(load_laws(spec)):
         if info.capabilities.airborne_start and not ref.airborne:
             raise spec.error(f"laws[{i}]", f"{info.name!r} needs an airborne start and {spec.scenario!r} starts on "

@@ -1,5 +1,5 @@
-"""The ``--controller LAW`` argument every command that flies a law shares: its type (checked at
-parse time) and its help (from the laws' declarations)."""
+"""The ``--controller LAW`` and ``SCENARIO`` arguments every command that flies shares: their
+types (checked at parse time) and help (from the laws' declarations and the references)."""
 
 from __future__ import annotations
 
@@ -28,3 +28,32 @@ def law_help(default: str | None = "geometric") -> str:
     laws = "; ".join(f"{name}: {info.description}" for name, info in registered().items())
     return (f"the control law: a registered name ({laws}), or your own as FILE.py:Class or package.module:Class "
             "(`tiltsitl controller new` writes one)" + ("" if default is None else f" (default: {default})"))
+
+
+def scenario_spec(text: str) -> str:
+    """Argument type of a scenario: a built-in reference, ``FILE.csv`` or ``FILE.py:NAME`` /
+    ``package.module:NAME`` (``autopilot.references.build_reference``), checked at parse time; a
+    file's path comes back absolute (the launcher's children read the same file)."""
+    import os
+
+    from autopilot.plugins import is_path_spec
+    from autopilot.references import build_reference
+
+    try:
+        build_reference(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    if text.lower().endswith(".csv"):
+        return os.path.abspath(text)
+    if ":" in text and is_path_spec(text):
+        head, _, name = text.rpartition(":")
+        return f"{os.path.abspath(head)}:{name}"
+    return text
+
+
+def scenario_help() -> str:
+    from autopilot.names import REFERENCE_NAMES
+
+    return (f"a reference flight: {', '.join(REFERENCE_NAMES)}; a flight file FILE.csv (t,n,e,d[,yaw_deg[,roll_deg,"
+            "pitch_deg]], as `tiltgcs fly FILE.csv`); or your own FILE.py:NAME / package.module:NAME (an "
+            "autopilot.references.Reference, or a function returning one)")

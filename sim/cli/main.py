@@ -16,7 +16,7 @@ from sim.cli.analyze import register as register_analysis
 from sim.cli.airframe import cmd_airframe_list, cmd_airframe_show
 from sim.cli.campaign import register as register_campaign
 from sim.cli.controller import register as register_controller
-from sim.cli.laws import law_help, law_spec
+from sim.cli.laws import law_help, law_spec, scenario_help, scenario_spec
 from sim.cli.linkfault import register as register_linkfault
 from sim.cli.demo import cmd_demo
 from sim.cli.design import cmd_analyze_linearize, cmd_analyze_margins, cmd_design
@@ -69,7 +69,6 @@ def _add_demo(sub) -> None:
 def _add_fly(sub) -> None:
     """``tiltsitl fly``."""
     from autopilot.names import REFERENCE_NAMES as SCENARIOS
-    from params.cli import choice
 
     p_fly = sub.add_parser("fly", help="fly a scenario in-process and report its metrics",
                            description="Fly SCENARIO in-process (1 kHz physics, 100 Hz controller fed the "
@@ -78,7 +77,7 @@ def _add_fly(sub) -> None:
                                        f"Scenarios: {', '.join(SCENARIOS)}. --controller takes a "
                                        "registered law or your own (FILE.py:Class), see `tiltsitl controller "
                                        "list`.")
-    p_fly.add_argument("scenario", type=choice(SCENARIOS, "scenario"), metavar="SCENARIO", help=", ".join(SCENARIOS))
+    p_fly.add_argument("scenario", type=scenario_spec, metavar="SCENARIO", help=scenario_help())
     p_fly.add_argument("--airframe", type=airframe, default="tiltarm", help="airframe name or file (default: tiltarm)")
     p_fly.add_argument("--controller", type=law_spec, default="geometric", metavar="LAW", help=law_help())
     p_fly.add_argument("--noise", choices=["thesis"], help="measurement noise on the fed-back state (Table 4.1)")
@@ -128,16 +127,14 @@ def _add_run(sub) -> None:
                                        "in lockstep and exits. Every run writes its logs (a .tlog per link, the "
                                        "physics and flight-stack logs) under --log-dir. Ctrl-C stops and reaps "
                                        "every process.")
-    from autopilot.names import REFERENCE_NAMES
-    from params.cli import choice
 
     p_run.add_argument("--airframe", type=airframe, default="tiltarm",
                        help="airframe (truth and belief; default: tiltarm)")
     p_run.add_argument("--controller", type=law_spec, default="geometric", metavar="LAW",
                        help=law_help() + "; the flight-control process loads it, a ground station reads and sets "
                             "its declared parameters over MAVLink")
-    p_run.add_argument("--scenario", type=choice(REFERENCE_NAMES, "scenario"),
-                       help=f"fly this reference flight from t = 0: {', '.join(REFERENCE_NAMES)} (default: none, "
+    p_run.add_argument("--scenario", type=scenario_spec, metavar="SCENARIO",
+                       help=f"fly this from t = 0: {scenario_help()} (default: none, "
                             "a GCS or an API flies the vehicle)")
     mode = p_run.add_mutually_exclusive_group()
     mode.add_argument("--lockstep", action="store_true",

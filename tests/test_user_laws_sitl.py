@@ -1,0 +1,134 @@
+"""Your own law behind MAVLink (issue 26): the template, written outside the package and changed
+by hand, flies the SITL's `eight` within the SITL's bounds; MAVSDK's own ``set_param_float``
+changes one of its declared parameters mid-flight and the vehicle follows; a law that raises at
+t = 3 s is replaced by the built-in hover law, which lands the vehicle, and every log is kept.
+Each run is the real two processes; the waits are on their exit (simulated time) or on MAVSDK's
+telemetry, bounded."""
+
+import asyncio
+import json
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from sim.cli.main import main as tiltsitl
+from sitl_helpers import children_of_this_process, free_udp_port, mavsdk_plugins
+
+pytestmark = pytest.mark.e2e
+
+GUARD_S = 120.0
+
+
+@pytest.fixture(scope="module")
+def mylaw(tmp_path_factory):
+    """The template with a declared altitude offset MYLAW_DZ added to the setpoint (by hand)."""
+    d = tmp_path_factory.mktemp("laws")
+    assert tiltsitl(["controller", "new", "mylaw", "--dir", str(d)]) == 0
+    path = d / "mylaw.py"
+    text = path.read_text()
+    dz = 'Param("MYLAW_DZ", 0.0, -2.0, 2.0, "m", "offset of the held altitude (NED z)", option="dz"),'
+    text = text.replace('        Param("MYLAW_KW",', f'        {dz}\n        Param("MYLAW_KW",')
+    text = text.replace("def __init__(self, airframe, kp=4.0, kd=4.0, kr=25.0, kw=10.0):",
+                        "def __init__(self, airframe, kp=4.0, kd=4.0, kr=25.0, kw=10.0, dz=0.0):\n"
+                        "        self.dz = np.array([0.0, 0.0, dz])")
+    text = text.replace("(sp.position - state.position)", "(sp.position + self.dz - state.position)")
+    path.write_text(text)
+    return f"{path}:Mylaw"
+
+
+def _folder(logs) -> "Path":  # noqa: F821
+    return next(p for p in logs.glob("????-??-??/*") if p.is_dir())
+
+
+def test_the_template_flies_the_sitl_eight_within_the_bounds(mylaw, tmp_path, capsys):
+    logs = tmp_path / "logs"
+    assert tiltsitl(["run", "--controller", mylaw, "--scenario", "eight", "--metrics", "--json",
+                     "--hil-port", str(free_udp_port()), "--log-dir", str(logs)]) == 0
+    m = json.loads(capsys.readouterr().out)
+    assert children_of_this_process() == []
+    assert m["pos_err_max_m"] < 0.12 and m["att_err_max_deg"] < 9.0            # the demo's SITL bounds
+    run = json.loads((_folder(logs) / "run.json").read_text())
+    assert run["controller"] == "mylaw" and run["law"]["kind"] == "file" and len(run["law"]["sha256"]) == 64
+    assert (_folder(logs) / "law.py").read_text() == open(mylaw.rsplit(":", 1)[0]).read()
+
+
+def test_mavsdk_sets_a_declared_gain_mid_flight_and_the_vehicle_follows(mylaw, tmp_path):
+    pytest.importorskip("mavsdk")
+    from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+    from mavsdk.asyncio.plugins.param import ParamAsync
+    from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+
+    api = free_udp_port()
+    logs = tmp_path / "logs"
+    proc = subprocess.Popen([sys.executable, "-m", "sim.cli", "run", "--controller", mylaw, "--scenario",
+                             "hover-attitude", "--speed", "4", "--hil-port", str(free_udp_port()), "--no-gcs",
+                             "--api", f"udpout:127.0.0.1:{api}", "--log-dir", str(logs)],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    got = {}
+
+    async def tune():
+        async with Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION)) as sdk:
+            await sdk.add_any_connection(f"udpin://127.0.0.1:{api}")
+            system = await sdk.first_autopilot(timeout_s=60.0)
+            assert system is not None, "no autopilot on the API port"
+            with mavsdk_plugins(system, ParamAsync(system), TelemetryAsync(system)) as (param, tel):
+                got["before"] = await param.get_param_float("MYLAW_DZ")
+                async for att in tel.subscribe_attitude_euler():       # mid-flight: the tilted hover reached
+                    if att.roll_deg > 14.0 and att.pitch_deg > 24.0:   # (roll 15, pitch 25 deg by t = 7 s)
+                        break
+                await param.set_param_float("MYLAW_DZ", -0.5)
+                got["after"] = await param.get_param_float("MYLAW_DZ")
+                got["wall"] = time.monotonic()
+
+    try:
+        asyncio.run(asyncio.wait_for(tune(), GUARD_S))
+        out, _ = proc.communicate(timeout=GUARD_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            out, _ = proc.communicate()
+    assert proc.returncode == 0, out[-3000:]
+    assert children_of_this_process() == []
+    assert got["before"] == 0.0 and got["after"] == pytest.approx(-0.5)
+    sim = np.load(_folder(logs) / "sim.npz")
+    t, z = sim["t"], sim["x"][:, 2]
+    assert np.abs(z[(t > 1.0) & (t < 2.0)] + 2.5).max() < 0.05                  # before: the reference's 2.5 m
+    assert np.abs(z[t > t[-1] - 3.0] + 3.0).max() < 0.05                      # after: 0.5 m higher
+
+
+RAISER = '''
+from autopilot.control import control_law
+from autopilot.control.hover_hold import HoverHold
+
+
+@control_law("raiser", "hover-hold that divides by zero from t = 3 s", full_actuation=True,
+             build=lambda cls, ctx, **o: cls(ctx.airframe, ctx.allocator.rank))
+class Raiser(HoverHold):
+    def update(self, state, sp):
+        if state.t >= 3.0:
+            return 1.0 / 0.0
+        return super().update(state, sp)
+'''
+
+
+def test_a_law_that_raises_is_replaced_by_the_hover_law_which_lands(tmp_path, capsys):
+    path = tmp_path / "raiser.py"
+    path.write_text(RAISER)
+    logs = tmp_path / "logs"
+    assert tiltsitl(["run", "--controller", f"{path}:Raiser", "--scenario", "hover-attitude",
+                     "--hil-port", str(free_udp_port()), "--log-dir", str(logs)]) == 0
+    out = capsys.readouterr().out
+    line = RAISER.splitlines().index("            return 1.0 / 0.0") + 1
+    assert (f"controller 'raiser' failed at t = 3.000 s: ZeroDivisionError: float division by zero ({path}:{line}); "
+            "hover-hold flew from then on") in out, out
+    folder = _folder(logs)
+    ap, sim = np.load(folder / "autopilot.npz"), np.load(folder / "sim.npz")
+    modes = [str(m) for m in ap["mode"]]
+    t_land = float(ap["t"][modes.index("land")])
+    assert 3.0 <= t_land < 3.1 and modes[-1] == "disarmed"                   # landing from the fault on
+    assert abs(sim["x"][-1, 2]) < 0.05 and np.all(np.isfinite(sim["x"]))     # on the ground
+    assert len(sim["t"]) > 0 and (folder / "api.tlog").exists() is False     # every log of the run is there
+    assert {p.name for p in folder.iterdir()} >= {"sim.npz", "autopilot.npz", "run.json", "law.py"}
