@@ -64,6 +64,7 @@ from params.cli import fault_text, home as home_type, parameter_assignment, vect
 from autopilot.references import REFERENCES
 from autopilot.rotation import quat_to_rot
 from params import AirframeError, load_airframe
+from params.runconfig import read_run_config
 from params.signing import read_key, write_key
 from params.parameters import ParameterError, read_parameter_file, write_parameter_file
 
@@ -394,6 +395,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--profile", action="store_true",
                     help="account the loop's CPU per sample by stage (syscalls, codec, estimator, modes, controller, "
                          "allocation, GCS); printed at exit and written to --log as profile_us")
+    ap.add_argument("--config", metavar="FILE.json",
+                    help="a run's configuration (`tiltsitl run` writes config.json into its run folder): this "
+                         "process's arguments are its flight_stack section; no other option with it")
     ap.add_argument("--signing-key", metavar="FILE", default=None,
                     help="MAVLink 2 signing on the GCS links with the 32-byte key of FILE (params.signing); "
                          "SETUP_SIGNING rewrites FILE")
@@ -453,8 +457,32 @@ def build_flight_stack(args: argparse.Namespace) -> FlightStackProcess:
     return fs
 
 
+def parse_arguments(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    """The command line, or (``--config FILE`` alone) the flight_stack section of a run
+    configuration (``params.runconfig``) parsed by the same parser."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.config is None:
+        return args
+    labelled = "--hil" in argv or any(a.startswith("--hil=") for a in argv)
+    if len(argv) - (2 if labelled else 0) not in (1, 2) or (len(argv) - (2 if labelled else 0) == 1
+                                                           and not any(a.startswith("--config=") for a in argv)):
+        parser.error("--config holds the whole configuration: no other option with it but --hil (a label)")
+    try:
+        section = read_run_config(args.config)["flight_stack"]
+    except ValueError as exc:
+        parser.error(str(exc))
+    if any(a == "--config" or a.startswith("--config=") for a in section):
+        parser.error(f"{args.config}: its flight_stack section names a --config itself")
+    out = parser.parse_args(section)
+    if labelled and args.hil != out.hil:
+        parser.error(f"--hil {args.hil} is not the configuration's {out.hil}")
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    args = parse_arguments(argv)
     stop = StopSignal()
     try:
         fs = build_flight_stack(args)

@@ -21,7 +21,9 @@ Top-level keys (``docs/campaigns.md`` has the whole format with examples):
   delays, in samples; default [0]).
 - ``[stable]``: ``pos_err_max_m`` (2), ``att_err_max_deg`` (90), ``final_pos_err_m`` (0.5):
   a flight is stable when its states stay finite and its errors stay below these.
-- ``[fixed]``: parameter values applied to every flight (names in :data:`PARAMETERS`).
+- ``[fixed]``: parameter values applied to every flight (names in :data:`PARAMETERS`, or a
+  parameter the campaign's laws declare, upper case like ``GEO_KP``: :func:`law_parameter`; a
+  dimension may vary one too).
 - ``[[dimensions]]``: ``kind = "sets"`` (``source = "appendix_b"``, ``names``: the thesis'
   Tables B.1-B.3, twenty inertia tensors each), ``"grid"`` (``parameter``, ``values``,
   optional ``labels``), ``"seeds"`` (``n`` replicates that differ only in their seed), or a
@@ -40,6 +42,7 @@ and the key.
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -292,11 +295,30 @@ def check_delays(values, err) -> tuple[int, ...]:
     return tuple(values)
 
 
+#: a law's declared parameter: PX4 style, 1-16 characters of A-Z, 0-9, _ (``autopilot.control``)
+LAW_PARAMETER = re.compile(r"[A-Z][A-Z0-9_]{0,15}")
+
+
+def law_parameter(name: str) -> ParameterSpec | None:
+    """The campaign-side spec of a law's parameter ``name`` (any finite number here; its range is
+    the law's declaration, checked when the campaign is expanded with its laws), or None when
+    ``name`` is not of that form."""
+    if not LAW_PARAMETER.fullmatch(name):
+        return None
+    return ParameterSpec(name, None, -math.inf, math.inf, "a parameter the campaign's laws declare")
+
+
+def campaign_parameter(name: str) -> ParameterSpec | None:
+    """The spec of a campaign parameter: one of :data:`PARAMETERS`, or a law's (upper case)."""
+    return PARAMETERS.get(name) or law_parameter(name)
+
+
 def _parameter(t: TomlTable, key: str, allow_vector: bool = True) -> ParameterSpec:
     name = t.string(key)
-    if name not in PARAMETERS:
-        raise t.err(key, f"unknown parameter {name!r}; known: {', '.join(PARAMETERS)}")
-    spec = PARAMETERS[name]
+    spec = campaign_parameter(name)
+    if spec is None:
+        raise t.err(key, f"unknown parameter {name!r}; known: {', '.join(PARAMETERS)} or a parameter the laws "
+                         "declare (upper case, e.g. GEO_KP)")
     if spec.size != 1 and not allow_vector:
         raise t.err(key, f"{name!r} is a vector: it can be fixed or gridded, not drawn")
     if name == "delay_samples":
@@ -443,10 +465,12 @@ def parse_campaign(data: dict, file: str, stem: str) -> CampaignSpec:
     fx = TomlTable(top.table("fixed", required=False) or {}, "fixed", file, CampaignSpecError)
     fixed = {}
     for key in list(fx.data):
-        if key not in PARAMETERS:
-            raise fx.err(key, f"unknown parameter; known: {', '.join(PARAMETERS)}")
+        spec = campaign_parameter(key)
+        if spec is None:
+            raise fx.err(key, f"unknown parameter; known: {', '.join(PARAMETERS)} or a parameter the laws declare "
+                              "(upper case, e.g. GEO_KP)")
         fx.used.add(key)
-        fixed[key] = PARAMETERS[key].check(fx.data[key], lambda msg, key=key: fx.err(key, msg))
+        fixed[key] = spec.check(fx.data[key], lambda msg, key=key: fx.err(key, msg))
         if any(dim.parameter == key for dim in dims):
             raise fx.err(key, "is also a dimension of the campaign")
     cl = TomlTable(top.table("claims", required=False) or {}, "claims", file, CampaignSpecError)

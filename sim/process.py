@@ -18,6 +18,7 @@ from autopilot.mavlink.linkfault import check_hil_fault, parse_fault
 from autopilot.mavlink.shell import LINKED, READY, StageClock, StopSignal, announce
 from params import AirframeError
 from params.cli import fault_text, home as home_type, vector3
+from params.runconfig import read_run_config
 from sim.app import STAGES, LinkConfig, PeerGone, PhysicsServer
 from sim.trim import TrimError
 from sim.wind import MAX_WIND_M_S
@@ -79,6 +80,12 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--profile", action="store_true",
                     help="account the loop's CPU per sample by stage (sensors, codec, syscalls, physics, battery, "
                          "log); printed at exit and written to --log as profile_us")
+    ap.add_argument("--world", action="append", default=[], metavar="KEY=VALUE",
+                    help="any field of the world's configuration (sim.world.WorldConfig), after the flags above, "
+                         "e.g. gusts=1.5, wind=2,0,0, faults=motor 2 loss 0.3 at 10 (repeatable)")
+    ap.add_argument("--config", metavar="FILE.json",
+                    help="a run's configuration (`tiltsitl run` writes config.json into its run folder): its world, "
+                         "link and physics sections; no other option with it but --hil (which must be its own)")
     return ap
 
 
@@ -107,6 +114,44 @@ def _serve(srv: PhysicsServer, args: argparse.Namespace, stop: StopSignal) -> in
 
 
 
+#: the physics process's settings in a run configuration (``params.runconfig``), with defaults
+PHYSICS_KEYS = {"duration_s": 60.0, "log": None, "log_every": 1, "link_timeout_s": 30.0, "profile": False}
+
+
+def only_config(argv: Sequence[str]) -> None:
+    """ValueError unless ``argv`` is ``--config FILE`` with at most ``--hil URL`` beside it (the
+    launcher adds it: a process list then shows which SITL a process belongs to)."""
+    rest = list(argv)
+    for opt in ("--config", "--hil"):
+        for i, a in enumerate(rest):
+            if a == opt and i + 1 < len(rest):
+                del rest[i:i + 2]
+                break
+            if a.startswith(opt + "="):
+                del rest[i]
+                break
+    if rest:
+        raise ValueError(f"--config holds the whole configuration: not with {rest[0]} (only --hil, as a label)")
+
+
+def config_sections(doc: dict, path: str) -> tuple[WorldConfig, LinkConfig, dict]:
+    """The world, the link and the physics process's settings of a run configuration, checked."""
+    world = WorldConfig.from_dict(doc.get("world"), f"{path}: world")
+    link = LinkConfig.from_dict(doc.get("link"), f"{path}: link")
+    phys = doc.get("physics")
+    if not isinstance(phys, dict) or set(phys) - set(PHYSICS_KEYS):
+        raise ValueError(f"{path}: physics: expected the keys {', '.join(PHYSICS_KEYS)}, got {phys!r}")
+    return world, link, {**PHYSICS_KEYS, **phys}
+
+
+def config_document(args: argparse.Namespace) -> dict:
+    """The physics' sections of a run configuration, from its command line (checked)."""
+    world, link = configs(args)
+    return {"world": world.to_dict(), "link": link.to_dict(),
+            "physics": {"duration_s": args.duration, "log": args.log, "log_every": args.log_every,
+                        "link_timeout_s": args.link_timeout, "profile": args.profile}}
+
+
 def configs(args: argparse.Namespace) -> tuple[WorldConfig, LinkConfig]:
     """The world's and the link's configurations of the command line (checked)."""
     world = WorldConfig(airframe=args.airframe, physics_rate_hz=args.physics_rate, sensor_rate_hz=args.sensor_rate,
@@ -116,21 +161,32 @@ def configs(args: argparse.Namespace) -> tuple[WorldConfig, LinkConfig]:
                         start_quaternion=tuple(args.start_quaternion), airborne=args.airborne,
                         disturbance=args.disturbance, home=tuple(args.home[:3]), position_source=args.position,
                         battery_capacity_ah=args.battery_capacity, wind=tuple(args.wind), gusts=args.gusts,
-                        faults=tuple(args.fault))
+                        faults=tuple(args.fault)).with_options(args.world)
     link = LinkConfig(hil_url=args.hil, speed=args.speed, resend_ms=args.resend_ms, hil_fault=args.hil_fault,
                       fault_seed=args.fault_seed, spin_us=args.spin_us)
     return world.check(), link.check()
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
     stop = StopSignal()
     try:
+        if args.config is not None:
+            only_config(argv)
+            world, link, phys = config_sections(read_run_config(args.config), args.config)
+            if "--hil" in argv and args.hil != link.hil_url:
+                raise ValueError(f"--hil {args.hil} is not the configuration's {link.hil_url}")
+            args.duration, args.log, args.log_every = phys["duration_s"], phys["log"], phys["log_every"]
+            args.link_timeout, args.profile, args.hil = phys["link_timeout_s"], phys["profile"], link.hil_url
+        else:
+            world, link = configs(args)
         if not (math.isfinite(args.duration) and args.duration > 0):
             raise ValueError(f"--duration must be positive, got {args.duration!r}")
         if args.log_every < 1:
             raise ValueError(f"--log-every must be >= 1, got {args.log_every}")
-        srv = PhysicsServer(*configs(args))
+        srv = PhysicsServer(world, link)
         srv.log_every = args.log_every
         if args.profile:
             srv.clock = StageClock(STAGES)

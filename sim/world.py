@@ -344,6 +344,39 @@ class WorldConfig:
     def truth_rate(self) -> float:
         return self.position_rate_hz if self.truth_rate_hz is None else self.truth_rate_hz
 
+    # -- as data: a run's config file, --world KEY=VALUE ------------------------------------------
+    def to_dict(self) -> dict:
+        """The fields as JSON values (tuples as lists, faults as their texts)."""
+        out = {}
+        for fld in dataclasses.fields(self):
+            v = getattr(self, fld.name)
+            out[fld.name] = [str(x) for x in v] if fld.name == "faults" else list(v) if isinstance(v, tuple) else v
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict, where: str = "world") -> "WorldConfig":
+        """The configuration of :meth:`to_dict`'s form, checked; ValueError naming ``where`` and the
+        key for an unknown key or a bad value."""
+        if not isinstance(data, dict):
+            raise ValueError(f"{where}: expected a table of the world's options")
+        unknown = sorted(set(data) - set(WORLD_OPTIONS))
+        if unknown:
+            raise ValueError(f"{where}: unknown key(s) {', '.join(unknown)} (the world's: {', '.join(WORLD_OPTIONS)})")
+        return cls(**{k: _value(k, v, where) for k, v in data.items()}).check()
+
+    def with_options(self, pairs) -> "WorldConfig":
+        """This configuration with ``KEY=VALUE`` texts applied (``--world``: every field of
+        :class:`WorldConfig` by name; vectors as ``a,b,c``, ``none`` for an optional one, faults
+        as ``;``-separated texts), checked."""
+        changes = {}
+        for text in pairs:
+            key, eq, raw = text.partition("=")
+            key = key.strip().replace("-", "_")
+            if not eq or key not in WORLD_OPTIONS:
+                raise ValueError(f"--world {text!r}: expected KEY=VALUE with KEY one of {', '.join(WORLD_OPTIONS)}")
+            changes[key] = _value(key, _parse_text(key, raw.strip()), f"--world {key}")
+        return dataclasses.replace(self, **changes).check()
+
     def truth_airframe(self) -> Airframe:
         af = load_airframe(self.airframe)
         if self.inertia_scale != 1.0:
@@ -374,3 +407,84 @@ class WorldConfig:
                      if mocap else 0, gnss=gnss,
                      battery=Battery(af.battery, capacity_ah=self.battery_capacity_ah),
                      battery_every=whole_ratio(self.sensor_rate_hz, BATTERY_RATE_HZ, "sensor", "battery"))
+
+
+#: the kind of each :class:`WorldConfig` field (how a config file's or ``--world``'s value is read)
+WORLD_OPTIONS: dict[str, str] = {
+    "airframe": "str", "physics_rate_hz": "float", "sensor_rate_hz": "float", "position_rate_hz": "float",
+    "truth_rate_hz": "float?", "gnss_rate_hz": "float", "seed": "int", "noise": "str", "inertia_scale": "float",
+    "start": "vec3", "start_quaternion": "vec4", "airborne": "bool", "disturbance": "str?", "home": "vec3",
+    "position_source": "str", "battery_capacity_ah": "float?", "wind": "vec3", "gusts": "float", "faults": "faults",
+}
+
+
+def _parse_text(key: str, raw: str):
+    """A ``--world`` text as the JSON value of its kind."""
+    kind = WORLD_OPTIONS[key]
+    if kind.endswith("?") and raw.lower() == "none":
+        return None
+    if kind.startswith("vec"):
+        return [float(x) if _isnum(x) else x for x in raw.split(",")]
+    if kind == "faults":
+        return [t.strip() for t in raw.split(";") if t.strip()]
+    if kind == "bool":
+        if raw.lower() not in ("true", "false", "1", "0", "yes", "no"):
+            raise ValueError(f"--world {key}: expected true or false, got {raw!r}")
+        return raw.lower() in ("true", "1", "yes")
+    if kind in ("float", "float?", "int"):
+        try:
+            return float(raw) if kind != "int" else int(raw)
+        except ValueError:
+            raise ValueError(f"--world {key}: {raw!r} is not a number") from None
+    return raw
+
+
+def _isnum(x: str) -> bool:
+    try:
+        float(x)
+        return True
+    except ValueError:
+        return False
+
+
+def _value(key: str, v, where: str):
+    """A JSON value as the field's type; ValueError naming the key."""
+    kind = WORLD_OPTIONS[key]
+    if v is None and kind.endswith("?"):
+        return None
+    base = kind.rstrip("?")
+    bad = ValueError(f"{where}: {key} must be {_KIND_TEXT[base]}, got {v!r}")
+    if base == "str":
+        if not isinstance(v, str):
+            raise bad
+        return v
+    if base == "bool":
+        if not isinstance(v, bool):
+            raise bad
+        return v
+    if base == "int":
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise bad
+        return v
+    if base == "float":
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise bad
+        return float(v)
+    if base.startswith("vec"):
+        n = int(base[3:])
+        if (not isinstance(v, (list, tuple)) or len(v) != n
+                or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v)):
+            raise bad
+        return tuple(float(x) for x in v)
+    from params.faults import FaultError, parse_fault
+
+    if not isinstance(v, (list, tuple)) or not all(isinstance(x, str) for x in v):
+        raise bad
+    try:
+        return tuple(parse_fault(x) for x in v)
+    except FaultError as exc:
+        raise ValueError(f"{where}: {key}: {exc}") from None
+
+
+_KIND_TEXT = {"str": "a string", "bool": "true or false", "int": "an integer", "float": "a finite number",
+              "vec3": "3 finite numbers", "vec4": "4 finite numbers", "faults": "a list of fault texts"}

@@ -239,3 +239,27 @@ def test_the_flight_core_falls_back_to_the_hover_law_and_lands(raiser, tiltarm):
                "landing" in t for t in said), said
     assert core.commander.mode is Mode.DISARMED
     assert abs(log.x[-1, 2]) < 0.05 and np.linalg.norm(log.x[-1, 0:2]) < 0.3       # on the ground, near home
+
+
+def test_a_campaign_fixes_and_varies_a_laws_declared_parameter(mylaw, tmp_path, capsys):
+    toml = tmp_path / "gains.toml"
+    toml.write_text(f'scenario = "hover-attitude"\nlaws = ["{mylaw}"]\nfeedback = "truth"\nduration_s = 8.0\n'
+                    'rate_hz = 100.0\n[fixed]\nMYLAW_KP = 6.0\n[[dimensions]]\nkind = "grid"\n'
+                    'parameter = "MYLAW_DZ"\nvalues = [0.0, -0.4]\n')
+    out = tmp_path / "out"
+    assert tiltsitl(["campaign", "run", str(toml), "--engine", "serial", "--out", str(out), "--quiet",
+                     "--no-plots"]) == 0
+    lines = sorted((json.loads(x) for x in (out / "results.jsonl").read_text().splitlines()),
+                   key=lambda r: -r["MYLAW_DZ"])
+    assert [r["MYLAW_DZ"] for r in lines] == [0.0, -0.4]
+    assert lines[0]["final_pos_err_m"] < 0.02 and 0.39 < lines[1]["final_pos_err_m"] < 0.41   # 0.4 m higher
+    assert json.loads((out / "campaign.json").read_text())["defining"]["fixed"] == {"MYLAW_KP": 6.0}
+    rid = lines[1]["id"]
+    assert tiltsitl(["campaign", "replay", str(out), rid]) == 0                 # the coordinate replays
+    capsys.readouterr()
+    for fixed, what in (("MYLAW_KP = 999.0", "MYLAW_KP: 999 out of range [0, 100]"),
+                        ("GEO_KP = 5.0", "GEO_KP is not a parameter of law 'mylaw'")):
+        toml.write_text(f'scenario = "hover"\nlaws = ["{mylaw}"]\nfeedback = "truth"\nduration_s = 1.0\n'
+                        f'[fixed]\n{fixed}\n')
+        assert tiltsitl(["campaign", "run", str(toml), "--engine", "serial", "--out", str(tmp_path / "x")]) == 2
+        assert what in capsys.readouterr().err

@@ -43,7 +43,7 @@ from sim.world import StepDisturbance, World, start_state
 from autopilot.references import build_reference
 from autopilot.rotation import rot_to_quat
 from params import Airframe, ServoModel, load_airframe
-from params.campaign import FAULTS, PARAMETERS
+from params.campaign import FAULTS, LAW_PARAMETER, PARAMETERS
 from params.faults import check_faults, parse_fault
 from sim.inprocess.fly import FLY_KEYS
 from sim.inprocess.harness import FlightLog, vehicle_state
@@ -153,6 +153,10 @@ class Lockstep:
         if faults:
             self.core.set_parameter("CA_FAULT_AWARE", int(p["fault_aware"]))
             self.core.schedule_faults(faults)
+        for name in (k for k in p if LAW_PARAMETER.fullmatch(k)):     # a law's declared parameter
+            err = self.core.set_parameter(name, p[name])
+            if err:
+                raise ValueError(f"{name}: {err}")
         self.period_us = int(round(1e6 / plan.rate_hz))
         if abs(round(PHYSICS_RATE_HZ / plan.rate_hz) * plan.rate_hz - PHYSICS_RATE_HZ) > 1e-6:
             raise ValueError(f"rate_hz {plan.rate_hz:g} must divide the physics rate {PHYSICS_RATE_HZ:g} Hz")

@@ -26,8 +26,8 @@ from typing import Any
 import numpy as np
 
 from params import list_airframes, load_airframe
-from params.campaign import (DISTRIBUTIONS, FAULTS, PARAMETERS, CampaignSpec, CampaignSpecError, check_delays,
-                             load_inertia_sets)
+from params.campaign import (DISTRIBUTIONS, FAULTS, LAW_PARAMETER, PARAMETERS, CampaignSpec, CampaignSpecError,
+                             check_delays, load_inertia_sets)
 from sim.campaign.flight import FlightPlan, default_parameters
 
 
@@ -87,7 +87,9 @@ def _check_names(spec: CampaignSpec, deep: bool = True) -> float:
         belief = load_airframe(spec.airframe)
     except (ValueError, OSError) as exc:
         raise spec.error("airframe", f"{exc} (built-ins: {', '.join(list_airframes())})") from None
-    for i, info in enumerate(load_laws(spec)):
+    laws = load_laws(spec)
+    _check_law_parameters(spec, laws)
+    for i, info in enumerate(laws):
         if info.capabilities.airborne_start and not ref.airborne:
             raise spec.error(f"laws[{i}]", f"{info.name!r} needs an airborne start and {spec.scenario!r} starts on "
                                            "the ground")
@@ -108,6 +110,36 @@ def _check_names(spec: CampaignSpec, deep: bool = True) -> float:
         raise spec.error("duration_s", f"{duration:g} s is not a whole number of control periods "
                                        f"(1/{spec.rate_hz:g} s)")
     return duration
+
+
+def law_parameters(spec: CampaignSpec) -> list[str]:
+    """The laws' parameters the spec fixes or varies (upper case: ``params.campaign.law_parameter``)."""
+    names = [k for k in spec.fixed if LAW_PARAMETER.fullmatch(k)]
+    names += [d.parameter for d in spec.dimensions if d.parameter is not None and LAW_PARAMETER.fullmatch(d.parameter)]
+    return list(dict.fromkeys(names))
+
+
+def _check_law_parameters(spec: CampaignSpec, laws) -> None:
+    """Each law parameter the spec sets is declared by every law of the campaign, and each of its
+    fixed and grid values is within the law's range (a drawn one is clipped by ``low``/``high``:
+    they must be within it too)."""
+    for name in law_parameters(spec):
+        for info in laws:
+            decl = {s.name: s for s in info.parameters}.get(name)
+            if decl is None:
+                raise spec.error(name if name in spec.fixed else "dimensions",
+                                 f"{name} is not a parameter of law {info.name!r} (its parameters: "
+                                 f"{', '.join(s.name for s in info.parameters) or 'none'})")
+            values = [spec.fixed[name]] if name in spec.fixed else []
+            for d in spec.dimensions:
+                if d.parameter == name:
+                    values += list(d.values) + [v for v in (d.low, d.high) if v is not None]
+            for v in values:
+                try:
+                    decl.check(v)
+                except ValueError as exc:
+                    raise spec.error(name if name in spec.fixed else "dimensions",
+                                     f"law {info.name!r}: {exc}") from None
 
 
 def _draw(dim, rng: np.random.Generator) -> float:
@@ -199,7 +231,8 @@ def expand(spec: CampaignSpec, n: int | None = None, delays=None, seed: int | No
             params.update(drawn)
             params["delay_samples"] = delay
             coords.update({"set": " ".join(labels) or "all", "sample": sample, "delay_samples": delay})
-            coords.update({name: params[name] for name in (*PARAMETERS, FAULTS) if name in _varied(spec)})
+            coords.update({name: params[name] for name in (*PARAMETERS, FAULTS, *law_parameters(spec))
+                           if name in _varied(spec)})
             coords = canonical(coords)
             plans.append(FlightPlan(flight_id(defining, coords, seed_k), spec.airframe, spec.scenario, law.spec,
                                     spec.feedback, spec.rate_hz, duration, tuple(defining["stable"]), params,
@@ -232,11 +265,13 @@ def plan_from_record(defining: dict, record: dict) -> FlightPlan:
     params.update({k: tuple(v) if isinstance(v, list) else v for k, v in defining["fixed"].items()})
     coord_keys = ["law", "set", "sample", "delay_samples"] + [k for k in PARAMETERS if k in record
                                                               and k != "delay_samples"]
+    coord_keys += [k for k in record if LAW_PARAMETER.fullmatch(k)]          # a law's parameter varied
     missing = [k for k in ("law", "set", "sample", "delay_samples", "seed") if k not in record]
     if missing:
         raise CampaignSpecError(f"flight {record.get('id')!r}: its line lacks {', '.join(missing)}")
     coords = {k: record[k] for k in coord_keys}
-    params.update({k: tuple(v) if isinstance(v, list) else v for k, v in coords.items() if k in PARAMETERS})
+    params.update({k: tuple(v) if isinstance(v, list) else v for k, v in coords.items()
+                   if k in PARAMETERS or LAW_PARAMETER.fullmatch(k)})
     fid = flight_id(defining, coords, record["seed"])
     if fid != record["id"]:
         raise CampaignSpecError(f"flight {record['id']!r}: its coordinates and seed hash to {fid}: the line "

@@ -29,6 +29,7 @@ from autopilot.mavlink.endpoints import parse_endpoint
 from autopilot.mavlink.shell import LINKED, READY, parse_token
 from autopilot.references import build_reference
 from autopilot.rotation import rot_to_quat
+from params.cli import write_json_atomic
 from sim.world import DISTURBANCES
 
 GRACE_S = 1.0          #: a surviving child's time to exit by itself after its peer failed
@@ -187,7 +188,6 @@ def check_launch(airframe, controller, scenario, duration, sensor_rate, control_
     """The run's duration; ValueError for bad arguments before any process starts (in well under
     a second: the law is loaded and checked against the airframe, no numba kernel is compiled)."""
     import math
-    import socket
 
     from autopilot.allocation import Allocator
     from autopilot.control import LawError, load_law
@@ -214,13 +214,20 @@ def check_launch(airframe, controller, scenario, duration, sensor_rate, control_
         raise ValueError(f"the HIL port must be in [1, 65535], got {hil_port}")
     for url in gcs:
         parse_endpoint(url, ("udpout",))
+    check_port_free(hil_port)
+    return (ref.duration if ref is not None else UNTIL_STOPPED_S) if duration is None else duration
+
+
+def check_port_free(hil_port: int) -> None:
+    """ValueError when the HIL port is taken on 127.0.0.1 (another SITL holds it)."""
+    import socket
+
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
         try:
             probe.bind(("127.0.0.1", hil_port))
         except OSError as exc:
             raise ValueError(f"the HIL port {hil_port} (UDP on 127.0.0.1) is in use ({exc.strerror}): another "
                              "SITL (PX4's uses 4560 too) holds it; choose a free one with --hil-port N") from None
-    return (ref.duration if ref is not None else UNTIL_STOPPED_S) if duration is None else duration
 
 
 def _supervise(children: list[_Child], client: subprocess.Popen | None, stopping: StopFlag) -> str | None:
@@ -283,7 +290,8 @@ def launch(airframe: str, controller: str, scenario: str | None, hil_port: int =
            on_running: Callable[[], None] | None = None, gcs: Sequence[str] = (), seed: int = 0,
            noise: str = "default", truth: bool = False, autopilot_log: str | None = None,
            extra_sim: Sequence[str] = (), extra_autopilot: Sequence[str] = (), pin: bool | None = None,
-           client_cmd: Sequence[str] | None = None, spin_us: float | None = None) -> int:
+           client_cmd: Sequence[str] | None = None, spin_us: float | None = None,
+           config_path: str | None = None) -> int:
     """Run the SITL until the physics has simulated ``duration`` (default: the scenario's, or
     until stopped without one: a GCS flies the vehicle); returns the exit code.
 
@@ -299,6 +307,9 @@ def launch(airframe: str, controller: str, scenario: str | None, hil_port: int =
     ``autopilot.mavlink.shell.Receiver``): no vCPU halts and wakes per hand-over. With one CPU
     (or ``pin=True``) both are pinned to it and block: each hand-over is a context switch on
     the same core. In real time neither (the physics paces itself).
+
+    The two children are started from one configuration (:func:`run_config`, ``params.runconfig``)
+    written at ``config_path`` (a run folder's ``config.json``; default: a temporary file).
     """
     dur = check_launch(airframe, controller, scenario, duration, sensor_rate, control_rate, gcs, hil_port, speed)
     hil = f"127.0.0.1:{hil_port}"
@@ -307,6 +318,66 @@ def launch(airframe: str, controller: str, scenario: str | None, hil_port: int =
     sim_cmd, ap_cmd = _commands(airframe, controller, scenario, hil, sensor_rate, control_rate, speed, dur, log,
                                 python, gcs, seed, noise, truth, autopilot_log, [*spin, *extra_sim],
                                 [*spin, *extra_autopilot])
+    run = {"airframe": airframe, "controller": controller, "scenario": scenario, "speed": speed,
+           "feedback": "truth" if truth else "estimator", "noise": noise, "seed": seed, "links": list(gcs)}
+    doc = run_config(sim_cmd[3:], ap_cmd[3:], run)          # one typed configuration, checked once
+    with tempfile.TemporaryDirectory() as tmp:
+        path = config_path or os.path.join(tmp, "config.json")
+        write_json_atomic(path, doc)
+        return launch_config(doc, path, python, pin, on_running, client_cmd)
+
+
+def run_config(sim_args: Sequence[str], ap_args: Sequence[str], run: dict) -> dict:
+    """The run's configuration (``params.runconfig``) of the two children's command lines: the
+    physics' world, link and run as typed, checked configurations (``sim.world.WorldConfig``,
+    ``sim.app.LinkConfig``), the flight stack's arguments checked by its own parser. ValueError
+    for anything either child would refuse."""
+    from params.runconfig import CONFIG_FORMAT
+    from sim.process import build_parser as physics_parser, config_document
+
+    physics = config_document(_parse(physics_parser(), sim_args))
+    check_flight_stack_args(ap_args)
+    return {"format": CONFIG_FORMAT, **physics, "flight_stack": list(ap_args), "run": run}
+
+
+def check_flight_stack_args(argv: Sequence[str]) -> None:
+    """ValueError (its parser's one line) when ``python -m autopilot`` would refuse ``argv``."""
+    from autopilot.app import build_parser as flight_stack_parser
+
+    _parse(flight_stack_parser(), argv)
+
+
+def _parse(parser, argv: Sequence[str]):
+    """``parser``'s namespace of ``argv``; ValueError with its one-line message instead of its exit."""
+    import contextlib
+    import io
+
+    err = io.StringIO()
+    try:
+        with contextlib.redirect_stderr(err):
+            return parser.parse_args(list(argv))
+    except SystemExit:
+        raise ValueError((err.getvalue().strip().splitlines() or ["bad arguments"])[-1]) from None
+
+
+def launch_config(doc: dict, path: str, python: str = sys.executable, pin: bool | None = None,
+                  on_running: Callable[[], None] | None = None, client_cmd: Sequence[str] | None = None) -> int:
+    """Run the SITL of a run configuration written at ``path`` (both children started from it:
+    ``--config path``); returns the exit code (see :func:`launch`)."""
+    link, run = doc["link"], doc["run"]
+    speed = link["speed"]
+    if pin is None:
+        pin = placement(speed)[0]
+    hil_port = parse_endpoint(link["hil_url"], ("udpin",))[2]
+    hil = f"127.0.0.1:{hil_port}"
+    dur = doc["physics"]["duration_s"]
+    # --hil beside --config only labels the process (``ps`` shows which SITL it belongs to)
+    sim_cmd = [python, "-m", "sim", "--config", path, "--hil", link["hil_url"]]
+    fs = doc["flight_stack"]
+    ap_hil = fs[fs.index("--hil") + 1] if "--hil" in fs[:-1] else f"udpout:127.0.0.1:{hil_port}"
+    ap_cmd = [python, "-m", "autopilot", "--config", path, "--hil", ap_hil]
+    airframe, controller, scenario = run["airframe"], run["controller"], run["scenario"]
+    truth, noise, seed, gcs = run["feedback"] == "truth", run["noise"], run["seed"], run["links"]
     cpu = max(os.sched_getaffinity(0)) if pin and hasattr(os, "sched_setaffinity") else None
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     children: list[_Child] = []

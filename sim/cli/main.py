@@ -91,6 +91,17 @@ def _add_fly(sub) -> None:
     p_fly.set_defaults(func=cmd_fly)
 
 
+def _world_option(text: str) -> str:
+    """``--world KEY=VALUE``: checked against ``sim.world.WorldConfig`` at parse time."""
+    from sim.world import WorldConfig
+
+    try:
+        WorldConfig().with_options([text])
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
 def _udpout(text: str) -> str:
     from autopilot.mavlink.endpoints import parse_endpoint
 
@@ -168,6 +179,13 @@ def _add_run(sub) -> None:
     p_run.add_argument("--no-gcs", action="store_true", help="no ground station link")
     p_run.add_argument("--no-api", action="store_true", help="no API link")
     _add_world(p_run)
+    p_run.add_argument("--world", action="append", default=[], metavar="KEY=VALUE", type=_world_option,
+                       help="any field of the physics' world (sim.world.WorldConfig) after the flags above, e.g. "
+                            "gusts=1.5, inertia_scale=1.2, faults=motor 2 loss 0.3 at 10 (repeatable; a new world "
+                            "option needs no new flag)")
+    p_run.add_argument("--config", metavar="FILE.json",
+                       help="fly a run folder's config.json again (the world, link, law and flight stack it holds; "
+                            "with --log-dir, --no-logs and --metrics only)")
     _add_link_faults(p_run)
     p_run.add_argument("--seed", type=seed, default=0,
                        help="sensor-noise seed (default 0)")
@@ -175,6 +193,13 @@ def _add_run(sub) -> None:
                        "written by `param save`; instance N > 0 of --count uses FILE-iN)")
     p_run.add_argument("--noise", choices=["default", "off"], default="default", help="sensor noise (default: default)")
     p_run.add_argument("--truth", action="store_true", help="fly on the ground truth instead of the estimate")
+    _add_run_logs(p_run)
+    add_json(p_run, "the --metrics figures")
+    p_run.set_defaults(func=cmd_run)
+
+
+def _add_run_logs(p_run) -> None:
+    """``tiltsitl run``'s run folder, logs and metrics."""
     p_run.add_argument("--log-dir", metavar="DIR", default=_log_root(),
                        help="root of the run folders: DIR/YYYY-MM-DD/HH-MM-SS[-iN]/ holds the .tlog of each link "
                             "and the physics and flight-stack logs (default $TILTSITL_LOG_DIR or ./logs; "
@@ -191,8 +216,6 @@ def _add_run(sub) -> None:
                        help="after the run, print the tracking and estimator errors (from the two logs)")
     p_run.add_argument("--metrics-from", type=number(0.0, 1e7), default=None, metavar="T",
                        help="with --metrics: count control ticks from T s on (default 0)")
-    add_json(p_run, "the --metrics figures")
-    p_run.set_defaults(func=cmd_run)
 
 
 # the --fault and --param help of `tiltsitl fly` (in process) and `tiltsitl run` (the SITL)

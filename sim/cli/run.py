@@ -59,6 +59,8 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     if not args.metrics and (args.metrics_from is not None or args.json or args.json_out):
         raise ValueError("--metrics-from, --json and --json-out are --metrics' options: give --metrics too")
+    if args.config is not None:
+        return rerun(args)
     if args.count > 1:
         return _run_many(args)
     args.metrics_from = args.metrics_from or 0.0
@@ -104,7 +106,9 @@ def cmd_run(args: argparse.Namespace) -> int:
                                  speed=speed, duration=args.duration, log=log,
                                  gcs=[proxies[name].url if name in proxies else url for name, url in links],
                                  seed=args.seed, noise=args.noise, truth=args.truth, autopilot_log=aplog,
-                                 extra_sim=extra_sim, extra_autopilot=extra_ap, spin_us=args.spin_us)
+                                 extra_sim=extra_sim + [f"--world={w}" for w in args.world],
+                                 extra_autopilot=extra_ap, spin_us=args.spin_us,
+                                 config_path=os.path.join(folder, "config.json") if folder else None)
         finally:
             faults = stop_link_faults(proxies)
         if folder:
@@ -234,6 +238,101 @@ def stop_link_faults(proxies: dict) -> dict:
     return faults
 
 
+#: the ``tiltsitl run`` options a re-run from a configuration takes (the rest are in the file)
+RERUN_OPTIONS = {"config", "log_dir", "no_logs", "metrics", "metrics_from", "json", "json_out", "log_stamp", "func",
+                 "command", "stdout"}
+
+
+def rerun(args: argparse.Namespace) -> int:
+    """``tiltsitl run --config FILE``: fly a run folder's configuration again (the same world,
+    link, law and flight stack), its logs in a new run folder; the HIL port must be free."""
+    import copy
+
+    from params.runconfig import read_run_config
+    from sim.cli import launcher
+    from sim.cli.main import build_parser
+    from sim.process import config_sections
+
+    defaults = vars(build_parser().parse_args(["run"]))
+    given = sorted(k for k, v in vars(args).items() if k not in RERUN_OPTIONS and defaults.get(k, v) != v)
+    if given:
+        raise ValueError(f"--config holds the whole flight: not with --{given[0].replace('_', '-')} (only --log-dir, "
+                         "--no-logs and --metrics go with it)")
+    doc = copy.deepcopy(read_run_config(args.config))
+    config_sections(doc, args.config)                  # the physics' sections checked before any process
+    hil_port = launcher.parse_endpoint(doc["link"]["hil_url"], ("udpin",))[2]
+    launcher.check_port_free(hil_port)
+    folder = None if args.no_logs else run_folder(args.log_dir, args.log_stamp, None)
+    with tempfile.TemporaryDirectory() as tmp:
+        where = folder or tmp
+        sim_log = os.path.join(where, "sim.npz") if folder or args.metrics else None
+        ap_log = os.path.join(where, "autopilot.npz") if folder or args.metrics else None
+        doc["physics"]["log"] = sim_log
+        doc["flight_stack"] = _relogged(doc["flight_stack"], where, ap_log, bool(folder))
+        if args.metrics:
+            doc["physics"]["log_every"] = 1
+        path = os.path.join(where, "config.json")
+        launcher.check_flight_stack_args(doc["flight_stack"])
+        from params.cli import write_json_atomic
+
+        write_json_atomic(path, doc)
+        wall0 = time.monotonic()
+        rc = launcher.launch_config(doc, path)
+        if folder:
+            _write_rerun_record(folder, args.config, doc, rc, time.monotonic() - wall0, sim_log)
+        if rc != 0 or not args.metrics:
+            return rc
+        from sim.inprocess.metrics import sitl_metrics
+
+        m = sitl_metrics(np.load(sim_log), np.load(ap_log), t_from=args.metrics_from or 0.0)
+    emit_json(args, m)
+    if not json_mode(args):
+        print(f"tracking (truth vs setpoint): position max {m['pos_err_max_m']:.4f} m, attitude max "
+              f"{m['att_err_max_deg']:.3f} deg")
+    return 0
+
+
+def _write_rerun_record(folder, source: str, doc: dict, rc: int, wall_s: float, sim_log) -> None:
+    """A re-run's ``run.json``: what the configuration flew (its ``run`` section), where it came
+    from, how it ended; a user's law file copied beside it, as for a first run."""
+    from autopilot.control import load_law
+    from params.cli import write_json_atomic
+    from params.files import atomic_write
+
+    law = load_law(doc["run"]["controller"])
+    if law.source.kind == "file":
+        atomic_write(os.path.join(folder, "law.py"), lambda fh: fh.write(law.source.text))
+    simulated = None
+    try:
+        with np.load(sim_log) as z:
+            simulated = float(z["t"][-1]) if len(z["t"]) else 0.0
+    except (OSError, KeyError, ValueError, TypeError):
+        pass
+    write_json_atomic(os.path.join(folder, "run.json"), {
+        **doc["run"], "controller": law.name, "law": law.source.as_dict(), "config_of": os.path.abspath(source),
+        "exit_code": rc, "simulated_s": simulated, "wall_s": round(wall_s, 3)})
+
+
+def _relogged(argv: list[str], folder: str, ap_log: str | None, tlogs: bool) -> list[str]:
+    """The flight stack's arguments with its logs in ``folder`` (``--log``, each ``--tlog`` by
+    its file name; without a run folder the tlogs are dropped)."""
+    out, i = [], 0
+    while i < len(argv):
+        a = argv[i]
+        if a in ("--log", "--tlog") and i + 1 < len(argv):
+            if a == "--log" and ap_log is not None:
+                out += ["--log", ap_log]
+            elif a == "--tlog" and tlogs:
+                out += ["--tlog", os.path.join(folder, os.path.basename(argv[i + 1]))]
+            i += 2
+            continue
+        out.append(a)
+        i += 1
+    if ap_log is not None and "--log" not in out:
+        out += ["--log", ap_log]
+    return out
+
+
 def check_parameters(controller: str, params) -> None:
     """``--param`` names the flight stack will know: its own (``params/parameters.toml``, checked
     at parse time) or the law's declared ones (checked here, with the range); ValueError before
@@ -346,6 +445,7 @@ def instance_options(args, n: int) -> list[str]:
         out += ["--params", args.params if n == 0 else f"{args.params}-i{n}"]
     out += [arg for fault in args.fault for arg in ("--fault", str(fault))]
     out += [f"--param={name}={value!r}" for name, value in args.param]
+    out += [f"--world={w}" for w in args.world]
     for flag in ("lockstep", "truth", "no_gcs", "no_api", "no_logs", "fault_unaware"):
         if getattr(args, flag):
             out.append("--" + flag.replace("_", "-"))
