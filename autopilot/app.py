@@ -52,7 +52,7 @@ from autopilot.mavlink.dialect import mavlink, packer, parse_datagram, parser
 from autopilot.mavlink.wire import Framer
 from autopilot.mavlink.endpoints import parse_endpoint
 from autopilot.mavlink.gcs_link import GcsLink
-from autopilot.mavlink.linkfault import HIL_FAULT_FLIGHT_STACK, FaultSpec, HilImpairment, check_hil_fault, parse_fault
+from autopilot.mavlink.linkfault import HIL_FAULT_FLIGHT_STACK, FaultSpec, HilImpairment, hil_fault_argument
 from autopilot.mavlink.signing import timestamp_of
 from autopilot.mavlink.tlog import TlogWriter
 from autopilot.control.registry import LAW_BUDGET_SHARE
@@ -380,7 +380,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--log-every", type=int, default=1, metavar="K", help="with --log: every K-th tick (default 1)")
     ap.add_argument("--tlog", action="append", default=[], metavar="FILE.tlog",
                     help="telemetry log of the i-th --gcs link (both directions, simulation-time stamps; repeatable)")
-    ap.add_argument("--hil-fault", type=_hil_fault, default=None, metavar="SPEC",
+    ap.add_argument("--hil-fault", type=hil_fault_argument, default=None, metavar="SPEC",
                     help="impair this side of the HIL link in simulated time (autopilot.mavlink.linkfault)")
     ap.add_argument("--fault-seed", type=int, default=0, help="seed of --hil-fault (default 0)")
     ap.add_argument("--param", type=parameter_assignment, action="append", default=[], metavar="NAME=VALUE",
@@ -402,13 +402,6 @@ def build_parser() -> argparse.ArgumentParser:
                     help="MAVLink 2 signing on the GCS links with the 32-byte key of FILE (params.signing); "
                          "SETUP_SIGNING rewrites FILE")
     return ap
-
-
-def _hil_fault(text: str):
-    try:
-        return check_hil_fault(parse_fault(text))
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def build_flight_stack(args: argparse.Namespace) -> FlightStackProcess:

@@ -198,8 +198,9 @@ class FlightCore:
         try:
             allocate(self.alloc, self.ctrl.update(state, sp))
         except Exception as exc:            # noqa: BLE001 - a user's law: reported with its line, one error
-            raise LawError(law_fault(self.law, 0.0, exc).describe().replace("failed at t = 0.000 s",
-                                                                            "failed before the flight")) from None
+            fault = law_fault(self.law, 0.0, exc)
+            raise LawError(f"controller {fault.law!r} fails before the flight: {fault.reason} "
+                           f"({fault.where})") from None
         self.alloc.wrench_from_actuators(self.alloc.trim.rotor_speed_rad_s, self.alloc.trim.tilt_rad)
         est = Estimator(gravity=self.g)
         imu = ImuSample(0.0, np.array([0.0, 0.0, -self.g]), np.zeros(3), np.array([0.2, 0.0, 0.4]))

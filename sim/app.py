@@ -21,21 +21,20 @@ rotation maths and ``autopilot.mavlink``.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import time
-from dataclasses import dataclass
 
 import numpy as np
 
 from autopilot.mavlink import hil
 from autopilot.mavlink.dialect import SIM_COMPONENT, mavlink, packer
 from autopilot.mavlink.endpoints import parse_endpoint
-from autopilot.mavlink.linkfault import HIL_FAULT_PHYSICS, FaultSpec, HilImpairment, check_hil_fault
+from autopilot.mavlink.linkfault import HIL_FAULT_PHYSICS, HilImpairment
 from autopilot.mavlink.shell import PeerProbe, Receiver, StageClock, StopSignal, atomic_savez, udp_socket
 from autopilot.mavlink.wire import Framer
 from params.faults import FaultError, check_faults
+from sim.config import LinkConfig
 from sim.wind import MAX_WIND_M_S
 from sim.world import Measurement, WorldConfig, whole_ratio
 
@@ -47,60 +46,6 @@ _ZERO3 = (0.0, 0.0, 0.0)
 
 class PeerGone(RuntimeError):
     """The flight stack's process is gone (its UDP port is closed)."""
-
-
-@dataclass(frozen=True)
-class LinkConfig:
-    """The physics process's side of the HIL link (the world is a ``sim.world.WorldConfig``)."""
-
-    hil_url: str = "udpin:127.0.0.1:4560"
-    speed: float | None = None                  #: None: lockstep; else real time times this
-    resend_ms: float = 200.0                    #: lockstep: wall ms of silence before a re-send
-    reply_timeout_s: float = 10.0               #: lockstep: wall s of silence that end the run
-    hil_fault: FaultSpec | None = None          #: this side's impairment, in simulated time
-    fault_seed: int = 0
-    spin_us: float = 0.0                        #: poll this long before blocking on a receive
-
-    def to_dict(self) -> dict:
-        out = dataclasses.asdict(self)
-        if self.hil_fault is not None:
-            out["hil_fault"] = {k: (None if isinstance(v, float) and math.isinf(v) else v)
-                                for k, v in out["hil_fault"].items()}
-        return out
-
-    @classmethod
-    def from_dict(cls, data: dict, where: str = "link") -> "LinkConfig":
-        """The configuration of :meth:`to_dict`'s form, checked; ValueError naming the key."""
-        if not isinstance(data, dict):
-            raise ValueError(f"{where}: expected a table of the HIL link's options")
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - names)
-        if unknown:
-            raise ValueError(f"{where}: unknown key(s) {', '.join(unknown)} (the link's: {', '.join(sorted(names))})")
-        kw = dict(data)
-        if kw.get("hil_fault") is not None:
-            f = dict(kw["hil_fault"])
-            if f.get("rate_bps", 0) is None:
-                f["rate_bps"] = math.inf
-            f["blackouts"] = tuple(tuple(b) for b in f.get("blackouts", ()))
-            try:
-                kw["hil_fault"] = check_hil_fault(FaultSpec(**f))
-            except TypeError as exc:
-                raise ValueError(f"{where}: hil_fault: {exc}") from None
-        try:
-            return cls(**kw).check()
-        except TypeError as exc:
-            raise ValueError(f"{where}: {exc}") from None
-
-    def check(self) -> "LinkConfig":
-        if self.speed is not None and not 0.1 <= self.speed <= 50.0:
-            raise ValueError(f"--speed must be in [0.1, 50], got {self.speed:g}")
-        if not (math.isfinite(self.resend_ms) and 0.1 <= self.resend_ms <= 10_000):
-            raise ValueError(f"--resend-ms must be in [0.1, 10000], got {self.resend_ms!r}")
-        if not (math.isfinite(self.spin_us) and 0.0 <= self.spin_us <= 100_000.0):
-            raise ValueError(f"--spin-us must be in [0, 100000], got {self.spin_us!r}")
-        parse_endpoint(self.hil_url, ("udpin",))
-        return self
 
 
 class PhysicsServer:

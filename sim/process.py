@@ -1,5 +1,5 @@
 """``python -m sim``: the physics process's command line. Its flags make one
-``sim.world.WorldConfig`` (the world) and one ``sim.app.LinkConfig`` (the HIL link), checked
+``sim.world.WorldConfig`` (the world) and one ``sim.config.LinkConfig`` (the HIL link), checked
 before any socket is opened (exit 2 with one line otherwise); ``sim.app.PhysicsServer`` runs them.
 Readiness is announced to the launcher with token lines (``@tiltsitl ready`` once bound,
 ``@tiltsitl linked`` once the flight stack is heard); the counters are printed at exit and the
@@ -14,12 +14,13 @@ import sys
 from typing import Sequence
 
 from autopilot.mavlink.geodetic import ORIGIN
-from autopilot.mavlink.linkfault import check_hil_fault, parse_fault
+from autopilot.mavlink.linkfault import hil_fault_argument
 from autopilot.mavlink.shell import LINKED, READY, StageClock, StopSignal, announce
 from params import AirframeError
 from params.cli import fault_text, home as home_type, vector3
 from params.runconfig import read_run_config
-from sim.app import STAGES, LinkConfig, PeerGone, PhysicsServer
+from sim.app import STAGES, PeerGone, PhysicsServer
+from sim.config import LinkConfig, config_sections
 from sim.trim import TrimError
 from sim.wind import MAX_WIND_M_S
 from sim.world import POSITION_SOURCES, WorldConfig
@@ -71,7 +72,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--log-every", type=int, default=1, metavar="K", help="with --log: every K-th sample (default 1)")
     ap.add_argument("--resend-ms", type=float, default=200.0, metavar="MS",
                     help="lockstep: wall ms without an answer before the sample is sent again (default 200)")
-    ap.add_argument("--hil-fault", type=_hil_fault, default=None, metavar="SPEC",
+    ap.add_argument("--hil-fault", type=hil_fault_argument, default=None, metavar="SPEC",
                     help="impair this side of the HIL link in simulated time (autopilot.mavlink.linkfault)")
     ap.add_argument("--fault-seed", type=int, default=0, help="seed of --hil-fault (default 0)")
     ap.add_argument("--spin-us", type=float, default=0.0, metavar="US",
@@ -87,13 +88,6 @@ def build_parser() -> argparse.ArgumentParser:
                     help="a run's configuration (`tiltsitl run` writes config.json into its run folder): its world, "
                          "link and physics sections; no other option with it but --hil (which must be its own)")
     return ap
-
-
-def _hil_fault(text: str):
-    try:
-        return check_hil_fault(parse_fault(text))
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def _serve(srv: PhysicsServer, args: argparse.Namespace, stop: StopSignal) -> int:
@@ -114,10 +108,6 @@ def _serve(srv: PhysicsServer, args: argparse.Namespace, stop: StopSignal) -> in
 
 
 
-#: the physics process's settings in a run configuration (``params.runconfig``), with defaults
-PHYSICS_KEYS = {"duration_s": 60.0, "log": None, "log_every": 1, "link_timeout_s": 30.0, "profile": False}
-
-
 def only_config(argv: Sequence[str]) -> None:
     """ValueError unless ``argv`` is ``--config FILE`` with at most ``--hil URL`` beside it (the
     launcher adds it: a process list then shows which SITL a process belongs to)."""
@@ -132,16 +122,6 @@ def only_config(argv: Sequence[str]) -> None:
                 break
     if rest:
         raise ValueError(f"--config holds the whole configuration: not with {rest[0]} (only --hil, as a label)")
-
-
-def config_sections(doc: dict, path: str) -> tuple[WorldConfig, LinkConfig, dict]:
-    """The world, the link and the physics process's settings of a run configuration, checked."""
-    world = WorldConfig.from_dict(doc.get("world"), f"{path}: world")
-    link = LinkConfig.from_dict(doc.get("link"), f"{path}: link")
-    phys = doc.get("physics")
-    if not isinstance(phys, dict) or set(phys) - set(PHYSICS_KEYS):
-        raise ValueError(f"{path}: physics: expected the keys {', '.join(PHYSICS_KEYS)}, got {phys!r}")
-    return world, link, {**PHYSICS_KEYS, **phys}
 
 
 def config_document(args: argparse.Namespace) -> dict:

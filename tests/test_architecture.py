@@ -10,8 +10,9 @@ ROOT = Path(__file__).resolve().parents[1]
 PROJECT = {"autopilot", "sim", "gcs", "params"}
 #: the physics and its process: from the flight stack only the rotation maths and the MAVLink
 #: contract; from sim only each other
-PHYSICS = {"sim/app.py", "sim/__main__.py", "sim/process.py", "sim/dynamics.py", "sim/model.py", "sim/sensors.py",
-           "sim/world.py", "sim/trim.py", "sim/gnss.py", "sim/battery.py", "sim/wind.py", "sim/faults.py"}
+PHYSICS = {"sim/app.py", "sim/__main__.py", "sim/process.py", "sim/config.py", "sim/dynamics.py", "sim/model.py",
+           "sim/sensors.py", "sim/world.py", "sim/trim.py", "sim/gnss.py", "sim/battery.py", "sim/wind.py",
+           "sim/faults.py"}
 #: where pymavlink may be imported: the MAVLink contract, the ground station's link, benchmarks
 PYMAVLINK_HOMES = ("autopilot/mavlink/", "gcs/link.py", "bench/")
 #: what gcs/ may import from the flight stack

@@ -179,7 +179,8 @@ def test_the_hil_messages_from_the_physics_with_random_fields(flight_stack, fram
 def physics():
     import socket
 
-    from sim.app import LinkConfig, PhysicsServer
+    from sim.app import PhysicsServer
+    from sim.config import LinkConfig
     from sim.world import WorldConfig
 
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:

@@ -361,7 +361,8 @@ def test_tlog_writer_stamps_frames_with_simulation_time_and_strips_signatures(tm
 @pytest.mark.parametrize("source, rate, kinds", [("both", 10.0, {"ODOMETRY", "HIL_GPS"}), ("gps", 5.0, {"HIL_GPS"}),
                                                  ("mocap", 10.0, {"ODOMETRY"})])
 def test_the_physics_sends_the_chosen_position_sources_at_their_rates(source, rate, kinds):
-    from sim.app import LinkConfig, PhysicsServer
+    from sim.app import PhysicsServer
+    from sim.config import LinkConfig
     from sim.world import WorldConfig
     from sitl_helpers import free_udp_port
 

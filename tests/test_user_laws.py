@@ -263,3 +263,19 @@ def test_a_campaign_fixes_and_varies_a_laws_declared_parameter(mylaw, tmp_path, 
                         f'[fixed]\n{fixed}\n')
         assert tiltsitl(["campaign", "run", str(toml), "--engine", "serial", "--out", str(tmp_path / "x")]) == 2
         assert what in capsys.readouterr().err
+
+
+def test_analyze_margins_linearizes_a_users_law_at_hover(mylaw, capsys):
+    """The closed loop of the template at hover (rigid body, motor lag on the wrench): the PD
+    gains give each translational loop s^2 + 4 s + 5 (kp 5, kd 4 of the hand-changed template),
+    so a crossover near sqrt(kp) / 2 pi and every closed-loop eigenvalue in the left half-plane."""
+    assert tiltsitl(["analyze", "margins", "--controller", mylaw, "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["airframe"] == "tiltarm" and doc["controller"] == "mylaw" and doc["stable"]
+    ch = {c["name"]: c for c in doc["channels"]}
+    assert set(ch) == {"F_x", "F_y", "F_z", "L", "M", "N"} and all(c["stable"] for c in ch.values())
+    assert 0.4 < ch["F_z"]["crossover_hz"] < 1.0 and ch["F_z"]["phase_margin_deg"] > 45.0
+    eig = np.array(doc["closed_loop_eigenvalues"])
+    assert eig.shape == (18, 2) and eig[:, 0].max() < -1.0
+    assert tiltsitl(["analyze", "margins", "--controller", "geometric-int"]) == 2     # an integrator: refused
+    assert "has internal state" in capsys.readouterr().err

@@ -271,10 +271,10 @@ class LawInfo:
         ctx = LawContext(airframe, allocator, float(rate))
         try:
             return self.declaration.build(self.cls, ctx, **opts)
-        except (TypeError, ValueError) as exc:
-            if isinstance(exc, LawError):
-                raise
-            raise LawError(f"controller {self.name!r} cannot be built for {airframe.name!r}: {exc}") from exc
+        except LawError:
+            raise
+        except Exception as exc:        # noqa: BLE001 - a law's constructor (a user's too): one line, its place
+            raise LawError(f"controller {self.name!r} cannot be built for {airframe.name!r}: {where(exc)}") from None
 
     def describe(self) -> str:
         return f"{self.name}: {self.description}"

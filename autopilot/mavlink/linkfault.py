@@ -331,3 +331,14 @@ def mutate_frames(data: bytes, rng: np.random.Generator) -> bytes:
         i = end + signed
     return bytes(b)
 
+
+
+def hil_fault_argument(text: str) -> FaultSpec:
+    """Argument type of the processes' ``--hil-fault SPEC``: the spec checked for the HIL link
+    (``argparse.ArgumentTypeError`` with the reason otherwise)."""
+    import argparse
+
+    try:
+        return check_hil_fault(parse_fault(text))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None

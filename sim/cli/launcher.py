@@ -330,7 +330,7 @@ def launch(airframe: str, controller: str, scenario: str | None, hil_port: int =
 def run_config(sim_args: Sequence[str], ap_args: Sequence[str], run: dict) -> dict:
     """The run's configuration (``params.runconfig``) of the two children's command lines: the
     physics' world, link and run as typed, checked configurations (``sim.world.WorldConfig``,
-    ``sim.app.LinkConfig``), the flight stack's arguments checked by its own parser. ValueError
+    ``sim.config.LinkConfig``), the flight stack's arguments checked by its own parser. ValueError
     for anything either child would refuse."""
     from params.runconfig import CONFIG_FORMAT
     from sim.process import build_parser as physics_parser, config_document

@@ -251,7 +251,7 @@ def rerun(args: argparse.Namespace) -> int:
     from params.runconfig import read_run_config
     from sim.cli import launcher
     from sim.cli.main import build_parser
-    from sim.process import config_sections
+    from sim.config import config_sections
 
     defaults = vars(build_parser().parse_args(["run"]))
     given = sorted(k for k, v in vars(args).items() if k not in RERUN_OPTIONS and defaults.get(k, v) != v)
@@ -292,22 +292,28 @@ def rerun(args: argparse.Namespace) -> int:
     return 0
 
 
+def _law_and_time(folder, controller: str, sim_log):
+    """(the law flown, the simulated seconds of its log or None); a user's law file is copied
+    into the run folder (``law.py``)."""
+    from autopilot.control import load_law
+    from params.files import atomic_write
+
+    law = load_law(controller)
+    if law.source.kind == "file":
+        atomic_write(os.path.join(folder, "law.py"), lambda fh: fh.write(law.source.text))
+    try:
+        with np.load(sim_log) as z:
+            return law, (float(z["t"][-1]) if len(z["t"]) else 0.0)
+    except (OSError, KeyError, ValueError, TypeError):
+        return law, None
+
+
 def _write_rerun_record(folder, source: str, doc: dict, rc: int, wall_s: float, sim_log) -> None:
     """A re-run's ``run.json``: what the configuration flew (its ``run`` section), where it came
     from, how it ended; a user's law file copied beside it, as for a first run."""
-    from autopilot.control import load_law
     from params.cli import write_json_atomic
-    from params.files import atomic_write
 
-    law = load_law(doc["run"]["controller"])
-    if law.source.kind == "file":
-        atomic_write(os.path.join(folder, "law.py"), lambda fh: fh.write(law.source.text))
-    simulated = None
-    try:
-        with np.load(sim_log) as z:
-            simulated = float(z["t"][-1]) if len(z["t"]) else 0.0
-    except (OSError, KeyError, ValueError, TypeError):
-        pass
+    law, simulated = _law_and_time(folder, doc["run"]["controller"], sim_log)
     write_json_atomic(os.path.join(folder, "run.json"), {
         **doc["run"], "controller": law.name, "law": law.source.as_dict(), "config_of": os.path.abspath(source),
         "exit_code": rc, "simulated_s": simulated, "wall_s": round(wall_s, 3)})
@@ -354,19 +360,9 @@ def check_parameters(controller: str, params) -> None:
 def _write_run_record(folder, args, n, gcs, speed, rc, wall_s, sim_log, faults=None) -> None:
     """``run.json``: what flew, how, how it ended (``tiltsitl logs`` reads it); a user's law file
     is copied beside it (``law.py``) and its source and SHA-256 recorded (``law``)."""
-    from autopilot.control import load_law
     from params.cli import write_json_atomic
-    from params.files import atomic_write
 
-    law = load_law(args.controller)
-    if law.source.kind == "file":
-        atomic_write(os.path.join(folder, "law.py"), lambda fh: fh.write(law.source.text))
-    simulated = None
-    try:
-        with np.load(sim_log) as z:
-            simulated = float(z["t"][-1]) if len(z["t"]) else 0.0
-    except (OSError, KeyError, ValueError, TypeError):
-        pass
+    law, simulated = _law_and_time(folder, args.controller, sim_log)
     write_json_atomic(os.path.join(folder, "run.json"), {
         "instance": n, "sysid": n + 1, "airframe": args.airframe, "controller": law.name,
         "law": law.source.as_dict(),
