@@ -69,8 +69,7 @@ class PhysicsServer:
         self.resend = link.resend_ms / 1000.0
         self.reply_timeout = link.reply_timeout_s
         w = self.world
-        n = self.af.n_rotors + self.af.n_tilts
-        self.commands = w.cmd[:n].tolist()           #: the last commands received (held until the next)
+        self.commands = list(w.commands)             #: the last commands received (held until the next)
         self.armed = w.armed
         self._open(link.hil_url, link.spin_us)
         self.dropped = 0
@@ -103,12 +102,12 @@ class PhysicsServer:
     @property
     def thr(self) -> np.ndarray:
         """The motors' throttle commands (%) held (received, before any fault)."""
-        return self.world.cmd[:self.af.n_rotors]
+        return np.asarray(self.commands[:self.af.n_rotors])
 
     @property
     def tilt(self) -> np.ndarray:
         """The servos' commands (rad) held."""
-        return self.world.cmd[self.af.n_rotors:self.af.n_rotors + self.af.n_tilts]
+        return np.asarray(self.commands[self.af.n_rotors:self.af.n_rotors + self.af.n_tilts])
 
     def _warm_up(self) -> None:
         """Compile (or load from cache) every kernel before the link exists, so that no sample

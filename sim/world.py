@@ -140,9 +140,10 @@ class World:
         self.period_s = self.period_us * 1e-6
         self.x = np.array(x0, dtype=float)
         thr, tilt, armed = start
-        self.cmd = np.zeros(p.n_input)            #: the commands received (as sent, before any fault)
-        set_commands(p, self.cmd, np.concatenate([np.asarray(thr, float), np.asarray(tilt, float)]), armed)
-        self.u = self.cmd.copy()                  #: the input flown over the last period (faults applied)
+        #: the commands flown from the last :meth:`fly` (throttles % then tilts rad, as given: before any fault)
+        self.commands = np.concatenate([np.asarray(thr, float), np.asarray(tilt, float)]).tolist()
+        self.u = np.zeros(p.n_input)              #: the input flown over the last period (faults applied)
+        set_commands(p, self.u, self.commands, armed)
         self.armed = bool(armed)
         quiet = isinstance(disturbance, StepDisturbance) and not disturbance.active
         self.disturbance = None if quiet else disturbance      #: t -> (force NED, torque FRD), or None
@@ -204,13 +205,15 @@ class World:
     def fly(self, commands, armed: bool, record: bool = False) -> np.ndarray:
         """Fly ``commands`` (the throttles % then the tilt commands rad, one sequence) from t_k to
         t_{k+1}; returns the physics-rate states of the period when ``record`` (else empty)."""
-        p, u, cmd = self.p, self.u, self.cmd
-        set_commands(p, cmd, commands, armed)
+        p, u = self.p, self.u
+        # the commands into the input in place (the external part is written below whenever it acts,
+        # else it stays zero; a fault rewrites what it changes of the commands, from these, each period)
+        set_commands(p, u, commands, armed)
+        self.commands = commands
         self.armed = bool(armed)
         t = self.k * self.period_us * 1e-6
         if self.wind_on:
             self.air = self.wind.step()
-        u[:] = cmd
         if self.disturbance is not None or self.air is not None:
             set_external(p, u, *self.external(t))
         if self.faults.any:
@@ -266,7 +269,9 @@ class World:
 
     def inject_fault(self, fault: ActuatorFault) -> None:
         """A fault acting from this sample on, whatever its own time (MAV_CMD_INJECT_FAILURE)."""
-        self.faults.inject(check_faults([fault], self.af)[0], self.t, self.cmd)
+        held = self.u.copy()
+        set_commands(self.p, held, self.commands, self.armed)      # the commands as received, not as faulted
+        self.faults.inject(check_faults([fault], self.af)[0], self.t, held)
 
 
 def _servo_outputs(p) -> tuple[np.ndarray, list[float], list[float]]:
