@@ -82,13 +82,12 @@ def _isnumber(text: str) -> bool:
 
 
 def _field(path: str, line: int, name: str, text: str) -> float:
+    from params.flightfile import FlightFileError, parse_number
+
     try:
-        v = float(text)
-    except ValueError:
-        raise InputError(f"{path}:{line}: {name} is not a number: {text!r}") from None
-    if not math.isfinite(v):
-        raise InputError(f"{path}:{line}: {name} must be finite, got {text!r}")
-    return v
+        return parse_number(path, line, name, text)
+    except FlightFileError as exc:
+        raise InputError(str(exc)) from None
 
 
 def read_mission(path: str):

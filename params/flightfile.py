@@ -18,7 +18,8 @@ class FlightFileError(ValueError):
     """A flight file that cannot be read or flown: the file and line, and what is wrong."""
 
 
-def _number(path, line: int, name: str, text: str) -> float:
+def parse_number(path, line: int, name: str, text: str) -> float:
+    """The finite number ``text`` of field ``name`` at ``path:line``; FlightFileError otherwise."""
     try:
         v = float(text)
     except ValueError:
@@ -50,7 +51,7 @@ def read_flight_file(path: str | Path) -> np.ndarray:
         if width not in (None, -1) and len(f) != width:
             raise FlightFileError(f"{path}:{line}: {len(f)} fields, the first row has {width}")
         width = len(f)
-        v = [_number(path, line, k, x) for k, x in zip(COLUMNS, f)]
+        v = [parse_number(path, line, k, x) for k, x in zip(COLUMNS, f)]
         if any(abs(x) > 1e5 for x in v[1:4]):
             raise FlightFileError(f"{path}:{line}: coordinates must be within 100 km")
         if len(v) == 7 and (abs(v[5]) > 90 or abs(v[6]) > 90):

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from autopilot.control import load_law, registry
+from law_helpers import write_mylaw, write_raiser
 from sim.cli.main import main as tiltsitl
 
 
@@ -24,19 +25,7 @@ def _json(capsys) -> dict:
 def mylaw(tmp_path_factory):
     """The template, written in a folder outside the package, changed by hand: its position gain
     raised from 4 to 5 and a declared altitude offset ``MYLAW_DZ`` added to the setpoint."""
-    d = tmp_path_factory.mktemp("laws")
-    assert tiltsitl(["controller", "new", "mylaw", "--dir", str(d)]) == 0
-    path = d / "mylaw.py"
-    text = path.read_text()
-    text = text.replace('Param("MYLAW_KP", 4.0,', 'Param("MYLAW_KP", 5.0,')
-    dz = 'Param("MYLAW_DZ", 0.0, -2.0, 2.0, "m", "offset of the held altitude (NED z)", option="dz"),'
-    text = text.replace('        Param("MYLAW_KW",', f'        {dz}\n        Param("MYLAW_KW",')
-    text = text.replace("def __init__(self, airframe, kp=4.0, kd=4.0, kr=25.0, kw=10.0):",
-                        "def __init__(self, airframe, kp=5.0, kd=4.0, kr=25.0, kw=10.0, dz=0.0):\n"
-                        "        self.dz = np.array([0.0, 0.0, dz])")
-    text = text.replace("(sp.position - state.position)", "(sp.position + self.dz - state.position)")
-    path.write_text(text)
-    return f"{path}:Mylaw"
+    return write_mylaw(tmp_path_factory.mktemp("laws"), kp=5.0)
 
 
 def test_the_template_changed_by_hand_flies_the_eight_in_process(mylaw, capsys):
@@ -170,27 +159,9 @@ def test_a_registered_throwaway_law_is_seen_by_the_cli_the_param_table_and_the_c
     assert m["stable"] and m["controller"] == "throwaway" and m["pos_err_max_m"] < 0.2
 
 
-RAISER = '''
-from autopilot.control import control_law
-from autopilot.control.hover_hold import HoverHold
-
-
-@control_law("raiser", "hover-hold that divides by zero from t = 3 s", full_actuation=True,
-             build=lambda cls, ctx, **o: cls(ctx.airframe, ctx.allocator.rank))
-class Raiser(HoverHold):
-    def update(self, state, sp):
-        if state.t >= 3.0:
-            return 1.0 / 0.0
-        return super().update(state, sp)
-'''
-
-
 @pytest.fixture
 def raiser(tmp_path):
-    path = tmp_path / "raiser.py"
-    path.write_text(RAISER)
-    line = RAISER.splitlines().index("            return 1.0 / 0.0") + 1
-    return f"{path}:Raiser", f"{path}:{line}"
+    return write_raiser(tmp_path)
 
 
 def test_a_law_that_raises_at_3_s_ends_its_campaign_flight_naming_the_line(raiser, tmp_path, capsys):

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from sim.cli.main import main as tiltsitl
+from law_helpers import write_mylaw, write_raiser
 from sitl_helpers import children_of_this_process, free_udp_port, mavsdk_plugins
 
 pytestmark = pytest.mark.e2e
@@ -25,18 +26,7 @@ GUARD_S = 120.0
 @pytest.fixture(scope="module")
 def mylaw(tmp_path_factory):
     """The template with a declared altitude offset MYLAW_DZ added to the setpoint (by hand)."""
-    d = tmp_path_factory.mktemp("laws")
-    assert tiltsitl(["controller", "new", "mylaw", "--dir", str(d)]) == 0
-    path = d / "mylaw.py"
-    text = path.read_text()
-    dz = 'Param("MYLAW_DZ", 0.0, -2.0, 2.0, "m", "offset of the held altitude (NED z)", option="dz"),'
-    text = text.replace('        Param("MYLAW_KW",', f'        {dz}\n        Param("MYLAW_KW",')
-    text = text.replace("def __init__(self, airframe, kp=4.0, kd=4.0, kr=25.0, kw=10.0):",
-                        "def __init__(self, airframe, kp=4.0, kd=4.0, kr=25.0, kw=10.0, dz=0.0):\n"
-                        "        self.dz = np.array([0.0, 0.0, dz])")
-    text = text.replace("(sp.position - state.position)", "(sp.position + self.dz - state.position)")
-    path.write_text(text)
-    return f"{path}:Mylaw"
+    return write_mylaw(tmp_path_factory.mktemp("laws"))
 
 
 def _folder(logs) -> "Path":  # noqa: F821
@@ -99,30 +89,13 @@ def test_mavsdk_sets_a_declared_gain_mid_flight_and_the_vehicle_follows(mylaw, t
     assert np.abs(z[t > t[-1] - 3.0] + 3.0).max() < 0.05                      # after: 0.5 m higher
 
 
-RAISER = '''
-from autopilot.control import control_law
-from autopilot.control.hover_hold import HoverHold
-
-
-@control_law("raiser", "hover-hold that divides by zero from t = 3 s", full_actuation=True,
-             build=lambda cls, ctx, **o: cls(ctx.airframe, ctx.allocator.rank))
-class Raiser(HoverHold):
-    def update(self, state, sp):
-        if state.t >= 3.0:
-            return 1.0 / 0.0
-        return super().update(state, sp)
-'''
-
-
 def test_a_law_that_raises_is_replaced_by_the_hover_law_which_lands(tmp_path, capsys):
-    path = tmp_path / "raiser.py"
-    path.write_text(RAISER)
+    spec, where = write_raiser(tmp_path)
     logs = tmp_path / "logs"
-    assert tiltsitl(["run", "--controller", f"{path}:Raiser", "--scenario", "hover-attitude",
+    assert tiltsitl(["run", "--controller", spec, "--scenario", "hover-attitude",
                      "--hil-port", str(free_udp_port()), "--log-dir", str(logs)]) == 0
     out = capsys.readouterr().out
-    line = RAISER.splitlines().index("            return 1.0 / 0.0") + 1
-    assert (f"controller 'raiser' failed at t = 3.000 s: ZeroDivisionError: float division by zero ({path}:{line}); "
+    assert (f"controller 'raiser' failed at t = 3.000 s: ZeroDivisionError: float division by zero ({where}); "
             "hover-hold flew from then on") in out, out
     folder = _folder(logs)
     ap, sim = np.load(folder / "autopilot.npz"), np.load(folder / "sim.npz")
