@@ -257,7 +257,8 @@ def test_a_ctrl_c_inside_a_c_callback_is_delivered_and_sigterm_closes(tmp_path):
     script.write_text('''
 import ctypes, os, signal, time
 from params.cli import Terminated, handle_stop_signals
-handle_stop_signals()
+signal.signal(signal.SIGINT, signal.default_int_handler)  # as a terminal's process has it (a background
+handle_stop_signals()                                     # job's parent may have SIGINT ignored)
 def cb():
     raise KeyboardInterrupt
 callback = ctypes.CFUNCTYPE(None)(cb)

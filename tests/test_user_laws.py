@@ -250,3 +250,50 @@ def test_analyze_margins_linearizes_a_users_law_at_hover(mylaw, capsys):
     assert eig.shape == (18, 2) and eig[:, 0].max() < -1.0
     assert tiltsitl(["analyze", "margins", "--controller", "geometric-int"]) == 2     # an integrator: refused
     assert "has internal state" in capsys.readouterr().err
+
+
+SLOW = '''
+import time
+from autopilot.control import control_law
+from autopilot.control.hover_hold import HoverHold
+
+
+@control_law("slow", "hover-hold that takes 2 ms a call", full_actuation=True,
+             build=lambda cls, ctx, **o: cls(ctx.airframe, ctx.allocator.rank))
+class Slow(HoverHold):
+    def update(self, state, sp):
+        t_end = time.perf_counter() + 0.002          # a slow law: 2 ms of work per call
+        while time.perf_counter() < t_end:
+            pass
+        return super().update(state, sp)
+'''
+
+
+def test_a_law_slower_than_its_budget_is_counted_and_fails_the_check(tmp_path, tiltarm, capsys):
+    """The SITL's exit-line counter (``LawBudget``, a quarter of the 250 Hz period: 1 ms) counts
+    every call of a 2 ms law; ``controller check`` fails its time."""
+    from autopilot.core import FlightCore
+    from autopilot.mavlink.shell import LawBudget
+    from sim.world import WorldConfig
+
+    path = tmp_path / "slow.py"
+    path.write_text(SLOW)
+    core = FlightCore(tiltarm, f"{path}:Slow", 250.0, "hover-attitude", feedback="estimator")
+    core.clock = budget = LawBudget(0.25 / 250.0)
+    world = WorldConfig(airborne=True, start=(0.0, 0.0, -2.5)).build()
+    for k in range(60):                                   # 0.24 s: the estimator's 0.1 s, then control
+        m = world.measure()
+        o = m.imu
+        out = core.step_arrays(m.t_us, o[3:6], o[6:9], o[9:12], float(o[12]),
+                               *(m.position if m.position is not None else (None, None)))
+        world.fly(list(out.throttle_pct) + list(out.servo_cmd_rad), out.armed)
+    assert budget.calls == core.ticks > 20 and budget.over == budget.calls and budget.worst_ns > 2e6
+    assert budget.summary() == (f"the law took more than its 1000 us budget on {budget.calls} of {budget.calls} "
+                                f"control ticks (longest {budget.worst_ns / 1000:.0f} us)")
+    from autopilot.control import load_law
+    from sim.lawcheck import check_law
+
+    rep = check_law(load_law(f"{path}:Slow"), tiltarm, n_random=100)     # 100 states: 0.2 s of a slow law
+    checks = {c.name: c for c in rep.checks}
+    assert not rep.ok and not checks["time"].ok and all(c.ok for n, c in checks.items() if n != "time")
+    assert rep.call_us_median > 2000.0 and "of the 250 Hz loop's 4000 us (at most 25 %)" in checks["time"].detail
