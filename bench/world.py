@@ -49,7 +49,6 @@ def main() -> int:
 
     srv = PhysicsServer(WorldConfig(airborne=True, start=(0.0, 0.0, -2.5)),
                         LinkConfig(f"udpin:127.0.0.1:{free_udp_port()}"))
-    n_r, n_t = srv.af.n_rotors, srv.af.n_tilts
     hover = [float(v) for v in srv.world.commands]
 
     def shell(k):
@@ -91,7 +90,6 @@ def main() -> int:
         core.clock = LawBudget(0.25 / 250.0)
         rows["core_step_budget_us"].append(_per_call(core_step, args.samples))
     srv.close()
-    del n_r, n_t
     print(f"medians of {args.runs} runs of {args.samples} samples (range):")
     for k, v in rows.items():
         print(f"  {k:<22}{statistics.median(v):9.2f}  ({min(v):.2f} - {max(v):.2f})")

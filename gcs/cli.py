@@ -39,6 +39,7 @@ from autopilot.mavlink.endpoints import parse_endpoint
 from autopilot.mavlink.px4 import FORCE_DISARM
 from params.cli import (OutputPathError, Parser, Terminated, add_json, airframe, emit_json, handle_stop_signals,
                         input_file, json_mode, number, output_file, port, resolve_json, signing_key)
+from params.flightfile import is_number
 from params.signing import read_key
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_TIMEOUT = 0, 1, 2, 3
@@ -67,18 +68,10 @@ def _rows(path: str, what: str) -> list[tuple[int, list[str]]]:
         fields = [f.strip() for f in fields]
         if not fields or not any(fields) or fields[0].startswith("#"):
             continue
-        if not out and fields[0] and not _isnumber(fields[0]):
+        if not out and fields[0] and not is_number(fields[0]):
             continue                                    # a header line
         out.append((i, fields))
     return out
-
-
-def _isnumber(text: str) -> bool:
-    try:
-        float(text)
-        return True
-    except ValueError:
-        return False
 
 
 def _field(path: str, line: int, name: str, text: str) -> float:
@@ -155,7 +148,7 @@ def read_params(path: str) -> list[tuple[str, float]]:
         if not line:
             continue
         f = line.replace(",", " ").split()
-        if len(f) == 5 and all(_isnumber(x) for x in (f[0], f[1], f[4])):
+        if len(f) == 5 and all(is_number(x) for x in (f[0], f[1], f[4])):
             f = f[2:4]                                  # QGroundControl: SYS COMP NAME VALUE TYPE
         if len(f) != 2:
             raise InputError(f"{path}:{i}: expected NAME VALUE, got {raw.strip()!r}")

@@ -42,7 +42,7 @@ def read_flight_file(path: str | Path) -> np.ndarray:
         f = [x.strip() for x in raw]
         if not f or not any(f) or f[0].startswith("#"):
             continue
-        if not rows and width is None and f[0] and not _isnumber(f[0]):
+        if not rows and width is None and f[0] and not is_number(f[0]):
             width = -1                                   # a header line
             continue
         if len(f) not in (4, 5, 7):
@@ -66,7 +66,8 @@ def read_flight_file(path: str | Path) -> np.ndarray:
     return np.array(rows)
 
 
-def _isnumber(text: str) -> bool:
+def is_number(text: str) -> bool:
+    """Whether ``text`` reads as a float (a CSV header line's first field does not)."""
     try:
         float(text)
         return True

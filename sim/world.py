@@ -40,6 +40,7 @@ import numpy as np
 from autopilot.mavlink.geodetic import ORIGIN
 from params import Airframe, load_airframe
 from params.faults import ActuatorFault, check_faults
+from params.flightfile import is_number
 from sim.battery import Battery, electrical_power_w
 from sim.dynamics import f, integrate
 from sim.faults import PlantFaults
@@ -429,7 +430,7 @@ def _parse_text(key: str, raw: str):
     if kind.endswith("?") and raw.lower() == "none":
         return None
     if kind.startswith("vec"):
-        return [float(x) if _isnum(x) else x for x in raw.split(",")]
+        return [float(x) if is_number(x) else x for x in raw.split(",")]
     if kind == "faults":
         return [t.strip() for t in raw.split(";") if t.strip()]
     if kind == "bool":
@@ -442,14 +443,6 @@ def _parse_text(key: str, raw: str):
         except ValueError:
             raise ValueError(f"--world {key}: {raw!r} is not a number") from None
     return raw
-
-
-def _isnum(x: str) -> bool:
-    try:
-        float(x)
-        return True
-    except ValueError:
-        return False
 
 
 def _value(key: str, v, where: str):
