@@ -46,12 +46,13 @@ import numba as nb
 import numpy as np
 
 from params import Airframe
+from params.errors import BadInput
 
 WRENCH_AXES = ("Fx", "Fy", "Fz", "L", "M", "N")
 _RCOND = 1e-10   # relative singular-value cut-off for the effectiveness' rank and pinv
 
 
-class AllocationError(ValueError):
+class AllocationError(BadInput):
     """The airframe or the request cannot be allocated (the message says why)."""
 
 

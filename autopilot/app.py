@@ -45,7 +45,6 @@ from typing import Sequence
 
 import numpy as np
 
-from autopilot.allocation import AllocationError
 from autopilot.core import FlightCore
 from autopilot.mavlink import hil
 from autopilot.mavlink.dialect import mavlink, packer, parse_datagram, parser
@@ -63,10 +62,11 @@ from autopilot.navigation import SOURCES
 from params.cli import fault_text, home as home_type, parameter_assignment, vector3
 from autopilot.references import REFERENCES
 from autopilot.rotation import quat_to_rot
-from params import AirframeError, load_airframe
+from params import load_airframe
+from params.errors import BadInput, UnknownParameter, command_failed
 from params.runconfig import read_run_config
 from params.signing import read_key, write_key
-from params.parameters import ParameterError, read_parameter_file, write_parameter_file
+from params.parameters import UnknownParameterName, read_parameter_file, write_parameter_file
 
 
 class ParameterFile:
@@ -120,7 +120,7 @@ class FlightStackProcess:
         self.hil_fault = (None if hil_fault is None
                           else HilImpairment(hil_fault, fault_seed, HIL_FAULT_FLIGHT_STACK))
         if len(tlogs) > len(self.gcs_peers):
-            raise ValueError(f"{len(tlogs)} --tlog files for {len(self.gcs_peers)} --gcs links")
+            raise BadInput(f"{len(tlogs)} --tlog files for {len(self.gcs_peers)} --gcs links")
         self.tlogs = {peer: TlogWriter(path) for peer, path in zip(self.gcs_peers, tlogs)}
         self.gcs = GcsLink(core, self.gcs_peers, self._send_gcs if self.tlogs else self.sock.sendto, self.gcs_mav,
                            ParameterFile(params_file) if params_file is not None else None)
@@ -411,33 +411,33 @@ def build_flight_stack(args: argparse.Namespace) -> FlightStackProcess:
         values = read_parameter_file(args.params)
     try:
         if not 1 <= args.sysid <= 254:
-            raise ValueError(f"--sysid must be in [1, 254], got {args.sysid}")
+            raise BadInput(f"--sysid must be in [1, 254], got {args.sysid}")
         core = FlightCore(load_airframe(args.airframe), args.controller, args.rate, args.scenario, args.feedback,
                           log=bool(args.log), parameters=values, position_source=args.position,
                           gps_origin=None if args.gps_origin is None else args.gps_origin[:3])
-    except ValueError as exc:
-        if values and "unknown parameter" in str(exc):
-            raise ValueError(f"{args.params}: {exc}") from None
+    except UnknownParameter as exc:
+        if values:                                  # a name of the --params file
+            raise UnknownParameterName(f"{args.params}: {exc}") from None
         raise
     if args.log_every < 1:
-        raise ValueError(f"--log-every must be >= 1, got {args.log_every}")
+        raise BadInput(f"--log-every must be >= 1, got {args.log_every}")
     if not (math.isfinite(args.spin_us) and 0.0 <= args.spin_us <= 100_000.0):
-        raise ValueError(f"--spin-us must be in [0, 100000], got {args.spin_us!r}")
+        raise BadInput(f"--spin-us must be in [0, 100000], got {args.spin_us!r}")
     for name, v in zip(("SIM_WIND_N", "SIM_WIND_E", "SIM_WIND_D"), args.wind or ()):
         core.params.set(name, v)                   # the physics starts with it: nothing to forward
     core.log_every = args.log_every
     for name, value in args.param:
         if name not in core.params:
-            raise ValueError(f"--param {name}: not a parameter of the flight stack flying {core.law.name} (its "
-                             f"parameters: {', '.join(s.name for s in core.law.parameters) or 'none'})")
+            raise UnknownParameterName(f"--param {name}: not a parameter of the flight stack flying {core.law.name} "
+                                       f"(its parameters: {', '.join(s.name for s in core.law.parameters) or 'none'})")
         err = core.set_parameter(name, value)
         if err:
-            raise ValueError(f"--param {name}: {err}")
+            raise BadInput(f"--param {name}: {err}")
     core.schedule_faults(args.fault)
     if args.takeoff_alt is not None:
         err = core.set_parameter("MIS_TAKEOFF_ALT", args.takeoff_alt)
         if err:
-            raise ValueError(f"--takeoff-alt: {err}")
+            raise BadInput(f"--takeoff-alt: {err}")
     fs = FlightStackProcess(core, args.hil, args.gcs, args.local_port, args.params, args.sysid, args.tlog,
                             args.hil_fault, args.fault_seed)
     fs.profile(args.profile)
@@ -464,7 +464,7 @@ def parse_arguments(argv: Sequence[str] | None = None) -> argparse.Namespace:
         parser.error("--config holds the whole configuration: no other option with it but --hil (a label)")
     try:
         section = read_run_config(args.config)["flight_stack"]
-    except ValueError as exc:
+    except BadInput as exc:
         parser.error(str(exc))
     if any(a == "--config" or a.startswith("--config=") for a in section):
         parser.error(f"{args.config}: its flight_stack section names a --config itself")
@@ -475,13 +475,18 @@ def parse_arguments(argv: Sequence[str] | None = None) -> argparse.Namespace:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = parse_arguments(argv)
+    try:
+        args = parse_arguments(argv)
+    except Exception as exc:                    # noqa: BLE001 - a bug in an argument's check (a usage error exits)
+        return command_failed("autopilot", exc)
     stop = StopSignal()
     try:
         fs = build_flight_stack(args)
-    except (ValueError, AirframeError, AllocationError, OSError, ParameterError) as exc:
+    except (BadInput, OSError) as exc:         # the user's: a value, a file, an address (gethostbyname)
         print(f"autopilot: error: {exc}", file=sys.stderr)
         return 2
+    except Exception as exc:                    # noqa: BLE001 - a bug: reported, its traceback saved
+        return command_failed("autopilot", exc)
     code = 0
     try:
         law = fs.core.law
@@ -493,9 +498,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         gc.freeze()        # the start-up objects (tables, compiled code) leave the collector's sweeps
         fs.run(args.link_timeout, args.idle_timeout, stop, args.spin_us * 1e-6)
         code = stop.exit_code
-    except (TimeoutError, ValueError) as exc:
+    except (TimeoutError, BadInput) as exc:     # no physics, or a sample the flight cannot go on from
         print(f"autopilot: error: {exc}", file=sys.stderr, flush=True)
         code = 1
+    except Exception as exc:                    # noqa: BLE001 - a bug: reported (exit 70), the log still written
+        code = command_failed("autopilot", exc)
     finally:
         stop.ignore_further()
         fs.close()

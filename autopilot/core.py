@@ -26,17 +26,18 @@ import numpy as np
 
 from autopilot.allocation import Allocation, AllocationError, AllocationStrategy, Allocator
 from autopilot.control.registry import LawError, LawFailure, LawFault, LawInfo, hover_fallback, law_fault, load_law
-from autopilot.estimator import Estimator, EstimatorConfig, ImuSample, PositionSample
+from autopilot.estimator import Estimator, EstimatorConfig, ImuSample, PositionSample, RejectedSample
 from autopilot.faults import FaultedAllocator, level_setpoint
 from autopilot.messages import ActuatorSetpoint, Setpoint, VehicleState, WrenchSetpoint
-from autopilot.modes import SEV_CRITICAL, TRAITS, Commander, CommanderConfig, Mode
+from autopilot.modes import TRAITS, Commander, CommanderConfig, Mode, Severity
 from autopilot.navigation import GlobalPosition
 from autopilot.parameters import Parameters
 from autopilot.references import build_reference
 from autopilot.trajectory import SampledTrajectory, hold
 from params import Airframe
 from params.faults import ActuatorFault, check_faults
-from params.parameters import ParameterError
+from params.errors import BadInput
+from params.parameters import UnknownParameterName
 
 
 #: the estimator's position-source noise flying on GNSS alone (``sim.gnss``'s receiver: ~0.41 m
@@ -107,7 +108,7 @@ class FlightCore:
         flies and the vehicle lands) or ``raise`` (``LawFailure``: a campaign's or an in-process
         flight ends as failed)."""
         if not (math.isfinite(rate_hz) and rate_hz > 0):
-            raise ValueError(f"--rate must be positive, got {rate_hz!r}")
+            raise BadInput(f"--rate must be positive, got {rate_hz!r}")
         if feedback not in ("estimator", "truth"):
             raise ValueError(f"feedback must be 'estimator' or 'truth', got {feedback!r}")
         if on_law_fault not in ("fallback", "raise"):
@@ -128,7 +129,7 @@ class FlightCore:
                 self.params.set(name, opts[spec.field])      # the scenario's option is the value flown
         for name, v in (parameters or {}).items():
             if name not in self.params:
-                raise ValueError(f"unknown parameter {name!r}")
+                raise UnknownParameterName(f"unknown parameter {name!r}")
             self.params.set(name, v)
         self.af = self.params.belief_airframe(airframe)
         self.faults: list[ActuatorFault] = []     #: the actuator faults announced, in order
@@ -222,7 +223,7 @@ class FlightCore:
         GNSS fix ``gps``, an ``autopilot.mavlink.hil.GpsFrame``, and the battery's
         ``BatteryFrame``, if they came with it; ``baro_alt_m`` the barometer's altitude);
         at the control rate run the modes, the controller and the allocation. Returns the
-        outputs to apply until the next sample. ValueError when flying on the truth without it.
+        outputs to apply until the next sample. BadInput when flying on the truth without it.
         Flying on the truth, ``imu`` may be None (a campaign's thesis-style flight: the estimator,
         unused then, is not run)."""
         pos = None if position is None else (position.position, position.velocity, position.t)
@@ -262,16 +263,16 @@ class FlightCore:
                     self.estimator.update_arrays(t, accel, gyro, mag)
                 else:
                     self.estimator.update_arrays(t, accel, gyro, mag, pos[0], pos[1], pos[2])
-            except ValueError:
+            except RejectedSample:           # refused by design (NaN, out of order): counted; a bug goes through
                 self.rejected_samples += 1
         elif self.feedback != "truth":
-            raise ValueError(f"sample t = {t:.6f} s has no IMU sample: the estimator needs one on every sample")
+            raise BadInput(f"sample t = {t:.6f} s has no IMU sample: the estimator needs one on every sample")
         self.truth = truth
         if self.clock is not None:
             self.clock.mark("estimator")
         if self.feedback == "truth":
             if truth is None:
-                raise ValueError(f"sample t = {t:.6f} s has no ground truth: flying on the truth needs "
+                raise BadInput(f"sample t = {t:.6f} s has no ground truth: flying on the truth needs "
                                  "HIL_STATE_QUATERNION on every sample (python -m sim --truth-rate = --sensor-rate)")
             self.state = truth
             self.commander.position_received(t)
@@ -327,7 +328,7 @@ class FlightCore:
                 com.land(t)
         else:
             text = f"{fault.describe()}: every actuator works again"
-        com.say(SEV_CRITICAL, text)
+        com.say(Severity.CRITICAL, text)
         return text
 
     def _control(self, t: float, state: VehicleState) -> None:
@@ -404,7 +405,7 @@ class FlightCore:
         landing = self._flying()
         if landing:
             com.land(t)
-        com.say(SEV_CRITICAL, f"{fault.describe()}; flying {self.fallback.name}"
+        com.say(Severity.CRITICAL, f"{fault.describe()}; flying {self.fallback.name}"
                 + (", landing" if landing else ""))
         return self.ctrl.update(state, sp)
 
@@ -438,7 +439,7 @@ class FlightCore:
         try:
             ps.set(name, value)
             self._apply_parameters(spec.kind)
-        except (ParameterError, ValueError, AllocationError) as exc:
+        except BadInput as exc:              # ParameterError, a law's LawError, AllocationError, AirframeError
             ps.values[name] = old
             self._apply_parameters(spec.kind)
             return str(exc)

@@ -76,6 +76,18 @@ import numpy as np
 from autopilot.messages import VehicleState
 from params.noise import TABLE_4_1
 from autopilot.rotation import euler_to_quat, quat_exp, quat_mul, quat_to_rot, quat_to_rot_nb
+from params.errors import TiltsitlError
+
+#: public names only the tests use: inspections of the filter's state (docs/architecture.md §4)
+DIAGNOSTICS = ("Estimator.covariance_diagonal",)
+
+
+class RejectedSample(TiltsitlError, ValueError):
+    """A sample :meth:`Estimator.update` refuses by design, the filter left unchanged: non-finite
+    values, an IMU interval not > 0 (or beyond ``max_dt``), a position sample off the IMU's time,
+    no direction to initialize from. The caller counts it and goes on; any other exception of the
+    update is a bug and goes through. (A ValueError too, as the update's refusals always were.)"""
+
 
 #: Earth field in NED (gauss): 0.47 G, inclination 63 deg, declination 2.5 deg (the field the
 #: simulation's magnetometer measures; read-only)
@@ -565,9 +577,10 @@ class Estimator:
     def update(self, imu: ImuSample, pos: PositionSample | None = None) -> None:
         """One step at ``imu.t``: propagate with the IMU, fuse the magnetometer, then ``pos``.
 
-        Raises ValueError, leaving the filter unchanged, on non-finite input, on an IMU
-        interval ``dt`` <= 0 (or > ``max_dt`` once initialized), or on a position sample whose
-        time differs from ``imu.t`` by more than ``pos_time_tolerance``.
+        Raises :class:`RejectedSample`, leaving the filter unchanged, on non-finite input, on an
+        IMU interval ``dt`` <= 0 (or > ``max_dt`` once initialized), on a position sample whose
+        time differs from ``imu.t`` by more than ``pos_time_tolerance``, or when the first samples
+        give no direction to initialize from; anything else it raises is a bug.
         """
         if pos is None:
             self.update_arrays(imu.t, imu.accel, imu.gyro, imu.mag)
@@ -588,19 +601,19 @@ class Estimator:
             return
         dt = t - self._t
         if not (0.0 < dt <= self._max_dt):
-            raise ValueError(f"IMU interval dt = {dt!r} s (t = {t!r} after {self._t!r}) must be "
+            raise RejectedSample(f"IMU interval dt = {dt!r} s (t = {t!r} after {self._t!r}) must be "
                              f"finite, > 0 and <= max_dt = {self._max_dt} s")
         if not has_pos:
             code = _step(self._x, self._P, self._last, self._out, accel, gyro, mag,
                          dt, False, self._dummy, self._dummy, self._prm)
         else:
             if position_t is not None and not abs(position_t - t) <= self._tol:
-                raise ValueError(f"position sample at t = {position_t!r} s does not match the IMU "
+                raise RejectedSample(f"position sample at t = {position_t!r} s does not match the IMU "
                                  f"sample at t = {t!r} s (tolerance {self._tol} s)")
             code = _step(self._x, self._P, self._last, self._out, accel, gyro, mag,
                          dt, True, position, velocity, self._prm)
         if code:
-            raise ValueError(f"non-finite IMU or position sample at t = {t!r} s (ignored)")
+            raise RejectedSample(f"non-finite IMU or position sample at t = {t!r} s (ignored)")
         self._t = t
 
     def _update_uninitialized(self, t: float, accel, gyro, mag, position, velocity, position_t: float) -> None:
@@ -608,12 +621,12 @@ class Estimator:
         vecs = [accel, gyro, mag] + ([position, velocity] if has_pos else [])
         if not (math.isfinite(t) and all(np.all(np.isfinite(v)) for v in vecs)
                 and (not has_pos or math.isfinite(position_t))):
-            raise ValueError(f"non-finite IMU or position sample at t = {t!r} s (ignored)")
+            raise RejectedSample(f"non-finite IMU or position sample at t = {t!r} s (ignored)")
         if self._t is not None and not t > self._t:
-            raise ValueError(f"IMU interval dt = {t - self._t!r} s (t = {t!r} after "
+            raise RejectedSample(f"IMU interval dt = {t - self._t!r} s (t = {t!r} after "
                              f"{self._t!r}) must be > 0")
         if has_pos and not abs(position_t - t) <= self._tol:
-            raise ValueError(f"position sample at t = {position_t!r} s does not match the IMU "
+            raise RejectedSample(f"position sample at t = {position_t!r} s does not match the IMU "
                              f"sample at t = {t!r} s (tolerance {self._tol} s)")
         self._acc_sum += accel
         self._mag_sum += mag
@@ -626,7 +639,7 @@ class Estimator:
             self._acc_sum[:] = 0.0
             self._mag_sum[:] = 0.0
             self._n_sum = 0
-            raise ValueError(f"cannot initialize at t = {t!r} s: the accelerometer or the "
+            raise RejectedSample(f"cannot initialize at t = {t!r} s: the accelerometer or the "
                              "tilt-compensated magnetometer has no usable direction")
         self._x[0:3] = position
         self._x[3:6] = velocity

@@ -6,8 +6,8 @@ Position sources (``--position``):
 
 - ``mocap``: the motion-capture source alone (the thesis' indoor set-up). No GNSS: no global
   position. The local frame's geodetic reference is then the conventional
-  ``autopilot.mavlink.geodetic.ORIGIN`` (what HOME_POSITION and missions in global frames are
-  read against), as it was before GNSS existed.
+  ``autopilot.geodesy.ORIGIN`` (what HOME_POSITION and missions in global frames are
+  read against).
 - ``both`` (the default): motion capture for the local estimate, GNSS for the global position,
   the home and the health PX4 tools expect. At the first good fix the origin of the local frame
   is placed so that the fix and the local estimate agree: ``origin = fix shifted by -p_est``.
@@ -33,7 +33,7 @@ import math
 import numpy as np
 
 from autopilot.estimator import PositionSample
-from autopilot.mavlink.geodetic import ORIGIN, geodetic_to_local, local_to_geodetic
+from autopilot.geodesy import ORIGIN, geodetic_to_local, local_to_geodetic
 
 SOURCES = ("mocap", "gps", "both")
 MIN_SATELLITES = 6

@@ -31,7 +31,7 @@ import numpy as np
 from autopilot.allocation import AllocationConfig
 from autopilot.modes import CommanderConfig
 from params import Airframe
-from params.parameters import ParameterError, ParamSpec, load_parameter_specs
+from params.parameters import ParameterError, ParamSpec, UnknownParameterName, load_parameter_specs
 
 
 class Parameters:
@@ -68,7 +68,7 @@ class Parameters:
 
     def spec(self, name: str) -> ParamSpec:
         if name not in self._by_name:
-            raise ParameterError(f"unknown parameter {name!r}")
+            raise UnknownParameterName(f"unknown parameter {name!r}")
         return self._by_name[name]
 
     def index(self, name: str) -> int:

@@ -19,8 +19,10 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from params.errors import BadInput
 
-class PluginError(ValueError):
+
+class PluginError(BadInput):
     """A user's code that cannot be loaded (one line: what, where)."""
 
 

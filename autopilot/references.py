@@ -31,6 +31,7 @@ import numpy as np
 
 from autopilot import jet as J
 from autopilot.rotation import euler_to_rot
+from params.errors import BadInput
 from autopilot.trajectory import (AttitudeSegments, EulerAttitude, Lemniscate, QuinticPath, Trajectory,
                                   constant_attitude, quintic_profile)
 
@@ -125,13 +126,13 @@ def build_reference(spec: str) -> Reference:
     """The reference flight ``spec`` names: a built-in (:data:`REFERENCES`), a flight file
     ``FILE.csv`` (rows ``t,n,e,d[,yaw_deg[,roll_deg,pitch_deg]]``, ``params.flightfile``), or a
     user's ``FILE.py:NAME`` / ``package.module:NAME`` whose NAME is a :class:`Reference` or a
-    function of no argument that returns one. ValueError (one line: the file, the line) otherwise."""
+    function of no argument that returns one. BadInput (one line: the file, the line) otherwise."""
     if spec in REFERENCES:
         return REFERENCES[spec]()
     if isinstance(spec, str) and spec.lower().endswith(".csv"):
         return flight_file_reference(spec)
     if not isinstance(spec, str) or ":" not in spec:
-        raise ValueError(f"unknown scenario {spec!r}; known scenarios: {', '.join(REFERENCES)} (or FILE.csv, "
+        raise BadInput(f"unknown scenario {spec!r}; known scenarios: {', '.join(REFERENCES)} (or FILE.csv, "
                          "FILE.py:NAME, package.module:NAME)")
     from autopilot.plugins import load_module, split_spec, where
 
@@ -139,14 +140,14 @@ def build_reference(spec: str) -> Reference:
     module, source = load_module(spec, head, "scenario")
     obj = getattr(module, name, None)
     if obj is None:
-        raise ValueError(f"scenario {spec!r}: no {name} in {source.path or head}")
+        raise BadInput(f"scenario {spec!r}: no {name} in {source.path or head}")
     if not isinstance(obj, Reference) and callable(obj):
         try:
             obj = obj()
         except Exception as exc:        # noqa: BLE001 - a user's code: its error, one line
-            raise ValueError(f"scenario {spec!r}: {name}() failed: {where(exc)}") from None
+            raise BadInput(f"scenario {spec!r}: {name}() failed: {where(exc)}") from None
     if not isinstance(obj, Reference):
-        raise ValueError(f"scenario {spec!r}: {name} is not an autopilot.references.Reference (nor a function that "
+        raise BadInput(f"scenario {spec!r}: {name} is not an autopilot.references.Reference (nor a function that "
                          f"returns one), it is a {type(obj).__name__}")
     return obj
 

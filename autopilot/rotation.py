@@ -8,7 +8,8 @@ may use it too. It is the project's only home of rotation maths (``tests/test_ar
 Three kinds of function:
 
 - compiled kernels (``numba.njit``) for other kernels and hot paths: :func:`cross`,
-  :func:`quat_to_rot_nb`, :func:`quat_mul`, :func:`quat_exp`, :func:`hat`, :func:`vee`;
+  :func:`quat_to_rot_nb`, :func:`quat_mul`, :func:`quat_exp`, :func:`hat`, :func:`vee`,
+  :func:`rotvec_to_rot_nb`;
 - per-sample numpy functions: :func:`quat_to_rot`, :func:`rot_to_quat`, :func:`euler_to_rot`,
   :func:`euler_to_quat`, :func:`rot_to_euler`, :func:`rotation_angle`, :func:`rotvec_to_rot`,
   :func:`yaw_only`;
@@ -26,7 +27,7 @@ import numpy as np
 
 @nb.njit(cache=True)
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b for 3-vectors (compiled: ``np.cross`` costs ~28 us per call on small arrays)."""
+    """a x b for 3-vectors (compiled: on small arrays ``np.cross``'s per-call overhead is the cost)."""
     out = np.empty(3)
     out[0] = a[1] * b[2] - a[2] * b[1]
     out[1] = a[2] * b[0] - a[0] * b[2]
@@ -100,6 +101,16 @@ def vee(m: np.ndarray) -> np.ndarray:
     out[1] = 0.5 * (m[0, 2] - m[2, 0])
     out[2] = 0.5 * (m[1, 0] - m[0, 1])
     return out
+
+
+@nb.njit(cache=True)
+def rotvec_to_rot_nb(w: np.ndarray) -> np.ndarray:
+    """``exp(hat(w))`` (compiled; Rodrigues' formula, :func:`rotvec_to_rot` for kernels)."""
+    th = np.sqrt(w @ w)
+    k = hat(w)
+    if th < 1e-12:
+        return np.eye(3) + k
+    return np.eye(3) + np.sin(th) / th * k + (1.0 - np.cos(th)) / th ** 2 * (k @ k)
 
 
 def quat_to_rot(q: np.ndarray) -> np.ndarray:

@@ -25,18 +25,10 @@ import numpy as np
 
 from autopilot import jet as J
 from autopilot.messages import Setpoint
-from autopilot.rotation import euler_to_rot, hat, rot_to_quat
+from autopilot.rotation import euler_to_rot, rot_to_quat, rotvec_to_rot
+from params.errors import BadInput
 
 # -- scalar profiles --------------------------------------------------------------------------
-
-
-def quintic_blend(t: float, t0: float, t1: float) -> tuple[float, float, float]:
-    """Rest-to-rest quintic s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 and its time derivatives.
-
-    Returns (s, ds/dt, d2s/dt2); s = 0 before t0 and 1 after t1, with zero velocity and
-    acceleration at both ends.
-    """
-    return quintic_profile(t, t0, t1)[:3]
 
 
 def quintic_profile(t: float, t0: float, t1: float) -> tuple[float, float, float, float, float]:
@@ -140,10 +132,6 @@ class Lemniscate:
                                             - quintic_integral(t, t1, t1 + self.ramp))
         return J.Jet.from_derivatives([value] + rate[:J.ORDER - 1])
 
-    def position_jets(self, phi: J.Jet) -> tuple[J.Jet, J.Jet]:
-        """(n, e) as jets, (2.40)."""
-        return self._position(_phase_trig(self, phi))
-
     def _position(self, trig) -> tuple[J.Jet, J.Jet]:
         s1, c1, s2, c2 = trig
         den = 3.0 - c2
@@ -194,11 +182,6 @@ def _axis_angle(r: np.ndarray) -> tuple[np.ndarray, float]:
     return q[1:] / s, angle
 
 
-def _exp(axis: np.ndarray, angle: float) -> np.ndarray:
-    k = hat(axis)
-    return np.eye(3) + math.sin(angle) * k + (1.0 - math.cos(angle)) * (k @ k)
-
-
 @dataclass(frozen=True)
 class AttitudeSegments:
     """Quintic rotations about body axes: R(t) = R_k exp(s(t) angle hat(axis)) on [t0, t1].
@@ -229,7 +212,7 @@ class AttitudeSegments:
             else:
                 raise ValueError(f"unknown attitude segment kind {spec[0]!r}")
             plan.append((t0, t1, r, axis, angle))
-            r = r @ _exp(axis, angle)
+            r = r @ rotvec_to_rot(angle * axis)
             last = t1
         return plan, r
 
@@ -242,9 +225,9 @@ class AttitudeSegments:
                 return r0, z, z, z
             if t < t1:
                 s = quintic_profile(t, t0, t1)
-                return (r0 @ _exp(axis, s[0] * angle), s[1] * angle * axis, s[2] * angle * axis,
+                return (r0 @ rotvec_to_rot(s[0] * angle * axis), s[1] * angle * axis, s[2] * angle * axis,
                         s[3] * angle * axis)
-            r_prev = r0 @ _exp(axis, angle)
+            r_prev = r0 @ rotvec_to_rot(angle * axis)
         return r_prev if plan else r_end, z, z, z
 
 
@@ -327,8 +310,8 @@ class SampledTrajectory:
     ``times_us`` are the integer microseconds at which the flight stack will ask (its control
     ticks); each sample is computed by ``trajectory(t_us * 1e-6)`` exactly as a live call would,
     so a call at one of those times returns the very same values (bit for bit), from the table.
-    Any other time is computed live. This takes the reference evaluation (~50 us per tick for
-    the `eight`'s jets) off the SITL's lockstep hot path; it costs that much once at start-up.
+    Any other time is computed live. This takes the reference evaluation (the `eight`'s jets)
+    off the SITL's lockstep hot path and pays it once at start-up instead.
     The cached samples are shared: callers must not mutate them (Setpoint is frozen).
     """
 
@@ -352,12 +335,12 @@ class RowTrajectory:
     def __init__(self, rows: np.ndarray):
         rows = np.asarray(rows, float)
         if rows.ndim != 2 or rows.shape[0] < 2 or rows.shape[1] not in (4, 5, 7):
-            raise ValueError("a flight needs >= 2 rows of t,n,e,d[,yaw[,roll,pitch]]")
+            raise BadInput("a flight needs >= 2 rows of t,n,e,d[,yaw[,roll,pitch]]")
         if not np.all(np.isfinite(rows)):
-            raise ValueError("a flight holds NaN or infinite values")
+            raise BadInput("a flight holds NaN or infinite values")
         t = rows[:, 0] - rows[0, 0]
         if np.any(np.diff(t) <= 0):
-            raise ValueError("a flight's times must be strictly increasing")
+            raise BadInput("a flight's times must be strictly increasing")
         self.t = t
         self.p = rows[:, 1:4]
         self.has_att = rows.shape[1] >= 5

@@ -12,7 +12,7 @@ directory); the engines are interleaved when repeated, and the medians are print
 - ``flights_per_s`` = flights / wall_s; ``efficiency`` = serial wall / (workers x parallel wall);
 - whether every engine wrote the same ``results.jsonl`` lines as ``serial`` (wall times aside).
 
-Targets (issue 12, the 2-core machine): ``inertia`` (180 flights) within 60 s with ``local`` and
+Targets (on the project's 2-core machine): ``inertia`` (180 flights) within 60 s with ``local`` and
 2 workers, efficiency >= 0.85.
 """
 

@@ -7,7 +7,7 @@ realistic, varying inputs), in blocks of 100 calls; the figure is the median of 
 A numpy 6x8 @ 8 matmul is timed in the same run as the baseline. The whole-flight figure is the
 median wall time of three in-process runs of the 120 s `disturbance` scenario with the geometric
 law (1 kHz physics, 100 Hz control, allocation, trajectory and metrics included).
-Targets (issue 3): geometric and fl <= 30 us per call, fl-dynext and geometric-cone <= 80 us,
+Targets: geometric and fl <= 30 us per call, fl-dynext and geometric-cone <= 80 us,
 a 120 s fly <= 10 s wall.
 """
 

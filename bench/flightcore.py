@@ -1,4 +1,4 @@
-"""Benchmark: the in-process flight core's speed (issue 16), per core, no sockets.
+"""Benchmark: the in-process flight core's speed, per core, no sockets.
 
     python bench/flightcore.py [--runs 5] [--law geometric] [--rate 100 --rate 250] [--profile]
 
@@ -16,7 +16,7 @@ machines of different speed.
 (``autopilot.mavlink.shell.StageClock``: estimator, modes, controller, allocation, and the rest of
 the loop: physics, sensors, recording), in microseconds per sample.
 
-Target (issue 16): >= 100x real time per core (at the campaigns' 100 Hz).
+Target: >= 100x real time per core (at the campaigns' 100 Hz).
 """
 
 from __future__ import annotations

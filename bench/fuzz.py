@@ -1,4 +1,4 @@
-"""Benchmark: a million valid-CRC random MAVLink frames sprayed at a flying SITL (issue 15).
+"""Benchmark: a million valid-CRC random MAVLink frames sprayed at a flying SITL.
 
     python bench/fuzz.py [--frames 1000000] [--pool 20000] [--rate 5000] [--duration 600] [--seed 0]
                          [--json FILE]
@@ -27,7 +27,7 @@ vehicle still answers. Reported per run:
   the baseline's to the bit: the physics' truth trajectories are compared array for array.
 
 The frames are a pool of distinct random frames, sent round-robin (generating a random frame
-costs ~0.3 ms).
+costs more than sending one).
 """
 
 from __future__ import annotations

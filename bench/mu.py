@@ -1,4 +1,4 @@
-"""Benchmark of the mu toolkit (issue 6).
+"""Benchmark of the mu toolkit.
 
 1. ``tiltsitl analyze skewed --models paper`` end to end (the acceptance budget: <= 60 s on this
    2-core machine): five runs with its default two worker processes (median and range), and one

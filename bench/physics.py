@@ -8,7 +8,7 @@ lucky or unlucky block does not move it), for:
   - physics: one ``rk4_step`` call (one 1 kHz step, Python dispatch included),
   - physics (batched): one step inside ``integrate`` (the harness' ZOH loop),
   - allocation: one ``Allocator.allocate`` call,
-for both shipped airframes. Targets (issue 2): physics step <= 40 us, allocation <= 15 us.
+for both shipped airframes. Targets: physics step <= 40 us, allocation <= 15 us.
 """
 
 from __future__ import annotations

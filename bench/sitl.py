@@ -6,9 +6,9 @@ Each run measures, in the same run: the bare two-process pymavlink ping-pong cei
 and two), the same ping-pong on the SITL's own link layer (struct codec, placed as the launcher
 places the SITL), the lockstep throughput of the tilt-arm SITL with the geometric law and the
 estimator on the `eight` (250 Hz control, 1 kHz physics), and the step lateness at --speed 1 on
-`hover`. Prints the median of each figure over the runs and its range. Targets (issue 16):
+`hover`. Prints the median of each figure over the runs and its range. Targets:
 lockstep >= 0.6 of the one-CPU pymavlink ceiling (``ratio_to_ceiling``); real-time p99
-lateness <= 2 ms (issue 4).
+lateness <= 2 ms.
 """
 
 from __future__ import annotations

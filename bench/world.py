@@ -1,4 +1,4 @@
-"""Benchmark: what the one world and the law registry cost per sample (issue 26).
+"""Benchmark: what the one world and the law registry cost per sample.
 
     python bench/world.py [--runs 5] [--samples 2000]
 

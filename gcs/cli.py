@@ -7,7 +7,8 @@ does its exchange and closes the link. Degrees on the command line, SI inside.
 
 Exit codes: 0 success; 1 the vehicle rejected or failed the request (the MAV_RESULT and the
 vehicle's STATUSTEXTs are printed); 2 bad usage or bad input (NaN, out-of-range numbers,
-unreadable files); 3 timeout (no vehicle, or no answer).
+unreadable files); 3 timeout (no vehicle, or no answer); 70 an internal error, a bug (its
+traceback saved, ``params.errors.command_failed``).
 
 File formats:
 
@@ -37,16 +38,17 @@ from typing import Sequence
 
 from autopilot.mavlink.endpoints import parse_endpoint
 from autopilot.mavlink.px4 import FORCE_DISARM
-from params.cli import (OutputPathError, Parser, Terminated, add_json, airframe, emit_json, handle_stop_signals,
-                        input_file, json_mode, number, output_file, port, resolve_json, signing_key)
+from params.cli import (Parser, Terminated, add_json, airframe, emit_json, handle_stop_signals, input_file, json_mode,
+                        number, output_file, port, resolve_json, signing_key)
+from params.errors import BadInput, command_failed
 from params.flightfile import is_number
 from params.signing import read_key
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_TIMEOUT = 0, 1, 2, 3
 
 
-class InputError(Exception):
-    """Bad input found by the CLI itself (exit 2)."""
+class InputError(BadInput):
+    """Bad input found by the CLI itself (exit 2; ``params.errors``)."""
 
 
 # -- argument types -----------------------------------------------------------------------------
@@ -128,7 +130,7 @@ def write_mission(items, out) -> None:
 def read_flight(path: str):
     """A flight file (``params.flightfile``: CSV t,n,e,d[,yaw_deg[,roll_deg,pitch_deg]]) as the plan
     to stream."""
-    from gcs.client import BadInput, CsvPlan
+    from gcs.client import CsvPlan
     from params.flightfile import FlightFileError, read_flight_file
 
     try:
@@ -170,7 +172,7 @@ def _status_dict(s) -> dict:
             "landed": s.landed, "sim_time_s": s.sim_time}
 
 
-def _line(v) -> str:
+def _status_line(v) -> str:
     p, a = v.position, v.euler
     pos = "pos ?" if p is None else f"pos n {p[0]:7.3f} e {p[1]:7.3f} d {p[2]:7.3f} m"
     att = "att ?" if a is None else "att r {:6.2f} p {:6.2f} y {:7.2f} deg".format(*(math.degrees(x) for x in a))
@@ -216,7 +218,7 @@ def _replay_tlog(args: argparse.Namespace) -> int:
         raise InputError(f"no such file: {args.log}")
     try:
         messages, sysid = tlog_messages(args.log, getattr(args, "sysid", None))
-    except ValueError as exc:
+    except BadInput as exc:
         raise InputError(str(exc)) from None
     counts = record_messages(messages, args.airframe, out)
     print(f"wrote {out}: {sum(counts.values())} messages of system {sysid} from {args.log} "
@@ -228,7 +230,7 @@ def _status(v, args) -> int:
     s = v.status()
     emit_json(args, _status_dict(s))
     if not json_mode(args):
-        print(_line(v))
+        print(_status_line(v))
     return 0
 
 
@@ -246,13 +248,13 @@ def _disarm(v, args) -> int:
 
 def _takeoff(v, args) -> int:
     _texts(v.takeoff(args.alt, wait=not args.no_wait, max_time=args.max_time or 60.0))
-    print("taking off" if args.no_wait else f"take-off complete: {_line(v)}")
+    print("taking off" if args.no_wait else f"take-off complete: {_status_line(v)}")
     return 0
 
 
 def _land(v, args) -> int:
     _texts(v.land(wait=not args.no_wait, max_time=args.max_time or 120.0))
-    print("landing" if args.no_wait else f"landed and disarmed: {_line(v)}")
+    print("landing" if args.no_wait else f"landed and disarmed: {_status_line(v)}")
     return 0
 
 
@@ -266,7 +268,7 @@ def _goto(v, args) -> int:
     rad = (lambda x: None if x is None else math.radians(x))
     ep, ea = v.goto(args.n, args.e, args.d, rad(args.yaw), rad(args.roll), rad(args.pitch), max_time=args.max_time)
     print(f"reached {args.n:g} {args.e:g} {args.d:g} (position error {ep:.3f} m, attitude error "
-          f"{math.degrees(ea):.2f} deg), holding: {_line(v)}")
+          f"{math.degrees(ea):.2f} deg), holding: {_status_line(v)}")
     return 0
 
 
@@ -296,7 +298,7 @@ def _fly(v, args) -> int:
     rep = v.stream(plan, duration, offset=offset, speed=args.speed)
     att = "" if math.isnan(rep.att_err_max) else f", attitude max {math.degrees(rep.att_err_max):.2f} deg"
     print(f"done: {rep.duration:.1f} s of vehicle time, {rep.samples} samples; position error max "
-          f"{rep.pos_err_max:.3f} m, rms {rep.pos_err_rms:.3f} m{att}; holding: {_line(v)}")
+          f"{rep.pos_err_max:.3f} m, rms {rep.pos_err_rms:.3f} m{att}; holding: {_status_line(v)}")
     return 0
 
 
@@ -381,7 +383,7 @@ def _watch(v, args) -> int:
             for t in v.texts[n_texts:]:
                 print(f"vehicle: {t}")
             n_texts = len(v.texts)
-            print(_line(v), flush=True)
+            print(_status_line(v), flush=True)
     except KeyboardInterrupt:
         pass
     return 0
@@ -394,7 +396,7 @@ def _url(text: str) -> str:
     """Argument type: a MAVLink URL (``udpin:HOST:PORT``, ``udpout:HOST:PORT``, ``tcp:HOST:PORT``)."""
     try:
         parse_endpoint(text, ("udpin", "udpout", "tcp"))
-    except ValueError as exc:
+    except BadInput as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
     return text
 
@@ -547,7 +549,8 @@ def _demo(v, args) -> int:
 def build_parser() -> argparse.ArgumentParser:
     parser = Parser(
         prog="tiltgcs", description="tiltsitl ground station: fly and configure the vehicle over MAVLink, "
-                                    "replay flight logs. Exit: 0 ok, 1 rejected/failed, 2 bad input, 3 timeout.")
+                                    "replay flight logs. Exit: 0 ok, 1 rejected/failed, 2 bad input, 3 timeout, "
+                                    "70 internal error (a bug: report it).")
     def link_options(p, default):
         """--url and --timeout: before the command or after it (``default=SUPPRESS`` on the
         command's parser: given there, it overrides the global one)."""
@@ -699,18 +702,22 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
     try:
-        args = parser.parse_args(argv)
+        args = build_parser().parse_args(argv)
     except SystemExit as exc:                # usage errors return 2; --help still exits 0
         if exc.code in (0, None):
             raise
         return EXIT_USAGE
+    except Exception as exc:                 # noqa: BLE001 - a bug in an argument's check (70)
+        return command_failed("tiltgcs", exc)
     args.stdout = sys.stdout                 # --json: the document goes here, the text to stderr
     if argv is None:                         # a process of its own (not a test calling main)
         handle_stop_signals()
     with contextlib.redirect_stdout(sys.stderr) if json_mode(args) else contextlib.nullcontext():
-        return _dispatch(args)
+        try:
+            return _dispatch(args)
+        except Exception as exc:             # noqa: BLE001 - not the user's: the machine's (1) or a bug (70)
+            return command_failed("tiltgcs", exc)
 
 
 def _dispatch(args: argparse.Namespace) -> int:
@@ -725,7 +732,7 @@ def _dispatch(args: argparse.Namespace) -> int:
             if args.target.endswith(".csv"):
                 args.plan = read_flight(args.target)
             else:
-                from gcs.client import BadInput, reference_plan
+                from gcs.client import reference_plan
                 try:
                     args.plan = reference_plan(args.target)
                 except BadInput as exc:
@@ -741,8 +748,8 @@ def _dispatch(args: argparse.Namespace) -> int:
             return _view_file(args)
         if not args.vehicle:
             return args.func(args)
-        from gcs.client import DEFAULT_URL, BadInput, Rejected, Vehicle, VehicleError, VehicleTimeout
-    except (InputError, OutputPathError) as exc:
+        from gcs.client import DEFAULT_URL, Rejected, Vehicle, VehicleError, VehicleTimeout
+    except BadInput as exc:                  # InputError, OutputPathError, a module's (AirframeError, ...)
         print(f"tiltgcs: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt as exc:
@@ -752,7 +759,7 @@ def _dispatch(args: argparse.Namespace) -> int:
         key = None if args.signing_key is None else read_key(args.signing_key)
         with Vehicle.connect(url, args.timeout, sysid=getattr(args, "sysid", None), signing_key=key) as v:
             return args.func(v, args)
-    except (InputError, BadInput) as exc:
+    except BadInput as exc:
         print(f"tiltgcs: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except VehicleTimeout as exc:

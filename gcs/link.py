@@ -32,6 +32,7 @@ from pymavlink import mavutil
 from autopilot.mavlink import px4
 from autopilot.mavlink.dialect import mavlink
 from autopilot.rotation import euler_to_rot, quat_to_rot, rot_to_euler
+from params.errors import BadInput, TiltsitlError
 
 DEFAULT_URL = "udpin:0.0.0.0:14550"
 GCS_SYSTEM, GCS_COMPONENT = 255, 190
@@ -59,8 +60,9 @@ _URL_PREFIXES = ("udpin:", "udpout:", "udp:", "tcp:", "tcpin:", "/dev/")
 
 
 # -- errors -------------------------------------------------------------------------------------
+# (a value the client refuses before sending anything, CLI exit 2, is ``params.errors.BadInput``)
 
-class VehicleError(Exception):
+class VehicleError(TiltsitlError):
     """The vehicle refused or failed a request (CLI exit 1)."""
 
     def __init__(self, message: str, texts: Sequence[str] = ()):
@@ -87,10 +89,6 @@ class Rejected(VehicleError):
 
 class VehicleTimeout(VehicleError):
     """No (or no expected) answer in time (CLI exit 3)."""
-
-
-class BadInput(ValueError):
-    """A value the client refuses before sending anything (CLI exit 2)."""
 
 
 def enum_name(enum: str, value: int) -> str:
@@ -277,7 +275,7 @@ class Link:
         st = self.sim_time_ms
         if self.sysid is not None and (now >= self._next_gcs_hb or (st is not None and st >= self._next_gcs_hb_sim)):
             # 1 Hz of wall time or of the vehicle's time, whichever is faster: the vehicle's
-            # link-loss failsafe counts its own time (in lockstep 1 s of wall is ~10 s of it)
+            # link-loss failsafe counts its own time (in lockstep faster than the wall clock)
             self._next_gcs_hb = now + 1.0
             self._next_gcs_hb_sim = (st or 0) + 1000
             self.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE)
@@ -412,7 +410,7 @@ class Link:
 def tlog_messages(path: str | os.PathLike, sysid: int | None = None) -> tuple[list, int]:
     """The messages of one vehicle in a telemetry log (.tlog: 8-byte big-endian microsecond
     stamps, then MAVLink frames; pymavlink's reader), in order, and its system id: ``sysid``, or
-    the first autopilot whose HEARTBEAT the log holds. ValueError for a file that holds no
+    the first autopilot whose HEARTBEAT the log holds. BadInput for a file that holds no
     MAVLink, or no message of that vehicle."""
     conn = mavutil.mavlink_connection(str(path), dialect="common", robust_parsing=True)
     out, seen = [], 0
@@ -435,7 +433,7 @@ def tlog_messages(path: str | os.PathLike, sysid: int | None = None) -> tuple[li
     finally:
         conn.close()
     if not seen:
-        raise ValueError(f"{path}: no MAVLink message in it (not a .tlog?)")
+        raise BadInput(f"{path}: no MAVLink message in it (not a .tlog?)")
     if not out:
-        raise ValueError(f"{path}: no message of " + ("an autopilot" if sysid is None else f"system {sysid}"))
+        raise BadInput(f"{path}: no message of " + ("an autopilot" if sysid is None else f"system {sysid}"))
     return out, sysid

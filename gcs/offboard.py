@@ -326,7 +326,7 @@ class CsvPlan:
 
         try:
             self.rows = RowTrajectory(rows)
-        except ValueError as exc:
+        except BadInput as exc:
             raise BadInput(str(exc).replace("a flight", "a flight file", 1)) from None
         self.duration = self.rows.duration
 

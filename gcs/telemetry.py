@@ -68,7 +68,8 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from autopilot.mavlink.px4 import ATTITUDE_IGNORE, POS_IGNORE, mode_name
-from autopilot.rotation import euler_to_quats, quat_angle, quats_to_euler, quats_to_rots
+from autopilot.mavlink.wire import all_finite
+from autopilot.rotation import euler_to_quats, quat_angle, quats_to_euler
 from params import load_airframe
 from params.airframe import Airframe
 
@@ -113,13 +114,6 @@ _THRUST_COLOR = (230, 60, 60)
 # --------------------------------------------------------------------------------------------
 
 
-#: the batch rotation maths of ``autopilot.rotation`` under this module's historical names
-quat_to_rot = quats_to_rots
-quat_to_euler_zyx = quats_to_euler
-euler_zyx_to_quat = euler_to_quats
-attitude_error_rad = quat_angle       #: angle of R_d^T R from quaternions (q_d, q)
-
-
 def thrust_directions(airframe: Airframe, tilt_rad: Any) -> np.ndarray:
     """Unit thrust force directions (n_rotors, 3) in body FRD; ``tilt_rad`` per tilting rotor
     (``airframe.tilting_rotors`` order): ``t_i = cos(a) t0 + sin(a) e``."""
@@ -141,13 +135,6 @@ def thrust_vectors(airframe: Airframe, speed_rad_s: Any, tilt_rad: Any,
     omega = np.asarray(speed_rad_s, dtype=float)
     return (scale * kt * omega * omega)[:, None] * thrust_directions(airframe, tilt_rad)
 
-
-#: ``AUTO.LOITER``-style name of a PX4 HEARTBEAT.custom_mode (``autopilot.mavlink.px4``)
-px4_mode_name = mode_name
-
-
-def _finite(*values: float) -> bool:
-    return all(math.isfinite(v) for v in values)
 
 
 # --------------------------------------------------------------------------------------------
@@ -370,7 +357,7 @@ class TelemetryRecorder:
         p = (float(m.x), float(m.y), float(m.z))
         for axis, v in zip("ned", p):
             self._add(f"telemetry/position/{axis}", t, v)
-        if _finite(*p):
+        if all_finite(*p):
             self._airborne = p[2] < -_AIRBORNE_M
             self._bounds[0] = np.minimum(self._bounds[0], p)
             self._bounds[1] = np.maximum(self._bounds[1], p)
@@ -402,13 +389,13 @@ class TelemetryRecorder:
         if self._have_att_quat:
             return
         t = self._time(m.time_boot_ms * 1e-3)
-        if _finite(m.roll, m.pitch, m.yaw):
+        if all_finite(m.roll, m.pitch, m.yaw):
             self._pend_euler.append((t, euler_to_quats(m.roll, m.pitch, m.yaw)))
 
     def _on_position_target(self, m) -> None:
         t = self._time(m.time_boot_ms * 1e-3)
         p = (float(m.x), float(m.y), float(m.z))
-        if int(getattr(m, "type_mask", 0)) & POS_IGNORE or not _finite(*p):
+        if int(getattr(m, "type_mask", 0)) & POS_IGNORE or not all_finite(*p):
             return
         self._sp_pos.add(t, p)
         for axis, v in zip("ned", p):

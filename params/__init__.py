@@ -12,8 +12,10 @@ from params.airframe import (
     load_airframe,
     parse_airframe,
 )
+from params.errors import BadInput, Denied, InternalError, TiltsitlError, UnknownParameter, Unsupported
 
 __all__ = [
     "AIRFRAME_DIR", "Airframe", "AirframeError", "MotorModel", "RotorGroup", "ServoModel",
     "TiltSpec", "list_airframes", "load_airframe", "parse_airframe",
+    "BadInput", "Denied", "InternalError", "TiltsitlError", "UnknownParameter", "Unsupported",
 ]

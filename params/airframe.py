@@ -13,7 +13,7 @@ suffix differs), as are a missing key, a wrong type, NaN/inf and an out-of-range
 message names the file, the key and the allowed range. Angles are written in degrees in the
 files (people write airframe files) and are held in radians in the dataclasses.
 
-Conventions (see ``shared/design.md`` §3):
+Conventions (docs/architecture.md §5):
 
 - body frame FRD, world NED, SI units;
 - ``thrust_axis`` is the unit direction of the thrust force at zero tilt (``[0, 0, -1]`` for a
@@ -48,12 +48,13 @@ from typing import Any
 
 import numpy as np
 
+from params.errors import BadInput
 from params.tables import TomlTable
 
 AIRFRAME_DIR = Path(__file__).resolve().parent / "airframes"
 
 
-class AirframeError(ValueError):
+class AirframeError(BadInput):
     """A bad airframe file: the message names the file, the key and the allowed range."""
 
 
@@ -75,7 +76,7 @@ class MotorModel:
     Thesis (1.1): ``Omega_ss = map_slope * Th% + map_offset`` (m_hat = 6.031, q_hat = 80.49),
     followed by the lag of (1.2) with time constant tau = 55 ms. The mu_hat = 5.2 of (1.2) is
     *not* used as the DC gain: read as the map's slope it would leave hover thrust at 79 % of
-    the weight (design.md §3); the lag therefore has unit DC gain on the static map. Throttle
+    the weight (docs/architecture.md §5); the lag therefore has unit DC gain on the static map. Throttle
     saturates to [throttle_min_pct, throttle_max_pct]; a disarmed motor's target speed is 0.
     """
 
@@ -99,11 +100,6 @@ class MotorModel:
     def speed_from_throttle(self, throttle_pct: Any) -> Any:
         """Static map (1.1), throttle in % (not clamped)."""
         return self.map_slope_rad_s_per_pct * throttle_pct + self.map_offset_rad_s
-
-    def throttle_from_speed(self, speed_rad_s: Any) -> Any:
-        """Inverse of (1.1): throttle % giving this steady speed (not clamped)."""
-        return (speed_rad_s - self.map_offset_rad_s) / self.map_slope_rad_s_per_pct
-
 
 @dataclass(frozen=True, eq=False)
 class ServoModel:
@@ -209,7 +205,7 @@ class BatterySpec:
     The defaults are the tilt-arm's *assumed* pack (the thesis gives no capacity): 3S, read from
     the thesis' motor description (710 Kv on "a 3 cells LiPo battery with 11.1 rated Volts"),
     3000 mAh, 30 mOhm, eta = 0.75; HS-485HB-class servos, 3 W of avionics. Out-of-range values
-    raise ``ValueError`` naming the field and its range.
+    raise :class:`AirframeError` naming the field and its range.
     """
 
     cells: int = 3
@@ -224,28 +220,17 @@ class BatterySpec:
 
     def __post_init__(self) -> None:
         if isinstance(self.cells, bool) or not isinstance(self.cells, (int, np.integer)):
-            raise ValueError(f"BatterySpec: cells must be an integer in {_fmt_battery_range('cells')}, "
+            raise AirframeError(f"BatterySpec: cells must be an integer in {_fmt_battery_range('cells')}, "
                              f"got {self.cells!r}")
         for key, (_, lo, hi, lo_open, hi_open) in BATTERY_RANGES.items():
             x = getattr(self, key)
             if isinstance(x, bool) or not isinstance(x, (int, float, np.integer, np.floating)):
-                raise ValueError(f"BatterySpec: {key} must be a number in {_fmt_battery_range(key)}, got {x!r}")
+                raise AirframeError(f"BatterySpec: {key} must be a number in {_fmt_battery_range(key)}, got {x!r}")
             if not math.isfinite(x) or x < lo or x > hi or (lo_open and x == lo) or (hi_open and x == hi):
-                raise ValueError(f"BatterySpec: {key} out of range: {x!r} not in {_fmt_battery_range(key)}")
+                raise AirframeError(f"BatterySpec: {key} out of range: {x!r} not in {_fmt_battery_range(key)}")
         if self.cell_empty_v >= self.cell_full_v:
-            raise ValueError(f"BatterySpec: cell_empty_v must be below cell_full_v = {self.cell_full_v:g} V, "
+            raise AirframeError(f"BatterySpec: cell_empty_v must be below cell_full_v = {self.cell_full_v:g} V, "
                              f"got {self.cell_empty_v:g} V")
-
-    @property
-    def full_v(self) -> float:
-        """Pack open-circuit voltage when full (V)."""
-        return self.cells * self.cell_full_v
-
-    @property
-    def empty_v(self) -> float:
-        """Pack open-circuit voltage at 0 % (V)."""
-        return self.cells * self.cell_empty_v
-
 
 @dataclass(frozen=True, eq=False)
 class Airframe:

@@ -48,6 +48,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from params.errors import BadInput
 from params.tables import TomlTable
 
 CAMPAIGN_DIR = Path(__file__).resolve().parent / "campaigns"
@@ -60,7 +61,7 @@ KINDS = ("grid", "faults") + SAMPLE_KINDS + DISTRIBUTIONS
 SET_SOURCES = ("appendix_b",)
 
 
-class CampaignSpecError(ValueError):
+class CampaignSpecError(BadInput):
     """A bad campaign spec: the message names the file and the key."""
 
 

@@ -17,8 +17,10 @@ import sys
 from pathlib import Path
 from typing import Callable, Sequence
 
+from params.errors import BadInput
 
-class OutputPathError(ValueError):
+
+class OutputPathError(BadInput):
     """An output file that cannot be written (found before the work that would fill it)."""
 
 
@@ -114,12 +116,6 @@ def fault_text(text: str):
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
-def allocation_param(text: str) -> tuple[str, float]:
-    """Argument type: ``CA_NAME=VALUE``, one of the ``[allocation]`` parameters of
-    ``params/parameters.toml``, the value checked against its declaration."""
-    return _assignment(text, ("allocation",), "CA_NAME")
-
-
 def parameter_assignment(text: str) -> tuple[str, float]:
     """Argument type: ``NAME=VALUE``, a flight-stack parameter of ``params/parameters.toml``
     (any group), the value checked against its declaration; or a name of the same form (1-16 of
@@ -185,12 +181,12 @@ seed = number(0, 2**63 - 1, integer=True)        #: a numpy SeedSequence entropy
 
 
 def check_home(lat_deg: float, lon_deg: float, alt_m: float, yaw_deg: float = 0.0) -> tuple[float, float, float]:
-    """A home ``(lat, lon, alt)``; ValueError naming the bad value otherwise. Latitudes beyond
+    """A home ``(lat, lon, alt)``; BadInput naming the bad value otherwise. Latitudes beyond
     +-85 deg are refused: the flat-earth projection's east axis degenerates at the poles."""
     for name, v, lo, hi in (("latitude", lat_deg, -85.0, 85.0), ("longitude", lon_deg, -180.0, 180.0),
                             ("altitude", alt_m, -500.0, 10000.0), ("yaw", yaw_deg, -360.0, 360.0)):
         if not (math.isfinite(v) and lo <= v <= hi):
-            raise ValueError(f"home {name} must be in [{lo:g}, {hi:g}], got {v!r}")
+            raise BadInput(f"home {name} must be in [{lo:g}, {hi:g}], got {v!r}")
     return float(lat_deg), float(lon_deg), float(alt_m)
 
 
@@ -205,7 +201,7 @@ def home(text: str) -> tuple[float, ...]:
         raise argparse.ArgumentTypeError(f"needs LAT,LON,ALT or LAT,LON,ALT,YAW, got {text!r}")
     try:
         check_home(*values)
-    except ValueError as exc:
+    except BadInput as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
     return tuple(values) if len(values) == 4 else (*values, 0.0)
 
@@ -250,8 +246,8 @@ def warn_deprecated(prog: str, old: str, new: str) -> None:
 
 def add_json(p: argparse.ArgumentParser, what: str, legacy_file: bool = False) -> None:
     """``--json`` (``what`` as JSON on stdout; the human text then goes to stderr) and
-    ``--json-out FILE``. ``legacy_file``: the command's ``--json`` used to take a FILE;
-    ``--json FILE`` still works for one release, with a deprecation warning."""
+    ``--json-out FILE``. ``legacy_file``: ``--json FILE`` is also
+    accepted, as the deprecated spelling of ``--json-out FILE`` (with a warning)."""
     if legacy_file:
         p.add_argument("--json", nargs="?", const=True, default=False, metavar="FILE",
                        help=f"print {what} as JSON on stdout (the text goes to stderr); "

@@ -31,6 +31,8 @@ import math
 import re
 from dataclasses import dataclass
 
+from params.errors import BadInput, Unsupported
+
 MOTOR_FAULTS = ("loss", "off", "stuck", "slow", "ok")
 SERVO_FAULTS = ("stuck", "rate", "lag", "ok")
 #: the default factor of ``motor N slow``
@@ -43,8 +45,12 @@ SYNTAX = ('ACTUATOR N FAULT [VALUE] at T, e.g. "motor 2 loss 0.3 at 10", "motor 
           '"servo 2 lag 50ms at 5", "motor 2 ok at 20"')
 
 
-class FaultError(ValueError):
+class FaultError(BadInput):
     """A fault that cannot be parsed or does not fit the airframe (the message says why)."""
+
+
+class UnsupportedFault(FaultError, Unsupported):
+    """A fault of a unit or a type that is not simulated (MAV_CMD_INJECT_FAILURE: MAV_RESULT_UNSUPPORTED)."""
 
 
 @dataclass(frozen=True)
@@ -144,7 +150,7 @@ _UNITS = {
 _NUMBER = re.compile(r"^([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)(.*)$")
 
 
-def _value(kind: str, text: str) -> float:
+def _fault_value(kind: str, text: str) -> float:
     m = _NUMBER.match(text)
     units = _UNITS[kind]
     if m is None or m.group(2).lower() not in units:
@@ -177,7 +183,7 @@ def parse_fault(text: str) -> ActuatorFault:
         if kind not in _UNITS or (unit == "motor" and kind == "stuck"):
             raise FaultError(f"fault {text!r}: '{unit} {kind}' takes no value")
         try:
-            value = _value(kind, words[3])
+            value = _fault_value(kind, words[3])
         except FaultError as exc:
             raise FaultError(f"fault {text!r}: {str(exc).removeprefix('fault: ')}") from None
     elif kind == "slow":

@@ -11,10 +11,12 @@ from pathlib import Path
 
 import numpy as np
 
+from params.errors import BadInput
+
 COLUMNS = ("t", "n", "e", "d", "yaw_deg", "roll_deg", "pitch_deg")
 
 
-class FlightFileError(ValueError):
+class FlightFileError(BadInput):
     """A flight file that cannot be read or flown: the file and line, and what is wrong."""
 
 

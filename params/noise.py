@@ -13,12 +13,14 @@ import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
 
+from params.errors import BadInput
+
 NOISE_FILE = Path(__file__).with_name("noise.toml")
 
 Triple = tuple[float, float, float]
 
 
-class NoiseTableError(ValueError):
+class NoiseTableError(BadInput):
     """A bad noise file: the message names the file and the key."""
 
 

@@ -12,12 +12,18 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
+from params.errors import BadInput, UnknownParameter
+
 PARAMETERS_FILE = Path(__file__).with_name("parameters.toml")
 _TARGET = re.compile(r"^(commander|controller|belief|allocation|sim)\.([a-z_][a-z0-9_]*)(?:\[(\d)\])?$")
 
 
-class ParameterError(ValueError):
+class ParameterError(BadInput):
     """A bad declaration, name, value or parameter file."""
+
+
+class UnknownParameterName(ParameterError, UnknownParameter):
+    """A name that is no parameter of the flight stack (nor of the law it flies)."""
 
 
 @dataclass(frozen=True)

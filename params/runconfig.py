@@ -12,26 +12,28 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from params.errors import BadInput
+
 #: the file's format tag
 CONFIG_FORMAT = "tiltsitl/run-config/1"
 SECTIONS = ("format", "world", "link", "physics", "flight_stack", "run")
 
 
 def read_run_config(path: str | Path) -> dict:
-    """The configuration in ``path``; ValueError naming the file for anything that is not one."""
+    """The configuration in ``path``; BadInput naming the file for anything that is not one."""
     try:
         with open(path, encoding="utf-8") as fh:
             doc = json.load(fh)
     except (OSError, UnicodeDecodeError) as exc:
-        raise ValueError(f"cannot read the run configuration {path}: {getattr(exc, 'strerror', None) or exc}") from None
+        raise BadInput(f"cannot read the run configuration {path}: {getattr(exc, 'strerror', None) or exc}") from None
     except json.JSONDecodeError as exc:
-        raise ValueError(f"{path}: not JSON: {exc}") from None
+        raise BadInput(f"{path}: not JSON: {exc}") from None
     if not isinstance(doc, dict) or doc.get("format") != CONFIG_FORMAT:
-        raise ValueError(f"{path}: not a tiltsitl run configuration (format {CONFIG_FORMAT!r})")
+        raise BadInput(f"{path}: not a tiltsitl run configuration (format {CONFIG_FORMAT!r})")
     unknown = sorted(set(doc) - set(SECTIONS))
     if unknown:
-        raise ValueError(f"{path}: unknown section(s) {', '.join(unknown)} (expected {', '.join(SECTIONS)})")
+        raise BadInput(f"{path}: unknown section(s) {', '.join(unknown)} (expected {', '.join(SECTIONS)})")
     fs = doc.get("flight_stack")
     if not isinstance(fs, list) or not all(isinstance(a, str) for a in fs):
-        raise ValueError(f"{path}: flight_stack must be the flight-control process's arguments, a list of strings")
+        raise BadInput(f"{path}: flight_stack must be the flight-control process's arguments, a list of strings")
     return doc

@@ -1,4 +1,4 @@
-"""MAVLink 2 signing keys on disk (issue 15): one 32-byte secret per file, written as 64
+"""MAVLink 2 signing keys on disk: one 32-byte secret per file, written as 64
 hexadecimal digits and a newline (readable, copyable), owner-only (mode 0600); a raw 32-byte
 file is read too. ``tiltgcs key new FILE`` writes one, ``tiltsitl run --signing-key FILE`` and
 ``tiltgcs --signing-key FILE`` read it. No other part of the project reads key files.
@@ -10,10 +10,12 @@ import os
 import secrets
 import tempfile
 
+from params.errors import BadInput
+
 KEY_BYTES = 32                       #: MAVLink 2's secret key length
 
 
-class KeyFileError(ValueError):
+class KeyFileError(BadInput):
     """A key file that cannot be read as a 32-byte secret (the message names the file)."""
 
 

@@ -11,6 +11,8 @@ from typing import Any
 
 import numpy as np
 
+from params.errors import BadInput
+
 _UNIT_SUFFIXES = ("_kg_m2", "_n_m_s2", "_n_m_s", "_n_s2", "_rad_s_per_pct", "_rad_s", "_m_s2",
                   "_kg", "_m", "_s", "_pct", "_deg", "_rad", "_g", "_mm", "_cm", "_ms")
 
@@ -31,10 +33,10 @@ def _fmt_range(lo: float, hi: float, lo_open: bool, hi_open: bool, unit: str) ->
 class TomlTable:
     """Typed, range-checked reads from one TOML table; unknown keys are an error at ``done``.
 
-    Every error is an ``error`` (a ValueError subclass) whose message names the file and the
+    Every error is an ``error`` (a :class:`~params.errors.BadInput` subclass) whose message names the file and the
     dotted key path, and says what is allowed."""
 
-    def __init__(self, data: Any, where: str, file: str, error: type[ValueError] = ValueError):
+    def __init__(self, data: Any, where: str, file: str, error: type[BadInput] = BadInput):
         self.file = file
         self.error = error
         self.where = where
@@ -46,7 +48,7 @@ class TomlTable:
     def _path(self, key: str) -> str:
         return f"{self.where}.{key}" if self.where and key else (self.where or key)
 
-    def err(self, key: str, msg: str) -> ValueError:
+    def err(self, key: str, msg: str) -> BadInput:
         return self.error(f"{self.file}: key '{self._path(key)}': {msg}")
 
     def has(self, key: str) -> bool:

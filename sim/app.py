@@ -38,7 +38,10 @@ from sim.config import LinkConfig
 from sim.wind import MAX_WIND_M_S
 from sim.world import Measurement, WorldConfig, whole_ratio
 
-SPIN_S = 0.002
+#: real-time pacing: the longest spin on the clock before a sample's deadline, and its largest
+#: share of the wall period (a spin is a CPU held: a SITL beside others, or several vehicles, on
+#: a small machine must leave them theirs); the lateness it buys: ``BENCHMARKS.md``
+SPIN_S, SPIN_SHARE = 0.0005, 0.125
 #: the physics' stages under ``--profile`` (``physics``: wind, disturbance and the RK4 steps)
 STAGES = ("sensors", "codec", "syscalls", "log", "physics", "battery")
 _ZERO3 = (0.0, 0.0, 0.0)
@@ -55,8 +58,8 @@ class PhysicsServer:
 
     def __init__(self, world: WorldConfig, link: LinkConfig):
         """``world``: the world to simulate; ``link``: the HIL link (its URL, lockstep or real
-        time, the re-send and impairment settings). ValueError (or the airframe's or the trim's
-        error) for a configuration that cannot run, before any socket is opened."""
+        time, the re-send and impairment settings). BadInput (the airframe's and the trim's errors
+        are) for a configuration that cannot run, before any socket is opened."""
         self.config = world.check()
         self.link = link.check()
         self.world = world.build()
@@ -66,6 +69,8 @@ class PhysicsServer:
         self.truth_every = whole_ratio(world.sensor_rate_hz, world.truth_rate, "sensor", "truth")
         self.period_us = self.world.period_us
         self.speed = link.speed
+        #: real time: the spin before each deadline (:func:`_wait_until`), seconds of wall
+        self.spin_s = 0.0 if self.speed is None else min(SPIN_S, SPIN_SHARE * self.period_us * 1e-6 / self.speed)
         self.resend = link.resend_ms / 1000.0
         self.reply_timeout = link.reply_timeout_s
         w = self.world
@@ -199,7 +204,7 @@ class PhysicsServer:
         if self.speed is None:
             return self.resend
         return max(0.0, wall0 + (t_us + self.period_us) * 1e-6 / self.speed
-                   - min(SPIN_S, 0.5 * self.period_us * 1e-6 / self.speed) - time.monotonic())
+                   - self.spin_s - time.monotonic())
 
     def _await_reply(self, sample: bytes, t_us: int, wall0: float, stop: StopSignal) -> None:
         """Receive until the HIL_ACTUATOR_CONTROLS of sample ``t_us`` has been applied (lockstep:
@@ -293,7 +298,7 @@ class PhysicsServer:
                 t_us = k * self.period_us
                 if self.speed is not None:
                     deadline = wall0 + t_us * 1e-6 / self.speed
-                    _wait_until(deadline)
+                    _wait_until(deadline, self.spin_s)
                     self.lateness.append(max(0.0, time.monotonic() - deadline))   # wake-up overshoot included
                 sample = self.sample_bytes()
                 self._send_sample(sample, t_us)
@@ -361,13 +366,14 @@ class PhysicsServer:
             self.probe.close()
 
 
-def _wait_until(deadline: float) -> None:
-    """Real-time pacing: sleep until ``SPIN_S`` before the deadline, then spin on the clock.
-    A plain ``time.sleep`` to the deadline overshoots by 0.1 ms typically and by up to tens of
-    ms on a virtual machine whose idle vCPU the host has descheduled (measured here: p99 0.36
-    to 30 ms over 5 s of 4 ms sleeps); the last 2 ms of spinning keep the p99 below 0.1 ms."""
+def _wait_until(deadline: float, spin_s: float) -> None:
+    """Real-time pacing: sleep until ``spin_s`` before the deadline, then spin on the clock.
+    A plain ``time.sleep`` to the deadline overshoots by its wake-up latency (about 0.1 ms here,
+    tens of ms on a virtual machine whose idle vCPU the host has descheduled); spinning through
+    the last ``spin_s`` keeps each sample close to its deadline (the lateness figures:
+    ``BENCHMARKS.md``)."""
     delay = deadline - time.monotonic()
-    if delay > SPIN_S:
-        time.sleep(delay - SPIN_S)
+    if delay > spin_s:
+        time.sleep(delay - spin_s)
     while time.monotonic() < deadline:
         pass

@@ -32,7 +32,11 @@ from collections.abc import Sequence
 import numpy as np
 
 from params.airframe import Airframe, BatterySpec
+from params.errors import BadInput
 
+#: public names only the tests use: the pack's curve inverted and integrated, to check the model
+#: (docs/architecture.md §4)
+DIAGNOSTICS = ("remaining_from_cell_v", "stored_energy_wh")
 #: state of charge (fraction of capacity) at the nodes of the open-circuit curve
 OCV_SOC: tuple[float, ...] = (0.0, 0.05, 0.10, 0.20, 0.30, 0.40, 0.50, 0.60, 0.70, 0.80, 0.90, 1.0)
 #: a typical LiPo cell's resting voltage at those nodes (V), from 3.27 V empty to 4.20 V full
@@ -147,7 +151,7 @@ class Battery:
             raise TypeError(f"spec must be a params.airframe.BatterySpec, got {type(spec).__name__}")
         cap = spec.capacity_ah if capacity_ah is None else float(capacity_ah)
         if not (math.isfinite(cap) and cap > 0.0):
-            raise ValueError(f"capacity_ah must be a finite capacity > 0 Ah, got {capacity_ah!r}")
+            raise BadInput(f"capacity_ah must be a finite capacity > 0 Ah, got {capacity_ah!r}")
         self.spec = spec
         self._cap_as = cap * 3600.0
         self._soc = _check_fraction("remaining", remaining)

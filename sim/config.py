@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 from autopilot.mavlink.endpoints import parse_endpoint
 from autopilot.mavlink.linkfault import FaultSpec, check_hil_fault
+from params.errors import BadInput
 from sim.world import WorldConfig
 
 
@@ -34,13 +35,13 @@ class LinkConfig:
 
     @classmethod
     def from_dict(cls, data: dict, where: str = "link") -> "LinkConfig":
-        """The configuration of :meth:`to_dict`'s form, checked; ValueError naming the key."""
+        """The configuration of :meth:`to_dict`'s form, checked; BadInput naming the key."""
         if not isinstance(data, dict):
-            raise ValueError(f"{where}: expected a table of the HIL link's options")
+            raise BadInput(f"{where}: expected a table of the HIL link's options")
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(data) - names)
         if unknown:
-            raise ValueError(f"{where}: unknown key(s) {', '.join(unknown)} (the link's: {', '.join(sorted(names))})")
+            raise BadInput(f"{where}: unknown key(s) {', '.join(unknown)} (the link's: {', '.join(sorted(names))})")
         kw = dict(data)
         if kw.get("hil_fault") is not None:
             f = dict(kw["hil_fault"])
@@ -50,19 +51,19 @@ class LinkConfig:
             try:
                 kw["hil_fault"] = check_hil_fault(FaultSpec(**f))
             except TypeError as exc:
-                raise ValueError(f"{where}: hil_fault: {exc}") from None
+                raise BadInput(f"{where}: hil_fault: {exc}") from None
         try:
             return cls(**kw).check()
         except TypeError as exc:
-            raise ValueError(f"{where}: {exc}") from None
+            raise BadInput(f"{where}: {exc}") from None
 
     def check(self) -> "LinkConfig":
         if self.speed is not None and not 0.1 <= self.speed <= 50.0:
-            raise ValueError(f"--speed must be in [0.1, 50], got {self.speed:g}")
+            raise BadInput(f"--speed must be in [0.1, 50], got {self.speed:g}")
         if not (math.isfinite(self.resend_ms) and 0.1 <= self.resend_ms <= 10_000):
-            raise ValueError(f"--resend-ms must be in [0.1, 10000], got {self.resend_ms!r}")
+            raise BadInput(f"--resend-ms must be in [0.1, 10000], got {self.resend_ms!r}")
         if not (math.isfinite(self.spin_us) and 0.0 <= self.spin_us <= 100_000.0):
-            raise ValueError(f"--spin-us must be in [0, 100000], got {self.spin_us!r}")
+            raise BadInput(f"--spin-us must be in [0, 100000], got {self.spin_us!r}")
         parse_endpoint(self.hil_url, ("udpin",))
         return self
 
@@ -77,5 +78,5 @@ def config_sections(doc: dict, path: str) -> tuple[WorldConfig, LinkConfig, dict
     link = LinkConfig.from_dict(doc.get("link"), f"{path}: link")
     phys = doc.get("physics")
     if not isinstance(phys, dict) or set(phys) - set(PHYSICS_KEYS):
-        raise ValueError(f"{path}: physics: expected the keys {', '.join(PHYSICS_KEYS)}, got {phys!r}")
+        raise BadInput(f"{path}: physics: expected the keys {', '.join(PHYSICS_KEYS)}, got {phys!r}")
     return world, link, {**PHYSICS_KEYS, **phys}

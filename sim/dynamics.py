@@ -31,8 +31,8 @@ Equations (state and input layouts in ``sim.model``):
   model): a vehicle that touches down tilted rests tilted, does not slide under a side force,
   and stays held until its thrust's vertical component exceeds its weight.
 
-The kernels are compiled with numba (the hot path of the SITL: a step must cost a few
-microseconds, a Python/numpy RK4 would cost ~100 us).
+The kernels are compiled with numba: a step is on the hot path of the SITL, where a Python/numpy
+RK4 would cost many times the step's budget (``BENCHMARKS.md``).
 """
 
 from __future__ import annotations

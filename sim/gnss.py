@@ -1,4 +1,4 @@
-"""A GNSS receiver for the SITL (issue 14): the fixes a PX4 vehicle's GPS driver would deliver,
+"""A GNSS receiver for the SITL: the fixes a PX4 vehicle's GPS driver would deliver,
 from the ground truth, about a home given in latitude, longitude and altitude (pure, seeded).
 
 Model (every draw from the ``numpy.random.Generator`` passed in):
@@ -17,7 +17,7 @@ Model (every draw from the ``numpy.random.Generator`` passed in):
 The bias starts at a draw from its stationary law (the receiver has been on for a while), so a
 run's first fix is not better than its later ones. ``noise="off"`` gives exact fixes.
 
-Geodesy: ``autopilot.mavlink.geodetic`` (flat earth about the home), the same conversion the
+Geodesy: ``autopilot.geodesy`` (flat earth about the home), the same conversion the
 flight stack uses to read missions in global frames.
 """
 
@@ -28,8 +28,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from autopilot.mavlink.geodetic import ORIGIN, local_to_geodetic
+from autopilot.geodesy import ORIGIN, local_to_geodetic
 from params.cli import check_home
+from params.errors import BadInput
 
 __all__ = ["Gnss", "GnssFix", "GnssSpec", "check_home"]
 
@@ -53,11 +54,11 @@ class GnssSpec:
         for name in ("rate_hz", "bias_tau_s"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"GNSS {name} must be positive, got {v!r}")
+                raise BadInput(f"GNSS {name} must be positive, got {v!r}")
         for name in ("bias_h_m", "bias_v_m", "noise_h_m", "noise_v_m", "velocity_m_s", "eph_m", "epv_m"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"GNSS {name} must be >= 0, got {v!r}")
+                raise BadInput(f"GNSS {name} must be >= 0, got {v!r}")
 
     @classmethod
     def named(cls, name: str) -> GnssSpec:
@@ -65,7 +66,7 @@ class GnssSpec:
             return cls()
         if name == "off":
             return cls(bias_h_m=0.0, bias_v_m=0.0, noise_h_m=0.0, noise_v_m=0.0, velocity_m_s=0.0)
-        raise ValueError(f"unknown noise model {name!r}: expected 'default' or 'off'")
+        raise BadInput(f"unknown noise model {name!r}: expected 'default' or 'off'")
 
 
 @dataclass(frozen=True)
@@ -80,16 +81,6 @@ class GnssFix:
     epv_m: float
     satellites: int
     fix_type: int = 3                  #: GPS_FIX_TYPE_3D_FIX
-
-    @property
-    def ground_speed_m_s(self) -> float:
-        return math.hypot(self.vel_ned_m_s[0], self.vel_ned_m_s[1])
-
-    @property
-    def course_rad(self) -> float:
-        """Course over ground, [0, 2 pi), 0 north."""
-        return math.atan2(self.vel_ned_m_s[1], self.vel_ned_m_s[0]) % (2.0 * math.pi)
-
 
 class Gnss:
     """Fixes of the truth ``x`` (layout of ``sim.model``: position NED 0:3, velocity NED 3:6)."""

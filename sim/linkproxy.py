@@ -1,4 +1,4 @@
-"""A seeded UDP impairment proxy between two endpoints on one host (issue 15): the I/O shell
+"""A seeded UDP impairment proxy between two endpoints on one host: the I/O shell
 around ``autopilot.mavlink.linkfault`` (the model, pure).
 
 ``LinkProxy(listen_port, target, up, down, seed)`` binds ``127.0.0.1:listen_port``. Datagrams
@@ -19,6 +19,7 @@ import time
 import numpy as np
 
 from autopilot.mavlink.linkfault import FaultSpec, Impairment
+from params.errors import BadInput
 
 MAX_DATAGRAM = 65536
 
@@ -35,7 +36,7 @@ class LinkProxy:
             self.client_sock.bind((host, listen_port))
         except OSError as exc:
             self.client_sock.close()
-            raise ValueError(f"the proxy port {listen_port} on {host} is in use ({exc.strerror})") from None
+            raise BadInput(f"the proxy port {listen_port} on {host} is in use ({exc.strerror})") from None
         self.target_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.target_sock.bind((host, 0))
         for sock in (self.client_sock, self.target_sock):

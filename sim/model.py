@@ -26,6 +26,7 @@ import numpy as np
 
 from autopilot.rotation import quat_to_rot
 from params import Airframe
+from params.errors import BadInput
 
 # columns of PlantParams.rotor
 R_POS, R_AXIS, R_LAT = 0, 3, 6
@@ -262,15 +263,15 @@ def initial_state(p: PlantParams, position=(0.0, 0.0, 0.0), quaternion=(1.0, 0.0
                   rotor_speed=None, tilt=None) -> np.ndarray:
     """A state array; servos at rest at ``tilt`` (default 0), rotors at ``rotor_speed`` (default 0).
 
-    Raises ValueError for a position below the ground (z > 0 in NED) or a non-unit quaternion.
+    Raises BadInput for a position below the ground (z > 0 in NED) or a non-unit quaternion.
     """
     x = np.zeros(p.n_state)
     pos = np.asarray(position, float)
     if pos[2] > 0.0:
-        raise ValueError(f"initial position z = {pos[2]:g} m is below the ground (NED: z <= 0)")
+        raise BadInput(f"initial position z = {pos[2]:g} m is below the ground (NED: z <= 0)")
     q = np.asarray(quaternion, float)
     if abs(np.linalg.norm(q) - 1.0) > 1e-9:
-        raise ValueError(f"initial quaternion must have unit norm, got norm {np.linalg.norm(q):.12g}")
+        raise BadInput(f"initial quaternion must have unit norm, got norm {np.linalg.norm(q):.12g}")
     x[0:3] = pos
     x[3:6] = velocity
     x[6:10] = q

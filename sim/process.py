@@ -13,15 +13,14 @@ import math
 import sys
 from typing import Sequence
 
-from autopilot.mavlink.geodetic import ORIGIN
+from autopilot.geodesy import ORIGIN
 from autopilot.mavlink.linkfault import hil_fault_argument
 from autopilot.mavlink.shell import LINKED, READY, StageClock, StopSignal, announce
-from params import AirframeError
 from params.cli import fault_text, home as home_type, vector3
+from params.errors import BadInput, command_failed
 from params.runconfig import read_run_config
 from sim.app import STAGES, PeerGone, PhysicsServer
 from sim.config import LinkConfig, config_sections
-from sim.trim import TrimError
 from sim.wind import MAX_WIND_M_S
 from sim.world import POSITION_SOURCES, WorldConfig
 
@@ -109,7 +108,7 @@ def _serve(srv: PhysicsServer, args: argparse.Namespace, stop: StopSignal) -> in
 
 
 def only_config(argv: Sequence[str]) -> None:
-    """ValueError unless ``argv`` is ``--config FILE`` with at most ``--hil URL`` beside it (the
+    """BadInput unless ``argv`` is ``--config FILE`` with at most ``--hil URL`` beside it (the
     launcher adds it: a process list then shows which SITL a process belongs to)."""
     rest = list(argv)
     for opt in ("--config", "--hil"):
@@ -121,7 +120,7 @@ def only_config(argv: Sequence[str]) -> None:
                 del rest[i]
                 break
     if rest:
-        raise ValueError(f"--config holds the whole configuration: not with {rest[0]} (only --hil, as a label)")
+        raise BadInput(f"--config holds the whole configuration: not with {rest[0]} (only --hil, as a label)")
 
 
 def config_document(args: argparse.Namespace) -> dict:
@@ -149,32 +148,38 @@ def configs(args: argparse.Namespace) -> tuple[WorldConfig, LinkConfig]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except Exception as exc:                    # noqa: BLE001 - a bug in an argument's check (a usage error exits)
+        return command_failed("sim", exc)
     stop = StopSignal()
     try:
         if args.config is not None:
             only_config(argv)
             world, link, phys = config_sections(read_run_config(args.config), args.config)
             if "--hil" in argv and args.hil != link.hil_url:
-                raise ValueError(f"--hil {args.hil} is not the configuration's {link.hil_url}")
+                raise BadInput(f"--hil {args.hil} is not the configuration's {link.hil_url}")
             args.duration, args.log, args.log_every = phys["duration_s"], phys["log"], phys["log_every"]
             args.link_timeout, args.profile, args.hil = phys["link_timeout_s"], phys["profile"], link.hil_url
         else:
             world, link = configs(args)
         if not (math.isfinite(args.duration) and args.duration > 0):
-            raise ValueError(f"--duration must be positive, got {args.duration!r}")
+            raise BadInput(f"--duration must be positive, got {args.duration!r}")
         if args.log_every < 1:
-            raise ValueError(f"--log-every must be >= 1, got {args.log_every}")
+            raise BadInput(f"--log-every must be >= 1, got {args.log_every}")
         srv = PhysicsServer(world, link)
         srv.log_every = args.log_every
         if args.profile:
             srv.clock = StageClock(STAGES)
-    except (ValueError, AirframeError, TrimError) as exc:
+    except (BadInput, OSError) as exc:         # the user's (AirframeError, TrimError, ...), a file, a port
         print(f"sim: error: {exc}", file=sys.stderr)
         return 2
+    except Exception as exc:                    # noqa: BLE001 - a bug: reported, its traceback saved (exit 70)
+        return command_failed("sim", exc)
     try:
         code = _serve(srv, args, stop)
+    except Exception as exc:                    # noqa: BLE001 - a bug: reported (exit 70), the log still written
+        code = command_failed("sim", exc)
     finally:
         stop.ignore_further()
         srv.close()

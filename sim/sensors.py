@@ -32,6 +32,7 @@ import numpy as np
 from autopilot.rotation import quat_to_rot_nb
 from sim.dynamics import deriv_nb
 from sim.model import PlantParams
+from params.errors import BadInput
 from params.noise import TABLE_4_1
 
 #: Earth field in NED (gauss) of the simulated world: 0.47 G, inclination 63 deg, declination
@@ -60,7 +61,7 @@ class NoiseSpec:
             return cls()
         if name == "off":
             return cls((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-        raise ValueError(f"unknown noise model {name!r}: expected 'default' or 'off'")
+        raise BadInput(f"unknown noise model {name!r}: expected 'default' or 'off'")
 
 
 @dataclass(frozen=True)

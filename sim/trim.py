@@ -24,13 +24,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from params.errors import BadInput
 from sim.dynamics import f
 from sim.model import R_KT, R_OFFSET, R_SLOPE, R_TILT, PlantParams, initial_state, pack_input
 
 _ALTITUDE_M = -10.0          # evaluated well above the ground: no contact forces
 
 
-class TrimError(ValueError):
+class TrimError(BadInput):
     """The truth airframe cannot hover level (residual, range or sign)."""
 
 

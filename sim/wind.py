@@ -69,6 +69,10 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from params.errors import BadInput
+
+#: public names only the tests use: the model's analytic statistics (docs/architecture.md §4)
+DIAGNOSTICS = ("Wind.stationary_variance",)
 FT_M = 0.3048                     #: metres per foot (exact)
 LOW_ALTITUDE_MAX_M = 1000.0 * FT_M  #: 304.8 m: top of the low-altitude Dryden model
 LOW_ALTITUDE_MIN_M = 10.0 * FT_M    #: 3.048 m: heights below are raised to this for the scale lengths
@@ -88,18 +92,18 @@ _AXES = ("north", "east", "down")
 
 
 def _check_ned(value, what: str = "wind") -> tuple[float, float, float]:
-    """``value`` as three finite floats (NED, m/s); ValueError naming the component otherwise."""
+    """``value`` as three finite floats (NED, m/s); BadInput naming the component otherwise."""
     if isinstance(value, (str, bytes)):
-        raise ValueError(f"{what} must be three numbers (north, east, down, m/s), got {value!r}")
+        raise BadInput(f"{what} must be three numbers (north, east, down, m/s), got {value!r}")
     try:
         items = [float(v) for v in value]
     except (TypeError, ValueError):
-        raise ValueError(f"{what} must be three numbers (north, east, down, m/s), got {value!r}") from None
+        raise BadInput(f"{what} must be three numbers (north, east, down, m/s), got {value!r}") from None
     if len(items) != 3:
-        raise ValueError(f"{what} must be three numbers (north, east, down, m/s), got {len(items)}: {value!r}")
+        raise BadInput(f"{what} must be three numbers (north, east, down, m/s), got {len(items)}: {value!r}")
     for axis, v in zip(_AXES, items):
         if not math.isfinite(v):
-            raise ValueError(f"{what} {axis} must be finite, got {v!r}")
+            raise BadInput(f"{what} {axis} must be finite, got {v!r}")
     return items[0], items[1], items[2]
 
 
@@ -107,9 +111,9 @@ def _check_scalar(name: str, value) -> float:
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"wind {name} must be a number, got {value!r}") from None
+        raise BadInput(f"wind {name} must be a number, got {value!r}") from None
     if not math.isfinite(v):
-        raise ValueError(f"wind {name} must be finite, got {v!r}")
+        raise BadInput(f"wind {name} must be finite, got {v!r}")
     return v
 
 
@@ -133,17 +137,17 @@ class WindSpec:
         object.__setattr__(self, "mean_ned_m_s", _check_ned(self.mean_ned_m_s))
         sigma = _check_scalar("gust_sigma_m_s", self.gust_sigma_m_s)
         if sigma < 0.0:
-            raise ValueError(f"wind gust_sigma_m_s must be >= 0, got {sigma!r}")
+            raise BadInput(f"wind gust_sigma_m_s must be >= 0, got {sigma!r}")
         h = _check_scalar("altitude_m", self.altitude_m)
         if not 0.0 < h <= LOW_ALTITUDE_MAX_M:
-            raise ValueError(f"wind altitude_m must be in (0, {LOW_ALTITUDE_MAX_M:g}] m (the low-altitude Dryden "
+            raise BadInput(f"wind altitude_m must be in (0, {LOW_ALTITUDE_MAX_M:g}] m (the low-altitude Dryden "
                              f"model, h <= 1000 ft), got {h!r}")
         object.__setattr__(self, "gust_sigma_m_s", sigma)
         object.__setattr__(self, "altitude_m", h)
         if self.airspeed_m_s is not None:
             v = _check_scalar("airspeed_m_s", self.airspeed_m_s)
             if v <= 0.0:
-                raise ValueError(f"wind airspeed_m_s must be > 0 (or None: automatic), got {v!r}")
+                raise BadInput(f"wind airspeed_m_s must be > 0 (or None: automatic), got {v!r}")
             object.__setattr__(self, "airspeed_m_s", v)
 
     def convection_speed_m_s(self) -> float:
@@ -196,7 +200,7 @@ class Wind:
     """The wind seen by the vehicle, sampled every ``dt`` (s): :meth:`step` gives mean + Dryden gust
     (world NED, m/s). States start stationary; ``rng`` is the only source of randomness (5 standard
     normals per step; with ``gust_sigma_m_s == 0`` nothing is drawn). A step is one 8 x 10 matrix-
-    vector product (~4 us); construction and :meth:`set_mean` cost ~0.3 ms.
+    vector product; construction and :meth:`set_mean` build that matrix (discretized filters, turbulence axes).
 
     Attributes (read-only by convention): ``airspeed_m_s`` (V used), ``scale_lengths_m`` (L_u, L_v,
     L_w), ``sigmas_m_s`` (sigma_u, sigma_v, sigma_w), ``time_constants_s`` (L/V each), ``axes_ned``

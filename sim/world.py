@@ -17,7 +17,7 @@ object, so the three loops are equal by construction. One sample period:
    t_{k+1} (``physics_rate_hz``); the battery's drain over the period is due once the next sample
    is measured (:meth:`World.settle`, so the SITL can run it while the flight stack steps).
 
-Models, each one (design.md §2): the wind is ``sim.wind.Wind`` (a mean plus Dryden gusts; a
+Models, one of each (docs/architecture.md §3): the wind is ``sim.wind.Wind`` (a mean plus Dryden gusts; a
 campaign's constant wind is its mean with no gust) acting through the quadratic drag
 ``sim.wind.drag_force_ned``; a calm world (no mean, no gust) has no drag at all (the thesis'
 model, and the calm logs bit for bit). The disturbance is :class:`StepDisturbance`: a constant
@@ -37,8 +37,9 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 
-from autopilot.mavlink.geodetic import ORIGIN
+from autopilot.geodesy import ORIGIN
 from params import Airframe, load_airframe
+from params.errors import BadInput, Unsupported
 from params.faults import ActuatorFault, check_faults
 from params.flightfile import is_number
 from sim.battery import Battery, electrical_power_w
@@ -248,7 +249,7 @@ class World:
 
     def _tilts(self) -> list[float]:
         """The servo outputs of x: one product with the output rows (``StateView.tilt`` as a
-        matrix: 1 us instead of 10 on the per-sample path), clipped to the mechanical limits."""
+        matrix, cheaper on the per-sample path), clipped to the mechanical limits."""
         raw = (self._tilt_rows @ self.x).tolist()
         return [min(max(v, lo), hi) for v, lo, hi in zip(raw, self._tilt_lo, self._tilt_hi)]
 
@@ -260,9 +261,9 @@ class World:
     # -- changes while flying ----------------------------------------------------------------------
     def set_wind_mean(self, axis: int, value: float) -> None:
         """One component of the mean wind (world NED, m/s; ``SIM_WIND_N/E/D``); the drag acts from
-        then on. ValueError for a value ``sim.wind`` refuses."""
+        then on. BadInput for a value ``sim.wind`` refuses, Unsupported without a wind model."""
         if self.wind is None:
-            raise ValueError("this world has no wind model")
+            raise Unsupported("this world has no wind model")
         mean = self.wind.mean
         mean[axis] = value
         self.wind.set_mean(mean)
@@ -288,13 +289,13 @@ def _servo_outputs(p) -> tuple[np.ndarray, list[float], list[float]]:
 
 
 def whole_ratio(fast: float, slow: float, fast_name: str, slow_name: str) -> int:
-    """``fast / slow`` when it is a whole number >= 1; ValueError naming both rates otherwise."""
+    """``fast / slow`` when it is a whole number >= 1; BadInput naming both rates otherwise."""
     if not (math.isfinite(fast) and math.isfinite(slow) and fast > 0 and slow > 0):
-        raise ValueError(f"the {fast_name} and {slow_name} rates must be positive, got {fast!r} and {slow!r}")
+        raise BadInput(f"the {fast_name} and {slow_name} rates must be positive, got {fast!r} and {slow!r}")
     ratio = fast / slow
     n = int(round(ratio))
     if n < 1 or abs(ratio - n) > 1e-9:
-        raise ValueError(f"the {fast_name} rate {fast:g} Hz must be a whole multiple of the {slow_name} "
+        raise BadInput(f"the {fast_name} rate {fast:g} Hz must be a whole multiple of the {slow_name} "
                          f"rate {slow:g} Hz")
     return n
 
@@ -327,15 +328,15 @@ class WorldConfig:
     faults: tuple[ActuatorFault, ...] = ()
 
     def check(self) -> "WorldConfig":
-        """Self, or ValueError naming the option that is wrong (no process, no file touched)."""
+        """Self, or BadInput naming the option that is wrong (no process, no file touched)."""
         if self.position_source not in POSITION_SOURCES:
-            raise ValueError(f"--position must be one of {', '.join(POSITION_SOURCES)}, got {self.position_source!r}")
+            raise BadInput(f"--position must be one of {', '.join(POSITION_SOURCES)}, got {self.position_source!r}")
         if not (math.isfinite(self.inertia_scale) and 0.2 <= self.inertia_scale <= 5.0):
-            raise ValueError(f"--inertia-scale must be in [0.2, 5], got {self.inertia_scale!r}")
+            raise BadInput(f"--inertia-scale must be in [0.2, 5], got {self.inertia_scale!r}")
         if self.disturbance is not None and self.disturbance not in DISTURBANCES:
-            raise ValueError(f"unknown disturbance {self.disturbance!r}: expected one of {', '.join(DISTURBANCES)}")
+            raise BadInput(f"unknown disturbance {self.disturbance!r}: expected one of {', '.join(DISTURBANCES)}")
         if self.noise not in ("default", "off"):
-            raise ValueError(f"--noise must be default or off, got {self.noise!r}")
+            raise BadInput(f"--noise must be default or off, got {self.noise!r}")
         whole_ratio(self.physics_rate_hz, self.sensor_rate_hz, "physics", "sensor")
         whole_ratio(self.sensor_rate_hz, self.position_rate_hz, "sensor", "position")
         whole_ratio(self.sensor_rate_hz, self.truth_rate, "sensor", "truth")
@@ -361,13 +362,13 @@ class WorldConfig:
 
     @classmethod
     def from_dict(cls, data: dict, where: str = "world") -> "WorldConfig":
-        """The configuration of :meth:`to_dict`'s form, checked; ValueError naming ``where`` and the
+        """The configuration of :meth:`to_dict`'s form, checked; BadInput naming ``where`` and the
         key for an unknown key or a bad value."""
         if not isinstance(data, dict):
-            raise ValueError(f"{where}: expected a table of the world's options")
+            raise BadInput(f"{where}: expected a table of the world's options")
         unknown = sorted(set(data) - set(WORLD_OPTIONS))
         if unknown:
-            raise ValueError(f"{where}: unknown key(s) {', '.join(unknown)} (the world's: {', '.join(WORLD_OPTIONS)})")
+            raise BadInput(f"{where}: unknown key(s) {', '.join(unknown)} (the world's: {', '.join(WORLD_OPTIONS)})")
         return cls(**{k: _value(k, v, where) for k, v in data.items()}).check()
 
     def with_options(self, pairs) -> "WorldConfig":
@@ -379,7 +380,7 @@ class WorldConfig:
             key, eq, raw = text.partition("=")
             key = key.strip().replace("-", "_")
             if not eq or key not in WORLD_OPTIONS:
-                raise ValueError(f"--world {text!r}: expected KEY=VALUE with KEY one of {', '.join(WORLD_OPTIONS)}")
+                raise BadInput(f"--world {text!r}: expected KEY=VALUE with KEY one of {', '.join(WORLD_OPTIONS)}")
             changes[key] = _value(key, _parse_text(key, raw.strip()), f"--world {key}")
         return dataclasses.replace(self, **changes).check()
 
@@ -435,23 +436,23 @@ def _parse_text(key: str, raw: str):
         return [t.strip() for t in raw.split(";") if t.strip()]
     if kind == "bool":
         if raw.lower() not in ("true", "false", "1", "0", "yes", "no"):
-            raise ValueError(f"--world {key}: expected true or false, got {raw!r}")
+            raise BadInput(f"--world {key}: expected true or false, got {raw!r}")
         return raw.lower() in ("true", "1", "yes")
     if kind in ("float", "float?", "int"):
         try:
             return float(raw) if kind != "int" else int(raw)
         except ValueError:
-            raise ValueError(f"--world {key}: {raw!r} is not a number") from None
+            raise BadInput(f"--world {key}: {raw!r} is not a number") from None
     return raw
 
 
 def _value(key: str, v, where: str):
-    """A JSON value as the field's type; ValueError naming the key."""
+    """A JSON value as the field's type; BadInput naming the key."""
     kind = WORLD_OPTIONS[key]
     if v is None and kind.endswith("?"):
         return None
     base = kind.rstrip("?")
-    bad = ValueError(f"{where}: {key} must be {_KIND_TEXT[base]}, got {v!r}")
+    bad = BadInput(f"{where}: {key} must be {_KIND_TEXT[base]}, got {v!r}")
     if base == "str":
         if not isinstance(v, str):
             raise bad
@@ -481,7 +482,7 @@ def _value(key: str, v, where: str):
     try:
         return tuple(parse_fault(x) for x in v)
     except FaultError as exc:
-        raise ValueError(f"{where}: {key}: {exc}") from None
+        raise BadInput(f"{where}: {key}: {exc}") from None
 
 
 _KIND_TEXT = {"str": "a string", "bool": "true or false", "int": "an integer", "float": "a finite number",

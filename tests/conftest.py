@@ -1,7 +1,18 @@
-"""Shared fixtures: shipped airframes, their allocators and packed physics parameters; every
-`tiltsitl run` of the session writes its run folder under a temporary directory
-($TILTSITL_LOG_DIR), never into the work tree. Before the first test the numba kernels are
-compiled into their cache by two processes at once (:func:`_compiled_kernels`)."""
+"""Shared fixtures and the suite's tiers and schedule.
+
+- Tiers: every test without the ``e2e`` or ``soak`` marker gets ``fast`` (``pytest -m fast``:
+  the developer's loop); ``pytest -q`` runs ``fast`` and ``e2e`` (``soak`` only when asked for).
+- Schedule (pytest-xdist, ``-n`` and ``--dist loadgroup`` in pyproject.toml): the end-to-end
+  tests form three ``xdist_group``s (:func:`_groups`), each run by one worker one test after the
+  other, so that they cannot starve each other: the CPU-bound ones (lockstep, process pools),
+  and two halves of the ``realtime`` ones (the first with the tests of PX4's fixed ports). The
+  in-memory tests go to whichever worker is free. Every end-to-end test takes its ports from
+  its worker's own block (``sitl_helpers.free_port``).
+- The numba kernels are compiled (or loaded) into their cache once, by the controlling process
+  before any worker starts, in two processes at once (:func:`_compile_kernels`).
+- Every `tiltsitl run` of the session writes its run folder under a temporary directory
+  ($TILTSITL_LOG_DIR), never into the work tree.
+"""
 
 import os
 import subprocess
@@ -45,23 +56,64 @@ _WARM_UP = (
     "Sensors(NoiseSpec(), np.random.default_rng(0), 9.81).measure_plant(x, u, p)\n"
     "state = VehicleState(t=0.0, position=np.zeros(3), velocity=np.zeros(3),\n"
     "                     quaternion=np.array([1.0, 0.0, 0.0, 0.0]), angular_velocity=np.zeros(3))\n"
-    "for law in ('geometric-cone', 'hover-hold', 'fl-dynext'):\n"
+    "for law in ('geometric-cone', 'hover-hold', 'fl-dynext', 'geometric-int'):\n"
     "    make_controller(law, af, Allocator(af)).update(state, hold((0.0, 0.0, -1.0))(0.0))\n",
 )
 
 
-@pytest.fixture(scope="session", autouse=True)
-def _compiled_kernels():
-    """Compile (or load) the numba kernels before the first test, in two processes at once: on
-    a fresh install it halves the compilation's wall time, which the tests would otherwise pay
-    on one core one kernel at a time; later each process loads them from the cache. A kernel
-    that fails to compile here fails again, with its message, in its own tests."""
+def _compile_kernels() -> None:
+    """Compile (or load) the numba kernels in two processes at once: on a fresh install it halves
+    the compilation's wall time, which the tests would otherwise pay on one core one kernel at a
+    time, in every worker; later each process loads them from the cache. A kernel that fails to
+    compile here fails again, with its message, in its own tests."""
     # -P: the package the tests import (the installed one), not a checkout in the working directory
     procs = [subprocess.Popen([sys.executable, "-P", "-c", code], stdout=subprocess.DEVNULL,
                               stderr=subprocess.DEVNULL) for code in _WARM_UP]
     for proc in procs:
         proc.wait()
-    yield
+
+
+def pytest_configure(config):
+    # the controlling process only (an xdist worker has ``workerinput``), and only to run tests
+    if not hasattr(config, "workerinput") and not (config.option.collectonly or config.option.help):
+        _compile_kernels()
+
+
+#: the end-to-end tests in three groups, each run by one worker one test after the other, while
+#: the other workers take the in-memory tests: the ones that keep a CPU busy (lockstep flights,
+#: process pools), and two halves of the ``realtime`` ones (paced on the wall clock: mostly
+#: waiting, but late when starved); PX4's fixed ports (4560, 14540, 14550) in the first half
+CPU_GROUP, REALTIME_GROUPS = "e2e-cpu", ("e2e-realtime-0", "e2e-realtime-1")
+PX4_PORT_MODULES = {"test_px4_experience.py"}
+
+
+def _weight(item) -> int:
+    """A rough share of wall time for balancing the two real-time groups."""
+    return 3 if item.get_closest_marker("slow") else 1
+
+
+def _groups(items) -> None:
+    realtime = [it for it in items if it.get_closest_marker("realtime") and it.get_closest_marker("e2e")]
+    load = dict.fromkeys(REALTIME_GROUPS, 0)
+    pinned = [it for it in realtime if it.path.name in PX4_PORT_MODULES]
+    for item in pinned + sorted((it for it in realtime if it not in pinned), key=_weight, reverse=True):
+        group = REALTIME_GROUPS[0] if item in pinned else min(load, key=load.get)
+        load[group] += _weight(item)
+        item.add_marker(pytest.mark.xdist_group(group))
+    for item in items:
+        if item.get_closest_marker("e2e") and not item.get_closest_marker("realtime"):
+            item.add_marker(pytest.mark.xdist_group(CPU_GROUP))
+
+
+@pytest.hookimpl(tryfirst=True)           # before the -m selection reads the markers
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if item.get_closest_marker("e2e") is None and item.get_closest_marker("soak") is None:
+            item.add_marker(pytest.mark.fast)
+    _groups(items)
+    rank = {id(item): (item.get_closest_marker("slow") is None, item.get_closest_marker("e2e") is None, i)
+            for i, item in enumerate(items)}
+    items.sort(key=lambda item: rank[id(item)])
 
 
 @pytest.fixture(scope="session")

@@ -1,4 +1,4 @@
-"""Hypothesis strategies for MAVLink frames (issue 15), shared by the fuzz tests and
+"""Hypothesis strategies for MAVLink frames, shared by the fuzz tests and
 ``bench/fuzz.py``: structurally valid messages of every message of the common dialect with random
 fields (NaN, +-inf, extremes, random target ids) packed with a correct CRC, and the random-value
 tables behind them (also usable with a seeded ``numpy.random.Generator``, no Hypothesis)."""

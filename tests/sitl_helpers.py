@@ -4,9 +4,38 @@
 """
 
 import contextlib
+import itertools
 import os
+import socket
 
-from autopilot.mavlink.shell import free_udp_port  # noqa: F401  (the project's one free-port helper)
+#: the test ports: below Linux's ephemeral range (32768-60999), so no socket bound to port 0
+#: (a client's, a flight stack's local port) can take one between its choice and its use, and
+#: one block of 1000 per pytest-xdist worker, so two workers never choose the same one
+PORT_BASE, PORT_BLOCK = 20_000, 1_000
+
+
+def _worker_index() -> int:
+    name = os.environ.get("PYTEST_XDIST_WORKER", "gw0")        # "gw3"; absent without xdist
+    return int(name[2:]) if name.startswith("gw") and name[2:].isdigit() else 0
+
+
+_candidates = itertools.cycle(range(PORT_BASE + PORT_BLOCK * (_worker_index() % 12),
+                                    PORT_BASE + PORT_BLOCK * (_worker_index() % 12 + 1)))
+
+
+def free_port() -> int:
+    """A UDP and TCP port on 127.0.0.1 that is free now and that no other test of the session
+    (in this worker or another) is handed: the next of this worker's block that binds."""
+    for _ in range(PORT_BLOCK):
+        port = next(_candidates)
+        try:
+            for kind in (socket.SOCK_DGRAM, socket.SOCK_STREAM):
+                with socket.socket(socket.AF_INET, kind) as s:
+                    s.bind(("127.0.0.1", port))
+        except OSError:
+            continue
+        return port
+    raise RuntimeError(f"no free port in this worker's block of {PORT_BLOCK} from {PORT_BASE}")
 
 
 def processes() -> list[tuple[int, int, str]]:
@@ -51,8 +80,8 @@ def mavsdk_plugins(system, *plugins):
     Left to the garbage collector, a plugin's last reference can die in the thread pool that
     ran its last call: its ``__del__`` destroys it there, and the System it holds after it,
     while ``Mavsdk.__aexit__`` destroys the instance on the loop's thread; the native library
-    then aborts the whole process (CI, 2026-12-18: ``Fatal Python error: Aborted`` in
-    ``mavsdk_destroy`` beside ``telemetry.__del__``). Destroyed here first, in order, the late
+    then aborts the whole process (``Fatal Python error: Aborted`` in ``mavsdk_destroy``
+    beside ``telemetry.__del__``). Destroyed here first, in order, the late
     ``__del__`` calls find nothing to do."""
     try:
         yield plugins

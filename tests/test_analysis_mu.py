@@ -12,9 +12,13 @@ from autopilot.analysis.lft import LftBuilder, rank_factor
 from autopilot.analysis.mu import Block, MuProblem, certificate_holds, mu_lower, mu_upper, real_blocks, skewed_upper
 from autopilot.analysis.robustness import (default_frequencies, destabilize, eigen_sensitivity,
                                            spectral_abscissa, vertex_scan)
-from autopilot.analysis.uncertain import PARAMS, TABLE1, UncertainTandem, b1_hat, b1_matrix
+from autopilot.analysis.uncertain import PARAMS, UncertainTandem, b1_hat, b1_matrix
 from params import load_airframe
 from test_allocation import PAPER_B1
+
+#: the paper's Table 1 in the order of ``PARAMS`` (SI; w_eq2, w_eq4 are squared speeds, (rad/s)^2)
+TABLE1 = np.array([15.67e-3, 62.68e-3, 75.20e-3, 0.8, 192.32e-7, 0.3, 110.0 ** 2, 110.0 ** 2, 4.003e-7,
+                   769.28e-7, 0.6, 0.03, 16.012e-7])
 
 
 @pytest.fixture(autouse=True)
@@ -272,7 +276,7 @@ def test_mu_sweep_peak_and_crossing(tandem):
 
 
 def test_skewed_grid_gives_the_full_bound_minimum_whatever_the_checks_return():
-    """The grid split of a model (issue 16: its frequencies are independent pool tasks): the
+    """The grid split of a model (its frequencies are independent pool tasks): the
     checks at k_check only certify k > k_check, yet the minimum and its (D, G) are a full
     bound's, the same as computing every frequency in full."""
     from autopilot.analysis.robustness import skewed_first, skewed_grid

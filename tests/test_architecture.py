@@ -8,11 +8,16 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PROJECT = {"autopilot", "sim", "gcs", "params"}
-#: the physics and its process: from the flight stack only the rotation maths and the MAVLink
-#: contract; from sim only each other
+#: the physics and its process: from the flight stack only the rotation maths, the geodesy and the
+#: MAVLink contract; from sim only each other
 PHYSICS = {"sim/app.py", "sim/__main__.py", "sim/process.py", "sim/config.py", "sim/dynamics.py", "sim/model.py",
            "sim/sensors.py", "sim/world.py", "sim/trim.py", "sim/gnss.py", "sim/battery.py", "sim/wind.py",
            "sim/faults.py"}
+#: the physics' process shell: of the physics, only these speak MAVLink (the rest is maths)
+PHYSICS_SHELL = {"sim/app.py", "sim/__main__.py", "sim/process.py", "sim/config.py"}
+#: of the flight stack, the only modules that import the MAVLink layer: the layer itself and the
+#: flight-control process shell (the core - modes, navigation, core.py ... - knows no wire format)
+WIRE_HOMES = ("autopilot/mavlink/", "autopilot/app.py", "autopilot/__main__.py")
 #: where pymavlink may be imported: the MAVLink contract, the ground station's link, benchmarks
 PYMAVLINK_HOMES = ("autopilot/mavlink/", "gcs/link.py", "bench/")
 #: what gcs/ may import from the flight stack
@@ -59,12 +64,43 @@ def test_only_gcs_imports_rerun_and_nobody_imports_gcs():
             assert not {n for n in names if n.split(".")[0] in {"rerun", "gcs"}}, path
 
 
-def test_physics_uses_only_rotation_maths_and_the_mavlink_contract():
+def _imports_mavlink(names: set[str], path: Path) -> bool:
+    """``import autopilot.mavlink...``, ``from autopilot.mavlink... import`` or ``from autopilot import mavlink``."""
+    if any(n == "autopilot.mavlink" or n.startswith("autopilot.mavlink.") for n in names):
+        return True
+    tree = ast.parse(path.read_text(), filename=str(path))
+    return any(isinstance(node, ast.ImportFrom) and node.module == "autopilot" and node.level == 0
+               and any(a.name == "mavlink" for a in node.names) for node in ast.walk(tree))
+
+
+def test_the_core_knows_no_wire_format():
+    """No module of the flight stack outside the MAVLink layer and the process shell
+    imports ``autopilot.mavlink``: the modes return their own ``Outcome``/``Severity``/``Mode``,
+    which ``autopilot.mavlink.px4`` maps to MAV_RESULT, MAV_SEVERITY and PX4 custom modes; the
+    geodesy is maths (``autopilot.geodesy``). And ``px4.py`` imports nothing of the project, so
+    the ground station reads its tables without loading the flight core."""
+    for path in sources("autopilot"):
+        rel = path.relative_to(ROOT).as_posix()
+        if rel.startswith(WIRE_HOMES):
+            continue
+        assert not _imports_mavlink(imports_of(path), path), f"{rel} imports the MAVLink layer"
+    px4 = imports_of(ROOT / "autopilot" / "mavlink" / "px4.py")
+    assert not {n for n in px4 if n.split(".")[0] in PROJECT}, f"autopilot/mavlink/px4.py imports {px4}"
+    assert not (ROOT / "autopilot" / "mavlink" / "geodetic.py").exists(), "the geodesy is autopilot/geodesy.py"
+
+
+def test_physics_uses_only_rotation_maths_geodesy_and_the_mavlink_contract():
+    """The physics takes from the flight stack the rotation maths, the geodesy and, in its process
+    shell only (:data:`PHYSICS_SHELL`), the MAVLink codecs and shell helpers: the world, the GNSS
+    receiver and the rest of the maths import no ``autopilot.mavlink`` (the geodesy is not wire)."""
     for rel in PHYSICS:
         names = imports_of(ROOT / rel)
         flight = {n for n in names if n.split(".")[0] == "autopilot"}
-        bad = {n for n in flight if n != "autopilot.rotation" and not n.startswith("autopilot.mavlink")}
+        maths = {"autopilot.rotation", "autopilot.geodesy"}
+        bad = {n for n in flight if n not in maths and not n.startswith("autopilot.mavlink")}
         assert not bad, f"{rel} imports {bad}"
+        if rel not in PHYSICS_SHELL:
+            assert not _imports_mavlink(names, ROOT / rel), f"{rel} (physics maths) imports the MAVLink layer"
         tooling = {n for n in names if n.split(".")[0] == "sim" and n.replace(".", "/") + ".py" not in PHYSICS}
         assert not tooling, f"{rel} imports the in-process tooling {tooling}"
 
@@ -122,14 +158,19 @@ ONCE = {
     "euler_to_quat": "autopilot/rotation.py", "rotation_angle": "autopilot/rotation.py",
     "quat_mul": "autopilot/rotation.py", "quat_exp": "autopilot/rotation.py",
     "rotvec_to_rot": "autopilot/rotation.py", "hat": "autopilot/rotation.py", "vee": "autopilot/rotation.py",
-    "local_to_geodetic": "autopilot/mavlink/geodetic.py", "geodetic_to_local": "autopilot/mavlink/geodetic.py",
+    "local_to_geodetic": "autopilot/geodesy.py", "geodetic_to_local": "autopilot/geodesy.py",
+    "custom_mode_of": "autopilot/mavlink/px4.py", "mav_result": "autopilot/mavlink/px4.py",
+    "mav_severity": "autopilot/mavlink/px4.py", "Outcome": "autopilot/modes/base.py",
+    "Severity": "autopilot/modes/base.py",
     "parse_endpoint": "autopilot/mavlink/endpoints.py", "ActuatorMap": "autopilot/mavlink/hil.py",
     "Framer": "autopilot/mavlink/wire.py", "FrameParser": "autopilot/mavlink/wire.py",
     "Layout": "autopilot/mavlink/wire.py", "HilParser": "autopilot/mavlink/hil.py",
     "mode_name": "autopilot/mavlink/px4.py", "free_udp_port": "autopilot/mavlink/shell.py",
-    "free_port": "autopilot/mavlink/shell.py",
+    "free_port": "tests/sitl_helpers.py",      # the tests' ports: a block per xdist worker
     "TomlTable": "params/tables.py", "load_inertia_sets": "params/campaign.py",
     "truth_airframe": "sim/campaign/flight.py", "fly_plan": "sim/campaign/flight.py",
+    "TiltsitlError": "params/errors.py", "BadInput": "params/errors.py", "command_failed": "params/errors.py",
+    "save_traceback": "params/errors.py",
 }
 
 
@@ -198,6 +239,23 @@ def test_no_global_rng_or_wall_clock_in_logic():
             assert not pattern.search(text), f"{path.relative_to(ROOT)}: global RNG or wall clock"
 
 
+#: an error told apart by its message: ``"not simulated" in str(exc)`` (the kind is a type, ``params.errors``)
+MESSAGE_CLASSIFICATION = re.compile(r"\bin\s+str\(\s*(exc|e|err|error|ex|exception)\s*\)")
+
+
+def test_errors_are_told_apart_by_type_not_by_message():
+    """No product code sorts an exception by its text: the kinds are types (``params.errors``:
+    BadInput, UnknownParameter, Unsupported, Denied, InternalError, and the modules' own)."""
+    found = []
+    for pkg in sorted(PROJECT):
+        for path in sources(pkg):
+            for n, line in enumerate(path.read_text().splitlines(), 1):
+                if MESSAGE_CLASSIFICATION.search(line):
+                    found.append(f"{path.relative_to(ROOT)}:{n}: {line.strip()}")
+    assert not found, found
+    assert MESSAGE_CLASSIFICATION.search('UNSUPPORTED if "not simulated" in str(exc) else DENIED')
+
+
 def _quick_start():
     text = (ROOT / "README.md").read_text()
     block = text.split("## Quick start", 1)[1].split("```", 2)[1]
@@ -210,8 +268,9 @@ def test_pytest_markers_are_strict_and_ruff_runs_in_ci():
     cfg = tomllib.loads((ROOT / "pyproject.toml").read_text())
     opts = cfg["tool"]["pytest"]["ini_options"]
     assert "--strict-markers" in opts["addopts"]
-    assert {m.split(":")[0] for m in opts["markers"]} == {"e2e", "slow", "soak"}
+    assert {m.split(":")[0] for m in opts["markers"]} == {"fast", "e2e", "realtime", "slow", "soak"}
     assert "-m 'not soak'" in opts["addopts"]          # the soak runs are asked for: `pytest -m soak`
+    assert "--dist loadgroup" in opts["addopts"]        # the PX4-port tests' group (tests/conftest.py)
     assert "ruff check" in (ROOT / ".ci" / "run").read_text()
 
 
@@ -269,7 +328,7 @@ def _calls(path: Path, names: set[str]) -> list[int]:
 
 
 def test_only_the_world_trim_and_linearization_call_the_integrator():
-    """One world step under every loop (issue 26): the SITL's physics process, the campaigns'
+    """One world step under every loop: the SITL's physics process, the campaigns'
     lockstep and the in-process flights all advance the truth through ``sim.world.World``."""
     bad = []
     for pkg in sorted(PROJECT):
@@ -298,18 +357,25 @@ def test_one_wind_drag_and_one_disturbance_model():
 
 
 def test_the_modes_traits_are_one_table():
-    """On the ground, landing, flying, the landed state, the PX4 mode and DO_SET_MODE come from
-    ``autopilot.modes.TRAITS`` (issue 26), not from copies of ``(Mode.DISARMED, Mode.IDLE)``."""
+    """On the ground, landing, flying, the landed state and selectable come from
+    ``autopilot.modes.TRAITS``, not from copies of ``(Mode.DISARMED, Mode.IDLE)``; the PX4
+    mode each shows and DO_SET_MODE's selection by PX4 (main, sub) are the MAVLink layer's
+    (``autopilot.mavlink.px4.PX4_MODE_OF``, ``gcs_link.SELECTABLE``), for every mode,
+    outcome and severity of the core."""
     from autopilot.mavlink import px4
-    from autopilot.modes import SELECTABLE, TRAITS, Mode, px4_custom_mode
+    from autopilot.mavlink.gcs_link import SELECTABLE
+    from autopilot.modes import TRAITS, Mode, Outcome, Severity
 
     assert set(TRAITS) == set(Mode)
+    assert set(px4.PX4_MODE_OF) == {m.value for m in Mode} and set(px4.PX4_MODE_OF.values()) <= set(px4.PX4_MODES)
+    assert set(px4.MAV_RESULT_OF) == {o.value for o in Outcome}
+    assert set(px4.MAV_SEVERITY_OF) == {s.value for s in Severity}
     assert {k: m.value for k, m in SELECTABLE.items()} == {(4, 3): "hold", (4, 6): "land", (4, 2): "takeoff",
                                                            (4, 4): "trajectory", (6, 0): "offboard", (4, 5): "rtl"}
     assert [m for m in Mode if TRAITS[m].on_ground] == [Mode.DISARMED, Mode.IDLE]
     assert [m for m in Mode if TRAITS[m].landing] == [Mode.LAND, Mode.FAILSAFE]
     assert TRAITS[Mode.TAKEOFF].landed_state == "takeoff" and TRAITS[Mode.HOLD].flying
-    assert px4.mode_name(px4_custom_mode(Mode.FAILSAFE)) == "AUTO.LAND"
+    assert px4.mode_name(px4.custom_mode_of(Mode.FAILSAFE)) == "AUTO.LAND"
     copies = []
     for pkg in ("autopilot", "sim", "gcs"):
         for path in sources(pkg):

@@ -1,4 +1,4 @@
-"""Campaigns in-process (issue 12): Appendix B as data, the spec format and its errors, the
+"""Campaigns in-process: Appendix B as data, the spec format and its errors, the
 expansion (ids, seeds), the truth perturbations, and the campaign flight against the seeds:
 the same numbers as ``tiltsitl fly``, the thesis §4.3 steady errors from first principles."""
 

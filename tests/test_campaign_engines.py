@@ -1,4 +1,4 @@
-"""Campaign engines as real processes (issue 12): ``local`` with two workers and ``dask`` against a
+"""Campaign engines as real processes: ``local`` with two workers and ``dask`` against a
 real ``dask scheduler`` and two ``dask worker`` processes on 127.0.0.1 write the same lines as
 ``serial``; a worker killed mid-campaign loses and duplicates nothing; Ctrl-C leaves a valid
 ``results.jsonl`` that ``--resume`` completes; ``replay`` reproduces a line exactly.
@@ -214,11 +214,9 @@ def test_replay_says_when_a_line_differs(serial, tmp_path, capsys):
 def dask_cluster():
     """A real scheduler and two single-threaded workers, on 127.0.0.1, reaped afterwards."""
     pytest.importorskip("distributed")
-    import socket
+    from sitl_helpers import free_port
 
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:      # a free *TCP* port
-        probe.bind(("127.0.0.1", 0))
-        port = probe.getsockname()[1]
+    port = free_port()                                                    # free for TCP too
     dask = str(Path(sys.executable).with_name("dask"))
     procs = [subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)]
@@ -276,8 +274,8 @@ def test_a_pool_worker_dies_on_sigterm_under_the_campaigns_stop_handler():
     """``ProcessPoolExecutor`` cleans up a broken pool by ``terminate()`` (SIGTERM) of the other
     workers and then joins them. A worker forked from the campaign, whose process holds SIGTERM
     (``StopSignal``), would inherit that handler, live on, and hang the join forever when the
-    killed worker died holding the task queue's lock (CI, 2026-12-24: the killed-worker test
-    above hung 120 s at 1 flight of 24). The workers' initializer gives SIGTERM back its
+    killed worker died holding the task queue's lock (the killed-worker test above would hang
+    at its guard). The workers' initializer gives SIGTERM back its
     default action."""
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor

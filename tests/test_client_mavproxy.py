@@ -56,10 +56,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from autopilot.mavlink.geodetic import local_to_geodetic
-from sitl_helpers import children_of_this_process, free_udp_port
+from autopilot.geodesy import local_to_geodetic
+from sitl_helpers import children_of_this_process, free_port
 
-pytestmark = [pytest.mark.e2e, pytest.mark.slow]
+pytestmark = [pytest.mark.e2e, pytest.mark.slow, pytest.mark.realtime]
 
 pytest.importorskip("MAVProxy", reason="MAVProxy is not installed in this environment")
 
@@ -215,7 +215,7 @@ def _mission_file(path: Path) -> list[tuple[int, int]]:
 
 
 def test_mavproxy_flies_params_takeoff_mission_land(tmp_path):
-    hil, gcs_port = free_udp_port(), free_udp_port()
+    hil, gcs_port = free_port(), free_port()
     sim_log, ap_log = tmp_path / "SIM.npz", tmp_path / "AP.npz"
     mp = MavProxy(tmp_path, f"udpin:127.0.0.1:{gcs_port}")
     sitl = None

@@ -25,9 +25,9 @@ import time
 
 import pytest
 
-from sitl_helpers import children_of_this_process, free_udp_port
+from sitl_helpers import children_of_this_process, free_port
 
-pytestmark = [pytest.mark.e2e, pytest.mark.slow]
+pytestmark = [pytest.mark.e2e, pytest.mark.slow, pytest.mark.realtime]
 
 mavsdk = pytest.importorskip("mavsdk")
 if not mavsdk.__version__[:1].isdigit() or int(mavsdk.__version__.split(".")[0]) < 4:
@@ -266,7 +266,7 @@ async def _fly(api_port: int, log: list, fig: dict) -> None:
 
 
 def test_mavsdk4_flies_the_sitl_params_arm_takeoff_offboard_roll_mission_land():
-    hil_port, api_port = free_udp_port(), free_udp_port()
+    hil_port, api_port = free_port(), free_port()
     log: list[str] = []
 
     def on_log(level, message, file, line):
@@ -275,7 +275,7 @@ def test_mavsdk4_flies_the_sitl_params_arm_takeoff_offboard_roll_mission_land():
 
     log_subscribe(on_log)
     fig: dict = {}
-    proc = subprocess.Popen([sys.executable, "-m", "sim.cli", "run", "--hil-port", str(hil_port),
+    proc = subprocess.Popen([sys.executable, "-m", "sim.cli", "run", "--hil-port", str(hil_port), "--no-gcs",
                              "--api", f"udpout:127.0.0.1:{api_port}", "--speed", str(SPEED), "--duration", "600"],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     out = ""

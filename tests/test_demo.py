@@ -9,12 +9,14 @@ from sim.cli import main
 from sitl_helpers import children_of_this_process
 from test_gcs_telemetry import column, read_rrd, rows
 
-pytestmark = [pytest.mark.e2e, pytest.mark.slow]
+pytestmark = [pytest.mark.e2e, pytest.mark.slow, pytest.mark.realtime]
 
 
 def test_the_quick_start_demo_flies_within_its_bounds_and_records_it(tmp_path, capsys):
     out = tmp_path / "flight.rrd"
-    rc = main(["demo", "-o", str(out)])
+    # --speed 4 (the quick start's own runs at 2): the same mission with half the wall time, so
+    # with less slack for the ground station's stream, which the bounds still hold
+    rc = main(["demo", "-o", str(out), "--speed", "4"])
     text = capsys.readouterr().out
     assert rc == 0, text
     assert "result: OK" in text and f"recording: {out}" in text

@@ -1,4 +1,4 @@
-"""Property tests (Hypothesis) of every MAVLink parser and handler (issue 15): random bytes, and
+"""Property tests (Hypothesis) of every MAVLink parser and handler: random bytes, and
 structurally valid frames of every message of the common dialect with random fields (NaN, +-inf,
 extremes, random target ids) and a correct CRC, at the flight stack's HIL and GCS entries and at
 the physics' HIL entry. Nothing may raise; whatever is accepted must leave the vehicle sane: every
@@ -177,15 +177,12 @@ def test_the_hil_messages_from_the_physics_with_random_fields(flight_stack, fram
 
 @pytest.fixture(scope="module")
 def physics():
-    import socket
-
     from sim.app import PhysicsServer
     from sim.config import LinkConfig
     from sim.world import WorldConfig
+    from sitl_helpers import free_port
 
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        port = probe.getsockname()[1]
+    port = free_port()
     srv = PhysicsServer(WorldConfig("tiltarm"), LinkConfig(f"udpin:127.0.0.1:{port}"))
     srv.peer = ("127.0.0.1", 9)
     yield srv

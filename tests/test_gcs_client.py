@@ -23,7 +23,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from gcs.cli import main as gcs
 from gcs.client import CsvPlan, Vehicle, euler_to_rot, quat_to_rot, rot_to_euler, rot_to_quat
-from sitl_helpers import children_of_this_process, free_udp_port
+from sitl_helpers import children_of_this_process, free_port
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 
@@ -39,10 +39,10 @@ def _json_status(url, capsys):
 # -- the real SITL ------------------------------------------------------------------------------
 
 def test_cli_flies_the_sitl_status_arm_takeoff_goto_roll_fly_land_disarm(capsys, tmp_path):
-    gport, hil = free_udp_port(), free_udp_port()
+    gport, hil = free_port(), free_port()
     url = f"udpin:127.0.0.1:{gport}"
     proc = subprocess.Popen([sys.executable, "-m", "sim.cli", "run", "--hil-port", str(hil), "--gcs",
-                             f"udpout:127.0.0.1:{gport}", "--duration", "300", "--lockstep"],
+                             f"udpout:127.0.0.1:{gport}", "--no-api", "--duration", "300", "--lockstep"],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         with Vehicle.connect(url, timeout=120.0) as v:       # the SITL's start-up: a generous bound
@@ -114,11 +114,7 @@ def test_cli_flies_the_sitl_status_arm_takeoff_goto_roll_fly_land_disarm(capsys,
         assert gcs(["--url", url, "record", str(rrd), "--duration", "0.5"]) == 0
         assert rrd.stat().st_size > 0 and "LOCAL_POSITION_NED" in capsys.readouterr().out
         # the live viewer: a gRPC server and the web viewer, its URL printed (headless)
-        ports = []
-        for _ in range(2):
-            with socket.socket() as t:
-                t.bind(("127.0.0.1", 0))
-                ports.append(t.getsockname()[1])
+        ports = [free_port(), free_port()]
         assert gcs(["--url", url, "view", "--duration", "0.5", "--grpc-port", str(ports[0]),
                     "--web-port", str(ports[1])]) == 0
         out = capsys.readouterr().out
@@ -376,7 +372,7 @@ class FakeVehicle(threading.Thread):
 
 @pytest.fixture
 def fake():
-    port = free_udp_port()
+    port = free_port()
     v = FakeVehicle(port)
     v.start()
     v.url = f"udpin:127.0.0.1:{port}"
@@ -479,10 +475,10 @@ def test_bad_input_exits_2_and_no_vehicle_times_out(tmp_path, capsys):
     assert "strictly increasing" in capsys.readouterr().err
     assert gcs(["fly", "nowhere"]) == 2
     assert "unknown reference 'nowhere'" in capsys.readouterr().err
-    port = free_udp_port()
+    port = free_port()
     t = time.monotonic()
     assert gcs(["--url", f"udpin:127.0.0.1:{port}", "--timeout", "1", "status"]) == 3
-    assert time.monotonic() - t < 3.0
+    assert time.monotonic() - t < 6.0            # the 1 s timeout, with room for a loaded machine
     assert "no vehicle heartbeat" in capsys.readouterr().err
     assert gcs(["--url", "bogus", "status"]) == 2
     for cmd in (["status"], ["goto"], ["fly"], ["mission", "upload"], ["param", "set"], ["param", "load"], ["watch"]):

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from gcs.telemetry import (PathLine, TelemetryRecorder, attitude_error_rad, euler_zyx_to_quat, px4_mode_name,
-                           quat_to_euler_zyx, quat_to_rot,
-                           record_messages, thrust_directions, thrust_scale_m_per_n)
+from autopilot.mavlink.px4 import mode_name
+from autopilot.rotation import euler_to_quats, quat_angle, quats_to_euler, quats_to_rots
+from gcs.telemetry import PathLine, TelemetryRecorder, record_messages, thrust_directions, thrust_scale_m_per_n
 from params import load_airframe
 
 RATE_HZ = 50
@@ -72,8 +72,8 @@ def tick(af, k, rate=RATE_HZ, nan=None, speeds="aos"):
     t = ms / 1000
     n, e, d = 2 * math.cos(OMEGA * t), 2 * math.sin(OMEGA * t), -2.5
     yaw = math.atan2(math.sin(OMEGA * t + math.pi / 2), math.cos(OMEGA * t + math.pi / 2))
-    q = euler_zyx_to_quat(ROLL_EST, PITCH, yaw)
-    qd = euler_zyx_to_quat(ROLL_SP, PITCH, yaw)
+    q = euler_to_quats(ROLL_EST, PITCH, yaw)
+    qd = euler_to_quats(ROLL_SP, PITCH, yaw)
     x = math.nan if nan == "x" else n
     if nan == "q":
         q = [math.nan] * 4
@@ -81,7 +81,7 @@ def tick(af, k, rate=RATE_HZ, nan=None, speeds="aos"):
     if nan == "tilt":
         tilts[1] = math.nan
     act = [50 + 5 * math.sin(t)] * 4 + tilts + (speeds_rad_s(af) if speeds != "esc" else []) + [0.0] * 32
-    eul = quat_to_euler_zyx(q)
+    eul = quats_to_euler(q)
     out = [
         _wire(_TX.attitude_encode(ms, *eul, 0.0, 0.0, 0.0)),
         _wire(_TX.attitude_quaternion_encode(ms, *q, 0.0, 0.0, 0.0)),
@@ -419,15 +419,15 @@ def test_attitude_helpers(rng):
     q /= np.linalg.norm(q, axis=1)[:, None]
     qd = rng.normal(size=(200, 4))
     qd /= np.linalg.norm(qd, axis=1)[:, None]
-    r, rd = quat_to_rot(q), quat_to_rot(qd)
+    r, rd = quats_to_rots(q), quats_to_rots(qd)
     np.testing.assert_allclose(np.einsum("nij,nik->njk", r, r), np.broadcast_to(np.eye(3), r.shape), atol=1e-12)
     tr = np.einsum("nji,nji->n", rd, r)                       # trace(R_d^T R)
-    np.testing.assert_allclose(attitude_error_rad(qd, q), np.arccos(np.clip((tr - 1) / 2, -1, 1)), atol=1e-6)
-    np.testing.assert_allclose(attitude_error_rad(q, -q), 0.0, atol=1e-12)   # double cover
-    eul = quat_to_euler_zyx(q)
-    back = euler_zyx_to_quat(eul[:, 0], eul[:, 1], eul[:, 2])
+    np.testing.assert_allclose(quat_angle(qd, q), np.arccos(np.clip((tr - 1) / 2, -1, 1)), atol=1e-6)
+    np.testing.assert_allclose(quat_angle(q, -q), 0.0, atol=1e-12)   # double cover
+    eul = quats_to_euler(q)
+    back = euler_to_quats(eul[:, 0], eul[:, 1], eul[:, 2])
     np.testing.assert_allclose(np.abs(np.sum(back * q, axis=1)), 1.0, atol=1e-12)
-    rz = quat_to_rot(euler_zyx_to_quat(0.1, -0.2, 0.3))
+    rz = quats_to_rots(euler_to_quats(0.1, -0.2, 0.3))
     c, s = np.cos, np.sin
     want = (np.array([[c(0.3), -s(0.3), 0], [s(0.3), c(0.3), 0], [0, 0, 1]])
             @ np.array([[c(-0.2), 0, s(-0.2)], [0, 1, 0], [-s(-0.2), 0, c(-0.2)]])
@@ -445,7 +445,7 @@ def test_thrust_and_mode_helpers(af):
     for j, i in enumerate(tandem.tilting_rotors):
         np.testing.assert_allclose(d[i], tandem.rotors[i].thrust_direction([0.2, -0.3][j]), atol=1e-15)
     assert thrust_scale_m_per_n(af) * af.weight_n / 4 == pytest.approx(0.3)
-    assert px4_mode_name((4 << 16) | (3 << 24)) == "AUTO.LOITER" and px4_mode_name(6 << 16) == "OFFBOARD"
+    assert mode_name((4 << 16) | (3 << 24)) == "AUTO.LOITER" and mode_name(6 << 16) == "OFFBOARD"
 
 
 def test_path_thinning():

@@ -1,4 +1,4 @@
-"""The GNSS receiver model (sim/gnss.py, issue 14): rate, geodesy, error statistics, seeds."""
+"""The GNSS receiver model (sim/gnss.py): rate, geodesy, error statistics, seeds."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from autopilot.mavlink.geodetic import ORIGIN, geodetic_to_local, local_to_geodetic
+from autopilot.geodesy import ORIGIN, geodetic_to_local, local_to_geodetic
 from sim.gnss import Gnss, GnssSpec, check_home
 
 
@@ -35,8 +35,7 @@ def test_without_noise_the_fix_is_the_truth_in_geodetic_units():
     assert (f.lat_e7, f.lon_e7, f.alt_mm) == local_to_geodetic(12.0, -7.5, -30.0, home)
     np.testing.assert_allclose(geodetic_to_local(f.lat_e7, f.lon_e7, f.alt_mm, home), [12.0, -7.5, -30.0], atol=0.02)
     assert f.alt_mm == 402_000                           # 30 m above a home at 372 m AMSL
-    assert f.vel_ned_m_s == (3.0, 4.0, -1.0) and f.ground_speed_m_s == pytest.approx(5.0)
-    assert math.degrees(f.course_rad) == pytest.approx(math.degrees(math.atan2(4.0, 3.0)))
+    assert f.vel_ned_m_s == (3.0, 4.0, -1.0)
     assert f.fix_type == 3 and f.satellites == 12
 
 

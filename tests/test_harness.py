@@ -5,7 +5,7 @@ import pytest
 
 from autopilot.control.hover_hold import HoverHold
 from autopilot.messages import Setpoint
-from autopilot.trajectory import TakeoffHoldLand, quintic_blend
+from autopilot.trajectory import TakeoffHoldLand, quintic_profile
 from sim.inprocess.harness import fly
 from sim.model import initial_state
 
@@ -112,12 +112,12 @@ def test_fly_input_validation(tiltarm, tiltarm_alloc, tiltarm_plant):
         initial_state(tiltarm_plant, position=(0, 0, 0.1))
 
 
-def test_quintic_blend_derivatives():
+def test_quintic_profile_derivatives():
     t = np.linspace(1.0, 3.0, 2001)
-    s = np.array([quintic_blend(ti, 1.0, 3.0) for ti in t])
+    s = np.array([quintic_profile(ti, 1.0, 3.0)[:3] for ti in t])
     assert s[0, 0] == 0.0 and s[-1, 0] == 1.0
     np.testing.assert_allclose(np.gradient(s[:, 0], t)[5:-5], s[5:-5, 1], atol=1e-5)
     np.testing.assert_allclose(np.gradient(s[:, 1], t)[5:-5], s[5:-5, 2], atol=1e-4)
     assert abs(s[0, 2]) < 1e-12 and abs(s[-1, 2]) < 1e-12
     with pytest.raises(ValueError):
-        quintic_blend(0.0, 2.0, 2.0)
+        quintic_profile(0.0, 2.0, 2.0)

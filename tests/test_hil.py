@@ -7,7 +7,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from autopilot.mavlink import hil
-from autopilot.mavlink.geodetic import ORIGIN, geodetic_to_local, local_to_geodetic
+from autopilot.geodesy import ORIGIN, geodetic_to_local, local_to_geodetic
 from autopilot.mavlink.hil import ActuatorMap, HilError, isa
 from autopilot.mavlink.wire import Framer
 from autopilot.rotation import euler_to_quat

@@ -1,4 +1,4 @@
-"""Bad links, hostile input and signing, end to end over loopback (issue 15): real clients
+"""Bad links, hostile input and signing, end to end over loopback: real clients
 (MAVSDK, tiltgcs, pymavlink) fly the SITL through the seeded impairment proxy
 (``sim.linkproxy``), the lockstep HIL link under ``--hil-fault``, the data-link-loss failsafe
 through a GCS blackout, and MAVLink 2 signing with and without a proxy in between.
@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sitl_helpers import children_of_this_process, mavsdk_plugins
+from sitl_helpers import children_of_this_process, free_port, mavsdk_plugins
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 
@@ -28,20 +28,10 @@ ROOT = Path(__file__).resolve().parents[1]
 HOME = (47.397742, 8.545594, 488.0)
 
 
-def _fixed_ports(n: int, start: int = 24540) -> list[int]:
-    """``n`` free UDP ports below the ephemeral range (so a socket bound to port 0 later, e.g.
-    a proxy's, cannot take one of them)."""
-    out = []
-    for port in range(start, start + 200):
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            try:
-                s.bind(("127.0.0.1", port))
-            except OSError:
-                continue
-        out.append(port)
-        if len(out) == n:
-            return out
-    pytest.fail(f"no {n} free UDP ports from {start}")
+def _ports(n: int) -> list[int]:
+    """``n`` free ports of this worker's block, below the ephemeral range (so a socket bound to
+    port 0 later, e.g. a proxy's, cannot take one of them): ``sitl_helpers.free_port``."""
+    return [free_port() for _ in range(n)]
 
 
 def _sitl(*args, env=None) -> subprocess.Popen:
@@ -179,7 +169,7 @@ def _mavsdk_through_lossy30(tmp_path, seeds) -> dict:
 
     spec = PRESETS["lossy30"]
     assert (spec.drop, spec.jitter_s) == (0.30, 0.10)
-    hil, listen, *clients = _fixed_ports(2 + len(seeds))
+    hil, listen, *clients = _ports(2 + len(seeds))
     sitl = _sitl("--hil-port", str(hil), "--no-gcs", "--api", f"udpout:127.0.0.1:{listen}", "--speed", "4",
                  "--log-dir", str(tmp_path / "logs"))
     figures, counts = {}, {}
@@ -206,6 +196,7 @@ def _mavsdk_through_lossy30(tmp_path, seeds) -> dict:
     return figures
 
 
+@pytest.mark.realtime
 @pytest.mark.soak
 def test_mavsdk_flies_a_global_mission_through_lossy30_ten_seeds_of_ten(tmp_path):
     """Ten proxy seeds, about two minutes: ``pytest -m soak`` (CI's 15 minutes do not hold it;
@@ -220,10 +211,11 @@ def _run_folder(logs: Path) -> Path:
     return folder
 
 
+@pytest.mark.realtime
 def test_tiltgcs_flies_the_mission_through_the_launchers_lossy30_proxy(tmp_path):
     from gcs.client import Vehicle, Waypoint
 
-    hil, gcs_port = _fixed_ports(2, start=24800)
+    hil, gcs_port = _ports(2)
     logs = tmp_path / "logs"
     sitl = _sitl("--hil-port", str(hil), "--no-api", "--gcs", f"udpout:127.0.0.1:{gcs_port}", "--gcs-fault", "lossy30",
                  "--fault-seed", "7", "--speed", "4", "--log-dir", str(logs))
@@ -277,6 +269,7 @@ def _tlog_texts_and_modes(path: Path, src: int = 1):
     return texts, modes, gcs_hb
 
 
+@pytest.mark.realtime
 def test_a_12_s_gcs_blackout_holds_then_returns_and_the_gcs_takes_over_again(tmp_path):
     import dataclasses
 
@@ -284,7 +277,7 @@ def test_a_12_s_gcs_blackout_holds_then_returns_and_the_gcs_takes_over_again(tmp
     from autopilot.mavlink.linkfault import FaultSpec
     from gcs.client import Vehicle
 
-    hil, listen, gcs_port = _fixed_ports(3, start=24900)
+    hil, listen, gcs_port = _ports(3)
     logs = tmp_path / "logs"
     speed = 4.0
     sitl = _sitl("--hil-port", str(hil), "--no-api", "--gcs", f"udpout:127.0.0.1:{listen}", "--speed", str(speed),
@@ -338,7 +331,7 @@ def test_lockstep_eight_through_hil_loss_duplicates_and_reordering_is_bounded_an
     runs = []
     for k in range(2):
         sim, ap = tmp_path / f"s{k}.npz", tmp_path / f"a{k}.npz"
-        hil, = _fixed_ports(1, start=25000 + 10 * k)
+        hil, = _ports(1)
         p = subprocess.run([sys.executable, "-m", "sim.cli", "run", "--scenario", "eight", "--duration", "5",
                             "--hil-port", str(hil), "--hil-fault", fault, "--seed", "3", "--no-logs",
                             "--log", str(sim), "--autopilot-log", str(ap), "--metrics", "--json"],
@@ -417,6 +410,7 @@ class SignedClient:
         self.sock.close()
 
 
+@pytest.mark.realtime
 def test_signing_accepts_signed_commands_and_refuses_unsigned_other_key_and_replays(tmp_path):
     from autopilot.mavlink.dialect import mavlink as M
     from params.signing import write_key
@@ -424,7 +418,7 @@ def test_signing_accepts_signed_commands_and_refuses_unsigned_other_key_and_repl
     key, other = bytes(range(32)), bytes(range(100, 132))
     key_file = tmp_path / "vehicle.key"
     write_key(str(key_file), key)
-    hil, gcs_port, api_port = _fixed_ports(3, start=25100)
+    hil, gcs_port, api_port = _ports(3)
     logs = tmp_path / "logs"
     sitl = _sitl("--hil-port", str(hil), "--gcs", f"udpout:127.0.0.1:{gcs_port}", "--api",
                  f"udpout:127.0.0.1:{api_port}", "--api-fault", "delay=2ms,jitter=2ms", "--signing-key",

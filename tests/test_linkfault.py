@@ -1,4 +1,4 @@
-"""The link impairment model (issue 15's proxy and HIL faults), in memory: its statistics against
+"""The link impairment model (the proxy's and the HIL faults'), in memory: its statistics against
 the spec, determinism under a seed, corruption that breaks the CRC and mutation that keeps it,
 blackouts, the rate limit, and the spec parser's refusals."""
 

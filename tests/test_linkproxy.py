@@ -8,7 +8,7 @@ import pytest
 
 from autopilot.mavlink.linkfault import FaultSpec
 from sim.linkproxy import LinkProxy
-from sitl_helpers import free_udp_port
+from sitl_helpers import free_port
 
 
 def sockets():
@@ -29,7 +29,7 @@ def drain(sock) -> list[tuple[bytes, tuple]]:
 
 def crossing(seed: int, n: int = 1500):
     client, target = sockets(), sockets()
-    proxy = LinkProxy(free_udp_port(), target.getsockname(), FaultSpec(drop=0.3, duplicate=0.05), FaultSpec(),
+    proxy = LinkProxy(free_port(), target.getsockname(), FaultSpec(drop=0.3, duplicate=0.05), FaultSpec(),
                       seed=seed)
     try:
         at_target, at_client = [], []

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from autopilot.mavlink import hil, px4
-from autopilot.modes import Mode, px4_custom_mode
+from autopilot.modes import Mode, Outcome, Severity
 from autopilot.mavlink.wire import Framer
-from autopilot.mavlink.geodetic import geodetic_to_local, local_to_geodetic
+from autopilot.geodesy import geodetic_to_local, local_to_geodetic
 from autopilot.mavlink.shell import PeerProbe, StopSignal, announce, atomic_savez, parse_token, udp_socket
 from autopilot.rotation import euler_to_quat
 
@@ -96,11 +96,28 @@ def test_px4_modes_round_trip():
         cm = px4.custom_mode(main, sub)
         assert px4.split_custom_mode(cm) == (main, sub)
         assert px4.mode_name(cm) == name
-    assert px4_custom_mode(Mode.OFFBOARD) == 6 << 16
-    assert px4_custom_mode(Mode.HOLD) == (4 << 16) | (3 << 24)
+    assert px4.custom_mode_of(Mode.OFFBOARD) == 6 << 16
+    assert px4.custom_mode_of(Mode.HOLD) == (4 << 16) | (3 << 24)
     assert px4.mode_name(9 << 16) == "MAIN9" and px4.mode_name((4 << 16) | (7 << 24)) == "AUTO.SUB7"
-    from autopilot.modes import TRAITS
-    assert {t.px4 for t in TRAITS.values()} <= set(px4.PX4_MODES)
+    assert set(px4.PX4_MODE_OF.values()) <= set(px4.PX4_MODES)
+    # every flight mode's PX4 mode, as PX4 shows it (MAVSDK, MAVProxy and QGroundControl read it)
+    assert {m.value: px4.mode_name(px4.custom_mode_of(m)) for m in Mode} == {
+        "disarmed": "AUTO.LOITER", "idle": "AUTO.LOITER", "takeoff": "AUTO.TAKEOFF", "hold": "AUTO.LOITER",
+        "offboard": "OFFBOARD", "trajectory": "AUTO.MISSION", "mission": "AUTO.MISSION", "rtl": "AUTO.RTL",
+        "land": "AUTO.LAND", "failsafe": "AUTO.LAND"}
+
+
+def test_outcomes_and_severities_on_the_wire():
+    """The core's command outcomes and text severities as MAV_RESULT and MAV_SEVERITY (common.xml)."""
+    from autopilot.mavlink.dialect import mavlink as M
+
+    assert {o: px4.mav_result(o) for o in Outcome} == {
+        Outcome.ACCEPTED: M.MAV_RESULT_ACCEPTED, Outcome.TEMPORARILY_REJECTED: M.MAV_RESULT_TEMPORARILY_REJECTED,
+        Outcome.DENIED: M.MAV_RESULT_DENIED, Outcome.UNSUPPORTED: M.MAV_RESULT_UNSUPPORTED,
+        Outcome.FAILED: M.MAV_RESULT_FAILED}
+    assert {s: px4.mav_severity(s) for s in Severity} == {
+        Severity.CRITICAL: M.MAV_SEVERITY_CRITICAL, Severity.WARNING: M.MAV_SEVERITY_WARNING,
+        Severity.NOTICE: M.MAV_SEVERITY_NOTICE, Severity.INFO: M.MAV_SEVERITY_INFO}
     # the type masks as MAVLink defines the bits (1 = ignore)
     assert px4.POSITION_ONLY == 0b0000_1001_1111_1000 and px4.TRACKED == 0b0000_1000_0000_0000
     assert px4.ATTITUDE_ONLY == 0b0100_0111 and px4.ATTITUDE_AND_RATES == 0b0100_0000

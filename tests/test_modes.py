@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from autopilot.messages import VehicleState
-from autopilot.modes import (ACCEPTED, DENIED, TEMPORARILY_REJECTED, Commander, CommanderConfig, Mode,
-                             px4_custom_mode)
+from autopilot.mavlink import px4
+from autopilot.modes import Commander, CommanderConfig, Mode, Outcome
 from autopilot.references import build_reference
 from autopilot.rotation import euler_to_quat, quat_to_rot, rot_to_euler, rot_to_quat
 
@@ -62,14 +62,14 @@ def airborne(alt=2.5):
 
 def test_arm_is_checked_idempotent_and_sets_home():
     com = Commander()
-    assert com.arm(0.0, None).code == TEMPORARILY_REJECTED          # no estimate yet
+    assert com.arm(0.0, None).outcome is Outcome.TEMPORARILY_REJECTED          # no estimate yet
     flying = VehicleState(t=0.0, position=np.array([0, 0, -3.0]), velocity=np.array([1.0, 0, 0]),
                           quaternion=np.array([1.0, 0, 0, 0]), angular_velocity=np.zeros(3))
-    assert com.arm(0.0, flying).code == DENIED and com.mode is Mode.DISARMED
+    assert com.arm(0.0, flying).outcome is Outcome.DENIED and com.mode is Mode.DISARMED
     s = ground_state(p=(1.0, 2.0, 0.0))
-    assert com.arm(0.0, s).code == ACCEPTED and com.mode is Mode.IDLE
+    assert com.arm(0.0, s).outcome is Outcome.ACCEPTED and com.mode is Mode.IDLE
     np.testing.assert_array_equal(com.home, [1.0, 2.0, 0.0])
-    assert com.arm(0.5, s).code == ACCEPTED and com.arming_count == 1   # a re-send changes nothing
+    assert com.arm(0.5, s).outcome is Outcome.ACCEPTED and com.arming_count == 1   # a re-send changes nothing
     out = com.step(0.5, s)
     assert out.armed and out.idle
     assert com.disarm(0.6).ok and com.mode is Mode.DISARMED
@@ -80,7 +80,7 @@ def test_takeoff_climbs_smoothly_to_the_default_altitude_then_holds():
     com = Commander(CommanderConfig(takeoff_alt_m=2.5))
     sim = Sim(com, ground_state())
     sim.run(0.1)
-    assert com.takeoff(sim.t, float("nan")).code == DENIED          # not armed
+    assert com.takeoff(sim.t, float("nan")).outcome is Outcome.DENIED          # not armed
     assert com.arm(sim.t, sim.state).ok
     assert com.takeoff(sim.t, float("nan")).ok                      # all-NaN -> the parameter
     assert com.takeoff(sim.t + 0.5, float("nan")).ok                # re-send: same take-off
@@ -93,18 +93,18 @@ def test_takeoff_climbs_smoothly_to_the_default_altitude_then_holds():
     assert np.all(np.diff(z) <= 1e-12)                              # monotonic climb
     yaw = np.array([r[4][2] for r in sim.log])
     np.testing.assert_allclose(yaw, 0.3, atol=1e-9)                 # keeps the heading
-    assert com.takeoff(sim.t, 3.0).code == DENIED                   # already flying
+    assert com.takeoff(sim.t, 3.0).outcome is Outcome.DENIED                   # already flying
     # a re-send arriving after the take-off ended (its ACK was lost on a lossy link): done
     res = com.takeoff(sim.t, float("nan"))
-    assert (res.code, res.reason) == (ACCEPTED, "already at take-off altitude") and com.mode is Mode.HOLD
-    assert com.takeoff(sim.t, 2.2).code == DENIED                   # 0.3 m off: a new take-off, denied
-    assert px4_custom_mode(Mode.HOLD) == (4 << 16) | (3 << 24)
-    assert px4_custom_mode(Mode.OFFBOARD) == 6 << 16
+    assert (res.outcome, res.reason) == (Outcome.ACCEPTED, "already at take-off altitude") and com.mode is Mode.HOLD
+    assert com.takeoff(sim.t, 2.2).outcome is Outcome.DENIED                   # 0.3 m off: a new take-off, denied
+    assert px4.custom_mode_of(Mode.HOLD) == (4 << 16) | (3 << 24)
+    assert px4.custom_mode_of(Mode.OFFBOARD) == 6 << 16
 
 
 def test_offboard_needs_a_stream_goes_smoothly_and_keeps_position_and_attitude_independent():
     com, sim = airborne()
-    assert com.set_mode(sim.t, Mode.OFFBOARD).code == TEMPORARILY_REJECTED
+    assert com.set_mode(sim.t, Mode.OFFBOARD).outcome is Outcome.TEMPORARILY_REJECTED
     target = (3.0, -1.0, -2.5)
     assert com.offboard_position(sim.t, target, yaw=0.3).ok
     assert com.set_mode(sim.t, Mode.OFFBOARD).ok
@@ -140,10 +140,10 @@ def test_bad_targets_are_rejected_and_change_nothing():
     com.offboard_position(sim.t, (1.0, 0.0, -2.0))
     before = com._ob_pos
     for bad in [(float("nan"), 0.0, -2.0), (0.0, 0.0, 1.0)]:
-        assert com.offboard_position(sim.t, bad).code == DENIED
-    assert com.offboard_position(sim.t, (0.0, 0.0, -2.0), velocity=(float("inf"), 0, 0)).code == DENIED
-    assert com.offboard_attitude(sim.t, (2.0, 0.0, 0.0, 0.0)).code == DENIED
-    assert com.offboard_attitude(sim.t, euler_to_quat(math.radians(85), 0, 0)).code == DENIED
+        assert com.offboard_position(sim.t, bad).outcome is Outcome.DENIED
+    assert com.offboard_position(sim.t, (0.0, 0.0, -2.0), velocity=(float("inf"), 0, 0)).outcome is Outcome.DENIED
+    assert com.offboard_attitude(sim.t, (2.0, 0.0, 0.0, 0.0)).outcome is Outcome.DENIED
+    assert com.offboard_attitude(sim.t, euler_to_quat(math.radians(85), 0, 0)).outcome is Outcome.DENIED
     assert com._ob_pos is before and com._ob_att is None
     texts = [m for _, m in com.messages]
     assert any("non-finite" in m for m in texts) and any("below the ground" in m for m in texts)
@@ -151,7 +151,7 @@ def test_bad_targets_are_rejected_and_change_nothing():
 
 def test_land_descends_at_land_speed_detects_landing_and_disarms():
     com, sim = airborne()
-    assert com.disarm(sim.t).code == DENIED                          # in the air
+    assert com.disarm(sim.t).outcome is Outcome.DENIED                          # in the air
     assert com.land(sim.t).ok and com.mode is Mode.LAND
     assert com.land(sim.t + 0.1).ok                                  # re-send
     n0 = len(sim.log)
@@ -165,8 +165,8 @@ def test_land_descends_at_land_speed_detects_landing_and_disarms():
     assert 1.0 <= t_disarm - t_ground <= 1.5                         # land_disarm_s after touching down
     # a re-sent land (its ACK lost on a lossy link) after the landing ended: done, not denied
     res = com.land(t_disarm + 2.0)
-    assert (res.code, res.reason) == (ACCEPTED, "already landed") and com.mode is Mode.DISARMED
-    assert com.land(t_disarm + 11.0).code == DENIED                  # long after: not flying
+    assert (res.outcome, res.reason) == (Outcome.ACCEPTED, "already landed") and com.mode is Mode.DISARMED
+    assert com.land(t_disarm + 11.0).outcome is Outcome.DENIED                  # long after: not flying
 
 
 def test_forced_disarm_and_position_loss_failsafe():
@@ -174,7 +174,7 @@ def test_forced_disarm_and_position_loss_failsafe():
     sim.run(1.0, position_source=False)                              # position source silent
     assert com.mode is Mode.FAILSAFE
     assert any("position source lost" in m for _, m in com.messages)
-    assert com.set_mode(sim.t, Mode.HOLD).code == DENIED
+    assert com.set_mode(sim.t, Mode.HOLD).outcome is Outcome.DENIED
     assert com.disarm(sim.t, force=True).ok and com.mode is Mode.DISARMED
 
 
@@ -189,7 +189,7 @@ def test_idle_auto_disarm_and_trajectory_mode():
     com = Commander(trajectory=ref)
     sim = Sim(com, ground_state())
     sim.run(0.1)
-    assert com.start_trajectory(sim.t).code == DENIED                 # not armed
+    assert com.start_trajectory(sim.t).outcome is Outcome.DENIED                 # not armed
     assert com.start_trajectory(sim.t, arm=True).ok
     sim.run(20.0)
     np.testing.assert_allclose(sim.state.position, [0.0, 0.0, -2.5], atol=1e-9)
@@ -202,12 +202,12 @@ def test_mission_flies_its_items_with_yaw_and_reports_them():
     com = Commander()
     sim = Sim(com, ground_state())
     sim.run(0.1)
-    assert com.start_mission(sim.t).code == DENIED                      # nothing uploaded
+    assert com.start_mission(sim.t).outcome is Outcome.DENIED                      # nothing uploaded
     items = [Waypoint("takeoff", (0, 0, -2.0)), Waypoint("waypoint", (1.5, 0, -2.0), 0.0),
              Waypoint("waypoint", (1.5, 1.0, -2.5), math.radians(90.0))]
-    assert com.set_mission(sim.t, [Waypoint("waypoint", (0, 0, 1.0))]).code == DENIED   # below the ground
+    assert com.set_mission(sim.t, [Waypoint("waypoint", (0, 0, 1.0))]).outcome is Outcome.DENIED   # below the ground
     assert com.set_mission(sim.t, items).ok
-    assert com.start_mission(sim.t).code == DENIED                      # not armed
+    assert com.start_mission(sim.t).outcome is Outcome.DENIED                      # not armed
     com.arm(sim.t, sim.state)
     assert com.set_mode(sim.t, Mode.MISSION).ok
     for _ in range(40):

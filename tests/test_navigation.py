@@ -14,7 +14,7 @@ from autopilot.estimator import MAG_NED, ImuSample, PositionSample
 from autopilot.mavlink import hil
 from autopilot.mavlink.dialect import mavlink, packer, parse_datagram, parser
 from autopilot.mavlink.gcs_link import GcsLink
-from autopilot.mavlink.geodetic import ORIGIN, geodetic_to_local, local_to_geodetic
+from autopilot.geodesy import ORIGIN, geodetic_to_local, local_to_geodetic
 from autopilot.mavlink.tlog import TlogWriter, strip_signature
 from autopilot.messages import VehicleState
 from autopilot.rotation import rot_to_quat
@@ -364,10 +364,10 @@ def test_the_physics_sends_the_chosen_position_sources_at_their_rates(source, ra
     from sim.app import PhysicsServer
     from sim.config import LinkConfig
     from sim.world import WorldConfig
-    from sitl_helpers import free_udp_port
+    from sitl_helpers import free_port
 
     srv = PhysicsServer(WorldConfig(position_source=source, gnss_rate_hz=rate, home=(-33.8688, 151.2093, 58.0)),
-                        LinkConfig(f"udpin:127.0.0.1:{free_udp_port()}"))
+                        LinkConfig(f"udpin:127.0.0.1:{free_port()}"))
     try:
         counts: dict = {}
         fixes = []

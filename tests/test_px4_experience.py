@@ -2,8 +2,10 @@
 `tiltsitl run` (PX4's ports, GNSS, home before arming), the run folder's telemetry logs, and
 several vehicles sharing the GCS port (PX4's `-i N` numbering).
 
-The SITL runs in real time as PX4's does without a scenario (MAVSDK's timeouts are wall clock);
-every wait has a wall-clock bound that fails the test, the figures come from the logs."""
+The SITL runs without a scenario, as PX4's, paced on the wall clock (MAVSDK's timeouts are wall
+clock) at twice real time (PX4's PX4_SIM_SPEED_FACTOR 2; the examples' own sleeps are then worth
+twice the flight); every wait has a wall-clock bound that fails the test, the figures come from
+the logs."""
 
 import asyncio
 import json
@@ -22,7 +24,7 @@ import pytest
 
 from sitl_helpers import children_of_this_process, descendants_of_this_process, mavsdk_plugins
 
-pytestmark = [pytest.mark.e2e, pytest.mark.slow]
+pytestmark = [pytest.mark.e2e, pytest.mark.slow, pytest.mark.realtime]
 
 mavsdk = pytest.importorskip("mavsdk")
 if not mavsdk.__version__[:1].isdigit() or int(mavsdk.__version__.split(".")[0]) < 4:
@@ -31,7 +33,7 @@ if not mavsdk.__version__[:1].isdigit() or int(mavsdk.__version__.split(".")[0])
 
 from pymavlink import mavutil  # noqa: E402
 
-from autopilot.mavlink.geodetic import geodetic_to_local  # noqa: E402
+from autopilot.geodesy import geodetic_to_local  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "docs" / "examples" / "mavsdk"
@@ -61,16 +63,24 @@ class Listener(threading.Thread):
         self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", dialect="common")
         self.msgs: list = []
         self.stop = threading.Event()
+        self.drain = True
 
     def run(self):
-        while not self.stop.is_set():
+        # once told to stop, it reads what its socket still holds (a listener behind on a
+        # loaded machine), and ends at the first 0.2 s of silence
+        while True:
             m = self.conn.recv_match(blocking=True, timeout=0.2)
+            if self.stop.is_set() and (m is None or not self.drain):
+                break
             if m is not None and m.get_type() != "BAD_DATA":
                 self.msgs.append(m)
 
-    def close(self):
+    def close(self, drain: bool = True):
+        """Stop listening; with ``drain``, after reading what the socket holds (the vehicle
+        has stopped sending)."""
+        self.drain = drain
         self.stop.set()
-        self.join(timeout=5)
+        self.join(timeout=60)
         self.conn.close()
 
 
@@ -116,7 +126,7 @@ def test_mavsdk_examples_fly_a_plain_tiltsitl_run_and_its_tlogs_replay(tmp_path)
     env = dict(os.environ, TILTSITL_LOG_DIR=str(logs), PYTHONUNBUFFERED="1")
     gcs = Listener()
     gcs.start()
-    sitl = subprocess.Popen([sys.executable, "-m", "sim.cli", "run"], stdout=subprocess.PIPE,
+    sitl = subprocess.Popen([sys.executable, "-m", "sim.cli", "run", "--speed", "2"], stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True, env=env)
     results = {}
     try:
@@ -137,7 +147,7 @@ def test_mavsdk_examples_fly_a_plain_tiltsitl_run_and_its_tlogs_replay(tmp_path)
 
     folder = _run_folder(logs)
     run = json.loads((folder / "run.json").read_text())
-    assert (run["sysid"], run["speed"], run["links"]) == (1, 1.0, ["udpout:127.0.0.1:14550",
+    assert (run["sysid"], run["speed"], run["links"]) == (1, 2.0, ["udpout:127.0.0.1:14550",
                                                                   "udpout:127.0.0.1:14540"])
     assert {"gcs.tlog", "api.tlog", "sim.npz", "autopilot.npz", "run.json"} <= {p.name for p in folder.iterdir()}
 
@@ -254,7 +264,7 @@ def test_two_instances_share_the_gcs_port_and_hold_different_points(tmp_path):
                 break
         # `tiltgcs --sysid 2` talks to the second vehicle on the shared port (the listener above
         # has closed its socket on 14550 first: one process per port)
-        gcs.close()
+        gcs.close(drain=False)
         p = subprocess.run([sys.executable, "-m", "gcs", "--url", "udpin:127.0.0.1:14550", "--sysid", "2",
                             "status", "--json"], capture_output=True, text=True, timeout=60)
         assert p.returncode == 0, p.stdout + p.stderr
@@ -264,7 +274,7 @@ def test_two_instances_share_the_gcs_port_and_hold_different_points(tmp_path):
         os.killpg(sitl.pid, signal.SIGINT)                      # Ctrl-C in the terminal: the whole group
         out = _stop(sitl, timeout=60) if sitl.poll() is None else sitl.communicate()[0]
         if not gcs.stop.is_set():
-            gcs.close()
+            gcs.close(drain=False)
         print("two vehicles:", fig, "\nSITL:", out[-2000:])
     systems = {m.get_srcSystem() for m in gcs.msgs if m.get_type() == "HEARTBEAT" and m.autopilot == 12}
     assert systems == {1, 2}

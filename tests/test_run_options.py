@@ -5,7 +5,7 @@ import json
 
 import pytest
 
-from autopilot.mavlink.geodetic import geodetic_to_local
+from autopilot.geodesy import geodetic_to_local
 from sim.cli.main import build_parser, main as tiltsitl
 from sim.cli.run import instance_options, links_of, world_options, run_folder
 

@@ -1,4 +1,4 @@
-"""MAVLink 2 signing (issue 15) in memory: the verifier's rules against pymavlink's signing as the
+"""MAVLink 2 signing in memory: the verifier's rules against pymavlink's signing as the
 client, the GCS link refusing and counting, SETUP_SIGNING, the key files, and tlogs that never
 hold a signature. The processes end to end: tests/test_link_hardening.py."""
 

@@ -13,14 +13,14 @@ import pytest
 
 from sim.inprocess.fly import fly_scenario
 from sim.cli.launcher import launch
-from sitl_helpers import children_of_this_process, free_udp_port, processes
+from sitl_helpers import children_of_this_process, free_port, processes
 
 pytestmark = [pytest.mark.e2e]
 
 
 def test_lockstep_hover_on_the_truth_reproduces_the_in_process_flight(tmp_path, capsys):
     log = tmp_path / "sitl.npz"
-    rc = launch("tiltarm", "geometric", "hover", hil_port=free_udp_port(), sensor_rate=100.0,
+    rc = launch("tiltarm", "geometric", "hover", hil_port=free_port(), sensor_rate=100.0,
                 control_rate=100.0, log=str(log), noise="off", truth=True)
     out = capsys.readouterr().out
     assert rc == 0, out
@@ -61,7 +61,7 @@ def test_port_in_use_is_a_clear_error(capsys):
 
 def test_bad_input_exits_2_without_processes(capsys):
     with pytest.raises(ValueError, match="unknown scenario"):
-        launch("tiltarm", "geometric", "loop", hil_port=free_udp_port())
+        launch("tiltarm", "geometric", "loop", hil_port=free_port())
     with pytest.raises(ValueError, match="whole multiple of the control rate"):
         launch("tiltarm", "geometric", "hover", sensor_rate=250.0, control_rate=100.0)
     with pytest.raises(ValueError, match="udpout:HOST:PORT"):
@@ -85,7 +85,7 @@ def _processes_with(token: str) -> list[str]:
 
 def test_sigint_stops_and_reaps_both_processes():
     import signal
-    port = free_udp_port()
+    port = free_port()
     proc = subprocess.Popen([sys.executable, "-m", "sim.cli", "run", "--scenario", "poly", "--hil-port", str(port)],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
@@ -148,7 +148,7 @@ def test_foreign_and_malformed_datagrams_are_dropped_and_the_flight_unchanged(tm
     junk = _junk(rng, mav, good, 10_000)
 
     def run(spray_junk: bool, name: str):
-        hil, ap = free_udp_port(), free_udp_port()
+        hil, ap = free_port(), free_port()
         stop = threading.Event()
         sent: list[int] = []
 

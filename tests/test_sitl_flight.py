@@ -17,14 +17,14 @@ from autopilot.mavlink.px4 import TextAssembler
 from sim.inprocess.fly import fly_scenario
 from sim.cli.launcher import launch
 from sim.inprocess.metrics import sitl_metrics
-from sitl_helpers import children_of_this_process, free_udp_port
+from sitl_helpers import children_of_this_process, free_port
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 
 
 def _run(tmp_path, name, scenario, **kw):
     log, aplog = tmp_path / f"{name}.npz", tmp_path / f"{name}-ap.npz"
-    rc = launch("tiltarm", kw.pop("controller", "geometric"), scenario, hil_port=free_udp_port(), log=str(log),
+    rc = launch("tiltarm", kw.pop("controller", "geometric"), scenario, hil_port=free_port(), log=str(log),
                 autopilot_log=str(aplog), **kw)
     assert rc == 0
     return np.load(log), np.load(aplog)
@@ -164,12 +164,13 @@ class Gcs:
         return np.array([p.x, p.y, p.z])
 
 
+@pytest.mark.realtime
 def test_gcs_mission_arm_takeoff_hold_goto_roll_land_disarm(tmp_path):
-    gport, hil = free_udp_port(), free_udp_port()
+    gport, hil = free_port(), free_port()
     gcs = Gcs(gport)
     # real time x2, not lockstep: this GCS streams one setpoint per message it reads, and in
     # lockstep a stall of the test process of ~0.1 s wall outran COM_OF_LOSS_T (1 s of sim time)
-    proc = subprocess.Popen([sys.executable, "-m", "sim.cli", "run", "--hil-port", str(hil), "--gcs",
+    proc = subprocess.Popen([sys.executable, "-m", "sim.cli", "run", "--hil-port", str(hil), "--no-api", "--gcs",
                              f"udpout:127.0.0.1:{gport}", "--duration", "400", "--seed", "4", "--speed", "2"],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
@@ -236,6 +237,7 @@ def test_gcs_mission_arm_takeoff_hold_goto_roll_land_disarm(tmp_path):
     assert children_of_this_process() == [] and proc.returncode in (0, 130)
 
 
+@pytest.mark.realtime
 def test_real_time_mode_flies_and_paces_on_the_wall_clock(tmp_path):
     """--speed 5: the physics paces itself (0.8 s of wall for 4 s simulated); the flight stack
     follows simulation time, so the hover is the same flight as in lockstep to the noise."""
@@ -267,8 +269,9 @@ def _stop(proc, gcs):
         gcs.sock.close()
 
 
+@pytest.mark.realtime
 def test_gcs_params_messages_mission_and_link_loss(tmp_path):
-    gport, hil = free_udp_port(), free_udp_port()
+    gport, hil = free_port(), free_port()
     gcs = Gcs(gport)
     proc = _launch_gcs(tmp_path, gport, hil)
     M = mavlink
@@ -360,11 +363,12 @@ def test_gcs_params_messages_mission_and_link_loss(tmp_path):
     assert children_of_this_process() == []
 
 
+@pytest.mark.realtime
 def test_inject_failure_during_an_offboard_hold(tmp_path):
     """PX4's ``failure servo stuck -i 3`` over MAVLink: refused while SYS_FAILURE_EN is 0; then
     the physics' servo freezes, the flight stack says which actuator is out and what it still
     does, re-solves the allocation, and holds the offboard position."""
-    gport, hil = free_udp_port(), free_udp_port()
+    gport, hil = free_port(), free_port()
     gcs = Gcs(gport)
     proc = _launch_gcs(tmp_path, gport, hil, "--no-logs")
     M = mavlink
@@ -424,7 +428,7 @@ def test_a_scheduled_fault_over_the_sitl(tmp_path):
     from sim.cli.main import main as tiltsitl
 
     log, aplog = tmp_path / "sim.npz", tmp_path / "ap.npz"
-    assert tiltsitl(["run", "--scenario", "eight", "--truth", "--duration", "25", "--hil-port", str(free_udp_port()),
+    assert tiltsitl(["run", "--scenario", "eight", "--truth", "--duration", "25", "--hil-port", str(free_port()),
                      "--no-logs", "--log", str(log), "--autopilot-log", str(aplog),
                      "--fault", "servo 3 stuck 0deg at 10"]) == 0
     d = np.load(log)

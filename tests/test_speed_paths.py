@@ -1,4 +1,4 @@
-"""The per-sample fast paths of issue 16 against the typed ones they stand beside: the array
+"""The per-sample fast paths against the typed ones they stand beside: the array
 step of the flight core and the estimator, the receiver (one system call, the spin and its
 self-disabling), the stage clock, the launcher's placement, and ``--profile`` end to end."""
 
@@ -16,7 +16,7 @@ from autopilot.mavlink import shell
 from autopilot.mavlink.shell import Receiver, StageClock
 from params import load_airframe
 from sim.cli import launcher
-from sitl_helpers import children_of_this_process, free_udp_port
+from sitl_helpers import children_of_this_process, free_port
 
 
 def _samples(n: int, seed: int = 3):
@@ -132,7 +132,7 @@ def test_profile_splits_both_processes_by_stage(tmp_path, capsys):
     from sim.app import STAGES as PHYSICS_STAGES
 
     log, aplog = tmp_path / "sim.npz", tmp_path / "ap.npz"
-    rc = launcher.launch("tiltarm", "geometric", "eight", hil_port=free_udp_port(), duration=2.0, log=str(log),
+    rc = launcher.launch("tiltarm", "geometric", "eight", hil_port=free_port(), duration=2.0, log=str(log),
                          autopilot_log=str(aplog), extra_sim=["--profile"], extra_autopilot=["--profile"])
     out = capsys.readouterr().out
     assert rc == 0, out
@@ -154,10 +154,10 @@ def test_run_spin_us_sets_both_processes_receive(tmp_path, capsys):
     from sim.cli.main import main as tiltsitl
 
     base = ["run", "--scenario", "hover", "--duration", "1", "--no-logs", "--hil-port"]
-    assert tiltsitl([*base, str(free_udp_port()), "--spin-us", "0"]) == 0
+    assert tiltsitl([*base, str(free_port()), "--spin-us", "0"]) == 0
     out = capsys.readouterr().out
     assert "sim: " in out and "autopilot: " in out and "caught" not in out
-    assert tiltsitl([*base, str(free_udp_port()), "--spin-us", "2000"]) == 0
+    assert tiltsitl([*base, str(free_port()), "--spin-us", "2000"]) == 0
     out = capsys.readouterr().out
     spins = [(int(a), int(b)) for a, b in re.findall(r"spin (\d+) of (\d+) caught", out)]
     assert len(spins) == 2                             # the physics and the flight stack

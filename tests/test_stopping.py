@@ -1,6 +1,6 @@
 """Stopping is a first-class path: Ctrl-C on the launcher's process group, SIGTERM to the
 launcher and the death of a child all end with both logs complete and loadable, no traceback,
-and every child reaped within 2 s (issue 11). The tests wait on the vehicle's telemetry
+and every child reaped within 2 s. The tests wait on the vehicle's telemetry
 (simulation time), never on wall-clock sleeps."""
 
 import os
@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl_helpers import free_udp_port, processes
+from sitl_helpers import free_port, processes
 
 pytestmark = [pytest.mark.e2e]
 
@@ -25,7 +25,7 @@ def _ours(port: int) -> list[tuple[int, str]]:
 
 
 def _start(tmp_path, scenario="eight"):
-    hil, gcs = free_udp_port(), free_udp_port()
+    hil, gcs = free_port(), free_port()
     logs = tmp_path / "truth.npz", tmp_path / "ap.npz"
     listener = mavlink.MAVLink(None)
     import socket
@@ -91,6 +91,7 @@ def test_ctrl_c_on_the_process_group_writes_both_logs(tmp_path, seed):
     _check_logs(logs, t_stop, out)
 
 
+@pytest.mark.realtime
 def test_ctrl_c_on_the_demo_exits_130_with_one_line_and_a_readable_partial_recording(tmp_path):
     """Ctrl-C on `tiltsitl demo` (its terminal's process group: the launcher, both SITL processes
     and the ground station) once the ground station records: exit 130, no traceback, one line

@@ -1,4 +1,4 @@
-"""Your own law, flown everywhere (issue 26): the template written outside the package and changed
+"""Your own law, flown everywhere: the template written outside the package and changed
 by hand flies in process; ``controller check`` runs the contract; bad laws are one line and
 exit 2 before any work; a throwaway law registered from a temporary module (an entry point) is
 seen by the CLI, the PARAM table and the campaign spec; a law that raises at t = 3 s ends its
@@ -192,7 +192,7 @@ def test_the_flight_core_falls_back_to_the_hover_law_and_lands(raiser, tiltarm):
     """The SITL's policy (``on_law_fault="fallback"``), flown by the campaign's in-memory lockstep
     on the estimator: the fault at 3 s of a tilted hover, a critical STATUSTEXT, hover-hold flies
     and the vehicle lands and disarms."""
-    from autopilot.modes import SEV_CRITICAL, Mode
+    from autopilot.modes import Mode, Severity
     from sim.campaign.flight import FlightPlan, Lockstep, default_parameters
 
     spec, where = raiser
@@ -205,7 +205,7 @@ def test_the_flight_core_falls_back_to_the_hover_law_and_lands(raiser, tiltarm):
     core = flight.core
     assert [f.t_s for f in core.law_faults] == [pytest.approx(3.0)] and core.fallback.name == "hover-hold"
     assert log.law_fault is None and np.all(np.isfinite(log.x))
-    said = [t for sev, t in core.commander.messages if sev == SEV_CRITICAL]
+    said = [t for sev, t in core.commander.messages if sev is Severity.CRITICAL]
     assert any(f"failed at t = 3.000 s: ZeroDivisionError: float division by zero ({where}); flying hover-hold, "
                "landing" in t for t in said), said
     assert core.commander.mode is Mode.DISARMED

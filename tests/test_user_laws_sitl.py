@@ -1,4 +1,4 @@
-"""Your own law behind MAVLink (issue 26): the template, written outside the package and changed
+"""Your own law behind MAVLink: the template, written outside the package and changed
 by hand, flies the SITL's `eight` within the SITL's bounds; MAVSDK's own ``set_param_float``
 changes one of its declared parameters mid-flight and the vehicle follows; a law that raises at
 t = 3 s is replaced by the built-in hover law, which lands the vehicle, and every log is kept.
@@ -16,7 +16,7 @@ import pytest
 
 from sim.cli.main import main as tiltsitl
 from law_helpers import write_mylaw, write_raiser
-from sitl_helpers import children_of_this_process, free_udp_port, mavsdk_plugins
+from sitl_helpers import children_of_this_process, free_port, mavsdk_plugins
 
 pytestmark = pytest.mark.e2e
 
@@ -36,7 +36,7 @@ def _folder(logs) -> "Path":  # noqa: F821
 def test_the_template_flies_the_sitl_eight_within_the_bounds(mylaw, tmp_path, capsys):
     logs = tmp_path / "logs"
     assert tiltsitl(["run", "--controller", mylaw, "--scenario", "eight", "--metrics", "--json",
-                     "--hil-port", str(free_udp_port()), "--log-dir", str(logs)]) == 0
+                     "--hil-port", str(free_port()), "--log-dir", str(logs)]) == 0
     m = json.loads(capsys.readouterr().out)
     assert children_of_this_process() == []
     assert m["pos_err_max_m"] < 0.12 and m["att_err_max_deg"] < 9.0            # the demo's SITL bounds
@@ -45,16 +45,17 @@ def test_the_template_flies_the_sitl_eight_within_the_bounds(mylaw, tmp_path, ca
     assert (_folder(logs) / "law.py").read_text() == open(mylaw.rsplit(":", 1)[0]).read()
 
 
+@pytest.mark.realtime
 def test_mavsdk_sets_a_declared_gain_mid_flight_and_the_vehicle_follows(mylaw, tmp_path):
     pytest.importorskip("mavsdk")
     from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
     from mavsdk.asyncio.plugins.param import ParamAsync
     from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
-    api = free_udp_port()
+    api = free_port()
     logs = tmp_path / "logs"
     proc = subprocess.Popen([sys.executable, "-m", "sim.cli", "run", "--controller", mylaw, "--scenario",
-                             "hover-attitude", "--speed", "4", "--hil-port", str(free_udp_port()), "--no-gcs",
+                             "hover-attitude", "--speed", "4", "--hil-port", str(free_port()), "--no-gcs",
                              "--api", f"udpout:127.0.0.1:{api}", "--log-dir", str(logs)],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     got = {}
@@ -93,7 +94,7 @@ def test_a_law_that_raises_is_replaced_by_the_hover_law_which_lands(tmp_path, ca
     spec, where = write_raiser(tmp_path)
     logs = tmp_path / "logs"
     assert tiltsitl(["run", "--controller", spec, "--scenario", "hover-attitude",
-                     "--hil-port", str(free_udp_port()), "--log-dir", str(logs)]) == 0
+                     "--hil-port", str(free_port()), "--log-dir", str(logs)]) == 0
     out = capsys.readouterr().out
     assert (f"controller 'raiser' failed at t = 3.000 s: ZeroDivisionError: float division by zero ({where}); "
             "hover-hold flew from then on") in out, out

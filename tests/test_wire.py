@@ -1,4 +1,4 @@
-"""The struct codec of the HIL link (``autopilot.mavlink.wire``, issue 16) against pymavlink,
+"""The struct codec of the HIL link (``autopilot.mavlink.wire``) against pymavlink,
 its reference: byte-identical frames for random values of every message of the dialect, the same
 values back from pymavlink's frames, and nothing accepted that pymavlink rejects (random bytes,
 bit flips, truncations, splices of valid frames)."""

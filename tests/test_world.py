@@ -14,7 +14,7 @@ import pytest
 from autopilot.mavlink.dialect import mavlink, packer, parse_datagram, parser
 from params import load_airframe
 from sim.cli.main import main as tiltsitl
-from sitl_helpers import children_of_this_process, free_udp_port
+from sitl_helpers import children_of_this_process, free_port
 
 pytestmark = pytest.mark.e2e
 
@@ -22,7 +22,7 @@ pytestmark = pytest.mark.e2e
 def _run(tmp_path, *args) -> tuple[dict, dict]:
     """A lockstep `tiltsitl run` with its run folder under tmp_path: (sim log, autopilot log)."""
     logs = tmp_path / "logs"
-    assert tiltsitl(["run", "--hil-port", str(free_udp_port()), "--log-dir", str(logs), *args]) == 0
+    assert tiltsitl(["run", "--hil-port", str(free_port()), "--log-dir", str(logs), *args]) == 0
     folder = next(p for p in logs.glob("????-??-??/*") if p.is_dir())
     assert children_of_this_process() == []
     return dict(np.load(folder / "sim.npz")), dict(np.load(folder / "autopilot.npz"))
@@ -104,8 +104,9 @@ def test_gnss_alone_flies_the_eight_within_the_receivers_error(tmp_path):
     assert m["att_err_rms_deg"] < 3.0 and m["est_vel_err_rms_m_s"] < 0.05
 
 
+@pytest.mark.realtime
 def test_sim_wind_parameters_change_the_physics_wind_while_running(tmp_path):
-    gport, hil = free_udp_port(), free_udp_port()
+    gport, hil = free_port(), free_port()
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", gport))
     sock.settimeout(20.0)
@@ -160,7 +161,7 @@ def test_the_home_yaw_is_the_start_heading_and_the_home_the_gnss_position(tmp_pa
     from autopilot.rotation import quat_to_rot, rot_to_euler
 
     sim, ap = _run(tmp_path, "--home", "-33.8688,151.2093,58,90", "--lockstep", "--duration", "2.5", "--no-api",
-                   "--gcs", f"udpout:127.0.0.1:{free_udp_port()}", "--noise", "off")
+                   "--gcs", f"udpout:127.0.0.1:{free_port()}", "--noise", "off")
     assert math.degrees(rot_to_euler(quat_to_rot(sim["x"][0, 6:10]))[2]) == pytest.approx(90.0, abs=1e-9)
     np.testing.assert_allclose(ap["position"][-1], 0.0, atol=0.01)
     # the noise-free receiver at Sydney: HOME_POSITION (in the run's GCS tlog) is the home itself

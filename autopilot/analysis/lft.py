@@ -26,6 +26,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+#: public names only the tests use: checks of this module's results (docs/architecture.md §4)
+DIAGNOSTICS = ("StaticLft.evaluate",)
+
 
 def delta_matrix(sizes, delta) -> np.ndarray:
     """Delta = diag(delta_1 I_q1, ..., delta_k I_qk)."""

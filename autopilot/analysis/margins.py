@@ -23,6 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
+from params.errors import BadInput
+
 
 @dataclass(frozen=True)
 class Margins:
@@ -79,7 +81,7 @@ def response_margins(name: str, resp, poles: np.ndarray, w_min: float, w_max: fl
     gc = [brentq(lambda x: math.log(abs(resp(x))), w[k], w[k + 1], xtol=1e-14)
           for k in np.nonzero(np.sign(logmag[:-1]) != np.sign(logmag[1:]))[0]]
     if not gc:
-        raise ValueError(f"channel {name}: no gain crossover in [{w_min:g}, {w_max:g}] rad/s")
+        raise BadInput(f"channel {name}: no gain crossover in [{w_min:g}, {w_max:g}] rad/s")
     wc = max(gc)
     pm = 180.0 + math.degrees(float(np.angle(resp(wc))))
     pm = ((pm + 180.0) % 360.0) - 180.0

@@ -43,6 +43,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import minimize
 
+#: public names only the tests use: checks of this module's results (docs/architecture.md §4)
+DIAGNOSTICS = ("certificate_holds",)
 KINDS = ("real", "complex", "full")
 
 

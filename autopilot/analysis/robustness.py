@@ -122,7 +122,7 @@ def destabilize(loop: UncertainLoop, varying: np.ndarray, seed: np.ndarray, k_se
 def vertex_scan(loop: UncertainLoop, varying: np.ndarray, k: float, chunk: int = 4096):
     """The vertex of the box (|delta_f| = 1, |delta_v| = k) with the largest closed-loop spectral
     abscissa: (alpha, delta). Worst cases of real parametric uncertainty sit on vertices more
-    often than not (Table 3's mostly do); 2^13 = 8192 closed loops take ~0.4 s."""
+    often than not (Table 3's mostly do); the 2^13 closed loops of the tandem are scanned in chunks."""
     var = np.asarray(varying, bool)
     npar = var.size
     if npar > 16:

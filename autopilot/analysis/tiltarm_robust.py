@@ -34,7 +34,7 @@ from autopilot.analysis.lft import LftBuilder, UncertainLoop, stack
 from autopilot.analysis.margins import Margins, state_space_margins
 from autopilot.control import make_controller
 from autopilot.messages import Setpoint, VehicleState
-from params import Airframe
+from params import Airframe, BadInput
 
 STATES = ("x", "y", "z", "vx", "vy", "vz", "theta_x", "theta_y", "theta_z", "p", "q", "r")
 WRENCH = ("F_x", "F_y", "F_z", "L", "M", "N")
@@ -71,7 +71,7 @@ def hover_linearization(airframe: Airframe, controller: str, h: float = 1e-6, **
     """(A_p, B, K): the rigid body about hover, its wrench input, the law's gain dw/dx."""
     j = np.asarray(airframe.inertia_kg_m2, float)
     if np.abs(j - np.diag(np.diag(j))).max() > 0.0:
-        raise ValueError(f"{airframe.name!r}: the inertia must be diagonal for the per-axis uncertainty")
+        raise BadInput(f"{airframe.name!r}: the inertia must be diagonal for the per-axis uncertainty")
     m, g = airframe.mass_kg, airframe.gravity_m_s2
     law = make_controller(controller, airframe, Allocator(airframe), **options)
     sp = Setpoint(t=0.0, position=np.zeros(3))
@@ -86,7 +86,7 @@ def hover_linearization(airframe: Airframe, controller: str, h: float = 1e-6, **
     probe = np.r_[0.01, -0.01, 0.01, np.zeros(9)]
     w1 = wrench(probe)
     if np.abs(wrench(probe) - w1).max() > 1e-9 * (1.0 + np.abs(w1).max()):
-        raise ValueError(f"controller {controller!r} has internal state (its output changes for the same input); "
+        raise BadInput(f"controller {controller!r} has internal state (its output changes for the same input); "
                          f"only static laws are linearized")
     del sp
     law.reset()

@@ -40,15 +40,11 @@ from scipy.signal import tf2ss
 
 from autopilot.allocation import Allocator, input_decoupling_matrix
 from autopilot.analysis.lft import LftBuilder, StaticLft, UncertainLoop, close_loop, stack
-from params import Airframe
+from params import Airframe, BadInput
 
 #: the paper's delta_1 .. delta_13 (§4.1)
 PARAMS = ("I_xx", "I_yy", "I_zz", "m", "k_fs", "l_s", "w_eq2", "w_eq4", "k_ds", "k_fb", "l_b", "l_sh", "k_db")
 I_XX, I_YY, I_ZZ, M, K_FS, L_S, W_EQ2, W_EQ4, K_DS, K_FB, L_B, L_SH, K_DB = range(13)
-
-#: Table 1 (SI; w_eq2, w_eq4 are squared speeds, (rad/s)^2)
-TABLE1 = np.array([15.67e-3, 62.68e-3, 75.20e-3, 0.8, 192.32e-7, 0.3, 110.0 ** 2, 110.0 ** 2, 4.003e-7,
-                   769.28e-7, 0.6, 0.03, 16.012e-7])
 
 #: which parameters multiply each entry of B1 (17) (rows L, M, N, F_z; columns w_1..w_4, alpha_2, alpha_4)
 _B1_ENTRIES = {
@@ -88,7 +84,7 @@ def paper_parameters(airframe: Airframe, allocator: Allocator) -> np.ndarray:
     """The 13 nominal values read from a tandem airframe (rotors: big front, small left, big rear,
     small right, as ``params/airframes/tandem.toml``) and its hover trim."""
     if airframe.n_rotors != 4 or list(airframe.tilting_rotors) != [1, 3]:
-        raise ValueError(f"the paper's uncertain model is for the tandem layout (4 rotors, rotors 2 and 4 tilting); "
+        raise BadInput(f"the paper's uncertain model is for the tandem layout (4 rotors, rotors 2 and 4 tilting); "
                          f"{airframe.name!r} has {airframe.n_rotors} rotors, tilting {list(airframe.tilting_rotors)}")
     r = airframe.rotors
     j = np.asarray(airframe.inertia_kg_m2, float)
@@ -143,7 +139,7 @@ class UncertainTandem:
         if self.p_bar.shape != (13,) or not np.all(self.p_bar > 0.0):
             raise ValueError("need 13 positive nominal parameters (paper order)")
         if not 0.0 < sigma_c < 1.0:
-            raise ValueError(f"sigma_c must be in (0, 1), got {sigma_c!r}")
+            raise BadInput(f"sigma_c must be in (0, 1), got {sigma_c!r}")
         self.sigma = float(sigma_c)
         self.b1_bar = b1_matrix(self.p_bar)
         self.t_u = input_decoupling_matrix(self.b1_bar)      # fixed, nominal (§4.4)

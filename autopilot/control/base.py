@@ -15,6 +15,7 @@ import numba as nb
 import numpy as np
 
 from autopilot.messages import Setpoint, VehicleState, WrenchSetpoint
+from params.errors import BadInput
 
 
 class Controller(Protocol):
@@ -31,11 +32,11 @@ def gains_from_roots(roots: Sequence[float]) -> tuple[float, ...]:
 
     The thesis' (2.35)-(2.39) and (2.54)-(2.58) call p "eigenvalues" and write the polynomial as
     (lambda + p)...; with p = -0.3, -0.5, -1.5 taken literally that would be unstable: the roots
-    *are* p (design.md §3), so (2.57) gives 2.3, 1.35, 0.225 and (2.58) 10.1, 22.0, 2.1.
+    *are* p (docs/architecture.md §6), so (2.57) gives 2.3, 1.35, 0.225 and (2.58) 10.1, 22.0, 2.1.
     """
     r = np.asarray(roots, dtype=float)
     if np.any(r >= 0.0):
-        raise ValueError(f"closed-loop roots must be negative, got {list(r)}")
+        raise BadInput(f"closed-loop roots must be negative, got {list(r)}")
     coeffs = np.poly(r)            # [1, K1, K2, ...]
     return tuple(float(c) for c in coeffs[1:])
 
@@ -74,7 +75,7 @@ class Integrator:
 
 class SaturationAware:
     """For laws with integral action: the flight core hands them the previous tick's
-    allocation (``autopilot.core.feed_allocation``) and they hold their integrators while it was
+    allocation (``autopilot.core.FlightCore``, each control tick) and they hold their integrators while it was
     saturated (conditional integration: no wind-up against an actuator limit)."""
 
     _saturated = False

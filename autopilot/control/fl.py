@@ -6,8 +6,8 @@ With the constant mixer W of (1.61) the reduced model (1.52) reads
     f_u = W^+ J_R^-1 ([pddot_r; wdot_r] - f),   J_R = blkdiag(R / m, J^-1)
 
 i.e. the wrench request ``F = m R^T (pddot_r - g e3)``, ``M = J wdot_r + w x J w`` for the
-allocation (the ``w x J w`` of (1.52) that (2.43) drops is kept, design.md §3). Errors are
-desired - actual (design.md §3):
+allocation (the ``w x J w`` of (1.52) that (2.43) drops is kept, docs/architecture.md §6). Errors
+are desired - actual (docs/architecture.md §5):
 
     pddot_r = pddot_d + K_p1 (v_d - v) + K_p2 (p_d - p) + K_p3 int(p_d - p)          (2.47)
     wdot_r  = wdot_d + K_w1 (w_d - w) + K_w2 e_R + K_w3 int(e_R)                    (2.48)

@@ -23,7 +23,7 @@ harness passes the true accelerations, as an accelerometer and a differentiated 
 else from the model (2.6) evaluated at the controller's own u, which ignores actuator lag.
 dWrench/du is the allocation's input Jacobian, so for the tilt-arm it is
 exactly the thesis' [F(alpha); tau(alpha)] of (2.7)-(2.8) and the sum of (2.16) (with the signed
-squared speeds the thesis needs, design.md §3, folded into the spin signs of the geometry).
+squared speeds the thesis needs, docs/architecture.md §6, folded into the spin signs of the geometry).
 
 The null-space term z = -k_H [grad_w H; 0] (2.29) descends H = sum h(Omega_i^2) of
 (2.24)-(2.27): a tan^2 barrier between Omega_min^2 and the hover speed squared (2.28), a
@@ -42,7 +42,7 @@ from autopilot.control.base import gains_from_roots
 from autopilot.control.registry import Param, control_law
 from autopilot.messages import ActuatorSetpoint, Setpoint, VehicleState
 from autopilot.rotation import vee
-from params import Airframe
+from params import Airframe, BadInput
 
 
 __all__ = ["ActuatorSetpoint", "FeedbackLinearizationDynExt", "energy_gradient"]
@@ -123,7 +123,7 @@ class FeedbackLinearizationDynExt:
                  position_roots=(-0.5, -1.0, -1.2), attitude_roots=(-0.5, -3.0, -5.0),
                  omega_min: float = 120.0, kh1: float = 1e10, kh2: float = 4.5, kh: float = 1e-4):
         if allocator.rank < 6:
-            raise ValueError(f"fl-dynext needs a fully actuated airframe; {airframe.name!r} has rank {allocator.rank}")
+            raise BadInput(f"fl-dynext needs a fully actuated airframe; {airframe.name!r} has rank {allocator.rank}")
         self.alloc = allocator
         self.mass = airframe.mass_kg
         self.g = airframe.gravity_m_s2

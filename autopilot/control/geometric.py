@@ -1,7 +1,7 @@
 """Geometric control on SE(3), fully actuated case (thesis §3.1, Invernizzi & Lovera 2017a),
 and the same law with integral action (``geometric-int``, the thesis' first future-work item).
 
-Errors are actual - desired with the left attitude error (design.md §3):
+Errors are actual - desired with the left attitude error (docs/architecture.md §5):
 ``e_p = p - p_d`` (3.1), ``e_v = v - v_d`` (3.2), ``R_e = R R_d^T`` (3.3),
 ``e_R = skew(K_R R_e)^v`` (3.9), ``e_w = w - w_d`` (3.6). The law (3.16)-(3.18):
 

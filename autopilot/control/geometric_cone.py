@@ -42,8 +42,8 @@ import numpy as np
 
 from autopilot.control.registry import Param, control_law
 from autopilot.messages import Setpoint, VehicleState, WrenchSetpoint
-from autopilot.rotation import hat, vee
-from params import Airframe
+from autopilot.rotation import hat, rotvec_to_rot_nb, vee
+from params import Airframe, BadInput
 
 
 @nb.njit(cache=True)
@@ -69,15 +69,6 @@ def projection(theta: np.ndarray, y: np.ndarray, delta: float, eps: float, gamma
 
 
 @nb.njit(cache=True)
-def _exp(w: np.ndarray) -> np.ndarray:
-    th = np.sqrt(w @ w)
-    k = hat(w)
-    if th < 1e-12:
-        return np.eye(3) + k
-    return np.eye(3) + np.sin(th) / th * k + (1.0 - np.cos(th)) / th ** 2 * (k @ k)
-
-
-@nb.njit(cache=True)
 def _orthonormalize(r: np.ndarray) -> np.ndarray:
     u, _, vt = np.linalg.svd(r)
     return u @ vt
@@ -99,7 +90,7 @@ def _clamp_cone(r_r: np.ndarray, delta: float, theta_m: float) -> np.ndarray:
     if s <= 1e-12:
         return r_r
     ang = np.arctan2(s, b @ target)
-    return _exp(axis / s * ang) @ r_r
+    return rotvec_to_rot_nb(axis / s * ang) @ r_r
 
 
 @nb.njit(cache=True)
@@ -137,15 +128,15 @@ def _reference(e_x, e_v, acc_d, jerk_d, snap_d, rd, wd, wdd, m, g, kx, kv):
 
 
 @nb.njit(cache=True)
-def _step(r, e_x, e_v, w, acc_d, jerk_d, snap_d, rd, wd, wdd, r_dc_prev, w_rel_prev, dt, first,
-          m, g, kx, kv, kr, krdc, kw, inertia, psi_m, eps, theta_m, delta, gamma):
+def _control_tick(r, e_x, e_v, w, acc_d, jerk_d, snap_d, rd, wd, wdd, r_dc_prev, w_rel_prev, dt, first,
+                  m, g, kx, kv, kr, krdc, kw, inertia, psi_m, eps, theta_m, delta, gamma):
     """One control tick: returns (f_c, tau_c, R_dc, omega_dc)."""
     f_d, r_c, w_c, w_cd = _reference(e_x, e_v, acc_d, jerk_d, snap_d, rd, wd, wdd, m, g, kx, kv)
     if first:
         r_r = _clamp_cone(_orthonormalize(r_c.T @ rd), delta, theta_m)
     else:
         # propagate R_dc with the previous tick's rate (3.46), re-expressed in the current R_c
-        r_r = _clamp_cone(_orthonormalize(r_c.T @ (r_dc_prev @ _exp(w_rel_prev * dt))), delta, theta_m)
+        r_r = _clamp_cone(_orthonormalize(r_c.T @ (r_dc_prev @ rotvec_to_rot_nb(w_rel_prev * dt))), delta, theta_m)
     r_dc = r_c @ r_r
     # reference shaping error (3.33)-(3.35) and the desired relative rate (3.54)
     e_rdc = vee(krdc @ (r_dc @ rd.T))
@@ -192,7 +183,7 @@ class GeometricCone:
                  kw: float = 0.1875, psi_m: float = 40.0, krdc_factor: float = 2.0, eps: float = 0.1,
                  theta_m: float = math.radians(30.0), gamma: float = 10.0):
         if not 0.0 < theta_m < math.pi / 2:
-            raise ValueError(f"cone half-angle must be in (0, 90) deg, got {math.degrees(theta_m):g}")
+            raise BadInput(f"cone half-angle must be in (0, 90) deg, got {math.degrees(theta_m):g}")
         self.mass = airframe.mass_kg
         self.g = airframe.gravity_m_s2
         self.inertia = np.array(airframe.inertia_kg_m2)
@@ -217,7 +208,7 @@ class GeometricCone:
         first = self._r_dc is None or self._t_last is None or state.t <= self._t_last
         dt = 0.0 if first else state.t - self._t_last
         self._t_last = state.t
-        f_c, tau, r_dc, w_dc = _step(
+        f_c, tau, r_dc, w_dc = _control_tick(
             state.rotation, state.position - sp.position, state.velocity - sp.velocity,
             np.ascontiguousarray(state.angular_velocity, dtype=float), sp.acceleration, sp.jerk, sp.snap,
             np.ascontiguousarray(sp.rotation, dtype=float), sp.angular_velocity, sp.angular_acceleration,

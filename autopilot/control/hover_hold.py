@@ -14,7 +14,7 @@ import numpy as np
 from autopilot.control.registry import Param, control_law
 from autopilot.messages import Setpoint, VehicleState, WrenchSetpoint
 from autopilot.rotation import cross, vee
-from params import Airframe
+from params import Airframe, BadInput
 
 
 @control_law("hover-hold", "simple PD pose hold (demo; the SITL's fallback on a fully actuated airframe)",
@@ -31,7 +31,7 @@ class HoverHold:
     def __init__(self, airframe: Airframe, rank: int, pos_wn: float = 2.0, pos_zeta: float = 1.0,
                  att_wn: float = 5.0, att_zeta: float = 1.0):
         if rank < 6:
-            raise ValueError(f"HoverHold needs a fully actuated airframe (effectiveness rank 6); "
+            raise BadInput(f"HoverHold needs a fully actuated airframe (effectiveness rank 6); "
                              f"{airframe.name!r} has rank {rank}")
         self.mass = airframe.mass_kg
         self.g = airframe.gravity_m_s2

@@ -44,7 +44,7 @@ import numpy as np
 from autopilot.control.registry import Param, control_law
 from autopilot.messages import Setpoint, VehicleState, WrenchSetpoint
 from autopilot.rotation import rot_to_euler
-from params import Airframe
+from params import Airframe, BadInput
 
 #: (name, f_bw in Hz) per channel, paper §4.5
 BANDWIDTHS_HZ = (("roll", 2.0), ("pitch", 2.0), ("yaw", 0.4), ("z", 0.25))
@@ -72,7 +72,7 @@ class ChannelDesign:
 def design_channel(name: str, f_bw_hz: float, inertia: float) -> ChannelDesign:
     """Paper (25): lead zero at f_bw/3, pole at 3 f_bw, PI zero at f_bw/5; |G K_lead(j w_bw)| = 1."""
     if not (f_bw_hz > 0.0 and inertia > 0.0):
-        raise ValueError(f"channel {name}: bandwidth and inertia must be positive")
+        raise BadInput(f"channel {name}: bandwidth and inertia must be positive")
     wb = 2.0 * math.pi * f_bw_hz
     wz, wp, wi = wb / 3.0, 3.0 * wb, wb / 5.0
     g = 1.0 / inertia

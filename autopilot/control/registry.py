@@ -38,6 +38,7 @@ from dataclasses import dataclass
 from typing import Any, Callable, ClassVar, NamedTuple, Protocol, Sequence
 
 from autopilot.plugins import PluginError, Source, is_path_spec, is_user_module, load_module, split_spec, where
+from params.errors import BadInput
 from params.parameters import ParameterError, ParamSpec, make_spec
 
 #: the entry-point group of installed packages' laws (``importlib.metadata``)
@@ -62,7 +63,7 @@ BUILTIN_LAWS: tuple[str, ...] = (
 LAW_BUDGET_SHARE = 0.25
 
 
-class LawError(ValueError):
+class LawError(BadInput):
     """A law that cannot be loaded or built: a missing file, an import error (with the file and
     line), no such class, a class without the contract's methods or with a bad declaration, an
     unknown name, a law that cannot fly the airframe."""
@@ -132,12 +133,6 @@ class ControlLaw(Protocol):
     def reset(self) -> None: ...
 
     def update(self, state, sp): ...
-
-
-class FeedbackLaw(ControlLaw, Protocol):
-    """A law that declares ``allocation_feedback``."""
-
-    def allocation_feedback(self, allocation) -> None: ...
 
 
 _NAME = r"[a-z][a-z0-9_-]{0,31}"
@@ -395,7 +390,7 @@ def refresh() -> None:
 
 def make_controller(spec: str, airframe, allocator, rate_hz: float | None = None, **options):
     """Build the law ``spec`` (a name, ``FILE.py:Class`` or ``package.module:Class``) for the
-    belief ``airframe``; LawError (a ValueError) for a bad spec or a pair that cannot work."""
+    belief ``airframe``; LawError (a BadInput) for a bad spec or a pair that cannot work."""
     return load_law(spec).make(airframe, allocator, rate_hz, **options)
 
 

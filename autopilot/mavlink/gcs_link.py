@@ -60,16 +60,20 @@ from typing import Callable, Protocol
 from autopilot.mavlink import hil, px4
 from autopilot.mavlink.dialect import mavlink
 from autopilot.mavlink.hil import ActuatorMap, accuracy_cm, course_cdeg, encode_battery
-from autopilot.mavlink.px4 import ACCEPTED, DENIED, FAILED, FORCE_DISARM, SEV_INFO, SEV_WARNING, UNSUPPORTED
+from autopilot.mavlink.px4 import FORCE_DISARM
 from autopilot.mavlink.signing import Verifier, sign_with
-from autopilot.modes import (LAND_ITEM, SELECTABLE, TAKEOFF_ITEM, TRAITS, WAYPOINT, Mode, Result, Waypoint,
-                             px4_custom_mode)
+from autopilot.modes import (LAND_ITEM, TAKEOFF_ITEM, TRAITS, WAYPOINT, Mode, Outcome, Result, Severity,
+                             Waypoint)
 from autopilot.modes.base import NOOP_ITEM, RTL_ITEM, SPEED_ITEM
 from autopilot.rotation import quat_to_rot, rot_to_euler, rot_to_quat
+from params.errors import Unsupported
 from params.faults import FaultError, check_faults
 from params.parameters import ParameterError
 
 M = mavlink
+#: the flight modes a GCS may select with DO_SET_MODE, by PX4 (main, sub): the selectable ones of
+#: ``autopilot.modes.TRAITS``, each at the PX4 mode it shows (``px4.PX4_MODE_OF``)
+SELECTABLE = {px4.PX4_MODES[px4.PX4_MODE_OF[m.value]]: m for m, t in TRAITS.items() if t.selectable}
 #: EXTENDED_SYS_STATE's landed state of a mode's (``autopilot.modes.TRAITS``)
 _LANDED = {"on_ground": M.MAV_LANDED_STATE_ON_GROUND, "takeoff": M.MAV_LANDED_STATE_TAKEOFF,
            "landing": M.MAV_LANDED_STATE_LANDING, "in_air": M.MAV_LANDED_STATE_IN_AIR}
@@ -181,8 +185,8 @@ class GcsLink:
             if self._signing_said_us is None or t_us - self._signing_said_us >= SIGNING_SAY_US:
                 c = v.counts
                 # within STATUSTEXT's 50 characters up to 9999 of each
-                self.fs.commander.say(SEV_WARNING, f"signing refused {c['unsigned']} unsigned, "
-                                                   f"{c['bad_signature']} bad, {c['replay']} replay")
+                self.fs.commander.say(Severity.WARNING, f"signing refused {c['unsigned']} unsigned, "
+                                                        f"{c['bad_signature']} bad, {c['replay']} replay")
                 self._signing_said_us = t_us
                 self._signing_told = v.refused
         return good
@@ -200,7 +204,8 @@ class GcsLink:
     def statustexts(self) -> None:
         msgs = self.fs.commander.messages
         while msgs:
-            sev, text = msgs.pop(0)
+            severity, text = msgs.pop(0)
+            sev = px4.mav_severity(severity)          # the core's Severity -> MAV_SEVERITY
             if len(text.encode("utf-8", "replace")) > px4.TEXT_FIELD:
                 self._text_id = self._text_id % 0xFFFF + 1
             for chunk, text_id, seq in px4.statustext_chunks(text, self._text_id):
@@ -220,7 +225,7 @@ class GcsLink:
         if com.mode is Mode.FAILSAFE:
             status = M.MAV_STATE_CRITICAL
         return self.mav.heartbeat_encode(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base,
-                                         px4_custom_mode(com.mode), status)
+                                         px4.custom_mode_of(com.mode), status)
 
     def _landed_state(self) -> int:
         return _LANDED[TRAITS[self.fs.commander.mode].landed_state]
@@ -414,10 +419,10 @@ class GcsLink:
             handler(t, m, addr)
         self.statustexts()
 
-    def _reject(self, code: int, text: str) -> Result:
-        self.fs.commander.say(SEV_WARNING, text)
+    def _reject(self, outcome: Outcome, text: str) -> Result:
+        self.fs.commander.say(Severity.WARNING, text)
         self.rejected += 1
-        return Result(code, text)
+        return Result(outcome, text)
 
     # commands
     def _on_command_long(self, t, m, addr):
@@ -429,8 +434,8 @@ class GcsLink:
                                                   m.z), addr), addr)
 
     def _ack(self, m, res: Result, addr) -> None:
-        self._to(self.mav.command_ack_encode(m.command, res.code, 0, 0, m.get_srcSystem(), m.get_srcComponent()),
-                 addr)
+        self._to(self.mav.command_ack_encode(m.command, px4.mav_result(res.outcome), 0, 0, m.get_srcSystem(),
+                                             m.get_srcComponent()), addr)
 
     def _command(self, t: float, cmd: int, p: tuple, addr) -> Result:
         com = self.fs.commander
@@ -439,7 +444,7 @@ class GcsLink:
                 return com.arm(t, self.fs.state)
             if p[0] == 0.0:
                 return com.disarm(t, force=p[1] == FORCE_DISARM)
-            return self._reject(DENIED, f"arm/disarm: param1 must be 0 or 1, got {p[0]:g}")
+            return self._reject(Outcome.DENIED, f"arm/disarm: param1 must be 0 or 1, got {p[0]:g}")
         if cmd == M.MAV_CMD_NAV_TAKEOFF:
             alt = p[6]
             origin = self.fs.nav.origin
@@ -452,10 +457,10 @@ class GcsLink:
             return com.land(t)
         if cmd == M.MAV_CMD_DO_SET_MODE:
             if not (all(math.isfinite(v) for v in p[:3]) and int(p[0]) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED):
-                return self._reject(DENIED, "set mode: custom mode flag required (PX4 modes)")
+                return self._reject(Outcome.DENIED, "set mode: custom mode flag required (PX4 modes)")
             key = (int(p[1]), int(p[2]) if int(p[1]) == 4 else 0)
             if key not in SELECTABLE:
-                return self._reject(UNSUPPORTED, f"set mode: PX4 mode {key[0]}/{key[1]} not supported")
+                return self._reject(Outcome.UNSUPPORTED, f"set mode: PX4 mode {key[0]}/{key[1]} not supported")
             mode = SELECTABLE[key]
             if mode is Mode.TRAJECTORY and com.mission:
                 mode = Mode.MISSION                     # AUTO.MISSION flies the uploaded mission first
@@ -464,28 +469,28 @@ class GcsLink:
             return com.set_mode(t, Mode.MISSION)
         if cmd == M.MAV_CMD_REQUEST_MESSAGE:
             if not math.isfinite(p[0]):
-                return self._reject(DENIED, "request message: bad message id")
+                return self._reject(Outcome.DENIED, "request message: bad message id")
             msg = self._message(int(p[0]), self.fs.t_us)
             if msg is None:
-                return self._reject(UNSUPPORTED, f"request message: {int(p[0])} not available")
+                return self._reject(Outcome.UNSUPPORTED, f"request message: {int(p[0])} not available")
             self._to(msg, addr)
-            return Result(ACCEPTED)
+            return Result(Outcome.ACCEPTED)
         if cmd == M.MAV_CMD_SET_MESSAGE_INTERVAL:
             if not (math.isfinite(p[0]) and math.isfinite(p[1])):
-                return self._reject(DENIED, "message interval: non-finite value")
+                return self._reject(Outcome.DENIED, "message interval: non-finite value")
             msg_id, us = int(p[0]), int(p[1])
             if msg_id not in DEFAULT_INTERVALS_US:
-                return self._reject(UNSUPPORTED, f"message interval: {msg_id} is not streamed")
+                return self._reject(Outcome.UNSUPPORTED, f"message interval: {msg_id} is not streamed")
             if us == 0:
                 self.intervals[msg_id] = DEFAULT_INTERVALS_US[msg_id]
             elif us < 0:
                 self.intervals[msg_id] = -1
             elif us < 1000:
-                return self._reject(DENIED, f"message interval: {us} us is faster than 1 kHz")
+                return self._reject(Outcome.DENIED, f"message interval: {us} us is faster than 1 kHz")
             else:
                 self.intervals[msg_id] = us
             self._next.pop(msg_id, None)
-            return Result(ACCEPTED)
+            return Result(Outcome.ACCEPTED)
         if cmd == M.MAV_CMD_INJECT_FAILURE:
             return self._inject_failure(t, p)
         if cmd == M.MAV_CMD_PREFLIGHT_STORAGE:
@@ -493,8 +498,8 @@ class GcsLink:
                 return self.save_parameters()
             if p[0] == 0.0:
                 return self.load_parameters()
-            return self._reject(UNSUPPORTED, "storage: param1 must be 0 (load) or 1 (save)")
-        return self._reject(UNSUPPORTED, f"command {cmd} not supported")
+            return self._reject(Outcome.UNSUPPORTED, "storage: param1 must be 0 (load) or 1 (save)")
+        return self._reject(Outcome.UNSUPPORTED, f"command {cmd} not supported")
 
     def _inject_failure(self, t: float, p: tuple) -> Result:
         """MAV_CMD_INJECT_FAILURE (PX4's ``failure motor off -i 2``): refused unless
@@ -502,49 +507,49 @@ class GcsLink:
         to the flight core and forwarded to the physics."""
         fs = self.fs
         if not fs.commander.cfg.failure_injection:
-            return self._reject(DENIED, "failure injection disabled: SYS_FAILURE_EN 0")
+            return self._reject(Outcome.DENIED, "failure injection disabled: SYS_FAILURE_EN 0")
         try:
             faults = check_faults(hil.failure_faults(p[0], p[1], p[2], p[3], fs.af.n_rotors, fs.af.n_tilts, t, p[4]),
                                   fs.af)
         except FaultError as exc:
-            return self._reject(UNSUPPORTED if "not simulated" in str(exc) else DENIED,
+            return self._reject(Outcome.UNSUPPORTED if isinstance(exc, Unsupported) else Outcome.DENIED,
                                 str(exc).removeprefix("inject failure: "))
         for fault in faults:
             fs.inject_fault(fault)
-        return Result(ACCEPTED)
+        return Result(Outcome.ACCEPTED)
 
     def save_parameters(self) -> Result:
         if self.storage is None:
-            return self._reject(DENIED, "save: no parameter file (--params FILE)")
+            return self._reject(Outcome.DENIED, "save: no parameter file (--params FILE)")
         try:
             self.storage.save(dict(self.fs.params.values))
         except OSError as exc:
-            return self._reject(FAILED, f"save failed: {exc.strerror}"[:50])
-        self.fs.commander.say(SEV_INFO, "parameters saved")
-        return Result(ACCEPTED)
+            return self._reject(Outcome.FAILED, f"save failed: {exc.strerror}"[:50])
+        self.fs.commander.say(Severity.INFO, "parameters saved")
+        return Result(Outcome.ACCEPTED)
 
     def load_parameters(self) -> Result:
         if self.storage is None:
-            return self._reject(DENIED, "load: no parameter file (--params FILE)")
+            return self._reject(Outcome.DENIED, "load: no parameter file (--params FILE)")
         try:
             values = self.storage.load()
         except ParameterError as exc:
-            return self._reject(FAILED, str(exc)[-50:])
+            return self._reject(Outcome.FAILED, str(exc)[-50:])
         for name, v in values.items():
             err = self.fs.set_parameter(name, v) if name in self.fs.params else f"unknown parameter {name}"
             if err:
-                return self._reject(FAILED, err[:50])
-        self.fs.commander.say(SEV_INFO, f"{len(values)} parameters loaded")
-        return Result(ACCEPTED)
+                return self._reject(Outcome.FAILED, err[:50])
+        self.fs.commander.say(Severity.INFO, f"{len(values)} parameters loaded")
+        return Result(Outcome.ACCEPTED)
 
     # offboard
     def _on_set_position_target_local_ned(self, t, m, addr):
         mask = m.type_mask
         if m.coordinate_frame != M.MAV_FRAME_LOCAL_NED:
-            self._reject(DENIED, f"position target: frame {m.coordinate_frame} not LOCAL_NED")
+            self._reject(Outcome.DENIED, f"position target: frame {m.coordinate_frame} not LOCAL_NED")
             return
         if mask & px4.POS_IGNORE:
-            self._reject(UNSUPPORTED, "position target: x, y, z required")
+            self._reject(Outcome.UNSUPPORTED, "position target: x, y, z required")
             return
         vel = None if mask & px4.VEL_IGNORE else (m.vx, m.vy, m.vz)
         acc = None if mask & px4.ACC_IGNORE else (m.afx, m.afy, m.afz)
@@ -554,7 +559,7 @@ class GcsLink:
     def _on_set_attitude_target(self, t, m, addr):
         mask = m.type_mask
         if mask & px4.ATTITUDE_IGNORE:
-            self._reject(UNSUPPORTED, "attitude target: the quaternion is required")
+            self._reject(Outcome.UNSUPPORTED, "attitude target: the quaternion is required")
             return
         rates = None if mask & px4.RATES_IGNORE else (m.body_roll_rate, m.body_pitch_rate, m.body_yaw_rate)
         self.fs.commander.offboard_attitude(t, m.q, rates, _sample_time(t, m.time_boot_ms))
@@ -574,11 +579,11 @@ class GcsLink:
         name = _param_name(m.param_id)
         if m.param_index >= 0:
             if m.param_index >= len(ps):
-                self._reject(DENIED, f"param read: index {m.param_index} out of range")
+                self._reject(Outcome.DENIED, f"param read: index {m.param_index} out of range")
                 return
             name = ps.specs[m.param_index].name
         if name not in ps:
-            self._reject(DENIED, f"param read: unknown {name!r}"[:50])
+            self._reject(Outcome.DENIED, f"param read: unknown {name!r}"[:50])
             return
         self._to(self._param_value(name), addr)
 
@@ -586,14 +591,14 @@ class GcsLink:
         name = _param_name(m.param_id)
         ps = self.fs.params
         if name not in ps:
-            self._reject(DENIED, f"param set: unknown {name!r}"[:50])
+            self._reject(Outcome.DENIED, f"param set: unknown {name!r}"[:50])
             return
         if m.param_type not in (M.MAV_PARAM_TYPE_REAL32, M.MAV_PARAM_TYPE_INT32, M.MAV_PARAM_TYPE_REAL64):
-            self._reject(DENIED, f"param set {name}: type {m.param_type} is not REAL32"[:50])
+            self._reject(Outcome.DENIED, f"param set {name}: type {m.param_type} is not REAL32"[:50])
         else:
             err = self.fs.set_parameter(name, m.param_value)
             if err:
-                self._reject(DENIED, err[:50])
+                self._reject(Outcome.DENIED, err[:50])
         self._to(self._param_value(name), addr)          # the stored value: new, or the old one
 
     # missions
@@ -629,7 +634,7 @@ class GcsLink:
             return
         if u["tries"] >= MISSION_RETRIES:
             self._to(self.mav.mission_ack_encode(u["sys"], u["comp"], M.MAV_MISSION_OPERATION_CANCELLED), u["addr"])
-            self.fs.commander.say(SEV_WARNING, "mission upload timed out")
+            self.fs.commander.say(Severity.WARNING, "mission upload timed out")
             self._upload = None
             return
         u["tries"] += 1
@@ -661,7 +666,7 @@ class GcsLink:
         self._uploaded = (addr, len(u["items"]), result)
         self._mission_ack(m, addr, result)
         if res.ok:
-            self.fs.commander.say(SEV_INFO, f"mission of {len(u['items'])} items uploaded")
+            self.fs.commander.say(Severity.INFO, f"mission of {len(u['items'])} items uploaded")
 
     def _mission_ack(self, m, addr, result: int) -> None:
         self._to(self.mav.mission_ack_encode(m.get_srcSystem(), m.get_srcComponent(), result), addr)
@@ -675,21 +680,21 @@ class GcsLink:
         if kind == RTL_ITEM:
             return Waypoint(RTL_ITEM, (0.0, 0.0, 0.0))
         if kind is None:
-            self.fs.commander.say(SEV_WARNING, f"mission item {m.seq}: command {m.command} unsupported")
+            self.fs.commander.say(Severity.WARNING, f"mission item {m.seq}: command {m.command} unsupported")
             return M.MAV_MISSION_UNSUPPORTED
         if m.frame == M.MAV_FRAME_LOCAL_NED:
             pos = (m.x * 1e-4, m.y * 1e-4, float(m.z))
         elif m.frame in _GLOBAL_FRAMES:
             nav = self.fs.nav
             if nav.origin is None:
-                self.fs.commander.say(SEV_WARNING, f"mission item {m.seq}: no global position yet")
+                self.fs.commander.say(Severity.WARNING, f"mission item {m.seq}: no global position yet")
                 return M.MAV_MISSION_DENIED
             ned = nav.to_local(m.x, m.y, 0)
             home_d = 0.0 if self.fs.commander.home is None else float(self.fs.commander.home[2])
             d = home_d - float(m.z) if m.frame in _RELATIVE_FRAMES else nav.origin[2] - float(m.z)
             pos = (float(ned[0]), float(ned[1]), d)
         else:
-            self.fs.commander.say(SEV_WARNING, f"mission item {m.seq}: frame {m.frame} unsupported")
+            self.fs.commander.say(Severity.WARNING, f"mission item {m.seq}: frame {m.frame} unsupported")
             return M.MAV_MISSION_UNSUPPORTED_FRAME
         if not all(math.isfinite(v) for v in pos):
             return M.MAV_MISSION_INVALID
@@ -745,20 +750,20 @@ class GcsLink:
     def _on_setup_signing(self, t, m, addr):
         """A new key from a GCS whose frame passed the current key (PX4: from a signed link)."""
         if self.signing is None:
-            self._reject(0, "SETUP_SIGNING refused: signing is off")
+            self._reject(Outcome.DENIED, "SETUP_SIGNING refused: signing is off")
             return
         key = bytes(m.secret_key)
         if len(key) != 32 or not any(key):
-            self._reject(0, "SETUP_SIGNING refused: an all-zero key")
+            self._reject(Outcome.DENIED, "SETUP_SIGNING refused: an all-zero key")
             return
         self.signing.set_key(key, int(m.initial_timestamp))
         try:
             if self.on_new_key is not None:
                 self.on_new_key(key)
         except OSError:
-            self.fs.commander.say(SEV_WARNING, "signing: new key set, but not saved")
+            self.fs.commander.say(Severity.WARNING, "signing: new key set, but not saved")
             return
-        self.fs.commander.say(SEV_INFO, "signing: new key set")
+        self.fs.commander.say(Severity.INFO, "signing: new key set")
 
     def _on_mission_clear_all(self, t, m, addr):
         res = self.fs.commander.set_mission(t, ())
@@ -767,7 +772,7 @@ class GcsLink:
     def _on_mission_set_current(self, t, m, addr):
         com = self.fs.commander
         if not 0 <= m.seq < len(com.mission):
-            self._reject(DENIED, f"mission: no item {m.seq}")
+            self._reject(Outcome.DENIED, f"mission: no item {m.seq}")
             return
         com.mission_seq = m.seq
         self.broadcast(self._message(M.MAVLINK_MSG_ID_MISSION_CURRENT, self.fs.t_us))

@@ -18,7 +18,7 @@ this order:
    ``BATTERY_STATUS`` - the **battery** (``sim.battery``: voltage under load, current, consumed
    charge and energy, remaining), on the same samples (10 Hz).
 3. ``HIL_STATE_QUATERNION`` - the **ground truth** (attitude, body rates, lat/lon/alt about
-   :data:`autopilot.mavlink.geodetic.ORIGIN`, NED velocity cm/s, body specific force mG). Never
+   :data:`autopilot.geodesy.ORIGIN`, NED velocity cm/s, body specific force mG). Never
    noisy. On truth samples only (``python -m sim --truth-rate``; the launcher sends it on every
    sample to a flight stack that flies on it). Its quantization (about 1 cm horizontally, 1 cm/s)
    moves the `eight` metrics by < 0.5 % (measured in-process with the same quantization).
@@ -59,10 +59,14 @@ from typing import NamedTuple
 import numpy as np
 
 from autopilot.mavlink.dialect import SIM_COMPONENT, mavlink, parse_datagram, parser
-from autopilot.mavlink.geodetic import ORIGIN, geodetic_to_local, local_to_geodetic
-from autopilot.mavlink.wire import FrameParser, Layout
-from params.faults import SLOW_FACTOR, ActuatorFault, FaultError
+from autopilot.geodesy import ORIGIN, geodetic_to_local, local_to_geodetic
+from autopilot.mavlink.wire import FrameParser, Layout, all_finite
+from params.errors import BadInput
+from params.faults import SLOW_FACTOR, ActuatorFault, FaultError, UnsupportedFault
 
+#: public names only the tests use: the typed decoders beside the per-sample ``*_into`` and
+#: ``decode`` forms the processes use (docs/architecture.md §4)
+DIAGNOSTICS = ("decode_sensor", "decode_position", "ActuatorMap.decode_frame")
 LOCKSTEP_FLAG = 1
 FIELDS_ALL = (1 << 13) - 1
 G0 = 9.80665                          #: m/s^2 per g (the mG of HIL_STATE_QUATERNION)
@@ -86,14 +90,8 @@ _ODOMETRY_TAIL = ((_NAN,) * 3 + (_NAN,) + (0.0,) * 20 + (_NAN,) + (0.0,) * 20
                      mavlink.MAV_ESTIMATOR_TYPE_MOCAP, 100))
 
 
-class HilError(ValueError):
+class HilError(BadInput):
     """A HIL message that cannot be used (wrong sizes, NaN, out-of-range values)."""
-
-
-def _finite(*values) -> bool:
-    """All finite, by one sum: a NaN or an infinity makes it non-finite, and the float32 and
-    integer fields of a payload cannot overflow a float64 sum."""
-    return math.isfinite(sum(values, 0.0))
 
 
 def isa(altitude_m: float) -> tuple[float, float]:
@@ -131,7 +129,7 @@ def sensor_into(v, out: np.ndarray) -> None:
     accelerometer, gyro, magnetometer (3 each, see :class:`SensorFrame`), barometric altitude;
     HilError, ``out`` untouched, if an IMU value is not finite."""
     imu = v[1:10]
-    if not _finite(*imu):
+    if not all_finite(*imu):
         raise HilError("HIL_SENSOR with a non-finite IMU value")
     out[0:9] = imu
     out[9] = v[_S_ALT] - ORIGIN[2]
@@ -167,7 +165,7 @@ def position_into(v, out: np.ndarray) -> None:
     """An ODOMETRY payload (wire order, ``POSITION.fields``) into ``out`` (float64, 6): NED
     position and velocity; HilError, ``out`` untouched, if one is not finite."""
     pos, vel = v[1:4], v[_P_VX:_P_VX + 3]
-    if not _finite(*pos, *vel):
+    if not all_finite(*pos, *vel):
         raise HilError("ODOMETRY with a non-finite position or velocity")
     out[0:3] = pos
     out[3:6] = vel
@@ -180,7 +178,7 @@ def decode_position(v) -> PositionFrame:
     return PositionFrame(v[0], buf[0:3], buf[3:6])
 
 
-# -- HIL_GPS (the GNSS receiver, issue 14) -------------------------------------------------------
+# -- HIL_GPS (the GNSS receiver, sim.gnss) -------------------------------------------------------
 
 class GpsFrame(NamedTuple):
     """One GNSS fix as HIL_GPS carries it (1e-7 deg, mm AMSL, cm/s, cm)."""
@@ -232,7 +230,7 @@ def decode_gps(m) -> GpsFrame:
                     m.satellites_visible)
 
 
-# -- BATTERY_STATUS (the battery model, issue 14) ------------------------------------------------
+# -- BATTERY_STATUS (the battery model, sim.battery) ---------------------------------------------
 
 class BatteryFrame(NamedTuple):
     """The battery as the physics reports it (``sim.battery``), at the sample it came with."""
@@ -298,7 +296,7 @@ _T_LAT = TRUTH.index("lat")
 def decode_truth(v) -> TruthFrame:
     """The ground truth of a HIL_STATE_QUATERNION payload (wire order, ``TRUTH.fields``)."""
     q = np.array(v[1:5], dtype=float)
-    if not (_finite(*v[1:8]) and any(v[1:5])):
+    if not (all_finite(*v[1:8]) and any(v[1:5])):
         raise HilError("HIL_STATE_QUATERNION with a non-finite or zero attitude")
     q /= np.linalg.norm(q)
     i = _T_LAT
@@ -350,7 +348,7 @@ class ActuatorMap:
         return cls(airframe.n_rotors, np.array([t.min_rad for t in tilts]), np.array([t.max_rad for t in tilts]))
 
     def __post_init__(self):
-        # plain-float copies for the per-sample codecs (numpy costs ~1 us per call on 4-vectors)
+        # plain-float copies for the per-sample codecs (on 4-vectors numpy's per-call overhead is the cost)
         object.__setattr__(self, "_lo", [float(v) for v in self.tilt_min])
         object.__setattr__(self, "_span", [float(b - a) for a, b in zip(self.tilt_min, self.tilt_max)])
 
@@ -428,16 +426,17 @@ def failure_faults(unit: float, ftype: float, instance: float, param4: float, n_
     SLOW (slews at most param4 deg/s, default 30), DELAYED (an extra lag of param4 s, default
     0.1). A param4 of 0 or NaN means the default (PX4 leaves param4 unused: clients send 0),
     unless ``param5`` is 1: then param4 is the value as it is (a servo stuck at exactly 0 deg).
-    FaultError saying why for anything else (the caller answers UNSUPPORTED or DENIED)."""
+    FaultError saying why for anything else: an UnsupportedFault (the caller answers UNSUPPORTED)
+    for a unit or a type that is not simulated, a FaultError (DENIED) for the rest."""
     if not all(math.isfinite(v) for v in (unit, ftype, instance)):
         raise FaultError("inject failure: unit, type and instance must be finite")
     key = (int(unit), int(ftype))
     if key not in FAILURES:
         units = {MOTOR_UNIT: "motor", SERVO_UNIT: "servo"}
         if key[0] not in units:
-            raise FaultError(f"inject failure: unit {key[0]} is not simulated (motors {MOTOR_UNIT}, "
+            raise UnsupportedFault(f"inject failure: unit {key[0]} is not simulated (motors {MOTOR_UNIT}, "
                              f"servos {SERVO_UNIT})")
-        raise FaultError(f"inject failure: type {key[1]} is not simulated for a {units[key[0]]}")
+        raise UnsupportedFault(f"inject failure: type {key[1]} is not simulated for a {units[key[0]]}")
     kind, scale, default = FAILURES[key]
     what = "motor" if key[0] == MOTOR_UNIT else "servo"
     count = n_motors if what == "motor" else n_servos

@@ -1,4 +1,4 @@
-"""Seeded impairment of one direction of a datagram link (issue 15): the model behind
+"""Seeded impairment of one direction of a datagram link: the model behind
 ``tiltsitl linkfault`` (a UDP proxy, wall clock) and ``--hil-fault`` (the HIL link, simulation
 time). Pure: no sockets, no clock; time is whatever the caller passes, every draw comes from the
 ``numpy.random.Generator`` it is given, so a seed gives the same impairment twice.
@@ -37,6 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from autopilot.mavlink.dialect import mavlink
+from params.errors import BadInput
 
 _X25 = mavlink.x25crc
 
@@ -64,23 +65,18 @@ class FaultSpec:
         for name in ("drop", "duplicate", "reorder", "corrupt", "mutate", "ge_enter", "ge_leave", "ge_loss"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and 0.0 <= v <= 1.0):
-                raise ValueError(f"link fault {name} must be a probability in [0, 1], got {v!r}")
+                raise BadInput(f"link fault {name} must be a probability in [0, 1], got {v!r}")
         if self.ge_enter > 0 and self.ge_leave <= 0:
-            raise ValueError("link fault ge_leave must be > 0 when ge_enter is: a burst must end")
+            raise BadInput("link fault ge_leave must be > 0 when ge_enter is: a burst must end")
         for name in ("duplicate_gap_s", "delay_s", "jitter_s", "reorder_s"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and 0.0 <= v <= 60.0):
-                raise ValueError(f"link fault {name} must be in [0, 60] s, got {v!r}")
+                raise BadInput(f"link fault {name} must be in [0, 60] s, got {v!r}")
         if not (self.rate_bps > 0):
-            raise ValueError(f"link fault rate_bps must be positive, got {self.rate_bps!r}")
+            raise BadInput(f"link fault rate_bps must be positive, got {self.rate_bps!r}")
         for w in self.blackouts:
             if not (len(w) == 2 and all(math.isfinite(x) for x in w) and 0.0 <= w[0] < w[1]):
-                raise ValueError(f"link fault blackout must be START-END seconds with 0 <= START < END, got {w!r}")
-
-    @property
-    def lossless(self) -> bool:
-        return self == FaultSpec()
-
+                raise BadInput(f"link fault blackout must be START-END seconds with 0 <= START < END, got {w!r}")
 
 #: named impairments (both directions alike): mild and heavy loss with jitter, a cellular link
 #: (latency, jitter, rare bursts), a geostationary satellite link (600 ms, bursts, 64 kbit/s)
@@ -107,40 +103,40 @@ def _seconds(text: str, key: str) -> float:
     try:
         return float(t) * scale
     except ValueError:
-        raise ValueError(f"link fault {key}: not a duration: {text!r} (e.g. 20ms, 0.5s)") from None
+        raise BadInput(f"link fault {key}: not a duration: {text!r} (e.g. 20ms, 0.5s)") from None
 
 
 def parse_fault(text: str) -> FaultSpec:
     """A preset name or ``key=value,...`` (keys: drop, dup, dup_gap, delay, jitter, reorder,
     reorder_gap, corrupt, mutate, rate (bit/s), ge=ENTER/LEAVE[/LOSS], blackout=START-END[s],
-    repeatable); ValueError naming the bad part."""
+    repeatable); BadInput naming the bad part."""
     text = text.strip()
     if text in PRESETS:
         return PRESETS[text]
     if not text or "=" not in text:
-        raise ValueError(f"link fault {text!r}: not a preset ({', '.join(PRESETS)}) nor key=value pairs")
+        raise BadInput(f"link fault {text!r}: not a preset ({', '.join(PRESETS)}) nor key=value pairs")
     fields: dict = {}
     blackouts = []
     for part in text.split(","):
         key, sep, value = part.partition("=")
         key = key.strip().lower()
         if not sep:
-            raise ValueError(f"link fault {part!r}: expected key=value")
+            raise BadInput(f"link fault {part!r}: expected key=value")
         if key == "ge":
             nums = value.split("/")
             try:
                 vals = [float(v) for v in nums]
             except ValueError:
-                raise ValueError(f"link fault ge={value}: expected ENTER/LEAVE[/LOSS] probabilities") from None
+                raise BadInput(f"link fault ge={value}: expected ENTER/LEAVE[/LOSS] probabilities") from None
             if len(vals) not in (2, 3):
-                raise ValueError(f"link fault ge={value}: expected ENTER/LEAVE[/LOSS] probabilities")
+                raise BadInput(f"link fault ge={value}: expected ENTER/LEAVE[/LOSS] probabilities")
             fields["ge_enter"], fields["ge_leave"] = vals[0], vals[1]
             if len(vals) == 3:
                 fields["ge_loss"] = vals[2]
         elif key == "blackout":
             a, dash, b = value.rstrip("s").partition("-")
             if not dash:
-                raise ValueError(f"link fault blackout={value}: expected START-END seconds")
+                raise BadInput(f"link fault blackout={value}: expected START-END seconds")
             blackouts.append((_seconds(a, key), _seconds(b, key)))
         elif key in _KEYS:
             field = _KEYS[key]
@@ -150,9 +146,9 @@ def parse_fault(text: str) -> FaultSpec:
                 try:
                     fields[field] = float(value)
                 except ValueError:
-                    raise ValueError(f"link fault {key}={value}: not a number") from None
+                    raise BadInput(f"link fault {key}={value}: not a number") from None
         else:
-            raise ValueError(f"link fault {key!r}: unknown (known: {', '.join(sorted({*_KEYS, 'ge', 'blackout'}))})")
+            raise BadInput(f"link fault {key!r}: unknown (known: {', '.join(sorted({*_KEYS, 'ge', 'blackout'}))})")
     return FaultSpec(**fields, blackouts=tuple(blackouts))
 
 
@@ -241,16 +237,16 @@ HIL_FAULT_PHYSICS = 0         #: the key stream of the physics' sends (samples)
 HIL_FAULT_FLIGHT_STACK = 1    #: the key stream of the flight stack's sends (answers)
 
 def check_hil_fault(spec: FaultSpec) -> FaultSpec:
-    """``spec`` if a lockstep HIL link can be given it, else ValueError naming the field."""
+    """``spec`` if a lockstep HIL link can be given it, else BadInput naming the field."""
     for name in ("delay_s", "jitter_s"):
         if getattr(spec, name):
-            raise ValueError(f"--hil-fault: no {name[:-2]} on the lockstep HIL link (simulated time stands still "
+            raise BadInput(f"--hil-fault: no {name[:-2]} on the lockstep HIL link (simulated time stands still "
                              "while the physics waits: use reorder=P, reorder_gap=T to deliver late)")
     if spec.blackouts:
-        raise ValueError("--hil-fault: no blackout on the lockstep HIL link (simulated time would stand still "
+        raise BadInput("--hil-fault: no blackout on the lockstep HIL link (simulated time would stand still "
                          "in it; use ge=ENTER/LEAVE for bursts of loss)")
     if math.isfinite(spec.rate_bps):
-        raise ValueError("--hil-fault: no rate limit on the lockstep HIL link")
+        raise BadInput("--hil-fault: no rate limit on the lockstep HIL link")
     return spec
 
 
@@ -340,5 +336,5 @@ def hil_fault_argument(text: str) -> FaultSpec:
 
     try:
         return check_hil_fault(parse_fault(text))
-    except ValueError as exc:
+    except BadInput as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None

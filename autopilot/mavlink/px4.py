@@ -3,6 +3,12 @@
 HEARTBEAT.custom_mode = main << 16 | sub << 24 (PX4 ``px4_custom_mode.h``): MANUAL 1, ALTCTL 2,
 POSCTL 3, AUTO 4 (sub READY 1, TAKEOFF 2, LOITER 3, MISSION 4, RTL 5, LAND 6), ACRO 5,
 OFFBOARD 6, STABILIZED 7. MAVSDK, MAVProxy and QGroundControl show modes from this.
+
+The flight core (``autopilot.modes``) knows no wire format: its flight modes, command outcomes and
+text severities (``Mode``, ``Outcome``, ``Severity``) are mapped to PX4 modes, MAV_RESULT and
+MAV_SEVERITY here (:data:`PX4_MODE_OF`, :func:`custom_mode_of`, :func:`mav_result`,
+:func:`mav_severity`), by their values: this module imports nothing of the core, so that the
+ground station reads it without loading the flight stack.
 """
 
 from __future__ import annotations
@@ -44,10 +50,38 @@ ATTITUDE_AND_RATES = THRUST_IGNORE
 ACCEPTED, TEMPORARILY_REJECTED, DENIED, UNSUPPORTED, FAILED = 0, 1, 2, 3, 4
 SEV_CRITICAL, SEV_WARNING, SEV_NOTICE, SEV_INFO = 2, 4, 5, 6
 
+# -- the flight core's modes, outcomes and severities on the wire (keyed by their enum values) ---
+
+#: the PX4 mode HEARTBEAT shows for each flight mode of the core (``autopilot.modes.Mode``)
+PX4_MODE_OF = {"disarmed": "AUTO.LOITER", "idle": "AUTO.LOITER", "takeoff": "AUTO.TAKEOFF", "hold": "AUTO.LOITER",
+               "offboard": "OFFBOARD", "trajectory": "AUTO.MISSION", "mission": "AUTO.MISSION", "rtl": "AUTO.RTL",
+               "land": "AUTO.LAND", "failsafe": "AUTO.LAND"}
+#: the MAV_RESULT of each command outcome (``autopilot.modes.Outcome``)
+MAV_RESULT_OF = {"accepted": ACCEPTED, "temporarily_rejected": TEMPORARILY_REJECTED, "denied": DENIED,
+                 "unsupported": UNSUPPORTED, "failed": FAILED}
+#: the MAV_SEVERITY of each text severity (``autopilot.modes.Severity``)
+MAV_SEVERITY_OF = {"critical": SEV_CRITICAL, "warning": SEV_WARNING, "notice": SEV_NOTICE, "info": SEV_INFO}
+
 
 def custom_mode(main: int, sub: int = 0) -> int:
     """HEARTBEAT.custom_mode of a PX4 (main, sub) mode."""
     return (main << 16) | (sub << 24)
+
+
+def custom_mode_of(mode) -> int:
+    """HEARTBEAT.custom_mode of a flight mode of the core (``autopilot.modes.Mode``): its PX4
+    mode in :data:`PX4_MODE_OF`."""
+    return custom_mode(*PX4_MODES[PX4_MODE_OF[mode.value]])
+
+
+def mav_result(outcome) -> int:
+    """COMMAND_ACK's MAV_RESULT of a command's outcome (``autopilot.modes.Outcome``)."""
+    return MAV_RESULT_OF[outcome.value]
+
+
+def mav_severity(severity) -> int:
+    """STATUSTEXT's MAV_SEVERITY of a text's severity (``autopilot.modes.Severity``)."""
+    return MAV_SEVERITY_OF[severity.value]
 
 
 def split_custom_mode(custom: int) -> tuple[int, int]:

@@ -1,7 +1,7 @@
 """What the two process shells (``python -m sim``, ``python -m autopilot``) share: stopping
 that never raises, atomic log files, the launcher's readiness tokens, UDP sockets.
 
-Stopping is a first-class path (design.md section 7): SIGINT and SIGTERM only set a flag
+Stopping is a first-class path (docs/architecture.md §7): SIGINT and SIGTERM only set a flag
 (:class:`StopSignal`); each process loop checks it between steps, ends its step, writes its log
 atomically (:func:`atomic_savez`: a temporary file in the same directory, then ``os.replace``)
 and exits. Nothing is raised from a signal handler, so no exception can land inside
@@ -21,6 +21,7 @@ import time
 
 import numpy as np
 
+from params.errors import BadInput
 from params.files import atomic_write
 
 #: stdout token lines (``@tiltsitl <word> <details>``) the launcher waits for
@@ -87,20 +88,20 @@ def atomic_savez(path: str, **arrays) -> str:
 
 
 def udp_socket(host: str, port: int, what: str) -> socket.socket:
-    """A UDP socket bound to ``host:port`` (port 0: any free port); ValueError naming ``what``
+    """A UDP socket bound to ``host:port`` (port 0: any free port); BadInput naming ``what``
     (the endpoint or port as the user wrote it) when it cannot be bound."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
         sock.bind((host, port))
     except OSError as exc:
         sock.close()
-        raise ValueError(f"cannot bind {what}: {exc.strerror}"
+        raise BadInput(f"cannot bind {what}: {exc.strerror}"
                          + (" (port in use?)" if exc.errno == 98 else "")) from None
     return sock
 
 
 class Receiver:
-    """A UDP socket's receive side at one system call per datagram (issue 16).
+    """A UDP socket's receive side at one system call per datagram.
 
     A Python socket with a timeout polls before every receive (``poll`` then ``recvfrom``);
     this one keeps the socket blocking and gives the kernel the timeout instead
@@ -197,8 +198,8 @@ class StageClock:
     :meth:`mark` charges the thread's CPU time since the previous mark (user and system: the
     kernel's side of a ``sendto`` or ``recvfrom_into`` included, the time blocked in it not) to
     a stage. The loop marks after each piece of work; what a process does between its named
-    stages goes to the stage it marks next. A mark costs one ``clock_gettime`` (about 0.3 us),
-    so profiled runs are that much slower; the flight core is handed one only when profiling
+    stages goes to the stage it marks next. A mark costs one ``clock_gettime`` call, so profiled
+    runs are that much slower; the flight core is handed one only when profiling
     (``FlightCore.clock``) and never reads it."""
 
     __slots__ = ("ns", "last", "steps")

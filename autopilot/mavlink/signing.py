@@ -1,4 +1,4 @@
-"""MAVLink 2 message signing on the GCS and API links (issue 15), as PX4 applies it.
+"""MAVLink 2 message signing on the GCS and API links, as PX4 applies it.
 
 A signed frame ends with a 13-byte trailer: link id (1 byte), a 48-bit timestamp in 10 µs units
 since 2015-01-01 00:00 UTC, and the first 6 bytes of SHA-256(secret ‖ header ‖ payload ‖ CRC ‖

@@ -20,6 +20,8 @@ from __future__ import annotations
 import os
 import struct
 
+from params.errors import BadInput
+
 _STAMP = struct.Struct(">Q")
 _SIGNED = 0x01          #: MAVLINK_IFLAG_SIGNED
 _SIGNATURE_LEN = 13
@@ -39,7 +41,7 @@ class TlogWriter:
 
     def __init__(self, path: str):
         if not path.endswith(".tlog"):
-            raise ValueError(f"a telemetry log must end with .tlog, got {path!r}")
+            raise BadInput(f"a telemetry log must end with .tlog, got {path!r}")
         self.path = path
         self.part = path + ".part"
         self._fh = open(self.part, "wb", buffering=1 << 16)

@@ -1,7 +1,7 @@
-"""MAVLink 2 framing on precomputed ``struct`` layouts: the HIL link's codec (issue 16).
+"""MAVLink 2 framing on precomputed ``struct`` layouts: the HIL link's codec.
 
-pymavlink builds a message object per frame and re-derives its layout on every call (about
-4 us to pack and 8 us to parse a HIL message with ``fastcrc``, more with its field checks).
+pymavlink builds a message object per frame and re-derives its layout on every call (the costs
+beside this codec's: ``BENCHMARKS.md``).
 The lockstep link exchanges a handful of fixed messages thousands of times a second, so this
 module precomputes, once per message, the layout pymavlink itself declares (the ``struct``
 format of its fields in wire order, its ``crc_extra``, its id) and frames and parses bytes
@@ -34,6 +34,7 @@ corruptions (Hypothesis).
 
 from __future__ import annotations
 
+import math
 import struct
 
 from fastcrc.crc16 import mcrf4xx
@@ -48,6 +49,12 @@ IFLAG_SIGNED = 0x01
 _HEADER = struct.Struct("<BBBBBBBHB")     # magic, len, incompat, compat, seq, sys, comp, id[0:16], id[16:24]
 _CRC = struct.Struct("<H")
 _MIN_FRAME = HEADER_LEN + 2
+
+
+def all_finite(*values) -> bool:
+    """Every value finite, by one sum: a NaN or an infinity makes the sum non-finite, and the
+    float32 and integer fields of a MAVLink payload cannot overflow a float64 sum."""
+    return math.isfinite(sum(values, 0.0))
 
 
 class Layout:

@@ -5,9 +5,9 @@ arming state and the current mode; the flight-control process calls its command 
 (arm, disarm, takeoff, land, set_mode, offboard targets) with plain values parsed from MAVLink
 and :meth:`Commander.step` once per control tick, which returns the setpoint to fly.
 
-Modes (ArduCopter ``mode.h`` / PX4 navigator style; PX4 custom-mode encoding in
-:data:`autopilot.modes.base.TRAITS`, the one table of what each mode is), one object each with ``enter`` (ArduCopter
-``init()``) and ``update`` (``run()``), described in their modules:
+Modes (ArduCopter ``mode.h`` / PX4 navigator style; :data:`autopilot.modes.base.TRAITS` is the one
+table of what each mode is, ``autopilot.mavlink.px4`` the PX4 mode each shows), one object each with
+``enter`` (ArduCopter ``init()``) and ``update`` (``run()``), described in their modules:
 
 - :mod:`autopilot.modes.idle` - ``DISARMED`` (motors stopped) and ``IDLE`` (armed on the ground);
 - :mod:`autopilot.modes.takeoff` - ``TAKEOFF``: straight up to the take-off altitude, then ``HOLD``;
@@ -24,24 +24,15 @@ position loss, GCS link loss, auto-disarm - and the dispatch to the current mode
 :mod:`autopilot.modes.base` (mode names, results, settings, :class:`FlightMode`) and
 :mod:`autopilot.modes.plans` (the pose transitions and the descent the modes share).
 
-Every command returns a :class:`Result` with a MAVLink MAV_RESULT code and the reason; a repeat
-of a command already in effect is ACCEPTED and changes nothing (MAVSDK re-sends commands).
+Every command returns a :class:`Result`, its :class:`Outcome` and the reason; a repeat of a
+command already in effect is accepted and changes nothing (MAVSDK re-sends commands). The texts
+for the operator are :class:`Severity`-tagged. No wire format here: the MAVLink layer
+(``autopilot.mavlink.px4``) maps outcomes, severities and modes to MAV_RESULT, MAV_SEVERITY and
+PX4 custom modes.
 """
 
-from autopilot.mavlink.px4 import (
-    ACCEPTED,
-    DENIED,
-    FAILED,
-    SEV_CRITICAL,
-    SEV_INFO,
-    SEV_NOTICE,
-    SEV_WARNING,
-    TEMPORARILY_REJECTED,
-    UNSUPPORTED,
-)
 from autopilot.modes.base import (
     LAND_ITEM,
-    SELECTABLE,
     TRAITS,
     ModeTraits,
     TAKEOFF_ITEM,
@@ -50,9 +41,10 @@ from autopilot.modes.base import (
     FlightMode,
     Mode,
     ModeOutput,
+    Outcome,
     Result,
+    Severity,
     Waypoint,
-    px4_custom_mode,
 )
 from autopilot.modes.commander import Commander
 from autopilot.modes.hold import ModeHold
@@ -70,10 +62,8 @@ from autopilot.modes.takeoff import ModeTakeoff
 from autopilot.modes.trajectory import ModeTrajectory
 
 __all__ = [
-    "ACCEPTED", "DENIED", "FAILED", "LAND_ITEM", "ModeTraits", "SELECTABLE", "TRAITS", "SEV_CRITICAL", "SEV_INFO",
-    "SEV_NOTICE",
-    "SEV_WARNING", "STREAM_STEP_RAD", "TAKEOFF_ITEM", "TEMPORARILY_REJECTED", "UNSUPPORTED", "WAYPOINT",
+    "LAND_ITEM", "ModeTraits", "TRAITS", "STREAM_STEP_RAD", "TAKEOFF_ITEM", "WAYPOINT",
     "AttitudeTarget", "Commander", "CommanderConfig", "FlightMode", "Mode", "ModeHold", "ModeIdle", "ModeLand",
-    "ModeMission", "ModeOffboard", "ModeOutput", "ModeTakeoff", "ModeTrajectory", "Plan", "PositionTarget",
-    "Result", "Waypoint", "px4_custom_mode", "transition",
+    "ModeMission", "ModeOffboard", "ModeOutput", "ModeTakeoff", "ModeTrajectory", "Outcome", "Plan",
+    "PositionTarget", "Result", "Severity", "Waypoint", "transition",
 ]

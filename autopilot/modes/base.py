@@ -1,6 +1,9 @@
 """What the flight modes share: their names (:class:`Mode`), command results, settings, the
-tick's output, mission items, how PX4 shows them, and :class:`FlightMode`, the base of the
-mode objects."""
+tick's output, mission items, and :class:`FlightMode`, the base of the mode objects.
+
+No wire format here: a command's :class:`Outcome` and a text's :class:`Severity` are the core's
+own; the MAVLink layer (``autopilot.mavlink.px4``) maps them, and each mode, to MAV_RESULT,
+MAV_SEVERITY and PX4's custom modes."""
 
 from __future__ import annotations
 
@@ -11,8 +14,6 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from autopilot.mavlink import px4
-from autopilot.mavlink.px4 import ACCEPTED
 from autopilot.messages import Setpoint, VehicleState
 from autopilot.modes.plans import Plan, hold_pose, motion_end, start_pose
 
@@ -39,8 +40,7 @@ class ModeTraits(NamedTuple):
     on_ground: bool           #: disarmed or armed at idle on the ground
     landing: bool             #: descending to land (LAND, the position-loss FAILSAFE)
     taking_off: bool          #: climbing to the take-off altitude
-    px4: str                  #: the PX4 mode HEARTBEAT shows (MAVSDK, MAVProxy, QGroundControl read it)
-    selectable: bool          #: a GCS may select it with DO_SET_MODE (by its PX4 mode)
+    selectable: bool          #: a ground station may select it (MAVLink: DO_SET_MODE, by its PX4 mode)
 
     @property
     def flying(self) -> bool:
@@ -54,37 +54,51 @@ class ModeTraits(NamedTuple):
                 "landing" if self.landing else "in_air")
 
 
-#: the flight modes' traits (on the ground, landing, taking off, PX4 mode, selectable)
+#: the flight modes' traits (on the ground, landing, taking off, selectable); the PX4 mode each
+#: shows is the MAVLink layer's (``autopilot.mavlink.px4.PX4_MODE_OF``)
 TRAITS: dict[Mode, ModeTraits] = {
-    Mode.DISARMED: ModeTraits(True, False, False, "AUTO.LOITER", False),
-    Mode.IDLE: ModeTraits(True, False, False, "AUTO.LOITER", False),
-    Mode.TAKEOFF: ModeTraits(False, False, True, "AUTO.TAKEOFF", True),
-    Mode.HOLD: ModeTraits(False, False, False, "AUTO.LOITER", True),
-    Mode.OFFBOARD: ModeTraits(False, False, False, "OFFBOARD", True),
-    Mode.TRAJECTORY: ModeTraits(False, False, False, "AUTO.MISSION", True),
-    Mode.MISSION: ModeTraits(False, False, False, "AUTO.MISSION", False),
-    Mode.RTL: ModeTraits(False, False, False, "AUTO.RTL", True),
-    Mode.LAND: ModeTraits(False, True, False, "AUTO.LAND", True),
-    Mode.FAILSAFE: ModeTraits(False, True, False, "AUTO.LAND", False),
+    Mode.DISARMED: ModeTraits(True, False, False, False),
+    Mode.IDLE: ModeTraits(True, False, False, False),
+    Mode.TAKEOFF: ModeTraits(False, False, True, True),
+    Mode.HOLD: ModeTraits(False, False, False, True),
+    Mode.OFFBOARD: ModeTraits(False, False, False, True),
+    Mode.TRAJECTORY: ModeTraits(False, False, False, True),
+    Mode.MISSION: ModeTraits(False, False, False, False),
+    Mode.RTL: ModeTraits(False, False, False, True),
+    Mode.LAND: ModeTraits(False, True, False, True),
+    Mode.FAILSAFE: ModeTraits(False, True, False, False),
 }
 
-#: modes a GCS may select with DO_SET_MODE, by PX4 (main, sub): from :data:`TRAITS`
-SELECTABLE = {px4.PX4_MODES[t.px4]: m for m, t in TRAITS.items() if t.selectable}
+
+class Outcome(enum.Enum):
+    """How a command ended (the MAVLink layer answers it as a MAV_RESULT: ``autopilot.mavlink.px4``)."""
+
+    ACCEPTED = "accepted"
+    TEMPORARILY_REJECTED = "temporarily_rejected"      #: may succeed later (no estimate yet, no setpoints yet)
+    DENIED = "denied"                                  #: not in this state, or a bad value
+    UNSUPPORTED = "unsupported"                        #: not something this vehicle does
+    FAILED = "failed"                                  #: accepted, but it could not be done (a file)
 
 
-def px4_custom_mode(mode: Mode) -> int:
-    """HEARTBEAT.custom_mode of a mode (its PX4 mode in :data:`TRAITS`)."""
-    return px4.custom_mode(*px4.PX4_MODES[TRAITS[mode].px4])
+class Severity(enum.Enum):
+    """How urgent a text to the operator is (MAVLink: STATUSTEXT's MAV_SEVERITY, ``autopilot.mavlink.px4``)."""
+
+    CRITICAL = "critical"
+    WARNING = "warning"
+    NOTICE = "notice"
+    INFO = "info"
 
 
 @dataclass(frozen=True)
 class Result:
-    code: int            #: MAV_RESULT
+    """What a command returns: its :class:`Outcome` and why."""
+
+    outcome: Outcome
     reason: str = ""
 
     @property
     def ok(self) -> bool:
-        return self.code == ACCEPTED
+        return self.outcome is Outcome.ACCEPTED
 
 
 @dataclass(frozen=True)

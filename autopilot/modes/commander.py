@@ -20,24 +20,16 @@ Failsafe checks, before the mode flies the tick:
   is not overridden until the next level);
 - auto-disarm: ``IDLE`` for ``disarm_idle_s`` (PX4 COM_DISARM_PRFLT) without a take-off.
 
-Every command returns a :class:`~autopilot.modes.Result` with a MAVLink MAV_RESULT code and the
-reason; a repeat of a command already in effect is ACCEPTED and changes nothing (MAVSDK re-sends
-commands).
+Every command returns a :class:`~autopilot.modes.Result`, its :class:`~autopilot.modes.Outcome`
+and the reason; a repeat of a command already in effect is accepted and changes nothing (MAVSDK
+re-sends commands). The MAVLink layer answers outcomes as MAV_RESULT and sends the texts of
+:meth:`Commander.say` as STATUSTEXT (``autopilot.mavlink.px4`` maps the :class:`~autopilot.modes.Severity`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from autopilot.mavlink.px4 import (
-    ACCEPTED,
-    DENIED,
-    SEV_CRITICAL,
-    SEV_INFO,
-    SEV_WARNING,
-    TEMPORARILY_REJECTED,
-    UNSUPPORTED,
-)
 from autopilot.messages import Setpoint, VehicleState
 from autopilot.modes.base import (
     LAND_ITEM,
@@ -46,7 +38,9 @@ from autopilot.modes.base import (
     FlightMode,
     Mode,
     ModeOutput,
+    Outcome,
     Result,
+    Severity,
     Waypoint,
 )
 from autopilot.modes.hold import ModeHold
@@ -75,7 +69,7 @@ class Commander:
         self.trajectory_table = trajectory_table
         self.mode = Mode.DISARMED
         self.home: np.ndarray | None = None
-        self.messages: list[tuple[int, str]] = []     # (MAV_SEVERITY, text) for STATUSTEXT
+        self.messages: list[tuple[Severity, str]] = []  # (severity, text) for the operator (STATUSTEXT)
         self._t_entry = 0.0                           # when the current mode was entered
         self._last_sp: Setpoint | None = None         # the last setpoint flown (None on the ground)
         self._state: VehicleState | None = None
@@ -123,8 +117,8 @@ class Commander:
         """The estimator fused a position-source sample at ``t``."""
         self._last_position_t = t
 
-    def say(self, severity: int, text: str) -> None:
-        """A STATUSTEXT to send (the GCS link sends a text over 50 bytes in MAVLink 2 chunks)."""
+    def say(self, severity: Severity, text: str) -> None:
+        """A text for the operator (the GCS link sends it as STATUSTEXT, over 50 bytes in MAVLink 2 chunks)."""
         self.messages.append((severity, text))
 
     @property
@@ -140,24 +134,24 @@ class Commander:
     # -- commands --------------------------------------------------------------------------
     def arm(self, t: float, state: VehicleState | None) -> Result:
         if self.armed:
-            return Result(ACCEPTED, "already armed")
+            return Result(Outcome.ACCEPTED, "already armed")
         if state is None:
-            return self._deny(TEMPORARILY_REJECTED, "arming denied: estimator not ready")
+            return self._deny(Outcome.TEMPORARILY_REJECTED, "arming denied: estimator not ready")
         if not self.landed(state):
-            return self._deny(DENIED, "arming denied: not landed")
+            return self._deny(Outcome.DENIED, "arming denied: not landed")
         self.home = np.array(state.position, dtype=float)
         self.arming_count += 1
         self._enter(Mode.IDLE, t, state)
-        self.say(SEV_INFO, "armed")
-        return Result(ACCEPTED)
+        self.say(Severity.INFO, "armed")
+        return Result(Outcome.ACCEPTED)
 
     def disarm(self, t: float, force: bool = False) -> Result:
         if not self.armed:
-            return Result(ACCEPTED, "already disarmed")
+            return Result(Outcome.ACCEPTED, "already disarmed")
         if not force and not self.landed():
-            return self._deny(DENIED, "disarming denied: not landed")
+            return self._deny(Outcome.DENIED, "disarming denied: not landed")
         self._disarm(t, "disarmed" + (" (forced)" if force else ""))
-        return Result(ACCEPTED)
+        return Result(Outcome.ACCEPTED)
 
     def takeoff(self, t: float, altitude_m: float | None = None) -> Result:
         return self._takeoff.start(t, altitude_m)
@@ -167,12 +161,12 @@ class Commander:
 
     def set_mode(self, t: float, mode: Mode) -> Result:
         if mode is self.mode:
-            return Result(ACCEPTED, "already in that mode")
+            return Result(Outcome.ACCEPTED, "already in that mode")
         start = {Mode.TAKEOFF: self.takeoff, Mode.LAND: self.land, Mode.HOLD: self._hold.start,
                  Mode.OFFBOARD: self._offboard.start, Mode.TRAJECTORY: self.start_trajectory,
                  Mode.MISSION: self.start_mission, Mode.RTL: self._rtl.start}.get(mode)
         if start is None:
-            return self._deny(UNSUPPORTED, f"mode {mode.value} cannot be selected")
+            return self._deny(Outcome.UNSUPPORTED, f"mode {mode.value} cannot be selected")
         return start(t)
 
     def set_mission(self, t: float, items) -> Result:
@@ -222,7 +216,7 @@ class Commander:
         self._gcs_last = t
         if self._gcs_lost_at is not None:
             self._gcs_lost_at = None
-            self.say(SEV_INFO, "ground station link regained")
+            self.say(Severity.INFO, "ground station link regained")
 
     # -- the tick ---------------------------------------------------------------------------
     def step(self, t: float, state: VehicleState) -> ModeOutput:
@@ -239,7 +233,7 @@ class Commander:
     def _failsafe_checks(self, t: float, state: VehicleState) -> None:
         if not TRAITS[self.mode].on_ground and self.mode is not Mode.FAILSAFE and self._position_lost(t):
             self._enter(Mode.FAILSAFE, t, state)
-            self.say(SEV_CRITICAL, "failsafe: position source lost, landing")
+            self.say(Severity.CRITICAL, "failsafe: position source lost, landing")
         self._gcs_link_check(t, state)
         self._battery_check(t, state)
         if self.mode is Mode.IDLE and t - self._t_entry > self.cfg.disarm_idle_s:
@@ -258,15 +252,15 @@ class Commander:
                 self._gcs_lost_at = t
                 if flying and self.mode is not Mode.HOLD:
                     self._enter(Mode.HOLD, t, state)
-                self.say(SEV_CRITICAL, "ground station link lost: holding")
+                self.say(Severity.CRITICAL, "ground station link lost: holding")
         elif (c.gcs_loss_action in (2, 3) and flying and self.mode is not Mode.RTL
               and t - self._gcs_lost_at > c.gcs_loss_land_s):
             if c.gcs_loss_action == 2:
                 self._enter(Mode.RTL, t, state)
-                self.say(SEV_CRITICAL, "ground station link lost: returning")
+                self.say(Severity.CRITICAL, "ground station link lost: returning")
             else:
                 self._enter(Mode.LAND, t, state)
-                self.say(SEV_CRITICAL, "ground station link lost: landing")
+                self.say(Severity.CRITICAL, "ground station link lost: landing")
 
     def _battery_check(self, t: float, state: VehicleState) -> None:
         c = self.cfg
@@ -281,18 +275,18 @@ class Commander:
         flying = TRAITS[self.mode].flying
         act = c.low_battery_action
         if level == 1 or act == 0 or not flying:
-            self.say(SEV_WARNING if level == 1 else SEV_CRITICAL,
+            self.say(Severity.WARNING if level == 1 else Severity.CRITICAL,
                      f"battery {('low', 'critical', 'emergency')[level - 1]}: {pct} remaining")
         elif level == 2 and act in (1, 3) and self.mode is not Mode.RTL:
             self._enter(Mode.RTL, t, state)
-            self.say(SEV_CRITICAL, f"battery critical: {pct}, returning")
+            self.say(Severity.CRITICAL, f"battery critical: {pct}, returning")
         elif level == 3 or act == 2:
             self._enter(Mode.LAND, t, state)
-            self.say(SEV_CRITICAL, f"battery {'emergency' if level == 3 else 'critical'}: {pct}, landing")
+            self.say(Severity.CRITICAL, f"battery {'emergency' if level == 3 else 'critical'}: {pct}, landing")
 
-    def _deny(self, code: int, reason: str) -> Result:
-        self.say(SEV_WARNING, reason)
-        return Result(code, reason)
+    def _deny(self, outcome: Outcome, reason: str) -> Result:
+        self.say(Severity.WARNING, reason)
+        return Result(outcome, reason)
 
     def _disarm(self, t: float, text: str) -> None:
         if (self.mode is Mode.LAND and self.mission_started and self.mission_seq == len(self.mission) - 1
@@ -300,7 +294,7 @@ class Commander:
             self.mission_finished = True             # the mission's final landing is over
         self._enter(Mode.DISARMED, t, self._state)
         self._last_sp = None
-        self.say(SEV_INFO, text)
+        self.say(Severity.INFO, text)
 
     def _enter(self, mode: Mode, t: float, state: VehicleState | None, plan: Plan | None = None) -> None:
         """Switch to ``mode`` (no checks: the commands and failsafes have made them)."""

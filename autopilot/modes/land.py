@@ -9,9 +9,8 @@
 
 from __future__ import annotations
 
-from autopilot.mavlink.px4 import ACCEPTED, DENIED, SEV_INFO
 from autopilot.messages import VehicleState
-from autopilot.modes.base import TRAITS, FlightMode, Mode, ModeOutput, Result
+from autopilot.modes.base import TRAITS, FlightMode, Mode, ModeOutput, Outcome, Result, Severity
 from autopilot.modes.plans import Plan, descent
 
 
@@ -31,19 +30,19 @@ class ModeLand(FlightMode):
         """The land command (on the ground in IDLE it disarms)."""
         com = self.com
         if TRAITS[com.mode].landing:
-            return Result(ACCEPTED, "already landing")
+            return Result(Outcome.ACCEPTED, "already landing")
         if not com.armed:
             if self.landed_at is not None and 0.0 <= t - self.landed_at <= LAND_RESEND_S:
                 # a re-sent land (its ACK was lost) that arrives after the landing ended: done
-                return Result(ACCEPTED, "already landed")
-            return com._deny(DENIED, "land denied: not flying")
+                return Result(Outcome.ACCEPTED, "already landed")
+            return com._deny(Outcome.DENIED, "land denied: not flying")
         if com.mode is Mode.IDLE:
             com._disarm(t, "landed: disarmed")
             self.landed_at = t
-            return Result(ACCEPTED)
+            return Result(Outcome.ACCEPTED)
         com._enter(Mode.LAND, t, com._state)
-        com.say(SEV_INFO, "landing")
-        return Result(ACCEPTED)
+        com.say(Severity.INFO, "landing")
+        return Result(Outcome.ACCEPTED)
 
     def enter(self, t: float, state: VehicleState, plan: Plan | None = None) -> None:
         self.t_entry = t

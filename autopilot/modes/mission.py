@@ -14,7 +14,6 @@ import math
 
 import numpy as np
 
-from autopilot.mavlink.px4 import ACCEPTED, DENIED, SEV_INFO, SEV_WARNING
 from autopilot.messages import VehicleState
 from autopilot.modes.base import (
     ITEM_KINDS,
@@ -27,7 +26,9 @@ from autopilot.modes.base import (
     FlightMode,
     Mode,
     ModeOutput,
+    Outcome,
     Result,
+    Severity,
 )
 from autopilot.modes.plans import transition
 from autopilot.rotation import euler_to_rot, rot_to_euler
@@ -45,39 +46,39 @@ class ModeMission(FlightMode):
         items = tuple(items)
         for k, w in enumerate(items):
             if w.kind not in ITEM_KINDS:
-                return com._deny(DENIED, f"mission item {k}: unknown kind {w.kind!r}")
+                return com._deny(Outcome.DENIED, f"mission item {k}: unknown kind {w.kind!r}")
             if not all(math.isfinite(v) for v in w.position) or (w.yaw is not None and not math.isfinite(w.yaw)):
-                return com._deny(DENIED, f"mission item {k}: non-finite value")
+                return com._deny(Outcome.DENIED, f"mission item {k}: non-finite value")
             if w.kind == WAYPOINT and w.position[2] > (0.0 if com.home is None else float(com.home[2])):
-                return com._deny(DENIED, f"mission item {k}: below the ground")
+                return com._deny(Outcome.DENIED, f"mission item {k}: below the ground")
             if w.kind == SPEED_ITEM and not (w.value is not None and 0.1 <= w.value <= 10.0):
-                return com._deny(DENIED, f"mission item {k}: speed {w.value} m/s not in [0.1, 10]")
+                return com._deny(Outcome.DENIED, f"mission item {k}: speed {w.value} m/s not in [0.1, 10]")
         if com.mode is Mode.MISSION:
             com._enter(Mode.HOLD, t, com._state)
-            com.say(SEV_WARNING, "mission replaced: holding")
+            com.say(Severity.WARNING, "mission replaced: holding")
         com.mission = items
         com.mission_seq = 0
         com.mission_started = com.mission_finished = False
-        return Result(ACCEPTED)
+        return Result(Outcome.ACCEPTED)
 
     def start(self, t: float) -> Result:
         """Fly the mission from its first item (in the air: from its first item after the take-offs)."""
         com = self.com
         if not com.mission:
-            return com._deny(DENIED, "mission denied: no mission uploaded")
+            return com._deny(Outcome.DENIED, "mission denied: no mission uploaded")
         if not com.armed:
-            return com._deny(DENIED, "mission denied: not armed")
+            return com._deny(Outcome.DENIED, "mission denied: not armed")
         if com.mode is Mode.FAILSAFE:
-            return com._deny(DENIED, "mission denied: failsafe active")
+            return com._deny(Outcome.DENIED, "mission denied: failsafe active")
         self.speed = None
         seq = self._skip_commands(0)
         if seq == len(com.mission):
-            return com._deny(DENIED, "mission denied: nothing to fly")
+            return com._deny(Outcome.DENIED, "mission denied: nothing to fly")
         self.climb_first = False
         if com.mode is Mode.IDLE:
             if com.mission[seq].kind not in (TAKEOFF_ITEM, WAYPOINT):
-                return com._deny(DENIED, "mission denied: on the ground, the first item must be a take-off or a "
-                                         "waypoint")
+                return com._deny(Outcome.DENIED, "mission denied: on the ground, the first item must be a take-off "
+                                                 "or a waypoint")
             # PX4: a mission started on the ground without a take-off item climbs first, straight
             # up to the first waypoint's altitude (at least MIS_TAKEOFF_ALT), then flies to it
             self.climb_first = com.mission[seq].kind == WAYPOINT
@@ -85,19 +86,19 @@ class ModeMission(FlightMode):
             while seq < len(com.mission) and com.mission[seq].kind == TAKEOFF_ITEM:
                 seq = self._skip_commands(seq + 1)     # already flying: skip the take-off items
             if seq == len(com.mission):
-                return com._deny(DENIED, "mission denied: nothing to fly")
+                return com._deny(Outcome.DENIED, "mission denied: nothing to fly")
         com.mission_seq = seq
         com.mission_started, com.mission_finished = True, False
         if com.mission[seq].kind == RTL_ITEM:
             self._return(t, com._state)
-            return Result(ACCEPTED)
+            return Result(Outcome.ACCEPTED)
         if com.mission[seq].kind == LAND_ITEM:          # in the air, the first item to fly lands
             com._enter(Mode.LAND, t, com._state)
-            com.say(SEV_INFO, f"mission: item {seq}, landing")
-            return Result(ACCEPTED)
+            com.say(Severity.INFO, f"mission: item {seq}, landing")
+            return Result(Outcome.ACCEPTED)
         com._enter(Mode.MISSION, t, com._state, plan=self._item_plan(t, seq))
-        com.say(SEV_INFO, f"mission: item {seq}")
-        return Result(ACCEPTED)
+        com.say(Severity.INFO, f"mission: item {seq}")
+        return Result(Outcome.ACCEPTED)
 
     def update(self, t: float, state: VehicleState) -> ModeOutput | None:
         self._advance(t, state)
@@ -139,7 +140,7 @@ class ModeMission(FlightMode):
         com = self.com
         com.mission_finished = True
         com._enter(Mode.RTL, t, state)
-        com.say(SEV_INFO, "mission complete: returning")
+        com.say(Severity.INFO, "mission complete: returning")
 
     def _advance(self, t: float, state: VehicleState) -> None:
         """The current item reached: report it and go on to the next (or HOLD, or LAND)."""
@@ -160,7 +161,7 @@ class ModeMission(FlightMode):
         if nxt == len(com.mission):
             com.mission_finished = True
             com._enter(Mode.HOLD, t, state)
-            com.say(SEV_INFO, "mission complete: holding")
+            com.say(Severity.INFO, "mission complete: holding")
             return
         com.mission_seq = nxt
         if com.mission[nxt].kind == RTL_ITEM:
@@ -168,7 +169,7 @@ class ModeMission(FlightMode):
             return
         if com.mission[nxt].kind == LAND_ITEM:
             com._enter(Mode.LAND, t, state)
-            com.say(SEV_INFO, f"mission: item {nxt}, landing")
+            com.say(Severity.INFO, f"mission: item {nxt}, landing")
             return
         com._enter(Mode.MISSION, t, state, plan=self._item_plan(t, nxt))
-        com.say(SEV_INFO, f"mission: item {nxt}")
+        com.say(Severity.INFO, f"mission: item {nxt}")

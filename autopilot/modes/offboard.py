@@ -20,9 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from autopilot.mavlink.px4 import ACCEPTED, DENIED, SEV_WARNING, TEMPORARILY_REJECTED
 from autopilot.messages import Setpoint, VehicleState
-from autopilot.modes.base import FlightMode, Mode, ModeOutput, Result
+from autopilot.modes.base import FlightMode, Mode, ModeOutput, Outcome, Result, Severity
 from autopilot.modes.plans import Plan, transition
 from autopilot.rotation import (
     euler_to_rot,
@@ -122,31 +121,31 @@ class ModeOffboard(FlightMode):
         vals = [*position, *(velocity if velocity is not None else ()),
                 *(acceleration if acceleration is not None else ()), *(() if yaw is None else (yaw,))]
         if len(position) != 3 or not all(math.isfinite(v) for v in vals):
-            return com._deny(DENIED, "position target rejected: non-finite value")
+            return com._deny(Outcome.DENIED, "position target rejected: non-finite value")
         # the ground itself is a valid target (MAVSDK's example starts offboard at (0, 0, 0) on
         # the ground): the home's height is an estimate, allow the land detector's band below it
         if float(position[2]) > (0.0 if com.home is None else float(com.home[2])) + com.cfg.landed_alt_m:
-            return com._deny(DENIED, "position target rejected: below the ground")
+            return com._deny(Outcome.DENIED, "position target rejected: below the ground")
         self.position_target = PositionTarget(
             t, np.array(position, float), None if velocity is None else np.array(velocity, float),
             None if acceleration is None else np.array(acceleration, float), yaw,
             t if t_sample is None else float(t_sample))
-        return Result(ACCEPTED)
+        return Result(Outcome.ACCEPTED)
 
     def set_attitude_target(self, t: float, quaternion, body_rates=None, t_sample: float | None = None) -> Result:
         com = self.com
         q = np.asarray(quaternion, float)
         if q.shape != (4,) or not np.all(np.isfinite(q)) or abs(np.linalg.norm(q) - 1.0) > 1e-3 or (
                 body_rates is not None and not np.all(np.isfinite(body_rates))):
-            return com._deny(DENIED, "attitude target rejected: not a unit quaternion")
+            return com._deny(Outcome.DENIED, "attitude target rejected: not a unit quaternion")
         r = quat_to_rot(q / np.linalg.norm(q))
         eul = rot_to_euler(r)
         lim = com.cfg.max_tilt_target_rad
         for axis, angle in (("roll", eul[0]), ("pitch", eul[1])):
             if abs(angle) > lim + 1e-9:
                 # <= 50 characters: one STATUSTEXT
-                return com._deny(DENIED, f"attitude target rejected: {axis} {math.degrees(abs(angle)):.0f} > "
-                                         f"{math.degrees(lim):.0f} deg")
+                return com._deny(Outcome.DENIED, f"attitude target rejected: {axis} "
+                                                 f"{math.degrees(abs(angle)):.0f} > {math.degrees(lim):.0f} deg")
         ts = t if t_sample is None else float(t_sample)
         w = None if body_rates is None else np.array(body_rates, float)
         prev = self.attitude_target
@@ -154,7 +153,7 @@ class ModeOffboard(FlightMode):
         if w is not None and prev is not None and prev.body_rates is not None and 0.0 < ts - prev.t_sample <= 0.2:
             wdot = (w - prev.body_rates) / (ts - prev.t_sample)   # the stream's angular acceleration, differenced
         self.attitude_target = AttitudeTarget(t, r, w, ts, wdot)
-        return Result(ACCEPTED)
+        return Result(Outcome.ACCEPTED)
 
     # -- the mode -------------------------------------------------------------------------------
     def start(self, t: float) -> Result:
@@ -163,12 +162,12 @@ class ModeOffboard(FlightMode):
         com = self.com
         pos = self.position_target
         if pos is None or t - pos.t_received > com.cfg.offboard_loss_s:
-            return com._deny(TEMPORARILY_REJECTED, "offboard denied: no position setpoint stream")
+            return com._deny(Outcome.TEMPORARILY_REJECTED, "offboard denied: no position setpoint stream")
         if com.mode in (Mode.DISARMED, Mode.FAILSAFE):
-            return com._deny(DENIED, f"offboard denied in {com.mode.value}: arm first"
+            return com._deny(Outcome.DENIED, f"offboard denied in {com.mode.value}: arm first"
                              if com.mode is Mode.DISARMED else "offboard denied: failsafe active")
         com._enter(Mode.OFFBOARD, t, com._state)
-        return Result(ACCEPTED)
+        return Result(Outcome.ACCEPTED)
 
     def enter(self, t: float, state: VehicleState, plan: Plan | None = None) -> None:
         """Hold the pose until the first tick plans for the targets; the heading to keep is taken anew."""
@@ -186,7 +185,7 @@ class ModeOffboard(FlightMode):
             # an attitude-only stream keeps OFFBOARD (at the last position target): MAVSDK's
             # offboard plugin streams only the last setter used
             self.com._enter(Mode.HOLD, t, state)
-            self.com.say(SEV_WARNING, "offboard setpoints lost: holding")
+            self.com.say(Severity.WARNING, "offboard setpoints lost: holding")
             return None
         self._replan(t, state, pos, att)
         return super().update(t, state)
@@ -222,9 +221,9 @@ class ModeOffboard(FlightMode):
         if pos.yaw is not None:
             self._yaw_hold = pos.yaw
         elif self._yaw_hold is None:
-            # the heading to keep is taken once: re-deriving it from the last setpoint each
-            # tick moved it by an ulp for some headings, which re-planned the transition
-            # every tick and kept the vehicle where it was (found by the MAVProxy test)
+            # the heading to keep is taken once: re-derived from the last setpoint each tick
+            # it can move by an ulp for some headings, which would re-plan the transition
+            # every tick and keep the vehicle where it is
             last = self.com._last_sp
             base = last.rotation if last is not None else state.rotation
             self._yaw_hold = float(rot_to_euler(base)[2])

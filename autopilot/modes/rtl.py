@@ -13,9 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from autopilot.mavlink.px4 import ACCEPTED, DENIED, SEV_INFO
 from autopilot.messages import VehicleState
-from autopilot.modes.base import TRAITS, FlightMode, Mode, ModeOutput, Result
+from autopilot.modes.base import TRAITS, FlightMode, Mode, ModeOutput, Outcome, Result, Severity
 from autopilot.modes.plans import Plan, motion_end, transition
 from autopilot.rotation import yaw_only
 
@@ -30,14 +29,14 @@ class ModeRtl(FlightMode):
         """RTL selected by a ground station (or a failsafe)."""
         com = self.com
         if com.mode is Mode.RTL:
-            return Result(ACCEPTED, "already returning")
+            return Result(Outcome.ACCEPTED, "already returning")
         if TRAITS[com.mode].on_ground:
-            return com._deny(DENIED, "return denied: not flying")
+            return com._deny(Outcome.DENIED, "return denied: not flying")
         if com.mode is Mode.FAILSAFE:
-            return com._deny(DENIED, "return denied: failsafe active")
+            return com._deny(Outcome.DENIED, "return denied: failsafe active")
         com._enter(Mode.RTL, t, com._state)
-        com.say(SEV_INFO, "returning to home")
-        return Result(ACCEPTED)
+        com.say(Severity.INFO, "returning to home")
+        return Result(Outcome.ACCEPTED)
 
     def enter(self, t: float, state: VehicleState, plan: Plan | None = None) -> None:
         com = self.com
@@ -65,6 +64,6 @@ class ModeRtl(FlightMode):
             else:
                 com._last_sp = end
                 com._enter(Mode.LAND, t, state)
-                com.say(SEV_INFO, "home reached: landing")
+                com.say(Severity.INFO, "home reached: landing")
                 return None
         return super().update(t, state)

@@ -6,9 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from autopilot.mavlink.px4 import ACCEPTED, DENIED, SEV_INFO, TEMPORARILY_REJECTED
 from autopilot.messages import Setpoint, VehicleState
-from autopilot.modes.base import FlightMode, Mode, ModeOutput, Result
+from autopilot.modes.base import FlightMode, Mode, ModeOutput, Outcome, Result, Severity
 from autopilot.modes.plans import shifted
 
 
@@ -32,30 +31,30 @@ class ModeTrajectory(FlightMode):
         if state is not None:
             com._state = state
         if ref is None:
-            return com._deny(DENIED, "trajectory denied: no reference flight loaded")
+            return com._deny(Outcome.DENIED, "trajectory denied: no reference flight loaded")
         s = com._state
         if s is None:
-            return com._deny(TEMPORARILY_REJECTED, "trajectory denied: estimator not ready")
+            return com._deny(Outcome.TEMPORARILY_REJECTED, "trajectory denied: estimator not ready")
         # a batch start (``arm``) is where the physics put the vehicle: its estimate may be off by
         # the position source's error (GNSS alone: ~0.5 m, more with an unlucky bias), flown as is
         if not arm and float(np.linalg.norm(np.asarray(s.position) - np.asarray(ref.start_position))) > 0.5:
             p = ref.start_position
-            return com._deny(DENIED, f"trajectory denied: go to {p[0]:g} {p[1]:g} {p[2]:g} first")
+            return com._deny(Outcome.DENIED, f"trajectory denied: go to {p[0]:g} {p[1]:g} {p[2]:g} first")
         if com.mode is Mode.FAILSAFE:
-            return com._deny(DENIED, "trajectory denied: failsafe active")
+            return com._deny(Outcome.DENIED, "trajectory denied: failsafe active")
         if not com.armed:
             if not arm:
-                return com._deny(DENIED, "trajectory denied: not armed")
+                return com._deny(Outcome.DENIED, "trajectory denied: not armed")
             com.home = np.array([s.position[0], s.position[1], 0.0 if ref.airborne else s.position[2]])
             com.arming_count += 1
         elif com.mode is Mode.IDLE and ref.airborne:
-            return com._deny(DENIED, "trajectory denied: it starts in the air")
+            return com._deny(Outcome.DENIED, "trajectory denied: it starts in the air")
         start = t if clock_start is None else clock_start
         self.clock_start = start
         traj = com.trajectory_table if start == 0.0 and com.trajectory_table is not None else ref.trajectory
         com._enter(Mode.TRAJECTORY, t, s, plan=lambda tt: shifted(traj, tt, start))
-        com.say(SEV_INFO, f"trajectory {ref.name}")
-        return Result(ACCEPTED)
+        com.say(Severity.INFO, f"trajectory {ref.name}")
+        return Result(Outcome.ACCEPTED)
 
     def update(self, t: float, state: VehicleState) -> ModeOutput | None:
         com = self.com
@@ -65,6 +64,6 @@ class ModeTrajectory(FlightMode):
             return ModeOutput(Setpoint(t=t, position=state.position, armed=False), armed=False, idle=True)
         if t - self.clock_start >= com.reference.duration:
             com._enter(Mode.HOLD, t, state)
-            com.say(SEV_INFO, "trajectory complete: holding")
+            com.say(Severity.INFO, "trajectory complete: holding")
             return None
         return ModeOutput(sp, armed=True, idle=False)

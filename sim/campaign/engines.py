@@ -10,11 +10,11 @@ recorded as failed:
 
 - ``local``: a ``ProcessPoolExecutor`` with at most ``workers`` flights submitted at a time, so
   a broken pool's pending futures are exactly the flights that were running; the pool is
-  rebuilt and they are resubmitted (design.md §8: a dead worker breaks the whole pool). On
+  rebuilt and they are resubmitted (a dead worker breaks the whole pool: docs/architecture.md §7). On
   Linux the workers are forked from this process after :func:`warm_up` (the kernels loaded,
   the scenario's reference table built, the heap frozen out of the collector): they start at
-  once with everything a flight needs (spawned, each would import and build it all again,
-  about 3 s of each worker's time here); elsewhere they are spawned;
+  once with everything a flight needs (spawned, each would import and build it all again);
+  elsewhere they are spawned;
 - ``dask``: the scheduler reschedules a dead worker's tasks by itself; a task that killed
   ``distributed.scheduler.allowed-failures`` workers (set to :data:`RETRIES` on a local
   cluster; the scheduler's own setting for ``--address``) comes back as ``KilledWorker``.
@@ -39,20 +39,21 @@ from typing import Callable
 
 import numpy as np
 
+from params.errors import BadInput
 from sim.campaign.flight import FlightPlan, fly_plan
 
 RETRIES = 2
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
 
 
-class EngineError(ValueError):
+class EngineError(BadInput):
     """An engine that cannot run as asked (Dask missing, its scheduler unreachable)."""
 
 
 Done = Callable[[FlightPlan, tuple[dict, dict | None]], None]
 
 
-def _finite(v):
+def _json_safe(v):
     """JSON has no NaN or inf: a diverged flight's non-finite figures are recorded as null."""
     if isinstance(v, float) and not math.isfinite(v):
         return None
@@ -72,7 +73,7 @@ def fly_one(plan: FlightPlan) -> tuple[dict, dict | None]:
     trace = None
     try:
         metrics, log = fly_plan(plan)
-        record.update({k: _finite(v) for k, v in metrics.items()})
+        record.update({k: _json_safe(v) for k, v in metrics.items()})
         trace = _trace(log, plan.rate_hz)
     except Exception as exc:                       # a flight's own failure is data, not a crash
         where = traceback.extract_tb(exc.__traceback__)[-1]

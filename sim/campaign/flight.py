@@ -42,7 +42,7 @@ from sim.wind import AIR_DENSITY_KG_M3, Wind, WindSpec
 from sim.world import StepDisturbance, World, start_state
 from autopilot.references import build_reference
 from autopilot.rotation import rot_to_quat
-from params import Airframe, ServoModel, load_airframe
+from params import Airframe, BadInput, ServoModel, load_airframe
 from params.campaign import FAULTS, LAW_PARAMETER, PARAMETERS
 from params.faults import check_faults, parse_fault
 from sim.inprocess.fly import FLY_KEYS
@@ -92,7 +92,7 @@ def _servo(s: ServoModel, wn_scale: float, zeta_scale: float) -> ServoModel:
     pair = [p for p in poles if p.imag > 0]
     if not pair:
         if zeta_scale != 1.0:
-            raise ValueError(f"servo {s.name!r} has no complex pole pair: servo_zeta_scale does not apply")
+            raise BadInput(f"servo {s.name!r} has no complex pole pair: servo_zeta_scale does not apply")
         new = poles * wn_scale
     else:
         new = [p for p in poles if abs(p.imag) < 1e-12 * abs(p)]
@@ -156,10 +156,10 @@ class Lockstep:
         for name in (k for k in p if LAW_PARAMETER.fullmatch(k)):     # a law's declared parameter
             err = self.core.set_parameter(name, p[name])
             if err:
-                raise ValueError(f"{name}: {err}")
+                raise BadInput(f"{name}: {err}")
         self.period_us = int(round(1e6 / plan.rate_hz))
         if abs(round(PHYSICS_RATE_HZ / plan.rate_hz) * plan.rate_hz - PHYSICS_RATE_HZ) > 1e-6:
-            raise ValueError(f"rate_hz {plan.rate_hz:g} must divide the physics rate {PHYSICS_RATE_HZ:g} Hz")
+            raise BadInput(f"rate_hz {plan.rate_hz:g} must divide the physics rate {PHYSICS_RATE_HZ:g} Hz")
         rng = np.random.default_rng(plan.seed)
         scale = p["noise_scale"]
         self.noise = None
@@ -174,7 +174,7 @@ class Lockstep:
             sensors = Sensors(spec, rng, belief.gravity_m_s2)
             pos_every = int(round(plan.rate_hz / POSITION_RATE_HZ))
             if pos_every < 1 or abs(pos_every * POSITION_RATE_HZ - plan.rate_hz) > 1e-6:
-                raise ValueError(f"rate_hz {plan.rate_hz:g} must be a whole multiple of the position source's "
+                raise BadInput(f"rate_hz {plan.rate_hz:g} must be a whole multiple of the position source's "
                                  f"{POSITION_RATE_HZ:g} Hz with estimator feedback")
         self.delay = int(p["delay_samples"])
         # the true accelerations cost a derivative per sample: only for a law that reads them

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from params import list_airframes, load_airframe
+from params import BadInput, list_airframes, load_airframe
 from params.campaign import (DISTRIBUTIONS, FAULTS, LAW_PARAMETER, PARAMETERS, CampaignSpec, CampaignSpecError,
                              check_delays, load_inertia_sets)
 from sim.campaign.flight import FlightPlan, default_parameters
@@ -81,11 +81,11 @@ def _check_names(spec: CampaignSpec, deep: bool = True) -> float:
 
     try:
         ref = build_reference(spec.scenario)
-    except ValueError as exc:
+    except BadInput as exc:
         raise spec.error("scenario", str(exc)) from None
     try:
         belief = load_airframe(spec.airframe)
-    except (ValueError, OSError) as exc:
+    except (BadInput, OSError) as exc:
         raise spec.error("airframe", f"{exc} (built-ins: {', '.join(list_airframes())})") from None
     laws = load_laws(spec)
     _check_law_parameters(spec, laws)
@@ -137,7 +137,7 @@ def _check_law_parameters(spec: CampaignSpec, laws) -> None:
             for v in values:
                 try:
                     decl.check(v)
-                except ValueError as exc:
+                except BadInput as exc:
                     raise spec.error(name if name in spec.fixed else "dimensions",
                                      f"law {info.name!r}: {exc}") from None
 

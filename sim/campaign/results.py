@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from params.errors import BadInput
 from params.files import atomic_write
 
 RESULTS = "results.jsonl"
@@ -28,7 +29,7 @@ TRACES = "traces"
 WALL_KEYS = ("wall_s", "wall_time_s")
 
 
-class CampaignDirError(ValueError):
+class CampaignDirError(BadInput):
     """An output directory that cannot be used as asked (the message says why and what to do)."""
 
 
@@ -89,9 +90,6 @@ class ResultsDir:
                 return json.load(fh)
         except (OSError, json.JSONDecodeError):
             return None
-
-    def done_ids(self) -> set[str]:
-        return set(self.records)
 
     def add(self, record: dict, trace: dict | None) -> None:
         """Append one flight's line (once per id) and write its trace."""

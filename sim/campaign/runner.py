@@ -14,6 +14,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from params.errors import BadInput
 from sim.campaign import ENGINES, engines
 from sim.campaign.flight import FlightPlan
 from sim.campaign.results import ResultsDir, summary, write_summary
@@ -35,7 +36,7 @@ def run_campaign(spec, plans: list[FlightPlan], meta: dict, out: str | Path, eng
     from autopilot.mavlink.shell import StopSignal
 
     if engine not in ENGINES:
-        raise ValueError(f"unknown engine {engine!r}; known: {', '.join(ENGINES)}")
+        raise BadInput(f"unknown engine {engine!r}; known: {', '.join(ENGINES)}")
     rd = ResultsDir(out, meta, resume)
     own_stop = stop is None
     stop = StopSignal() if own_stop else stop

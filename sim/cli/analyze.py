@@ -14,6 +14,7 @@ import numpy as np
 
 from params import load_airframe
 from params.cli import add_json, airframe, choice, emit_json, number, output_file, positive, seed
+from params.errors import BadInput
 from sim.inprocess.analysis import PAPER_MU_TOP6
 
 
@@ -33,10 +34,10 @@ def _loop(args):
         extra = [o for o, v in (("--controller", getattr(args, "controller", None)),
                                 ("--mass", getattr(args, "mass", 0)), ("--no-lag", getattr(args, "no_lag", 0))) if v]
         if extra:
-            raise ValueError(f"{', '.join(extra)}: tilt-arm only (the tandem's analysis is the paper's loop-shaping "
+            raise BadInput(f"{', '.join(extra)}: tilt-arm only (the tandem's analysis is the paper's loop-shaping "
                              "design with its 13 parameters)")
     elif getattr(args, "exact", False):
-        raise ValueError("--exact: tandem only (the tilt-arm's inertia enters exactly, through (20), already)")
+        raise BadInput("--exact: tandem only (the tilt-arm's inertia enters exactly, through (20), already)")
     lp, desc, names = uncertain_loop(args.airframe, args.sigma, getattr(args, "controller", None),
                                      exact=getattr(args, "exact", False), mass=getattr(args, "mass", False),
                                      lag=not getattr(args, "no_lag", False))
@@ -111,7 +112,7 @@ def cmd_mu(args) -> int:
     from sim.inprocess.analysis import mu_analysis
 
     if args.w_min >= args.w_max:
-        raise ValueError(f"--w-min {args.w_min:g} must be below --w-max {args.w_max:g}")
+        raise BadInput(f"--w-min {args.w_min:g} must be below --w-max {args.w_max:g}")
     lp, desc, names = _loop(args)
     doc, sw = mu_analysis(lp, desc, names, args.points, args.w_min, args.w_max, args.seed, lower=not args.no_lower)
     des = sw.destabilizing

@@ -12,6 +12,7 @@ from pathlib import Path
 
 from params.campaign import builtin_campaigns, load_campaign
 from params.cli import add_json, emit_json, json_mode, output_file
+from params.errors import BadInput, InternalError
 
 
 def _count(spec) -> int:
@@ -36,7 +37,7 @@ def cmd_campaign_list(args: argparse.Namespace) -> int:
     return 0
 
 
-def _delays(text: str) -> list[int]:
+def _delay_list(text: str) -> list[int]:
     try:
         return [int(v) for v in text.split(",") if v.strip() != ""]
     except ValueError:
@@ -46,7 +47,7 @@ def _delays(text: str) -> list[int]:
 def _workers(args) -> int:
     if args.workers is not None:
         if args.workers < 1:
-            raise ValueError(f"--workers must be at least 1, got {args.workers}")
+            raise BadInput(f"--workers must be at least 1, got {args.workers}")
         return args.workers
     return 1 if args.engine == "serial" else (os.cpu_count() or 1)
 
@@ -63,7 +64,7 @@ def cmd_campaign_run(args: argparse.Namespace) -> int:
         spec = dataclasses.replace(spec, laws=tuple(args.controller),
                                    claims={k: v for k, v in spec.claims.items() if k in args.controller})
     if args.address is not None and args.engine != "dask":
-        raise ValueError("--address is for --engine dask")
+        raise BadInput("--address is for --engine dask")
     workers = _workers(args)
     plans = expand(spec, n=args.n, delays=args.delay, seed=args.seed)
     out = Path(args.out) if args.out else Path("campaigns") / spec.name
@@ -142,7 +143,7 @@ def _write_rrd(log, rrd: str) -> None:
         write_flight_log(log, npz)
         done = subprocess.run([sys.executable, "-m", "gcs", "replay", npz, "-o", rrd], capture_output=True, text=True)
     if done.returncode != 0:
-        raise ValueError(f"tiltgcs replay failed: {done.stderr.strip() or done.stdout.strip()}")
+        raise InternalError(f"tiltgcs replay failed: {done.stderr.strip() or done.stdout.strip()}")
     print(f"wrote {rrd} (open it with `rerun {rrd}`)")
 
 
@@ -183,7 +184,7 @@ def register(sub) -> None:
                        help="fly this law instead of the campaign's `laws` (repeatable): a registered name, "
                             "FILE.py:Class or package.module:Class; a file's code and SHA-256 go with the flights "
                             "to every worker (a Dask cluster's too) and into campaign.json")
-    p_run.add_argument("--delay", type=_delays, metavar="LIST",
+    p_run.add_argument("--delay", type=_delay_list, metavar="LIST",
                        help="extra control delays in samples, e.g. 0,1,2 (default: the spec's)")
     add_json(p_run, "summary.json")
     p_run.add_argument("--quiet", action="store_true", help="no progress bar or lines")

@@ -8,6 +8,7 @@ import re
 from pathlib import Path
 
 from params.cli import add_json, airframe, emit_json, json_mode
+from params.errors import BadInput
 
 
 def cmd_controller_new(args: argparse.Namespace) -> int:
@@ -15,14 +16,14 @@ def cmd_controller_new(args: argparse.Namespace) -> int:
 
     name = args.name
     if not re.fullmatch(r"[a-z][a-z0-9_-]{0,31}", name):
-        raise ValueError(f"law name {name!r}: 1-32 characters of lower case letters, digits, '-' or '_', starting "
+        raise BadInput(f"law name {name!r}: 1-32 characters of lower case letters, digits, '-' or '_', starting "
                          "with a letter (it is the name the law declares)")
     folder = Path(args.dir)
     if not folder.is_dir():
-        raise ValueError(f"--dir {folder}: no such directory")
+        raise BadInput(f"--dir {folder}: no such directory")
     path = folder / (name.replace("-", "_") + ".py")
     if path.exists() and not args.force:
-        raise ValueError(f"{path} exists (--force overwrites it)")
+        raise BadInput(f"{path} exists (--force overwrites it)")
     cls, text = template(name, str(path))
     from params.files import atomic_write
 

@@ -18,6 +18,7 @@ import time
 import numpy as np
 
 from params.cli import emit_json
+from params.errors import BadInput
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
@@ -25,7 +26,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         sitl_only = [o for o, v in (("-o/--output", args.output), ("--speed", args.speed), ("--seed", args.seed),
                                     ("--verbose", args.verbose)) if v is not None and v is not False]
         if sitl_only:
-            raise ValueError(f"{', '.join(sitl_only)}: the SITL demo's (the in-process demo is noiseless, "
+            raise BadInput(f"{', '.join(sitl_only)}: the SITL demo's (the in-process demo is noiseless, "
                              "unrecorded and not paced)")
         return demo_in_process(args)
     if args.output is None:                      # the default is checked like a given path
@@ -35,13 +36,13 @@ def cmd_demo(args: argparse.Namespace) -> int:
     args.speed = 2.0 if args.speed is None else args.speed
     args.seed = 0 if args.seed is None else args.seed
     if args.airframe not in (None, "tiltarm"):
-        raise ValueError(f"the SITL demo flies the tilt-arm: its mission (the eight with a roll sinusoid, a hover "
+        raise BadInput(f"the SITL demo flies the tilt-arm: its mission (the eight with a roll sinusoid, a hover "
                          f"at roll 15 deg and pitch 25 deg) needs an attitude independent of the position, which "
                          f"only a fully actuated airframe has; for {args.airframe!r} use `tiltsitl demo --in-process "
                          f"--airframe {args.airframe}` or `tiltsitl run --airframe {args.airframe} --controller "
                          f"loopshaping --scenario eight-level`")
     if args.log:
-        raise ValueError("--log is the in-process demo's flight log; the SITL demo's two process logs come from "
+        raise BadInput("--log is the in-process demo's flight log; the SITL demo's two process logs come from "
                          "`tiltsitl run --log FILE.npz --autopilot-log FILE.npz`")
     return demo_sitl(args)
 

@@ -5,17 +5,18 @@ from __future__ import annotations
 import argparse
 
 from params.cli import emit_json
+from params.errors import BadInput
 
 
 def cmd_fly(args: argparse.Namespace) -> int:
     from sim.inprocess.fly import fly_scenario
 
     if args.seed is not None and args.noise is None:
-        raise ValueError("--seed seeds the --noise generator: give --noise thesis too")
+        raise BadInput("--seed seeds the --noise generator: give --noise thesis too")
     gyro = None if args.gyroscopic is None else args.gyroscopic == "on"
     args.seed = 0 if args.seed is None else args.seed
     if args.fault_unaware and not args.fault:
-        raise ValueError("--fault-unaware is about the --fault given: give a --fault too")
+        raise BadInput("--fault-unaware is about the --fault given: give a --fault too")
     alloc, law_opts = split_parameters(args.controller, args.param)
     res, log = fly_scenario(args.scenario, args.airframe, args.controller, args.noise, args.seed, gyro,
                             faults=args.fault, fault_aware=not args.fault_unaware,
@@ -51,7 +52,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
 
 def split_parameters(controller: str, params) -> tuple[list, dict]:
     """``--param NAME=VALUE`` pairs of an in-process flight: (the allocation's pairs, the law's
-    constructor options), each value checked against its declaration; ValueError for a name
+    constructor options), each value checked against its declaration; BadInput for a name
     that is neither an allocation parameter nor one the law declares."""
     from autopilot.control import load_law
     from params.parameters import load_parameter_specs
@@ -66,7 +67,7 @@ def split_parameters(controller: str, params) -> tuple[list, dict]:
         elif name in mine:
             values[name] = mine[name].check(value)
         else:
-            raise ValueError(f"--param {name}: not an allocation parameter nor one of law {law.name!r} "
+            raise BadInput(f"--param {name}: not an allocation parameter nor one of law {law.name!r} "
                              f"({', '.join(mine) or 'it declares none'})")
     opts: dict = {}
     for s in law.parameters:

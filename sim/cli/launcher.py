@@ -30,6 +30,7 @@ from autopilot.mavlink.shell import LINKED, READY, parse_token
 from autopilot.references import build_reference
 from autopilot.rotation import rot_to_quat
 from params.cli import write_json_atomic
+from params.errors import BadInput
 from sim.world import DISTURBANCES
 
 GRACE_S = 1.0          #: a surviving child's time to exit by itself after its peer failed
@@ -166,8 +167,8 @@ def _commands(airframe, controller, scenario, hil, sensor_rate, control_rate, sp
     return sim_cmd, ap_cmd
 
 
-#: the lockstep children's receive spin on two or more CPUs (``--spin-us``): a step's answer
-#: comes back in 0.2-0.4 ms on the 2-core machine; 1 ms covers it with room
+#: the lockstep children's receive spin on two or more CPUs (``--spin-us``): long enough for a
+#: step's answer to come back while spinning (``BENCHMARKS.md``)
 LOCKSTEP_SPIN_US = 1000.0
 
 
@@ -185,8 +186,10 @@ def placement(speed: float | None, pin: bool | None = None, spin_us: float | Non
 
 
 def check_launch(airframe, controller, scenario, duration, sensor_rate, control_rate, gcs, hil_port, speed) -> float:
-    """The run's duration; ValueError for bad arguments before any process starts (in well under
-    a second: the law is loaded and checked against the airframe, no numba kernel is compiled)."""
+    """The run's duration; BadInput for bad arguments before any process starts (in well under
+    a second: the law is loaded and checked against the airframe, no numba kernel is compiled).
+    The HIL port's availability is the caller's next check (:func:`check_port_free`): the
+    machine's state comes after the arguments' own errors."""
     import math
 
     from autopilot.allocation import Allocator
@@ -201,32 +204,31 @@ def check_launch(airframe, controller, scenario, duration, sensor_rate, control_
         raise LawError(f"controller {law.name!r} needs an airborne start (a --scenario that starts in the air)")
     for name, rate in (("sensor rate", sensor_rate), ("control rate", control_rate)):
         if not (math.isfinite(rate) and rate > 0):
-            raise ValueError(f"the {name} must be positive, got {rate:g} Hz")
+            raise BadInput(f"the {name} must be positive, got {rate:g} Hz")
     ratio = sensor_rate / control_rate
     if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
-        raise ValueError(f"the sensor rate {sensor_rate:g} Hz must be a whole multiple of the control rate "
+        raise BadInput(f"the sensor rate {sensor_rate:g} Hz must be a whole multiple of the control rate "
                          f"{control_rate:g} Hz")
     if duration is not None and not (math.isfinite(duration) and duration > 0):
-        raise ValueError(f"the duration must be positive, got {duration:g} s")
+        raise BadInput(f"the duration must be positive, got {duration:g} s")
     if speed is not None and not (math.isfinite(speed) and 0.1 <= speed <= 50.0):
-        raise ValueError(f"the speed must be in [0.1, 50], got {speed:g}")
+        raise BadInput(f"the speed must be in [0.1, 50], got {speed:g}")
     if not 0 < hil_port < 65536:
-        raise ValueError(f"the HIL port must be in [1, 65535], got {hil_port}")
+        raise BadInput(f"the HIL port must be in [1, 65535], got {hil_port}")
     for url in gcs:
         parse_endpoint(url, ("udpout",))
-    check_port_free(hil_port)
     return (ref.duration if ref is not None else UNTIL_STOPPED_S) if duration is None else duration
 
 
 def check_port_free(hil_port: int) -> None:
-    """ValueError when the HIL port is taken on 127.0.0.1 (another SITL holds it)."""
+    """BadInput when the HIL port is taken on 127.0.0.1 (another SITL holds it)."""
     import socket
 
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
         try:
             probe.bind(("127.0.0.1", hil_port))
         except OSError as exc:
-            raise ValueError(f"the HIL port {hil_port} (UDP on 127.0.0.1) is in use ({exc.strerror}): another "
+            raise BadInput(f"the HIL port {hil_port} (UDP on 127.0.0.1) is in use ({exc.strerror}): another "
                              "SITL (PX4's uses 4560 too) holds it; choose a free one with --hil-port N") from None
 
 
@@ -278,8 +280,8 @@ def _start(sim_cmd, ap_cmd, env, cpu, hil_port, children: list[_Child], stopping
 
 
 def _run_client(client_cmd, env) -> tuple[subprocess.Popen, object]:
-    # the client's output goes to a file, shown when it ends (through a pipe and a relay thread
-    # its streaming stalled for seconds at a time here: measured, not understood)
+    # the client's output goes to a file, shown when it ends (streamed through a pipe and a
+    # relay thread it can stall for seconds at a time)
     out = tempfile.TemporaryFile(mode="w+")
     return subprocess.Popen(list(client_cmd), stdout=out, stderr=subprocess.STDOUT, text=True, env=env), out
 
@@ -312,6 +314,7 @@ def launch(airframe: str, controller: str, scenario: str | None, hil_port: int =
     written at ``config_path`` (a run folder's ``config.json``; default: a temporary file).
     """
     dur = check_launch(airframe, controller, scenario, duration, sensor_rate, control_rate, gcs, hil_port, speed)
+    check_port_free(hil_port)
     hil = f"127.0.0.1:{hil_port}"
     pin, spin_us = placement(speed, pin, spin_us)
     spin = ["--spin-us", repr(float(spin_us))] if spin_us else []
@@ -330,7 +333,7 @@ def launch(airframe: str, controller: str, scenario: str | None, hil_port: int =
 def run_config(sim_args: Sequence[str], ap_args: Sequence[str], run: dict) -> dict:
     """The run's configuration (``params.runconfig``) of the two children's command lines: the
     physics' world, link and run as typed, checked configurations (``sim.world.WorldConfig``,
-    ``sim.config.LinkConfig``), the flight stack's arguments checked by its own parser. ValueError
+    ``sim.config.LinkConfig``), the flight stack's arguments checked by its own parser. BadInput
     for anything either child would refuse."""
     from params.runconfig import CONFIG_FORMAT
     from sim.process import build_parser as physics_parser, config_document
@@ -341,14 +344,14 @@ def run_config(sim_args: Sequence[str], ap_args: Sequence[str], run: dict) -> di
 
 
 def check_flight_stack_args(argv: Sequence[str]) -> None:
-    """ValueError (its parser's one line) when ``python -m autopilot`` would refuse ``argv``."""
+    """BadInput (its parser's one line) when ``python -m autopilot`` would refuse ``argv``."""
     from autopilot.app import build_parser as flight_stack_parser
 
     _parse(flight_stack_parser(), argv)
 
 
 def _parse(parser, argv: Sequence[str]):
-    """``parser``'s namespace of ``argv``; ValueError with its one-line message instead of its exit."""
+    """``parser``'s namespace of ``argv``; BadInput with its one-line message instead of its exit."""
     import contextlib
     import io
 
@@ -357,7 +360,7 @@ def _parse(parser, argv: Sequence[str]):
         with contextlib.redirect_stderr(err):
             return parser.parse_args(list(argv))
     except SystemExit:
-        raise ValueError((err.getvalue().strip().splitlines() or ["bad arguments"])[-1]) from None
+        raise BadInput((err.getvalue().strip().splitlines() or ["bad arguments"])[-1]) from None
 
 
 def launch_config(doc: dict, path: str, python: str = sys.executable, pin: bool | None = None,

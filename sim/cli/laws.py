@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import argparse
 
+from params.errors import BadInput
+
 
 def law_spec(text: str) -> str:
     """Argument type of ``--controller``: a law spec (a registered name, ``FILE.py:Class``,
@@ -41,7 +43,7 @@ def scenario_spec(text: str) -> str:
 
     try:
         build_reference(text)
-    except ValueError as exc:
+    except BadInput as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
     if text.lower().endswith(".csv"):
         return os.path.abspath(text)

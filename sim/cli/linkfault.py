@@ -7,6 +7,7 @@ import argparse
 import time
 
 from params.cli import add_json, emit_json, json_mode, number, port, seed
+from params.errors import BadInput
 
 
 def _fault(text: str):
@@ -14,7 +15,7 @@ def _fault(text: str):
 
     try:
         return parse_fault(text)
-    except ValueError as exc:
+    except BadInput as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 

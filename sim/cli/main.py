@@ -1,5 +1,6 @@
 """The ``tiltsitl`` parser and dispatch: one builder per command, the commands in the sibling
-modules, the library errors mapped to exit code 2."""
+modules, a command's errors sorted by kind (``params.errors.command_failed``: the user's exit 2,
+a bug 70)."""
 
 from __future__ import annotations
 
@@ -9,9 +10,9 @@ import os
 import sys
 from typing import Sequence
 
-from params import AirframeError
 from params.cli import (Parser, Terminated, add_json, airframe, fault_text, handle_stop_signals,
                         json_mode, number, output_file, parameter_assignment, port, resolve_json, seed, signing_key)
+from params.errors import BadInput, command_failed
 from sim.cli.analyze import register as register_analysis
 from sim.cli.airframe import cmd_airframe_list, cmd_airframe_show
 from sim.cli.campaign import register as register_campaign
@@ -97,7 +98,7 @@ def _world_option(text: str) -> str:
 
     try:
         WorldConfig().with_options([text])
-    except ValueError as exc:
+    except BadInput as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
     return text
 
@@ -107,7 +108,7 @@ def _udpout(text: str) -> str:
 
     try:
         parse_endpoint(text, ("udpout",))
-    except ValueError as exc:
+    except BadInput as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
     return text
 
@@ -251,7 +252,7 @@ def _add_faults(p, fault_help: str, param: tuple) -> None:
 
 
 def _add_link_faults(p) -> None:
-    """``tiltsitl run``'s link impairments and signing (issue 15)."""
+    """``tiltsitl run``'s link impairments and signing."""
     from sim.cli.linkfault import fault_text
 
     spec = ("SPEC: a preset (lossy10, lossy30, lte, satcom) or key=value pairs, e.g. "
@@ -382,7 +383,8 @@ def _add_results(sub) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = Parser(prog="tiltsitl", description="Tilt-rotor SITL: airframes, flights, analysis. Exit: 0 ok, "
-                                                 "1 failed (unstable, outside bounds), 2 bad input, 130 interrupted. "
+                                                 "1 failed (unstable, outside bounds), 2 bad input, "
+                                                 "70 internal error (a bug: report it), 130 interrupted. "
                                                  "Conventions: docs/cli.md.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for add in (_add_airframe, _add_demo, _add_fly, _add_run, _add_logs, _add_design, _add_analyze, _add_bench,
@@ -391,21 +393,15 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _library_errors() -> tuple[type[BaseException], ...]:
-    """The project's input errors a command may raise (exit 2); imported only when one is raised."""
-    from autopilot.allocation import AllocationError
-
-    return AirframeError, AllocationError, ValueError
-
-
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
     try:
-        args = parser.parse_args(argv)
+        args = build_parser().parse_args(argv)
     except SystemExit as exc:                # a usage error returns 2, as tiltgcs; --help still exits 0
         if exc.code in (0, None):
             raise
         return 2
+    except Exception as exc:                 # noqa: BLE001 - an installed law's entry point (2), or a bug in
+        return command_failed("tiltsitl", exc)   # an argument's check (70; its ValueError is a usage error)
     args.stdout = sys.stdout                 # --json: the document goes here, the text to stderr
     if argv is None:                         # a process of its own (not a test calling main)
         handle_stop_signals()
@@ -420,12 +416,5 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BrokenPipeError:          # e.g. `tiltsitl airframe show tiltarm | head`
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
-    except OSError as exc:                   # a file that became unwritable during the work
-        print(f"tiltsitl: error: {exc.filename or ''}{': ' if exc.filename else ''}{exc.strerror or exc}",
-              file=sys.stderr)
-        return 1
-    except Exception as exc:                 # noqa: BLE001 - sorted below
-        if not isinstance(exc, _library_errors()):
-            raise
-        print(f"tiltsitl: error: {exc}", file=sys.stderr)
-        return 2
+    except Exception as exc:                 # noqa: BLE001 - sorted by kind (params.errors.command_failed):
+        return command_failed("tiltsitl", exc)   # the user's (2), a file that became unwritable (1), a bug (70)

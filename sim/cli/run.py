@@ -11,6 +11,7 @@ import time
 import numpy as np
 
 from params.cli import emit_json, json_mode
+from params.errors import BadInput
 
 
 GCS_PORT = 14550             #: PX4's ground-station port (shared by every instance)
@@ -19,7 +20,7 @@ HIL_PORT = 4560              #: PX4's simulator port (instance N: 4560 + N)
 LOG_RATE_HZ = 50.0           #: the run folder's physics and flight-stack logs
 
 
-def _instance(args) -> int:
+def _instance_of(args) -> int:
     """The instance number (0 for a single vehicle); the parser has bounded it (N + 1 <= 254)."""
     return 0 if args.instance is None else int(args.instance)
 
@@ -28,9 +29,9 @@ def links_of(args, n: int) -> list[tuple[str, str]]:
     """The (name, URL) of the GCS and API links: PX4's by default without a scenario, as given,
     or none."""
     if args.no_gcs and args.gcs:
-        raise ValueError("--no-gcs and --gcs contradict each other")
+        raise BadInput("--no-gcs and --gcs contradict each other")
     if args.no_api and args.api:
-        raise ValueError("--no-api and --api contradict each other")
+        raise BadInput("--no-api and --api contradict each other")
     px4 = args.scenario is None
     gcs = args.gcs or (f"udpout:127.0.0.1:{GCS_PORT}" if px4 and not args.no_gcs else None)
     api = args.api or (f"udpout:127.0.0.1:{API_PORT + n}" if px4 and not args.no_api else None)
@@ -58,13 +59,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     from sim.cli import launcher
 
     if not args.metrics and (args.metrics_from is not None or args.json or args.json_out):
-        raise ValueError("--metrics-from, --json and --json-out are --metrics' options: give --metrics too")
+        raise BadInput("--metrics-from, --json and --json-out are --metrics' options: give --metrics too")
     if args.config is not None:
         return rerun(args)
     if args.count > 1:
         return _run_many(args)
     args.metrics_from = args.metrics_from or 0.0
-    n = _instance(args)
+    n = _instance_of(args)
     links = links_of(args, n)
     link_fault_specs(args, links)
     gcs = [url for _, url in links]
@@ -77,11 +78,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     check_parameters(args.controller, args.param)
     ratio = args.sensor_rate / args.gnss_rate
     if abs(ratio - round(ratio)) > 1e-9:
-        raise ValueError(f"the GNSS rate {args.gnss_rate:g} Hz must divide the sensor rate {args.sensor_rate:g} Hz")
+        raise BadInput(f"the GNSS rate {args.gnss_rate:g} Hz must divide the sensor rate {args.sensor_rate:g} Hz")
     extra_sim, extra_ap, start_q = world_options(args, n)
     extra_sim, extra_ap = link_options(args, extra_sim, extra_ap)
     if start_q is not None:
         extra_sim += ["--start-quaternion", *(repr(v) for v in start_q)]
+    launcher.check_port_free(hil_port)                  # the arguments' errors first, then the machine's
     folder = None if args.no_logs else run_folder(args.log_dir, args.log_stamp,
                                                   args.instance if args.instance is not None else None)
     with tempfile.TemporaryDirectory() as tmp:
@@ -134,7 +136,7 @@ def world_options(args, n: int) -> tuple[list[str], list[str], tuple | None]:
     """The physics' and the flight stack's options of the world: home (an instance of --count
     has its shifted home already), position sources, wind, battery, system id; the start
     attitude of the home's yaw (None: the scenario's or level)."""
-    from autopilot.mavlink.geodetic import ORIGIN
+    from autopilot.geodesy import ORIGIN
     from autopilot.rotation import euler_to_quat
 
     lat, lon, alt, yaw = args.home if args.home is not None else (*ORIGIN, 0.0)
@@ -184,7 +186,7 @@ def link_options(args, extra_sim: list, extra_ap: list) -> tuple[list, list]:
 
 
 def link_fault_specs(args, links) -> dict:
-    """{link name: FaultSpec} of --gcs-fault / --api-fault; ValueError for a fault on a link
+    """{link name: FaultSpec} of --gcs-fault / --api-fault; BadInput for a fault on a link
     that the run does not have."""
     from autopilot.mavlink.linkfault import parse_fault
 
@@ -195,7 +197,7 @@ def link_fault_specs(args, links) -> dict:
         if spec is None:
             continue
         if name not in names:
-            raise ValueError(f"--{name}-fault: this run has no {name.upper()} link (--{name} URL, or the PX4 "
+            raise BadInput(f"--{name}-fault: this run has no {name.upper()} link (--{name} URL, or the PX4 "
                              "default without --scenario)")
         specs[name] = parse_fault(spec)
     return specs
@@ -256,7 +258,7 @@ def rerun(args: argparse.Namespace) -> int:
     defaults = vars(build_parser().parse_args(["run"]))
     given = sorted(k for k, v in vars(args).items() if k not in RERUN_OPTIONS and defaults.get(k, v) != v)
     if given:
-        raise ValueError(f"--config holds the whole flight: not with --{given[0].replace('_', '-')} (only --log-dir, "
+        raise BadInput(f"--config holds the whole flight: not with --{given[0].replace('_', '-')} (only --log-dir, "
                          "--no-logs and --metrics go with it)")
     doc = copy.deepcopy(read_run_config(args.config))
     config_sections(doc, args.config)                  # the physics' sections checked before any process
@@ -341,7 +343,7 @@ def _relogged(argv: list[str], folder: str, ap_log: str | None, tlogs: bool) -> 
 
 def check_parameters(controller: str, params) -> None:
     """``--param`` names the flight stack will know: its own (``params/parameters.toml``, checked
-    at parse time) or the law's declared ones (checked here, with the range); ValueError before
+    at parse time) or the law's declared ones (checked here, with the range); BadInput before
     any process starts otherwise."""
     from autopilot.control import load_law
     from params.parameters import load_parameter_specs
@@ -353,7 +355,7 @@ def check_parameters(controller: str, params) -> None:
         if name in mine:
             mine[name].check(value)
         elif name not in stack:
-            raise ValueError(f"--param {name}: not a parameter of the flight stack nor of law {law.name!r} "
+            raise BadInput(f"--param {name}: not a parameter of the flight stack nor of law {law.name!r} "
                              f"({', '.join(mine) or 'it declares none'})")
 
 
@@ -381,10 +383,10 @@ def _run_many(args) -> int:
 
     for name in ("instance", "hil_port", "api", "log", "autopilot_log"):
         if getattr(args, name) is not None:
-            raise ValueError(f"--count starts instances 0..K-1 with their own ports and logs: "
+            raise BadInput(f"--count starts instances 0..K-1 with their own ports and logs: "
                              f"--{name.replace('_', '-')} cannot be given with it")
     if args.metrics:
-        raise ValueError("--metrics is for one vehicle: not with --count")
+        raise BadInput("--metrics is for one vehicle: not with --count")
     stamp = args.log_stamp or datetime.datetime.now().strftime("%Y-%m-%d/%H-%M-%S")
     procs = []
     for n in range(int(args.count)):
@@ -418,7 +420,7 @@ def _run_many(args) -> int:
 def instance_options(args, n: int) -> list[str]:
     """The options of one --count instance: its home shifted by n * spacing to the east, its
     noise seed SEED + n (K vehicles do not share one noise sequence)."""
-    from autopilot.mavlink.geodetic import ORIGIN, local_to_geodetic
+    from autopilot.geodesy import ORIGIN, local_to_geodetic
 
     out = ["--airframe", args.airframe, "--controller", args.controller, "--sensor-rate", repr(args.sensor_rate),
            "--rate", repr(args.rate), "--seed", str(args.seed + n), "--noise", args.noise, "--position", args.position,
@@ -455,7 +457,7 @@ def cmd_logs(args: argparse.Namespace) -> int:
 
     root = args.log_dir
     if not os.path.isdir(root):
-        raise ValueError(f"no run folders: {root} does not exist (`tiltsitl run` writes them; --log-dir DIR)")
+        raise BadInput(f"no run folders: {root} does not exist (`tiltsitl run` writes them; --log-dir DIR)")
     runs = []
     for folder in sorted(glob.glob(os.path.join(root, "????-??-??", "*"))):
         if not os.path.isdir(folder):
@@ -497,7 +499,7 @@ def cmd_bench_sitl(args: argparse.Namespace) -> int:
     from sim.cli.sitl_bench import bench_sitl
 
     if not (args.seconds > 0 and args.rt_seconds > 0):
-        raise ValueError("--seconds and --rt-seconds must be positive")
+        raise BadInput("--seconds and --rt-seconds must be positive")
     r = bench_sitl(args.seconds, args.rt_seconds, profile=args.profile)
     emit_json(args, r)
     if json_mode(args):

@@ -20,7 +20,7 @@ Three measurements, in the same run so that the ratio means something on a loade
 (``autopilot.mavlink.shell.StageClock``): each process's CPU per step by stage (``flight_stack``:
 syscalls, codec, estimator, modes, controller, allocation, other, gcs; ``physics``: sensors,
 codec, syscalls, log, physics, battery), in microseconds, with the profiled run's own steps/s
-(the marks cost ~0.3 us each, so it is a little slower than the unprofiled run).
+(the marks cost a little, so it is slightly slower than the unprofiled run).
 """
 
 from __future__ import annotations

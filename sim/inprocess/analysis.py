@@ -15,7 +15,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 
 import numpy as np
 
-from params import load_airframe
+from params import BadInput, load_airframe
 from sim.progress import Progress
 
 PARAM_SYMBOLS = ("I_xx", "I_yy", "I_zz", "m", "k_fs", "l_s", "w_eq2", "w_eq4", "k_ds", "k_fb", "l_b", "l_sh", "k_db")
@@ -26,7 +26,7 @@ PAPER_MU_TOP6 = (5, 6, 7, 8, 9, 12)
 DEFAULT_SIGMA = {"tandem": 0.1, "tiltarm": 0.2}
 
 
-class NotATandemError(ValueError):
+class NotATandemError(BadInput):
     """Table 2's models are defined on the tandem's 13 parameters only."""
 
 
@@ -210,8 +210,8 @@ def _plain_on_pool(ex, airframe: str, sigma: float, exact: bool, freqs: np.ndarr
 
 def _grids_on_pool(ex, common: tuple, bar) -> tuple[dict, dict, float]:
     """Every model's grid (``robustness.skewed_grid``) with each grid frequency a task of its
-    own, all models' tasks in the pool at once: the two workers share ~100 tasks of 0.1-1.5 s
-    instead of six models of 10-20 s (issue 16). Returns, per model, k on the grid and the (D,
+    own, all models' tasks in the pool at once: the workers share many short tasks instead of
+    six long ones (one per model). Returns, per model, k on the grid and the (D,
     G) at its smallest, and the phase's wall seconds."""
     from autopilot.analysis.robustness import PAPER_MODELS, skewed_first, skewed_grid
 

@@ -31,6 +31,8 @@ from typing import Any
 
 import numpy as np
 
+from params.errors import BadInput
+
 FORMAT = "tiltsitl-flight-log/1"
 _SHAPES = {
     "t": ("M",), "position": ("M", 3), "velocity": ("M", 3), "quaternion": ("M", 4),
@@ -40,7 +42,7 @@ _SHAPES = {
 }
 
 
-class FlightLogError(ValueError):
+class FlightLogError(BadInput):
     """A file that is not a readable tiltsitl flight log (the message says what is wrong)."""
 
 

@@ -12,7 +12,7 @@ import time
 import numpy as np
 
 from autopilot.allocation import Allocator
-from params import load_airframe
+from params import BadInput, load_airframe
 
 #: the figures of a flight, in the order of ``tiltsitl fly --json``
 FLY_KEYS = ("scenario", "airframe", "controller", "seed", "stable", "pos_err_max_m", "pos_err_rms_m",
@@ -64,7 +64,7 @@ def fly_scenario(scenario: str, airframe: str, controller: str, noise: str | Non
     sense = None
     if noise is not None:
         if noise not in NOISE_MODELS:
-            raise ValueError(f"unknown noise model {noise!r}; known: {', '.join(NOISE_MODELS)}")
+            raise BadInput(f"unknown noise model {noise!r}; known: {', '.join(NOISE_MODELS)}")
         sense = ThesisNoise(np.random.default_rng(seed))
     wall0 = time.perf_counter()
     log = fly(truth, ctrl, al, sc.reference, sc.duration, sc.initial_state(truth, al),

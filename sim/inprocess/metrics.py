@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from autopilot.rotation import quat_to_rot, quats_to_rots
+from params.errors import InternalError
 from sim.model import tilts
 
 
@@ -53,7 +54,7 @@ def sitl_metrics(sim_log, autopilot_log, t_from: float = 0.0) -> dict:
     keep = t_ap >= int(round(t_from * 1e6))
     idx = np.searchsorted(t_sim, t_ap[keep])
     if np.any(idx >= len(t_sim)) or np.any(t_sim[np.minimum(idx, len(t_sim) - 1)] != t_ap[keep]):
-        raise ValueError("the two logs do not share their sample times")
+        raise InternalError("the two logs do not share their sample times")
     x = np.asarray(sim_log["x"])[idx]
     sp_pos = np.asarray(autopilot_log["setpoint_position"])[keep]
     sp_rot = np.asarray(autopilot_log["setpoint_rotation"])[keep]

@@ -1,4 +1,8 @@
-"""The local origin and the conversion between NED metres and MAVLink's geodetic integers.
+"""Geodesy: the local origin and the conversion between NED metres and geodetic integers (lat,
+lon 1e-7 deg, alt mm AMSL, the units MAVLink carries them in).
+
+Maths, not wire (beside :mod:`autopilot.rotation`): the flight core, the physics and the MAVLink
+layer all convert with it.
 
 :data:`ORIGIN` is PX4's default SITL home (Zurich; ``PX4_HOME_LAT/LON/ALT``). The projection is
 flat-earth (equirectangular) about it, exact to well under a millimetre over the few hundred
