@@ -439,7 +439,9 @@ class FlightCore:
         try:
             ps.set(name, value)
             self._apply_parameters(spec.kind)
-        except BadInput as exc:              # ParameterError, a law's LawError, AllocationError, AirframeError
+        # ParameterError, a law's LawError, AllocationError, AirframeError; a belief or CA_* value
+        # the allocation's numerics cannot take (a singular matrix)
+        except (BadInput, np.linalg.LinAlgError) as exc:
             ps.values[name] = old
             self._apply_parameters(spec.kind)
             return str(exc)

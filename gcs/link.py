@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 import os
 import select
+import struct
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
@@ -416,7 +417,10 @@ def tlog_messages(path: str | os.PathLike, sysid: int | None = None) -> tuple[li
     out, seen = [], 0
     try:
         while True:
-            m = conn.recv_msg()
+            try:
+                m = conn.recv_msg()
+            except (ValueError, struct.error) as exc:        # pymavlink on a file that is not a tlog
+                raise BadInput(f"{path}: not a readable .tlog ({exc})") from None
             if m is None:
                 break
             if m.get_type() == "BAD_DATA":

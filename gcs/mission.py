@@ -66,31 +66,35 @@ class Mission(Commands):
         """MISSION_COUNT, then answer every MISSION_REQUEST_INT (repeats included: the vehicle
         re-requests what it lost) until the MISSION_ACK. Lost messages are re-sent with back-off
         (:data:`~gcs.link.RESEND_PERIODS`): the count until the first request, the last item
-        until the ACK (the vehicle acknowledges a repeated last item again)."""
+        until the ACK (the vehicle acknowledges a repeated last item again). Once the last item has
+        been sent, a silence is a lost ACK, whatever was asked since (a late or repeated request
+        of an earlier item answered after it): the last item is sent again."""
         wps = _checked_items(items)
         ts, tc = self._target()
         n_texts = len(self.texts)
         self.mav.mission_count_send(ts, tc, len(wps), _MISSION)
         sends = 1                             # of the count, then of the last item
         last = None                           # the seq last sent
+        top = -1                              # the highest seq sent
         while True:
-            if last is None or last == len(wps) - 1:
+            if last is None or top == len(wps) - 1:
                 wait = RESEND_PERIODS[min(sends - 1, RETRIES)]
             else:
                 wait = self.timeout           # between items the vehicle drives (and re-requests)
             m = self._mission_msg(["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], wait)
             if m is None:
-                if last is not None and last < len(wps) - 1:
+                if last is not None and top < len(wps) - 1:
                     raise VehicleTimeout(f"mission upload: the vehicle stopped asking for items after item {last}",
                                          self.texts[n_texts:])
                 if sends > RETRIES:
-                    what = "MISSION_COUNT" if last is None else f"the last item ({last})"
+                    what = "MISSION_COUNT" if last is None else f"the last item ({len(wps) - 1})"
                     raise VehicleTimeout(f"mission upload: no answer to {what} after {sends} sends",
                                          self.texts[n_texts:])
                 sends += 1
                 if last is None:
                     self.mav.mission_count_send(ts, tc, len(wps), _MISSION)
                 else:
+                    last = len(wps) - 1
                     self._send_item(last, wps[last])
                 continue
             if m.get_type() == "MISSION_ACK":
@@ -103,7 +107,7 @@ class Mission(Commands):
                 continue                      # the vehicle will fail the transfer and say so
             if m.seq != last:
                 sends = 1
-            last = m.seq
+            last, top = m.seq, max(top, m.seq)
             self._send_item(m.seq, wps[m.seq])
 
     def _download_item(self, seq: int, n_texts: int) -> Waypoint:

@@ -39,7 +39,7 @@ import numpy as np
 
 from autopilot.geodesy import ORIGIN
 from params import Airframe, load_airframe
-from params.errors import BadInput, Unsupported
+from params.errors import BadInput, InternalError
 from params.faults import ActuatorFault, check_faults
 from params.flightfile import is_number
 from sim.battery import Battery, electrical_power_w
@@ -261,9 +261,10 @@ class World:
     # -- changes while flying ----------------------------------------------------------------------
     def set_wind_mean(self, axis: int, value: float) -> None:
         """One component of the mean wind (world NED, m/s; ``SIM_WIND_N/E/D``); the drag acts from
-        then on. BadInput for a value ``sim.wind`` refuses, Unsupported without a wind model."""
+        then on. BadInput for a value ``sim.wind`` refuses; InternalError without a wind model (a campaign's
+        world has none, and nothing sends it SIM_WIND_*)."""
         if self.wind is None:
-            raise Unsupported("this world has no wind model")
+            raise InternalError("this world has no wind model")
         mean = self.wind.mean
         mean[axis] = value
         self.wind.set_mean(mean)

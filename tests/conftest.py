@@ -9,7 +9,9 @@
   in-memory tests go to whichever worker is free. Every end-to-end test takes its ports from
   its worker's own block (``sitl_helpers.free_port``).
 - The numba kernels are compiled (or loaded) into their cache once, by the controlling process
-  before any worker starts, in two processes at once (:func:`_compile_kernels`).
+  before any worker starts, in two processes at once (:func:`_compile_kernels`); every Python
+  process a test starts imports the same installed package (``PYTHONSAFEPATH``), so it loads
+  them from that cache.
 - Every `tiltsitl run` of the session writes its run folder under a temporary directory
   ($TILTSITL_LOG_DIR), never into the work tree.
 """
@@ -29,6 +31,10 @@ from sim.model import pack_params
 
 _LOGS = tempfile.TemporaryDirectory(prefix="tiltsitl-logs-")
 os.environ["TILTSITL_LOG_DIR"] = _LOGS.name
+# every Python process a test starts (`python -m sim`, `-m autopilot`, `-m sim.cli`, `-c ...`)
+# imports the installed package, as the tests do, never a checkout in its working directory
+# (the clone CI runs in): one package, one numba kernel cache, compiled once (_compile_kernels)
+os.environ["PYTHONSAFEPATH"] = "1"
 
 #: two halves of the kernels' first compilation (about 48 s of one core on a fresh install, in
 #: whichever tests come first): the flight stack's estimator, allocation and geometric laws; the

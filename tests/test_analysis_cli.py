@@ -57,6 +57,25 @@ def test_skewed_json_every_delta_destabilizes(tmp_path):
     assert "verified" in r.stdout
 
 
+def test_skewed_refuses_a_sigma_whose_plain_bound_does_not_certify_the_unit_box():
+    """A user's --sigma (allowed in (0, 1)) that leaves nothing to skew is their input: exit 2."""
+    r = _run("skewed", "--sigma", "0.9", "--points", "2", "--jobs", "1")
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.strip().splitlines()[-1] == (
+        "tiltsitl: error: with sigma 0.9 the plain mu bound is 3.123 >= 1 at w = 0.3 rad/s: the unit box is not "
+        "certified, so there is no skewed bound to compute; choose a smaller --sigma")
+
+
+def test_the_uncertain_model_names_an_airframe_value_it_cannot_take():
+    """A tandem file whose drag coefficient is 0 (the airframe loader allows it) is bad input."""
+    from params import BadInput
+
+    p_bar = np.ones(13)
+    p_bar[8] = 0.0
+    with pytest.raises(BadInput, match=r"positive nominal parameters; this airframe gives k_ds = 0$"):
+        UncertainTandem(p_bar, designs=None)
+
+
 def test_mu_tiltarm_json(tmp_path):
     out = tmp_path / "mu.json"
     r = _run("mu", "--airframe", "tiltarm", "--points", "6", "--no-lower", "--json-out", str(out))

@@ -191,6 +191,8 @@ class FakeVehicle(threading.Thread):
         self.mission: list = []
         self.mode = (4, 3)
         self.lost = {"param_value": 1, "item1": 1, "request2": 1, "download_request1": 1}
+        self.ack_lost = 0            #: final MISSION_ACKs to lose
+        self.late_request = False    #: re-request the item before the last once the upload is done
         self.item_receipts: dict[int, int] = {}
         self.requests_sent: dict[int, int] = {}
         self.download_acked = 0
@@ -330,6 +332,9 @@ class FakeVehicle(threading.Thread):
     def on_mission_item_int(self, m):
         u = self._up
         self.item_receipts[m.seq] = self.item_receipts.get(m.seq, 0) + 1
+        if u is None and self.mission and m.seq == len(self.mission) - 1:
+            self._ack_upload(m.get_srcSystem(), m.get_srcComponent())   # a repeated last item: its ACK again
+            return
         if u is None or m.seq != u["next"]:
             return
         if m.seq == 1 and self.lost["item1"]:
@@ -343,8 +348,17 @@ class FakeVehicle(threading.Thread):
             return
         self.mission = u["items"]
         self._up = None
-        self.send(self.mav.mission_ack_encode(u["sys"], u["comp"], M.MAV_MISSION_ACCEPTED,
-                                              M.MAV_MISSION_TYPE_MISSION))
+        if self.late_request:              # a re-request of an earlier item, arriving after the last one
+            self.late_request = False
+            self.send(self.mav.mission_request_int_encode(u["sys"], u["comp"], len(self.mission) - 2,
+                                                          M.MAV_MISSION_TYPE_MISSION))
+        self._ack_upload(u["sys"], u["comp"])
+
+    def _ack_upload(self, system, component):
+        if self.ack_lost:
+            self.ack_lost -= 1                           # the ACK is lost on the way
+            return
+        self.send(self.mav.mission_ack_encode(system, component, M.MAV_MISSION_ACCEPTED, M.MAV_MISSION_TYPE_MISSION))
 
     # mission download
     def on_mission_request_list(self, m):
@@ -415,6 +429,20 @@ def test_params_list_get_set_rejected_save_load(fake, tmp_path, capsys):
     bad.write_text("MPC_XY_VEL_MAX 1\nCOM_DISARM_PRFLT lots\n")
     assert gcs(["--url", url, "param", "load", str(bad)]) == 2   # refused before anything is sent
     assert "bad.params:2" in capsys.readouterr().err and fake.params["MPC_XY_VEL_MAX"][1] == 5.5
+
+
+def test_mission_upload_survives_a_late_re_request_and_a_lost_ack(fake):
+    """The vehicle has every item and acknowledges, but the ACK is lost, and a late re-request of
+    an earlier item arrives after the last one was sent: the GCS answers it, and on the silence
+    that follows sends the last item again, which the vehicle acknowledges again."""
+    from gcs.client import Vehicle, Waypoint
+
+    fake.lost.update(item1=0, request2=0)
+    fake.ack_lost, fake.late_request = 1, True
+    with Vehicle.connect(fake.url, timeout=10.0) as v:
+        v.mission_upload([Waypoint(1.0, 0.0, -2.0), Waypoint(1.0, 1.0, -2.0), Waypoint(0.0, 1.0, -2.0)])
+    assert len(fake.mission) == 3 and fake.ack_lost == 0 and not fake.late_request
+    assert fake.item_receipts == {0: 1, 1: 2, 2: 2}              # item 1 asked late, item 2 sent again
 
 
 def test_mission_upload_with_lost_messages_download_clear_start(fake, tmp_path, capsys):

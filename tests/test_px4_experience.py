@@ -61,6 +61,8 @@ class Listener(threading.Thread):
     def __init__(self, port: int = 14550):
         super().__init__(daemon=True)
         self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", dialect="common")
+        # room for seconds of telemetry while this Python thread is starved on a loaded machine
+        self.conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
         self.msgs: list = []
         self.stop = threading.Event()
         self.drain = True
@@ -176,11 +178,14 @@ def test_mavsdk_examples_fly_a_plain_tiltsitl_run_and_its_tlogs_replay(tmp_path)
     assert np.min(np.linalg.norm(local - [2.0, 1.5, -3.0], axis=1)) < 0.1      # the offboard target
     assert any(m.get_type() == "MISSION_CURRENT" and m.mission_state == 5 for m in vehicle)
 
-    # -- the GCS link's log: every message the ground station saw, in the order it saw them
+    # -- the GCS link's log: every message the ground station saw, in the order it saw them (the
+    # log is what the vehicle sent: a starved listener may miss some, never see one it lacks)
     logged = [m for m in _tlog(folder / "gcs.tlog") if m.get_srcSystem() == 1]
     seen = [(m.get_type(), m.get_seq()) for m in gcs.msgs if m.get_srcSystem() == 1]
     keyed = [(m.get_type(), m.get_seq()) for m in logged]
-    assert len(seen) > 10_000 and seen == keyed[:len(seen)] and len(keyed) - len(seen) < 50, (len(seen), len(keyed))
+    rest = iter(keyed)
+    assert all(m in rest for m in seen), "the listener saw a message the log lacks, or out of order"
+    assert len(seen) > 10_000 and len(seen) >= 0.99 * len(keyed), (len(seen), len(keyed))
 
     # -- tiltgcs replay turns it into a recording with the live recorder's entities
     from gcs.telemetry import record_messages

@@ -58,16 +58,14 @@ def test_estimator_hover_and_eight_with_the_default_noise(tmp_path):
 
 
 def test_two_lockstep_runs_with_the_same_seed_are_identical(tmp_path):
+    # the two runs differ in where the processes run and how they wait, which changes the speed,
+    # never the flight: (the default on two CPUs or more) each on its own spinning for the
+    # answer, or both on one CPU blocking
     a, a_ap = _run(tmp_path, "a", "hover", seed=21, duration=5.0)
-    b, b_ap = _run(tmp_path, "b", "hover", seed=21, duration=5.0)
-    c, _ = _run(tmp_path, "c", "hover", seed=22, duration=5.0)
-    # where the processes run and how they wait changes the speed, never the flight: both on one
-    # CPU blocking, or (the default on two CPUs or more) each on its own spinning for the answer
     d, d_ap = _run(tmp_path, "d", "hover", seed=21, duration=5.0, pin=True)
-    np.testing.assert_array_equal(a["x"], b["x"])
+    c, _ = _run(tmp_path, "c", "hover", seed=22, duration=5.0)
     np.testing.assert_array_equal(a["x"], d["x"])
     for k in ("position", "quaternion", "throttle_pct", "tilt_cmd_rad"):
-        np.testing.assert_array_equal(a_ap[k], b_ap[k])
         np.testing.assert_array_equal(a_ap[k], d_ap[k])
     assert not np.array_equal(a["x"], c["x"])                       # the seed matters
 

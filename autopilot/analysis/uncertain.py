@@ -136,8 +136,11 @@ class UncertainTandem:
 
     def __init__(self, p_bar, designs, sigma_c: float = 0.1):
         self.p_bar = np.asarray(p_bar, float)
-        if self.p_bar.shape != (13,) or not np.all(self.p_bar > 0.0):
-            raise ValueError("need 13 positive nominal parameters (paper order)")
+        if self.p_bar.shape != (13,):
+            raise ValueError("need 13 nominal parameters (paper order)")
+        if not np.all(self.p_bar > 0.0):             # an airframe file's values, e.g. a zero drag coefficient
+            bad = ", ".join(f"{n} = {v:g}" for n, v in zip(PARAMS, self.p_bar) if not v > 0.0)
+            raise BadInput(f"the paper's model needs 13 positive nominal parameters; this airframe gives {bad}")
         if not 0.0 < sigma_c < 1.0:
             raise BadInput(f"sigma_c must be in (0, 1), got {sigma_c!r}")
         self.sigma = float(sigma_c)

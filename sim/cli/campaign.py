@@ -142,8 +142,11 @@ def _write_rrd(log, rrd: str) -> None:
         npz = os.path.join(tmp, "flight.npz")
         write_flight_log(log, npz)
         done = subprocess.run([sys.executable, "-m", "gcs", "replay", npz, "-o", rrd], capture_output=True, text=True)
+    said = done.stderr.strip() or done.stdout.strip()
+    if done.returncode == 2:                     # the replay refused its input (a path, a log): the user's
+        raise BadInput(f"tiltgcs replay: {said}")
     if done.returncode != 0:
-        raise InternalError(f"tiltgcs replay failed: {done.stderr.strip() or done.stdout.strip()}")
+        raise InternalError(f"tiltgcs replay failed (exit {done.returncode}): {said}")
     print(f"wrote {rrd} (open it with `rerun {rrd}`)")
 
 

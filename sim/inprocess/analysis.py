@@ -260,6 +260,11 @@ def skewed_analysis(airframe: str, sigma: float | None, exact: bool, points: int
     with ProcessPoolExecutor(max_workers=workers) as ex, \
             Progress("skewed mu", n_tasks, "task", enabled=progress) as bar:
         plain = _plain_on_pool(ex, airframe, sigma, exact, freqs, bar)
+        worst = max(range(len(plain)), key=lambda j: plain[j].value)
+        if not plain[worst].value < 1.0:        # the skewed bounds start from a certified unit box
+            raise BadInput(f"with sigma {sigma:g} the plain mu bound is {plain[worst].value:.4g} >= 1 at "
+                           f"w = {freqs[worst]:.4g} rad/s: the unit box is not certified, so there is no "
+                           "skewed bound to compute; choose a smaller --sigma")
         t_plain = time.perf_counter() - t0
         ks, warm, t_grid = _grids_on_pool(ex, (airframe, sigma, exact, freqs.tolist(), plain), bar)
         fjobs = [(airframe, sigma, exact, freqs.tolist(), plain, m, f, ks[m], warm[m], seed)
