@@ -26,7 +26,7 @@ import time
 import numpy as np
 
 
-def _fly(seconds: float, speed: float | None, log: str) -> dict:
+def _timed_run(seconds: float, speed: float | None, log: str) -> dict:
     """One `tiltsitl run`: wall seconds, CPU seconds of the process tree, the lateness (ms)."""
     from autopilot.mavlink.shell import free_udp_port
 
@@ -56,10 +56,10 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         log = os.path.join(tmp, "sim.npz")
         for _ in range(args.runs):
-            base = _fly(args.seconds, None, log)
+            base = _timed_run(args.seconds, None, log)
             rows["lockstep"].append({**base, "ratio_to_lockstep": 1.0})
             for s in speeds:
-                r = _fly(args.seconds, s, log)
+                r = _timed_run(args.seconds, s, log)
                 rows[f"x{s:g}"].append({**r, "ratio_to_lockstep": r["cpu_s"] / base["cpu_s"]})
     keys = ("wall_s", "cpu_s", "cpu_share", "ratio_to_lockstep", "lateness_p50_ms", "lateness_p99_ms")
     summary = {name: {k: statistics.median(r[k] for r in rs) for k in keys} for name, rs in rows.items()}
