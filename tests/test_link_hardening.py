@@ -379,6 +379,18 @@ class SignedClient:
             self.recv(0.2)
         assert self.peer is not None
 
+    def wait_ready(self, timeout: float = 60.0) -> None:
+        """Until SYS_STATUS says the pre-arm checks pass (the estimator is ready), as a ground
+        station waits before it arms: the vehicle's time to get there, whatever the wall clock."""
+        from autopilot.mavlink.dialect import mavlink as M
+
+        t_end = time.monotonic() + timeout
+        while time.monotonic() < t_end:
+            if any(m.get_type() == "SYS_STATUS" and m.onboard_control_sensors_health & M.MAV_SYS_STATUS_PREARM_CHECK
+                   for m in self.recv(0.2)):
+                return
+        raise AssertionError(f"the vehicle's pre-arm checks did not pass within {timeout:g} s")
+
     def recv(self, duration: float) -> list:
         out = []
         t_end = time.monotonic() + duration
@@ -429,6 +441,7 @@ def test_signing_accepts_signed_commands_and_refuses_unsigned_other_key_and_repl
             good, plain, wrong = SignedClient(port, key), None, None
             try:
                 good.wait_peer()
+                good.wait_ready()
                 arm = good.mav.command_long_encode(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
                 disarm = good.mav.command_long_encode(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 0, 0, 0, 0, 0, 0)
                 signed_arm = arm.pack(good.mav)
