@@ -77,7 +77,10 @@ class Gcs:
         import socket
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", port))
-        self.sock.settimeout(60.0)                # a hang becomes a failure, never a wait
+        self.sock.settimeout(60.0)                # a silent vehicle becomes a failure, never a wait
+        # seconds of telemetry while this Python loop is starved on a loaded machine (the kernel
+        # drops what overflows, e.g. the one COMMAND_ACK a test waits for)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
         self.mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
         self.rx = mavlink.MAVLink(None)
         self.peer = None
@@ -124,29 +127,47 @@ class Gcs:
     def send(self, msg):
         self.sock.sendto(msg.pack(self.mav), self.peer)
 
+    #: the longest wait for a message or a condition, in the vehicle's time (its telemetry's
+    #: time_boot_ms): a wait that outlasts it fails, whatever the wall clock did meanwhile
+    WAIT_MS = 120_000
+
+    def _bounded(self, t0: int, what: str) -> None:
+        assert self.t_ms - t0 <= self.WAIT_MS, f"{what}: not within {self.WAIT_MS / 1000:g} s of the vehicle's time"
+
     def wait_for(self, kind, cond=lambda m: True, start=None):
         """The first message of ``kind`` satisfying ``cond`` received after index ``start`` of
         ``other`` (default: from now on)."""
         n = len(self.other) if start is None else start
+        t0 = self.t_ms
         while True:
             for m in self.other[n:]:
                 if m.get_type() == kind and cond(m):
                     return m
             n = len(self.other)
+            self._bounded(t0, f"waiting for {kind}")
             self.pump()
 
     def until(self, cond, each=None):
+        t0 = self.t_ms
         while not cond():
+            self._bounded(t0, "waiting")
             self.pump()
             if each is not None:
                 each()
 
     def command(self, cmd, *params, target=1):
+        """COMMAND_LONG, re-sent every second of the vehicle's time without its ACK (as MAVSDK
+        re-sends; the vehicle answers a repeat the same): the ACK's result."""
         p = list(params) + [0.0] * (7 - len(params))
         n = len(self.acks)
-        self.send(self.mav.command_long_encode(target, 1 if target else 0, cmd, 0, *p))
-        self.until(lambda: any(a.command == cmd for a in self.acks[n:]))
-        return next(a for a in self.acks[n:] if a.command == cmd).result
+        for _ in range(5):
+            self.send(self.mav.command_long_encode(target, 1 if target else 0, cmd, 0, *p))
+            t0 = self.t_ms
+            while not any(a.command == cmd for a in self.acks[n:]) and self.t_ms - t0 < 1000:
+                self.pump()
+            if any(a.command == cmd for a in self.acks[n:]):
+                return next(a for a in self.acks[n:] if a.command == cmd).result
+        raise AssertionError(f"no COMMAND_ACK of command {cmd} to 5 sends")
 
     @property
     def armed(self):
