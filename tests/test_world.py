@@ -110,6 +110,7 @@ def test_sim_wind_parameters_change_the_physics_wind_while_running(tmp_path):
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", gport))
     sock.settimeout(20.0)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)     # room while this test is starved
     logs = tmp_path / "logs"
     proc = subprocess.Popen([sys.executable, "-m", "sim.cli", "run", "--hil-port", str(hil), "--gcs",
                              f"udpout:127.0.0.1:{gport}", "--no-api", "--speed", "4", "--wind", "1,0,0",
@@ -122,17 +123,29 @@ def test_sim_wind_parameters_change_the_physics_wind_while_running(tmp_path):
         data, vehicle = sock.recvfrom(65536)
         return parse_datagram(rx, data)[0]
 
-    def until(pred):
+    def until(pred, within_ms=None):
+        """The first message ``pred`` takes; None after ``within_ms`` of the vehicle's time."""
+        t0 = None
         while True:
             for m in messages():
                 if pred(m):
                     return m
+                if within_ms is not None and m.get_type() == "ATTITUDE":
+                    t0 = m.time_boot_ms if t0 is None else t0
+                    if m.time_boot_ms - t0 > within_ms:
+                        return None
 
     def param(name, value=None):
+        """PARAM_REQUEST_READ or PARAM_SET, re-sent after a second of the vehicle's time without
+        its PARAM_VALUE (as a ground station does; a set is idempotent): the value answered."""
         msg = (gcs.param_request_read_encode(1, 1, name.encode(), -1) if value is None else
                gcs.param_set_encode(1, 1, name.encode(), value, mavlink.MAV_PARAM_TYPE_REAL32))
-        sock.sendto(msg.pack(gcs), vehicle)
-        return until(lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == name).param_value
+        for _ in range(5):
+            sock.sendto(msg.pack(gcs), vehicle)
+            got = until(lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == name, within_ms=1000)
+            if got is not None:
+                return got.param_value
+        raise AssertionError(f"no PARAM_VALUE of {name} to 5 sends")
 
     try:
         t0 = until(lambda m: m.get_type() == "ATTITUDE").time_boot_ms
