@@ -1,7 +1,7 @@
 """Your own control law: the template ``tiltsitl controller new`` writes, and the contract
 ``tiltsitl controller check`` runs on a law (design-time tooling: it composes the flight stack's
-law with the belief airframe only, and times the law's calls with the wall clock, which no
-flight logic does).
+law with the belief airframe only, and times the law's calls with the thread's CPU clock, so
+that another process's load does not count against the law; no flight logic reads a clock).
 
 The contract (``autopilot.control.registry``), checked on one airframe:
 
@@ -211,13 +211,13 @@ def _check_random(rep: Report, ctrl, inputs, alloc, mg: float, arm: float) -> li
     bad = None
     times = np.empty(len(inputs))
     for k, (state, sp) in enumerate(inputs):
-        t0 = time.perf_counter()
+        t0 = time.thread_time()            # the law's CPU: not the time another process took
         try:
             command = ctrl.update(state, sp)
         except Exception as exc:    # noqa: BLE001
             bad = f"call {k}: update raised {type(exc).__name__}: {exc}"
             break
-        times[k] = time.perf_counter() - t0
+        times[k] = time.thread_time() - t0
         try:
             w = _wrench(command, alloc)
         except Exception as exc:    # noqa: BLE001

@@ -262,8 +262,8 @@ from autopilot.control.hover_hold import HoverHold
              build=lambda cls, ctx, **o: cls(ctx.airframe, ctx.allocator.rank))
 class Slow(HoverHold):
     def update(self, state, sp):
-        t_end = time.perf_counter() + 0.002          # a slow law: 2 ms of work per call
-        while time.perf_counter() < t_end:
+        t_end = time.thread_time() + 0.002           # a slow law: 2 ms of CPU per call
+        while time.thread_time() < t_end:
             pass
         return super().update(state, sp)
 '''
