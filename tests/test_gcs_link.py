@@ -274,3 +274,13 @@ def test_inject_failure_needs_sys_failure_en_and_names_what_is_out():
     # every motor at once (instance 0), as PX4
     res, _ = b.command(M.MAV_CMD_INJECT_FAILURE, M.FAILURE_UNIT_SYSTEM_MOTOR, M.FAILURE_TYPE_OK, 0)
     assert res == M.MAV_RESULT_ACCEPTED and [f.index for f in b.core.faults[-4:]] == [0, 1, 2, 3]
+
+
+def test_a_truncated_frame_in_one_datagram_does_not_take_the_next_datagrams_frame():
+    """A datagram with a cut frame (corrupted, hostile) leaves nothing behind: the command in the
+    next datagram is parsed whole (found by the fuzz test: an arm lost after a junk datagram)."""
+    mav, rx = packer(255, 190), parser()
+    frame = mav.command_long_encode(1, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0).pack(mav)
+    assert parse_datagram(rx, frame[:7]) == ([], 0)
+    good, bad = parse_datagram(rx, frame)
+    assert bad == 0 and [(m.get_type(), m.command, m.param1) for m in good] == [("COMMAND_LONG", 400, 1.0)]

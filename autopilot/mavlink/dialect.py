@@ -27,7 +27,15 @@ def parser() -> mavlink.MAVLink:
 
 def parse_datagram(rx: mavlink.MAVLink, data: bytes) -> tuple[list, int]:
     """The good messages of one datagram and how many bad frames it held (pymavlink raises on
-    some malformed frames even with robust parsing: those count as one bad frame)."""
+    some malformed frames even with robust parsing: those count as one bad frame).
+
+    Each datagram is parsed on its own, as MAVLink over UDP frames it (a frame never spans two
+    datagrams): what a truncated frame of an earlier datagram left in pymavlink's buffer is
+    dropped first, or it would take this datagram's first frame with it."""
+    rx.buf = bytearray()
+    rx.buf_index = 0
+    rx.expected_length = mavlink.HEADER_LEN_V1 + 2
+    rx.have_prefix_error = False
     try:
         msgs = rx.parse_buffer(data) or []
     except Exception:
