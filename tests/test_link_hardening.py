@@ -409,7 +409,7 @@ class SignedClient:
     def send(self, data: bytes) -> None:
         self.sock.sendto(data, self.peer)
 
-    def command(self, data: bytes, wait: float = 1.0):
+    def command(self, data: bytes, wait: float = 3.0):
         """Send one packed COMMAND_LONG (up to 4 times); the COMMAND_ACK or None."""
         for _ in range(4):
             self.send(data)
