@@ -47,7 +47,7 @@ def _hover_tilted(v, timeout: float) -> dict:
 
 def fly_demo(v, timeout: float) -> dict:
     """Fly the mission with the connected ``gcs.client.Vehicle``; the figures and ``ok``."""
-    v.wait_state()
+    v.wait_ready()                                    # the pre-arm checks pass: arming is not refused
     v.arm()
     v.takeoff(2.5)
     out = {"eight": _fly_eight(v), "hover_attitude": _hover_tilted(v, timeout)}

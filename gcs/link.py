@@ -396,6 +396,19 @@ class Link:
         self.wait_until(lambda: self.local_position is not None and self.rotation is not None
                         and self.heartbeat is not None, "waiting for telemetry")
 
+    @property
+    def ready(self) -> bool:
+        """The vehicle's pre-arm checks pass (SYS_STATUS health bit ``MAV_SYS_STATUS_PREARM_CHECK``,
+        what QGroundControl shows as "Ready To Fly" and MAVSDK as ``health().is_armable``)."""
+        s = self.sys_status
+        return s is not None and bool(s.onboard_control_sensors_health & mavlink.MAV_SYS_STATUS_PREARM_CHECK)
+
+    def wait_ready(self, max_time: float | None = 60.0) -> None:
+        """Wait until :attr:`ready` (the estimator has converged): a script that arms at once
+        after connecting would otherwise be refused. Fails after ``max_time`` s of the vehicle's
+        time, or when the link is silent for ``timeout`` s of wall time."""
+        self.wait_until(lambda: self.ready, "waiting for the pre-arm checks", max_time)
+
     def status(self) -> Status:
         """Armed, mode, position, attitude, landed state (waits for the first telemetry)."""
         if self.heartbeat is None:

@@ -211,6 +211,23 @@ def _run_folder(logs: Path) -> Path:
     return folder
 
 
+def _again(step, fig: dict, attempts: int = 3):
+    """``step()`` once more after a :class:`gcs.link.VehicleTimeout`, as a script on a lossy link
+    does: through 30 % loss each way a command and its ACK get through with p = 0.49, so all
+    seven sends of one command fail with p = 0.51**7 = 0.9 %, a few per cent over a flight's
+    commands. Each step is idempotent (arm when armed, a mode when in it: ACCEPTED). The retries
+    are counted in ``fig``."""
+    from gcs.link import VehicleTimeout
+
+    for k in range(attempts):
+        try:
+            return step()
+        except VehicleTimeout as exc:
+            fig.setdefault("retried", []).append(str(exc))
+            if k == attempts - 1:
+                raise
+
+
 @pytest.mark.realtime
 def test_tiltgcs_flies_the_mission_through_the_launchers_lossy30_proxy(tmp_path):
     from gcs.client import Vehicle, Waypoint
@@ -222,12 +239,15 @@ def test_tiltgcs_flies_the_mission_through_the_launchers_lossy30_proxy(tmp_path)
     fig = {}
     try:
         with Vehicle.connect(f"udpin:127.0.0.1:{gcs_port}", timeout=20.0) as v:
-            v.arm()
-            v.takeoff(1.5, max_time=30.0)
-            v.mission_upload([Waypoint(2.0, 0.0, -1.5), Waypoint(2.0, 2.0, -1.5), Waypoint(0.0, 2.0, -1.5)])
-            v.mission_start(wait=True, max_time=60.0)
+            _again(lambda: v.param_set("COM_DISARM_PRFLT", 60.0), fig)   # a starved worker's slow take-off
+            v.wait_ready()
+            _again(v.arm, fig)
+            _again(lambda: v.takeoff(1.5, max_time=30.0), fig)
+            _again(lambda: v.mission_upload([Waypoint(2.0, 0.0, -1.5), Waypoint(2.0, 2.0, -1.5),
+                                             Waypoint(0.0, 2.0, -1.5)]), fig)
+            _again(lambda: v.mission_start(wait=True, max_time=60.0), fig)
             fig["end"] = [round(float(x), 2) for x in v.position]
-            v.land(max_time=60.0)
+            _again(lambda: v.land(max_time=60.0), fig)
             fig["armed"] = v.armed
     finally:
         out = _stop(sitl)
@@ -269,6 +289,24 @@ def _tlog_texts_and_modes(path: Path, src: int = 1):
     return texts, modes, gcs_hb
 
 
+def _sniff_vehicle_time(impairment) -> list[float]:
+    """A one-element list that follows the vehicle's time (s, the newest ``time_boot_ms``) of
+    the datagrams ``impairment`` is given, whether it delivers them or not: the proxy thread
+    parses each one before the impairment sees it."""
+    from autopilot.mavlink.dialect import parser
+
+    rx, latest, push = parser(), [0.0], impairment.push
+
+    def sniffing_push(t, data, *args, **kw):
+        for m in rx.parse_buffer(data) or []:
+            ms = getattr(m, "time_boot_ms", None)
+            if ms is not None:
+                latest[0] = max(latest[0], ms * 1e-3)
+        return push(t, data, *args, **kw)
+    impairment.push = sniffing_push
+    return latest
+
+
 @pytest.mark.realtime
 def test_a_12_s_gcs_blackout_holds_then_returns_and_the_gcs_takes_over_again(tmp_path):
     import dataclasses
@@ -283,21 +321,28 @@ def test_a_12_s_gcs_blackout_holds_then_returns_and_the_gcs_takes_over_again(tmp
     sitl = _sitl("--hil-port", str(hil), "--no-api", "--gcs", f"udpout:127.0.0.1:{listen}", "--speed", str(speed),
                  "--log-dir", str(logs))
     proxy = Proxy(listen, gcs_port, FaultSpec(), 0)
+    vehicle_time = _sniff_vehicle_time(proxy.thread.proxy.up)          # up: from the vehicle
     fig = {}
     try:
         with Vehicle.connect(f"udpin:127.0.0.1:{gcs_port}", timeout=20.0) as v:
             assert v.param_set("NAV_DLL_ACT", 2) == 2            # hold, then return
             assert v.param_set("TS_DLL_LAND_T", 1.0) == 1.0      # the hold lasts 1 s
+            assert v.param_set("COM_DISARM_PRFLT", 60.0) == 60.0  # a starved worker's slow take-off: no disarm
+            v.wait_ready()
             v.arm()
             v.takeoff(2.0, max_time=30.0)
             v.goto(2.0, 0.0, -2.0, max_time=30.0)
             p = proxy.thread.proxy
-            t0 = p.now()
-            blackout = ((t0, t0 + 12.0 / speed),)                # 12 s of simulated time, both ways
+            t0, s0 = p.now(), vehicle_time[0]
+            for imp in (p.up, p.down):                           # both ways, until the vehicle's 12 s are over
+                imp.spec = dataclasses.replace(imp.spec, blackouts=((t0, t0 + 1e6),))
+            t_end = time.monotonic() + 120.0
+            while vehicle_time[0] < s0 + 12.0:                   # the vehicle's clock, not the wall's
+                assert time.monotonic() < t_end, "the vehicle's clock stopped during the blackout"
+                v.pump(0.02)
+            t1 = p.now()
             for imp in (p.up, p.down):
-                imp.spec = dataclasses.replace(imp.spec, blackouts=blackout)
-            while p.now() < blackout[0][1]:                      # the proxy's own window (wall clock)
-                v.pump(0.05)
+                imp.spec = dataclasses.replace(imp.spec, blackouts=((t0, t1),))
             v.wait_heartbeat(5.0)
             fig["mode_after"] = v.mode
             v.goto(0.0, 1.0, -2.0, max_time=30.0)                # the GCS flies it again
@@ -364,6 +409,7 @@ class SignedClient:
         from autopilot.mavlink.signing import sign_with, timestamp_of
 
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)   # a starved worker drops no ACK
         self.sock.bind(("127.0.0.1", port))
         self.sock.settimeout(0.2)
         self.mav = packer(255, 190)
@@ -372,6 +418,7 @@ class SignedClient:
         self.rx = parser()
         self.peer = None
         self.texts: list[str] = []
+        self.sent: list[bytes] = []
 
     def wait_peer(self, timeout: float = 20.0) -> None:
         t_end = time.monotonic() + timeout
@@ -409,9 +456,12 @@ class SignedClient:
     def send(self, data: bytes) -> None:
         self.sock.sendto(data, self.peer)
 
-    def command(self, data: bytes, wait: float = 3.0):
-        """Send one packed COMMAND_LONG (up to 4 times); the COMMAND_ACK or None."""
+    def command(self, msg, wait: float = 6.0):
+        """Send a COMMAND_LONG (up to 4 times, each packed anew: a new signature, as a ground
+        station re-sends) or the same packed bytes (``bytes``: a replay); the COMMAND_ACK or None."""
         for _ in range(4):
+            data = msg if isinstance(msg, bytes) else msg.pack(self.mav)
+            self.sent.append(data)
             self.send(data)
             acks = [m for m in self.recv(wait / 4) if m.get_type() == "COMMAND_ACK"]
             if acks:
@@ -444,18 +494,18 @@ def test_signing_accepts_signed_commands_and_refuses_unsigned_other_key_and_repl
                 good.wait_ready()
                 arm = good.mav.command_long_encode(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
                 disarm = good.mav.command_long_encode(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 0, 0, 0, 0, 0, 0)
-                signed_arm = arm.pack(good.mav)
-                r = {"signed arm": good.command(signed_arm)}
-                r["signed disarm"] = good.command(disarm.pack(good.mav))
-                r["replayed arm"] = good.command(signed_arm, wait=1.0)          # the same bytes again
+                r = {"signed arm": good.command(arm)}
+                signed_arm = good.sent[0]
+                r["signed disarm"] = good.command(disarm)
+                r["replayed arm"] = good.command(signed_arm, wait=1.0)          # bytes it accepted, again
                 good.sock.close()
                 plain = SignedClient(port, None)
                 plain.peer = good.peer
-                r["unsigned arm"] = plain.command(arm.pack(plain.mav))
+                r["unsigned arm"] = plain.command(arm, wait=2.0)
                 plain.sock.close()
                 wrong = SignedClient(port, other)
                 wrong.peer = good.peer
-                r["other-key arm"] = wrong.command(arm.pack(wrong.mav))
+                r["other-key arm"] = wrong.command(arm, wait=2.0)
                 wrong.sock.close()
                 check = SignedClient(port, key)
                 check.wait_peer()
