@@ -19,6 +19,15 @@ MAVLink). Times in seconds, positions in metres NED, angles in radians.
   back to level over 75-85 s; land at the origin over 85-95 s; 97 s.
 - ``disturbance``: hover at [0.5, 1, -1] for 120 s (the physics adds F = [1, 1, 0] N from 30 s
   and tau = [0, 0.1, 0] N m from 60 s).
+
+Each reference has its tracking :class:`Bounds` (position error max, attitude error max, final
+position error): what a flight must hold to be called *stable* (``docs/verdicts.md``). They are a
+requirement on the flight, not a record of one law: about twice the worst seed law's figures
+(``docs/results.md``, all laws, both airframes, with the Table 4.1 noise), rounded up, so a law
+that flies the scenario as the seeds' laws do passes and one that is off by a factor of two does
+not. ``eight-cone`` allows 30 deg (the cone law trades attitude for its thrust cone, 18.5 deg);
+``disturbance`` allows 1 m and 45 deg (a law without integral action holds the torque step with
+a steady 33 deg error and the force step with 0.19 m).
 """
 
 from __future__ import annotations
@@ -37,6 +46,32 @@ from autopilot.trajectory import (AttitudeSegments, EulerAttitude, Lemniscate, Q
 
 
 @dataclass(frozen=True)
+class Bounds:
+    """A scenario's tracking bounds: the flight is *stable* when all three hold (strictly), as
+    ``sim.inprocess.metrics.judge`` reads them. Errors as the metrics define them: position error
+    |p - p_d| over the flight, attitude error angle(R_d^T R) over the flight, and the largest
+    position error over the last second (the vehicle has settled where it was asked to be)."""
+
+    pos_err_max_m: float
+    att_err_max_deg: float
+    final_pos_err_m: float
+
+    def __post_init__(self):
+        for name in ("pos_err_max_m", "att_err_max_deg", "final_pos_err_m"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise BadInput(f"tracking bound {name} must be a positive number, got {v!r}")
+
+    def as_dict(self) -> dict[str, float]:
+        return {"pos_err_max_m": float(self.pos_err_max_m), "att_err_max_deg": float(self.att_err_max_deg),
+                "final_pos_err_m": float(self.final_pos_err_m)}
+
+
+#: the bounds of a reference that names none (a flight file, a user's Reference without ``bounds``)
+DEFAULT_BOUNDS = Bounds(0.5, 20.0, 0.25)
+
+
+@dataclass(frozen=True)
 class Reference:
     name: str
     description: str
@@ -47,12 +82,14 @@ class Reference:
     airborne: bool
     #: per-controller constructor options this reference needs (e.g. the cone of eight-cone)
     controller_options: dict = field(default_factory=dict)
+    #: the tracking bounds a stable flight of it holds (the verdict, ``tiltsitl fly --help``)
+    bounds: Bounds = DEFAULT_BOUNDS
 
     def options_for(self, controller: str) -> dict:
         return dict(self.controller_options.get(controller, {}))
 
 
-def _eight(name: str, omega: float, roll_amp_deg: float, description: str,
+def _eight(name: str, omega: float, roll_amp_deg: float, description: str, bounds: Bounds,
            controller_options: dict | None = None) -> Reference:
     lem = Lemniscate(omega=omega, laps=3.0, ramp=5.0, t_start=0.0, height=-2.5)
     amp = math.radians(roll_amp_deg)
@@ -69,14 +106,15 @@ def _eight(name: str, omega: float, roll_amp_deg: float, description: str,
     att = EulerAttitude(angles)
     return Reference(name, description, Trajectory(lem, att), duration=math.ceil(lem.t_end) + 2.0,
                      start_position=(0.0, 0.0, -2.5), start_rotation=att(0.0)[0], airborne=True,
-                     controller_options=controller_options or {})
+                     controller_options=controller_options or {}, bounds=bounds)
 
 
 def _hover() -> Reference:
     path = QuinticPath(((0.0, (0.0, 0.0, 0.0)), (8.0, (0.0, 0.0, -2.5)), (30.0, (0.0, 0.0, -2.5)),
                         (38.0, (0.0, 0.0, 0.0))))
     ref = Trajectory(path, constant_attitude(np.eye(3)), armed=lambda t: t < 39.0)
-    return Reference("hover", "take off to 2.5 m, hold, land", ref, 40.0, (0.0, 0.0, 0.0), np.eye(3), False)
+    return Reference("hover", "take off to 2.5 m, hold, land", ref, 40.0, (0.0, 0.0, 0.0), np.eye(3), False,
+                     bounds=Bounds(0.3, 10.0, 0.1))
 
 
 def _hover_attitude() -> Reference:
@@ -84,7 +122,7 @@ def _hover_attitude() -> Reference:
     att = AttitudeSegments(np.eye(3), ((2.0, 7.0, ("to", target)),))
     ref = Trajectory(QuinticPath(((0.0, (0.0, 0.0, -2.5)),)), att)
     return Reference("hover-attitude", "hover holding roll 15 deg, pitch 25 deg", ref, 30.0,
-                     (0.0, 0.0, -2.5), np.eye(3), True)
+                     (0.0, 0.0, -2.5), np.eye(3), True, bounds=Bounds(0.3, 10.0, 0.1))
 
 
 def _poly() -> Reference:
@@ -100,23 +138,25 @@ def _poly() -> Reference:
         (75.0, 85.0, ("to", np.eye(3))),
     ))
     ref = Trajectory(path, att, armed=lambda t: t < 96.0)
-    return Reference("poly", "thesis §2.2.3 polynomial trajectory", ref, 97.0, (0.5, 1.0, 0.0), r0, False)
+    return Reference("poly", "thesis §2.2.3 polynomial trajectory", ref, 97.0, (0.5, 1.0, 0.0), r0, False,
+                     bounds=Bounds(0.4, 10.0, 0.1))
 
 
 def _disturbance() -> Reference:
     ref = Trajectory(QuinticPath(((0.0, (0.5, 1.0, -1.0)),)), constant_attitude(np.eye(3)))
     return Reference("disturbance", "hover with a 1 N + 1 N force from 30 s and 0.1 N m pitch torque from 60 s",
-                     ref, 120.0, (0.5, 1.0, -1.0), np.eye(3), True)
+                     ref, 120.0, (0.5, 1.0, -1.0), np.eye(3), True, bounds=Bounds(1.0, 45.0, 0.5))
 
 
 REFERENCES: dict[str, Callable[[], Reference]] = {
     "hover": _hover,
     "hover-attitude": _hover_attitude,
-    "eight": lambda: _eight("eight", 0.5, 15.0, "lemniscate at 0.5 rad/s with roll 15 deg sin(2 w t)"),
-    "eight-level": lambda: _eight("eight-level", 0.3, 0.0, "lemniscate at 0.3 rad/s, level"),
+    "eight": lambda: _eight("eight", 0.5, 15.0, "lemniscate at 0.5 rad/s with roll 15 deg sin(2 w t)",
+                            Bounds(0.5, 15.0, 0.2)),
+    "eight-level": lambda: _eight("eight-level", 0.3, 0.0, "lemniscate at 0.3 rad/s, level", Bounds(0.3, 10.0, 0.1)),
     "eight-cone": lambda: _eight("eight-cone", 0.5, 30.0,
                                  "lemniscate at 0.5 rad/s with roll 30 deg sin(2 w t), thrust cone 15 deg",
-                                 {"geometric-cone": {"theta_m": math.radians(15.0)}}),
+                                 Bounds(0.6, 30.0, 0.3), {"geometric-cone": {"theta_m": math.radians(15.0)}}),
     "poly": _poly,
     "disturbance": _disturbance,
 }

@@ -7,6 +7,8 @@ The tests wait on the results file (flights done), never on fixed sleeps."""
 
 import json
 import os
+import re
+import shlex
 import signal
 import subprocess
 import sys
@@ -161,12 +163,34 @@ def test_ctrl_c_leaves_valid_results_and_resume_completes_them(spec, serial, tmp
     finally:
         rc, _, err = _finish(proc)
     assert rc == 130, err
-    assert "Traceback" not in err and "--resume" in err
+    assert "Traceback" not in err
     partial = _content(out)
     assert 3 <= len(partial) < 24
-    assert tiltsitl(["campaign", "run", str(longer), "--engine", "serial", "--out", str(out), "--resume",
-                     "--quiet", "--no-plots"]) == 0
+    hint = shlex.split(re.search(r"`tiltsitl (campaign resume [^`]+)`", err).group(1))   # the hint, exactly
+    assert hint == ["campaign", "resume", str(out)], err
+    assert tiltsitl(hint + ["--engine", "serial", "--quiet", "--no-plots"]) == 0
     assert _content(out) == _content(serial["longer"])
+
+
+def test_resume_continues_the_campaign_in_its_folder_and_refuses_other_options(spec, tmp_path, capsys):
+    """The options a run had (--n, --controller) come back from campaign.json; others are refused."""
+    _, short, _ = spec
+    out = tmp_path / "two"
+    args = ["campaign", "run", str(short), "--engine", "serial", "--out", str(out), "--quiet", "--no-plots"]
+    assert tiltsitl(args + ["--n", "2", "--controller", "geometric"]) == 0
+    first = _content(out)
+    assert len(first) == 2 and {r["law"] for r in first.values()} == {"geometric"}
+    (out / "results.jsonl").write_text((out / "results.jsonl").read_text().splitlines(keepends=True)[0])
+    capsys.readouterr()
+    assert tiltsitl(args + ["--resume", "--n", "3"]) == 2              # not the campaign in the folder
+    assert "was run with --n 2, not --n 3" in capsys.readouterr().err
+    assert tiltsitl(args + ["--resume", "--controller", "fl"]) == 2
+    assert "was run with --controller geometric, not --controller fl" in capsys.readouterr().err
+    assert len(_content(out)) == 1                                     # refused: nothing flown, nothing lost
+    assert tiltsitl(["campaign", "resume", str(out), "--engine", "serial", "--quiet", "--no-plots"]) == 0
+    assert _content(out) == first                                      # the same two flights, not N = 3 x 3 laws
+    summary = json.loads((out / "summary.json").read_text())
+    assert (summary["flights"], summary["done"], summary["flown"]) == (2, 2, 1)
 
 
 def test_a_campaign_directory_is_not_overwritten_without_resume(serial, capsys):
@@ -174,7 +198,7 @@ def test_a_campaign_directory_is_not_overwritten_without_resume(serial, capsys):
     assert tiltsitl(["campaign", "run", "inertia", "--out", str(serial["short"]), "--quiet"]) == 2
     assert "--resume" in capsys.readouterr().err
     assert tiltsitl(["campaign", "run", "inertia", "--out", str(serial["short"]), "--resume", "--quiet"]) == 2
-    assert "a different campaign" in capsys.readouterr().err
+    assert "a different campaign: " + str(serial["short"]) + " holds 'tiny'" in capsys.readouterr().err
     assert (serial["short"] / "results.jsonl").read_text() == before
 
 

@@ -190,10 +190,15 @@ def test_flight_metrics_definitions(tiltarm_plant):
                     wrench_requested=np.zeros((n, 6)), wrench_allocated=np.zeros((n, 6)),
                     throttle_pct=np.full((n, 4), 50.0), tilt_cmd_rad=np.zeros((n, 4)),
                     armed=np.ones(n, bool), saturated=np.zeros(n, bool))
-    m = flight_metrics(log)
+    from autopilot.references import Bounds
+
+    m = flight_metrics(log, Bounds(0.5, 15.0, 0.3))
     assert m["pos_err_max_m"] == pytest.approx(0.1 * 2.99, rel=1e-9)
     assert m["final_pos_err_m"] == pytest.approx(0.299, rel=1e-9)          # largest over the last second
     assert m["att_err_max_deg"] == pytest.approx(10.0, rel=1e-9)           # angle of R_d^T R
     assert m["final_att_err_deg"] == pytest.approx(10.0, rel=1e-9)
-    assert m["stable"] and not m["throttle_saturated"]
+    assert m["stable"] and m["verdict"] == "stable" and not m["throttle_saturated"]
+    assert flight_metrics(log, Bounds(0.5, 15.0, 0.25))["exceeded"] == [      # the final bound, from 2.5 s
+        {"bound": "final_pos_err_m", "limit": 0.25, "value": pytest.approx(0.299), "by": pytest.approx(0.049),
+         "from_s": 2.5}]
     assert m["rotor_speed_max_rad_s"] == 0.0 and m["tilt_max_deg"] == 0.0

@@ -57,6 +57,10 @@ def _json_safe(v):
     """JSON has no NaN or inf: a diverged flight's non-finite figures are recorded as null."""
     if isinstance(v, float) and not math.isfinite(v):
         return None
+    if isinstance(v, dict):
+        return {k: _json_safe(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_json_safe(x) for x in v]
     return v
 
 

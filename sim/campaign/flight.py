@@ -40,7 +40,7 @@ from autopilot.control.registry import LawFailure, load_law
 from autopilot.core import FlightCore
 from sim.wind import AIR_DENSITY_KG_M3, Wind, WindSpec
 from sim.world import StepDisturbance, World, start_state
-from autopilot.references import build_reference
+from autopilot.references import Bounds, build_reference
 from autopilot.rotation import rot_to_quat
 from params import Airframe, BadInput, ServoModel, load_airframe
 from params.campaign import FAULTS, LAW_PARAMETER, PARAMETERS
@@ -276,20 +276,16 @@ class _Recorder:
 def fly_plan(plan: FlightPlan) -> tuple[dict, FlightLog]:
     """Fly one campaign flight; returns (the ``tiltsitl fly --json`` figures, its log).
 
-    ``stable`` follows the campaign's criteria (the plan's ``stable``): finite states, the
-    position error below ``pos_err_max_m``, the attitude error below ``att_err_max_deg`` and the
-    last second's position error below ``final_pos_err_m``. A diverged flight (NaN states) is
-    not an error: it is a flight that is not stable, with infinite errors; nor is a law that
-    raised or returned what cannot be flown: the flight ends there, not stable, with its
-    ``law_fault`` (time, reason, source line) among the figures."""
+    The verdict (``sim.inprocess.metrics.judge``) is judged against the campaign's criteria (the
+    plan's ``stable``: position error max, attitude error max, last second's position error), not
+    the scenario's own bounds. A diverged flight (NaN states) is not an error: it is a flight
+    that is ``lost``, with infinite errors; so is a law that raised or returned what cannot be
+    flown: the flight ends there, with its ``law_fault`` (time, reason, source line) among the
+    figures."""
     belief = load_airframe(plan.airframe)
     wall0 = time.perf_counter()
     flight = Lockstep(plan, belief)
     log = flight.run()
-    m = flight_metrics(log, time.perf_counter() - wall0)
-    finite = bool(np.all(np.isfinite(log.x)))
-    pos_max, att_max, final_max = plan.stable
-    m["stable"] = bool(finite and m["pos_err_max_m"] < pos_max and m["att_err_max_deg"] < att_max
-                       and m["final_pos_err_m"] < final_max and log.law_fault is None)
+    m = flight_metrics(log, Bounds(*plan.stable), time.perf_counter() - wall0)
     m.update(scenario=plan.scenario, airframe=belief.name, controller=flight.core.law.name, seed=plan.seed)
     return {k: m[k] for k in FLY_KEYS + (("law_fault",) if log.law_fault is not None else ())}, log

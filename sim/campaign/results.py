@@ -147,15 +147,31 @@ def _worst(values) -> float | None:
     return max(vals) if vals else None
 
 
+VERDICTS = ("stable", "degraded", "lost")
+
+
+def record_verdict(r: dict) -> str:
+    """A results line's verdict (``sim.inprocess.metrics.judge``); a line written before verdicts
+    existed (a campaign resumed across versions) has only ``stable``: not stable and with a
+    non-finite (null) position error is ``lost``, otherwise ``degraded``."""
+    v = r.get("verdict")
+    if v in VERDICTS:
+        return v
+    return "stable" if r.get("stable") else "lost" if r.get("pos_err_max_m") is None else "degraded"
+
+
 def groups(plans, records: dict[str, dict]) -> list[dict]:
-    """Per law x set x delay (in plan order): flights, stable count, worst errors."""
+    """Per law x set x delay (in plan order): ``n`` flights planned, ``done`` (recorded),
+    ``flown`` (done without an error), the verdicts' counts (``stable``, ``degraded``, ``lost``),
+    ``failed`` (raised: an error, no verdict), ``stable_fraction`` of the flown ones (None if none
+    was flown), worst and median errors over the flown ones."""
     out: dict[tuple, dict] = {}
     for plan in plans:
         c = plan.coords
         key = (c["law"], c["set"], c["delay_samples"])
         g = out.setdefault(key, {"law": key[0], "set": key[1], "delay_samples": key[2], "n": 0, "done": 0,
-                                 "stable": 0, "failed": 0, "diverged": 0, "_pos": [], "_att": [], "_final": [],
-                                 "_final_att": []})
+                                 "flown": 0, **{v: 0 for v in VERDICTS}, "failed": 0, "_pos": [], "_att": [],
+                                 "_final": [], "_final_att": []})
         g["n"] += 1
         r = records.get(plan.id)
         if r is None:
@@ -164,8 +180,8 @@ def groups(plans, records: dict[str, dict]) -> list[dict]:
         if "error" in r:
             g["failed"] += 1
             continue
-        g["stable"] += bool(r["stable"])
-        g["diverged"] += r["pos_err_max_m"] is None
+        g["flown"] += 1
+        g[record_verdict(r)] += 1
         g["_pos"].append(r["pos_err_max_m"])
         g["_att"].append(r["att_err_max_deg"])
         g["_final"].append(r["final_pos_err_m"])
@@ -173,6 +189,7 @@ def groups(plans, records: dict[str, dict]) -> list[dict]:
     result = []
     for g in out.values():
         pos, att, fin, fin_att = g.pop("_pos"), g.pop("_att"), g.pop("_final"), g.pop("_final_att")
+        g["stable_fraction"] = g["stable"] / g["flown"] if g["flown"] else None
         g.update(pos_err_max_m=_worst(pos), att_err_max_deg=_worst(att), final_pos_err_max_m=_worst(fin),
                  final_att_err_max_deg=_worst(fin_att), pos_err_median_m=_median(pos), att_err_median_deg=_median(att))
         result.append(g)
@@ -192,13 +209,22 @@ def summary(spec, plans, records: dict[str, dict], engine: str, workers: int, wa
     failed = [{"id": r["id"], **{k: r[k] for k in ("law", "set", "sample", "delay_samples") if k in r},
                "error": r["error"]} for r in mine.values() if "error" in r]
     return {"campaign": spec.name, "spec": spec.file, "section": spec.section, "flights": len(plans),
-            "done": len(mine), "complete": len(mine) == len(plans), "failed": failed,
+            "done": len(mine), "not_flown": len(plans) - len(mine), "complete": len(mine) == len(plans),
+            "failed": failed, "verdicts": {v: sum(record_verdict(r) == v for r in mine.values() if "error" not in r)
+                                           for v in VERDICTS},
             "wall_s": wall_s, "flown": flown, "flights_per_s": flown / wall_s if wall_s > 0 else 0.0,
             "engine": engine, "workers": workers, "retried": retried,
             "stable_criteria": {"pos_err_max_m": spec.stable.pos_err_max_m,
                                 "att_err_max_deg": spec.stable.att_err_max_deg,
                                 "final_pos_err_m": spec.stable.final_pos_err_m},
             "groups": groups(plans, mine)}
+
+
+def progress_line(s: dict) -> str:
+    """``all 180 flights flown`` or ``interrupted: 57 of 180 flown, 123 not flown``."""
+    if s["complete"]:
+        return f"all {s['flights']} flights flown"
+    return f"interrupted: {s['done']} of {s['flights']} flown, {s['not_flown']} not flown"
 
 
 def _fmt(v, digits: int = 3) -> str:
@@ -211,18 +237,25 @@ def summary_markdown(spec, s: dict) -> str:
     lines = [f"# Campaign `{s['campaign']}`" + (f" (thesis §{spec.section})" if spec.section else ""), ""]
     if spec.description:
         lines += [spec.description, ""]
-    lines += [f"{s['done']} of {s['flights']} flights done, {len(s['failed'])} failed; "
-              f"{s['flown']} flown in {s['wall_s']:.1f} s ({s['flights_per_s']:.2f} flights/s, "
-              f"engine {s['engine']}, {s['workers']} workers). Scenario `{spec.scenario}` on `{spec.airframe}`, "
-              f"feedback `{spec.feedback}` at {spec.rate_hz:g} Hz.", "",
-              f"*Stable*: finite states, position error < {c['pos_err_max_m']:g} m, attitude error < "
-              f"{c['att_err_max_deg']:g} deg, last second's position error < {c['final_pos_err_m']:g} m.", "",
-              "| law | set | delay | stable | worst pos. err. (m) | median (m) | worst att. err. (deg) "
-              "| median (deg) | worst final pos. err. (m) | worst final att. err. (deg) |",
-              "|---|---|---|---|---|---|---|---|---|---|"]
+    v = s["verdicts"]
+    lines += [f"{progress_line(s)}: {v['stable']} stable, {v['degraded']} degraded, {v['lost']} lost, "
+              f"{len(s['failed'])} failed (an error); {s['flown']} flown by this run in {s['wall_s']:.1f} s "
+              f"({s['flights_per_s']:.2f} flights/s, engine {s['engine']}, {s['workers']} workers). Scenario "
+              f"`{spec.scenario}` on `{spec.airframe}`, feedback `{spec.feedback}` at {spec.rate_hz:g} Hz.", "",
+              f"*Stable*: position error < {c['pos_err_max_m']:g} m, attitude error < {c['att_err_max_deg']:g} deg "
+              f"and last second's position error < {c['final_pos_err_m']:g} m; *degraded*: finite, a bound "
+              "exceeded; *lost*: diverged, hit the ground or the law failed (docs/verdicts.md). Counts over "
+              "the flights flown (a flight not flown counts in no column).", "",
+              "| law | set | delay | stable / flown | degraded | lost | worst pos. err. (m) | median (m) "
+              "| worst att. err. (deg) | median (deg) | worst final pos. err. (m) | worst final att. err. (deg) |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for g in s["groups"]:
-        lines.append(f"| {g['law']} | {g['set']} | {g['delay_samples']} | {g['stable']}/{g['n']}"
-                     f"{' (' + str(g['failed']) + ' failed)' if g['failed'] else ''} | {_fmt(g['pos_err_max_m'])} | "
+        rest = [f"{g['failed']} failed" if g["failed"] else "", f"{g['n'] - g['done']} not flown"
+                if g["done"] < g["n"] else ""]
+        note = ", ".join(x for x in rest if x)
+        lines.append(f"| {g['law']} | {g['set']} | {g['delay_samples']} | {g['stable']}/{g['flown']}"
+                     f"{' (' + note + ')' if note else ''} | {g['degraded']} | {g['lost']} | "
+                     f"{_fmt(g['pos_err_max_m'])} | "
                      f"{_fmt(g['pos_err_median_m'])} | {_fmt(g['att_err_max_deg'], 2)} | "
                      f"{_fmt(g['att_err_median_deg'], 2)} | {_fmt(g['final_pos_err_max_m'], 4)} | "
                      f"{_fmt(g['final_att_err_max_deg'], 2)} |")
@@ -232,7 +265,7 @@ def summary_markdown(spec, s: dict) -> str:
             mine = [g for g in s["groups"] if g["law"] == law]
             measured = "; ".join(f"{g['set']}" + (f" delay {g['delay_samples']}" if len(spec.delay_samples) > 1
                                                   or g['delay_samples'] else "")
-                                 + f": {g['stable']}/{g['n']} stable" for g in mine)
+                                 + f": {g['stable']}/{g['flown']} stable" for g in mine)
             lines.append(f"- **{law}** — thesis: {claim} — measured: {measured}.")
     if s["failed"]:
         lines += ["", "## Failed flights", ""]

@@ -1,10 +1,11 @@
-"""``tiltsitl campaign list | run | replay``: robustness campaigns (``sim.campaign``)."""
+"""``tiltsitl campaign list | run | resume | replay``: robustness campaigns (``sim.campaign``)."""
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
 import os
+import shlex
 import subprocess
 import sys
 import tempfile
@@ -52,12 +53,73 @@ def _workers(args) -> int:
     return 1 if args.engine == "serial" else (os.cpu_count() or 1)
 
 
+#: the options that choose a campaign's flights (besides its spec): campaign.json's "overrides"
+RESUMED = ("n", "delay", "seed", "controller")
+_OPTION = {"n": "--n", "delay": "--delay", "seed": "--seed", "controller": "--controller"}
+
+
+def _resume_options(args: argparse.Namespace, spec, out: Path) -> None:
+    """``--resume`` into ``out``: the options the campaign there was run with, where ``args``
+    gives none; BadInput naming the difference where ``args`` contradicts them (another
+    campaign, another ``--n``, ...): a resume continues the same flights or refuses."""
+    from sim.campaign.results import META, load_meta
+
+    if not (out / META).exists():
+        return                                   # nothing to continue: a first run
+    meta = load_meta(out)
+    if meta.get("campaign") != spec.name:
+        raise BadInput(f"--resume of a different campaign: {out} holds {meta.get('campaign')!r}, not {spec.name!r} "
+                       f"(`tiltsitl campaign resume {shlex.quote(str(out))}` continues it)")
+    recorded = meta.get("overrides") or {}
+    for key in RESUMED:
+        given, was = _given(getattr(args, key)), _given(recorded.get(key))
+        if given is None:
+            setattr(args, key, was if was is not None else ([] if key == "controller" else None))
+        elif given != was:
+            said = "the spec's default" if was is None else " ".join(
+                f"{_OPTION[key]} {_shown(v)}" for v in (was if key == "controller" else [was]))
+            raise BadInput(f"--resume: {out} was run with {said}, not {_OPTION[key]} {_shown(given)}: give "
+                           f"the same options or none (`tiltsitl campaign resume {shlex.quote(str(out))}`)")
+
+
+def _given(v):
+    """An option's value, None when not given (an empty ``--controller`` list too)."""
+    return None if v is None or v == [] else v
+
+
+def _shown(v) -> str:
+    return ",".join(str(x) for x in v) if isinstance(v, list) and v and isinstance(v[0], int) else (
+        " ".join(map(str, v)) if isinstance(v, list) else str(v))
+
+
+def cmd_campaign_resume(args: argparse.Namespace) -> int:
+    """``tiltsitl campaign resume DIR``: ``run`` of the campaign in DIR with the options it had."""
+    from sim.campaign.results import load_meta
+
+    meta = load_meta(args.dir)
+    spec_file, name = meta.get("spec_file"), meta.get("campaign")
+    if spec_file and Path(spec_file).is_file():
+        args.campaign = spec_file
+    elif name in builtin_campaigns():
+        args.campaign = name
+    else:
+        raise BadInput(f"{args.dir}: its campaign's spec {spec_file} is gone (and {name!r} is not a built-in): "
+                       "`tiltsitl campaign run SPEC.toml --out DIR --resume` with the spec")
+    args.out, args.resume = args.dir, True
+    for key in RESUMED:
+        setattr(args, key, [] if key == "controller" else None)
+    return cmd_campaign_run(args)
+
+
 def cmd_campaign_run(args: argparse.Namespace) -> int:
     from autopilot.mavlink.shell import StopSignal
     from sim.campaign.plan import defining_part, expand
     from sim.campaign.runner import run_campaign
 
     spec = load_campaign(args.campaign)
+    out = Path(args.out) if args.out else Path("campaigns") / spec.name
+    if args.resume:
+        _resume_options(args, spec, out)
     if args.controller:
         # the campaign's flights with these laws instead of its own (a claim about a law that
         # does not fly is dropped)
@@ -67,9 +129,8 @@ def cmd_campaign_run(args: argparse.Namespace) -> int:
         raise BadInput("--address is for --engine dask")
     workers = _workers(args)
     plans = expand(spec, n=args.n, delays=args.delay, seed=args.seed)
-    out = Path(args.out) if args.out else Path("campaigns") / spec.name
     meta = {"campaign": spec.name, "spec_file": spec.file, "defining": defining_part(spec, plans[0].duration_s),
-            "overrides": {"n": args.n, "delay": args.delay, "seed": args.seed}, "flights": len(plans)}
+            "overrides": {k: _given(getattr(args, k)) for k in RESUMED}, "flights": len(plans)}
     stop = StopSignal()
     try:
         res = run_campaign(spec, plans, meta, out, args.engine, workers, args.address, args.resume, stop=stop,
@@ -82,20 +143,24 @@ def cmd_campaign_run(args: argparse.Namespace) -> int:
         _print_summary(s, res.out)
     if res.interrupted:
         print(f"tiltsitl: campaign interrupted: {s['done']} of {s['flights']} flights in {res.out / 'results.jsonl'}; "
-              f"`tiltsitl campaign run {args.campaign} --out {res.out} --resume` continues it", file=sys.stderr)
+              f"`tiltsitl campaign resume {shlex.quote(str(res.out))}` continues it", file=sys.stderr)
         return stop.exit_code or 1
     return 0
 
 
 def _print_summary(s: dict, out: Path) -> None:
-    print(f"campaign {s['campaign']}: {s['done']}/{s['flights']} flights ({len(s['failed'])} failed), "
-          f"{s['flown']} flown in {s['wall_s']:.1f} s = {s['flights_per_s']:.2f} flights/s "
-          f"({s['engine']}, {s['workers']} workers)")
+    from sim.campaign.results import progress_line
+
+    v = s["verdicts"]
+    print(f"campaign {s['campaign']}: {progress_line(s)}: {v['stable']} stable, {v['degraded']} degraded, "
+          f"{v['lost']} lost, {len(s['failed'])} failed; {s['flown']} flown by this run in {s['wall_s']:.1f} s = "
+          f"{s['flights_per_s']:.2f} flights/s ({s['engine']}, {s['workers']} workers)")
     for g in s["groups"]:
         pos = "diverged" if g["pos_err_max_m"] is None else f"{g['pos_err_max_m']:.3f} m"
         att = "diverged" if g["att_err_max_deg"] is None else f"{g['att_err_max_deg']:.2f} deg"
-        print(f"  {g['law']:<15} {g['set']:<28} delay {g['delay_samples']}: {g['stable']:>3}/{g['n']:<3} stable, "
-              f"worst {pos}, {att}")
+        missing = f", {g['n'] - g['done']} not flown" if g["done"] < g["n"] else ""
+        print(f"  {g['law']:<15} {g['set']:<28} delay {g['delay_samples']}: {g['stable']:>3}/{g['flown']:<3} stable, "
+              f"{g['degraded']} degraded, {g['lost']} lost{missing}; worst {pos}, {att}")
     print(f"wrote {out / 'results.jsonl'}, {out / 'summary.json'}, {out / 'summary.md'} and the plots")
 
 
@@ -150,6 +215,18 @@ def _write_rrd(log, rrd: str) -> None:
     print(f"wrote {rrd} (open it with `rerun {rrd}`)")
 
 
+def _engine_options(p, engines) -> None:
+    """The options of ``campaign run`` and ``campaign resume`` that say how, not what, to fly."""
+    p.add_argument("--engine", choices=engines, default="local",
+                   help="serial (this process), local (a process pool; default) or dask (the tiltsitl[dask] "
+                        "extra: --address, or a local cluster started and stopped here)")
+    p.add_argument("--workers", type=int, help="worker processes (default: the CPU count; serial: 1)")
+    p.add_argument("--address", metavar="tcp://HOST:PORT", help="with --engine dask: a running scheduler")
+    add_json(p, "summary.json")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or lines")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+
+
 def register(sub) -> None:
     """``tiltsitl campaign`` and its actions."""
     from sim.campaign import ENGINES
@@ -172,15 +249,12 @@ def register(sub) -> None:
         "Ctrl-C leaves a valid results.jsonl that --resume continues. Exit 0 when every flight was flown "
         "(stable or not), 130 after Ctrl-C, 2 for a bad spec or option.")
     p_run.add_argument("campaign", metavar="NAME|SPEC.toml", help="built-in: " + ", ".join(builtin_campaigns()))
-    p_run.add_argument("--engine", choices=ENGINES, default="local",
-                       help="serial (this process), local (a process pool; default) or dask (the tiltsitl[dask] "
-                            "extra: --address, or a local cluster started and stopped here)")
-    p_run.add_argument("--workers", type=int, help="worker processes (default: the CPU count; serial: 1)")
-    p_run.add_argument("--address", metavar="tcp://HOST:PORT", help="with --engine dask: a running scheduler")
+    _engine_options(p_run, ENGINES)
     p_run.add_argument("--out", metavar="DIR", help="output directory (default: campaigns/NAME)")
     p_run.add_argument("--resume", action="store_true",
                        help="continue the campaign in --out: skip the flights it holds, fly the rest (and the "
-                            "failed ones again)")
+                            "failed ones again), with the options it was run with where none are given (others "
+                            "are refused); `campaign resume DIR` does the same")
     p_run.add_argument("--seed", type=int, help="root seed (default: the spec's)")
     p_run.add_argument("--n", type=int, help="the number of random draws or seed replicates (default: the spec's)")
     p_run.add_argument("--controller", type=law_spec, action="append", default=[], metavar="LAW",
@@ -189,10 +263,15 @@ def register(sub) -> None:
                             "to every worker (a Dask cluster's too) and into campaign.json")
     p_run.add_argument("--delay", type=_delay_list, metavar="LIST",
                        help="extra control delays in samples, e.g. 0,1,2 (default: the spec's)")
-    add_json(p_run, "summary.json")
-    p_run.add_argument("--quiet", action="store_true", help="no progress bar or lines")
-    p_run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p_run.set_defaults(func=cmd_campaign_run)
+    p_res = c_sub.add_parser("resume", help="continue an interrupted campaign exactly as it was run",
+                             description="Continue the campaign in DIR: its spec and the options it was run "
+                                         "with (--n, --delay, --seed, --controller) from DIR/campaign.json; "
+                                         "the flights it holds are kept, the rest (and the failed ones) flown. "
+                                         "Exit codes as `campaign run`.")
+    p_res.add_argument("dir", metavar="DIR", help="the campaign's output directory")
+    _engine_options(p_res, ENGINES)
+    p_res.set_defaults(func=cmd_campaign_resume)
     p_rep = c_sub.add_parser("replay", help="fly one flight of a campaign again and compare",
                              description="Re-fly flight ID of the campaign in DIR from its recorded coordinates "
                                          "and seed; print whether its figures equal its line in results.jsonl "

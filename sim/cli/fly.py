@@ -10,6 +10,7 @@ from params.errors import BadInput
 
 def cmd_fly(args: argparse.Namespace) -> int:
     from sim.inprocess.fly import fly_scenario
+    from sim.inprocess.metrics import describe_verdict
 
     if args.seed is not None and args.noise is None:
         raise BadInput("--seed seeds the --noise generator: give --noise thesis too")
@@ -23,7 +24,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
                             allocation=allocation_config(alloc), law_options=law_opts)
     print(f"{res['scenario']} on {res['airframe']} with {res['controller']}"
           f"{' (noise: ' + args.noise + f', seed {args.seed})' if args.noise else ''}: "
-          f"{'stable' if res['stable'] else 'NOT STABLE'}")
+          f"{describe_verdict(res)}")
     if log.law_fault is not None:
         print(f"  the flight ended: {log.law_fault.describe()}")
     for t, fault, said in log.faults:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import sys
 import tempfile
 import time
 
@@ -119,17 +120,36 @@ def cmd_run(args: argparse.Namespace) -> int:
             return rc
         from sim.inprocess.metrics import sitl_metrics
 
-        m = sitl_metrics(np.load(log), np.load(aplog), t_from=args.metrics_from)
+        m = sitl_metrics(np.load(log), np.load(aplog), t_from=args.metrics_from, bounds=_bounds(args.scenario))
     emit_json(args, m)
-    if json_mode(args):
+    if not json_mode(args):
+        print(f"tracking (truth vs setpoint, control ticks from {args.metrics_from:g} s): position max "
+              f"{m['pos_err_max_m']:.4f} m, rms {m['pos_err_rms_m']:.4f} m; attitude max "
+              f"{m['att_err_max_deg']:.3f} deg, rms {m['att_err_rms_deg']:.3f} deg")
+        print(f"estimator (estimate vs truth): position rms {m['est_pos_err_rms_m'] * 1000:.2f} mm, velocity rms "
+              f"{m['est_vel_err_rms_m_s'] * 1000:.2f} mm/s, attitude rms {m['est_att_err_rms_deg']:.3f} deg "
+              f"(max {m['est_att_err_max_deg']:.3f} deg)")
+    return _verdict_exit(m)
+
+
+def _bounds(scenario: str | None):
+    """The tracking bounds of the scenario flown (None: a GCS-driven run has no verdict)."""
+    if scenario is None:
+        return None
+    from autopilot.references import build_reference
+
+    return build_reference(scenario).bounds
+
+
+def _verdict_exit(m: dict) -> int:
+    """``tiltsitl: verdict: ...`` (the run's last line, on stderr with the launcher's) and the exit
+    code of a scenario's flight: 0 stable, 1 degraded or lost (docs/verdicts.md)."""
+    if "verdict" not in m:
         return 0
-    print(f"tracking (truth vs setpoint, control ticks from {args.metrics_from:g} s): position max "
-          f"{m['pos_err_max_m']:.4f} m, rms {m['pos_err_rms_m']:.4f} m; attitude max {m['att_err_max_deg']:.3f} deg, "
-          f"rms {m['att_err_rms_deg']:.3f} deg")
-    print(f"estimator (estimate vs truth): position rms {m['est_pos_err_rms_m'] * 1000:.2f} mm, velocity rms "
-          f"{m['est_vel_err_rms_m_s'] * 1000:.2f} mm/s, attitude rms {m['est_att_err_rms_deg']:.3f} deg "
-          f"(max {m['est_att_err_max_deg']:.3f} deg)")
-    return 0
+    from sim.inprocess.metrics import describe_verdict
+
+    print(f"tiltsitl: verdict: {describe_verdict(m)}", file=sys.stderr, flush=True)
+    return 0 if m["stable"] else 1
 
 
 def world_options(args, n: int) -> tuple[list[str], list[str], tuple | None]:
@@ -286,12 +306,13 @@ def rerun(args: argparse.Namespace) -> int:
             return rc
         from sim.inprocess.metrics import sitl_metrics
 
-        m = sitl_metrics(np.load(sim_log), np.load(ap_log), t_from=args.metrics_from or 0.0)
+        m = sitl_metrics(np.load(sim_log), np.load(ap_log), t_from=args.metrics_from or 0.0,
+                         bounds=_bounds((doc.get("run") or {}).get("scenario")))
     emit_json(args, m)
     if not json_mode(args):
         print(f"tracking (truth vs setpoint): position max {m['pos_err_max_m']:.4f} m, attitude max "
               f"{m['att_err_max_deg']:.3f} deg")
-    return 0
+    return _verdict_exit(m)
 
 
 def _law_and_time(folder, controller: str, sim_log):

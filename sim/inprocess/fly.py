@@ -15,10 +15,10 @@ from autopilot.allocation import Allocator
 from params import BadInput, load_airframe
 
 #: the figures of a flight, in the order of ``tiltsitl fly --json``
-FLY_KEYS = ("scenario", "airframe", "controller", "seed", "stable", "pos_err_max_m", "pos_err_rms_m",
+FLY_KEYS = ("scenario", "airframe", "controller", "seed", "verdict", "stable", "pos_err_max_m", "pos_err_rms_m",
             "att_err_max_deg", "att_err_rms_deg", "tilt_max_deg", "rotor_speed_min_rad_s",
             "rotor_speed_max_rad_s", "throttle_saturated", "final_pos_err_m", "final_att_err_deg",
-            "sim_time_s", "wall_time_s")
+            "sim_time_s", "wall_time_s", "bounds", "exceeded", "lost")
 
 #: the measurement-noise models of the fed-back state
 NOISE_MODELS = ("thesis",)
@@ -70,7 +70,7 @@ def fly_scenario(scenario: str, airframe: str, controller: str, noise: str | Non
     log = fly(truth, ctrl, al, sc.reference, sc.duration, sc.initial_state(truth, al),
               disturbance=sc.disturbance, sense=sense, faults=faults, fault_aware=fault_aware)
     wall = time.perf_counter() - wall0
-    m = flight_metrics(log, wall)
+    m = flight_metrics(log, sc.ref.bounds, wall)
     m.update(scenario=scenario, airframe=af.name, controller=law.name, seed=seed)
     keys = FLY_KEYS + (FAULT_KEYS if log.faults else ()) + (("law_fault",) if log.law_fault is not None else ())
     return {k: m[k] for k in keys}, log
