@@ -134,3 +134,24 @@ def test_an_interrupted_campaign_counts_only_what_it_flew():
     assert g["stable_fraction"] == pytest.approx(16 / 17)        # over the flown ones, not 16 / 20
     old = {"id": "x", "stable": False, "pos_err_max_m": None}                     # a line of before verdicts
     assert record_verdict(old) == "lost" and record_verdict({**old, "pos_err_max_m": 3.0}) == "degraded"
+
+
+def test_the_bounds_table_of_the_docs_and_of_fly_help_is_the_scenarios_own(capsys):
+    from pathlib import Path
+
+    from autopilot.references import DEFAULT_BOUNDS
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "verdicts.md").read_text()
+    rows = {}
+    for line in text.splitlines():
+        cells = [c.replace("`", "").strip() for c in line.strip("|").split("|")]
+        if len(cells) == 4 and cells[1].endswith(" m") and cells[2].endswith(" deg"):
+            rows[cells[0]] = Bounds(float(cells[1][:-2]), float(cells[2][:-4]), float(cells[3][:-2]))
+    own = {name: build().bounds for name, build in REFERENCES.items()}
+    assert {k: v for k, v in rows.items() if k in own} == own
+    assert rows["a flight file, or a user's Reference without bounds"] == DEFAULT_BOUNDS
+    with pytest.raises(SystemExit):
+        tiltsitl(["fly", "--help"])
+    shown = capsys.readouterr().out
+    for name, b in own.items():
+        assert f"  {name:<18} {b.pos_err_max_m:>4g} m  {b.att_err_max_deg:>3g} deg  final {b.final_pos_err_m:g} m" in shown

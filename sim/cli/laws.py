@@ -59,3 +59,39 @@ def scenario_help() -> str:
     return (f"a reference flight: {', '.join(REFERENCE_NAMES)}; a flight file FILE.csv (t,n,e,d[,yaw_deg[,roll_deg,"
             "pitch_deg]], as `tiltgcs fly FILE.csv`); or your own FILE.py:NAME / package.module:NAME (an "
             "autopilot.references.Reference, or a function returning one)")
+
+
+def bounds_epilog() -> str:
+    """The scenarios' tracking bounds (``autopilot.references.Bounds``) as ``fly --help`` shows
+    them: imported when the help is shown, not when the parser is built."""
+    from autopilot.references import DEFAULT_BOUNDS, REFERENCES
+
+    rows = [(name, build().bounds) for name, build in REFERENCES.items()] + [("(a file, your own)", DEFAULT_BOUNDS)]
+    lines = ["verdict: stable within the scenario's tracking bounds (position error max, attitude error max, "
+             "last second's position error max); degraded: a bound exceeded; lost: diverged, hit the ground or "
+             "the law failed (docs/verdicts.md). Bounds:"]
+    lines += [f"  {name:<18} {b.pos_err_max_m:>4g} m  {b.att_err_max_deg:>3g} deg  final {b.final_pos_err_m:g} m"
+              for name, b in rows]
+    return "\n".join(lines)
+
+
+def lazy_epilog(parser, text) -> None:
+    """Give ``parser`` the epilog ``text()`` when its help is formatted: each line wrapped on
+    its own, indented lines (a table's rows) kept as written."""
+    import argparse
+    import textwrap
+
+    class _Formatter(argparse.HelpFormatter):
+        def _fill_text(self, text, width, indent):
+            return "\n".join(line if line.startswith(" ") else textwrap.fill(line, width, initial_indent=indent,
+                                                                            subsequent_indent=indent)
+                             for line in text.splitlines())
+
+    parser.formatter_class = _Formatter
+    format_help = parser.format_help
+
+    def with_epilog() -> str:
+        if parser.epilog is None:
+            parser.epilog = text()
+        return format_help()
+    parser.format_help = with_epilog
