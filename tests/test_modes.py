@@ -215,9 +215,35 @@ def test_mission_flies_its_items_with_yaw_and_reports_them():
         if com.mode is Mode.HOLD:
             break
     assert com.mode is Mode.HOLD
-    assert [seq for kind, seq in com.events] == [0, 1, 2]
+    assert [seq for kind, seq, _ in com.events] == [0, 1, 2]
     np.testing.assert_allclose(sim.state.position, [1.5, 1.0, -2.5], atol=1e-9)
     assert math.degrees(rot_to_euler(sim.state.rotation)[2]) == pytest.approx(90.0, abs=1e-6)  # yaw done too
+
+
+def test_items_passed_in_one_step_are_each_reported_once_in_order():
+    """Reaching waypoint 0 passes the command items 1 (speed) and 2 (a camera no-op) on the way to
+    waypoint 3 in the same step: each is announced, once, in order, and each is the current item
+    (MISSION_CURRENT) before it is reached (before, items 1 and 2 were never announced)."""
+    from autopilot.modes import Waypoint
+    com, sim = airborne()
+    items = [Waypoint("waypoint", (1.0, 0, -2.5), 0.0), Waypoint("speed", (0, 0, 0), None, 2.0),
+             Waypoint("noop", (0, 0, 0), None, 2000.0), Waypoint("waypoint", (1.0, 1.0, -2.5), 0.0),
+             Waypoint("speed", (0, 0, 0), None, 1.0)]
+    assert com.set_mission(sim.t, items).ok
+    assert com.set_mode(sim.t, Mode.MISSION).ok
+    seen = []
+    for _ in range(4000):
+        sim.run(DT)
+        if com.events:
+            seen.append((round(sim.t, 2), list(com.events)))
+            com.events.clear()
+        if com.mode is Mode.HOLD:
+            break
+    assert com.mode is Mode.HOLD
+    (t0, first), (t1, second) = seen                       # two steps announce, nothing in between
+    assert first == [("item_reached", 0, 1), ("item_reached", 1, 2), ("item_reached", 2, 3)]
+    assert second == [("item_reached", 3, 4), ("item_reached", 4, 4)]       # the trailing command too
+    assert t1 > t0 + 0.5
 
 
 def test_a_mission_started_in_the_air_whose_first_item_lands_lands():

@@ -15,8 +15,8 @@ changes them, REQUEST_MESSAGE sends one now):
 
 - 1 Hz: HEARTBEAT (QUADROTOR, PX4, CUSTOM_MODE_ENABLED | SAFETY_ARMED, PX4 custom mode),
   SYS_STATUS (gyro, accelerometer, magnetometer, barometer, position source, motor outputs and
-  the prearm check as present / enabled / healthy bits), EXTENDED_SYS_STATE (landed state; also
-  at once on every change),
+  the prearm check as present / enabled / healthy bits), EXTENDED_SYS_STATE (landed state, PX4's
+  1 Hz; also at once on every change, the 1 Hz schedule kept),
   MISSION_CURRENT (with ``mission_state``), HOME_POSITION (from the first good GNSS fix, before
   arming, as PX4; with motion capture alone once the estimate exists, about the conventional
   origin); the SYS_STATUS GPS bit is present and enabled with a GNSS source, healthy while its
@@ -212,10 +212,10 @@ class GcsLink:
                 self.broadcast(self.mav.statustext_encode(sev, chunk, text_id, seq))
         events = self.fs.commander.events
         while events:
-            kind, seq = events.pop(0)
-            if kind == "item_reached":
+            kind, seq, current = events.pop(0)
+            if kind == "item_reached":              # each item once, in order, then the item now current
                 self.broadcast(self.mav.mission_item_reached_encode(seq))
-                self.broadcast(self._message(M.MAVLINK_MSG_ID_MISSION_CURRENT, self.fs.t_us))
+                self.broadcast(self._mission_current(self.fs.t_us, current))
 
     def heartbeat_msg(self):
         com = self.fs.commander
@@ -275,10 +275,11 @@ class GcsLink:
                                           int(round(bat.current_a * 100.0)), int(round(bat.remaining * 100.0)),
                                           0, 0, 0, 0, 0, 0)
 
-    def _mission_current(self, t_us: int):
+    def _mission_current(self, t_us: int, seq: int | None = None):
+        """MISSION_CURRENT of the current item (``seq``: of that one, an item passed this step)."""
         com = self.fs.commander
-        return self.mav.mission_current_encode(com.mission_seq, len(com.mission), com.mission_state,
-                                               int(com.mode is Mode.MISSION))
+        return self.mav.mission_current_encode(com.mission_seq if seq is None else seq, len(com.mission),
+                                               com.mission_state, int(com.mode is Mode.MISSION))
 
     def _home_position(self, t_us: int):
         home = self.fs.commander.home
@@ -381,9 +382,13 @@ class GcsLink:
         if not self.peers:
             return
         landed = self._landed_state()
-        if landed != self._landed_sent:              # EXTENDED_SYS_STATE also on every change
+        if landed != self._landed_sent:
+            # EXTENDED_SYS_STATE also at once on every change, beside its stream: the stream keeps
+            # its schedule (1 Hz since boot, as PX4's on a normal link), in step with HEARTBEAT
             self._landed_sent = landed
-            self._next[M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE] = 0
+            ess = M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE
+            if self.intervals[ess] > 0 and self._next.get(ess, 0) > t_us:     # (else the stream sends it now)
+                self.broadcast(self._message(ess, t_us))
         for msg_id, interval in self.intervals.items():
             due = self._next.get(msg_id, 0)
             if interval <= 0 or t_us < due:

@@ -77,7 +77,7 @@ class Commander:
         self._last_position_t: float | None = None
         self.mission: tuple[Waypoint, ...] = ()
         self.mission_seq = 0                         # the current mission item
-        self.events: list[tuple[str, int]] = []      # ("item_reached", seq) for the link
+        self.events: list[tuple[str, int, int]] = []   # ("item_reached", seq, the next current seq) for the link
         self._gcs_last: float | None = None
         self._gcs_lost_at: float | None = None
         self.arming_count = 0                       # incremented at each arming (controller reset)

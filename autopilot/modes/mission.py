@@ -2,7 +2,9 @@
 each reached by a rest-to-rest transition at ``goto_speed``; a waypoint is reached when the
 transition is over and the vehicle is within ``acceptance_radius_m``; a take-off item climbs
 first (from the ground), a land item lands; after the last waypoint -> ``HOLD``. Reached items
-are queued in ``events`` (MISSION_ITEM_REACHED).
+are queued in ``events`` (MISSION_ITEM_REACHED, then MISSION_CURRENT of the next): the waypoint
+reached and every command item (DO_CHANGE_SPEED, ...) passed on the way to the next one, in
+order, once each, in the step that passes them.
 
 The mission itself (``Commander.mission``, ``mission_seq``, ``events``) is the commander's: it
 outlives the mode.
@@ -155,9 +157,13 @@ class ModeMission(FlightMode):
             self.climb_first = False
             com._enter(Mode.MISSION, t, state, plan=self._item_plan(t, com.mission_seq))
             return
-        com.events.append(("item_reached", com.mission_seq))
         com._last_sp = self.plan(t)
         nxt = self._skip_commands(com.mission_seq + 1)
+        last = len(com.mission) - 1
+        for seq in range(com.mission_seq, min(nxt, last + 1)):
+            # the item reached and each command item passed on the way to the next one: all in this
+            # step, each announced once, in order, each the current item before it is reached
+            com.events.append(("item_reached", seq, min(seq + 1, last)))
         if nxt == len(com.mission):
             com.mission_finished = True
             com._enter(Mode.HOLD, t, state)
