@@ -8,7 +8,8 @@ does its exchange and closes the link. Degrees on the command line, SI inside.
 Exit codes: 0 success; 1 the vehicle rejected or failed the request (the MAV_RESULT and the
 vehicle's STATUSTEXTs are printed); 2 bad usage or bad input (NaN, out-of-range numbers,
 unreadable files); 3 timeout (no vehicle, or no answer); 70 an internal error, a bug (its
-traceback saved, ``params.errors.command_failed``).
+traceback saved, ``params.errors.command_failed``); 141 the output's reader went away (``| head``:
+the command stops quietly, ``params.errors.run_command``).
 
 File formats:
 
@@ -40,7 +41,7 @@ from autopilot.mavlink.endpoints import parse_endpoint
 from autopilot.mavlink.px4 import FORCE_DISARM
 from params.cli import (Parser, Terminated, add_json, airframe, emit_json, handle_stop_signals, input_file, json_mode,
                         number, output_file, port, resolve_json, signing_key)
-from params.errors import BadInput, command_failed
+from params.errors import BadInput, command_failed, output_closed, quiet_exit, run_command
 from params.flightfile import is_number
 from params.signing import read_key
 
@@ -189,9 +190,10 @@ def _texts(texts) -> None:
 # -- commands -----------------------------------------------------------------------------------
 
 def _cmd_replay(args: argparse.Namespace) -> int:
-    if args.log.endswith(".tlog"):
+    from gcs.replay import REPLAYABLE, flight_to_rrd, log_kind
+
+    if log_kind(args.log) == "tlog":         # by its first bytes; neither kind: one line saying both
         return _replay_tlog(args)
-    from gcs.replay import flight_to_rrd
     from sim.inprocess.flightlog import FlightLogError, read_flight_log
 
     try:
@@ -199,8 +201,8 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         out = Path(args.output) if args.output else Path(args.log).with_suffix(".rrd")
         if out.suffix != ".rrd":
             raise FlightLogError(f"output must be a .rrd file, got {out}")
-    except FlightLogError as exc:
-        raise InputError(str(exc)) from None
+    except FlightLogError as exc:            # a zip archive, but not a flight log
+        raise InputError(f"{exc}; {REPLAYABLE}") from None
     flight_to_rrd(log, out)
     print(f"wrote {out}: {len(log['t'])} samples of {log['airframe']} over {log['t'][-1]:.2f} s "
           f"(open it with `rerun {out}`)")
@@ -214,8 +216,6 @@ def _replay_tlog(args: argparse.Namespace) -> int:
     from gcs.telemetry import record_messages
 
     out = Path(args.output) if args.output else Path(args.log).with_suffix(".rrd")
-    if not Path(args.log).is_file():
-        raise InputError(f"no such file: {args.log}")
     try:
         messages, sysid = tlog_messages(args.log, getattr(args, "sysid", None))
     except BadInput as exc:
@@ -702,6 +702,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """The command's exit code, once its output is written out (141, quietly, when the reader
+    went away: ``tiltgcs param list | head``, ``params.errors.run_command``)."""
+    return run_command(lambda: _tiltgcs(argv))
+
+
+def _tiltgcs(argv: Sequence[str] | None) -> int:
     try:
         args = build_parser().parse_args(argv)
     except SystemExit as exc:                # usage errors return 2; --help still exits 0
@@ -769,6 +775,8 @@ def _dispatch(args: argparse.Namespace) -> int:
         print(f"tiltgcs: {exc}", file=sys.stderr)
         return EXIT_FAILED
     except OSError as exc:
+        if output_closed(exc):               # `tiltgcs param list | head`: the reader went, not the link
+            return quiet_exit()
         print(f"tiltgcs: error: cannot use {url}: {exc.strerror or exc}", file=sys.stderr)
         return EXIT_FAILED
     except KeyboardInterrupt as exc:

@@ -54,6 +54,9 @@ _MODE_NAMES = {v: k for k, v in MODES.items()}
 
 #: the telemetry messages that carry the vehicle's pose (and its time)
 TELEMETRY = ("LOCAL_POSITION_NED", "ATTITUDE", "ATTITUDE_QUATERNION")
+#: s of the vehicle's time :meth:`Link.status` waits for EXTENDED_SYS_STATE after the pose: two
+#: periods of its stream (1 Hz, PX4's on a normal link), one of them lost
+LANDED_WAIT_S = 2.0
 _LANDED = {mavlink.MAV_LANDED_STATE_UNDEFINED: "undefined", mavlink.MAV_LANDED_STATE_ON_GROUND: "on_ground",
            mavlink.MAV_LANDED_STATE_IN_AIR: "in_air", mavlink.MAV_LANDED_STATE_TAKEOFF: "takeoff",
            mavlink.MAV_LANDED_STATE_LANDING: "landing"}
@@ -410,11 +413,16 @@ class Link:
         self.wait_until(lambda: self.ready, "waiting for the pre-arm checks", max_time)
 
     def status(self) -> Status:
-        """Armed, mode, position, attitude, landed state (waits for the first telemetry)."""
+        """Armed, mode, position, attitude, landed state: each field once the vehicle has sent it
+        (waits for the first telemetry, then up to :data:`LANDED_WAIT_S` of the vehicle's time for
+        EXTENDED_SYS_STATE; None only for what it does not send)."""
         if self.heartbeat is None:
             self.wait_heartbeat()
         try:
             self.wait_state()
+            if self.extended_state is None:
+                self.wait_until(lambda: self.extended_state is not None, "waiting for the landed state",
+                                LANDED_WAIT_S)
         except VehicleTimeout:
             pass                         # report what is known
         return Status(self.armed, self.mode, self.px4_mode, self.position, self.velocity, self.euler,

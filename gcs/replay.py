@@ -12,6 +12,8 @@ Entities (timeline ``sim_time``, a duration in seconds):
   ``telemetry/tilt_deg/<rotor>``: scalar time series.
 
 Everything is sent with ``send_columns`` (one call per entity, not one ``log`` per sample).
+What a file is, is read from its first bytes (:func:`log_kind`), not its name: anything else is
+refused on one line that says what ``tiltgcs replay`` reads.
 """
 
 from __future__ import annotations
@@ -20,6 +22,36 @@ from pathlib import Path
 
 import numpy as np
 import rerun as rr
+
+from params.errors import BadInput
+
+#: what ``tiltgcs replay`` reads, said when it is given anything else
+REPLAYABLE = ("tiltgcs replay reads a flight log (.npz, from `tiltsitl demo --log`) or a MAVLink telemetry log "
+              "(.tlog: a `tiltsitl run` folder's, QGroundControl's, MAVProxy's)")
+#: why a file of this name is not one of them, when the name tells
+_NOT_A_LOG = {".toml": "an airframe file? give it as --airframe, beside a .tlog",
+              ".rrd": "a recording already: `tiltgcs view FILE.rrd`",
+              ".npy": "one NumPy array, not a flight log's .npz", ".npz": "not a .npz: no zip archive in it",
+              ".tlog": "no MAVLink frame after its first time stamp"}
+_ZIP = (b"PK\x03\x04", b"PK\x05\x06")           # a local file header; an empty archive's end record
+_MAVLINK_STX = (0xFD, 0xFE)                        # MAVLink 2, MAVLink 1
+
+
+def log_kind(path: str | Path) -> str:
+    """``"npz"`` (a zip archive: a flight log, checked key by key by its reader) or ``"tlog"`` (an
+    8-byte time stamp, then a MAVLink frame's start byte: ``autopilot.mavlink.tlog``), by the
+    file's first bytes; :class:`BadInput` naming what replay reads for anything else."""
+    p = Path(path)
+    if not p.is_file():
+        raise BadInput(f"{path}: no such file" if not p.exists() else f"{path}: not a file; {REPLAYABLE}")
+    with open(p, "rb") as fh:
+        head = fh.read(9)
+    if head[:4] in _ZIP:
+        return "npz"
+    if len(head) == 9 and head[8] in _MAVLINK_STX:
+        return "tlog"
+    why = "empty" if not head else _NOT_A_LOG.get(p.suffix.lower())
+    raise BadInput(f"{path}: cannot replay it" + (f" ({why})" if why else "") + f": {REPLAYABLE}")
 
 
 def flight_to_rrd(log: dict[str, np.ndarray], out: str | Path, application_id: str = "tiltsitl") -> None:

@@ -23,21 +23,32 @@ machine) one line and exit 1; anything else is a bug: ``PROG: internal error: TY
 the traceback saved to a file in the temporary directory (:func:`save_traceback`, the path
 printed) and exit 70 (sysexits' EX_SOFTWARE). Exit 1 otherwise keeps meaning "the flight did
 not hold", 130 / 143 an interrupted / terminated command.
+
+A command whose reader went away (``tiltgcs param list | head``) stops writing, quietly, and exits
+141 (:data:`EX_PIPE`, 128 + SIGPIPE: what a shell reports of a C tool that SIGPIPE ended, as
+``seq 100000 | head -1`` under ``set -o pipefail``): :func:`run_command` wraps each command line's
+``main`` and :func:`command_failed` tells that ``BrokenPipeError`` from a link's (the pattern of
+the note on SIGPIPE in Python's ``signal`` documentation).
 """
 
 from __future__ import annotations
 
 import itertools
 import os
+import select
 import sys
 import tempfile
 import traceback
+from collections.abc import Callable
 from pathlib import Path
 
 #: the exit code of a command given bad input (argparse's usage error too)
 EX_USAGE = 2
 #: the exit code of an internal error, a bug (sysexits.h's EX_SOFTWARE)
 EX_SOFTWARE = 70
+#: the exit code of a command whose output's reader went away (``| head``): 128 + SIGPIPE, as a shell
+#: reports a program that SIGPIPE ended
+EX_PIPE = 141
 
 
 class TiltsitlError(Exception):
@@ -99,11 +110,66 @@ def _version() -> str:
         return "not installed"
 
 
+def _reader_gone(stream) -> bool:
+    """Whether ``stream``'s file is a pipe (or socket) with no reader left: poll says POLLERR
+    (POLLHUP for a socket). False for a stream without a file descriptor (a test's capture)."""
+    try:
+        poller = select.poll()
+        poller.register(stream.fileno(), select.POLLOUT)
+        return any(events & (select.POLLERR | select.POLLHUP) for _, events in poller.poll(0))
+    except (AttributeError, OSError, ValueError):
+        return False
+
+
+def output_closed(exc: BaseException) -> bool:
+    """Whether ``exc`` is the reader of the command's output gone (``| head`` has read its
+    lines): a ``BrokenPipeError`` while stdout has no reader left, not one of a link's socket
+    (that stays the machine's error, exit 1)."""
+    return isinstance(exc, BrokenPipeError) and _reader_gone(sys.__stdout__)
+
+
+def quiet_exit() -> int:
+    """Point stdout (and stderr when its reader is gone too: ``2>&1 | head``) at os.devnull, so
+    that nothing written after, the interpreter's final flush included, can fail; :data:`EX_PIPE`."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        for stream in (sys.__stdout__, sys.__stderr__):
+            if stream is not None and (stream is sys.__stdout__ or _reader_gone(stream)):
+                try:
+                    os.dup2(devnull, stream.fileno())
+                except (OSError, ValueError):        # no file descriptor: nothing to point elsewhere
+                    pass
+    finally:
+        os.close(devnull)
+    return EX_PIPE
+
+
+def run_command(body: Callable[[], int]) -> int:
+    """``body()``'s exit code once stdout is written out; when stdout's reader has gone, stop
+    quietly with :data:`EX_PIPE` (:func:`quiet_exit`). A ``SystemExit`` (``--help``) passes on
+    after the flush (argparse drops a failed write of its help: the reader gone is asked of poll)."""
+    try:
+        try:
+            code = body()
+        except SystemExit:
+            sys.stdout.flush()
+            if _reader_gone(sys.__stdout__):
+                return quiet_exit()
+            raise
+        sys.stdout.flush()
+        return code
+    except BrokenPipeError:
+        return quiet_exit()
+
+
 def command_failed(prog: str, exc: Exception, stream=None) -> int:
     """Report on ``stream`` (default stderr) why a command stopped with ``exc`` and return its
     exit code: the user's error (:data:`USER_ERRORS`) one line ``PROG: error: MESSAGE``, 2; an
-    ``OSError`` one line naming the file, 1; anything else a bug: ``PROG: internal error: TYPE:
-    MESSAGE`` and the file its traceback was saved to (:func:`save_traceback`), 70."""
+    ``OSError`` one line naming the file, 1; stdout's reader gone (:func:`output_closed`) nothing,
+    :data:`EX_PIPE`; anything else a bug: ``PROG: internal error: TYPE: MESSAGE`` and the file its
+    traceback was saved to (:func:`save_traceback`), 70."""
+    if output_closed(exc):
+        return quiet_exit()
     out = sys.stderr if stream is None else stream
     if isinstance(exc, USER_ERRORS):
         print(f"{prog}: error: {exc}", file=out, flush=True)
