@@ -64,6 +64,46 @@ def check_output(path: str | os.PathLike, what: str = "output", suffixes: Sequen
         raise OutputPathError(f"{what} {text}: file is not writable")
     if not p.exists() and not os.access(parent, os.W_OK | os.X_OK):
         raise OutputPathError(f"{what} {text}: directory {parent} is not writable")
+    reason = _cannot_create_in(parent)
+    if reason is not None:
+        raise OutputPathError(f"{what} {text}: cannot write in {parent} ({reason})")
+    return p
+
+
+def _cannot_create_in(directory: Path) -> str | None:
+    """Why a file cannot be created in ``directory`` (None: it can): tried, not guessed from the
+    mode bits, which let root "write" to a read-only mount or /proc. The writers replace their
+    file from a temporary one beside it (``params.files.atomic_write``): that is what is tried."""
+    import tempfile
+
+    try:
+        fd, tmp = tempfile.mkstemp(dir=directory, prefix=".tiltsitl-probe-")
+    except OSError as exc:
+        return exc.strerror or str(exc)
+    os.close(fd)
+    os.unlink(tmp)
+    return None
+
+
+def check_output_dir(path: str | os.PathLike, what: str = "output directory") -> Path:
+    """``path`` as a Path if a directory can be there: it is one (and files can be created in
+    it), or its nearest existing ancestor is a directory where it can be created. Nothing is
+    created. :class:`OutputPathError` names what is wrong otherwise."""
+    p = Path(path)
+    text = str(path)
+    if not text:
+        raise OutputPathError(f"{what}: empty name")
+    if p.exists() and not p.is_dir():
+        raise OutputPathError(f"{what} {text}: exists and is not a directory")
+    base = p
+    while not base.exists():
+        base = base.parent
+    if not base.is_dir():
+        raise OutputPathError(f"{what} {text}: {base} is not a directory")
+    reason = _cannot_create_in(base)
+    if reason is not None:
+        where = "in it" if base == p else f"under {base}"
+        raise OutputPathError(f"{what} {text}: cannot write {where} ({reason})")
     return p
 
 

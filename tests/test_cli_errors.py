@@ -112,6 +112,15 @@ SITL_CASES = [
     (["campaign", "replay"], [NOWHERE, "abc"], NOWHERE),
     (["campaign", "replay"], [".", "abc", "--plot", f"{NOWHERE}/p.png"], f"directory {NOWHERE} does not exist"),
     (["campaign", "replay"], [".", "abc", "--rrd", "x.png"], "must end in .rrd"),
+    (["campaign", "resume"], [NOWHERE], f"{NOWHERE}: not a campaign directory (no campaign.json)"),
+    (["campaign", "resume"], [".", "--workers", "0"], "not a campaign directory"),
+    # destinations the mode bits call writable (root) where nothing can be created: tried, not guessed
+    (["fly"], ["eight", "--plot", "/proc/tiltsitl.png"], "file /proc/tiltsitl.png: cannot write in /proc ("),
+    (["demo"], ["-o", "/proc/tiltsitl.rrd"], "file /proc/tiltsitl.rrd: cannot write in /proc ("),
+    (["results"], ["-o", "/proc/tiltsitl.md"], "file /proc/tiltsitl.md: cannot write in /proc ("),
+    (["campaign", "run"], ["noise", "--out", "/proc/tiltsitl"], "--out /proc/tiltsitl: cannot write under /proc ("),
+    (["run"], ["--scenario", "hover", "--log-dir", "/proc/tiltsitl"],
+     "--log-dir /proc/tiltsitl: cannot create the run folder /proc/tiltsitl/"),
 ]
 
 URL = "udpin:127.0.0.1:1"          # never reached: the argument errors come first

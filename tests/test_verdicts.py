@@ -154,4 +154,5 @@ def test_the_bounds_table_of_the_docs_and_of_fly_help_is_the_scenarios_own(capsy
         tiltsitl(["fly", "--help"])
     shown = capsys.readouterr().out
     for name, b in own.items():
-        assert f"  {name:<18} {b.pos_err_max_m:>4g} m  {b.att_err_max_deg:>3g} deg  final {b.final_pos_err_m:g} m" in shown
+        row = f"  {name:<18} {b.pos_err_max_m:>4g} m  {b.att_err_max_deg:>3g} deg  final {b.final_pos_err_m:g} m"
+        assert row in shown, row

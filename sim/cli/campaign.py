@@ -12,7 +12,7 @@ import tempfile
 from pathlib import Path
 
 from params.campaign import builtin_campaigns, load_campaign
-from params.cli import add_json, emit_json, json_mode, output_file
+from params.cli import add_json, check_output_dir, emit_json, json_mode, output_file
 from params.errors import BadInput, InternalError
 
 
@@ -118,6 +118,7 @@ def cmd_campaign_run(args: argparse.Namespace) -> int:
 
     spec = load_campaign(args.campaign)
     out = Path(args.out) if args.out else Path("campaigns") / spec.name
+    check_output_dir(out, "--out")                  # before a flight, not after the first one
     if args.resume:
         _resume_options(args, spec, out)
     if args.controller:

@@ -12,12 +12,12 @@ from typing import Sequence
 
 from params.cli import (Parser, Terminated, add_json, airframe, fault_text, handle_stop_signals,
                         json_mode, number, output_file, parameter_assignment, port, resolve_json, seed, signing_key)
-from params.errors import BadInput, command_failed
+from params.errors import BadInput, command_failed, run_command
 from sim.cli.analyze import register as register_analysis
 from sim.cli.airframe import cmd_airframe_list, cmd_airframe_show
 from sim.cli.campaign import register as register_campaign
 from sim.cli.controller import register as register_controller
-from sim.cli.laws import law_help, law_spec, scenario_help, scenario_spec
+from sim.cli.laws import bounds_epilog, lazy_epilog, law_help, law_spec, scenario_help, scenario_spec
 from sim.cli.linkfault import register as register_linkfault
 from sim.cli.demo import cmd_demo
 from sim.cli.design import cmd_analyze_linearize, cmd_analyze_margins, cmd_design
@@ -74,7 +74,8 @@ def _add_fly(sub) -> None:
     p_fly = sub.add_parser("fly", help="fly a scenario in-process and report its metrics",
                            description="Fly SCENARIO in-process (1 kHz physics, 100 Hz controller fed the "
                                        "true state, or the state with the thesis' Table 4.1 noise). "
-                                       "Exit 0 if the flight is stable, 1 if not, 2 for bad input. "
+                                       "Exit 0 if the flight is stable, 1 if degraded or lost, 2 for bad "
+                                       "input (the verdicts and bounds: below). "
                                        f"Scenarios: {', '.join(SCENARIOS)}. --controller takes a "
                                        "registered law or your own (FILE.py:Class), see `tiltsitl controller "
                                        "list`.")
@@ -89,6 +90,7 @@ def _add_fly(sub) -> None:
     add_json(p_fly, "the metrics", legacy_file=True)
     p_fly.add_argument("--plot", type=output_file(".png"), metavar="FILE.png",
                        help="write the thesis-style figure to FILE.png")
+    lazy_epilog(p_fly, bounds_epilog)
     p_fly.set_defaults(func=cmd_fly)
 
 
@@ -382,10 +384,11 @@ def _add_results(sub) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = Parser(prog="tiltsitl", description="Tilt-rotor SITL: airframes, flights, analysis. Exit: 0 ok, "
-                                                 "1 failed (unstable, outside bounds), 2 bad input, "
-                                                 "70 internal error (a bug: report it), 130 interrupted. "
-                                                 "Conventions: docs/cli.md.")
+    parser = Parser(prog="tiltsitl", description="Tilt-rotor SITL: airframes, flights, analysis. Exit: 0 ok "
+                                                 "(a flight stable), 1 failed (a flight degraded or lost, a check "
+                                                 "failed), 2 bad input, 70 internal error (a bug: report it), 130 "
+                                                 "interrupted, 141 output closed. Verdicts and exit codes: "
+                                                 "docs/verdicts.md; conventions: docs/cli.md.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for add in (_add_airframe, _add_demo, _add_fly, _add_run, _add_logs, _add_design, _add_analyze, _add_bench,
                 _add_results, register_linkfault, register_campaign, register_controller):
@@ -394,6 +397,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """The command's exit code, once its output is written out (141, quietly, when the reader
+    went away: ``tiltsitl airframe show tiltarm | head``, ``params.errors.run_command``)."""
+    return run_command(lambda: _tiltsitl(argv))
+
+
+def _tiltsitl(argv: Sequence[str] | None) -> int:
     try:
         args = build_parser().parse_args(argv)
     except SystemExit as exc:                # a usage error returns 2, as tiltgcs; --help still exits 0
@@ -413,8 +422,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         terminated = isinstance(exc, Terminated)
         print(f"tiltsitl: {'terminated' if terminated else 'interrupted'}", file=sys.stderr)
         return 143 if terminated else 130
-    except BrokenPipeError:          # e.g. `tiltsitl airframe show tiltarm | head`
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 0
     except Exception as exc:                 # noqa: BLE001 - sorted by kind (params.errors.command_failed):
-        return command_failed("tiltsitl", exc)   # the user's (2), a file that became unwritable (1), a bug (70)
+        return command_failed("tiltsitl", exc)   # the user's (2), a file that became unwritable (1), the
+        #                                          output's reader gone (`| head`, 141), a bug (70)

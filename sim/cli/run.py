@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 
-from params.cli import emit_json, json_mode
+from params.cli import OutputPathError, emit_json, json_mode
 from params.errors import BadInput
 
 
@@ -54,6 +54,9 @@ def run_folder(root: str, stamp: str | None, instance: int | None) -> str:
         except FileExistsError:
             k += 1
             path = f"{base}-{k}"
+        except OSError as exc:               # before anything flies: the user's --log-dir, bad input
+            raise OutputPathError(f"--log-dir {root}: cannot create the run folder {path} "
+                                  f"({exc.strerror or exc}); --no-logs writes none") from None
 
 
 def cmd_run(args: argparse.Namespace) -> int:
