@@ -312,9 +312,10 @@ def _mission_upload(v, args) -> int:
 def _mission_download(v, args) -> int:
     items = v.mission_download()
     if args.file:
+        from params.files import atomic_write
+
         try:
-            with open(args.file, "w", encoding="utf-8") as fh:
-                write_mission(items, fh)
+            atomic_write(args.file, lambda fh: write_mission(items, fh))     # an old file whole until then
         except OSError as exc:
             raise InputError(f"cannot write {args.file}: {exc.strerror}") from None
         print(f"downloaded {len(items)} waypoint(s) to {args.file}")
@@ -401,8 +402,9 @@ def _url(text: str) -> str:
     return text
 
 
-def _recorder(v, args, path=None, serve=False):
-    """A TelemetryRecorder fed by every message the client receives (``gcs.telemetry``)."""
+def _recorder(v, args, serve=False):
+    """A TelemetryRecorder fed by every message the client receives (``gcs.telemetry``); a file's
+    recording is ``gcs.rrdfile.saved`` around the flight."""
     import rerun as rr
 
     from gcs.telemetry import FILE_BATCH_S, TelemetryRecorder, default_blueprint
@@ -413,8 +415,6 @@ def _recorder(v, args, path=None, serve=False):
     except AirframeError as exc:
         raise InputError(str(exc)) from None
     rec = rr.RecordingStream("tiltsitl")
-    if path is not None:
-        rec.save(str(path))                   # the blueprint: fitted to the flight, at close
     url = None
     if serve:
         url = rr.serve_grpc(grpc_port=args.grpc_port, default_blueprint=default_blueprint(af), recording=rec)
@@ -426,18 +426,19 @@ def _recorder(v, args, path=None, serve=False):
 
 
 def _record(v, args) -> int:
-    recorder, rec, _ = _recorder(v, args, path=args.file)
+    from gcs.rrdfile import saved
+
+    recorder, rec, _ = _recorder(v, args)
     t_end = None if args.duration is None else time.monotonic() + args.duration
-    try:
-        while t_end is None or time.monotonic() < t_end:
-            v.pump(0.5 if t_end is None else max(0.0, min(0.5, t_end - time.monotonic())))
-    except KeyboardInterrupt:
-        pass
-    finally:
-        v.on_message = None
-        recorder.close()
-        rec.flush()
-        rec.disconnect()
+    with saved(rec, args.file):               # the old file stays until this one is closed
+        try:
+            while t_end is None or time.monotonic() < t_end:
+                v.pump(0.5 if t_end is None else max(0.0, min(0.5, t_end - time.monotonic())))
+        except KeyboardInterrupt:
+            pass
+        finally:
+            v.on_message = None
+            recorder.close()                  # the blueprint: fitted to the flight, at close
     counts = recorder.message_counts
     kinds = ", ".join(f"{k} {n}" for k, n in sorted(counts.items()))
     print(f"wrote {args.file}: {sum(counts.values())} messages ({kinds}); "
@@ -524,14 +525,15 @@ def _demo(v, args) -> int:
     """The quick-start mission (``gcs.demo``), flown through the link and recorded to FILE.rrd."""
     from gcs.demo import fly_demo
 
-    recorder, rec, _ = _recorder(v, args, path=args.output)
-    try:
-        out = fly_demo(v, args.timeout)
-    finally:
-        v.on_message = None
-        recorder.close()
-        rec.flush()
-        rec.disconnect()
+    from gcs.rrdfile import saved
+
+    recorder, rec, _ = _recorder(v, args)
+    with saved(rec, args.output):             # Ctrl-C, SIGTERM: what was flown replaces the old file
+        try:
+            out = fly_demo(v, args.timeout)
+        finally:
+            v.on_message = None
+            recorder.close()
     ok = out["ok"]
     emit_json(args, out)
     e, h = out["eight"], out["hover_attitude"]

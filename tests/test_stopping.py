@@ -95,12 +95,18 @@ def test_ctrl_c_on_the_process_group_writes_both_logs(tmp_path, seed):
 def test_ctrl_c_on_the_demo_exits_130_with_one_line_and_a_readable_partial_recording(tmp_path):
     """Ctrl-C on `tiltsitl demo` (its terminal's process group: the launcher, both SITL processes
     and the ground station) once the ground station records: exit 130, no traceback, one line
-    saying so and where the partial recording is, which Rerun reads."""
+    saying so and where the partial recording is, which Rerun reads. The user's old recording
+    stays whole while the new one is written (beside it, ``gcs.rrdfile``), until the new one,
+    with what was flown, replaces it (before, the demo truncated it when it started)."""
     import select
 
+    from gcs.rrdfile import part_path
     from rerun.chunk import RrdReader
 
     rrd = tmp_path / "flight.rrd"
+    old = b"the user's earlier recording"
+    rrd.write_bytes(old)
+    part = part_path(rrd)
     proc = subprocess.Popen([sys.executable, "-m", "sim.cli", "demo", "--verbose", "-o", str(rrd)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
@@ -110,9 +116,10 @@ def test_ctrl_c_on_the_demo_exits_130_with_one_line_and_a_readable_partial_recor
             assert ready and proc.poll() is None, "".join(lines)
             lines.append(proc.stdout.readline())
         t_guard = time.monotonic() + 120.0
-        while not (rrd.exists() and rrd.stat().st_size > 0):       # the ground station is recording
+        while not (part.exists() and part.stat().st_size > 0):     # the ground station is recording
             assert time.monotonic() < t_guard and proc.poll() is None
             time.sleep(0.05)
+        assert rrd.read_bytes() == old                              # not truncated, not replaced yet
         os.killpg(proc.pid, signal.SIGINT)
         out, err = proc.communicate(timeout=60)
     finally:
@@ -122,7 +129,7 @@ def test_ctrl_c_on_the_demo_exits_130_with_one_line_and_a_readable_partial_recor
     assert proc.returncode == 130, (out, err)
     assert "Traceback" not in out + err, out + err
     assert err.strip().splitlines()[-1] == f"demo: interrupted (the partial recording: {rrd})", err
-    assert sum(1 for _ in RrdReader(rrd).stream()) > 0
+    assert sum(1 for _ in RrdReader(rrd).stream()) > 0 and not part.exists()
 
 
 def test_sigterm_to_the_launcher_writes_both_logs(tmp_path):

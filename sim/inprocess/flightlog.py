@@ -47,7 +47,9 @@ class FlightLogError(BadInput):
 
 
 def write_flight_log(log: Any, path: str | Path) -> None:
-    """Write a :class:`sim.inprocess.harness.FlightLog` at control rate to ``path`` (.npz)."""
+    """Write a :class:`sim.inprocess.harness.FlightLog` at control rate to ``path`` (.npz),
+    atomically (``params.files.atomic_write``: an old file stays whole until the new one is)."""
+    from params.files import atomic_write
     from sim.model import tilts
 
     p = log.params
@@ -55,14 +57,15 @@ def write_flight_log(log: Any, path: str | Path) -> None:
     idx = log.control_indices()
     xs = log.x[idx]
     tilt = tilts(p, xs)
-    np.savez_compressed(
-        path, format=np.array(FORMAT), airframe=np.array(af.name),
+    arrays = dict(
+        format=np.array(FORMAT), airframe=np.array(af.name),
         rotor_names=np.array([r.name for r in af.rotors]),
         tilt_names=np.array([af.rotors[i].name for i in af.tilting_rotors], dtype=str).reshape(p.n_tilts),
         t=log.t_ctrl, position=xs[:, 0:3], velocity=xs[:, 3:6], quaternion=xs[:, 6:10],
         angular_velocity=xs[:, 10:13], rotor_speed=xs[:, p.rotor_offset:p.rotor_offset + p.n_rotors],
         tilt=tilt, setpoint_position=log.setpoint_position, throttle_pct=log.throttle_pct,
         tilt_cmd=log.tilt_cmd_rad, armed=log.armed, saturated=log.saturated)
+    atomic_write(path, lambda fh: np.savez_compressed(fh, **arrays), binary=True)
 
 
 def read_flight_log(path: str | Path) -> dict[str, np.ndarray]:
