@@ -19,7 +19,8 @@ PHYSICS_SHELL = {"sim/app.py", "sim/__main__.py", "sim/process.py", "sim/config.
 #: flight-control process shell (the core - modes, navigation, core.py ... - knows no wire format)
 WIRE_HOMES = ("autopilot/mavlink/", "autopilot/app.py", "autopilot/__main__.py")
 #: where pymavlink may be imported: the MAVLink contract, the ground station's link, benchmarks
-PYMAVLINK_HOMES = ("autopilot/mavlink/", "gcs/link.py", "bench/")
+PYMAVLINK_HOMES = ("autopilot/mavlink/", "gcs/link.py", "bench/",
+                   "gcs/mavproxy_px4modes.py")     # a MAVProxy plugin: it mends pymavlink inside MAVProxy
 #: what gcs/ may import from the flight stack
 GCS_ALLOWED = ("autopilot.rotation", "autopilot.mavlink", "autopilot.references", "autopilot.trajectory",
                "autopilot.messages", "autopilot.jet")

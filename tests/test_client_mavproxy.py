@@ -10,11 +10,12 @@ the flight stack's mode column.
 
 MAVProxy behaviour this test works around (client side, not the vehicle's):
 
-- ``mode NAME`` for a PX4 autopilot fails in MAVProxy 1.8.75 / pymavlink 2.4.x with
+- ``mode NAME`` for a PX4 autopilot fails in MAVProxy 1.8.75 / pymavlink 2.4.50 with
   "ERROR in command [...]: required argument is not a float" (the mode module hands pymavlink's
-  ``px4_map`` tuple to ``set_mode``, which only unpacks mode *names*); nothing is sent. The test
-  tries ``mode NAME`` first and, on that error, sends the same DO_SET_MODE by hand
-  (``long DO_SET_MODE 1 MAIN SUB``).
+  ``px4_map`` tuple to ``set_mode``, which only unpacks mode *names*); nothing is sent. The
+  project's MAVProxy module ``gcs.mavproxy_px4modes`` fixes that client side (``module load
+  gcs.mavproxy_px4modes``, as a user does, docs/px4.md); the test loads it and flies every mode by
+  name: OFFBOARD, LOITER, MISSION, RTL, LAND.
 - ``land`` sends MAV_CMD_DO_LAND_START (an ArduPilot mission landing sequence), not NAV_LAND.
 - ``wp load`` scales x/y by 1e7 for every command with a location, whatever the frame, so a
   LOCAL_NED item in metres would arrive 1e3 times too far (MAVLink wants 1e4): the mission is
@@ -191,13 +192,14 @@ class Repeater:
 
 
 def _set_mode(mp: MavProxy, name: str, main: int, sub: int) -> None:
-    """``mode NAME``; when MAVProxy cannot send it for PX4 (see the module docstring), the same
-    MAV_CMD_DO_SET_MODE by hand: param1 MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, param2 main, param3 sub."""
+    """``mode NAME`` (with ``gcs.mavproxy_px4modes`` loaded): MAVProxy's DO_SET_MODE is PX4's
+    (param1 with MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, param2 main, param3 sub) and is ACCEPTED."""
     mp.send(f"mode {name}")
-    m = mp.expect(rf"ERROR in command \['{name}'\]|Got COMMAND_ACK: DO_SET_MODE: (\w+)", 10)
-    if m.group(1) is None:
-        mp.send(f"long DO_SET_MODE 1 {main} {sub}")
-        m = mp.expect(r"Got COMMAND_ACK: DO_SET_MODE: (\w+)", 10)
+    m = mp.expect(r"ERROR in command|> COMMAND_LONG \{.*command : 176, .*param1 : (\d+), param2 : (\d+), "
+                  r"param3 : (\d+),", 10)
+    assert m.group(1) is not None and int(m.group(1)) & 1 and (int(m.group(2)), int(m.group(3))) == (main, sub), \
+        mp.transcript()
+    m = mp.expect(r"Got COMMAND_ACK: DO_SET_MODE: (\w+)", 10)
     assert m.group(1) == "ACCEPTED", mp.transcript()
 
 
@@ -231,6 +233,8 @@ def test_mavproxy_flies_params_takeoff_mission_land(tmp_path):
              "--autopilot-log", str(ap_log)],
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT)
         mp.expect(r"online system 1\b", 60)
+        mp.send("module load gcs.mavproxy_px4modes")            # PX4 mode names (see the module docstring)
+        mp.expect(r"Loaded module gcs.mavproxy_px4modes", 10)
         # the full parameter download (MAVProxy tries MAVLink FTP first, then PARAM_REQUEST_LIST)
         n_params = int(mp.expect(r"Received (\d+) parameters", 60).group(1))
         # arming right at the first HEARTBEAT is TEMPORARILY_REJECTED ("estimator not ready"): wait
@@ -253,6 +257,8 @@ def test_mavproxy_flies_params_takeoff_mission_land(tmp_path):
         mp.expect(r"< PARAM_VALUE \{param_id : MPC_XY_CRUISE, param_value : 1\.5,", 10)   # the echo
         mp.send("param show MPC_XY_CRUISE")
         assert float(mp.expect(r"MPC_XY_CRUISE\s+(\S+)\s*$", 10).group(1)) == 1.5
+        mp.send(f"param set RTL_RETURN_ALT {TAKEOFF_ALT}")         # the return flies at the mission's height
+        mp.expect(rf"< PARAM_VALUE \{{param_id : RTL_RETURN_ALT, param_value : {TAKEOFF_ALT},", 10)
         mp.send("param fetch MPC_XY_CRUISE")
         assert float(mp.expect(r"MPC_XY_CRUISE = (\S+)", 10).group(1)) == 1.5
 
@@ -336,7 +342,10 @@ def test_mavproxy_flies_params_takeoff_mission_land(tmp_path):
                       + [rf"< MISSION_ITEM_REACHED \{{seq : {seq}\}}" for seq in range(len(WAYPOINTS))], 60)
         mp.expect(r"Mode LOITER", 15)
 
-        # -- land: the vehicle lands and disarms itself
+        # -- return (the mission ended over home, at RTL_RETURN_ALT), then land: the vehicle lands
+        # and disarms itself
+        _set_mode(mp, "RTL", 4, 5)
+        mp.expect(r"AP: returning to home", 15)                  # (its "Mode RTL" may fall in MAVProxy's 2 s)
         _set_mode(mp, "LAND", 4, 6)
         mp.expect_all([r"Mode LAND", r"AP: landed: disarmed", r"\bDISARMED\b"], 60)
     finally:
@@ -375,9 +384,10 @@ def test_mavproxy_flies_params_takeoff_mission_land(tmp_path):
     modes = [str(m) for m in ap["mode"]]
     seq = [m for i, m in enumerate(modes) if i == 0 or m != modes[i - 1]]
     print("modes:", " -> ".join(seq))
-    for want in ("takeoff", "hold", "offboard", "mission", "land"):
+    for want in ("takeoff", "hold", "offboard", "mission", "rtl", "land"):
         assert want in seq, seq
-    assert seq.index("takeoff") < seq.index("offboard") < seq.index("mission") < seq.index("land"), seq
+    assert (seq.index("takeoff") < seq.index("offboard") < seq.index("mission") < seq.index("rtl")
+            < seq.index("land")), seq
     assert seq[seq.index("offboard") + 1] == "hold", seq               # left by our HOLD, not a failsafe
     # the goto on the truth: the physics' state at the autopilot's offboard log times (nearest)
     t_ob = ap["t"][np.array(modes) == "offboard"]
