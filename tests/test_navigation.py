@@ -295,6 +295,37 @@ def test_rtl_selected_by_do_set_mode_climbs_flies_home_and_lands():
     assert com.mode is Mode.LAND
 
 
+def test_every_px4_mode_name_of_mavproxy_and_qgc_is_flown_or_refused_by_name():
+    """Each PX4 mode a ground station offers by name (pymavlink's ``px4_map``, MAVProxy's list;
+    QGroundControl sends the same main/sub with base mode 1) selected from a hover: the modes
+    this vehicle flies are ACCEPTED and flown, the others UNSUPPORTED with a STATUSTEXT that names
+    them, and nothing changes."""
+    from pymavlink import mavutil
+
+    b = Bench(noise="off", track=True)
+    _hovering(b)
+    com = b.core.commander
+    flown = {"LOITER": Mode.HOLD, "RTL": Mode.RTL, "LAND": Mode.LAND}
+    for name, mode in flown.items():
+        for base in (mavutil.px4_map[name][0], M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED):          # MAVProxy, QGC
+            main, sub = mavutil.px4_map[name][1:]
+            if com.mode is Mode.LAND:                       # still in the air: back to hold, then again
+                b.send(b.gcs.command_long_encode(1, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, 4, 3, 0, 0, 0, 0))
+            acks = of(b.send(b.gcs.command_long_encode(1, 1, M.MAV_CMD_DO_SET_MODE, 0, base, main, sub, 0, 0, 0,
+                                                       0)), "COMMAND_ACK")
+            assert acks[0].result == M.MAV_RESULT_ACCEPTED and com.mode is mode, (name, base, com.mode)
+            b.fly(0.2)
+    b.send(b.gcs.command_long_encode(1, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, 4, 3, 0, 0, 0, 0))          # hold again
+    for name in ("MANUAL", "STABILIZED", "ACRO", "RATTITUDE", "ALTCTL", "POSCTL", "RTGS", "FOLLOWME"):
+        base, main, sub = mavutil.px4_map[name]
+        before = com.mode
+        got = b.send(b.gcs.command_long_encode(1, 1, M.MAV_CMD_DO_SET_MODE, 0, base, main, sub, 0, 0, 0, 0))
+        (ack,) = of(got, "COMMAND_ACK")
+        texts = [m.text for m in of(got, "STATUSTEXT")]
+        assert ack.result == M.MAV_RESULT_UNSUPPORTED and com.mode is before, name
+        assert texts == [f"set mode: PX4 mode {main}/{sub if main == 4 else 0} not supported"], (name, texts)
+
+
 @pytest.mark.parametrize("action, modes", [(3, (Mode.RTL, Mode.LAND)), (2, (Mode.LAND, Mode.LAND)),
                                            (0, (Mode.HOLD, Mode.HOLD))])
 def test_low_battery_levels_act_as_com_low_bat_act(action, modes):
