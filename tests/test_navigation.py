@@ -253,14 +253,16 @@ def test_mission_current_carries_mission_state_and_speed_rtl_items_fly():
     b.send(b.gcs.command_long_encode(1, 1, M.MAV_CMD_MISSION_START, 0, 0, 0, 0, 0, 0, 0, 0))
     com = b.core.commander
     assert com.mode is Mode.MISSION and com.mission_state == 3               # ACTIVE: climbing to item 0 first
-    reached, modes = [], set()
+    reached, modes, current = [], set(), []
     for _ in range(60):
         got = b.fly(0.5)
         reached += [m.seq for m in of(got, "MISSION_ITEM_REACHED")]
+        current += [m.seq for m in of(got, "MISSION_CURRENT")]
         modes.add(com.mode)
         if com.mode is Mode.RTL:
             break
-    assert reached == [0, 3] and com.mode is Mode.RTL                         # the do-items are passed over
+    assert reached == [0, 1, 2, 3] and com.mode is Mode.RTL         # the do-items too, passed in one step
+    assert [s for k, s in enumerate(current) if k == 0 or s != current[k - 1]] == [0, 1, 2, 3, 4]   # every item
     assert of(got, "MISSION_CURRENT")[-1].mission_state == 5                  # COMPLETE once returning
     assert b.core.commander._mission.speed == 2.0
     heartbeat = of(got, "HEARTBEAT")[-1] if of(got, "HEARTBEAT") else of(b.fly(1.0), "HEARTBEAT")[-1]
