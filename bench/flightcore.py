@@ -34,6 +34,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from autopilot.mavlink.shell import StageClock  # noqa: E402
+from autopilot.references import Bounds  # noqa: E402
 from params import load_airframe  # noqa: E402
 from sim.campaign.flight import FlightPlan, Lockstep, default_parameters, flight_metrics  # noqa: E402
 
@@ -62,7 +63,7 @@ def one_flight(law: str, rate_hz: float, profile: bool = False) -> tuple[float, 
         clock.mark("other")
         clock.steps = int(round(p.duration_s * p.rate_hz))
         split = clock.split_us()
-    return cpu, flight_metrics(log, cpu), split
+    return cpu, flight_metrics(log, Bounds(*p.stable), cpu), split
 
 
 def matmul_us() -> float:

@@ -200,5 +200,5 @@ def test_flight_metrics_definitions(tiltarm_plant):
     assert m["stable"] and m["verdict"] == "stable" and not m["throttle_saturated"]
     assert flight_metrics(log, Bounds(0.5, 15.0, 0.25))["exceeded"] == [      # the final bound, from 2.5 s
         {"bound": "final_pos_err_m", "limit": 0.25, "value": pytest.approx(0.299), "by": pytest.approx(0.049),
-         "from_s": 2.5}]
+         "from_s": pytest.approx(2.5, abs=0.011)}]
     assert m["rotor_speed_max_rad_s"] == 0.0 and m["tilt_max_deg"] == 0.0

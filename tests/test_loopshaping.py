@@ -75,7 +75,8 @@ def test_thesis_motor_lag_breaks_the_2hz_design(tandem):
     truth = pack_params(slow)
     sc = build_scenario("eight-level")
     log = fly(truth, LoopShaping(tandem), al, sc.reference, 20.0, sc.initial_state(truth, al))
-    assert flight_metrics(log)["pos_err_max_m"] > 1.0
+    m = flight_metrics(log, sc.ref.bounds)
+    assert m["pos_err_max_m"] > 1.0 and m["verdict"] != "stable", m["verdict"]
 
 
 def test_design_cli(capsys):

@@ -134,7 +134,7 @@ def test_geometric_laws_keep_robustness_to_inertia_error(tiltarm, scale):
     for law in ("geometric", "geometric-int"):
         nominal, _ = flight("eight", law)
         log = fly(truth, make_controller(law, tiltarm, al), al, sc.reference, sc.duration, sc.initial_state(truth, al))
-        m = flight_metrics(log)
+        m = flight_metrics(log, sc.ref.bounds)
         assert m["stable"], (law, scale)
         assert m["pos_err_max_m"] < 1.5 * nominal["pos_err_max_m"], (law, scale, m["pos_err_max_m"])
         assert m["att_err_max_deg"] < nominal["att_err_max_deg"] + 2.0, (law, scale)

@@ -34,9 +34,11 @@ def test_the_template_changed_by_hand_flies_the_eight_in_process(mylaw, capsys):
     assert m["controller"] == "mylaw" and m["stable"]
     assert 0.02 < m["pos_err_max_m"] < 0.12 and 1.0 < m["att_err_max_deg"] < 8.0     # a PD law's eight
     # its declared parameter set from the command line: the eight flown 0.3 m higher
-    assert tiltsitl(["fly", "eight", "--controller", mylaw, "--param", "MYLAW_DZ=-0.3", "--json"]) == 0
+    # (0.3 m above the setpoint is not where the eight asks: degraded, its final bound of 0.2 m exceeded)
+    assert tiltsitl(["fly", "eight", "--controller", mylaw, "--param", "MYLAW_DZ=-0.3", "--json"]) == 1
     high = _json(capsys)
-    assert high["stable"] and 0.29 < high["final_pos_err_m"] < 0.31 and high["pos_err_rms_m"] > 0.25
+    assert 0.29 < high["final_pos_err_m"] < 0.31 and high["pos_err_rms_m"] > 0.25
+    assert high["verdict"] == "degraded" and "final_pos_err_m" in [e["bound"] for e in high["exceeded"]]
 
 
 def test_the_template_passes_the_contract_and_a_stateful_law_without_reset_fails_it(mylaw, tmp_path, capsys):
