@@ -182,8 +182,8 @@ def test_resume_continues_the_campaign_in_its_folder_and_refuses_other_options(s
     assert len(first) == 2 and {r["law"] for r in first.values()} == {"geometric"}
     (out / "results.jsonl").write_text((out / "results.jsonl").read_text().splitlines(keepends=True)[0])
     capsys.readouterr()
-    assert tiltsitl(args + ["--resume", "--n", "3"]) == 2              # not the campaign in the folder
-    assert "was run with --n 2, not --n 3" in capsys.readouterr().err
+    assert tiltsitl(args + ["--resume", "--n", "1"]) == 2              # not the campaign in the folder
+    assert "was run with --n 2, not --n 1" in capsys.readouterr().err  # (a larger --n extends it)
     assert tiltsitl(args + ["--resume", "--controller", "fl"]) == 2
     assert "was run with --controller geometric, not --controller fl" in capsys.readouterr().err
     assert len(_content(out)) == 1                                     # refused: nothing flown, nothing lost

@@ -61,7 +61,9 @@ _OPTION = {"n": "--n", "delay": "--delay", "seed": "--seed", "controller": "--co
 def _resume_options(args: argparse.Namespace, spec, out: Path) -> None:
     """``--resume`` into ``out``: the options the campaign there was run with, where ``args``
     gives none; BadInput naming the difference where ``args`` contradicts them (another
-    campaign, another ``--n``, ...): a resume continues the same flights or refuses."""
+    campaign, ``--controller``, ``--delay``, ``--seed``, a smaller ``--n``): a resume continues the
+    same flights or refuses. A larger ``--n`` extends the campaign: its first draws are the
+    flights already flown (``sim.campaign.plan``: seeds by ``SeedSequence.spawn``)."""
     from sim.campaign.results import META, load_meta
 
     if not (out / META).exists():
@@ -75,6 +77,8 @@ def _resume_options(args: argparse.Namespace, spec, out: Path) -> None:
         given, was = _given(getattr(args, key)), _given(recorded.get(key))
         if given is None:
             setattr(args, key, was if was is not None else ([] if key == "controller" else None))
+        elif key == "n" and given >= (was if was is not None else spec.samples):
+            continue                             # more draws: the same first ones (common random numbers) and more
         elif given != was:
             said = "the spec's default" if was is None else " ".join(
                 f"{_OPTION[key]} {_shown(v)}" for v in (was if key == "controller" else [was]))
