@@ -11,7 +11,9 @@ Entities (timeline ``sim_time``, a duration in seconds):
   ``telemetry/rotor_speed/<rotor>`` (rad/s), ``telemetry/throttle_pct/<rotor>``,
   ``telemetry/tilt_deg/<rotor>``: scalar time series.
 
-Everything is sent with ``send_columns`` (one call per entity, not one ``log`` per sample).
+Everything is sent with ``send_columns`` (one call per entity, not one ``log`` per sample). The
+recording carries its blueprint (``replay_blueprint``): the 3D view's eye on the flown and the
+commanded paths (``gcs.telemetry.eye_for``, as a telemetry recording's), the series beside it.
 What a file is, is read from its first bytes (:func:`log_kind`), not its name: anything else is
 refused on one line that says what ``tiltgcs replay`` reads.
 """
@@ -22,7 +24,9 @@ from pathlib import Path
 
 import numpy as np
 import rerun as rr
+import rerun.blueprint as rrb
 
+from gcs.telemetry import eye_for
 from params.errors import BadInput
 
 #: what ``tiltgcs replay`` reads, said when it is given anything else
@@ -83,6 +87,31 @@ def flight_to_rrd(log: dict[str, np.ndarray], out: str | Path, application_id: s
         series(f"telemetry/throttle_pct/{name}", log["throttle_pct"][:, i])
     for j, name in enumerate(log["tilt_names"]):
         series(f"telemetry/tilt_deg/{name}", np.degrees(log["tilt"][:, j]))
+    rr.send_blueprint(replay_blueprint(log), make_active=True, make_default=True, recording=rec)
     rec.flush()
     rec.disconnect()
 
+
+def replay_blueprint(log: dict[str, np.ndarray]) -> rrb.Blueprint:
+    """The 3D view of ``world`` (left) with its eye on the box of the flown and the commanded
+    paths, from 35 deg above (``gcs.telemetry.eye_for``): the path in view wherever it was
+    flown, not wherever the viewer's default eye falls; the series (right) on the whole flight."""
+    from rerun.encodings import TimeRange, TimeRangeBoundary
+
+    both = np.concatenate([log["position"], log["setpoint_position"]])
+    both = both[np.all(np.isfinite(both), axis=1)]
+    eye = eye_for((both.min(axis=0), both.max(axis=0))) if len(both) else None
+    whole = rrb.TimeAxis(view_range=TimeRange(start=TimeRangeBoundary.absolute(seconds=float(log["t"][0])),
+                                              end=TimeRangeBoundary.absolute(seconds=float(log["t"][-1]))))
+    groups = [("telemetry/position", "Position m (NED)"), ("telemetry/position_error_m", "Position error m"),
+              ("telemetry/throttle_pct", "Throttle %"), ("telemetry/rotor_speed", "Rotor speed rad/s")]
+    if len(log["tilt_names"]):
+        groups.append(("telemetry/tilt_deg", "Tilt deg"))
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial3DView(origin="world", name=f"{log['airframe']} (NED)", eye_controls=eye),
+            rrb.Grid(*(rrb.TimeSeriesView(origin=o, name=n, axis_x=whole) for o, n in groups), grid_columns=2),
+            column_shares=[1, 1],
+        ),
+        collapse_panels=True,
+    )

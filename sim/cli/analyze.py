@@ -18,13 +18,6 @@ from params.errors import BadInput
 from sim.inprocess.analysis import PAPER_MU_TOP6
 
 
-def _figure():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
-
-
 def _loop(args):
     """(UncertainLoop, a description dict, parameter names) for the chosen airframe/model."""
     from sim.inprocess.analysis import is_tandem, uncertain_loop
@@ -75,31 +68,36 @@ def cmd_uncertain_model(args) -> int:
           f"are affine in one delta: they agree); at all delta = 1: {check['gap_all']:.3g}")
     emit_json(args, doc)
     if args.plot:
-        _plot_plant_set(ut, rng, args.plot)
+        samples = [ut.plant_gain(rng.uniform(-1.0, 1.0, 13), exact=True) for _ in range(60)]
+        plot_plant_set(ut.plant_gain(np.zeros(13)), samples, args.sigma, args.plot)
     return 0
 
 
-def _plot_plant_set(ut, rng, path):
-    """Figures 3 and 4 of the paper: |P(jw)| of the decoupled plant, nominal and sampled."""
-    plt = _figure()
+def plot_plant_set(nominal, samples, sigma: float, path) -> None:
+    """Figures 3 and 4 of the paper: |P(jw)| / w^2 of the decoupled plant (4 x 4 DC gains
+    ``nominal`` and of each of ``samples``), nominal and sampled, over 0.1-100 rad/s."""
+    from sim.inprocess.plot import SMALL_PT, pyplot, readable_ticks, wrap_to
+
+    plt = pyplot()
     w = np.logspace(-1, 2, 200)
-    fig, axes = plt.subplots(4, 4, figsize=(11, 9), sharex=True)
+    fig, axes = plt.subplots(4, 4, figsize=(12, 10), sharex=True)
     names = ("roll", "pitch", "yaw", "z")
-    samples = [rng.uniform(-1.0, 1.0, 13) for _ in range(60)]
-    for d in samples:
-        g = ut.plant_gain(d, exact=True)
+    for g in samples:
         for r in range(4):
             for c in range(4):
                 axes[r, c].loglog(w, np.abs(g[r, c]) / w ** 2 + 1e-30, color="gold", lw=0.6, alpha=0.5)
-    g0 = ut.plant_gain(np.zeros(13))
     for r in range(4):
         for c in range(4):
             ax = axes[r, c]
-            if abs(g0[r, c]) > 0:
-                ax.loglog(w, np.abs(g0[r, c]) / w ** 2, color="red", lw=1.5)
-            ax.set_title(f"{names[c]} -> {names[r]}", fontsize=8)
+            if abs(nominal[r, c]) > 0:
+                ax.loglog(w, np.abs(nominal[r, c]) / w ** 2, color="red", lw=1.5)
+            ax.set_title(f"{names[c]} -> {names[r]}", fontsize=9)
             ax.grid(True, which="both", lw=0.3)
-    fig.suptitle("decoupled plant B2 B1 T_u / s^2: nominal (red) and 60 samples of the 10 % set (exact)")
+            ax.tick_params(labelsize=SMALL_PT)
+            readable_ticks(ax)
+        axes[3, r].set_xlabel("w (rad/s)", fontsize=9)
+    fig.suptitle(wrap_to(f"decoupled plant B2 B1 T_u / s^2: nominal (red) and {len(samples)} samples of the "
+                         f"{100 * sigma:g} % set (exact)", 11.5, 12.0), fontsize=12)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     print(f"wrote {path}")
@@ -132,14 +130,17 @@ def cmd_mu(args) -> int:
     print(f"{sw.seconds:.1f} s")
     emit_json(args, doc)
     if args.plot:
-        _plot_mu(sw, desc, args.plot)
+        plot_mu(sw, desc, args.plot)
     return 0
 
 
-def _plot_mu(sw, desc, path):
-    plt = _figure()
+def plot_mu(sw, desc, path) -> None:
+    """The mu bounds of the sweep ``sw`` over frequency (``sim.inprocess.analysis.mu_analysis``)."""
+    from sim.inprocess.plot import pyplot, readable_ticks
+
+    plt = pyplot()
     des = sw.destabilizing
-    fig, ax = plt.subplots(figsize=(8, 4.5))
+    fig, ax = plt.subplots(figsize=(10, 5))
     w = np.maximum(sw.freqs, sw.freqs[sw.freqs > 0].min() / 3.0)
     ax.semilogx(w, sw.upper, "-o", ms=3, label="upper bound (D-G)")
     ax.semilogx(w, sw.lower, "s", ms=3, label="lower bound (direct search)")
@@ -150,7 +151,8 @@ def _plot_mu(sw, desc, path):
     ax.set_ylabel("mu(M11)")
     ax.set_title(f"{desc['airframe']}: peak {sw.peak_upper:.3f}, k = {sw.k_certified:.3f}")
     ax.grid(True, which="both", lw=0.3)
-    ax.legend()
+    ax.legend(fontsize=9)
+    readable_ticks(ax)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     print(f"wrote {path}")
@@ -178,20 +180,28 @@ def cmd_sensitivity(args) -> int:
     print(f"{doc['seconds']:.1f} s")
     emit_json(args, doc)
     if args.plot:
-        plt = _figure()
-        fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-        lab = [f"d{i + 1}\n{n}" for i, n in enumerate(names)]
-        axes[0].bar(lab, sen_eig, color="tab:blue")
-        axes[0].set_title("closed-loop eigenvalue sensitivity (26), delta_j = 1")
-        axes[1].bar(lab, sen_mu, color="tab:orange")
-        axes[1].set_title(f"mu sensitivity (29), eps = {args.eps:g}")
-        for ax in axes:
-            ax.tick_params(axis="x", labelsize=7)
-            ax.grid(True, axis="y", lw=0.3)
-        fig.tight_layout()
-        fig.savefig(args.plot, dpi=110)
-        print(f"wrote {args.plot}")
+        plot_sensitivity(names, sen_eig, sen_mu, args.eps, args.plot)
     return 0
+
+
+def plot_sensitivity(names, sen_eig, sen_mu, eps: float, path) -> None:
+    """Paper Figures 6 and 7: each parameter's eigenvalue (26) and mu (29) sensitivity."""
+    from sim.inprocess.plot import SMALL_PT, pyplot, readable_ticks
+
+    plt = pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
+    lab = [f"d{i + 1}\n{n}" for i, n in enumerate(names)]
+    axes[0].bar(lab, sen_eig, color="tab:blue")
+    axes[0].set_title("closed-loop eigenvalue sensitivity (26), delta_j = 1")
+    axes[1].bar(lab, sen_mu, color="tab:orange")
+    axes[1].set_title(f"mu sensitivity (29), eps = {eps:g}")
+    for ax in axes:
+        ax.tick_params(axis="x", labelsize=SMALL_PT)
+        ax.grid(True, axis="y", lw=0.3)
+        readable_ticks(ax)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    print(f"wrote {path}")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -224,21 +234,25 @@ def cmd_skewed(args) -> int:
           f"the {res['n_frequencies']}-point grid {res['plain_seconds']:.1f} s, shared)")
     emit_json(args, {"form": form, "sigma_c": res["sigma_c"], "models": rows, "seconds": res["seconds"]})
     if args.plot:
-        _plot_skewed(rows, args.plot)
+        plot_skewed(rows, args.plot)
     return 0 if res["ok"] else 1
 
 
-def _plot_skewed(rows, path):
-    plt = _figure()
-    fig, ax = plt.subplots(figsize=(8, 4))
+def plot_skewed(rows, path) -> None:
+    """Each Table 2 model's certified and verified sizes beside the paper's Table 3."""
+    from sim.inprocess.plot import pyplot, readable_ticks
+
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(10, 4.5))
     x = np.arange(len(rows))
     ax.bar(x - 0.27, [r["k_stable"] for r in rows], 0.27, label="k_stable (certified)")
     ax.bar(x, [r["k_unstable"] or 0 for r in rows], 0.27, label="k_unstable (verified delta)")
     ax.bar(x + 0.27, [r["paper_k"] for r in rows], 0.27, label="paper Table 3")
     ax.set_xticks(x, [f"model {r['model']}" for r in rows])
     ax.set_ylabel("size of Delta_v (x sigma_c)")
-    ax.legend()
+    ax.legend(fontsize=9)
     ax.grid(True, axis="y", lw=0.3)
+    readable_ticks(ax)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     print(f"wrote {path}")
