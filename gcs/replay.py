@@ -59,9 +59,16 @@ def log_kind(path: str | Path) -> str:
 
 
 def flight_to_rrd(log: dict[str, np.ndarray], out: str | Path, application_id: str = "tiltsitl") -> None:
-    """Write the flight log ``log`` (as read by ``sim.inprocess.flightlog.read_flight_log``) to ``out``."""
+    """Write the flight log ``log`` (as read by ``sim.inprocess.flightlog.read_flight_log``) to
+    ``out`` (beside it until the recording is closed: ``gcs.rrdfile.saved``)."""
+    from gcs.rrdfile import saved
+
     rec = rr.RecordingStream(application_id)
-    rec.save(str(out))
+    with saved(rec, out):
+        _log_flight(rec, log)
+
+
+def _log_flight(rec, log: dict[str, np.ndarray]) -> None:
     times = [rr.TimeColumn("sim_time", duration=log["t"])]
 
     def series(path: str, values: np.ndarray) -> None:
@@ -88,8 +95,6 @@ def flight_to_rrd(log: dict[str, np.ndarray], out: str | Path, application_id: s
     for j, name in enumerate(log["tilt_names"]):
         series(f"telemetry/tilt_deg/{name}", np.degrees(log["tilt"][:, j]))
     rr.send_blueprint(replay_blueprint(log), make_active=True, make_default=True, recording=rec)
-    rec.flush()
-    rec.disconnect()
 
 
 def replay_blueprint(log: dict[str, np.ndarray]) -> rrb.Blueprint:

@@ -723,14 +723,12 @@ def record_messages(messages: Iterable[Any], airframe: Airframe | str, path: str
     """Write the pymavlink ``messages`` to the recording ``path`` (.rrd) with the default
     blueprint embedded; returns the count of consumed messages per type."""
     af = load_airframe(airframe) if isinstance(airframe, str) else airframe
+    from gcs.rrdfile import saved
+
     rec = rr.RecordingStream(application_id)
-    rec.save(str(path))                       # the blueprint: fitted to the flight, at close
     recorder = TelemetryRecorder(af, rec, batch_s=FILE_BATCH_S)
-    try:
+    with saved(rec, path):                    # an old recording stays whole until this one is
         for msg in messages:
             recorder.handle(msg)
-        recorder.close()
-    finally:
-        rec.flush()
-        rec.disconnect()
+        recorder.close()                      # the blueprint: fitted to the flight, at close
     return dict(recorder.message_counts)

@@ -210,7 +210,7 @@ def test_a_nominal_campaign_flight_is_the_tiltsitl_fly_flight():
     ref, _ = fly_scenario("hover-attitude", "tiltarm", "geometric")
     got, _ = fly_plan(_plan("hover-attitude", "geometric", 30.0))
     for k in ref:
-        if k not in ("wall_time_s", "seed"):
+        if k not in ("wall_time_s", "seed", "bounds", "exceeded"):   # judged against the campaign's criteria
             if isinstance(ref[k], float):
                 assert got[k] == pytest.approx(ref[k], rel=1e-9, abs=1e-12), k
             else:

@@ -93,7 +93,14 @@ def saved(monkeypatch):
 
     def savefig(fig, fname, *args, **kwargs):
         real(fig, fname, *args, **kwargs)
-        seen.append(_read(fig, Path(fname), kwargs.get("dpi", fig.dpi)))
+        if hasattr(fname, "flush"):              # params.files.atomic_write's temporary file, beside the
+            fname.flush()                        # figure's: .NAME.XXXX.tmp until it is renamed to NAME
+            tmp = Path(fname.name)
+            read = _read(fig, tmp, kwargs.get("dpi", fig.dpi))
+            read["path"] = tmp.with_name(tmp.name[1:].rsplit(".", 2)[0])
+        else:
+            read = _read(fig, Path(fname), kwargs.get("dpi", fig.dpi))
+        seen.append(read)
     monkeypatch.setattr(Figure, "savefig", savefig)
     return seen
 

@@ -2,9 +2,9 @@
 
 - ``envelope[_delayD].png``: per law (rows) and set (columns), the position error (m) and the
   attitude error (deg) of every flight of the group overlaid against time, with the group's
-  stable count in the title (thesis Figures 4.16-4.30: the twenty runs of a set together); a
+  stable count (of the flights flown) in the title (thesis Figures 4.16-4.30: the twenty runs of a set together); a
   set with actuator faults has each fault's time marked (a labelled vertical line);
-- ``success.png``: the fraction of stable flights per group.
+- ``success.png``: the fraction of stable flights per group, of the flights flown.
 
 Both are at least 12 in wide at 100 dpi (1200 px), no text under 8 pt (``sim.inprocess.plot``).
 """
@@ -17,7 +17,7 @@ import numpy as np
 
 from params.campaign import FAULTS
 from params.faults import parse_fault
-from sim.inprocess.plot import SMALL_PT, mark_faults, pyplot, readable_ticks, wrap_to
+from sim.inprocess.plot import SMALL_PT, mark_faults, pyplot, readable_ticks, save_figure, wrap_to
 
 MAX_COLUMNS = 10     #: sets per envelope figure (a grid with more values is cut, the summary has all)
 DPI = 100
@@ -40,7 +40,8 @@ def plot_envelopes(rd, plans, summary: dict) -> list[Path]:
     plt = pyplot()
     written = []
     delays = sorted({p.coords["delay_samples"] for p in plans})
-    stable = {(g["law"], g["set"], g["delay_samples"]): (g["stable"], g["n"]) for g in summary["groups"]}
+    stable = {(g["law"], g["set"], g["delay_samples"]): (g["stable"], g.get("flown", g["n"]))
+              for g in summary["groups"]}
     for delay in delays:
         mine = [p for p in plans if p.coords["delay_samples"] == delay]
         laws = list(dict.fromkeys(p.coords["law"] for p in mine))
@@ -64,7 +65,7 @@ def plot_envelopes(rd, plans, summary: dict) -> list[Path]:
                              width - 0.5, 12.0), fontsize=12)
         fig.tight_layout()
         path = rd.dir / (f"envelope_delay{delay}.png" if len(delays) > 1 else "envelope.png")
-        fig.savefig(path, dpi=DPI)
+        save_figure(fig, path, DPI)
         plt.close(fig)
         written.append(path)
     return written
@@ -90,14 +91,15 @@ def plot_success(rd, summary: dict) -> Path:
     plt = pyplot()
     gs = summary["groups"]
     labels = [f"{g['law']}\n{g['set']}" + (f"\nd={g['delay_samples']}" if g["delay_samples"] else "") for g in gs]
-    rates = [g["stable"] / g["n"] if g["n"] else 0.0 for g in gs]
+    flown = [g.get("flown", g["n"]) for g in gs]                # of the flights flown (an interrupted run)
+    rates = [g["stable"] / f if f else 0.0 for g, f in zip(gs, flown)]
     longest = max((len(line) for label in labels for line in label.split("\n")), default=1)
     width = max(MIN_WIDTH_IN, 0.45 * len(gs) + 2)
     fig, ax = plt.subplots(figsize=(width, 3.4 + longest * 0.62 * SMALL_PT / 72.0))
     ax.bar(range(len(gs)), rates, color=["tab:green" if r == 1.0 else "tab:orange" if r > 0 else "tab:red"
                                          for r in rates])
-    for x, (g, r) in enumerate(zip(gs, rates)):          # the counts: a bar of 0 is no bar
-        ax.text(x, r + 0.01, f"{g['stable']}/{g['n']}", ha="center", va="bottom", fontsize=SMALL_PT)
+    for x, (g, f, r) in enumerate(zip(gs, flown, rates)):          # the counts: a bar of 0 is no bar
+        ax.text(x, r + 0.01, f"{g['stable']}/{f}", ha="center", va="bottom", fontsize=SMALL_PT)
     ax.set_xticks(range(len(gs)), labels, fontsize=SMALL_PT, rotation=90)
     ax.set_ylim(0, 1.12)
     ax.set_ylabel("stable fraction")
@@ -105,7 +107,7 @@ def plot_success(rd, summary: dict) -> Path:
     ax.set_title(wrap_to(f"campaign {summary['campaign']}: success rates", width - 0.5, 12.0))
     fig.tight_layout()
     path = rd.dir / "success.png"
-    fig.savefig(path, dpi=DPI)
+    save_figure(fig, path, DPI)
     plt.close(fig)
     return path
 

@@ -76,7 +76,7 @@ def cmd_uncertain_model(args) -> int:
 def plot_plant_set(nominal, samples, sigma: float, path) -> None:
     """Figures 3 and 4 of the paper: |P(jw)| / w^2 of the decoupled plant (4 x 4 DC gains
     ``nominal`` and of each of ``samples``), nominal and sampled, over 0.1-100 rad/s."""
-    from sim.inprocess.plot import SMALL_PT, pyplot, readable_ticks, wrap_to
+    from sim.inprocess.plot import SMALL_PT, pyplot, readable_ticks, save_figure, wrap_to
 
     plt = pyplot()
     w = np.logspace(-1, 2, 200)
@@ -99,7 +99,7 @@ def plot_plant_set(nominal, samples, sigma: float, path) -> None:
     fig.suptitle(wrap_to(f"decoupled plant B2 B1 T_u / s^2: nominal (red) and {len(samples)} samples of the "
                          f"{100 * sigma:g} % set (exact)", 11.5, 12.0), fontsize=12)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, 110)
     print(f"wrote {path}")
 
 
@@ -136,7 +136,7 @@ def cmd_mu(args) -> int:
 
 def plot_mu(sw, desc, path) -> None:
     """The mu bounds of the sweep ``sw`` over frequency (``sim.inprocess.analysis.mu_analysis``)."""
-    from sim.inprocess.plot import pyplot, readable_ticks
+    from sim.inprocess.plot import pyplot, readable_ticks, save_figure
 
     plt = pyplot()
     des = sw.destabilizing
@@ -154,7 +154,7 @@ def plot_mu(sw, desc, path) -> None:
     ax.legend(fontsize=9)
     readable_ticks(ax)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, 110)
     print(f"wrote {path}")
 
 
@@ -186,7 +186,7 @@ def cmd_sensitivity(args) -> int:
 
 def plot_sensitivity(names, sen_eig, sen_mu, eps: float, path) -> None:
     """Paper Figures 6 and 7: each parameter's eigenvalue (26) and mu (29) sensitivity."""
-    from sim.inprocess.plot import SMALL_PT, pyplot, readable_ticks
+    from sim.inprocess.plot import SMALL_PT, pyplot, readable_ticks, save_figure
 
     plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
@@ -200,7 +200,7 @@ def plot_sensitivity(names, sen_eig, sen_mu, eps: float, path) -> None:
         ax.grid(True, axis="y", lw=0.3)
         readable_ticks(ax)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, 110)
     print(f"wrote {path}")
 
 
@@ -240,7 +240,7 @@ def cmd_skewed(args) -> int:
 
 def plot_skewed(rows, path) -> None:
     """Each Table 2 model's certified and verified sizes beside the paper's Table 3."""
-    from sim.inprocess.plot import pyplot, readable_ticks
+    from sim.inprocess.plot import pyplot, readable_ticks, save_figure
 
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(10, 4.5))
@@ -254,7 +254,7 @@ def plot_skewed(rows, path) -> None:
     ax.grid(True, axis="y", lw=0.3)
     readable_ticks(ax)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, 110)
     print(f"wrote {path}")
 
 

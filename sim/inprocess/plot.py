@@ -84,6 +84,15 @@ def mark_faults(ax, marks) -> None:
                 bbox={"facecolor": "white", "alpha": 0.7, "edgecolor": "none", "pad": 1.0})
 
 
+def save_figure(fig, path: str | Path, dpi: float) -> None:
+    """``fig`` written to ``path`` (its suffix names the format) atomically
+    (``params.files.atomic_write``): an old figure stays whole until the new one is."""
+    from params.files import atomic_write
+
+    fmt = Path(path).suffix.lstrip(".").lower() or "png"
+    atomic_write(path, lambda fh: fig.savefig(fh, format=fmt, dpi=dpi), binary=True)
+
+
 def plot_flight(log, path: str | Path, title: str) -> None:
     """Write the thesis-style figure of the flight to ``path`` (PNG, 150 dpi, no display needed):
     north/east and down on their own axes (the altitude does not squash the horizontal motion),
@@ -119,7 +128,7 @@ def plot_flight(log, path: str | Path, title: str) -> None:
         readable_ticks(a)
     fig.suptitle(wrap_to(title, 11.5, 12.0), fontsize=12)
     fig.tight_layout()
-    fig.savefig(path, dpi=FLIGHT_DPI)
+    save_figure(fig, path, FLIGHT_DPI)
     plt.close(fig)
 
 
