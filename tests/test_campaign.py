@@ -283,9 +283,11 @@ def test_the_faults_dimension_and_the_flights_it_makes():
     assert () in faults and ("servo 3 stuck 0deg at 10",) in faults and ("motor 4 off at 10",) in faults
     assert {p.coords["fault_aware"] for p in plans} == {0.0, 1.0}
     pick = {(tuple(p.coords["faults"]), p.coords["fault_aware"]): p for p in plans if p.law == "geometric"}
-    aware, _ = fly_plan(pick[(("servo 3 stuck 0deg at 10",), 1.0)])
+    aware, log = fly_plan(pick[(("servo 3 stuck 0deg at 10",), 1.0)])
     unaware, _ = fly_plan(pick[(("servo 3 stuck 0deg at 10",), 0.0)])
-    healthy, _ = fly_plan(pick[((), 1.0)])
+    healthy, healthy_log = fly_plan(pick[((), 1.0)])
+    # the flight's log has its fault at its time, as `tiltsitl fly`'s (replay --plot marks it)
+    assert [(t, f.describe()) for t, f, _ in log.faults] == [(10.0, "servo 3 stuck 0deg")] and not healthy_log.faults
     # the campaign's criteria: 0.5 m, 20 deg, 0.2 m at the end (against the levelled reference)
     assert aware["stable"] and aware["pos_err_max_m"] < healthy["pos_err_max_m"] + 0.01
     assert not unaware["stable"]

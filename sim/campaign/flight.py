@@ -150,6 +150,7 @@ class Lockstep:
                                if plan.feedback == "estimator" else "truth", on_law_fault="raise")
         # actuator faults: the truth breaks (sim.faults), the flight stack is told at the time
         faults = check_faults([parse_fault(text) for text in p.get(FAULTS, ())], belief)
+        self.faults = tuple(faults)
         if faults:
             self.core.set_parameter("CA_FAULT_AWARE", int(p["fault_aware"]))
             self.core.schedule_faults(faults)
@@ -230,7 +231,10 @@ class Lockstep:
         else:
             rec.x[n] = w.x
         log = rec.log(self.period_us * 1e-6)
-        return log if self.law_fault is None else dataclasses.replace(log, law_fault=self.law_fault)
+        # the faults that acted, at their times, as the harness' log has them (its plots mark them,
+        # its metrics add the errors from the first on); the core was told each at its time
+        acted = tuple((f.t_s, f, "") for f in self.faults if len(log.t_ctrl) and f.t_s <= log.t_ctrl[-1])
+        return dataclasses.replace(log, faults=acted, law_fault=self.law_fault)
 
 
 class _Recorder:
