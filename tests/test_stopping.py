@@ -110,11 +110,12 @@ def test_ctrl_c_on_the_demo_exits_130_with_one_line_and_a_readable_partial_recor
     proc = subprocess.Popen([sys.executable, "-m", "sim.cli", "demo", "--verbose", "-o", str(rrd)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
-        lines = []
-        while not any("SITL running" in line for line in lines):      # the launcher's message
+        seen = b""
+        while b"SITL running" not in seen:                            # the launcher's message
+            # the pipe's own bytes (os.read): a buffered readline() may hold the line select() waits for
             ready, _, _ = select.select([proc.stdout], [], [], 120.0)
-            assert ready and proc.poll() is None, "".join(lines)
-            lines.append(proc.stdout.readline())
+            assert ready and proc.poll() is None, seen
+            seen += os.read(proc.stdout.fileno(), 65536)
         t_guard = time.monotonic() + 120.0
         while not (part.exists() and part.stat().st_size > 0):     # the ground station is recording
             assert time.monotonic() < t_guard and proc.poll() is None
@@ -122,6 +123,7 @@ def test_ctrl_c_on_the_demo_exits_130_with_one_line_and_a_readable_partial_recor
         assert rrd.read_bytes() == old                              # not truncated, not replaced yet
         os.killpg(proc.pid, signal.SIGINT)
         out, err = proc.communicate(timeout=60)
+        out = seen.decode(errors="replace") + out
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)

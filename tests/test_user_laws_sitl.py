@@ -37,9 +37,14 @@ def test_the_template_flies_the_sitl_eight_within_the_bounds(mylaw, tmp_path, ca
     logs = tmp_path / "logs"
     assert tiltsitl(["run", "--controller", mylaw, "--scenario", "eight", "--metrics", "--json",
                      "--hil-port", str(free_port()), "--log-dir", str(logs)]) == 0
-    m = json.loads(capsys.readouterr().out)
+    out = capsys.readouterr()
+    m = json.loads(out.out)
     assert children_of_this_process() == []
     assert m["pos_err_max_m"] < 0.12 and m["att_err_max_deg"] < 9.0            # the demo's SITL bounds
+    # the verdict against the eight's bounds: in the JSON and as the run's last line
+    assert m["verdict"] == "stable" and m["bounds"] == {"pos_err_max_m": 0.5, "att_err_max_deg": 15.0,
+                                                        "final_pos_err_m": 0.2}
+    assert out.err.rstrip().splitlines()[-1] == "tiltsitl: verdict: stable (within 0.5 m, 15 deg, final 0.2 m)"
     run = json.loads((_folder(logs) / "run.json").read_text())
     assert run["controller"] == "mylaw" and run["law"]["kind"] == "file" and len(run["law"]["sha256"]) == 64
     assert (_folder(logs) / "law.py").read_text() == open(mylaw.rsplit(":", 1)[0]).read()

@@ -19,10 +19,11 @@ from sitl_helpers import children_of_this_process, free_port
 pytestmark = pytest.mark.e2e
 
 
-def _run(tmp_path, *args) -> tuple[dict, dict]:
-    """A lockstep `tiltsitl run` with its run folder under tmp_path: (sim log, autopilot log)."""
+def _run(tmp_path, *args, rc: int = 0) -> tuple[dict, dict]:
+    """A lockstep `tiltsitl run` with its run folder under tmp_path: (sim log, autopilot log);
+    ``rc`` its exit code (1: the flight's verdict is degraded or lost)."""
     logs = tmp_path / "logs"
-    assert tiltsitl(["run", "--hil-port", str(free_port()), "--log-dir", str(logs), *args]) == 0
+    assert tiltsitl(["run", "--hil-port", str(free_port()), "--log-dir", str(logs), *args]) == rc
     folder = next(p for p in logs.glob("????-??-??/*") if p.is_dir())
     assert children_of_this_process() == []
     return dict(np.load(folder / "sim.npz")), dict(np.load(folder / "autopilot.npz"))
@@ -95,12 +96,14 @@ def test_gnss_alone_flies_the_eight_within_the_receivers_error(tmp_path):
 
     out = tmp_path / "m.json"
     _run(tmp_path, "--scenario", "eight", "--position", "gps", "--metrics", "--metrics-from", "5",
-         "--json-out", str(out))
+         "--json-out", str(out), rc=1)
     m = json.loads(out.read_text())
     print("eight on GNSS alone:", m)
     # the receiver's slow bias (0.4 m per horizontal axis) is what the vehicle cannot see: the
-    # tracking error is the estimate's error; the attitude tracking is the motion-capture one's
+    # tracking error is the estimate's error; the attitude tracking is the motion-capture one's.
+    # The truth is that far from the eight's setpoints: degraded (its 0.5 m bound), not stable
     assert m["pos_err_rms_m"] < 1.5 and abs(m["pos_err_rms_m"] - m["est_pos_err_rms_m"]) < 0.1
+    assert m["verdict"] == "degraded" and m["lost"] is None
     assert m["att_err_rms_deg"] < 3.0 and m["est_vel_err_rms_m_s"] < 0.05
 
 
