@@ -75,6 +75,8 @@ GOTO_TYPE_MASK = 3576           # the streamed goto: position only, no yaw (see 
 WATCHED = ("COMMAND_LONG COMMAND_ACK PARAM_SET PARAM_VALUE MISSION_COUNT MISSION_ITEM_INT MISSION_ACK "
            "MISSION_ITEM_REACHED")
 PREARM_CHECK = 1 << 28          # MAV_SYS_STATUS_PREARM_CHECK
+#: ATTITUDE_QUATERNION, ATTITUDE_TARGET, POSITION_TARGET_LOCAL_NED, SERVO_OUTPUT_RAW, ACTUATOR_OUTPUT_STATUS
+QUIETED = (31, 83, 85, 36, 375)
 
 
 class MavProxy:
@@ -235,6 +237,12 @@ def test_mavproxy_flies_params_takeoff_mission_land(tmp_path):
         mp.expect(r"online system 1\b", 60)
         mp.send("module load gcs.mavproxy_px4modes")            # PX4 mode names (see the module docstring)
         mp.expect(r"Loaded module gcs.mavproxy_px4modes", 10)
+        # the 50 Hz streams this test does not read, at 2 Hz (SET_MESSAGE_INTERVAL, as on a slow link):
+        # a starved MAVProxy that falls behind ~700 datagrams a second at --speed 2 has its socket
+        # drop some, a STATUSTEXT among them (each is sent once, as PX4 sends it)
+        for msg_id in QUIETED:
+            mp.send(f"long SET_MESSAGE_INTERVAL {msg_id} 500000")
+            mp.expect(r"Got COMMAND_ACK: SET_MESSAGE_INTERVAL: ACCEPTED", 10)
         # the full parameter download (MAVProxy tries MAVLink FTP first, then PARAM_REQUEST_LIST)
         n_params = int(mp.expect(r"Received (\d+) parameters", 60).group(1))
         # arming right at the first HEARTBEAT is TEMPORARILY_REJECTED ("estimator not ready"): wait
