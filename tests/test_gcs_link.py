@@ -213,6 +213,19 @@ def test_gcs_link_loss_is_off_by_default_as_in_px4_sitl():
     assert b.core.commander.mode in (Mode.TAKEOFF, Mode.HOLD)
 
 
+def test_gcs_link_loss_on_the_ground_is_said_without_an_action():
+    """Disarmed on the ground nothing holds or returns: the vehicle says the link is lost (a
+    warning, as PX4's "connection to ground station lost"), not that it holds (it said so)."""
+    b = Bench()
+    assert b.core.set_parameter("NAV_DLL_ACT", 2) == ""
+    b.fly(1.0)
+    cfg = b.core.commander.cfg
+    got = b.fly(cfg.gcs_loss_s + cfg.gcs_loss_land_s + 1.0, heartbeat=False)
+    lost = [m for m in got if m.get_type() == "STATUSTEXT" and "link lost" in m.text]
+    assert [(m.text, m.severity) for m in lost] == [("ground station link lost", mavlink.MAV_SEVERITY_WARNING)]
+    assert b.core.commander.mode is Mode.DISARMED
+
+
 @pytest.mark.parametrize("action, then, text", [(3, (Mode.LAND, Mode.DISARMED), "landing"),
                                                 (2, (Mode.RTL,), "returning")])
 def test_gcs_link_loss_holds_then_acts_on_simulated_time(action, then, text):

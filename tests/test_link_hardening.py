@@ -327,7 +327,8 @@ def test_a_12_s_gcs_blackout_holds_then_returns_and_the_gcs_takes_over_again(tmp
         with Vehicle.connect(f"udpin:127.0.0.1:{gcs_port}", timeout=20.0) as v:
             assert v.param_set("NAV_DLL_ACT", 2) == 2            # hold, then return
             assert v.param_set("TS_DLL_LAND_T", 1.0) == 1.0      # the hold lasts 1 s
-            assert v.param_set("COM_DISARM_PRFLT", 60.0) == 60.0  # a starved worker's slow take-off: no disarm
+            assert v.param_set("COM_DISARM_PRFLT", 60.0) == 60.0  # a starved worker's slow take-off: no disarm,
+            assert v.param_set("COM_OF_LOSS_T", 5.0) == 5.0       # and its gotos' streams late by 0.25 s wall: no hold
             v.wait_ready()
             v.arm()
             v.takeoff(2.0, max_time=30.0)

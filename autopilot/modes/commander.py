@@ -252,7 +252,9 @@ class Commander:
                 self._gcs_lost_at = t
                 if flying and self.mode is not Mode.HOLD:
                     self._enter(Mode.HOLD, t, state)
-                self.say(Severity.CRITICAL, "ground station link lost: holding")
+                # on the ground nothing holds: said as a warning, as PX4 says it (no action)
+                self.say(*((Severity.CRITICAL, "ground station link lost: holding") if flying
+                           else (Severity.WARNING, "ground station link lost")))
         elif (c.gcs_loss_action in (2, 3) and flying and self.mode is not Mode.RTL
               and t - self._gcs_lost_at > c.gcs_loss_land_s):
             if c.gcs_loss_action == 2:
