@@ -289,22 +289,25 @@ def _tlog_texts_and_modes(path: Path, src: int = 1):
     return texts, modes, gcs_hb
 
 
-def _sniff_vehicle_time(impairment) -> list[float]:
-    """A one-element list that follows the vehicle's time (s, the newest ``time_boot_ms``) of
-    the datagrams ``impairment`` is given, whether it delivers them or not: the proxy thread
-    parses each one before the impairment sees it."""
-    from autopilot.mavlink.dialect import parser
+class _Sniffer:
+    """What the vehicle sends through ``impairment``, delivered or not (the proxy thread parses
+    each datagram before the impairment sees it): its time (s, the newest ``time_boot_ms``) and
+    its STATUSTEXTs."""
 
-    rx, latest, push = parser(), [0.0], impairment.push
+    def __init__(self, impairment):
+        from autopilot.mavlink.dialect import parser
 
-    def sniffing_push(t, data, *args, **kw):
-        for m in rx.parse_buffer(data) or []:
+        self.rx, self.time, self.texts, self._push = parser(), 0.0, [], impairment.push
+        impairment.push = self._sniffing_push
+
+    def _sniffing_push(self, t, data, *args, **kw):
+        for m in self.rx.parse_buffer(data) or []:
             ms = getattr(m, "time_boot_ms", None)
             if ms is not None:
-                latest[0] = max(latest[0], ms * 1e-3)
-        return push(t, data, *args, **kw)
-    impairment.push = sniffing_push
-    return latest
+                self.time = max(self.time, ms * 1e-3)
+            if m.get_type() == "STATUSTEXT":
+                self.texts.append(m.text)
+        return self._push(t, data, *args, **kw)
 
 
 @pytest.mark.realtime
@@ -321,7 +324,7 @@ def test_a_12_s_gcs_blackout_holds_then_returns_and_the_gcs_takes_over_again(tmp
     sitl = _sitl("--hil-port", str(hil), "--no-api", "--gcs", f"udpout:127.0.0.1:{listen}", "--speed", str(speed),
                  "--log-dir", str(logs))
     proxy = Proxy(listen, gcs_port, FaultSpec(), 0)
-    vehicle_time = _sniff_vehicle_time(proxy.thread.proxy.up)          # up: from the vehicle
+    vehicle = _Sniffer(proxy.thread.proxy.up)                           # up: from the vehicle
     fig = {}
     try:
         with Vehicle.connect(f"udpin:127.0.0.1:{gcs_port}", timeout=20.0) as v:
@@ -334,12 +337,15 @@ def test_a_12_s_gcs_blackout_holds_then_returns_and_the_gcs_takes_over_again(tmp
             v.takeoff(2.0, max_time=30.0)
             v.goto(2.0, 0.0, -2.0, max_time=30.0)
             p = proxy.thread.proxy
-            t0, s0 = p.now(), vehicle_time[0]
+            t0, s0 = p.now(), vehicle.time
             for imp in (p.up, p.down):                           # both ways, until the vehicle's 12 s are over
                 imp.spec = dataclasses.replace(imp.spec, blackouts=((t0, t0 + 1e6),))
             t_end = time.monotonic() + 120.0
-            while vehicle_time[0] < s0 + 12.0:                   # the vehicle's clock, not the wall's
-                assert time.monotonic() < t_end, "the vehicle's clock stopped during the blackout"
+            # 12 s of the vehicle's clock (not the wall's), and its return said (in the dark): a
+            # late last heartbeat moves the failsafe's times later by the link's latency
+            while vehicle.time < s0 + 12.0 or "ground station link lost: returning" not in vehicle.texts:
+                assert time.monotonic() < t_end, ("no return said within 120 s of wall time", vehicle.time - s0,
+                                                  vehicle.texts[-3:])
                 v.pump(0.02)
             t1 = p.now()
             for imp in (p.up, p.down):
@@ -362,7 +368,8 @@ def test_a_12_s_gcs_blackout_holds_then_returns_and_the_gcs_takes_over_again(tmp
     assert 10.0 <= t_hold - last_hb <= 10.5                     # COM_DL_LOSS_T
     assert 1.0 <= t_rtl - t_hold <= 1.2                         # TS_DLL_LAND_T
     first_back = min(t for t in gcs_hb if t > t_hold)
-    assert 10.5 <= first_back - last_hb <= 13.5                 # the blackout: 12 s of simulated time
+    assert 10.5 <= first_back - last_hb <= 14.5                 # the blackout: 12 s of simulated time (or
+    #                                                             until the return, a late heartbeat's latency)
     rtl = px4.custom_mode(*px4.PX4_MODES["AUTO.RTL"])
     assert any(m == rtl for t, m in modes if t_rtl <= t < first_back)
     assert any(s == "ground station link regained" for t, s in texts if t >= first_back)
