@@ -14,9 +14,9 @@ pytestmark = [pytest.mark.e2e, pytest.mark.slow, pytest.mark.realtime]
 
 def test_the_quick_start_demo_flies_within_its_bounds_and_records_it(tmp_path, capsys):
     out = tmp_path / "flight.rrd"
-    # --speed 4 (the quick start's own runs at 2): the same mission with half the wall time, so
-    # with less slack for the ground station's stream, which the bounds still hold
-    rc = main(["demo", "-o", str(out), "--speed", "4"])
+    # the quick start's own speed (2): at 4 a starved worker's ground station streams late (the
+    # run then reached 2.1x real time and the eight's attitude error 20 deg, over its 9 deg bound)
+    rc = main(["demo", "-o", str(out)])
     text = capsys.readouterr().out
     assert rc == 0, text
     assert "result: OK" in text and f"recording: {out}" in text
