@@ -402,6 +402,11 @@ def test_inject_failure_during_an_offboard_hold(tmp_path):
     try:
         gcs.until(lambda: gcs.position is not None)
         gcs.heartbeats = True
+        # the stream pauses while a command waits for its ACK (up to a second of vehicle time per
+        # send when the worker is starved): no offboard-loss hold for that (COM_OF_LOSS_T 1 s)
+        n = len(gcs.other)
+        gcs.send(gcs.mav.param_set_encode(1, 1, b"COM_OF_LOSS_T", 10.0, M.MAV_PARAM_TYPE_REAL32))
+        assert gcs.wait_for("PARAM_VALUE", lambda m: m.param_id == "COM_OF_LOSS_T", start=n).param_value == 10.0
         assert gcs.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == OK
         assert gcs.command(M.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 7) == OK
         gcs.until(lambda: gcs.px4_mode == (4, 3) and gcs.pos()[2] < -2.4)
