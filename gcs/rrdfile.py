@@ -14,6 +14,8 @@ import contextlib
 import os
 from pathlib import Path
 
+from params.cli import stop_signals_held
+
 
 def part_path(path: str | Path) -> Path:
     """Where the recording of ``path`` is written until it is closed."""
@@ -29,9 +31,10 @@ def saved(rec, path: str | Path):
     try:
         yield rec
     finally:
-        try:
-            rec.flush()
-        finally:
-            rec.disconnect()
-            if part.exists():
-                os.replace(part, path)
+        with stop_signals_held():             # a second stop (the launcher's SIGTERM) waits for the rename
+            try:
+                rec.flush()
+            finally:
+                rec.disconnect()
+                if part.exists():
+                    os.replace(part, path)

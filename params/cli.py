@@ -10,6 +10,7 @@ Conventions (docs/cli.md): a bad argument exits 2 with one line
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import re
 import os
@@ -357,6 +358,36 @@ def airframe(text: str) -> str:
 class Terminated(KeyboardInterrupt):
     """SIGTERM, raised in the main thread like a Ctrl-C: the command closes its files and exits
     (143) instead of dying with them half written."""
+
+
+@contextlib.contextmanager
+def stop_signals_held():
+    """A block that a Ctrl-C or a SIGTERM does not cut short (closing a file and renaming it
+    onto the user's: cut between the two, the new file is lost): a signal that arrives in the
+    block is held and delivered, to the handler that was there, when the block ends. Outside
+    the main thread (where no handler can be set) the block runs as it is."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    held: list[int] = []
+
+    def hold(signum, frame):
+        held.append(signum)
+    old = {s: signal.signal(s, hold) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        if held:
+            handler = old[held[0]]
+            if callable(handler):
+                handler(held[0], None)
+            elif handler == signal.SIG_DFL:
+                signal.raise_signal(held[0])
 
 
 def handle_stop_signals() -> None:

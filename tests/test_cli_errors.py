@@ -120,7 +120,7 @@ SITL_CASES = [
     (["results"], ["-o", "/proc/tiltsitl.md"], "file /proc/tiltsitl.md: cannot write in /proc ("),
     (["campaign", "run"], ["noise", "--out", "/proc/tiltsitl"], "--out /proc/tiltsitl: cannot write under /proc ("),
     (["run"], ["--scenario", "hover", "--log-dir", "/proc/tiltsitl"],
-     "--log-dir /proc/tiltsitl: cannot create the run folder /proc/tiltsitl/"),
+     "--log-dir /proc/tiltsitl: cannot write under /proc ("),
 ]
 
 URL = "udpin:127.0.0.1:1"          # never reached: the argument errors come first
@@ -289,3 +289,42 @@ except Terminated:
     done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=60)
     assert done.stdout.split() == ["delivered", "terminated"], done.stdout + done.stderr
     assert "Traceback" not in done.stderr and "Exception ignored" not in done.stderr, done.stderr
+
+
+def test_a_stop_during_a_recordings_close_waits_for_its_rename(tmp_path):
+    """``gcs.rrdfile.saved`` closes a recording and renames it onto the user's file inside
+    ``params.cli.stop_signals_held``: a SIGTERM that lands between the flush and the rename
+    (the launcher's, while the ground station closes after a Ctrl-C) is delivered after the
+    rename, so the new file replaces the old one, and then stops the process (Terminated)."""
+    import subprocess
+    import sys
+
+    script = tmp_path / "close.py"
+    script.write_text('''
+import os, signal, sys, time
+from params.cli import Terminated, handle_stop_signals
+from gcs.rrdfile import part_path, saved
+handle_stop_signals()
+path = sys.argv[1]
+class Rec:                                      # a recording stream whose flush is slow
+    def save(self, p):
+        open(p, "wb").write(b"new")
+    def flush(self):
+        os.kill(os.getpid(), signal.SIGTERM)
+        t = time.monotonic() + 0.3
+        while time.monotonic() < t:
+            pass
+        print("flushed")
+    def disconnect(self):
+        print("closed")
+try:
+    with saved(Rec(), path):
+        pass
+    print("not terminated")
+except Terminated:
+    print("terminated", open(path, "rb").read().decode(), os.path.exists(part_path(path)))
+''')
+    target = tmp_path / "flight.rrd"
+    target.write_bytes(b"old")
+    done = subprocess.run([sys.executable, str(script), str(target)], capture_output=True, text=True, timeout=60)
+    assert done.stdout.split() == ["flushed", "closed", "terminated", "new", "False"], done.stdout + done.stderr

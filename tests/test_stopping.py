@@ -130,7 +130,7 @@ def test_ctrl_c_on_the_demo_exits_130_with_one_line_and_a_readable_partial_recor
             proc.wait()
     assert proc.returncode == 130, (out, err)
     assert "Traceback" not in out + err, out + err
-    assert err.strip().splitlines()[-1] == f"demo: interrupted (the partial recording: {rrd})", err
+    assert err.strip().splitlines()[-1] == f"demo: interrupted (the partial recording: {rrd})", out + err
     assert sum(1 for _ in RrdReader(rrd).stream()) > 0 and not part.exists()
 
 

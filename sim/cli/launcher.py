@@ -16,6 +16,7 @@ code and names it. No child outlives the launcher.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -37,6 +38,7 @@ GRACE_S = 1.0          #: a surviving child's time to exit by itself after its p
 REAP_S = 2.0           #: a stopped child's time to exit before SIGKILL
 START_S = 60.0         #: the physics' time to bind its port
 LINK_S = 120.0         #: the two processes' time to link
+CLIENT_GRACE_S = 5.0  #: after a Ctrl-C, the client's own stop (closing its recording) before SIGTERM
 UNTIL_STOPPED_S = 1e7  #: the duration without a scenario: until Ctrl-C, as PX4's SITL (115 days)
 
 
@@ -408,19 +410,28 @@ def launch_config(doc: dict, path: str, python: str = sys.executable, pin: bool 
         codes = [c.reap() for c in children]
         for s, h in old.items():
             signal.signal(s, h)
-        if client is not None:
-            if client.poll() is None:
-                client.terminate()
-            try:
-                client_code = client.wait(timeout=10.0)        # it closes its files on SIGTERM
-            except subprocess.TimeoutExpired:
-                client.kill()
-                client_code = client.wait()
-            client_out.seek(0)
-            print(client_out.read(), end="", flush=True)
-            client_out.close()
-    return _verdict(children, codes, failed, signals, client_code if client is not None else None, dur,
-                    time.monotonic() - wall0)
+        client_code = None if client is None else _stop_client(client, client_out, signals)
+    return _verdict(children, codes, failed, signals, client_code, dur, time.monotonic() - wall0)
+
+
+def _stop_client(client: subprocess.Popen, client_out, signals: list) -> int:
+    """The client's exit code once it has ended: after a Ctrl-C (the terminal's whole process
+    group has it) its own stop first, for a few seconds, then SIGTERM, then SIGKILL; its output
+    printed."""
+    if signal.SIGINT in signals:
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            client.wait(timeout=CLIENT_GRACE_S)
+    if client.poll() is None:
+        client.terminate()
+    try:
+        code = client.wait(timeout=10.0)        # it closes its files on SIGTERM
+    except subprocess.TimeoutExpired:
+        client.kill()
+        code = client.wait()
+    client_out.seek(0)
+    print(client_out.read(), end="", flush=True)
+    client_out.close()
+    return code
 
 
 def _verdict(children, codes, failed, signals, client_code, dur, wall) -> int:

@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 
-from params.cli import OutputPathError, emit_json, json_mode
+from params.cli import OutputPathError, check_output_dir, emit_json, json_mode
 from params.errors import BadInput
 
 
@@ -87,6 +87,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     extra_sim, extra_ap = link_options(args, extra_sim, extra_ap)
     if start_q is not None:
         extra_sim += ["--start-quaternion", *(repr(v) for v in start_q)]
+    if not args.no_logs:                                # an argument's error before the machine's
+        check_output_dir(args.log_dir, "--log-dir")
     launcher.check_port_free(hil_port)                  # the arguments' errors first, then the machine's
     folder = None if args.no_logs else run_folder(args.log_dir, args.log_stamp,
                                                   args.instance if args.instance is not None else None)
@@ -286,6 +288,8 @@ def rerun(args: argparse.Namespace) -> int:
     doc = copy.deepcopy(read_run_config(args.config))
     config_sections(doc, args.config)                  # the physics' sections checked before any process
     hil_port = launcher.parse_endpoint(doc["link"]["hil_url"], ("udpin",))[2]
+    if not args.no_logs:
+        check_output_dir(args.log_dir, "--log-dir")
     launcher.check_port_free(hil_port)
     folder = None if args.no_logs else run_folder(args.log_dir, args.log_stamp, None)
     with tempfile.TemporaryDirectory() as tmp:
