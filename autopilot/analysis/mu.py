@@ -133,6 +133,7 @@ class _Scalings:
         self.m = k
         self.e = np.array(e_list)           # (m, n, n)
         self.f = np.array(f_list)
+        self.d_positions = _d_positions(self.local, k)
 
     def start(self) -> np.ndarray:
         """D = I / 2, G = 0 (the first q basis elements of a scalar block are its e_kk)."""
@@ -178,24 +179,71 @@ def _lambda_max(x, a_stack, b_stack, var_ch) -> float:
     return float(np.linalg.eigvalsh(li @ (am[np.ix_(v_, v_)] + w.conj().T @ w) @ li.conj().T)[-1])
 
 
+def _d_positions(local, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where the basis of D is non-zero: (rows, columns) of those entries of the n x n D and the
+    coefficients ``e`` (m, entries) with E_i = sum_u e[i, u] (unit matrix at entry u); the G
+    variables' rows are zero. D is block-diagonal, so there are only sum q^2 entries."""
+    rows, cols, where = [], [], []
+    for sl, d_idx, loc_d, _, _ in local:
+        q = sl.stop - sl.start
+        for a in range(q):
+            for c in range(q):
+                rows.append(sl.start + a)
+                cols.append(sl.start + c)
+                where.append((d_idx, loc_d[:, a, c]))
+    e = np.zeros((m, len(rows)), complex)
+    for u, (d_idx, coef) in enumerate(where):
+        e[d_idx, u] = coef
+    return np.array(rows), np.array(cols), e
+
+
+def _d_terms(cd: np.ndarray, pos) -> tuple[np.ndarray, np.ndarray]:
+    """The gradient and Hessian of -log det D(x) from C = D^-1: g_i = -tr(C E_i) and
+    H_ij = tr(C E_i C E_j), summed over the entries where the E_i are non-zero (:func:`_d_positions`)."""
+    rows, cols, e = pos
+    g = -np.real(e @ cd[cols, rows])
+    k = cd[cols[None, :], rows[:, None]] * cd[cols[:, None], rows[None, :]]
+    h = np.real(e @ k @ e.T)
+    return g, 0.5 * (h + h.T)
+
+
+def _stack_terms(c: np.ndarray, flat: np.ndarray, m: int) -> tuple[np.ndarray, np.ndarray]:
+    """The gradient and Hessian of -log det S(x) (S = sum x_i S_i, the stack ``flat`` = the S_i one
+    under the other, (m n, n)) from C = S^-1: with Z_i = S_i C, g_i = -tr Z_i and
+    H_ij = tr(Z_i Z_j), one product for all the Z_i and one (real) for H."""
+    n = c.shape[0]
+    z = (flat @ c).reshape(m, n, n)
+    g = -np.real(np.trace(z, axis1=1, axis2=2))
+    zv = z.reshape(m, -1)
+    zt = z.transpose(0, 2, 1).reshape(m, -1)
+    h = zv.real @ zt.real.T - zv.imag @ zt.imag.T
+    return g, 0.5 * (h + h.T)
+
+
+def _inverse_from_cholesky(lf: np.ndarray) -> np.ndarray:
+    li = np.linalg.inv(lf)
+    return li.conj().T @ li
+
+
 def _centre(x, f, fac, lam, barrier, tr, is_g, stacks, center_tol):
     """The centring of the method of centers: damped Newton steps on the log-barrier at the
-    level ``lam`` (at most 30), from ``x`` with barrier value ``f`` and factors ``fac``."""
-    b_stack, a_stack, e_stack = stacks
+    level ``lam`` (at most 30), from ``x`` with barrier value ``f`` and factors ``fac``. The
+    barrier's terms: -log det (lam B(x) - A(x)) (a dense stack, :func:`_stack_terms`), -log det
+    D(x) (its few entries, :func:`_d_terms`) and the two scalar barriers."""
+    b_stack, a_stack, d_pos = stacks
     m = len(x)
+    flat = (lam * b_stack - a_stack).reshape(-1, b_stack.shape[2])     # lam is fixed while centring
     for _it in range(30):
-        facs, s1, s2 = fac
+        (lf_main, lf_d), s1, s2 = fac
         g = tr / s1
         h = np.outer(tr, tr) / s1 ** 2
         xg = np.where(is_g, x, 0.0)
         g += 2.0 * xg / s2
         h += np.diag(2.0 * is_g / s2) + 4.0 * np.outer(xg, xg) / s2 ** 2
-        for lf, st in zip(facs, (lam * b_stack - a_stack, e_stack)):
-            li = np.linalg.inv(lf)
-            y = li @ st @ li.conj().T
-            g -= np.real(np.trace(y, axis1=1, axis2=2))
-            yv = y.reshape(m, -1)
-            h += np.real(yv @ yv.conj().T)
+        for gk, hk in (_stack_terms(_inverse_from_cholesky(lf_main), flat, m),
+                       _d_terms(_inverse_from_cholesky(lf_d), d_pos)):
+            g += gk
+            h += hk
         try:
             dx = -np.linalg.solve(h, g)
         except np.linalg.LinAlgError:
@@ -257,7 +305,7 @@ def _gevp_centers(a_stack, b_stack, sc: _Scalings, x0, lam0, gamma: float, tol: 
         raise ValueError("the starting point is not strictly feasible")
     lmx = lam_max(x)
     hist = []
-    stacks = (b_stack, a_stack, sc.e)
+    stacks = (b_stack, a_stack, sc.d_positions)
     for _ in range(max_outer):
         x, f, fac = _centre(x, f, fac, lam, barrier, tr, is_g, stacks, center_tol)
         new = lam_max(x)
