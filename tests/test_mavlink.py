@@ -196,3 +196,31 @@ def test_a_long_statustext_goes_in_chunks_and_comes_back_whole():
     assert len(cut) == MAX_CHUNKS and b"".join(c[0] for c in cut).endswith(b"...")
     with pytest.raises(ValueError, match="1-65535"):
         statustext_chunks("y" * 60, 0)
+
+
+def test_ignoring_further_signals_takes_one_that_landed_while_the_disposition_changed(monkeypatch):
+    """A signal that lands inside ``signal.signal`` (after its check of pending signals, before
+    the change) surfaces at the next check as OSError "Signal 2 ignored due to race condition";
+    in the SITL's processes that check was inside the log's write at shutdown (a traceback in a
+    demo's Ctrl-C). ``StopSignal.ignore_further`` takes it: every disposition is SIG_IGN after."""
+    import signal as sig
+
+    from autopilot.mavlink import shell
+
+    real = sig.signal
+    calls, raised = [], []
+
+    def racing(signum, handler):
+        calls.append((signum, handler))
+        if len(calls) == 3 and not raised:           # the first call after both handlers changed
+            raised.append(signum)
+            raise OSError(f"Signal {signum} ignored due to race condition")
+        return real(signum, handler)
+    stop = shell.StopSignal()
+    try:
+        monkeypatch.setattr(shell.signal, "signal", racing)
+        stop.ignore_further()
+        assert raised and sig.getsignal(sig.SIGINT) is sig.SIG_IGN and sig.getsignal(sig.SIGTERM) is sig.SIG_IGN
+    finally:
+        monkeypatch.setattr(shell.signal, "signal", real)
+        stop.restore()

@@ -43,6 +43,18 @@ def parse_token(line: str) -> tuple[str, str] | None:
     return word, detail
 
 
+def _set_disposition(signum: int, handler) -> None:
+    """``signal.signal(signum, handler)``, taking the OSError a pending signal whose handler has
+    just been set to SIG_IGN raises (one per pending signal, so a few tries)."""
+    for _ in range(len(signal.Signals)):
+        try:
+            signal.signal(signum, handler)
+            return
+        except OSError:
+            continue
+    signal.signal(signum, handler)
+
+
 class StopSignal:
     """SIGINT / SIGTERM set :attr:`signum`; the process loop polls :meth:`is_set`.
 
@@ -68,7 +80,12 @@ class StopSignal:
         interpreter finalizing, which would put back the default action and let a late SIGTERM
         kill it with exit -15)."""
         for s in self._old:
-            signal.signal(s, signal.SIG_IGN)
+            _set_disposition(s, signal.SIG_IGN)
+        # a signal that landed while a disposition changed (after Python's check of pending signals,
+        # before the change: a Ctrl-C to the group beside the launcher's SIGTERM) would surface at
+        # the next check as OSError "Signal N ignored due to race condition", inside the log's
+        # write: ``signal.signal`` checks first, so one more call takes it here
+        _set_disposition(signal.SIGINT, signal.SIG_IGN)
 
     @property
     def exit_code(self) -> int:
