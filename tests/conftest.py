@@ -93,21 +93,33 @@ CPU_GROUP, REALTIME_GROUPS = "e2e-cpu", ("e2e-realtime-0", "e2e-realtime-1")
 PX4_PORT_MODULES = {"test_px4_experience.py"}
 
 
-def _weight(item) -> int:
-    """A rough share of wall time for balancing the two real-time groups."""
-    return 3 if item.get_closest_marker("slow") else 1
+def _weight(item) -> float:
+    """A rough share of wall time for balancing the real-time groups: the test's ``seconds``
+    mark, else 20 s for a ``slow`` one and 5 s for the others."""
+    mark = item.get_closest_marker("seconds")
+    if mark is not None:
+        return float(mark.args[0])
+    return 20.0 if item.get_closest_marker("slow") else 5.0
+
+
+def _waiting(item) -> bool:
+    return item.get_closest_marker("e2e") is not None and (
+        item.get_closest_marker("realtime") is not None or item.get_closest_marker("waits") is not None)
 
 
 def _groups(items) -> None:
-    realtime = [it for it in items if it.get_closest_marker("realtime") and it.get_closest_marker("e2e")]
-    load = dict.fromkeys(REALTIME_GROUPS, 0)
-    pinned = [it for it in realtime if it.path.name in PX4_PORT_MODULES]
-    for item in pinned + sorted((it for it in realtime if it not in pinned), key=_weight, reverse=True):
+    """The real-time and waiting tests over the two real-time groups, the longest first, each to
+    the group with the least so far (PX4's fixed ports: all in the first); every other
+    end-to-end test in the CPU group."""
+    waiting = [it for it in items if _waiting(it)]
+    load = dict.fromkeys(REALTIME_GROUPS, 0.0)
+    pinned = [it for it in waiting if it.path.name in PX4_PORT_MODULES]
+    for item in pinned + sorted((it for it in waiting if it not in pinned), key=_weight, reverse=True):
         group = REALTIME_GROUPS[0] if item in pinned else min(load, key=load.get)
         load[group] += _weight(item)
         item.add_marker(pytest.mark.xdist_group(group))
     for item in items:
-        if item.get_closest_marker("e2e") and not item.get_closest_marker("realtime"):
+        if item.get_closest_marker("e2e") and not _waiting(item):
             item.add_marker(pytest.mark.xdist_group(CPU_GROUP))
 
 

@@ -269,7 +269,8 @@ def test_pytest_markers_are_strict_and_ruff_runs_in_ci():
     cfg = tomllib.loads((ROOT / "pyproject.toml").read_text())
     opts = cfg["tool"]["pytest"]["ini_options"]
     assert "--strict-markers" in opts["addopts"]
-    assert {m.split(":")[0] for m in opts["markers"]} == {"fast", "e2e", "realtime", "slow", "soak"}
+    assert {m.split(":")[0].split("(")[0] for m in opts["markers"]} == {"fast", "e2e", "realtime", "waits", "seconds",
+                                                                        "slow", "soak"}
     assert "-m 'not soak'" in opts["addopts"]          # the soak runs are asked for: `pytest -m soak`
     assert "--dist loadgroup" in opts["addopts"]        # the PX4-port tests' group (tests/conftest.py)
     assert "ruff check" in (ROOT / ".ci" / "run").read_text()

@@ -218,6 +218,7 @@ def _mission_file(path: Path) -> list[tuple[int, int]]:
     return latlon
 
 
+@pytest.mark.seconds(31)
 def test_mavproxy_flies_params_takeoff_mission_land(tmp_path):
     hil, gcs_port = free_port(), free_port()
     sim_log, ap_log = tmp_path / "SIM.npz", tmp_path / "AP.npz"

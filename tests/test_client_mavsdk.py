@@ -265,6 +265,7 @@ async def _fly(api_port: int, log: list, fig: dict) -> None:
         assert not await tel.in_air() and await tel.landed_state() == LandedState.ON_GROUND
 
 
+@pytest.mark.seconds(27)
 def test_mavsdk4_flies_the_sitl_params_arm_takeoff_offboard_roll_mission_land():
     hil_port, api_port = free_port(), free_port()
     log: list[str] = []

@@ -12,6 +12,7 @@ from test_gcs_telemetry import column, read_rrd, rows
 pytestmark = [pytest.mark.e2e, pytest.mark.slow, pytest.mark.realtime]
 
 
+@pytest.mark.seconds(63)
 def test_the_quick_start_demo_flies_within_its_bounds_and_records_it(tmp_path, capsys):
     out = tmp_path / "flight.rrd"
     # the quick start's own speed (2): at 4 a starved worker's ground station streams late (the

@@ -38,6 +38,8 @@ def _json_status(url, capsys):
 
 # -- the real SITL ------------------------------------------------------------------------------
 
+@pytest.mark.waits
+@pytest.mark.seconds(63)
 def test_cli_flies_the_sitl_status_arm_takeoff_goto_roll_fly_land_disarm(capsys, tmp_path):
     gport, hil = free_port(), free_port()
     url = f"udpin:127.0.0.1:{gport}"

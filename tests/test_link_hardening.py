@@ -228,6 +228,7 @@ def _again(step, fig: dict, attempts: int = 3):
                 raise
 
 
+@pytest.mark.seconds(16)
 @pytest.mark.realtime
 def test_tiltgcs_flies_the_mission_through_the_launchers_lossy30_proxy(tmp_path):
     from gcs.client import Vehicle, Waypoint
@@ -310,6 +311,7 @@ class _Sniffer:
         return self._push(t, data, *args, **kw)
 
 
+@pytest.mark.seconds(15)
 @pytest.mark.realtime
 def test_a_12_s_gcs_blackout_holds_then_returns_and_the_gcs_takes_over_again(tmp_path):
     import dataclasses
@@ -379,6 +381,8 @@ def test_a_12_s_gcs_blackout_holds_then_returns_and_the_gcs_takes_over_again(tmp
 
 # -- the lockstep HIL link under --hil-fault ---------------------------------------------------------
 
+@pytest.mark.waits
+@pytest.mark.seconds(49)
 def test_lockstep_eight_through_hil_loss_duplicates_and_reordering_is_bounded_and_repeatable(tmp_path):
     fault = "drop=0.05,dup=0.02,reorder=0.02"
     runs = []
@@ -480,6 +484,7 @@ class SignedClient:
         self.sock.close()
 
 
+@pytest.mark.seconds(29)
 @pytest.mark.realtime
 def test_signing_accepts_signed_commands_and_refuses_unsigned_other_key_and_replays(tmp_path):
     from autopilot.mavlink.dialect import mavlink as M

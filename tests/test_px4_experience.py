@@ -122,6 +122,7 @@ def _entities(rrd) -> set[str]:
     return {str(c.entity_path) for c in RrdReader(str(rrd)).stream()}
 
 
+@pytest.mark.seconds(95)
 def test_mavsdk_examples_fly_a_plain_tiltsitl_run_and_its_tlogs_replay(tmp_path):
     _need_px4_ports(4560, 14540, 14550)
     logs = tmp_path / "logs"
@@ -244,6 +245,7 @@ async def _two_vehicles(fig: dict) -> None:
             await sdk.__aexit__(None, None, None)
 
 
+@pytest.mark.seconds(27)
 def test_two_instances_share_the_gcs_port_and_hold_different_points(tmp_path):
     _need_px4_ports(4560, 4561, 14540, 14541, 14550)
     env = dict(os.environ, TILTSITL_LOG_DIR=str(tmp_path / "logs"), PYTHONUNBUFFERED="1")

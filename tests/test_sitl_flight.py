@@ -183,6 +183,7 @@ class Gcs:
         return np.array([p.x, p.y, p.z])
 
 
+@pytest.mark.seconds(35)
 @pytest.mark.realtime
 def test_gcs_mission_arm_takeoff_hold_goto_roll_land_disarm(tmp_path):
     gport, hil = free_port(), free_port()
@@ -256,6 +257,7 @@ def test_gcs_mission_arm_takeoff_hold_goto_roll_land_disarm(tmp_path):
     assert children_of_this_process() == [] and proc.returncode in (0, 130)
 
 
+@pytest.mark.seconds(18)
 @pytest.mark.realtime
 def test_real_time_mode_flies_and_paces_on_the_wall_clock(tmp_path):
     """--speed 5: the physics paces itself (0.8 s of wall for 4 s simulated); the flight stack
@@ -288,6 +290,7 @@ def _stop(proc, gcs):
         gcs.sock.close()
 
 
+@pytest.mark.seconds(18)
 @pytest.mark.realtime
 def test_gcs_params_messages_mission_and_link_loss(tmp_path):
     gport, hil = free_port(), free_port()
@@ -382,6 +385,7 @@ def test_gcs_params_messages_mission_and_link_loss(tmp_path):
     assert children_of_this_process() == []
 
 
+@pytest.mark.seconds(17)
 @pytest.mark.realtime
 def test_inject_failure_during_an_offboard_hold(tmp_path):
     """PX4's ``failure servo stuck -i 3`` over MAVLink: refused while SYS_FAILURE_EN is 0; then

@@ -50,6 +50,7 @@ def test_the_template_flies_the_sitl_eight_within_the_bounds(mylaw, tmp_path, ca
     assert (_folder(logs) / "law.py").read_text() == open(mylaw.rsplit(":", 1)[0]).read()
 
 
+@pytest.mark.seconds(18)
 @pytest.mark.realtime
 def test_mavsdk_sets_a_declared_gain_mid_flight_and_the_vehicle_follows(mylaw, tmp_path):
     pytest.importorskip("mavsdk")
