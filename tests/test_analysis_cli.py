@@ -30,6 +30,9 @@ def test_uncertain_model_json(tmp_path):
         assert form["max_eig_diff"] < 1e-8                  # acceptance: LFT vs direct, 100 random delta
 
 
+@pytest.mark.e2e                      # the whole command and its two worker processes: with the CPU group
+@pytest.mark.slow
+@pytest.mark.seconds(45)
 def test_skewed_json_every_delta_destabilizes(tmp_path):
     """Acceptance: the six models with both bounds, a verified delta each, the run time."""
     out = tmp_path / "sk.json"

@@ -246,6 +246,37 @@ def test_gcs_link_loss_holds_then_acts_on_simulated_time(action, then, text):
     assert b.core.commander.mode in then
 
 
+def test_a_mode_chosen_during_a_gcs_link_loss_is_a_takeover_the_failsafe_does_not_undo():
+    """Link lost, the vehicle holds; the user takes it over in OFFBOARD (its commands and
+    setpoints arrive, its heartbeats do not: the link is still "lost"): the failsafe's return
+    does not follow ``NAV_DLL_ACT``'s delay later (it escalates from its own hold only), and
+    nothing more is said of the link. Before, the vehicle went to RTL under the OFFBOARD it had
+    accepted (seen over the SITL as "the vehicle left offboard (now rtl)" after a blackout)."""
+    b = Bench()
+    assert b.core.set_parameter("NAV_DLL_ACT", 2) == ""
+    b.fly(1.0)
+    b.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+    b.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 2.5)
+    cfg = b.core.commander.cfg
+    got = b.fly(cfg.gcs_loss_s + 0.2, heartbeat=False)
+    assert b.core.commander.mode is Mode.HOLD and "ground station link lost: holding" in _texts(got)
+    setpoint = b.gcs.set_position_target_local_ned_encode(0, 1, 1, mavlink.MAV_FRAME_LOCAL_NED, 0b0000_1111_1111_1000,
+                                                          0.0, 0.0, -2.5, 0, 0, 0, 0, 0, 0, 0, 0)
+
+    def stream(seconds):
+        out = []
+        for _ in range(int(round(seconds / 0.02))):
+            b.send(setpoint)
+            out += b.fly(0.02, heartbeat=False)
+        return out
+    stream(0.5)
+    result, _ = b.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 6)  # PX4 OFFBOARD
+    assert result == mavlink.MAV_RESULT_ACCEPTED and b.core.commander.mode is Mode.OFFBOARD
+    got = stream(cfg.gcs_loss_land_s + 0.5)
+    assert b.core.commander.mode is Mode.OFFBOARD
+    assert not any("link lost" in t for t in _texts(got)), _texts(got)
+
+
 def test_foreign_targets_and_unknown_messages_are_dropped():
     b = Bench()
     assert b.send(b.gcs.command_long_encode(9, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)) == []

@@ -10,9 +10,10 @@ Failsafe checks, before the mode flies the tick:
 
 - position loss: the position source silent for ``position_loss_s`` while flying -> ``FAILSAFE``;
 - GCS link loss (PX4 COM_DL_LOSS_T / NAV_DLL_ACT): once a ground station has been heard, no
-  HEARTBEAT from it for ``gcs_loss_s`` while flying -> ``HOLD``; still lost ``gcs_loss_land_s``
-  later -> ``RTL`` or ``LAND`` (``gcs_loss_action`` 0 = off, PX4's SITL default; 1 = hold only;
-  2 = hold then return; 3 = hold then land);
+  HEARTBEAT from it for ``gcs_loss_s`` while flying -> ``HOLD``; still lost and still in that
+  hold ``gcs_loss_land_s`` later -> ``RTL`` or ``LAND``: a mode chosen meanwhile is a takeover
+  (``gcs_loss_action`` 0 = off, PX4's SITL default; 1 = hold only; 2 = hold then return; 3 =
+  hold then land);
 - low battery (PX4 BAT_LOW_THR / BAT_CRIT_THR / BAT_EMERGEN_THR, COM_LOW_BAT_ACT), from the
   battery's remaining fraction (:meth:`Commander.battery`): at the low level a warning; at the
   critical level a warning and, flying, ``LAND`` (action 2) or ``RTL`` (action 3; 1, PX4's old
@@ -255,8 +256,10 @@ class Commander:
                 # on the ground nothing holds: said as a warning, as PX4 says it (no action)
                 self.say(*((Severity.CRITICAL, "ground station link lost: holding") if flying
                            else (Severity.WARNING, "ground station link lost")))
-        elif (c.gcs_loss_action in (2, 3) and flying and self.mode is not Mode.RTL
+        elif (c.gcs_loss_action in (2, 3) and self.mode is Mode.HOLD
               and t - self._gcs_lost_at > c.gcs_loss_land_s):
+            # from the hold only: a mode the user chose since (a command on another link, or
+            # on this one before its next heartbeat) is a takeover, as PX4's failsafes allow
             if c.gcs_loss_action == 2:
                 self._enter(Mode.RTL, t, state)
                 self.say(Severity.CRITICAL, "ground station link lost: returning")
