@@ -198,6 +198,12 @@ def test_gcs_mission_arm_takeoff_hold_goto_roll_land_disarm(tmp_path):
         assert gcs.heartbeat.autopilot == mavlink.MAV_AUTOPILOT_PX4 and gcs.heartbeat.type == mavlink.MAV_TYPE_QUADROTOR
         assert not gcs.armed and gcs.px4_mode == (4, 3)
         OK = mavlink.MAV_RESULT_ACCEPTED
+        # a starved test process streams late (one setpoint per message read): 1 s of the
+        # vehicle's time is 0.5 s of wall at x2, which a loaded worker outran (the vehicle held,
+        # level, and the roll below read 0); the offboard checks are of the flight, not of loss
+        n = len(gcs.other)
+        gcs.send(gcs.mav.param_set_encode(1, 1, b"COM_OF_LOSS_T", 5.0, mavlink.MAV_PARAM_TYPE_REAL32))
+        assert gcs.wait_for("PARAM_VALUE", lambda m: m.param_id == "COM_OF_LOSS_T", start=n).param_value == 5.0
         # bad input first: refused, nothing changes
         assert gcs.command(mavlink.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 7) == mavlink.MAV_RESULT_DENIED
         assert gcs.command(12345) == mavlink.MAV_RESULT_UNSUPPORTED
@@ -242,6 +248,7 @@ def test_gcs_mission_arm_takeoff_hold_goto_roll_land_disarm(tmp_path):
             (gcs.pos(), gcs.attitude.roll, gcs.attitude.pitch))))
         pos = np.array([r[0] for r in rows])
         roll = np.degrees([r[1] for r in rows])
+        assert gcs.px4_mode == (6, 0), (gcs.px4_mode, gcs.texts[-3:])                    # still OFFBOARD
         assert np.abs(roll - 15.0).max() <= 1.0, roll
         assert np.abs(np.degrees([r[2] for r in rows])).max() <= 1.0
         assert np.linalg.norm(pos - target, axis=1).max() <= 0.05
