@@ -27,8 +27,8 @@ def part_path(path: str | Path) -> Path:
 def saved(rec, path: str | Path):
     """Record ``rec`` (a ``rerun.RecordingStream``) into ``path`` (see the module docstring)."""
     part = part_path(path)
-    rec.save(str(part))
     try:
+        rec.save(str(part))                   # inside: a Ctrl-C just after the file exists still renames it
         yield rec
     finally:
         with stop_signals_held():             # a second stop (the launcher's SIGTERM) waits for the rename

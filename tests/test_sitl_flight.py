@@ -345,9 +345,15 @@ def test_gcs_params_messages_mission_and_link_loss(tmp_path):
             gcs.wait_for(kind)
         assert gcs.wait_for("EXTENDED_SYS_STATE").landed_state == M.MAV_LANDED_STATE_ON_GROUND
         assert gcs.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, 100_000) == 0
-        a = gcs.wait_for("SERVO_OUTPUT_RAW")
-        b = gcs.wait_for("SERVO_OUTPUT_RAW")
-        assert b.time_usec - a.time_usec == 100_000                                 # 10 Hz now
+        # 10 Hz now: over 1 s of the vehicle's time, once 0.3 s have settled the schedule (a
+        # starved test process may have lost the ACK to the kernel and sent the command again)
+        t0 = gcs.t_ms
+        gcs.until(lambda: gcs.t_ms >= t0 + 300)
+        n = len(gcs.other)
+        gcs.until(lambda: gcs.t_ms >= t0 + 1300)
+        ts = np.array([m.time_usec for m in gcs.other[n:] if m.get_type() == "SERVO_OUTPUT_RAW"])
+        gaps = np.diff(ts)
+        assert len(ts) >= 8 and gaps.min() == 100_000 and np.all(gaps % 100_000 == 0), gaps
         # -- a mission: take off, two waypoints with yaw, then hold
         items = [(M.MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, -2.0, math.nan), (M.MAV_CMD_NAV_WAYPOINT, 1.5, 0.0, -2.0, 0.0),
                  (M.MAV_CMD_NAV_WAYPOINT, 1.5, 1.0, -2.5, 90.0)]
