@@ -331,7 +331,12 @@ class Allocator:
             problems.append(f"airframe {af.name!r}: hover tilts {np.round(np.degrees(tilt), 3)} deg "
                             f"are outside the servo limits")
         if not problems:
-            residual = float(np.linalg.norm(self.wrench_from_actuators(speed, tilt) - w0))
+            # the kernel's Python function: a one-off check, and the first call of a numba kernel
+            # in a process costs most of a second (the launcher's argument check builds an
+            # Allocator and needs no kernel)
+            achieved = wrench_and_jacobian.py_func(self._u(speed, tilt), self.matrix, self._vi, self._tilt_idx[0],
+                                                   self._li, self._kt)[0]
+            residual = float(np.linalg.norm(achieved - w0))
             if residual > 1e-9 * af.weight_n:
                 problems.append(f"airframe {af.name!r} cannot hover level: the actuators miss the "
                                 f"hover wrench by {residual:.3g}")

@@ -41,7 +41,7 @@ from sim.world import Measurement, WorldConfig, whole_ratio
 #: real-time pacing: the longest spin on the clock before a sample's deadline, and its largest
 #: share of the wall period (a spin is a CPU held: a SITL beside others, or several vehicles, on
 #: a small machine must leave them theirs); the lateness it buys: ``BENCHMARKS.md``
-SPIN_S, SPIN_SHARE = 0.0005, 0.125
+SPIN_S, SPIN_SHARE = 0.0002, 0.125
 #: the physics' stages under ``--profile`` (``physics``: wind, disturbance and the RK4 steps)
 STAGES = ("sensors", "codec", "syscalls", "log", "physics", "battery")
 _ZERO3 = (0.0, 0.0, 0.0)

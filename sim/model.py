@@ -66,14 +66,31 @@ class ServoStateSpace:
 
 
 def servo_state_space(numerator, denominator) -> ServoStateSpace:
-    """Controllable canonical realisation of num/den (scipy ``tf2ss``), strictly proper."""
-    from scipy.signal import tf2ss        # here: scipy.signal costs most of a second at import
-
-    a, b, c, d = tf2ss(np.asarray(numerator, float), np.asarray(denominator, float))
-    if np.any(np.abs(d) > 0.0):
+    """Controllable canonical realisation of the servo's num/den (1.3), strictly proper: the
+    companion form scipy's ``tf2ss`` gives (A's first row -a_1..-a_n of the monic denominator,
+    ones below the diagonal, B = e_1, C = the monic numerator's coefficients), written out in
+    numpy because importing ``scipy.signal`` would cost every physics process about a second
+    (tests/test_physics.py checks it against ``tf2ss``). ValueError for a numerator of the
+    denominator's degree or higher, a zero leading coefficient or a non-finite one."""
+    num = np.trim_zeros(np.atleast_1d(np.asarray(numerator, float)), "f")
+    den = np.atleast_1d(np.asarray(denominator, float))
+    if den.ndim != 1 or num.ndim != 1 or not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
+        raise ValueError("servo transfer function: numerator and denominator must be finite 1-D coefficients")
+    if den.size < 2 or den[0] == 0.0:
+        raise ValueError("servo transfer function: the denominator needs degree 1 or more and a non-zero leading "
+                         "coefficient")
+    n = den.size - 1
+    if num.size > n:
         raise ValueError("servo transfer function must be strictly proper")
-    return ServoStateSpace(a=np.ascontiguousarray(a), b=np.ascontiguousarray(b[:, 0]),
-                           c=np.ascontiguousarray(c[0]))
+    a = np.zeros((n, n))
+    a[0] = -den[1:] / den[0]
+    a[1:, :-1] = np.eye(n - 1)
+    b = np.zeros(n)
+    b[0] = 1.0
+    c = np.zeros(n)
+    if num.size:
+        c[n - num.size:] = num / den[0]
+    return ServoStateSpace(a=a, b=b, c=c)
 
 
 @dataclass(frozen=True, eq=False)

@@ -11,7 +11,7 @@ from scipy import signal
 from autopilot.allocation import hover_wrench_at_attitude
 from autopilot.rotation import euler_to_quat, euler_to_rot, quat_to_rot
 from sim.dynamics import f, integrate, rk4_step
-from sim.model import BASE, StateView, initial_state, pack_input, pack_params
+from sim.model import BASE, StateView, initial_state, pack_input, pack_params, servo_state_space
 
 DT = 1e-3
 
@@ -148,6 +148,30 @@ def test_servo_step_matches_transfer_function(tiltarm, tiltarm_plant):
     assert overshoot == pytest.approx(expect, rel=0.01)
     assert t[np.argmax(alpha)] == pytest.approx(t[np.argmax(y)], rel=0.01)
     assert alpha[-1] == pytest.approx(final, rel=1e-4)
+
+
+@pytest.mark.parametrize(("num", "den"), [
+    ("airframe", None), ([4.0], [1.0, 3.0, 4.0]), ([1.0, 2.0], [2.0, 3.0, 4.0, 5.0]),
+    ([7.0, 1.0], [0.5, 1.0, 0.25]), ([3.0], [2.0, 1.0])])
+def test_servo_realisation_is_scipys_controllable_canonical_form(tiltarm, num, den):
+    if num == "airframe":
+        servo = tiltarm.rotors[0].tilt.servo
+        num, den = servo.numerator, servo.denominator
+    ss = servo_state_space(num, den)
+    a, b, c, d = signal.tf2ss(num, den)
+    np.testing.assert_allclose(ss.a, a, rtol=1e-15, atol=0.0)
+    np.testing.assert_allclose(ss.b, b[:, 0], rtol=1e-15, atol=0.0)
+    np.testing.assert_allclose(ss.c, c[0], rtol=1e-15, atol=0.0)
+    assert d[0, 0] == 0.0
+    np.testing.assert_array_equal(servo_state_space([0.0, *num], den).c, ss.c)   # a leading zero: the same
+
+
+@pytest.mark.parametrize(("num", "den", "why"), [
+    ([1.0, 2.0], [1.0, 3.0], "strictly proper"), ([1.0], [0.0, 1.0], "non-zero leading"),
+    ([1.0], [2.0], "degree 1 or more"), ([np.nan], [1.0, 1.0], "finite")])
+def test_servo_realisation_refuses_what_is_not_a_strictly_proper_servo(num, den, why):
+    with pytest.raises(ValueError, match=why):
+        servo_state_space(num, den)
 
 
 def test_servo_limits(tiltarm_plant):

@@ -75,6 +75,21 @@ def bounds_epilog() -> str:
     return "\n".join(lines)
 
 
+def lazy_help(parser, action, text) -> None:
+    """Give ``action`` (an argument of ``parser``) the help ``text()`` when the parser's help is
+    formatted: :func:`law_help` loads every registered law, half a second that a command which
+    only runs (a test's every ``tiltsitl run``) should not pay."""
+    format_help = parser.format_help
+
+    def with_help() -> str:
+        if callable(getattr(action, "lazy_help", None)):
+            action.help = action.lazy_help()
+            action.lazy_help = None
+        return format_help()
+    action.lazy_help = text
+    parser.format_help = with_help
+
+
 def lazy_epilog(parser, text) -> None:
     """Give ``parser`` the epilog ``text()`` when its help is formatted: each line wrapped on
     its own, indented lines (a table's rows) kept as written."""

@@ -17,7 +17,7 @@ from sim.cli.analyze import register as register_analysis
 from sim.cli.airframe import cmd_airframe_list, cmd_airframe_show
 from sim.cli.campaign import register as register_campaign
 from sim.cli.controller import register as register_controller
-from sim.cli.laws import bounds_epilog, lazy_epilog, law_help, law_spec, scenario_help, scenario_spec
+from sim.cli.laws import bounds_epilog, lazy_epilog, lazy_help, law_help, law_spec, scenario_help, scenario_spec
 from sim.cli.linkfault import register as register_linkfault
 from sim.cli.demo import cmd_demo
 from sim.cli.design import cmd_analyze_linearize, cmd_analyze_margins, cmd_design
@@ -81,7 +81,7 @@ def _add_fly(sub) -> None:
                                        "list`.")
     p_fly.add_argument("scenario", type=scenario_spec, metavar="SCENARIO", help=scenario_help())
     p_fly.add_argument("--airframe", type=airframe, default="tiltarm", help="airframe name or file (default: tiltarm)")
-    p_fly.add_argument("--controller", type=law_spec, default="geometric", metavar="LAW", help=law_help())
+    lazy_help(p_fly, p_fly.add_argument("--controller", type=law_spec, default="geometric", metavar="LAW"), law_help)
     p_fly.add_argument("--noise", choices=["thesis"], help="measurement noise on the fed-back state (Table 4.1)")
     p_fly.add_argument("--seed", type=seed, default=None, help="seed of the noise generator (default: 0)")
     p_fly.add_argument("--gyroscopic", choices=["on", "off"],
@@ -144,9 +144,9 @@ def _add_run(sub) -> None:
 
     p_run.add_argument("--airframe", type=airframe, default="tiltarm",
                        help="airframe (truth and belief; default: tiltarm)")
-    p_run.add_argument("--controller", type=law_spec, default="geometric", metavar="LAW",
-                       help=law_help() + "; the flight-control process loads it, a ground station reads and sets "
-                            "its declared parameters over MAVLink")
+    lazy_help(p_run, p_run.add_argument("--controller", type=law_spec, default="geometric", metavar="LAW"),
+              lambda: law_help() + "; the flight-control process loads it, a ground station reads and sets its "
+                                   "declared parameters over MAVLink")
     p_run.add_argument("--scenario", type=scenario_spec, metavar="SCENARIO",
                        help=f"fly this from t = 0: {scenario_help()} (default: none, "
                             "a GCS or an API flies the vehicle)")
