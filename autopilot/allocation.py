@@ -332,8 +332,8 @@ class Allocator:
                             f"are outside the servo limits")
         if not problems:
             # the kernel's Python function: a one-off check, and the first call of a numba kernel
-            # in a process costs most of a second (the launcher's argument check builds an
-            # Allocator and needs no kernel)
+            # in a process is a large part of its start-up (BENCHMARKS.md); the launcher's
+            # argument check builds an Allocator and needs no kernel
             achieved = wrench_and_jacobian.py_func(self._u(speed, tilt), self.matrix, self._vi, self._tilt_idx[0],
                                                    self._li, self._kt)[0]
             residual = float(np.linalg.norm(achieved - w0))

@@ -69,8 +69,8 @@ def servo_state_space(numerator, denominator) -> ServoStateSpace:
     """Controllable canonical realisation of the servo's num/den (1.3), strictly proper: the
     companion form scipy's ``tf2ss`` gives (A's first row -a_1..-a_n of the monic denominator,
     ones below the diagonal, B = e_1, C = the monic numerator's coefficients), written out in
-    numpy because importing ``scipy.signal`` would cost every physics process about a second
-    (tests/test_physics.py checks it against ``tf2ss``). ValueError for a numerator of the
+    numpy: importing ``scipy.signal`` is a large part of a physics process' start-up (``BENCHMARKS.md``;
+    tests/test_physics.py checks it against ``tf2ss``). ValueError for a numerator of the
     denominator's degree or higher, a zero leading coefficient or a non-finite one."""
     num = np.trim_zeros(np.atleast_1d(np.asarray(numerator, float)), "f")
     den = np.atleast_1d(np.asarray(denominator, float))

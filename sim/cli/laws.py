@@ -77,8 +77,8 @@ def bounds_epilog() -> str:
 
 def lazy_help(parser, action, text) -> None:
     """Give ``action`` (an argument of ``parser``) the help ``text()`` when the parser's help is
-    formatted: :func:`law_help` loads every registered law, half a second that a command which
-    only runs (a test's every ``tiltsitl run``) should not pay."""
+    formatted: :func:`law_help` loads every registered law, which a command that only runs (every
+    ``tiltsitl run``) should not pay for."""
     format_help = parser.format_help
 
     def with_help() -> str:
