@@ -193,6 +193,13 @@ class Repeater:
         assert not self._thread.is_alive()
 
 
+def _mode_seen(mode: str) -> str:
+    """MAVProxy's own view of the vehicle's mode: its "Mode X" line or, where that falls in its
+    2 s between two announcements (a return then a land 20 ms apart, a 2 s landing), its prompt
+    "X>" on the lines it prints while it believes the mode X."""
+    return rf"Mode {mode}\b|(?:^|\s){mode}> "
+
+
 def _set_mode(mp: MavProxy, name: str, main: int, sub: int) -> None:
     """``mode NAME`` (with ``gcs.mavproxy_px4modes`` loaded): MAVProxy's DO_SET_MODE is PX4's
     (param1 with MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, param2 main, param3 sub) and is ACCEPTED."""
@@ -349,14 +356,14 @@ def test_mavproxy_flies_params_takeoff_mission_land(tmp_path):
         _set_mode(mp, "MISSION", 4, 4)
         mp.expect_all([r"Mode MISSION", r"AP: mission complete: holding"]
                       + [rf"< MISSION_ITEM_REACHED \{{seq : {seq}\}}" for seq in range(len(WAYPOINTS))], 60)
-        mp.expect(r"Mode LOITER", 15)
+        mp.expect(_mode_seen("LOITER"), 15)
 
         # -- return (the mission ended over home, at RTL_RETURN_ALT), then land: the vehicle lands
         # and disarms itself
         _set_mode(mp, "RTL", 4, 5)
         mp.expect(r"AP: returning to home", 15)                  # (its "Mode RTL" may fall in MAVProxy's 2 s)
         _set_mode(mp, "LAND", 4, 6)
-        mp.expect_all([r"Mode LAND", r"AP: landed: disarmed", r"\bDISARMED\b"], 60)
+        mp.expect_all([_mode_seen("LAND"), r"AP: landed: disarmed", r"\bDISARMED\b"], 60)
     finally:
         mp.stop()
         if sitl is not None:
