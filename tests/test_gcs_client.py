@@ -95,6 +95,8 @@ def test_cli_flies_the_sitl_status_arm_takeoff_goto_roll_fly_land_disarm(capsys,
         assert gcs(["--url", url, "param", "get", "MIS_TAKEOFF_ALT"]) == 0
         assert "2.5" in capsys.readouterr().out
         assert gcs(["--url", url, "param", "set", "MPC_XY_CRUISE", "1.5"]) == 0
+        # the eight's offboard stream from a starved test process may pause past 1 s of vehicle time
+        assert gcs(["--url", url, "param", "set", "COM_OF_LOSS_T", "5"]) == 0
         assert gcs(["--url", url, "param", "set", "GEO_KP", "9999"]) == 1
         assert re.search(r"out of range", capsys.readouterr().err)
         assert gcs(["--url", url, "param", "list"]) == 0
