@@ -54,6 +54,7 @@ from autopilot.mavlink.gcs_link import GcsLink
 from autopilot.mavlink.linkfault import HIL_FAULT_FLIGHT_STACK, FaultSpec, HilImpairment, hil_fault_argument
 from autopilot.mavlink.signing import timestamp_of
 from autopilot.mavlink.tlog import TlogWriter
+from autopilot.logger import FlightLogger
 from autopilot.control.registry import LAW_BUDGET_SHARE
 from autopilot.mavlink.shell import (LawBudget, PeerProbe, Receiver, StageClock, StopSignal, atomic_savez,
                                      udp_socket)
@@ -99,7 +100,7 @@ class FlightStackProcess:
 
     def __init__(self, core: FlightCore, hil_url: str, gcs: Sequence[str] = (), local_port: int = 0,
                  params_file: str | None = None, sysid: int = 1, tlogs: Sequence[str] = (),
-                 hil_fault: FaultSpec | None = None, fault_seed: int = 0):
+                 hil_fault: FaultSpec | None = None, fault_seed: int = 0, ulog: str | None = None):
         self.core = core
         _, host, port = parse_endpoint(hil_url, ("udpout",))
         self.peer = (socket.gethostbyname(host), port)
@@ -124,6 +125,10 @@ class FlightStackProcess:
         self.tlogs = {peer: TlogWriter(path) for peer, path in zip(self.gcs_peers, tlogs)}
         self.gcs = GcsLink(core, self.gcs_peers, self._send_gcs if self.tlogs else self.sock.sendto, self.gcs_mav,
                            ParameterFile(params_file) if params_file is not None else None)
+        #: the flight's ULog (``autopilot.logger``; ``--ulog``), written as it flies
+        self.logger = None if ulog is None else FlightLogger(ulog, core, sysid, self.amap)
+        if self.logger is not None:
+            self.gcs.on_text = self.logger.text
         self.last_answer = b""
         self.dropped = 0
         self.answered = 0
@@ -216,7 +221,9 @@ class FlightStackProcess:
             self.dropped += 1
             return
         truth = None
-        if truth_msg is not None and truth_msg[0] == t_us and core.needs_truth:
+        logger = self.logger
+        if truth_msg is not None and truth_msg[0] == t_us and (
+                core.needs_truth or (logger is not None and logger.wants_truth(t_us))):
             try:
                 truth = truth_state(hil.decode_truth(truth_msg), core.g)
             except hil.HilError:
@@ -227,6 +234,8 @@ class FlightStackProcess:
         pv = self._pos_views if has_pos else (None, None)
         out = core.step_arrays(t_us, *self._imu_views, float(self._imu[9]), *pv, truth,
                                gps if gps is not None and gps.time_usec == t_us else None, battery)
+        if logger is not None:
+            logger.update(t_us, self._imu_views[0], self._imu_views[1])
         if clk is not None:
             clk.mark("other")
         self.last_answer = self.amap.encode(self.framer, t_us, out.throttle_pct, out.servo_cmd_rad, out.armed)
@@ -339,6 +348,8 @@ class FlightStackProcess:
         self.probe.close()
         for log in self.tlogs.values():
             log.close()
+        if self.logger is not None:
+            self.logger.close()
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -377,6 +388,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--idle-timeout", type=float, default=10.0,
                     help="s of silence after the link is up that ends the run (default 10)")
     ap.add_argument("--log", metavar="FILE.npz", help="write estimate, truth, setpoints and commands per control tick")
+    ap.add_argument("--ulog", metavar="FILE.ulg",
+                    help="the flight log as PX4 writes it (ULog, written as the vehicle flies; autopilot.logger)")
     ap.add_argument("--log-every", type=int, default=1, metavar="K", help="with --log: every K-th tick (default 1)")
     ap.add_argument("--tlog", action="append", default=[], metavar="FILE.tlog",
                     help="telemetry log of the i-th --gcs link (both directions, simulation-time stamps; repeatable)")
@@ -439,7 +452,7 @@ def build_flight_stack(args: argparse.Namespace) -> FlightStackProcess:
         if err:
             raise BadInput(f"--takeoff-alt: {err}")
     fs = FlightStackProcess(core, args.hil, args.gcs, args.local_port, args.params, args.sysid, args.tlog,
-                            args.hil_fault, args.fault_seed)
+                            args.hil_fault, args.fault_seed, args.ulog)
     fs.profile(args.profile)
     if args.signing_key is not None:
         path = args.signing_key

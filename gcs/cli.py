@@ -192,8 +192,11 @@ def _texts(texts) -> None:
 def _cmd_replay(args: argparse.Namespace) -> int:
     from gcs.replay import REPLAYABLE, flight_to_rrd, log_kind
 
-    if log_kind(args.log) == "tlog":         # by its first bytes; neither kind: one line saying both
+    kind = log_kind(args.log)                # by its first bytes; none of the kinds: one line saying them
+    if kind == "tlog":
         return _replay_tlog(args)
+    if kind == "ulog":
+        return _replay_ulog(args)
     from sim.inprocess.flightlog import FlightLogError, read_flight_log
 
     try:
@@ -220,10 +223,37 @@ def _replay_tlog(args: argparse.Namespace) -> int:
         messages, sysid = tlog_messages(args.log, getattr(args, "sysid", None))
     except BadInput as exc:
         raise InputError(str(exc)) from None
-    counts = record_messages(messages, args.airframe, out)
+    counts = record_messages(messages, args.airframe or "tiltarm", out)
     print(f"wrote {out}: {sum(counts.values())} messages of system {sysid} from {args.log} "
           f"(open it with `rerun {out}`)")
     return 0
+
+
+def _replay_ulog(args: argparse.Namespace) -> int:
+    """A ULog (a `tiltsitl run` folder's flight.ulg, a PX4 flight's) through the live recorder:
+    the entities and the blueprint of `tiltgcs record`; the airframe the log names, unless
+    ``--airframe`` is given."""
+    from gcs.replay import ulog_messages
+    from gcs.telemetry import record_messages
+
+    out = Path(args.output) if args.output else Path(args.log).with_suffix(".rrd")
+    try:
+        messages, named = ulog_messages(args.log)
+    except BadInput as exc:
+        raise InputError(str(exc)) from None
+    frame = args.airframe
+    if frame is None:
+        frame = named if named is not None and _known_airframe(named) else "tiltarm"
+    counts = record_messages(messages, frame, out)
+    print(f"wrote {out}: {sum(counts.values())} messages from {args.log}, drawn as {frame} "
+          f"(open it with `rerun {out}`)")
+    return 0
+
+
+def _known_airframe(name: str) -> bool:
+    from params.airframe import list_airframes
+
+    return name in list_airframes()
 
 
 def _status(v, args) -> int:
@@ -587,16 +617,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="overwrite FILE if it exists")
     p.set_defaults(func=_key_new, vehicle=False)
     p = sub.add_parser("replay", help="turn a flight log or a telemetry log into a Rerun recording",
-                       description="Convert a flight log (.npz, from `tiltsitl demo --log`) or a MAVLink telemetry "
+                       description="Convert a ULog (.ulg: a `tiltsitl run` folder's flight.ulg, or a real PX4 "
+                                   "flight's), a flight log (.npz, from `tiltsitl demo --log`) or a MAVLink telemetry "
                                    "log (.tlog: a `tiltsitl run` folder's, or one of QGroundControl, MAVProxy, a "
-                                   "real PX4 flight) into a Rerun recording (.rrd). A .tlog goes through the live "
-                                   "recorder: the entities and the blueprint of `tiltgcs record`, where the "
-                                   "messages exist.")
-    p.add_argument("log", metavar="LOG.npz|LOG.tlog", help="flight log or telemetry log")
+                                   "real PX4 flight) into a Rerun recording (.rrd). A .tlog and a .ulg go through "
+                                   "the live recorder: the entities and the blueprint of `tiltgcs record`, where "
+                                   "the messages (the topics) exist.")
+    p.add_argument("log", metavar="LOG.ulg|LOG.npz|LOG.tlog", help="ULog, flight log or telemetry log")
     p.add_argument("-o", "--output", "--rrd", type=_rrd_path, metavar="OUT.rrd",
                    help="recording to write (default: LOG.rrd)")
-    p.add_argument("--airframe", type=airframe, default="tiltarm",
-                   help="with a .tlog: the airframe drawn (arms, rotors; default tiltarm)")
+    p.add_argument("--airframe", type=airframe, default=None,
+                   help="with a .tlog or a .ulg: the airframe drawn (arms, rotors; default: the one a tiltsitl ULog "
+                        "names, else tiltarm)")
     p.add_argument("--sysid", type=number(1, 254, integer=True), default=None, metavar="N",
                    help="with a .tlog: the vehicle's system id (default: the first autopilot in the log)")
     p.set_defaults(func=_cmd_replay, vehicle=False)

@@ -16,8 +16,9 @@ PHYSICS = {"sim/app.py", "sim/__main__.py", "sim/process.py", "sim/config.py", "
 #: the physics' process shell: of the physics, only these speak MAVLink (the rest is maths)
 PHYSICS_SHELL = {"sim/app.py", "sim/__main__.py", "sim/process.py", "sim/config.py"}
 #: of the flight stack, the only modules that import the MAVLink layer: the layer itself and the
-#: flight-control process shell (the core - modes, navigation, core.py ... - knows no wire format)
-WIRE_HOMES = ("autopilot/mavlink/", "autopilot/app.py", "autopilot/__main__.py")
+#: flight-control process shell with its flight log, which writes PX4's numbers (nav states,
+#: severities) as PX4's logger does (the core - modes, navigation, core.py ... - knows no wire format)
+WIRE_HOMES = ("autopilot/mavlink/", "autopilot/app.py", "autopilot/__main__.py", "autopilot/logger.py")
 #: where pymavlink may be imported: the MAVLink contract, the ground station's link, benchmarks
 PYMAVLINK_HOMES = ("autopilot/mavlink/", "gcs/link.py", "bench/",
                    "gcs/mavproxy_px4modes.py")     # a MAVProxy plugin: it mends pymavlink inside MAVProxy
@@ -386,3 +387,16 @@ def test_the_modes_traits_are_one_table():
                 if pattern in text:
                     copies.append(f"{path.relative_to(ROOT)}: {pattern}")
     assert not copies, copies
+
+
+def test_the_ulog_codec_exists_once_and_only_it_reads_pyulog():
+    """ULog is written and read in ``params/ulog.py`` alone (the flight log, the physics, the
+    ground station's replay use it): no second writer of the magic, no other pyulog import."""
+    for pkg in sorted(PROJECT) + ["bench"]:
+        for path in sources(pkg):
+            rel = path.relative_to(ROOT).as_posix()
+            if rel == "params/ulog.py":
+                continue
+            assert not {n for n in imports_of(path) if n.split(".")[0] == "pyulog"}, f"{rel} imports pyulog"
+            text = path.read_text()
+            assert "\\x55\\x4c\\x6f\\x67" not in text.lower() and "b\"ulog\\x01" not in text.lower(), rel

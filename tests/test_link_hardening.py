@@ -266,14 +266,15 @@ def test_tiltgcs_flies_the_mission_through_the_launchers_lossy30_proxy(tmp_path)
 # -- the data-link-loss failsafe through a 12 s blackout ---------------------------------------------
 
 def _tlog_texts_and_modes(path: Path, src: int = 1):
-    """(time s, STATUSTEXT) sent by the vehicle and (time s, custom_mode) of its HEARTBEATs, and
-    the times of the GCS heartbeats it received, from a run's tlog."""
+    """(time s, STATUSTEXT) sent by the vehicle and (time s, custom_mode) of its HEARTBEATs, the
+    times of the GCS heartbeats it received, and its LOCAL_POSITION_NED by send time (us), from a
+    run's tlog."""
     from autopilot.mavlink.dialect import mavlink as M
 
     raw = path.read_bytes()
     rx = M.MAVLink(None)
     rx.robust_parsing = True
-    texts, modes, gcs_hb = [], [], []
+    texts, modes, gcs_hb, local = [], [], [], {}
     i = 0
     while i + 8 < len(raw):
         t = int.from_bytes(raw[i:i + 8], "big") * 1e-6
@@ -286,8 +287,39 @@ def _tlog_texts_and_modes(path: Path, src: int = 1):
                 modes.append((t, m.custom_mode))
             elif kind == "HEARTBEAT" and m.get_srcSystem() == 255:
                 gcs_hb.append(t)
+            elif kind == "LOCAL_POSITION_NED" and m.get_srcSystem() == src:
+                local[int.from_bytes(raw[i:i + 8], "big")] = (m.x, m.y, m.z, m.vx, m.vy, m.vz)
         i += 8 + n
-    return texts, modes, gcs_hb
+    return texts, modes, gcs_hb, local
+
+
+def _check_the_ulog_against_the_tlog(folder: Path, texts, local: dict) -> None:
+    """The run's flight.ulg: its estimate equals the tlog's LOCAL_POSITION_NED sent on the same
+    sample (both float32), its logged texts are the STATUSTEXTs at the same times, its parameter
+    changes and navigation states are the flight's."""
+    from pyulog import ULog
+
+    u = ULog(str(folder / "flight.ulg"))
+    assert not u.file_corruption
+    lp = u.get_dataset("vehicle_local_position").data
+    at = {int(t): k for k, t in enumerate(lp["timestamp"])}
+    common = sorted(set(at) & set(local))
+    assert len(common) > 100, (len(common), len(local))
+    for t in common:
+        k = at[t]
+        got = tuple(float(lp[f][k]) for f in ("x", "y", "z", "vx", "vy", "vz"))
+        assert got == tuple(float(v) for v in local[t]), (t, got, local[t])
+    logged = [(m.timestamp * 1e-6, m.message) for m in u.logged_messages]
+    for t, text in texts:
+        if len(text) < 50:                                   # a long one is chunked on the wire
+            assert any(abs(t - tl) < 1e-3 and tl_text == text for tl, tl_text in logged), (t, text)
+    assert ("NAV_DLL_ACT", 2) in [(n, v) for _, n, v in u.changed_parameters]
+    nav = list(u.get_dataset("vehicle_status").data["nav_state"])
+    k_takeoff = nav.index(17)
+    k_hold = nav.index(4, k_takeoff)
+    assert 5 in nav[k_hold:]                                  # disarmed (loiter), take-off, hold, return
+    rates = np.diff(u.get_dataset("vehicle_attitude").data["timestamp"]) * 1e-6
+    assert np.median(rates) == pytest.approx(0.02, abs=1e-6)                          # 50 Hz of simulated time
 
 
 class _Sniffer:
@@ -363,7 +395,7 @@ def test_a_12_s_gcs_blackout_holds_then_returns_and_the_gcs_takes_over_again(tmp
         print(fig, counts, out[-1500:])
     assert counts["up"]["blackout_dropped"] > 50 and counts["down"]["blackout_dropped"] >= 2   # GCS: 1 Hz wall
     assert math.dist(fig["recovered"], (0.0, 1.0, -2.0)) < 0.15
-    texts, modes, gcs_hb = _tlog_texts_and_modes(_run_folder(logs) / "gcs.tlog")
+    texts, modes, gcs_hb, local = _tlog_texts_and_modes(_run_folder(logs) / "gcs.tlog")
     (t_hold,) = [t for t, s in texts if s == "ground station link lost: holding"]
     (t_rtl,) = [t for t, s in texts if s == "ground station link lost: returning"]
     last_hb = max(t for t in gcs_hb if t < t_hold)
@@ -376,6 +408,7 @@ def test_a_12_s_gcs_blackout_holds_then_returns_and_the_gcs_takes_over_again(tmp
     assert any(m == rtl for t, m in modes if t_rtl <= t < first_back)
     assert any(s == "ground station link regained" for t, s in texts if t >= first_back)
     assert fig["mode_after"] == "rtl"                            # still returning when the link came back
+    _check_the_ulog_against_the_tlog(_run_folder(logs), texts, local)
     assert "Traceback" not in out and children_of_this_process() == []
 
 

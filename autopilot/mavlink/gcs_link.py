@@ -161,6 +161,8 @@ class GcsLink:
         self.on_new_key: Callable[[bytes], None] | None = None
         self._signing_said_us: int | None = None
         self._signing_told = 0
+        #: called with (severity, text) for each text said, before it is sent (the flight log's)
+        self.on_text: Callable[[object, str], None] | None = None
 
     # -- signing -------------------------------------------------------------------------------------
     def require_signing(self, key: bytes, timestamp: int, on_new_key: Callable[[bytes], None] | None = None) -> None:
@@ -205,6 +207,8 @@ class GcsLink:
         msgs = self.fs.commander.messages
         while msgs:
             severity, text = msgs.pop(0)
+            if self.on_text is not None:
+                self.on_text(severity, text)
             sev = px4.mav_severity(severity)          # the core's Severity -> MAV_SEVERITY
             if len(text.encode("utf-8", "replace")) > px4.TEXT_FIELD:
                 self._text_id = self._text_id % 0xFFFF + 1
@@ -380,6 +384,8 @@ class GcsLink:
     def telemetry(self, t_us: int) -> None:
         """Send what is due at simulation time ``t_us``."""
         if not self.peers:
+            if self.on_text is not None:
+                self.statustexts()              # to the flight log
             return
         landed = self._landed_state()
         if landed != self._landed_sent:

@@ -56,6 +56,12 @@ SEV_CRITICAL, SEV_WARNING, SEV_NOTICE, SEV_INFO = 2, 4, 5, 6
 PX4_MODE_OF = {"disarmed": "AUTO.LOITER", "idle": "AUTO.LOITER", "takeoff": "AUTO.TAKEOFF", "hold": "AUTO.LOITER",
                "offboard": "OFFBOARD", "trajectory": "AUTO.MISSION", "mission": "AUTO.MISSION", "rtl": "AUTO.RTL",
                "land": "AUTO.LAND", "failsafe": "AUTO.LAND"}
+#: PX4's vehicle_status.nav_state of each PX4 mode (``vehicle_status.msg``: NAVIGATION_STATE_*)
+PX4_NAV_STATE = {"MANUAL": 0, "ALTCTL": 1, "POSCTL": 2, "AUTO.MISSION": 3, "AUTO.LOITER": 4, "AUTO.RTL": 5,
+                 "ACRO": 10, "STABILIZED": 15, "OFFBOARD": 14, "AUTO.TAKEOFF": 17, "AUTO.LAND": 18,
+                 "AUTO.FOLLOW_TARGET": 19, "AUTO.PRECLAND": 20}
+#: the nav_state the flight log (``autopilot.logger``) writes for each flight mode of the core
+NAV_STATE_OF = {mode: PX4_NAV_STATE[name] for mode, name in PX4_MODE_OF.items()}
 #: the MAV_RESULT of each command outcome (``autopilot.modes.Outcome``)
 MAV_RESULT_OF = {"accepted": ACCEPTED, "temporarily_rejected": TEMPORARILY_REJECTED, "denied": DENIED,
                  "unsupported": UNSUPPORTED, "failed": FAILED}

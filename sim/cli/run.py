@@ -19,6 +19,7 @@ GCS_PORT = 14550             #: PX4's ground-station port (shared by every insta
 API_PORT = 14540             #: PX4's API / offboard port (instance N: 14540 + N)
 HIL_PORT = 4560              #: PX4's simulator port (instance N: 4560 + N)
 LOG_RATE_HZ = 50.0           #: the run folder's physics and flight-stack logs
+ULOG_NAME = "flight.ulg"     #: the flight stack's ULog in a run folder (autopilot.logger)
 
 
 def _instance_of(args) -> int:
@@ -102,8 +103,9 @@ def cmd_run(args: argparse.Namespace) -> int:
             extra_sim += ["--log-every", str(every)]
         if folder and not args.autopilot_log and not args.metrics:
             extra_ap += ["--log-every", str(max(1, int(round(args.rate / LOG_RATE_HZ))))]
-        if folder:                              # a tlog per link, in the order of the --gcs URLs
+        if folder:                              # a tlog per link, in the order of the --gcs URLs; the ULog
             extra_ap += [arg for name, _ in links for arg in ("--tlog", os.path.join(folder, f"{name}.tlog"))]
+            extra_ap += ["--ulog", os.path.join(folder, ULOG_NAME)]
         if args.params:
             extra_ap += ["--params", args.params]
         wall0 = time.monotonic()
@@ -350,22 +352,25 @@ def _write_rerun_record(folder, source: str, doc: dict, rc: int, wall_s: float, 
 
 
 def _relogged(argv: list[str], folder: str, ap_log: str | None, tlogs: bool) -> list[str]:
-    """The flight stack's arguments with its logs in ``folder`` (``--log``, each ``--tlog`` by
-    its file name; without a run folder the tlogs are dropped)."""
+    """The flight stack's arguments with its logs in ``folder`` (``--log``; each ``--tlog`` and the
+    ``--ulog`` by its file name; without a run folder the tlogs and the ULog are dropped; with one,
+    a configuration without a ULog gets one)."""
     out, i = [], 0
     while i < len(argv):
         a = argv[i]
-        if a in ("--log", "--tlog") and i + 1 < len(argv):
+        if a in ("--log", "--tlog", "--ulog") and i + 1 < len(argv):
             if a == "--log" and ap_log is not None:
                 out += ["--log", ap_log]
-            elif a == "--tlog" and tlogs:
-                out += ["--tlog", os.path.join(folder, os.path.basename(argv[i + 1]))]
+            elif a != "--log" and tlogs:
+                out += [a, os.path.join(folder, os.path.basename(argv[i + 1]))]
             i += 2
             continue
         out.append(a)
         i += 1
     if ap_log is not None and "--log" not in out:
         out += ["--log", ap_log]
+    if tlogs and "--ulog" not in out:
+        out += ["--ulog", os.path.join(folder, ULOG_NAME)]
     return out
 
 
