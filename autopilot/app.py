@@ -54,6 +54,7 @@ from autopilot.mavlink.gcs_link import GcsLink
 from autopilot.mavlink.linkfault import HIL_FAULT_FLIGHT_STACK, FaultSpec, HilImpairment, hil_fault_argument
 from autopilot.mavlink.signing import timestamp_of
 from autopilot.mavlink.tlog import TlogWriter
+from autopilot.mavlink.logfiles import LogDirectory
 from autopilot.logger import FlightLogger
 from autopilot.control.registry import LAW_BUDGET_SHARE
 from autopilot.mavlink.shell import (LawBudget, PeerProbe, Receiver, StageClock, StopSignal, atomic_savez,
@@ -100,7 +101,8 @@ class FlightStackProcess:
 
     def __init__(self, core: FlightCore, hil_url: str, gcs: Sequence[str] = (), local_port: int = 0,
                  params_file: str | None = None, sysid: int = 1, tlogs: Sequence[str] = (),
-                 hil_fault: FaultSpec | None = None, fault_seed: int = 0, ulog: str | None = None):
+                 hil_fault: FaultSpec | None = None, fault_seed: int = 0, ulog: str | None = None,
+                 log_root: str | None = None):
         self.core = core
         _, host, port = parse_endpoint(hil_url, ("udpout",))
         self.peer = (socket.gethostbyname(host), port)
@@ -124,7 +126,8 @@ class FlightStackProcess:
             raise BadInput(f"{len(tlogs)} --tlog files for {len(self.gcs_peers)} --gcs links")
         self.tlogs = {peer: TlogWriter(path) for peer, path in zip(self.gcs_peers, tlogs)}
         self.gcs = GcsLink(core, self.gcs_peers, self._send_gcs if self.tlogs else self.sock.sendto, self.gcs_mav,
-                           ParameterFile(params_file) if params_file is not None else None)
+                           ParameterFile(params_file) if params_file is not None else None,
+                           LogDirectory(log_root, ulog) if log_root is not None else None)
         #: the flight's ULog (``autopilot.logger``; ``--ulog``), written as it flies
         self.logger = None if ulog is None else FlightLogger(ulog, core, sysid, self.amap)
         if self.logger is not None:
@@ -390,6 +393,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--log", metavar="FILE.npz", help="write estimate, truth, setpoints and commands per control tick")
     ap.add_argument("--ulog", metavar="FILE.ulg",
                     help="the flight log as PX4 writes it (ULog, written as the vehicle flies; autopilot.logger)")
+    ap.add_argument("--log-root", metavar="DIR",
+                    help="the run folders' root (DIR/YYYY-MM-DD/HH-MM-SS[-iN]/flight.ulg): the logs served over "
+                         "MAVLink (LOG_REQUEST_LIST, LOG_REQUEST_DATA; autopilot.mavlink.logfiles)")
     ap.add_argument("--log-every", type=int, default=1, metavar="K", help="with --log: every K-th tick (default 1)")
     ap.add_argument("--tlog", action="append", default=[], metavar="FILE.tlog",
                     help="telemetry log of the i-th --gcs link (both directions, simulation-time stamps; repeatable)")
@@ -452,7 +458,7 @@ def build_flight_stack(args: argparse.Namespace) -> FlightStackProcess:
         if err:
             raise BadInput(f"--takeoff-alt: {err}")
     fs = FlightStackProcess(core, args.hil, args.gcs, args.local_port, args.params, args.sysid, args.tlog,
-                            args.hil_fault, args.fault_seed, args.ulog)
+                            args.hil_fault, args.fault_seed, args.ulog, args.log_root)
     fs.profile(args.profile)
     if args.signing_key is not None:
         path = args.signing_key

@@ -90,3 +90,30 @@ def mavsdk_plugins(system, *plugins):
             plugin.destroy()
         # the asyncio System wraps the native one and has no destroy() of its own
         getattr(system, "_system", system).destroy()
+
+
+def start_sitl(*args, env=None):
+    """``tiltsitl run ARGS`` in its own session (so that a stuck one is killed whole), its output
+    piped."""
+    import subprocess
+    import sys
+
+    return subprocess.Popen([sys.executable, "-m", "sim.cli", "run", *map(str, args)], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, env=dict(env or os.environ, PYTHONUNBUFFERED="1"),
+                            start_new_session=True)
+
+
+def stop_sitl(proc, timeout: float = 60) -> str:
+    """Ctrl-C (SIGINT) a SITL started by :func:`start_sitl`, its session killed if it does not
+    end within ``timeout`` s; returns its output."""
+    import signal
+    import subprocess
+
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+    try:
+        out, _ = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        out, _ = proc.communicate()
+    return out or ""

@@ -29,7 +29,8 @@ changes them, REQUEST_MESSAGE sends one now):
   rotors and T tilts, actuator[0:R] throttle in %, [R:R+T] tilt commands in rad, [R+T:2R+T]
   the commanded rotor speeds in rad/s; ``active`` = 2R+T; common.xml has no ESC_STATUS);
 - on events: STATUSTEXT, COMMAND_ACK, PARAM_VALUE, MISSION_ITEM_REACHED; AUTOPILOT_VERSION on
-  request.
+  request; LOG_ENTRY and LOG_DATA of the log protocol (``autopilot.mavlink.logfiles``: the
+  run folders' ULogs the shell's :class:`~autopilot.mavlink.logfiles.LogStore` lists).
 
 Commands (COMMAND_LONG and COMMAND_INT, each answered by COMMAND_ACK, idempotent under
 re-sends): COMPONENT_ARM_DISARM (param2 21196 forces), NAV_TAKEOFF (param7: altitude above
@@ -60,6 +61,7 @@ from typing import Callable, Protocol
 from autopilot.mavlink import hil, px4
 from autopilot.mavlink.dialect import mavlink
 from autopilot.mavlink.hil import ActuatorMap, accuracy_cm, course_cdeg, encode_battery
+from autopilot.mavlink.logfiles import LogServer, LogStore
 from autopilot.mavlink.px4 import FORCE_DISARM
 from autopilot.mavlink.signing import Verifier, sign_with
 from autopilot.modes import (LAND_ITEM, TAKEOFF_ITEM, TRAITS, WAYPOINT, Mode, Outcome, Result, Severity,
@@ -140,7 +142,7 @@ class GcsLink:
     """The ground-station protocol state of one flight core."""
 
     def __init__(self, fs: VehicleCore, peers: list, send: Callable[[bytes, tuple], None], mav,
-                 storage: ParameterStorage | None = None):
+                 storage: ParameterStorage | None = None, logs: LogStore | None = None):
         self.fs = fs
         self.peers = list(peers)
         self._send = send
@@ -161,6 +163,8 @@ class GcsLink:
         self.on_new_key: Callable[[bytes], None] | None = None
         self._signing_said_us: int | None = None
         self._signing_told = 0
+        #: log download (``autopilot.mavlink.logfiles``) from the shell's run folders, or none to list
+        self.logs = LogServer(logs, mav, self._to, lambda text: self.fs.commander.say(Severity.INFO, text))
         #: called with (severity, text) for each text said, before it is sent (the flight log's)
         self.on_text: Callable[[object, str], None] | None = None
 
@@ -408,6 +412,7 @@ class GcsLink:
         self.statustexts()
         if self._upload is not None:
             self._upload_retry(t_us * 1e-6)
+        self.logs.pump()
 
     # -- receiving -----------------------------------------------------------------------------------
     def handle(self, msgs, addr) -> None:
@@ -752,6 +757,18 @@ class GcsLink:
         out[2], out[3], out[4], out[5] = p[2], 129, 1, opcode
         out[12] = err
         self._to(self.mav.file_transfer_protocol_encode(0, m.get_srcSystem(), m.get_srcComponent(), list(out)), addr)
+
+    def _on_log_request_list(self, t, m, addr):
+        self.logs.request_list(m, addr)
+
+    def _on_log_request_data(self, t, m, addr):
+        self.logs.request_data(m, addr)
+
+    def _on_log_erase(self, t, m, addr):
+        self.logs.erase(m, addr)
+
+    def _on_log_request_end(self, t, m, addr):
+        self.logs.request_end(m, addr)
 
     def _on_ping(self, t, m, addr):
         """The PING protocol: answer a request (target 0) addressed to everyone or to us."""

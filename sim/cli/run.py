@@ -11,6 +11,7 @@ import time
 
 import numpy as np
 
+from autopilot.mavlink.logfiles import ULOG_NAME
 from params.cli import OutputPathError, check_output_dir, emit_json, json_mode
 from params.errors import BadInput
 
@@ -19,7 +20,6 @@ GCS_PORT = 14550             #: PX4's ground-station port (shared by every insta
 API_PORT = 14540             #: PX4's API / offboard port (instance N: 14540 + N)
 HIL_PORT = 4560              #: PX4's simulator port (instance N: 4560 + N)
 LOG_RATE_HZ = 50.0           #: the run folder's physics and flight-stack logs
-ULOG_NAME = "flight.ulg"     #: the flight stack's ULog in a run folder (autopilot.logger)
 
 
 def _instance_of(args) -> int:
@@ -105,7 +105,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             extra_ap += ["--log-every", str(max(1, int(round(args.rate / LOG_RATE_HZ))))]
         if folder:                              # a tlog per link, in the order of the --gcs URLs; the ULog
             extra_ap += [arg for name, _ in links for arg in ("--tlog", os.path.join(folder, f"{name}.tlog"))]
-            extra_ap += ["--ulog", os.path.join(folder, ULOG_NAME)]
+            extra_ap += ["--ulog", os.path.join(folder, ULOG_NAME), "--log-root", args.log_dir]
         if args.params:
             extra_ap += ["--params", args.params]
         wall0 = time.monotonic()
@@ -299,7 +299,7 @@ def rerun(args: argparse.Namespace) -> int:
         sim_log = os.path.join(where, "sim.npz") if folder or args.metrics else None
         ap_log = os.path.join(where, "autopilot.npz") if folder or args.metrics else None
         doc["physics"]["log"] = sim_log
-        doc["flight_stack"] = _relogged(doc["flight_stack"], where, ap_log, bool(folder))
+        doc["flight_stack"] = _relogged(doc["flight_stack"], where, ap_log, args.log_dir if folder else None)
         if args.metrics:
             doc["physics"]["log_every"] = 1
         path = os.path.join(where, "config.json")
@@ -351,17 +351,18 @@ def _write_rerun_record(folder, source: str, doc: dict, rc: int, wall_s: float, 
         "exit_code": rc, "simulated_s": simulated, "wall_s": round(wall_s, 3)})
 
 
-def _relogged(argv: list[str], folder: str, ap_log: str | None, tlogs: bool) -> list[str]:
+def _relogged(argv: list[str], folder: str, ap_log: str | None, root: str | None) -> list[str]:
     """The flight stack's arguments with its logs in ``folder`` (``--log``; each ``--tlog`` and the
-    ``--ulog`` by its file name; without a run folder the tlogs and the ULog are dropped; with one,
-    a configuration without a ULog gets one)."""
+    ``--ulog`` by its file name) and the logs it serves under ``root`` (``--log-root``); without a
+    run folder (``root`` None) the tlogs, the ULog and the served logs are dropped; with one, a
+    configuration without a ULog gets one."""
     out, i = [], 0
     while i < len(argv):
         a = argv[i]
-        if a in ("--log", "--tlog", "--ulog") and i + 1 < len(argv):
+        if a in ("--log", "--tlog", "--ulog", "--log-root") and i + 1 < len(argv):
             if a == "--log" and ap_log is not None:
                 out += ["--log", ap_log]
-            elif a != "--log" and tlogs:
+            elif a in ("--tlog", "--ulog") and root is not None:
                 out += [a, os.path.join(folder, os.path.basename(argv[i + 1]))]
             i += 2
             continue
@@ -369,8 +370,8 @@ def _relogged(argv: list[str], folder: str, ap_log: str | None, tlogs: bool) -> 
         i += 1
     if ap_log is not None and "--log" not in out:
         out += ["--log", ap_log]
-    if tlogs and "--ulog" not in out:
-        out += ["--ulog", os.path.join(folder, ULOG_NAME)]
+    if root is not None:
+        out += ([] if "--ulog" in out else ["--ulog", os.path.join(folder, ULOG_NAME)]) + ["--log-root", root]
     return out
 
 
