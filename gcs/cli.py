@@ -332,14 +332,52 @@ def _fly(v, args) -> int:
     return 0
 
 
+_PLAN_FILES = (".plan", ".waypoints")
+
+
 def _mission_upload(v, args) -> int:
-    items = args.items
-    v.mission_upload(items)
-    print(f"uploaded {len(items)} waypoint(s)")
+    plan = getattr(args, "plan_file", None)
+    if plan is None:
+        items = args.items
+        v.mission_upload(items)
+        print(f"uploaded {len(items)} waypoint(s)")
+        return 0
+    from gcs.plans import FENCE, MISSION, RALLY
+
+    v.upload_items(plan.mission, MISSION)
+    said = [f"{len(plan.mission)} mission item(s)"]
+    if args.file.endswith(".plan"):                      # a plan holds all three: what it has replaces them
+        v.upload_items(plan.fence, FENCE)
+        v.upload_items(plan.rally, RALLY)
+        said += [f"{len(plan.fence)} fence item(s)", f"{len(plan.rally)} rally point(s)"]
+    print(f"uploaded {', '.join(said)} from {args.file}")
+    return 0
+
+
+def _plan_download(v, args) -> int:
+    from gcs.plans import FENCE, MISSION, RALLY, Plan, plan_json, waypoints_text
+    from params.files import atomic_write
+
+    plan = Plan(v.download_items(MISSION))
+    plan.home = v.home_position()
+    if args.file.endswith(".plan"):
+        plan.fence, plan.rally = v.download_items(FENCE), v.download_items(RALLY)
+        text = json.dumps(plan_json(plan), indent=4) + "\n"
+    else:
+        text = waypoints_text(plan)
+    try:
+        atomic_write(args.file, lambda fh: fh.write(text))
+    except OSError as exc:
+        raise InputError(f"cannot write {args.file}: {exc.strerror}") from None
+    print(f"downloaded {len(plan.mission)} mission item(s)"
+          + (f", {len(plan.fence)} fence item(s), {len(plan.rally)} rally point(s)" if args.file.endswith(".plan")
+             else "") + f" to {args.file}")
     return 0
 
 
 def _mission_download(v, args) -> int:
+    if args.file and args.file.endswith(_PLAN_FILES):
+        return _plan_download(v, args)
     items = v.mission_download()
     if args.file:
         from params.files import atomic_write
@@ -679,14 +717,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="give up reaching the start pose after S s of vehicle time (default 60)")
 
     p_m = sub.add_parser("mission", help="upload, download, clear, start the mission",
-                         description="The MAVLink mission (local NED waypoints). FILE: CSV n,e,d,yaw_deg per "
-                                     "line (header optional; yaw_deg empty = keep the heading; an optional 5th "
-                                     "column kind: waypoint, takeoff, land) or a .json list of "
-                                     "{n, e, d, yaw_deg, kind}.")
+                         description="The MAVLink mission. FILE: a QGroundControl .plan (its mission, geofence "
+                                     "and rally points), a QGC WPL 110 .waypoints file (MAVProxy's, Mission "
+                                     "Planner's: the mission; item 0 the home), or this client's local NED "
+                                     "waypoints: CSV n,e,d,yaw_deg per line (header optional; yaw_deg empty = keep "
+                                     "the heading; an optional 5th column kind: waypoint, takeoff, land) or a .json "
+                                     "list of {n, e, d, yaw_deg, kind}.")
     m_sub = p_m.add_subparsers(dest="mission_command", metavar="ACTION", required=True)
-    p = vehicle_cmd(m_sub, "upload", _mission_upload, "upload the waypoints of FILE")
-    p.add_argument("file", metavar="FILE", help="CSV n,e,d,yaw_deg or JSON")
-    p = vehicle_cmd(m_sub, "download", _mission_download, "download the mission (CSV to FILE or stdout)")
+    p = vehicle_cmd(m_sub, "upload", _mission_upload, "upload the mission (and fence, rally points) of FILE")
+    p.add_argument("file", metavar="FILE", help="FILE.plan, FILE.waypoints, CSV n,e,d,yaw_deg or JSON")
+    p = vehicle_cmd(m_sub, "download", _mission_download,
+                    "download the mission (FILE.plan with the fence and rally points, FILE.waypoints, or CSV to "
+                    "FILE or stdout)")
     p.add_argument("file", nargs="?", type=output_file(), metavar="FILE", help="write here (default: stdout)")
     vehicle_cmd(m_sub, "clear", _mission_clear, "clear the mission (MISSION_CLEAR_ALL)")
     p = vehicle_cmd(m_sub, "start", _mission_start, "start the mission (mode AUTO.MISSION)")
@@ -764,7 +806,14 @@ def _dispatch(args: argparse.Namespace) -> int:
     try:
         resolve_json(args, "tiltgcs")
         # files are read before the link opens: bad input never reaches the vehicle
-        if args.func is _mission_upload:
+        if args.func is _mission_upload and args.file.endswith(_PLAN_FILES):
+            from gcs.plans import read_plan_file
+
+            try:
+                args.plan_file = read_plan_file(args.file)
+            except BadInput as exc:
+                raise InputError(str(exc)) from None
+        elif args.func is _mission_upload:
             args.items = read_mission(args.file)
         elif args.func is _param_load:
             args.params = read_params(args.file)

@@ -174,6 +174,7 @@ class Link:
         self.sim_time_ms: int | None = None
         self.capabilities: int | None = None     # AUTOPILOT_VERSION.capabilities, once received
         self.mission_current = None              # MISSION_CURRENT (seq, total, mission_state)
+        self.home = None                         # HOME_POSITION, the last received
         self.on_message: Callable | None = None          # called with every tracked message
         self._streamer: Callable[[], None] | None = None  # the active setpoint stream (gcs.offboard)
         self._next_gcs_hb = 0.0
@@ -261,6 +262,8 @@ class Link:
             self.capabilities = int(m.capabilities)
         elif kind == "MISSION_CURRENT":
             self.mission_current = m
+        elif kind == "HOME_POSITION":
+            self.home = m
         if self.on_message is not None:
             self.on_message(m)
         return True

@@ -190,7 +190,7 @@ def test_mission_upload_is_idempotent_under_duplicates_reordering_and_a_lost_ack
 
 def test_mission_upload_retries_on_simulated_time_then_cancels():
     b = Bench()
-    from autopilot.mavlink.gcs_link import MISSION_RETRIES, MISSION_RETRY_S
+    from autopilot.mavlink.missions import MISSION_RETRIES, MISSION_RETRY_S
 
     b.send(b.gcs.mission_count_encode(1, 1, 3))                 # then silence
     got = b.fly((MISSION_RETRIES + 1) * MISSION_RETRY_S + 0.2, heartbeat=False)

@@ -39,13 +39,8 @@ MIS_TAKEOFF_ALT), NAV_LAND, DO_SET_MODE (param1 custom flag, param2 main, param3
 MISSION_START, REQUEST_MESSAGE, SET_MESSAGE_INTERVAL, PREFLIGHT_STORAGE (param1 0 = load, 1 =
 save the parameter file, written atomically). Anything else: UNSUPPORTED and a STATUSTEXT.
 
-MISSION items: MAV_CMD_NAV_WAYPOINT / NAV_TAKEOFF / NAV_LAND / NAV_RETURN_TO_LAUNCH /
-DO_CHANGE_SPEED (param2 m/s; the gimbal and camera DO commands are accepted and kept, with
-nothing to do) in MAV_FRAME_LOCAL_NED (x, y in
-1e-4 m as the INT encoding has it, z m) or in a global frame (lat/lon 1e-7 deg read about the
-local frame's geodetic origin, ``autopilot.navigation``; altitude relative to home or AMSL;
-DENIED before the first good fix); param4 = yaw in degrees (NaN keeps the heading).
-Downloads return them in LOCAL_NED.
+MISSION, FENCE and RALLY lists (``autopilot.mavlink.missions``): uploads, downloads and clears
+of the mission, the geofence and the rally points.
 
 Signing (:meth:`GcsLink.require_signing`, ``autopilot.mavlink.signing``): every frame sent is
 signed, :meth:`GcsLink.authenticate` passes on only frames signed with the key (RADIO_STATUS may
@@ -62,11 +57,10 @@ from autopilot.mavlink import hil, px4
 from autopilot.mavlink.dialect import mavlink
 from autopilot.mavlink.hil import ActuatorMap, accuracy_cm, course_cdeg, encode_battery
 from autopilot.mavlink.logfiles import LogServer, LogStore
+from autopilot.mavlink.missions import MissionServer
 from autopilot.mavlink.px4 import FORCE_DISARM
 from autopilot.mavlink.signing import Verifier, sign_with
-from autopilot.modes import (LAND_ITEM, TAKEOFF_ITEM, TRAITS, WAYPOINT, Mode, Outcome, Result, Severity,
-                             Waypoint)
-from autopilot.modes.base import NOOP_ITEM, RTL_ITEM, SPEED_ITEM
+from autopilot.modes import TRAITS, Mode, Outcome, Result, Severity
 from autopilot.rotation import quat_to_rot, rot_to_euler, rot_to_quat
 from params.errors import Unsupported
 from params.faults import FaultError, check_faults
@@ -97,21 +91,7 @@ _CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_
                  | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                  | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
                  | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST)
-_GLOBAL_FRAMES = (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT,
-                  M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
-_RELATIVE_FRAMES = (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
-_ITEM_KINDS = {M.MAV_CMD_NAV_WAYPOINT: WAYPOINT, M.MAV_CMD_NAV_TAKEOFF: TAKEOFF_ITEM, M.MAV_CMD_NAV_LAND: LAND_ITEM,
-               M.MAV_CMD_NAV_RETURN_TO_LAUNCH: RTL_ITEM, M.MAV_CMD_DO_CHANGE_SPEED: SPEED_ITEM}
-_KIND_CMDS = {v: k for k, v in _ITEM_KINDS.items()}
-#: mission commands accepted and kept but with nothing to do on this vehicle (gimbal, camera),
-#: as MAVSDK's mission plugin may send them beside each waypoint
-_NOOP_CMDS = frozenset((M.MAV_CMD_DO_MOUNT_CONTROL, M.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW, M.MAV_CMD_DO_DIGICAM_CONTROL,
-                        M.MAV_CMD_DO_SET_CAM_TRIGG_DIST, M.MAV_CMD_IMAGE_START_CAPTURE, M.MAV_CMD_IMAGE_STOP_CAPTURE,
-                        M.MAV_CMD_VIDEO_START_CAPTURE, M.MAV_CMD_VIDEO_STOP_CAPTURE, M.MAV_CMD_SET_CAMERA_MODE,
-                        M.MAV_CMD_SET_CAMERA_ZOOM, M.MAV_CMD_SET_CAMERA_FOCUS))
 SIGNING_SAY_US = 5_000_000     # simulation µs between two STATUSTEXTs about refused (unsigned ...) frames
-MISSION_RETRY_S = 0.5          # simulation seconds before an item is requested again
-MISSION_RETRIES = 30          # a request lost on a lossy link is asked again: 15 s in all (PX4: 5 s)
 
 
 class VehicleCore(Protocol):
@@ -152,8 +132,8 @@ class GcsLink:
         self.amap = ActuatorMap.of(fs.af)
         self.intervals = dict(DEFAULT_INTERVALS_US)
         self._next: dict[int, int] = {}
-        self._upload: dict | None = None           # the mission upload in progress
-        self._uploaded: tuple | None = None        # (addr, count, result) of the last one completed
+        #: the mission, fence and rally lists' transfers (``autopilot.mavlink.missions``)
+        self.missions = MissionServer(fs, mav, self._to)
         self.rejected = 0
         self.dropped = 0
         self._text_id = 0                    # the id of the last chunked STATUSTEXT (1-65535)
@@ -410,8 +390,7 @@ class GcsLink:
             if msg is not None:
                 self.broadcast(msg)
         self.statustexts()
-        if self._upload is not None:
-            self._upload_retry(t_us * 1e-6)
+        self.missions.retry(t_us * 1e-6)
         self.logs.pump()
 
     # -- receiving -----------------------------------------------------------------------------------
@@ -617,123 +596,18 @@ class GcsLink:
                 self._reject(Outcome.DENIED, err[:50])
         self._to(self._param_value(name), addr)          # the stored value: new, or the old one
 
-    # missions
+    # missions (``autopilot.mavlink.missions``: the mission, the fence, the rally points)
     def _on_mission_count(self, t, m, addr):
-        if getattr(m, "mission_type", 0) != M.MAV_MISSION_TYPE_MISSION:
-            self._to(self.mav.mission_ack_encode(m.get_srcSystem(), m.get_srcComponent(),
-                                                 M.MAV_MISSION_UNSUPPORTED, m.mission_type), addr)
-            return
-        if m.count == 0:
-            res = self.fs.commander.set_mission(t, ())
-            self._mission_ack(m, addr, M.MAV_MISSION_ACCEPTED if res.ok else M.MAV_MISSION_DENIED)
-            return
-        if m.count > 1000:
-            self._mission_ack(m, addr, M.MAV_MISSION_NO_SPACE)
-            return
-        u = self._upload
-        if u is not None and u["addr"] == addr and len(u["items"]) == m.count:
-            # a repeated count (our request was lost, or a late duplicate): the transfer goes on,
-            # asking for the item it needs (restarting it would confuse the sender)
-            self._request_item()
-            return
-        self._upload = {"addr": addr, "sys": m.get_srcSystem(), "comp": m.get_srcComponent(),
-                        "items": [None] * m.count, "next": 0, "t": t, "tries": 0}
-        self._request_item()
-
-    def _request_item(self) -> None:
-        u = self._upload
-        self._to(self.mav.mission_request_int_encode(u["sys"], u["comp"], u["next"]), u["addr"])
-
-    def _upload_retry(self, t: float) -> None:
-        u = self._upload
-        if t - u["t"] < MISSION_RETRY_S:
-            return
-        if u["tries"] >= MISSION_RETRIES:
-            self._to(self.mav.mission_ack_encode(u["sys"], u["comp"], M.MAV_MISSION_OPERATION_CANCELLED), u["addr"])
-            self.fs.commander.say(Severity.WARNING, "mission upload timed out")
-            self._upload = None
-            return
-        u["tries"] += 1
-        u["t"] = t
-        self._request_item()
+        self.missions.count(t, m, addr)
 
     def _on_mission_item_int(self, t, m, addr):
-        u = self._upload
-        done = self._uploaded
-        if u is None and done is not None and done[0] == addr and m.seq == done[1] - 1:
-            self._mission_ack(m, addr, done[2])      # the last item again: our ACK was lost, say it again
-            return
-        if u is None or addr != u["addr"] or m.seq != u["next"]:
-            return                                   # a stray or repeated item: the request stands
-        item = self._decode_item(m)
-        if isinstance(item, int):                    # a MAV_MISSION_RESULT error
-            self._mission_ack(m, addr, item)
-            self._upload = None
-            return
-        u["items"][m.seq] = item
-        u["next"] += 1
-        u["t"], u["tries"] = t, 0
-        if u["next"] < len(u["items"]):
-            self._request_item()
-            return
-        self._upload = None
-        res = self.fs.commander.set_mission(t, u["items"])
-        result = M.MAV_MISSION_ACCEPTED if res.ok else M.MAV_MISSION_DENIED
-        self._uploaded = (addr, len(u["items"]), result)
-        self._mission_ack(m, addr, result)
-        if res.ok:
-            self.fs.commander.say(Severity.INFO, f"mission of {len(u['items'])} items uploaded")
-
-    def _mission_ack(self, m, addr, result: int) -> None:
-        self._to(self.mav.mission_ack_encode(m.get_srcSystem(), m.get_srcComponent(), result), addr)
-
-    def _decode_item(self, m):
-        kind = _ITEM_KINDS.get(m.command)
-        if m.command in _NOOP_CMDS:
-            return Waypoint(NOOP_ITEM, (0.0, 0.0, 0.0), None, float(m.command))
-        if kind == SPEED_ITEM:
-            return Waypoint(SPEED_ITEM, (0.0, 0.0, 0.0), None, float(m.param2))
-        if kind == RTL_ITEM:
-            return Waypoint(RTL_ITEM, (0.0, 0.0, 0.0))
-        if kind is None:
-            self.fs.commander.say(Severity.WARNING, f"mission item {m.seq}: command {m.command} unsupported")
-            return M.MAV_MISSION_UNSUPPORTED
-        if m.frame == M.MAV_FRAME_LOCAL_NED:
-            pos = (m.x * 1e-4, m.y * 1e-4, float(m.z))
-        elif m.frame in _GLOBAL_FRAMES:
-            nav = self.fs.nav
-            if nav.origin is None:
-                self.fs.commander.say(Severity.WARNING, f"mission item {m.seq}: no global position yet")
-                return M.MAV_MISSION_DENIED
-            ned = nav.to_local(m.x, m.y, 0)
-            home_d = 0.0 if self.fs.commander.home is None else float(self.fs.commander.home[2])
-            d = home_d - float(m.z) if m.frame in _RELATIVE_FRAMES else nav.origin[2] - float(m.z)
-            pos = (float(ned[0]), float(ned[1]), d)
-        else:
-            self.fs.commander.say(Severity.WARNING, f"mission item {m.seq}: frame {m.frame} unsupported")
-            return M.MAV_MISSION_UNSUPPORTED_FRAME
-        if not all(math.isfinite(v) for v in pos):
-            return M.MAV_MISSION_INVALID
-        yaw = None if not math.isfinite(m.param4) else math.radians(m.param4)
-        return Waypoint(kind, pos, yaw)
+        self.missions.item(t, m, addr)
 
     def _on_mission_request_list(self, t, m, addr):
-        self._to(self.mav.mission_count_encode(m.get_srcSystem(), m.get_srcComponent(),
-                                               len(self.fs.commander.mission)), addr)
+        self.missions.request_list(t, m, addr)
 
     def _on_mission_request_int(self, t, m, addr):
-        mission = self.fs.commander.mission
-        if not 0 <= m.seq < len(mission):
-            self._mission_ack(m, addr, M.MAV_MISSION_INVALID_SEQUENCE)
-            return
-        w = mission[m.seq]
-        yaw = math.nan if w.yaw is None else math.degrees(w.yaw)
-        cmd = int(w.value) if w.kind == NOOP_ITEM else _KIND_CMDS[w.kind]
-        p2 = float(w.value) if w.kind == SPEED_ITEM else 0.0
-        self._to(self.mav.mission_item_int_encode(
-            m.get_srcSystem(), m.get_srcComponent(), m.seq, M.MAV_FRAME_LOCAL_NED, cmd,
-            int(m.seq == self.fs.commander.mission_seq), 1, 0.0, p2, 0.0, yaw,
-            int(round(w.position[0] * 1e4)), int(round(w.position[1] * 1e4)), w.position[2]), addr)
+        self.missions.request_item(t, m, addr)
 
     _on_mission_request = _on_mission_request_int    # old clients ask with MISSION_REQUEST; answer INT
 
@@ -794,8 +668,7 @@ class GcsLink:
         self.fs.commander.say(Severity.INFO, "signing: new key set")
 
     def _on_mission_clear_all(self, t, m, addr):
-        res = self.fs.commander.set_mission(t, ())
-        self._mission_ack(m, addr, M.MAV_MISSION_ACCEPTED if res.ok else M.MAV_MISSION_DENIED)
+        self.missions.clear_all(t, m, addr)
 
     def _on_mission_set_current(self, t, m, addr):
         com = self.fs.commander

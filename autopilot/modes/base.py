@@ -132,6 +132,11 @@ class CommanderConfig:
     battery_critical: float = 0.07    #: PX4 BAT_CRIT_THR
     battery_emergency: float = 0.05   #: PX4 BAT_EMERGEN_THR
     failure_injection: int = 0        #: PX4 SYS_FAILURE_EN: 1 accepts MAV_CMD_INJECT_FAILURE
+    #: PX4 GF_ACTION on a geofence breach (``autopilot.geofence``): 0 none, 1 warning, 2 hold,
+    #: 3 return, 4 flight termination, 5 land
+    fence_action: int = 2
+    fence_max_horizontal_m: float = 0.0   #: PX4 GF_MAX_HOR_DIST from home (0: off)
+    fence_max_vertical_m: float = 0.0     #: PX4 GF_MAX_VER_DIST above home (0: off)
 
 
 @dataclass(frozen=True)

@@ -29,8 +29,11 @@ re-sends commands). The MAVLink layer answers outcomes as MAV_RESULT and sends t
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from autopilot.geofence import Geofence, nearest
 from autopilot.messages import Setpoint, VehicleState
 from autopilot.modes.base import (
     LAND_ITEM,
@@ -86,6 +89,9 @@ class Commander:
         self.mission_finished = False                # its last item was reached (or its final landing began)
         self.battery_remaining: float | None = None  # fraction 0..1 (None: no battery reported)
         self.battery_level = 0                       # 0 ok, 1 low, 2 critical, 3 emergency (acted on)
+        self.fence = Geofence()                      # the uploaded shapes (``set_fence``; limits: the config)
+        self._fence_inside = True                    # inside at the last check (a breach acts once)
+        self.rally: tuple[np.ndarray, ...] = ()      # rally points, NED m (``set_rally``)
         # the mode objects (LAND and FAILSAFE share one, DISARMED and IDLE too)
         self._idle = ModeIdle(self)
         self._takeoff = ModeTakeoff(self)
@@ -177,6 +183,35 @@ class Commander:
     def start_mission(self, t: float) -> Result:
         return self._mission.start(t)
 
+    def set_fence(self, shapes) -> Result:
+        """Replace the geofence's shapes (``autopilot.geofence.FenceShape``; an upload or a
+        clear). Refused when home is known and outside the new fence (PX4 refuses such a fence
+        too): nothing changes then."""
+        fence = Geofence(tuple(shapes))
+        if self.home is not None and fence.shapes:
+            why = fence.violation(self.home, None)
+            if why is not None:
+                return self._deny(Outcome.DENIED, f"fence refused: home is {why}")
+        self.fence = fence
+        self._fence_inside = True
+        return Result(Outcome.ACCEPTED)
+
+    def set_rally(self, points) -> Result:
+        """Replace the rally points (NED m): a return goes to the nearest of them and home."""
+        self.rally = tuple(np.asarray(p, float) for p in points)
+        return Result(Outcome.ACCEPTED)
+
+    def return_point(self, position) -> tuple[np.ndarray, str]:
+        """Where a return goes from ``position`` and what it is (``home``, ``rally point``): the
+        nearest (horizontally) of home and the rally points, home on a tie (PX4's return to the
+        closest safe point); the origin before home is known."""
+        home = np.zeros(3) if self.home is None else np.asarray(self.home, float)
+        rally = nearest(self.rally, position)
+        if rally is None or (math.hypot(*(rally[:2] - np.asarray(position, float)[:2]))
+                             >= math.hypot(*(home[:2] - np.asarray(position, float)[:2]))):
+            return home, "home"
+        return rally, "rally point"
+
     def start_trajectory(self, t: float, arm: bool = False, state: VehicleState | None = None,
                          clock_start: float | None = None) -> Result:
         """Fly the reference on its own clock (:meth:`ModeTrajectory.start
@@ -237,6 +272,7 @@ class Commander:
             self.say(Severity.CRITICAL, "failsafe: position source lost, landing")
         self._gcs_link_check(t, state)
         self._battery_check(t, state)
+        self._fence_check(t, state)
         if self.mode is Mode.IDLE and t - self._t_entry > self.cfg.disarm_idle_s:
             self._disarm(t, "auto-disarmed: no take-off")
 
@@ -288,6 +324,39 @@ class Commander:
         elif level == 3 or act == 2:
             self._enter(Mode.LAND, t, state)
             self.say(Severity.CRITICAL, f"battery {'emergency' if level == 3 else 'critical'}: {pct}, landing")
+
+    def _fence_check(self, t: float, state: VehicleState) -> None:
+        """A geofence breach acts once (``GF_ACTION``), in flight; again after coming back inside."""
+        c = self.cfg
+        if not (self.fence.shapes or c.fence_max_horizontal_m > 0 or c.fence_max_vertical_m > 0):
+            return
+        if not TRAITS[self.mode].flying:
+            self._fence_inside = True
+            return
+        why = self.fence.with_limits(c.fence_max_horizontal_m, c.fence_max_vertical_m).violation(
+            state.position, self.home)
+        if why is None:
+            self._fence_inside = True
+            return
+        if not self._fence_inside:
+            return
+        self._fence_inside = False
+        act = c.fence_action
+        if act == 0:
+            return
+        if act == 1:
+            self.say(Severity.WARNING, f"geofence breached: {why}")
+        elif act == 2 and self.mode is not Mode.HOLD:
+            self._enter(Mode.HOLD, t, state)
+            self.say(Severity.CRITICAL, f"geofence breached: {why}, holding")
+        elif act == 3 and self.mode is not Mode.RTL:
+            self._enter(Mode.RTL, t, state)
+            self.say(Severity.CRITICAL, f"geofence breached: {why}, returning")
+        elif act == 4:
+            self._disarm(t, f"geofence breached: {why}, flight terminated")
+        elif act == 5 and self.mode is not Mode.LAND:
+            self._enter(Mode.LAND, t, state)
+            self.say(Severity.CRITICAL, f"geofence breached: {why}, landing")
 
     def _deny(self, outcome: Outcome, reason: str) -> Result:
         self.say(Severity.WARNING, reason)

@@ -1,5 +1,6 @@
-"""``RTL``: return to home (PX4 AUTO.RTL, custom mode main 4 sub 5), as a mode and as a failsafe
-action (data-link loss ``NAV_DLL_ACT`` 2, low battery ``COM_LOW_BAT_ACT`` 3).
+"""``RTL``: return to home, or to the nearest rally point when one is nearer (PX4 AUTO.RTL, custom
+mode main 4 sub 5), as a mode and as a failsafe action (data-link loss ``NAV_DLL_ACT`` 2, low
+battery ``COM_LOW_BAT_ACT`` 3, a geofence breach ``GF_ACTION`` 3).
 
 PX4's multicopter return (``RTL_TYPE`` 0): climb to the return altitude if below it, fly
 straight to above home at that altitude, descend and land. Here: a rest-to-rest climb over the
@@ -22,8 +23,10 @@ from autopilot.rotation import yaw_only
 class ModeRtl(FlightMode):
     def __init__(self, commander):
         super().__init__(commander)
-        self.leg = 0                  #: 0 climbing, 1 flying home
+        self.leg = 0                  #: 0 climbing, 1 flying home (or to a rally point)
         self.z_return = 0.0
+        self.destination = np.zeros(3)    #: where the return goes: home or the nearest rally point
+        self.destination_name = "home"
 
     def start(self, t: float) -> Result:
         """RTL selected by a ground station (or a failsafe)."""
@@ -43,6 +46,7 @@ class ModeRtl(FlightMode):
         c = com.cfg
         home = np.zeros(3) if com.home is None else np.asarray(com.home, float)
         p0, r0 = self.start_pose(state)
+        self.destination, self.destination_name = com.return_point(p0)
         self.z_return = min(float(p0[2]), float(home[2]) - c.rtl_alt_m)      # NED: higher is more negative
         self.leg = 0
         r = yaw_only(np.asarray(r0))
@@ -55,15 +59,15 @@ class ModeRtl(FlightMode):
         if t >= self.plan_end:
             end = self.plan(t)
             if self.leg == 0:
-                home = np.zeros(3) if com.home is None else np.asarray(com.home, float)
+                dest = self.destination
                 self.leg = 1
-                self.plan = transition(t, end.position, end.rotation, (float(home[0]), float(home[1]),
+                self.plan = transition(t, end.position, end.rotation, (float(dest[0]), float(dest[1]),
                                                                        self.z_return),
                                        end.rotation, com.cfg.goto_speed, com.cfg.goto_rate, com.cfg.min_transition_s)
                 self.plan_end = motion_end(self.plan, t)
             else:
                 com._last_sp = end
                 com._enter(Mode.LAND, t, state)
-                com.say(Severity.INFO, "home reached: landing")
+                com.say(Severity.INFO, f"{self.destination_name} reached: landing")
                 return None
         return super().update(t, state)
