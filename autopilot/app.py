@@ -54,7 +54,9 @@ from autopilot.mavlink.gcs_link import GcsLink
 from autopilot.mavlink.linkfault import HIL_FAULT_FLIGHT_STACK, FaultSpec, HilImpairment, hil_fault_argument
 from autopilot.mavlink.signing import timestamp_of
 from autopilot.mavlink.tlog import TlogWriter
+from autopilot.mavlink.ftp import VirtualTree
 from autopilot.mavlink.logfiles import LogDirectory
+from autopilot.mavlink.metadata import metadata_files
 from autopilot.logger import FlightLogger
 from autopilot.control.registry import LAW_BUDGET_SHARE
 from autopilot.mavlink.shell import (LawBudget, PeerProbe, Receiver, StageClock, StopSignal, atomic_savez,
@@ -127,7 +129,8 @@ class FlightStackProcess:
         self.tlogs = {peer: TlogWriter(path) for peer, path in zip(self.gcs_peers, tlogs)}
         self.gcs = GcsLink(core, self.gcs_peers, self._send_gcs if self.tlogs else self.sock.sendto, self.gcs_mav,
                            ParameterFile(params_file) if params_file is not None else None,
-                           LogDirectory(log_root, ulog) if log_root is not None else None)
+                           LogDirectory(log_root, ulog) if log_root is not None else None,
+                           VirtualTree(metadata_files(core.params), {"/logs": log_root} if log_root else None))
         #: the flight's ULog (``autopilot.logger``; ``--ulog``), written as it flies
         self.logger = None if ulog is None else FlightLogger(ulog, core, sysid, self.amap)
         if self.logger is not None:

@@ -2,9 +2,19 @@
 
 pymavlink's ``MAVLink(file)`` object packs and parses bytes with no socket; the process shells
 own the sockets. Everything else of the project takes MAVLink names from here.
+
+pymavlink 2.4.50's ``common`` lacks messages of today's common.xml that PX4 and MAVSDK use
+(:data:`EXTRA_MESSAGES`: COMPONENT_METADATA 397); they are added to it here, from their
+definitions in common.xml (name, id, fields in declaration order), by :func:`message_class`,
+which lays them out as mavgen does (fields sorted by their type's size, largest first; the CRC
+extra over the name and the wire-order fields): packed by ``<name>_encode``, parsed by every
+parser of the dialect (``gcs.link``'s too, as the same module). A pymavlink that has them keeps
+its own.
 """
 
 from __future__ import annotations
+
+import struct
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -43,5 +53,78 @@ def parse_datagram(rx: mavlink.MAVLink, data: bytes) -> tuple[list, int]:
     good = [m for m in msgs if m.get_type() != "BAD_DATA"]
     return good, len(msgs) - len(good)
 
+
+_STRUCT = {"uint8_t": "B", "int8_t": "b", "uint16_t": "H", "int16_t": "h", "uint32_t": "I", "int32_t": "i",
+           "uint64_t": "Q", "int64_t": "q", "float": "f", "double": "d", "char": "s"}
+
+#: messages of common.xml pymavlink 2.4.50 does not have: (name, id, [(field, type, array length)])
+EXTRA_MESSAGES = [
+    ("COMPONENT_METADATA", 397, [("time_boot_ms", "uint32_t", 0), ("file_crc", "uint32_t", 0), ("uri", "char", 100)]),
+]
+
+
+def crc_extra(name: str, wire_fields) -> int:
+    """A message's CRC extra (mavgen's ``message_checksum``): X.25 over ``NAME `` and each field
+    in wire order as ``type name `` (its length byte after an array)."""
+    text = bytearray((name + " ").encode("ascii"))
+    for field, kind, n in wire_fields:
+        text += f"{kind} {field} ".encode("ascii")
+        if n:
+            text.append(n)
+    crc = mavlink.x25crc(bytes(text)).crc
+    return (crc & 0xFF) ^ (crc >> 8)
+
+
+def message_class(name: str, msg_id: int, fields):
+    """A pymavlink message class of a common.xml definition (module docstring)."""
+    size = {k: struct.calcsize(c if c != "s" else "c") for k, c in _STRUCT.items()}
+    wire = sorted(fields, key=lambda f: -size[f[1]])          # stable: declaration order within a size
+    codes = "".join((str(n) if n else "") + _STRUCT[k] for _, k, n in wire)
+    names = [f[0] for f in fields]
+    chars = {f for f, k, n in fields if k == "char"}
+
+    def __init__(self, *values):
+        mavlink.MAVLink_message.__init__(self, msg_id, name)
+        self._fieldnames = names
+        self._instance_field, self._instance_offset = None, -1
+        for f, v in zip(names, values):
+            if f in chars:
+                raw = v if isinstance(v, bytes) else str(v).encode("ascii")
+                setattr(self, "_" + f + "_raw", raw)
+                v = raw.split(b"\x00", 1)[0].decode("ascii", errors="replace")
+            setattr(self, f, v)
+
+    def pack(self, mav, force_mavlink1: bool = False) -> bytes:
+        vals = []
+        for f, k, n in wire:
+            v = getattr(self, "_" + f + "_raw") if f in chars else getattr(self, f)
+            vals += list(v) if n and k != "char" else [v]
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(*vals), force_mavlink1=force_mavlink1)
+
+    attrs = {"id": msg_id, "msgname": name, "fieldnames": names, "ordered_fieldnames": [f[0] for f in wire],
+             "fieldtypes": [f[1] for f in fields], "fielddisplays_by_name": {}, "fieldenums_by_name": {},
+             "fieldunits_by_name": {}, "native_format": bytearray(("<" + codes.replace("s", "c")).encode()),
+             "orders": [wire.index(f) for f in fields], "lengths": [n if n and k != "char" else 1 for _, k, n in wire],
+             "array_lengths": [f[2] for f in fields], "crc_extra": crc_extra(name, wire),
+             "unpacker": struct.Struct("<" + codes), "instance_field": None, "instance_offset": -1,
+             "__init__": __init__, "pack": pack}
+    return type(f"MAVLink_{name.lower()}_message", (mavlink.MAVLink_message,), attrs)
+
+
+def _add_extra_messages() -> None:
+    for name, msg_id, fields in EXTRA_MESSAGES:
+        if msg_id in mavlink.mavlink_map:
+            continue
+        cls = message_class(name, msg_id, fields)
+        mavlink.mavlink_map[msg_id] = cls
+        setattr(mavlink, f"MAVLINK_MSG_ID_{name}", msg_id)
+        setattr(mavlink, cls.__name__, cls)
+
+        def encode(self, *values, _cls=cls):
+            return _cls(*values)
+        setattr(mavlink.MAVLink, f"{name.lower()}_encode", encode)
+
+
+_add_extra_messages()
 
 __all__ = ["mavlink", "packer", "parser", "parse_datagram", "SIM_COMPONENT"]

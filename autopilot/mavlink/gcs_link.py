@@ -57,6 +57,8 @@ from autopilot.mavlink import hil, px4
 from autopilot.mavlink.dialect import mavlink
 from autopilot.mavlink.hil import ActuatorMap, accuracy_cm, course_cdeg, encode_battery
 from autopilot.mavlink.logfiles import LogServer, LogStore
+from autopilot.mavlink.ftp import FtpServer, FtpTree, crc32
+from autopilot.mavlink.metadata import GENERAL_PATH, general_uri
 from autopilot.mavlink.missions import MissionServer
 from autopilot.mavlink.px4 import FORCE_DISARM
 from autopilot.mavlink.signing import Verifier, sign_with
@@ -122,7 +124,7 @@ class GcsLink:
     """The ground-station protocol state of one flight core."""
 
     def __init__(self, fs: VehicleCore, peers: list, send: Callable[[bytes, tuple], None], mav,
-                 storage: ParameterStorage | None = None, logs: LogStore | None = None):
+                 storage: ParameterStorage | None = None, logs: LogStore | None = None, ftp: FtpTree | None = None):
         self.fs = fs
         self.peers = list(peers)
         self._send = send
@@ -145,6 +147,8 @@ class GcsLink:
         self._signing_told = 0
         #: log download (``autopilot.mavlink.logfiles``) from the shell's run folders, or none to list
         self.logs = LogServer(logs, mav, self._to, lambda text: self.fs.commander.say(Severity.INFO, text))
+        #: MAVLink FTP over the shell's read-only tree (``autopilot.mavlink.ftp``; None: every request NAKed)
+        self.ftp = FtpServer(ftp, mav, self._to) if ftp is not None else None
         #: called with (severity, text) for each text said, before it is sent (the flight log's)
         self.on_text: Callable[[object, str], None] | None = None
 
@@ -239,7 +243,18 @@ class GcsLink:
                 M.MAVLINK_MSG_ID_GPS_RAW_INT: self._gps_raw,
                 M.MAVLINK_MSG_ID_BATTERY_STATUS: self._battery_status,
                 M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: lambda t_us: self.mav.autopilot_version_encode(
-                    _CAPABILITIES, 0x01000000, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 1)}
+                    _CAPABILITIES | (M.MAV_PROTOCOL_CAPABILITY_FTP if self.ftp is not None else 0), 0x01000000,
+                    0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 1),
+                M.MAVLINK_MSG_ID_COMPONENT_METADATA: self._component_metadata}
+
+    def _component_metadata(self, t_us: int):
+        """COMPONENT_METADATA: the general metadata file on the FTP tree (``autopilot.mavlink.metadata``)."""
+        tree = self.ftp.tree if self.ftp is not None else None
+        size = None if tree is None else tree.size(GENERAL_PATH)
+        if size is None:
+            return None
+        return self.mav.component_metadata_encode((max(t_us, 0) // 1000) & 0xFFFFFFFF,
+                                                  crc32(tree.read(GENERAL_PATH, 0, size)), general_uri().encode())
 
     def _sys_status(self, t_us: int):
         nav = self.fs.nav
@@ -392,6 +407,8 @@ class GcsLink:
         self.statustexts()
         self.missions.retry(t_us * 1e-6)
         self.logs.pump()
+        if self.ftp is not None:
+            self.ftp.pump()
 
     # -- receiving -----------------------------------------------------------------------------------
     def handle(self, msgs, addr) -> None:
@@ -615,9 +632,13 @@ class GcsLink:
         pass                                          # the end of a download
 
     def _on_file_transfer_protocol(self, t, m, addr):
-        """MAVLink FTP is not served: every request gets a NAK (UnknownCommand; FileNotFound for
-        an open), so a client falls back to the PARAM / MISSION protocols at once instead of
-        waiting out its retries (MAVProxy asks for @PARAM/param.pck first)."""
+        """MAVLink FTP (``autopilot.mavlink.ftp``). Without a tree every request gets a NAK
+        (UnknownCommand; FileNotFound for an open), so a client falls back to the PARAM /
+        MISSION protocols at once instead of waiting out its retries (MAVProxy asks for
+        @PARAM/param.pck first)."""
+        if self.ftp is not None:
+            self.ftp.handle(m, addr)
+            return
         p = bytes(m.payload)
         if len(p) < 12:
             return

@@ -11,7 +11,7 @@ import os
 import sys
 
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
-from mavsdk.asyncio.plugins.log_files import LogFilesAsync
+from mavsdk.asyncio.plugins.log_files import LogFilesAsync, LogFilesError, LogFilesResult
 
 
 async def download_log(log_files: LogFilesAsync, entry, directory: str) -> None:
@@ -28,6 +28,19 @@ async def download_log(log_files: LogFilesAsync, entry, directory: str) -> None:
     print()
 
 
+async def get_entries(log_files: LogFilesAsync, attempts: int = 10):
+    """The list of logs, asked again after a timeout: MAVSDK's plugin does not re-send a lost
+    LOG_REQUEST_LIST nor ask again for a lost LOG_ENTRY (on a lossy link, one of the three is lost
+    one time in four at 10 % loss each way)."""
+    for k in range(attempts):
+        try:
+            return await log_files.get_entries()
+        except LogFilesError as exc:
+            if exc.result != LogFilesResult.TIMEOUT or k == attempts - 1:
+                raise
+            print("-- no list yet: asking again")
+
+
 async def run(url: str, directory: str) -> None:
     config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
     async with Mavsdk(config) as sdk:
@@ -38,7 +51,7 @@ async def run(url: str, directory: str) -> None:
             raise SystemExit("no autopilot found")
         print("-- Connected to drone!")
         log_files = LogFilesAsync(drone)
-        entries = await log_files.get_entries()
+        entries = await get_entries(log_files)
         for entry in entries:
             print(f"Log {entry.id} from {entry.date}")
         for entry in entries:
