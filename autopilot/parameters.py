@@ -16,8 +16,10 @@ a rejected value changes nothing. What the values configure:
 - ``sim.*``: the physics' world (``SIM_WIND_N/E/D``): the flight stack does not use them, it
   forwards each change to the physics over the HIL link (``autopilot.app``).
 
-On the wire every value is a MAVLink REAL32 (integers included, as ArduPilot's C-cast
-convention does), so every client reads them the same way.
+On the wire (``autopilot.mavlink.gcs_link``) a ``float`` parameter is a MAVLink REAL32 and an
+``int`` one an INT32 in PX4's bytewise encoding, as PX4 serves them (MAVSDK's ``set_param_int``,
+MAVProxy and QGroundControl read them so); the parameter metadata (``autopilot.mavlink.metadata``)
+is built from the same declarations.
 """
 
 from __future__ import annotations

@@ -112,6 +112,32 @@ def test_param_set_answers_the_stored_value(value, stored, refused):
     assert bool(_texts(out)) is refused
 
 
+def test_integer_parameters_are_int32_in_px4s_bytewise_encoding():
+    """PX4 serves SYS_FAILURE_EN, NAV_DLL_ACT ... as INT32 whose four bytes fill the float field
+    (MAVSDK's ``set_param_int`` works only so); a REAL32 set of one is refused."""
+    import struct
+
+    b = Bench()
+    as_float = lambda i: struct.unpack("<f", struct.pack("<i", i))[0]      # noqa: E731
+    (v,) = b.send(b.gcs.param_request_read_encode(1, 1, b"NAV_DLL_ACT", -1))
+    assert (v.param_type, struct.unpack("<i", struct.pack("<f", v.param_value))[0]) == (
+        mavlink.MAV_PARAM_TYPE_INT32, 0)
+    out = b.send(b.gcs.param_set_encode(1, 1, b"SYS_FAILURE_EN", as_float(1), mavlink.MAV_PARAM_TYPE_INT32))
+    (v,) = [m for m in out if m.get_type() == "PARAM_VALUE"]
+    assert v.param_type == mavlink.MAV_PARAM_TYPE_INT32 and v.param_value == as_float(1)
+    assert b.core.commander.cfg.failure_injection == 1                      # injection follows it
+    out = b.send(b.gcs.param_set_encode(1, 1, b"NAV_DLL_ACT", 2.0, mavlink.MAV_PARAM_TYPE_REAL32))
+    assert _texts(out) == ["param set NAV_DLL_ACT: type 9, not INT32"]
+    assert b.core.commander.cfg.gcs_loss_action == 0
+    out = b.send(b.gcs.param_set_encode(1, 1, b"NAV_DLL_ACT", as_float(7), mavlink.MAV_PARAM_TYPE_INT32))
+    assert _texts(out) and b.core.commander.cfg.gcs_loss_action == 0       # out of range: refused
+    (ver,) = [m for m in b.send(b.gcs.command_long_encode(1, 1, mavlink.MAV_CMD_REQUEST_MESSAGE, 0,
+                                                            mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0))
+              if m.get_type() == "AUTOPILOT_VERSION"]
+    assert ver.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+    assert not ver.capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+
+
 def test_param_save_and_load_through_the_storage():
     store = MemoryStorage()
     b = Bench(store)

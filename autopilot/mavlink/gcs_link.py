@@ -51,6 +51,7 @@ in a STATUSTEXT at most every 5 simulated seconds; SETUP_SIGNING (itself signed)
 from __future__ import annotations
 
 import math
+import struct
 from typing import Callable, Protocol
 
 from autopilot.mavlink import hil, px4
@@ -92,7 +93,7 @@ _SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL |
 _CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
                  | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                  | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
-                 | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST)
+                 | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE)
 SIGNING_SAY_US = 5_000_000     # simulation µs between two STATUSTEXTs about refused (unsigned ...) frames
 
 
@@ -578,9 +579,15 @@ class GcsLink:
 
     # parameters
     def _param_value(self, name: str):
+        """PARAM_VALUE with PX4's types: an ``int`` parameter as INT32 whose bytes fill the float
+        field (PX4's bytewise encoding, MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE), a
+        ``float`` one as REAL32."""
         ps = self.fs.params
-        return self.mav.param_value_encode(name.encode(), ps.values[name], M.MAV_PARAM_TYPE_REAL32, len(ps),
-                                           ps.index(name))
+        if ps.spec(name).type == "int":
+            wire, kind = _int_bits(int(ps.values[name])), M.MAV_PARAM_TYPE_INT32
+        else:
+            wire, kind = ps.values[name], M.MAV_PARAM_TYPE_REAL32
+        return self.mav.param_value_encode(name.encode(), wire, kind, len(ps), ps.index(name))
 
     def _on_param_request_list(self, t, m, addr):
         for s in self.fs.params.specs:
@@ -605,10 +612,12 @@ class GcsLink:
         if name not in ps:
             self._reject(Outcome.DENIED, f"param set: unknown {name!r}"[:50])
             return
-        if m.param_type not in (M.MAV_PARAM_TYPE_REAL32, M.MAV_PARAM_TYPE_INT32, M.MAV_PARAM_TYPE_REAL64):
-            self._reject(Outcome.DENIED, f"param set {name}: type {m.param_type} is not REAL32"[:50])
+        integer = ps.spec(name).type == "int"
+        if m.param_type != (M.MAV_PARAM_TYPE_INT32 if integer else M.MAV_PARAM_TYPE_REAL32):
+            self._reject(Outcome.DENIED, f"param set {name}: type {m.param_type}, not "
+                         f"{'INT32' if integer else 'REAL32'}"[:50])
         else:
-            err = self.fs.set_parameter(name, m.param_value)
+            err = self.fs.set_parameter(name, _bits_int(m.param_value) if integer else m.param_value)
             if err:
                 self._reject(Outcome.DENIED, err[:50])
         self._to(self._param_value(name), addr)          # the stored value: new, or the old one
@@ -698,6 +707,16 @@ class GcsLink:
             return
         com.mission_seq = m.seq
         self.broadcast(self._message(M.MAVLINK_MSG_ID_MISSION_CURRENT, self.fs.t_us))
+
+
+def _int_bits(v: int) -> float:
+    """An INT32 value as PARAM_VALUE's float field holds it (its four bytes, PX4's bytewise encoding)."""
+    return struct.unpack("<f", struct.pack("<i", v))[0]
+
+
+def _bits_int(f: float) -> int:
+    """The INT32 value whose bytes a PARAM_SET's float field holds."""
+    return struct.unpack("<i", struct.pack("<f", f))[0]
 
 
 def _sample_time(t: float, time_boot_ms: int) -> float:
