@@ -320,3 +320,25 @@ def test_a_position_target_without_yaw_is_reached_from_any_heading():
         assert abs(rot_to_euler(quat_to_rot(sim.state.quaternion))[2] - yaw0) < 1e-6 or abs(
             abs(rot_to_euler(quat_to_rot(sim.state.quaternion))[2] - yaw0) - 2 * math.pi) < 1e-6   # heading kept
     assert stuck == []
+
+
+@pytest.mark.parametrize("last", ["rtl", "land"])
+def test_a_mission_ending_in_rtl_or_land_reports_every_item_reached(last):
+    """MAVSDK's mission progress reaches total / total only on the last item's
+    MISSION_ITEM_REACHED: PX4 reports a return item as it is taken, a final land when landed."""
+    from autopilot.modes import Waypoint
+
+    com = Commander()
+    sim = Sim(com, ground_state())
+    sim.run(0.1)
+    items = (Waypoint("takeoff", (0.0, 0.0, -2.5)), Waypoint("waypoint", (2.0, 0.0, -2.5)),
+             Waypoint(last, (3.0, 0.0, -2.5) if last == "land" else (0.0, 0.0, 0.0)))
+    assert com.set_mission(sim.t, items).ok and com.arm(sim.t, sim.state).ok and com.start_mission(sim.t).ok
+    reached = []
+    for _ in range(600):
+        sim.run(0.1)
+        reached += [(seq, cur) for kind, seq, cur in com.events if kind == "item_reached"]
+        com.events.clear()
+        if com.mode is Mode.DISARMED:
+            break
+    assert reached == [(0, 1), (1, 2), (2, 2)] and com.mission_state == 5 and com.mode is Mode.DISARMED

@@ -365,7 +365,8 @@ class Commander:
     def _disarm(self, t: float, text: str) -> None:
         if (self.mode is Mode.LAND and self.mission_started and self.mission_seq == len(self.mission) - 1
                 and self.mission[-1].kind == LAND_ITEM):
-            self.mission_finished = True             # the mission's final landing is over
+            self.mission_finished = True             # the mission's final landing is over: its item reached
+            self.events.append(("item_reached", self.mission_seq, self.mission_seq))
         self._enter(Mode.DISARMED, t, self._state)
         self._last_sp = None
         self.say(Severity.INFO, text)

@@ -4,7 +4,9 @@ transition is over and the vehicle is within ``acceptance_radius_m``; a take-off
 first (from the ground), a land item lands; after the last waypoint -> ``HOLD``. Reached items
 are queued in ``events`` (MISSION_ITEM_REACHED, then MISSION_CURRENT of the next): the waypoint
 reached and every command item (DO_CHANGE_SPEED, ...) passed on the way to the next one, in
-order, once each, in the step that passes them.
+order, once each, in the step that passes them; a return item as it is taken, a final land item
+when the landing is over (so that a mission ending in RTL or LAND is reported reached to its
+last item, as PX4 reports it and MAVSDK's mission progress counts it: ``total / total``).
 
 The mission itself (``Commander.mission``, ``mission_seq``, ``events``) is the commander's: it
 outlives the mode.
@@ -138,8 +140,10 @@ class ModeMission(FlightMode):
         return seq
 
     def _return(self, t: float, state) -> None:
-        """A return-to-launch item: the mission is over, the vehicle returns (``RTL``)."""
+        """A return-to-launch item: reached as it is taken (PX4's), the mission is over, the
+        vehicle returns (``RTL``)."""
         com = self.com
+        com.events.append(("item_reached", com.mission_seq, com.mission_seq))
         com.mission_finished = True
         com._enter(Mode.RTL, t, state)
         com.say(Severity.INFO, "mission complete: returning")
