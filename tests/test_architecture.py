@@ -374,7 +374,8 @@ def test_the_modes_traits_are_one_table():
     assert set(px4.MAV_RESULT_OF) == {o.value for o in Outcome}
     assert set(px4.MAV_SEVERITY_OF) == {s.value for s in Severity}
     assert {k: m.value for k, m in SELECTABLE.items()} == {(4, 3): "hold", (4, 6): "land", (4, 2): "takeoff",
-                                                           (4, 4): "trajectory", (6, 0): "offboard", (4, 5): "rtl"}
+                                                           (4, 4): "trajectory", (6, 0): "offboard", (4, 5): "rtl",
+                                                           (3, 0): "posctl", (2, 0): "altctl"}
     assert [m for m in Mode if TRAITS[m].on_ground] == [Mode.DISARMED, Mode.IDLE]
     assert [m for m in Mode if TRAITS[m].landing] == [Mode.LAND, Mode.FAILSAFE]
     assert TRAITS[Mode.TAKEOFF].landed_state == "takeoff" and TRAITS[Mode.HOLD].flying

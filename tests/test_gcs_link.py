@@ -354,3 +354,16 @@ def test_a_truncated_frame_in_one_datagram_does_not_take_the_next_datagrams_fram
     assert parse_datagram(rx, frame[:7]) == ([], 0)
     good, bad = parse_datagram(rx, frame)
     assert bad == 0 and [(m.get_type(), m.command, m.param1) for m in good] == [("COMMAND_LONG", 400, 1.0)]
+
+
+def test_manual_control_sets_the_sticks_on_px4s_scale():
+    b = Bench()
+    b.send(b.gcs.manual_control_encode(1, 500, -250, 1000, 32767, 0))         # r not given: centred
+    assert b.core.commander.sticks == (0.5, -0.25, 1.0, 0.0)
+    b.send(b.gcs.manual_control_encode(1, 32767, 32767, 32767, -1000, 0))     # z not given: throttle centred
+    assert b.core.commander.sticks == (0.0, 0.0, 0.5, -1.0)
+    out = b.send(b.gcs.manual_control_encode(1, 2000, 0, 500, 0, 0))          # out of range: refused
+    assert b.core.commander.sticks == (0.0, 0.0, 0.5, -1.0)
+    assert _texts(out + b.fly(0.01)) == ["manual control: sticks out of range"]
+    b.send(b.gcs.manual_control_encode(7, 0, 0, 0, 0, 0))                      # for another vehicle
+    assert b.core.commander.sticks == (0.0, 0.0, 0.5, -1.0)

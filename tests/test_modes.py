@@ -342,3 +342,57 @@ def test_a_mission_ending_in_rtl_or_land_reports_every_item_reached(last):
         if com.mode is Mode.DISARMED:
             break
     assert reached == [(0, 1), (1, 2), (2, 2)] and com.mission_state == 5 and com.mode is Mode.DISARMED
+
+
+def _sticks(com, sim, seconds, x=0.0, y=0.0, z=0.5, r=0.0):
+    for _ in range(int(round(seconds / 0.05))):             # a 20 Hz stick stream
+        assert com.manual_input(sim.t, x, y, z, r).ok
+        sim.run(0.05)
+
+
+def test_position_control_flies_the_sticks_brakes_and_holds():
+    com, sim = airborne(2.5)
+    assert com.set_mode(sim.t, Mode.POSCTL).outcome is Outcome.TEMPORARILY_REJECTED     # no sticks heard yet
+    assert com.manual_input(sim.t, 0.0, 0.0, 0.5, 0.0).ok and com.set_mode(sim.t, Mode.POSCTL).ok
+    yaw = rot_to_euler(quat_to_rot(sim.state.quaternion))[2]
+    p0 = sim.state.position.copy()
+    _sticks(com, sim, 4.0, x=1.0)                            # full forward: MPC_VEL_MANUAL along the heading
+    v = sim.state.velocity
+    assert np.linalg.norm(v) == pytest.approx(2.0, abs=1e-6) and math.atan2(v[1], v[0]) == pytest.approx(yaw)
+    _sticks(com, sim, 3.0)                                   # centred: brake at MPC_ACC_HOR, then hold
+    p1 = sim.state.position.copy()
+    _sticks(com, sim, 2.0, x=0.05, y=-0.08)                  # inside the dead zone: still held
+    np.testing.assert_allclose(sim.state.position, p1, atol=1e-9)
+    travel = np.linalg.norm((p1 - p0)[:2])
+    assert travel == pytest.approx(1.0 + 2.0 * 3.0 + 1.0, abs=0.05)    # 1 m ramp up, 6 m cruise, 1 m braking
+    assert p1[2] == pytest.approx(p0[2], abs=1e-9)                    # altitude held
+    _sticks(com, sim, 2.0, z=1.0, r=1.0)                     # full throttle and yaw: 1 m/s up, 45 deg/s
+    assert sim.state.position[2] - p1[2] == pytest.approx(-(2.0 - 0.25), abs=0.01)   # after its 0.5 s ramp
+    assert rot_to_euler(quat_to_rot(sim.state.quaternion))[2] == pytest.approx(yaw + math.radians(90), abs=0.03)
+    assert not com.manual_input(sim.t, 1.5, 0.0, 0.5, 0.0).ok and not com.manual_input(sim.t, 0, 0, math.nan, 0).ok
+    assert com.sticks == (0.0, 0.0, 1.0, 1.0)                           # a refused input changes nothing
+
+
+def test_position_control_lands_and_disarms_and_a_stick_loss_returns():
+    com, sim = airborne(2.5)
+    assert com.manual_input(sim.t, 0.0, 0.0, 0.5, 0.0).ok and com.set_mode(sim.t, Mode.POSCTL).ok
+    _sticks(com, sim, 12.0, z=0.0)                            # full down: sink at 1 m/s, land, disarm
+    assert com.mode is Mode.DISARMED and sim.state.position[2] == pytest.approx(0.0, abs=1e-9)
+    assert "landed: disarmed" in [t for _, t in com.messages]
+    com, sim = airborne(2.5)
+    assert com.manual_input(sim.t, 0.0, 0.0, 0.5, 0.0).ok and com.set_mode(sim.t, Mode.POSCTL).ok
+    _sticks(com, sim, 1.0)
+    sim.run(0.45)
+    assert com.mode is Mode.POSCTL                            # within COM_RC_LOSS_T 0.5 s
+    sim.run(0.1)
+    assert com.mode is Mode.RTL and com.messages[-1][1] == "manual control lost: returning"   # NAV_RCL_ACT 2
+
+
+def test_altitude_control_does_not_hold_the_horizontal_position():
+    com, sim = airborne(2.5)
+    assert com.manual_input(sim.t, 0.0, 0.0, 0.5, 0.0).ok and com.set_mode(sim.t, Mode.ALTCTL).ok
+    _sticks(com, sim, 0.5)
+    out = com.step(sim.t + 0.01, sim.state)
+    assert np.allclose(out.setpoint.position[:2], sim.state.position[:2])     # the estimate itself
+    assert px4.mode_name(px4.custom_mode_of(Mode.ALTCTL)) == "ALTCTL"
+    assert px4.mode_name(px4.custom_mode_of(Mode.POSCTL)) == "POSCTL"

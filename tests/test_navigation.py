@@ -261,7 +261,8 @@ def test_mission_current_carries_mission_state_and_speed_rtl_items_fly():
         modes.add(com.mode)
         if com.mode is Mode.RTL:
             break
-    assert reached == [0, 1, 2, 3] and com.mode is Mode.RTL         # the do-items too, passed in one step
+    assert reached == [0, 1, 2, 3, 4] and com.mode is Mode.RTL      # the do-items too, passed in one step; the
+    #                                                                 return item reached as it is taken (PX4's)
     assert [s for k, s in enumerate(current) if k == 0 or s != current[k - 1]] == [0, 1, 2, 3, 4]   # every item
     assert of(got, "MISSION_CURRENT")[-1].mission_state == 5                  # COMPLETE once returning
     assert b.core.commander._mission.speed == 2.0
@@ -300,8 +301,8 @@ def test_rtl_selected_by_do_set_mode_climbs_flies_home_and_lands():
 def test_every_px4_mode_name_of_mavproxy_and_qgc_is_flown_or_refused_by_name():
     """Each PX4 mode a ground station offers by name (pymavlink's ``px4_map``, MAVProxy's list;
     QGroundControl sends the same main/sub with base mode 1) selected from a hover: the modes
-    this vehicle flies are ACCEPTED and flown, the others UNSUPPORTED with a STATUSTEXT that names
-    them, and nothing changes."""
+    this vehicle flies are ACCEPTED and flown (POSCTL and ALTCTL only with sticks heard), the others
+    UNSUPPORTED with a STATUSTEXT that names them, and nothing changes."""
     from pymavlink import mavutil
 
     b = Bench(noise="off", track=True)
@@ -318,7 +319,13 @@ def test_every_px4_mode_name_of_mavproxy_and_qgc_is_flown_or_refused_by_name():
             assert acks[0].result == M.MAV_RESULT_ACCEPTED and com.mode is mode, (name, base, com.mode)
             b.fly(0.2)
     b.send(b.gcs.command_long_encode(1, 1, M.MAV_CMD_DO_SET_MODE, 0, 1, 4, 3, 0, 0, 0, 0))          # hold again
-    for name in ("MANUAL", "STABILIZED", "ACRO", "RATTITUDE", "ALTCTL", "POSCTL", "RTGS", "FOLLOWME"):
+    for name in ("ALTCTL", "POSCTL"):                       # flown from the sticks: none heard, none flown
+        base, main, sub = mavutil.px4_map[name]
+        got = b.send(b.gcs.command_long_encode(1, 1, M.MAV_CMD_DO_SET_MODE, 0, base, main, sub, 0, 0, 0, 0))
+        (ack,) = of(got, "COMMAND_ACK")
+        assert ack.result == M.MAV_RESULT_TEMPORARILY_REJECTED and com.mode is Mode.HOLD, name
+        assert [m.text for m in of(got, "STATUSTEXT")][-1].endswith("denied: no manual control input")
+    for name in ("MANUAL", "STABILIZED", "ACRO", "RATTITUDE", "RTGS", "FOLLOWME"):
         base, main, sub = mavutil.px4_map[name]
         before = com.mode
         got = b.send(b.gcs.command_long_encode(1, 1, M.MAV_CMD_DO_SET_MODE, 0, base, main, sub, 0, 0, 0, 0))

@@ -674,6 +674,17 @@ class GcsLink:
     def _on_log_request_end(self, t, m, addr):
         self.logs.request_end(m, addr)
 
+    def _on_manual_control(self, t, m, addr):
+        """MANUAL_CONTROL (PX4's scale: x, y, r on [-1000, 1000], z, the throttle, on [0, 1000];
+        INT16_MAX: an axis not given, centred) -> the commander's sticks (POSCTL, ALTCTL)."""
+        if getattr(m, "target", 0) not in (0, self.sysid):
+            self.dropped += 1
+            return
+
+        def axis(v, centre):
+            return centre if v == 32767 else v / 1000.0
+        self.fs.commander.manual_input(t, axis(m.x, 0.0), axis(m.y, 0.0), axis(m.z, 0.5), axis(m.r, 0.0))
+
     def _on_ping(self, t, m, addr):
         """The PING protocol: answer a request (target 0) addressed to everyone or to us."""
         if m.target_system == 0:

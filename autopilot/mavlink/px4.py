@@ -55,7 +55,7 @@ SEV_CRITICAL, SEV_WARNING, SEV_NOTICE, SEV_INFO = 2, 4, 5, 6
 #: the PX4 mode HEARTBEAT shows for each flight mode of the core (``autopilot.modes.Mode``)
 PX4_MODE_OF = {"disarmed": "AUTO.LOITER", "idle": "AUTO.LOITER", "takeoff": "AUTO.TAKEOFF", "hold": "AUTO.LOITER",
                "offboard": "OFFBOARD", "trajectory": "AUTO.MISSION", "mission": "AUTO.MISSION", "rtl": "AUTO.RTL",
-               "land": "AUTO.LAND", "failsafe": "AUTO.LAND"}
+               "land": "AUTO.LAND", "failsafe": "AUTO.LAND", "posctl": "POSCTL", "altctl": "ALTCTL"}
 #: PX4's vehicle_status.nav_state of each PX4 mode (``vehicle_status.msg``: NAVIGATION_STATE_*)
 PX4_NAV_STATE = {"MANUAL": 0, "ALTCTL": 1, "POSCTL": 2, "AUTO.MISSION": 3, "AUTO.LOITER": 4, "AUTO.RTL": 5,
                  "ACRO": 10, "STABILIZED": 15, "OFFBOARD": 14, "AUTO.TAKEOFF": 17, "AUTO.LAND": 18,

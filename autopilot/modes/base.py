@@ -32,6 +32,8 @@ class Mode(enum.Enum):
     RTL = "rtl"
     LAND = "land"
     FAILSAFE = "failsafe"
+    POSCTL = "posctl"
+    ALTCTL = "altctl"
 
 
 class ModeTraits(NamedTuple):
@@ -67,6 +69,8 @@ TRAITS: dict[Mode, ModeTraits] = {
     Mode.RTL: ModeTraits(False, False, False, True),
     Mode.LAND: ModeTraits(False, True, False, True),
     Mode.FAILSAFE: ModeTraits(False, True, False, False),
+    Mode.POSCTL: ModeTraits(False, False, False, True),
+    Mode.ALTCTL: ModeTraits(False, False, False, True),
 }
 
 
@@ -137,6 +141,15 @@ class CommanderConfig:
     fence_action: int = 2
     fence_max_horizontal_m: float = 0.0   #: PX4 GF_MAX_HOR_DIST from home (0: off)
     fence_max_vertical_m: float = 0.0     #: PX4 GF_MAX_VER_DIST above home (0: off)
+    # the sticks (POSCTL / ALTCTL, ``autopilot.modes.manual``)
+    manual_speed: float = 2.0         #: m/s, full horizontal stick (PX4 MPC_VEL_MANUAL; its default 10)
+    manual_climb: float = 1.0         #: m/s, full throttle up or down (PX4 MPC_Z_VEL_MAX_UP; its default 3)
+    manual_yaw_rate: float = math.radians(45.0)   #: rad/s, full yaw stick
+    manual_accel: float = 2.0         #: m/s^2, how fast the velocity follows the sticks (PX4 MPC_ACC_HOR)
+    rc_loss_s: float = 0.5            #: PX4 COM_RC_LOSS_T: no MANUAL_CONTROL this long is a stick loss
+    #: PX4 NAV_RCL_ACT on a stick loss in POSCTL / ALTCTL: 0 warn (hold the sticks centred), 1 hold,
+    #: 2 return, 3 land
+    rc_loss_action: int = 2
 
 
 @dataclass(frozen=True)

@@ -35,6 +35,7 @@ import numpy as np
 
 from autopilot.geofence import Geofence, nearest
 from autopilot.messages import Setpoint, VehicleState
+from autopilot.modes.manual import ModeManual
 from autopilot.modes.base import (
     LAND_ITEM,
     TRAITS,
@@ -101,10 +102,16 @@ class Commander:
         self._mission = ModeMission(self)
         self._land = ModeLand(self)
         self._rtl = ModeRtl(self)
+        self._posctl = ModeManual(self, Mode.POSCTL)
+        self._altctl = ModeManual(self, Mode.ALTCTL)
+        self.sticks = (0.0, 0.0, 0.5, 0.0)            # the last MANUAL_CONTROL: x, y, z (0..1), r
+        self._sticks_t: float | None = None           # when it came
+        self._sticks_lost = False                     # the stick loss acted on (once)
         self._modes: dict[Mode, FlightMode] = {
             Mode.DISARMED: self._idle, Mode.IDLE: self._idle, Mode.TAKEOFF: self._takeoff, Mode.HOLD: self._hold,
             Mode.OFFBOARD: self._offboard, Mode.TRAJECTORY: self._trajectory, Mode.MISSION: self._mission,
             Mode.LAND: self._land, Mode.FAILSAFE: self._land, Mode.RTL: self._rtl,
+            Mode.POSCTL: self._posctl, Mode.ALTCTL: self._altctl,
         }
 
     # -- state the app feeds ---------------------------------------------------------------
@@ -171,7 +178,8 @@ class Commander:
             return Result(Outcome.ACCEPTED, "already in that mode")
         start = {Mode.TAKEOFF: self.takeoff, Mode.LAND: self.land, Mode.HOLD: self._hold.start,
                  Mode.OFFBOARD: self._offboard.start, Mode.TRAJECTORY: self.start_trajectory,
-                 Mode.MISSION: self.start_mission, Mode.RTL: self._rtl.start}.get(mode)
+                 Mode.MISSION: self.start_mission, Mode.RTL: self._rtl.start, Mode.POSCTL: self._posctl.start,
+                 Mode.ALTCTL: self._altctl.start}.get(mode)
         if start is None:
             return self._deny(Outcome.UNSUPPORTED, f"mode {mode.value} cannot be selected")
         return start(t)
@@ -182,6 +190,23 @@ class Commander:
 
     def start_mission(self, t: float) -> Result:
         return self._mission.start(t)
+
+    def manual_input(self, t: float, x: float, y: float, z: float, r: float) -> Result:
+        """The sticks (MANUAL_CONTROL, normalised: x forward, y right, r yaw on [-1, 1], z the
+        throttle on [0, 1]) at ``t``; a non-finite or out-of-range value is refused and changes
+        nothing."""
+        vals = (x, y, z, r)
+        in_range = all(-1.0 <= v <= 1.0 for v in (x, y, r)) and 0.0 <= z <= 1.0
+        if not all(math.isfinite(v) for v in vals) or not in_range:
+            return self._deny(Outcome.DENIED, "manual control: sticks out of range")
+        self.sticks = tuple(float(v) for v in vals)
+        self._sticks_t = t
+        self._sticks_lost = False
+        return Result(Outcome.ACCEPTED)
+
+    def sticks_fresh(self, t: float) -> bool:
+        """Sticks heard within COM_RC_LOSS_T."""
+        return self._sticks_t is not None and t - self._sticks_t <= self.cfg.rc_loss_s + 1e-9
 
     def set_fence(self, shapes) -> Result:
         """Replace the geofence's shapes (``autopilot.geofence.FenceShape``; an upload or a
@@ -273,6 +298,7 @@ class Commander:
         self._gcs_link_check(t, state)
         self._battery_check(t, state)
         self._fence_check(t, state)
+        self._stick_loss_check(t, state)
         if self.mode is Mode.IDLE and t - self._t_entry > self.cfg.disarm_idle_s:
             self._disarm(t, "auto-disarmed: no take-off")
 
@@ -324,6 +350,27 @@ class Commander:
         elif level == 3 or act == 2:
             self._enter(Mode.LAND, t, state)
             self.say(Severity.CRITICAL, f"battery {'emergency' if level == 3 else 'critical'}: {pct}, landing")
+
+    def _stick_loss_check(self, t: float, state: VehicleState) -> None:
+        """No sticks for COM_RC_LOSS_T in POSCTL / ALTCTL: NAV_RCL_ACT, once (sticks centred
+        meanwhile); on the ground it is said, nothing else."""
+        if self.mode not in (Mode.POSCTL, Mode.ALTCTL) or self.sticks_fresh(t) or self._sticks_lost:
+            return
+        self._sticks_lost = True
+        self.sticks = (0.0, 0.0, 0.5, 0.0)
+        act = self.cfg.rc_loss_action
+        on_ground = self._modes[self.mode].on_ground
+        if act == 0 or on_ground:
+            self.say(Severity.WARNING, "manual control lost")
+        elif act == 1:
+            self._enter(Mode.HOLD, t, state)
+            self.say(Severity.CRITICAL, "manual control lost: holding")
+        elif act == 2:
+            self._enter(Mode.RTL, t, state)
+            self.say(Severity.CRITICAL, "manual control lost: returning")
+        else:
+            self._enter(Mode.LAND, t, state)
+            self.say(Severity.CRITICAL, "manual control lost: landing")
 
     def _fence_check(self, t: float, state: VehicleState) -> None:
         """A geofence breach acts once (``GF_ACTION``), in flight; again after coming back inside."""
