@@ -31,7 +31,7 @@ class FenceShape:
 
     def contains(self, n: float, e: float) -> bool:
         if self.center is not None:
-            return math.hypot(n - self.center[0], e - self.center[1]) <= self.radius
+            return self.radius > 0 and math.hypot(n - self.center[0], e - self.center[1]) <= self.radius
         inside = False
         v = self.vertices
         j = len(v) - 1

@@ -11,6 +11,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from sitl_helpers import children_of_this_process, free_port, start_sitl, stop_sitl
@@ -76,4 +77,71 @@ def test_mavsdk_lists_ftp_gets_the_parameter_metadata_and_downloads_the_last_ulo
     u = ULog(str(files[0]))
     assert not u.file_corruption and u.get_dataset("vehicle_local_position").data["timestamp"][-1] > 0.9e6
     assert "Requesting missing range" in got.stdout + got.stderr       # the link lost pieces: asked again
+    assert "Traceback" not in out and children_of_this_process() == []
+
+
+@pytest.mark.realtime
+@pytest.mark.seconds(80)
+def test_mavsdk_flies_a_qgc_plan_position_control_and_a_geofence(tmp_path):
+    """MAVSDK's mission_raw imports a QGroundControl plan and flies it to total/total, ending in a
+    return to the nearer rally point; manual_control flies POSCTL from a stick stream; the geofence
+    plugin uploads a fence and the vehicle holds where it breaches it."""
+    from pyulog import ULog
+
+    from autopilot.geodesy import geodetic_to_local
+    from autopilot.mavlink.px4 import PX4_NAV_STATE
+
+    logs = tmp_path / "logs"
+    api = free_port()
+    sitl = start_sitl("--log-dir", logs, "--hil-port", free_port(), "--no-gcs", "--api", f"udpout:127.0.0.1:{api}",
+                      "--speed", "2", "--param", "COM_RC_LOSS_T=2")        # a starved script's sticks: late, not lost
+    runs = {}
+    try:
+        for name in ("mission_import.py", "manual_control.py", "geofence.py"):
+            runs[name] = subprocess.run([sys.executable, str(EXAMPLES / name), f"udpin://127.0.0.1:{api}"],
+                                        capture_output=True, text=True, timeout=300)
+            if runs[name].returncode:
+                break
+    finally:
+        out = stop_sitl(sitl)
+    for name, r in runs.items():
+        print(name, r.returncode, r.stdout[-1500:], r.stderr[-800:])
+    print(out[-1500:])
+    assert [r.returncode for r in runs.values()] == [0, 0, 0]
+    assert "Mission progress: 4/4" in runs["mission_import.py"].stdout
+    (ulg,) = logs.glob("*/*/flight.ulg")
+    u = ULog(str(ulg))
+    texts = [(m.timestamp * 1e-6, m.message) for m in u.logged_messages]
+    said = [t for _, t in texts]
+    lp = u.get_dataset("vehicle_local_position").data
+    st = u.get_dataset("vehicle_status").data
+
+    def where(t_s):
+        k = int(np.searchsorted(lp["timestamp"], t_s * 1e6))
+        return np.array([lp["x"][k], lp["y"][k], lp["z"][k]])
+
+    # the vehicle's geodetic origin (from its first GNSS fix: the receiver's error is in it) and home
+    origin = (float(lp["ref_lat"][-1]), float(lp["ref_lon"][-1]), float(lp["ref_alt"][-1]))
+    home = u.get_dataset("home_position").data
+    (t_fence,) = [t for t, s in texts if s == "fence of 4 items uploaded"]
+    k = max(i for i, t in enumerate(home["timestamp"]) if t <= t_fence * 1e6 and np.isfinite(home["lat"][i]))
+    home_ll = (int(round(home["lat"][k] * 1e7)), int(round(home["lon"][k] * 1e7)))   # the geofence script's home
+    # the plan: its return went to the rally point (2.0 m N, 3.5 m E), nearer than home, and landed there
+    rally = geodetic_to_local(473977600, 85456400, 488000, origin)
+    (t_rally,) = [t for t, s in texts if s == "rally point reached: landing"]
+    t_down = min(t for t, s in texts if s == "landed: disarmed" and t > t_rally)
+    np.testing.assert_allclose(where(t_down)[:2], rally[:2], atol=0.3)
+    # position control: flown in POSCTL (nav_state 2), forward and right, then down to a landing
+    posctl = st["timestamp"][st["nav_state"] == PX4_NAV_STATE["POSCTL"]] * 1e-6
+    assert len(posctl) and "position control" in said
+    during = (lp["timestamp"] >= posctl[0] * 1e6) & (lp["timestamp"] <= posctl[-1] * 1e6)
+    assert lp["x"][during].max() - lp["x"][during].min() > 3.0 and lp["y"][during].max() > 2.0
+    # the geofence: the breach said once, the vehicle held at the fence, 0.0001 deg (11.1 m) north of home
+    (t_breach,) = [t for t, s in texts if s.startswith("geofence breached")]
+    assert said.count("fence of 4 items uploaded") == 1
+    assert [s for s in said if s.startswith("geofence")] == [
+        "geofence breached: outside the fence's inclusion polygon of 4 vertices, holding"]
+    edge = geodetic_to_local(home_ll[0] + 1000, home_ll[1], 488000, origin)[0]     # the fence's north side
+    held = where(t_breach + 1.5)
+    assert edge - 0.05 < held[0] < edge + 0.5, (held, edge)
     assert "Traceback" not in out and children_of_this_process() == []

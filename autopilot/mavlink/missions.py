@@ -12,7 +12,8 @@ MISSION_ITEM_INT; MISSION_CLEAR_ALL. Every answer carries the list's ``mission_t
   fix); param4 = yaw in degrees (NaN keeps the heading). Downloads return them in LOCAL_NED.
 - **Fence** items (PX4's): MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION / _EXCLUSION (param1 the
   polygon's vertex count, its vertices in order), MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION / _EXCLUSION
-  (param1 the radius, m), latitude / longitude in a global frame or north / east in
+  (param1 the radius, m; 0 is a circle that holds nothing, as MAVSDK's geofence plugin sends
+  one beside a polygon), latitude / longitude in a global frame or north / east in
   MAV_FRAME_LOCAL_NED. The fence is checked whole at the last item: a polygon of fewer than 3
   vertices, or with counts that disagree, is INVALID; a fence that does not contain home is
   DENIED with the reason in a STATUSTEXT (``autopilot.modes.Commander.set_fence``).
@@ -266,8 +267,8 @@ def _fence_shapes(items) -> list[FenceShape] | str:
     while k < len(items):
         cmd, p1, n, e = items[k]
         if cmd in _CIRCLES:
-            if not (math.isfinite(p1) and p1 > 0):
-                return f"item {k}: a circle's radius (param1) must be positive, got {p1:g}"
+            if not (math.isfinite(p1) and p1 >= 0):
+                return f"item {k}: a circle's radius (param1) must be 0 or more, got {p1:g}"
             shapes.append(FenceShape(_CIRCLES[cmd], center=(n, e), radius=p1))
             k += 1
             continue
