@@ -292,9 +292,11 @@ def test_mavsdk4_flies_the_sitl_params_arm_takeoff_offboard_roll_mission_land():
             proc.kill()
             out, _ = proc.communicate()
         fig["wall_s"] = round(time.monotonic() - t0, 1)
-        # MAVSDK asks for HOME_POSITION (REQUEST_MESSAGE 242) from the start; the vehicle has none before arming
-        fig["home_requests_rejected"] = sum("request message: 242 not available" in m for m in log)
+        # MAVSDK asks for HOME_POSITION (REQUEST_MESSAGE 242) from the start; the vehicle has none before
+        # its first fix and says TEMPORARILY_REJECTED in the ACK alone, as PX4: no STATUSTEXT
+        fig["request_message_texts"] = sum("request message" in m for m in log)
         print("MAVSDK flight:", fig)
         print("SITL:", out[-2000:])
     assert children_of_this_process() == []
     assert "Traceback" not in out, out[-4000:]
+    assert fig["request_message_texts"] == 0

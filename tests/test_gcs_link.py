@@ -367,3 +367,20 @@ def test_manual_control_sets_the_sticks_on_px4s_scale():
     assert _texts(out + b.fly(0.01)) == ["manual control: sticks out of range"]
     b.send(b.gcs.manual_control_encode(7, 0, 0, 0, 0, 0))                      # for another vehicle
     assert b.core.commander.sticks == (0.0, 0.0, 0.5, -1.0)
+
+
+def test_request_message_answers_as_px4_without_a_statustext():
+    b = Bench()
+    ask = lambda msg_id: b.send(b.gcs.command_long_encode(1, 1, mavlink.MAV_CMD_REQUEST_MESSAGE, 0, msg_id,  # noqa: E731
+                                                           0, 0, 0, 0, 0, 0))
+    for msg_id, result in ((mavlink.MAVLINK_MSG_ID_HOME_POSITION, mavlink.MAV_RESULT_TEMPORARILY_REJECTED),
+                           (mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, mavlink.MAV_RESULT_TEMPORARILY_REJECTED),
+                           (mavlink.MAVLINK_MSG_ID_CAMERA_INFORMATION, mavlink.MAV_RESULT_UNSUPPORTED),
+                           (mavlink.MAVLINK_MSG_ID_FLIGHT_INFORMATION, mavlink.MAV_RESULT_ACCEPTED),
+                           (mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, mavlink.MAV_RESULT_ACCEPTED)):
+        out = ask(msg_id)
+        (ack,) = [m for m in out if m.get_type() == "COMMAND_ACK"]
+        assert ack.result == result, msg_id
+        assert _texts(out + b.fly(0.01, heartbeat=False)) == [], msg_id
+    (info,) = [m for m in ask(mavlink.MAVLINK_MSG_ID_FLIGHT_INFORMATION) if m.get_type() == "FLIGHT_INFORMATION"]
+    assert info.flight_uuid == 0 and info.arming_time_utc == 0               # no arming yet; no UTC here

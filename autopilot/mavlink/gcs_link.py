@@ -94,6 +94,11 @@ _CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_
                  | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                  | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
                  | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE)
+#: the messages of the estimate, the setpoint and the outputs (``GcsLink._state_message``)
+_STATE_MESSAGES = frozenset((M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
+                             M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+                             M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED, M.MAVLINK_MSG_ID_ATTITUDE_TARGET,
+                             M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS))
 SIGNING_SAY_US = 5_000_000     # simulation µs between two STATUSTEXTs about refused (unsigned ...) frames
 
 
@@ -246,7 +251,18 @@ class GcsLink:
                 M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: lambda t_us: self.mav.autopilot_version_encode(
                     _CAPABILITIES | (M.MAV_PROTOCOL_CAPABILITY_FTP if self.ftp is not None else 0), 0x01000000,
                     0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 1),
-                M.MAVLINK_MSG_ID_COMPONENT_METADATA: self._component_metadata}
+                M.MAVLINK_MSG_ID_COMPONENT_METADATA: self._component_metadata,
+                M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN: self._gps_global_origin,
+                M.MAVLINK_MSG_ID_FLIGHT_INFORMATION: lambda t_us: self.mav.flight_information_encode(
+                    (max(t_us, 0) // 1000) & 0xFFFFFFFF, 0, 0, self.fs.commander.arming_count)}
+
+    def _gps_global_origin(self, t_us: int):
+        """GPS_GLOBAL_ORIGIN: the local frame's geodetic origin, once known (``autopilot.navigation``)."""
+        origin = self.fs.nav.origin if self.fs.nav.has_gps else None
+        if origin is None:
+            return None
+        return self.mav.gps_global_origin_encode(int(round(origin[0] * 1e7)), int(round(origin[1] * 1e7)),
+                                                 int(round(origin[2] * 1e3)), max(t_us, 0))
 
     def _component_metadata(self, t_us: int):
         """COMPONENT_METADATA: the general metadata file on the FTP tree (``autopilot.mavlink.metadata``)."""
@@ -483,9 +499,16 @@ class GcsLink:
         if cmd == M.MAV_CMD_REQUEST_MESSAGE:
             if not math.isfinite(p[0]):
                 return self._reject(Outcome.DENIED, "request message: bad message id")
-            msg = self._message(int(p[0]), self.fs.t_us)
+            # answered as PX4 answers: a message it has, now; one it has but not yet (HOME_POSITION
+            # before home, GPS_GLOBAL_ORIGIN before a fix) TEMPORARILY_REJECTED; one it never sends
+            # (a camera's, a gimbal's) UNSUPPORTED; with no STATUSTEXT (clients ask again and again)
+            msg_id = int(p[0])
+            msg = self._message(msg_id, self.fs.t_us)
             if msg is None:
-                return self._reject(Outcome.UNSUPPORTED, f"request message: {int(p[0])} not available")
+                known = msg_id in self._status_builders or msg_id in _STATE_MESSAGES
+                self.rejected += 1
+                return Result(Outcome.TEMPORARILY_REJECTED if known else Outcome.UNSUPPORTED,
+                              f"request message: {msg_id} " + ("not yet available" if known else "not sent"))
             self._to(msg, addr)
             return Result(Outcome.ACCEPTED)
         if cmd == M.MAV_CMD_SET_MESSAGE_INTERVAL:
