@@ -91,23 +91,40 @@ def test_mavsdk_flies_a_qgc_plan_position_control_and_a_geofence(tmp_path):
     from autopilot.geodesy import geodetic_to_local
     from autopilot.mavlink.px4 import PX4_NAV_STATE
 
+    from gcs.plans import read_plan, read_waypoints
+
     logs = tmp_path / "logs"
-    api = free_port()
-    sitl = start_sitl("--log-dir", logs, "--hil-port", free_port(), "--no-gcs", "--api", f"udpout:127.0.0.1:{api}",
+    api, gcs = free_port(), free_port()
+    sitl = start_sitl("--log-dir", logs, "--hil-port", free_port(), "--gcs", f"udpout:127.0.0.1:{gcs}",
+                      "--api", f"udpout:127.0.0.1:{api}",
                       "--speed", "2", "--param", "COM_RC_LOSS_T=2")        # a starved script's sticks: late, not lost
     runs = {}
+    tiltgcs = [sys.executable, "-m", "gcs", "--url", f"udpin:127.0.0.1:{gcs}", "--timeout", "20", "mission"]
+    plan = EXAMPLES / "tiltsitl-mission.plan"
     try:
         for name in ("mission_import.py", "manual_control.py", "geofence.py"):
             runs[name] = subprocess.run([sys.executable, str(EXAMPLES / name), f"udpin://127.0.0.1:{api}"],
                                         capture_output=True, text=True, timeout=300)
             if runs[name].returncode:
                 break
+        # tiltgcs: the plan up (mission, fence, rally points), and down again as a plan and as waypoints
+        for step in (["upload", str(plan)], ["download", str(tmp_path / "back.plan")],
+                     ["download", str(tmp_path / "back.waypoints")]):
+            runs["tiltgcs " + step[0] + " " + step[1].rsplit(".", 1)[-1]] = subprocess.run(
+                tiltgcs + step, capture_output=True, text=True, timeout=120)
     finally:
         out = stop_sitl(sitl)
     for name, r in runs.items():
         print(name, r.returncode, r.stdout[-1500:], r.stderr[-800:])
     print(out[-1500:])
-    assert [r.returncode for r in runs.values()] == [0, 0, 0]
+    assert [r.returncode for r in runs.values()] == [0] * 6
+    assert "uploaded 4 mission item(s), 0 fence item(s), 1 rally point(s)" in runs["tiltgcs upload plan"].stdout
+    sent, back, wpl = read_plan(str(plan)), read_plan(str(tmp_path / "back.plan")), read_waypoints(
+        str(tmp_path / "back.waypoints"))
+    assert [(i.command, i.frame) for i in back.mission] == [(22, 1), (16, 1), (16, 1), (20, 1)]   # local NED, as kept
+    assert [i.command for i in wpl.mission] == [22, 16, 16, 20] and wpl.home is not None
+    assert [(r.command, round(r.x, 7), round(r.y, 7), r.z) for r in back.rally] == [
+        (5100, sent.rally[0].x, sent.rally[0].y, sent.rally[0].z)]                       # as uploaded
     assert "Mission progress: 4/4" in runs["mission_import.py"].stdout
     (ulg,) = logs.glob("*/*/flight.ulg")
     u = ULog(str(ulg))
