@@ -104,7 +104,7 @@ def test_px4_modes_round_trip():
     assert {m.value: px4.mode_name(px4.custom_mode_of(m)) for m in Mode} == {
         "disarmed": "AUTO.LOITER", "idle": "AUTO.LOITER", "takeoff": "AUTO.TAKEOFF", "hold": "AUTO.LOITER",
         "offboard": "OFFBOARD", "trajectory": "AUTO.MISSION", "mission": "AUTO.MISSION", "rtl": "AUTO.RTL",
-        "land": "AUTO.LAND", "failsafe": "AUTO.LAND"}
+        "land": "AUTO.LAND", "failsafe": "AUTO.LAND", "posctl": "POSCTL", "altctl": "ALTCTL"}
 
 
 def test_outcomes_and_severities_on_the_wire():

@@ -15,8 +15,9 @@ from autopilot.mavlink.dialect import mavlink, packer
 from gcs.cli import main as gcs
 
 AIRFRAME = Path(__file__).resolve().parents[1] / "params" / "airframes" / "tiltarm.toml"
-KINDS = ("tiltgcs replay reads a flight log (.npz, from `tiltsitl demo --log`) or a MAVLink telemetry log "
-         "(.tlog: a `tiltsitl run` folder's, QGroundControl's, MAVProxy's)")
+KINDS = ("tiltgcs replay reads a ULog (.ulg: a `tiltsitl run` folder's flight.ulg, a PX4 flight's), a flight "
+         "log (.npz, from `tiltsitl demo --log`) or a MAVLink telemetry log (.tlog: a `tiltsitl run` folder's, "
+         "QGroundControl's, MAVProxy's)")
 
 
 def _random_bytes(tmp_path):
