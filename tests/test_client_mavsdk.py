@@ -144,7 +144,12 @@ async def _fly(api_port: int, log: list, fig: dict) -> None:
         floats = {p.name: p.value for p in all_params.float_params}
         fig["param_count"] = len(floats) + len(all_params.int_params)
         assert floats.get("MPC_XY_CRUISE") == pytest.approx(1.5) and "GEO_KP" in floats, sorted(floats)
-        assert all_params.int_params == [], "the vehicle's parameters are all REAL32"
+        ints = {p.name: p.value for p in all_params.int_params}        # PX4's INT32 ones, bytewise
+        assert ints.get("NAV_DLL_ACT") == 0 and ints.get("SYS_FAILURE_EN") == 0 and "MPC_XY_CRUISE" not in ints
+        await f.call("set_param_int NAV_DLL_ACT", f.param.set_param_int("NAV_DLL_ACT", 1))
+        fig["NAV_DLL_ACT"] = await f.call("get NAV_DLL_ACT", f.param.get_param_int("NAV_DLL_ACT"))
+        assert fig["NAV_DLL_ACT"] == 1
+        await f.call("set_param_int NAV_DLL_ACT back", f.param.set_param_int("NAV_DLL_ACT", 0))
 
         # -- arm, take off to 2.5 m (MAVSDK sets MIS_TAKEOFF_ALT, then NAV_TAKEOFF with NaN altitude)
         await f.call("set_takeoff_altitude", f.action.set_takeoff_altitude(TAKEOFF_ALT))

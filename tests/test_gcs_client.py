@@ -101,7 +101,13 @@ def test_cli_flies_the_sitl_status_arm_takeoff_goto_roll_fly_land_disarm(capsys,
         assert re.search(r"out of range", capsys.readouterr().err)
         assert gcs(["--url", url, "param", "list"]) == 0
         listed = dict(line.split() for line in capsys.readouterr().out.strip().splitlines())
-        assert len(listed) == 41 and float(listed["MPC_XY_CRUISE"]) == 1.5 and float(listed["GEO_KP"]) == 12.0
+        from autopilot.control import load_law
+        from autopilot.parameters import Parameters
+        from params import load_airframe
+
+        served = Parameters(load_law("geometric").parameters, load_airframe("tiltarm"))
+        assert len(listed) == len(served) > 40 and float(listed["MPC_XY_CRUISE"]) == 1.5
+        assert float(listed["GEO_KP"]) == 12.0 and listed["NAV_DLL_ACT"] == "0"       # an INT32 one, as an integer
         # a mission on the real vehicle: upload, download, start, completed where it ends
         mfile = tmp_path / "square.csv"
         mfile.write_text("n,e,d,yaw_deg\n1.5,1.0,-2.5,0\n1.0,1.0,-2.5,0\n")
