@@ -6,6 +6,7 @@ timeouts only turn a hang into a failure.
 
 import math
 import signal
+import struct
 import subprocess
 import sys
 
@@ -312,8 +313,13 @@ def test_gcs_params_messages_mission_and_link_loss(tmp_path):
         gcs.until(lambda: len(gcs.params) >= 1)
         count = next(iter(gcs.params.values())).param_count
         gcs.until(lambda: len(gcs.params) == count)
-        assert count == 41 and {"GEO_KP", "MIS_TAKEOFF_ALT", "AF_MASS", "NAV_DLL_ACT", "SIM_WIND_N", "CA_METHOD",
-                                "COM_LOW_BAT_ACT", "RTL_RETURN_ALT"} <= set(gcs.params)
+        from autopilot.control import load_law
+        from autopilot.parameters import Parameters
+        from params import load_airframe
+
+        assert count == len(Parameters(load_law("geometric").parameters, load_airframe("tiltarm")))
+        assert {"GEO_KP", "MIS_TAKEOFF_ALT", "AF_MASS", "NAV_DLL_ACT", "SIM_WIND_N", "CA_METHOD", "COM_LOW_BAT_ACT",
+                "RTL_RETURN_ALT"} <= set(gcs.params)
         assert sorted(p.param_index for p in gcs.params.values()) == list(range(count))
         assert gcs.params["GEO_KP"].param_value == pytest.approx(12.0)
         from params import load_airframe
@@ -330,8 +336,11 @@ def test_gcs_params_messages_mission_and_link_loss(tmp_path):
             gcs.until(lambda: any(why in t for t in gcs.texts))
         assert param_set("GEO_KP", 9.0, M.MAV_PARAM_TYPE_UINT8) == pytest.approx(10.0)
         gcs.until(lambda: any("not REAL32" in t for t in gcs.texts))
-        assert param_set("NAV_DLL_ACT", 2.5) == pytest.approx(0.0)                  # an INT: 2.5 refused
-        assert param_set("NAV_DLL_ACT", 3.0) == pytest.approx(3.0)                  # PX4 SITL: off; turned on
+        # an INT32 parameter travels bytewise (PX4's): a REAL32 set of it is refused, an INT32 one taken
+        as_float = lambda i: struct.unpack("<f", struct.pack("<i", i))[0]       # noqa: E731
+        assert param_set("NAV_DLL_ACT", 3.0) == as_float(0)
+        gcs.until(lambda: any("type 9, not INT32" in t for t in gcs.texts))
+        assert param_set("NAV_DLL_ACT", as_float(3), M.MAV_PARAM_TYPE_INT32) == as_float(3)   # PX4 SITL: off; on
         assert param_set("COM_DL_LOSS_T", 3.0) == pytest.approx(3.0)
         assert param_set("MIS_TAKEOFF_ALT", 2.0) == pytest.approx(2.0)
         # no parameter file configured: saving is refused with the reason
@@ -435,8 +444,9 @@ def test_inject_failure_during_an_offboard_hold(tmp_path):
         assert gcs.command(M.MAV_CMD_INJECT_FAILURE, *stuck) == M.MAV_RESULT_DENIED
         gcs.until(lambda: any("SYS_FAILURE_EN 0" in t for t in gcs.texts), stream)
         n = len(gcs.other)
-        gcs.send(gcs.mav.param_set_encode(1, 1, b"SYS_FAILURE_EN", 1.0, M.MAV_PARAM_TYPE_REAL32))
-        assert gcs.wait_for("PARAM_VALUE", lambda m: m.param_id == "SYS_FAILURE_EN", start=n).param_value == 1.0
+        one = struct.unpack("<f", struct.pack("<i", 1))[0]                    # INT32 1, PX4's bytewise
+        gcs.send(gcs.mav.param_set_encode(1, 1, b"SYS_FAILURE_EN", one, M.MAV_PARAM_TYPE_INT32))
+        assert gcs.wait_for("PARAM_VALUE", lambda m: m.param_id == "SYS_FAILURE_EN", start=n).param_value == one
         assert gcs.command(M.MAV_CMD_INJECT_FAILURE, M.FAILURE_UNIT_SENSOR_GPS, 1, 1) == \
             M.MAV_RESULT_UNSUPPORTED                                          # not a simulated actuator
         assert gcs.command(M.MAV_CMD_INJECT_FAILURE, M.FAILURE_UNIT_SYSTEM_SERVO, 2, 9) == M.MAV_RESULT_DENIED
