@@ -392,6 +392,29 @@ def _mission_download(v, args) -> int:
     return 0
 
 
+def read_sticks(path: str) -> list[tuple[float, float, float, float, float]]:
+    """The rows (t, x, y, z, r) of a stick script (CSV; see ``tiltgcs sticks --help``)."""
+    out = []
+    for line, f in _rows(path, "stick script"):
+        if len(f) != 5:
+            raise InputError(f"{path}:{line}: expected t,x,y,z,r, got {len(f)} fields")
+        t, x, y, z, r = (_field(path, line, k, v) for k, v in zip(("t", "x", "y", "z", "r"), f))
+        if not (all(-1.0 <= v <= 1.0 for v in (x, y, r)) and 0.0 <= z <= 1.0):
+            raise InputError(f"{path}:{line}: x, y and r must be in [-1, 1], z in [0, 1]")
+        if (not out and t != 0.0) or (out and t <= out[-1][0]):
+            raise InputError(f"{path}:{line}: t must start at 0 and increase, got {t:g}")
+        out.append((t, x, y, z, r))
+    if not out:
+        raise InputError(f"{path}: no rows")
+    return out
+
+
+def _sticks(v, args) -> int:
+    flown = v.sticks(args.rows, args.mode, max_time=args.max_time)
+    print(f"sticks: {len(args.rows)} rows over {flown:.1f} s of vehicle time in {args.mode}; now {_status_line(v)}")
+    return 0
+
+
 def _mission_clear(v, args) -> int:
     v.mission_clear()
     print("mission cleared")
@@ -716,6 +739,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-time", type=number(0.1, 1e5), default=60.0, metavar="S",
                    help="give up reaching the start pose after S s of vehicle time (default 60)")
 
+    p = vehicle_cmd(sub, "sticks", _sticks, "fly a stick script in position (or altitude) control",
+                    "Fly FILE.csv, rows t,x,y,z,r (t s of vehicle time from the start, the first 0; x forward, "
+                    "y right, r yaw on [-1, 1]; z the throttle on [0, 1], 0.5 centred), as a joystick would: "
+                    "MANUAL_CONTROL streamed every 50 ms, each row's sticks held until the next row, the vehicle "
+                    "put in POSCTL (or --mode altctl) after 0.3 s of them. Arm and take off first (or raise "
+                    "the throttle on the ground). After the last row the sticks stop and the vehicle's "
+                    "stick-loss failsafe acts (COM_RC_LOSS_T, NAV_RCL_ACT: return by default).")
+    p.add_argument("file", metavar="FILE.csv", help="rows t,x,y,z,r (a header line is skipped)")
+    p.add_argument("--mode", choices=("posctl", "altctl"), default="posctl",
+                   help="position control (default) or altitude control")
+    p.add_argument("--max-time", type=number(0.1, 1e5), default=None, metavar="S",
+                   help="give up after S s of vehicle time (default: the script's length + 30 s)")
+
     p_m = sub.add_parser("mission", help="upload, download, clear, start the mission",
                          description="The MAVLink mission. FILE: a QGroundControl .plan (its mission, geofence "
                                      "and rally points), a QGC WPL 110 .waypoints file (MAVProxy's, Mission "
@@ -815,6 +851,8 @@ def _dispatch(args: argparse.Namespace) -> int:
                 raise InputError(str(exc)) from None
         elif args.func is _mission_upload:
             args.items = read_mission(args.file)
+        elif args.func is _sticks:
+            args.rows = read_sticks(args.file)
         elif args.func is _param_load:
             args.params = read_params(args.file)
         elif args.func is _fly:

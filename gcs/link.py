@@ -49,7 +49,8 @@ RESEND_PERIODS = tuple(min(RESEND_S * BACKOFF ** k, MAX_RESEND_S) for k in range
 #: the command line's mode names -> PX4 (main mode, sub mode) (numbers: ``autopilot.mavlink.px4``)
 MODES = {"hold": px4.PX4_MODES["AUTO.LOITER"], "takeoff": px4.PX4_MODES["AUTO.TAKEOFF"],
          "land": px4.PX4_MODES["AUTO.LAND"], "mission": px4.PX4_MODES["AUTO.MISSION"],
-         "offboard": px4.PX4_MODES["OFFBOARD"], "rtl": px4.PX4_MODES["AUTO.RTL"]}
+         "offboard": px4.PX4_MODES["OFFBOARD"], "rtl": px4.PX4_MODES["AUTO.RTL"],
+         "posctl": px4.PX4_MODES["POSCTL"], "altctl": px4.PX4_MODES["ALTCTL"]}
 _MODE_NAMES = {v: k for k, v in MODES.items()}
 
 #: the telemetry messages that carry the vehicle's pose (and its time)

@@ -293,6 +293,58 @@ class Offboard(Commands):
         return errors.report(duration / speed, self.position)
 
 
+    def sticks(self, rows: Sequence[tuple[float, float, float, float, float]], mode: str = "posctl",
+               max_time: float | None = None) -> float:
+        """Fly a stick script in ``mode`` (``posctl`` or ``altctl``): ``rows`` of (t, x, y, z, r),
+        t in s of the vehicle's time from the start (the first 0), each row's sticks held until
+        the next one's t and the last one's for its own line (a row at the end of the script ends
+        it), x forward, y right, r yaw on [-1, 1], z the throttle on [0, 1] (PX4's MANUAL_CONTROL
+        scale, x 1000). MANUAL_CONTROL is streamed every 50 ms of the vehicle's or the wall's time,
+        the first 0.3 s before the mode is asked for (as MAVSDK's ``start_position_control``
+        wants). Returns the vehicle seconds flown. After the script the sticks stop: the vehicle's
+        stick-loss failsafe acts (NAV_RCL_ACT) unless another mode is chosen."""
+        if mode not in ("posctl", "altctl"):
+            raise BadInput(f"sticks: mode must be posctl or altctl, got {mode!r}")
+        rows = [tuple(float(v) for v in r) for r in rows]
+        if not rows or rows[0][0] != 0.0 or any(b[0] <= a[0] for a, b in zip(rows, rows[1:])):
+            raise BadInput("sticks: the rows' times start at 0 and increase")
+        for t, x, y, z, r in rows:
+            if not all(-1.0 <= v <= 1.0 for v in (x, y, r)) or not 0.0 <= z <= 1.0:
+                raise BadInput(f"sticks at t = {t:g} s: x, y, r must be in [-1, 1] and z in [0, 1]")
+        end = rows[-1][0]
+        self.wait_state()
+        ts, tc = self._target()
+        t0 = [None]
+
+        def current():
+            st = self.sim_time
+            tau = 0.0 if t0[0] is None or st is None else st - t0[0]
+            row = rows[0]
+            for r in rows:
+                if r[0] <= tau:
+                    row = r
+            return row
+
+        def send():
+            _, x, y, z, r = current()
+            self.mav.manual_control_send(ts, int(round(x * 1000)), int(round(y * 1000)), int(round(z * 1000)),
+                                         int(round(r * 1000)), 0)
+        n_texts = len(self.texts)
+        with self._streaming(send, period_sim_ms=50):
+            start = self.sim_time
+            self.wait_until(lambda: self.sim_time is not None and start is not None and self.sim_time - start >= 0.3,
+                            "sticks pre-stream", types=TELEMETRY)
+            self.set_mode(mode)
+            t0[0] = self.sim_time
+
+            def finished():
+                if self.mode != mode:
+                    raise VehicleError(f"sticks: the vehicle left {mode} (now {self.mode})", self.texts[n_texts:])
+                return self.sim_time - t0[0] >= end
+            self.wait_until(finished, "sticks", max_time if max_time is not None else end + 30.0, types=TELEMETRY)
+        return self.sim_time - t0[0]
+
+
 # -- setpoint sources for `fly` ---------------------------------------------------------------------
 
 def reference_plan(name: str) -> tuple[Callable[[float], object], float, str]:

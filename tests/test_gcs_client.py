@@ -513,13 +513,22 @@ def test_bad_input_exits_2_and_no_vehicle_times_out(tmp_path, capsys):
     assert "strictly increasing" in capsys.readouterr().err
     assert gcs(["fly", "nowhere"]) == 2
     assert "unknown reference 'nowhere'" in capsys.readouterr().err
+    for text, says in (("t,x,y,z,r\n0,0,0,0.5,0\n1,1.5,0,0.5,0\n", ":3: x, y and r must be in [-1, 1]"),
+                       ("0,0,0,0.5,0\n1,0,0,0.5\n", ":2: expected t,x,y,z,r, got 4 fields"),
+                       ("1,0,0,0.5,0\n", ":1: t must start at 0"), ("0,0,0,0.5,0\n0,0,0,0.6,0\n", "increase"),
+                       ("0,0,0,1.2,0\n", "z in [0, 1]"), ("# nothing\n", "no rows")):
+        (tmp_path / "s.csv").write_text(text)
+        assert gcs(["sticks", str(tmp_path / "s.csv")]) == 2            # before any link: no timeout
+        err = capsys.readouterr().err
+        assert says in err and "no vehicle" not in err, (text, err)
     port = free_port()
     t = time.monotonic()
     assert gcs(["--url", f"udpin:127.0.0.1:{port}", "--timeout", "1", "status"]) == 3
     assert time.monotonic() - t < 6.0            # the 1 s timeout, with room for a loaded machine
     assert "no vehicle heartbeat" in capsys.readouterr().err
     assert gcs(["--url", "bogus", "status"]) == 2
-    for cmd in (["status"], ["goto"], ["fly"], ["mission", "upload"], ["param", "set"], ["param", "load"], ["watch"]):
+    for cmd in (["status"], ["goto"], ["fly"], ["mission", "upload"], ["param", "set"], ["param", "load"], ["watch"],
+                ["sticks"]):
         with pytest.raises(SystemExit) as info:
             gcs([*cmd, "--help"])
         assert info.value.code == 0
