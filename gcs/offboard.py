@@ -336,9 +336,10 @@ class Offboard(Commands):
                             "sticks pre-stream", types=TELEMETRY)
             self.set_mode(mode)
             t0[0] = self.sim_time
+            seq = self._rx_seq                          # the mode is judged by the heartbeats after the ACK
 
             def finished():
-                if self.mode != mode:
+                if self._hb_seq > seq and self.mode != mode:
                     raise VehicleError(f"sticks: the vehicle left {mode} (now {self.mode})", self.texts[n_texts:])
                 return self.sim_time - t0[0] >= end
             self.wait_until(finished, "sticks", max_time if max_time is not None else end + 30.0, types=TELEMETRY)
