@@ -81,7 +81,7 @@ def test_mavsdk_lists_ftp_gets_the_parameter_metadata_and_downloads_the_last_ulo
 
 
 @pytest.mark.realtime
-@pytest.mark.seconds(80)
+@pytest.mark.seconds(90)
 def test_mavsdk_flies_a_qgc_plan_position_control_and_a_geofence(tmp_path):
     """MAVSDK's mission_raw imports a QGroundControl plan and flies it to total/total, ending in a
     return to the nearer rally point; manual_control flies POSCTL from a stick stream; the geofence
@@ -112,12 +112,19 @@ def test_mavsdk_flies_a_qgc_plan_position_control_and_a_geofence(tmp_path):
                      ["download", str(tmp_path / "back.waypoints")]):
             runs["tiltgcs " + step[0] + " " + step[1].rsplit(".", 1)[-1]] = subprocess.run(
                 tiltgcs + step, capture_output=True, text=True, timeout=120)
+        # tiltgcs's stick script: 2 s of full forward stick in POSCTL, then centred
+        script = tmp_path / "sticks.csv"
+        script.write_text("t,x,y,z,r\n0,0,0,0.5,0\n0.5,1,0,0.5,0\n2.5,0,0,0.5,0\n5,0,0,0.5,0\n")
+        for step in (["arm"], ["takeoff", "2.5"], ["sticks", str(script)], ["land"]):
+            runs["tiltgcs " + step[0]] = subprocess.run(tiltgcs[:-1] + step, capture_output=True, text=True,
+                                                        timeout=120)
     finally:
         out = stop_sitl(sitl)
     for name, r in runs.items():
         print(name, r.returncode, r.stdout[-1500:], r.stderr[-800:])
     print(out[-1500:])
-    assert [r.returncode for r in runs.values()] == [0] * 6
+    assert [r.returncode for r in runs.values()] == [0] * 10
+    assert "sticks: 4 rows over 5.0 s of vehicle time in posctl" in runs["tiltgcs sticks"].stdout
     assert "uploaded 4 mission item(s), 0 fence item(s), 1 rally point(s)" in runs["tiltgcs upload plan"].stdout
     sent, back, wpl = read_plan(str(plan)), read_plan(str(tmp_path / "back.plan")), read_waypoints(
         str(tmp_path / "back.waypoints"))
@@ -153,6 +160,10 @@ def test_mavsdk_flies_a_qgc_plan_position_control_and_a_geofence(tmp_path):
     assert len(posctl) and "position control" in said
     during = (lp["timestamp"] >= posctl[0] * 1e6) & (lp["timestamp"] <= posctl[-1] * 1e6)
     assert lp["x"][during].max() - lp["x"][during].min() > 3.0 and lp["y"][during].max() > 2.0
+    # tiltgcs's sticks: the second stretch of POSCTL flew 4 m north (0.25 s ramps at 2 m/s^2, 2 m/s), then held
+    (t_sticks,) = [t for t, s in texts if s == "position control"][1:]
+    moved = where(t_sticks + 5.0) - where(t_sticks)
+    assert abs(moved[0] - 4.0) < 0.3 and abs(moved[1]) < 0.1 and abs(moved[2]) < 0.1, moved
     # the geofence: the breach said once, the vehicle held at the fence, 0.0001 deg (11.1 m) north of home
     (t_breach,) = [t for t, s in texts if s.startswith("geofence breached")]
     assert said.count("fence of 4 items uploaded") == 1
