@@ -755,8 +755,9 @@ def build_parser() -> argparse.ArgumentParser:
     p_m = sub.add_parser("mission", help="upload, download, clear, start the mission",
                          description="The MAVLink mission. FILE: a QGroundControl .plan (its mission, geofence "
                                      "and rally points), a QGC WPL 110 .waypoints file (MAVProxy's, Mission "
-                                     "Planner's: the mission; item 0 the home), or this client's local NED "
-                                     "waypoints: CSV n,e,d,yaw_deg per line (header optional; yaw_deg empty = keep "
+                                     "Planner's: the mission; item 0 the home when it is a global waypoint), or "
+                                     "this client's local NED waypoints: CSV n,e,d,yaw_deg per line (header "
+                                     "optional; yaw_deg empty = keep "
                                      "the heading; an optional 5th column kind: waypoint, takeoff, land) or a .json "
                                      "list of {n, e, d, yaw_deg, kind}.")
     m_sub = p_m.add_subparsers(dest="mission_command", metavar="ACTION", required=True)

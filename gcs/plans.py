@@ -11,8 +11,11 @@
   / _EXCLUSION (param1 the radius), rally points MAV_CMD_NAV_RALLY_POINT; written back the same.
 - **``QGC WPL 110``** (``.waypoints``, MAVProxy's and Mission Planner's): a first line ``QGC WPL
   110``, then one tab-separated line per item: index, current, frame, command, param1..4,
-  x (lat), y (lon), z (alt), autocontinue. Item 0 is the home position (their convention): read
-  as the plan's home, not uploaded; written from the plan's home (zeros when it has none).
+  x (lat), y (lon), z (alt), autocontinue. Mission Planner and QGroundControl write the home
+  position as item 0 (a NAV_WAYPOINT in MAV_FRAME_GLOBAL, AMSL); MAVProxy saving a PX4 vehicle's
+  mission writes its first item there instead. So an item 0 that is a NAV_WAYPOINT in
+  MAV_FRAME_GLOBAL is read as the plan's home and not uploaded, any other item 0 is the mission's
+  first; written, item 0 is the plan's home (zeros when it has none).
 
 Every item becomes a :class:`RawItem` (the MISSION_ITEM_INT fields; latitude and longitude in
 degrees). A file that cannot be read is one :class:`~params.errors.BadInput` line naming the file
@@ -206,7 +209,7 @@ def plan_json(plan: Plan) -> dict:
 
 
 def read_waypoints(path: str) -> Plan:
-    """A ``QGC WPL 110`` file (module docstring): item 0 the home, the rest the mission."""
+    """A ``QGC WPL 110`` file (module docstring): item 0 the home when it is one, the rest the mission."""
     try:
         lines = Path(path).read_text(encoding="utf-8").splitlines()
     except (OSError, UnicodeDecodeError) as exc:
@@ -231,10 +234,11 @@ def read_waypoints(path: str) -> Plan:
             raise BadInput(f"{path}:{n}: item {index} out of order (expected {len(rows)})")
         item = RawItem(command, frame, tuple(values[:4]), values[4], values[5], values[6], bool(auto))
         rows.append(_checked_position(path, f"item {index}", item) if index else item)
-    if rows:
+    if rows and rows[0].command == NAV_WAYPOINT and rows[0].frame == FRAME_GLOBAL:
         home = rows[0]
         plan.home = (home.x, home.y, home.z)
-        plan.mission = rows[1:]
+        rows = rows[1:]
+    plan.mission = rows
     return plan
 
 

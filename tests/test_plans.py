@@ -85,6 +85,15 @@ def test_plans_and_waypoints_files_are_written_back_to_the_same_items(tmp_path):
     _same(read_plan_file(str(wpl)), w)
 
 
+def test_a_waypoints_file_saved_by_mavproxy_from_a_px4_vehicle_has_no_home(tmp_path):
+    path = tmp_path / "px4.waypoints"
+    path.write_text("QGC WPL 110\n"
+                    "0\t1\t3\t22\t0\t0\t0\tnan\t47.397742\t8.545594\t3\t1\n"
+                    "1\t0\t3\t16\t0\t0\t0\tnan\t47.397787\t8.545594\t3\t1\n")
+    plan = read_waypoints(str(path))
+    assert plan.home is None and [i.command for i in plan.mission] == [22, 16]      # its first item kept
+
+
 def test_a_mission_planner_waypoints_file(tmp_path):
     path = tmp_path / "mp.waypoints"
     path.write_text("QGC WPL 110\n"
