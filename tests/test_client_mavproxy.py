@@ -240,7 +240,7 @@ def test_mavproxy_flies_params_takeoff_mission_land(tmp_path):
             # ~0.4 m off: tests/test_px4_experience.py flies that)
             [sys.executable, "-m", "sim.cli", "run", "--hil-port", str(hil), "--gcs", f"udpout:127.0.0.1:{gcs_port}",
              "--no-api", "--position", "mocap", "--speed", "2", "--duration", "600", "--log", str(sim_log),
-             "--autopilot-log", str(ap_log)],
+             "--autopilot-log", str(ap_log), "--log-dir", str(tmp_path / "logs")],
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT)
         mp.expect(r"online system 1\b", 60)
         mp.send("module load gcs.mavproxy_px4modes")            # PX4 mode names (see the module docstring)
@@ -364,6 +364,12 @@ def test_mavproxy_flies_params_takeoff_mission_land(tmp_path):
         mp.expect(r"AP: returning to home", 15)                  # (its "Mode RTL" may fall in MAVProxy's 2 s)
         _set_mode(mp, "LAND", 4, 6)
         mp.expect_all([_mode_seen("LAND"), r"AP: landed: disarmed", r"\bDISARMED\b"], 60)
+
+        # -- the flight's ULog over MAVLink's log protocol, as `log list` and `log download` fetch it
+        mp.send("log list")
+        listed_size = int(mp.expect(r"Log 0  numLogs 1 lastLog 0 size (\d+)", 15).group(1))
+        mp.send(f"log download 0 {tmp_path / 'flight-download.ulg'}")
+        mp.expect(r"Finished downloading .*flight-download\.ulg", 60)
     finally:
         mp.stop()
         if sitl is not None:
@@ -385,6 +391,9 @@ def test_mavproxy_flies_params_takeoff_mission_land(tmp_path):
     parm = dict(line.split()[:2] for line in (tmp_path / "mav.parm").read_text().splitlines() if line.strip())
     assert len(parm) == n_params and float(parm["MIS_TAKEOFF_ALT"]) == TAKEOFF_ALT and float(parm["GEO_KP"]) == 12
     assert (tmp_path / "mav.tlog").stat().st_size > 0
+    (ulg,) = (tmp_path / "logs").glob("*/*/flight.ulg")
+    got = (tmp_path / "flight-download.ulg").read_bytes()
+    assert len(got) == listed_size > 100_000 and ulg.read_bytes()[:listed_size] == got   # as listed, byte for byte
 
     # the vehicle's truth (physics) and mode log
     sim, ap = np.load(sim_log), np.load(ap_log)

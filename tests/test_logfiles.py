@@ -13,7 +13,7 @@ import pytest
 from autopilot.core import FlightCore
 from autopilot.mavlink.dialect import mavlink as M, packer, parse_datagram, parser
 from autopilot.mavlink.gcs_link import GcsLink
-from autopilot.mavlink.logfiles import LOG_DATA_LEN, LogDirectory, folder_time
+from autopilot.mavlink.logfiles import LOG_DATA_LEN, PIECES_PER_STEP, LogDirectory, folder_time
 from params import load_airframe
 from params.ulog import Topic, UlogWriter
 
@@ -116,7 +116,7 @@ def _download(link, i: int, size: int, chunk: int | None, loss: float = 0.0, see
         count = 0xFFFFFFFF if last == 0xFFFFFFFF else min(last, size) - first
         msgs = link.send(link.gcs.log_request_data_encode(1, 1, i, first, count))
         requests += 1
-        for _ in range(size // (LOG_DATA_LEN * 16) + 3):
+        for _ in range(size // (LOG_DATA_LEN * PIECES_PER_STEP) + 3):
             msgs += link.step()
         for m in msgs:
             if m.get_type() == "LOG_DATA" and m.id == i and m.count > 0 and rng.random() >= loss:
@@ -156,7 +156,7 @@ def test_request_end_stops_a_transfer_and_erase_keeps_the_log_being_written(tmp_
     link = _Link(root, cur)
     link.entries()
     link.send(link.gcs.log_request_data_encode(1, 1, 0, 0, 0xFFFFFFFF))
-    assert len([m for m in link.step() if m.get_type() == "LOG_DATA"]) == 16
+    assert len([m for m in link.step() if m.get_type() == "LOG_DATA"]) == PIECES_PER_STEP
     link.send(link.gcs.log_request_end_encode(1, 1))
     assert [m for m in link.step() if m.get_type() == "LOG_DATA"] == []
     out = link.send(link.gcs.log_erase_encode(1, 1))

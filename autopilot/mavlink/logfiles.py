@@ -30,7 +30,7 @@ import re
 from typing import Callable, NamedTuple, Protocol
 
 LOG_DATA_LEN = 90                     #: bytes of one LOG_DATA
-PIECES_PER_STEP = 16                  #: LOG_DATA sent per sample at most (8 kB per simulated ms at 500 Hz)
+PIECES_PER_STEP = 4                   #: LOG_DATA sent per sample at most (180 kB per simulated second at 500 Hz)
 TO_THE_END = 0xFFFFFFFF
 ULOG_NAME = "flight.ulg"
 
