@@ -81,11 +81,12 @@ def test_mavsdk_lists_ftp_gets_the_parameter_metadata_and_downloads_the_last_ulo
 
 
 @pytest.mark.realtime
-@pytest.mark.seconds(90)
+@pytest.mark.seconds(110)
 def test_mavsdk_flies_a_qgc_plan_position_control_and_a_geofence(tmp_path):
     """MAVSDK's mission_raw imports a QGroundControl plan and flies it to total/total, ending in a
-    return to the nearer rally point; manual_control flies POSCTL from a stick stream; the geofence
-    plugin uploads a fence and the vehicle holds where it breaches it."""
+    return to the nearer rally point; action.goto_location flies to a point and holds; manual_control
+    flies POSCTL from a stick stream; the geofence plugin uploads a fence and the vehicle holds where
+    it breaches it; tiltgcs uploads and downloads the plan and flies a stick script."""
     from pyulog import ULog
 
     from autopilot.geodesy import geodetic_to_local
@@ -102,7 +103,7 @@ def test_mavsdk_flies_a_qgc_plan_position_control_and_a_geofence(tmp_path):
     tiltgcs = [sys.executable, "-m", "gcs", "--url", f"udpin:127.0.0.1:{gcs}", "--timeout", "20", "mission"]
     plan = EXAMPLES / "tiltsitl-mission.plan"
     try:
-        for name in ("mission_import.py", "manual_control.py", "geofence.py"):
+        for name in ("mission_import.py", "goto.py", "manual_control.py", "geofence.py"):
             runs[name] = subprocess.run([sys.executable, str(EXAMPLES / name), f"udpin://127.0.0.1:{api}"],
                                         capture_output=True, text=True, timeout=300)
             if runs[name].returncode:
@@ -123,7 +124,7 @@ def test_mavsdk_flies_a_qgc_plan_position_control_and_a_geofence(tmp_path):
     for name, r in runs.items():
         print(name, r.returncode, r.stdout[-1500:], r.stderr[-800:])
     print(out[-1500:])
-    assert [r.returncode for r in runs.values()] == [0] * 10
+    assert [r.returncode for r in runs.values()] == [0] * 11
     assert "sticks: 4 rows over 5.0 s of vehicle time in posctl" in runs["tiltgcs sticks"].stdout
     assert "uploaded 4 mission item(s), 0 fence item(s), 1 rally point(s)" in runs["tiltgcs upload plan"].stdout
     sent, back, wpl = read_plan(str(plan)), read_plan(str(tmp_path / "back.plan")), read_waypoints(
@@ -155,6 +156,11 @@ def test_mavsdk_flies_a_qgc_plan_position_control_and_a_geofence(tmp_path):
     (t_rally,) = [t for t, s in texts if s == "rally point reached: landing"]
     t_down = min(t for t, s in texts if s == "landed: disarmed" and t > t_rally)
     np.testing.assert_allclose(where(t_down)[:2], rally[:2], atol=0.3)
+    # goto_location (DO_REPOSITION): 5 m north, 5 m east and 4 m above the home of that flight, held there
+    ((t_go, text),) = [(t, s) for t, s in texts if s.startswith("repositioning to")]
+    n, e, up = (float(w) for w in text.replace(",", "").split()[2::3])
+    np.testing.assert_allclose(where(t_go + 12.0), (n, e, -up), atol=0.1)
+    assert "At " in runs["goto.py"].stdout and "4.00 m above home" in runs["goto.py"].stdout
     # position control: flown in POSCTL (nav_state 2), forward and right, then down to a landing
     posctl = st["timestamp"][st["nav_state"] == PX4_NAV_STATE["POSCTL"]] * 1e-6
     assert len(posctl) and "position control" in said

@@ -396,3 +396,18 @@ def test_altitude_control_does_not_hold_the_horizontal_position():
     assert np.allclose(out.setpoint.position[:2], sim.state.position[:2])     # the estimate itself
     assert px4.mode_name(px4.custom_mode_of(Mode.ALTCTL)) == "ALTCTL"
     assert px4.mode_name(px4.custom_mode_of(Mode.POSCTL)) == "POSCTL"
+
+
+def test_a_reposition_flies_there_and_holds_and_is_refused_on_the_ground():
+    com = Commander()
+    sim = Sim(com, ground_state())
+    sim.run(0.1)
+    assert com.reposition(sim.t, (1.0, 0.0, -2.0)).outcome is Outcome.DENIED          # not flying
+    com, sim = airborne(2.5)
+    assert com.reposition(sim.t, (3.0, -2.0, -4.0), yaw=math.radians(90)).ok
+    assert com.mode is Mode.HOLD
+    sim.run(15.0)
+    np.testing.assert_allclose(sim.state.position, (3.0, -2.0, -4.0), atol=1e-9)
+    assert rot_to_euler(quat_to_rot(sim.state.quaternion))[2] == pytest.approx(math.radians(90))
+    assert com.messages[-1][1] == "repositioning to 3.0 m N, -2.0 m E, 4.0 m up"
+    assert com.reposition(sim.t, (math.nan, 0.0, -2.0)).outcome is Outcome.DENIED

@@ -455,12 +455,35 @@ class GcsLink:
 
     # commands
     def _on_command_long(self, t, m, addr):
+        if m.command == M.MAV_CMD_DO_REPOSITION:                 # latitude, longitude in degrees
+            self._ack(m, self._reposition(t, m.param4, m.param5, m.param6, m.param7), addr)
+            return
         self._ack(m, self._command(t, m.command, (m.param1, m.param2, m.param3, m.param4, m.param5, m.param6,
                                                   m.param7), addr), addr)
 
     def _on_command_int(self, t, m, addr):
+        if m.command == M.MAV_CMD_DO_REPOSITION:                 # latitude, longitude in 1e-7 degrees
+            if m.frame not in (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT):
+                self._ack(m, self._reject(Outcome.UNSUPPORTED, f"reposition: frame {m.frame} (AMSL only)"), addr)
+                return
+            self._ack(m, self._reposition(t, m.param4, m.x * 1e-7, m.y * 1e-7, m.z), addr)
+            return
         self._ack(m, self._command(t, m.command, (m.param1, m.param2, m.param3, m.param4, float(m.x), float(m.y),
                                                   m.z), addr), addr)
+
+    def _reposition(self, t: float, yaw_deg: float, lat: float, lon: float, alt_amsl: float) -> Result:
+        """MAV_CMD_DO_REPOSITION (MAVSDK's ``goto_location``): to latitude / longitude (deg) and an
+        AMSL altitude, each NaN keeping the vehicle's own, heading ``yaw_deg`` (NaN keeps it)."""
+        nav, s = self.fs.nav, self.fs.state
+        if nav.origin is None or s is None:
+            return self._reject(Outcome.TEMPORARILY_REJECTED, "reposition: no global position yet")
+        n, e, d = (float(v) for v in s.position)
+        if math.isfinite(lat) and math.isfinite(lon):
+            n, e = (float(v) for v in nav.to_local(int(round(lat * 1e7)), int(round(lon * 1e7)), 0)[:2])
+        if math.isfinite(alt_amsl):
+            d = nav.origin[2] - float(alt_amsl)
+        yaw = math.radians(yaw_deg) if math.isfinite(yaw_deg) else None
+        return self.fs.commander.reposition(t, (n, e, d), yaw)
 
     def _ack(self, m, res: Result, addr) -> None:
         self._to(self.mav.command_ack_encode(m.command, px4.mav_result(res.outcome), 0, 0, m.get_srcSystem(),

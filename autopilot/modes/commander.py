@@ -53,10 +53,11 @@ from autopilot.modes.idle import ModeIdle
 from autopilot.modes.land import ModeLand
 from autopilot.modes.mission import ModeMission
 from autopilot.modes.offboard import AttitudeTarget, ModeOffboard, PositionTarget
-from autopilot.modes.plans import Plan
+from autopilot.modes.plans import Plan, start_pose, transition
 from autopilot.modes.rtl import ModeRtl
 from autopilot.modes.takeoff import ModeTakeoff
 from autopilot.modes.trajectory import ModeTrajectory
+from autopilot.rotation import euler_to_rot, rot_to_euler
 
 #: the settings of a commander made without any (the defaults of :class:`CommanderConfig`)
 DEFAULT_CONFIG = CommanderConfig()
@@ -190,6 +191,26 @@ class Commander:
 
     def start_mission(self, t: float) -> Result:
         return self._mission.start(t)
+
+    def reposition(self, t: float, position, yaw: float | None = None) -> Result:
+        """Fly to ``position`` (NED m) and hold there, heading ``yaw`` (rad; None keeps it): PX4's
+        MAV_CMD_DO_REPOSITION (MAVSDK's ``goto_location``), a rest-to-rest leg at MPC_XY_CRUISE in
+        HOLD (AUTO.LOITER). In flight only."""
+        if not all(math.isfinite(float(v)) for v in position) or (yaw is not None and not math.isfinite(yaw)):
+            return self._deny(Outcome.DENIED, "reposition denied: not a position")
+        if self.mode is Mode.FAILSAFE:
+            return self._deny(Outcome.DENIED, "reposition denied: failsafe active")
+        if not TRAITS[self.mode].flying or self._state is None:
+            return self._deny(Outcome.DENIED, "reposition denied: not flying")
+        c = self.cfg
+        p0, r0 = start_pose(self._last_sp, self._state)
+        r1 = euler_to_rot(0.0, 0.0, float(rot_to_euler(np.asarray(r0))[2]) if yaw is None else yaw)
+        plan = transition(t, p0, r0, tuple(float(v) for v in position), r1, c.goto_speed, c.goto_rate,
+                          c.min_transition_s)
+        self._enter(Mode.HOLD, t, self._state, plan)
+        n, e, d = (float(v) for v in position)
+        self.say(Severity.INFO, f"repositioning to {n:.1f} m N, {e:.1f} m E, {-d:.1f} m up")
+        return Result(Outcome.ACCEPTED)
 
     def manual_input(self, t: float, x: float, y: float, z: float, r: float) -> Result:
         """The sticks (MANUAL_CONTROL, normalised: x forward, y right, r yaw on [-1, 1], z the
@@ -393,7 +414,7 @@ class Commander:
             return
         if act == 1:
             self.say(Severity.WARNING, f"geofence breached: {why}")
-        elif act == 2 and self.mode is not Mode.HOLD:
+        elif act == 2:                        # held here (a reposition in HOLD stops too)
             self._enter(Mode.HOLD, t, state)
             self.say(Severity.CRITICAL, f"geofence breached: {why}, holding")
         elif act == 3 and self.mode is not Mode.RTL:
