@@ -369,7 +369,8 @@ def test_mavproxy_flies_params_takeoff_mission_land(tmp_path):
         mp.send("log list")
         listed_size = int(mp.expect(r"Log 0  numLogs 1 lastLog 0 size (\d+)", 15).group(1))
         mp.send(f"log download 0 {tmp_path / 'flight-download.ulg'}")
-        mp.expect(r"Finished downloading .*flight-download\.ulg", 60)
+        # (9 s alone at --speed 2; a starved MAVProxy drops pieces and asks for its gaps after)
+        mp.expect(r"Finished downloading .*flight-download\.ulg", 150)
     finally:
         mp.stop()
         if sitl is not None:

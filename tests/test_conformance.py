@@ -1,5 +1,5 @@
 """The PX4 conformance suite: what MAVSDK's plugins (and MAVProxy) ask of a PX4 multicopter,
-against a ``tiltsitl run``: MAVLink FTP (a directory listed), the component metadata (every
+against a ``tiltsitl run``: the version, MAVLink FTP (a directory listed), the component metadata (every
 served parameter with its unit and range), the log files (listed, downloaded byte for byte
 through a lossy link)."""
 
@@ -39,9 +39,10 @@ def test_mavsdk_lists_ftp_gets_the_parameter_metadata_and_downloads_the_last_ulo
     dl = tmp_path / "downloaded"
     dl.mkdir()
     env = dict(os.environ, HOME=str(tmp_path))                           # MAVSDK's metadata cache: this test's
-    scripts = {"ftp": ("ftp_list_dir.py", gcs, "/logs/" + last_run.parent.parent.name),
-               "metadata": ("component_metadata.py", gcs, str(tmp_path / "parameters.json")),
-               "logs": ("logfile_download.py", api, str(dl))}
+    scripts = {"logs": ("logfile_download.py", api, str(dl)),           # first: this run's log still short
+               "info": ("firmware_version.py", gcs, ""),
+               "ftp": ("ftp_list_dir.py", gcs, "/logs/" + last_run.parent.parent.name),
+               "metadata": ("component_metadata.py", gcs, str(tmp_path / "parameters.json"))}
     runs = {}
     try:
         for name, (script, port, arg) in scripts.items():
@@ -53,6 +54,8 @@ def test_mavsdk_lists_ftp_gets_the_parameter_metadata_and_downloads_the_last_ulo
         print(name, r.returncode, r.stdout[-1500:], r.stderr[-1500:])
     print(out[-1500:])
     assert all(r.returncode == 0 for r in runs.values())
+    # info: AUTOPILOT_VERSION's flight software 1.0.0, FLIGHT_INFORMATION streamed at MAVSDK's 1 Hz
+    assert "flight software 1.0.0" in runs["info"].stdout and "flight uid 0" in runs["info"].stdout
     # FTP: the run folders of the day, as the vehicle's tree has them
     listed = [line.split()[1] for line in runs["ftp"].stdout.splitlines() if line[:2] in ("D ", "F ")]
     assert sorted(listed) == sorted(p.name for p in last_run.parent.parent.iterdir())

@@ -384,3 +384,18 @@ def test_request_message_answers_as_px4_without_a_statustext():
         assert _texts(out + b.fly(0.01, heartbeat=False)) == [], msg_id
     (info,) = [m for m in ask(mavlink.MAVLINK_MSG_ID_FLIGHT_INFORMATION) if m.get_type() == "FLIGHT_INFORMATION"]
     assert info.flight_uuid == 0 and info.arming_time_utc == 0               # no arming yet; no UTC here
+
+
+def test_any_message_the_vehicle_builds_can_be_streamed_at_an_interval():
+    b = Bench()
+    ask = lambda msg_id, us: [m for m in b.send(b.gcs.command_long_encode(  # noqa: E731
+        1, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msg_id, us, 0, 0, 0, 0, 0)) if m.get_type() == "COMMAND_ACK"]
+    (ack,) = ask(mavlink.MAVLINK_MSG_ID_FLIGHT_INFORMATION, 1_000_000)      # MAVSDK's info plugin: 1 Hz
+    assert ack.result == mavlink.MAV_RESULT_ACCEPTED
+    got = [m for m in b.fly(3.0) if m.get_type() == "FLIGHT_INFORMATION"]
+    assert len(got) in (3, 4)
+    (ack,) = ask(mavlink.MAVLINK_MSG_ID_CAMERA_INFORMATION, 1_000_000)
+    assert ack.result == mavlink.MAV_RESULT_UNSUPPORTED
+    (ack,) = ask(mavlink.MAVLINK_MSG_ID_FLIGHT_INFORMATION, 0)               # back to its default: off
+    assert ack.result == mavlink.MAV_RESULT_ACCEPTED
+    assert [m for m in b.fly(2.0) if m.get_type() == "FLIGHT_INFORMATION"] == []

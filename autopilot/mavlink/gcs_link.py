@@ -538,10 +538,13 @@ class GcsLink:
             if not (math.isfinite(p[0]) and math.isfinite(p[1])):
                 return self._reject(Outcome.DENIED, "message interval: non-finite value")
             msg_id, us = int(p[0]), int(p[1])
-            if msg_id not in DEFAULT_INTERVALS_US:
-                return self._reject(Outcome.UNSUPPORTED, f"message interval: {msg_id} is not streamed")
+            # any message the vehicle builds may be streamed (FLIGHT_INFORMATION at 1 Hz for MAVSDK's
+            # info plugin, ...); the others are UNSUPPORTED
+            if (msg_id not in DEFAULT_INTERVALS_US and msg_id not in self._status_builders
+                    and msg_id not in _STATE_MESSAGES):
+                return self._reject(Outcome.UNSUPPORTED, f"message interval: {msg_id} is not sent")
             if us == 0:
-                self.intervals[msg_id] = DEFAULT_INTERVALS_US[msg_id]
+                self.intervals[msg_id] = DEFAULT_INTERVALS_US.get(msg_id, -1)
             elif us < 0:
                 self.intervals[msg_id] = -1
             elif us < 1000:
