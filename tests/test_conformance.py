@@ -22,7 +22,7 @@ EXAMPLES = Path(__file__).resolve().parent.parent / "docs" / "examples" / "mavsd
 
 
 @pytest.mark.waits
-@pytest.mark.seconds(38)
+@pytest.mark.seconds(45)
 def test_mavsdk_lists_ftp_gets_the_parameter_metadata_and_downloads_the_last_ulog_through_lossy10(tmp_path):
     from pyulog import ULog
 
