@@ -6,7 +6,8 @@ above home; 0 turns a limit off).
 The vehicle is inside when it is inside at least one inclusion shape (when there is one), in no
 exclusion shape, and within both limits. A breach is the first sample outside after being
 inside; the commander acts on it once, by ``GF_ACTION`` (0 none, 1 warning, 2 hold, 3 return,
-4 flight termination, 5 land), and again only after the vehicle has come back inside.
+4 flight termination, 5 land), and again only after the vehicle has been back inside for a second
+(a vehicle held at the edge crosses it back and forth with the noise of its estimate).
 
 Shapes are in the local NED frame (m, about the origin; heights do not bound a shape, as
 PX4's 2D fences); a polygon is inside by the even-odd rule (a crossing count of its edges).

@@ -127,3 +127,32 @@ def test_a_fence_and_rally_points_upload_download_and_are_refused_when_they_are_
     assert [m.type for m in out if m.get_type() == "MISSION_ACK"] == [M.MAV_MISSION_ACCEPTED]
     assert b.core.commander.fence.shapes == () and len(b.core.commander.rally) == 1
     assert math.isclose(CommanderConfig().fence_action, 2)          # PX4's GF_ACTION default: hold
+
+
+def test_a_vehicle_held_at_the_edge_breaches_once_not_at_each_crossing():
+    """Held at the fence (its estimate's noise crossing the edge back and forth): one breach; a
+    second only after FENCE_REARM_S back inside."""
+    from autopilot.messages import VehicleState
+    from autopilot.modes.commander import FENCE_REARM_S
+
+    com, sim = airborne(2.5)
+    assert com.set_fence([FenceShape(True, center=(0.0, 0.0), radius=5.0)]).ok
+    com.messages.clear()
+
+    def at(n, t):
+        s = VehicleState(t=t, position=np.array([n, 0.0, -2.5]), velocity=np.zeros(3),
+                         quaternion=np.array([1.0, 0.0, 0.0, 0.0]), angular_velocity=np.zeros(3))
+        com.position_received(t)
+        com.step(t, s)
+    t = sim.t
+    for k in range(200):                                        # 2 s across the edge, 1 cm each way
+        t += 0.01
+        at(5.0 + (0.01 if k % 2 else -0.01), t)
+    assert [x for _, x in com.messages if "geofence" in x] == ["geofence breached: outside the fence's inclusion "
+                                                              "circle of 5 m, holding"]
+    for _ in range(int(FENCE_REARM_S / 0.01) + 2):               # back inside long enough: re-armed
+        t += 0.01
+        at(4.0, t)
+    t += 0.01
+    at(5.5, t)
+    assert len([x for _, x in com.messages if "geofence" in x]) == 2

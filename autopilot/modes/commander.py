@@ -59,6 +59,8 @@ from autopilot.modes.takeoff import ModeTakeoff
 from autopilot.modes.trajectory import ModeTrajectory
 from autopilot.rotation import euler_to_rot, rot_to_euler
 
+FENCE_REARM_S = 1.0           #: s inside the geofence again before a new breach acts (``Commander._fence_check``)
+
 #: the settings of a commander made without any (the defaults of :class:`CommanderConfig`)
 DEFAULT_CONFIG = CommanderConfig()
 
@@ -93,6 +95,7 @@ class Commander:
         self.battery_level = 0                       # 0 ok, 1 low, 2 critical, 3 emergency (acted on)
         self.fence = Geofence()                      # the uploaded shapes (``set_fence``; limits: the config)
         self._fence_inside = True                    # inside at the last check (a breach acts once)
+        self._fence_inside_since: float | None = None  # since when inside again after a breach
         self.rally: tuple[np.ndarray, ...] = ()      # rally points, NED m (``set_rally``)
         # the mode objects (LAND and FAILSAFE share one, DISARMED and IDLE too)
         self._idle = ModeIdle(self)
@@ -404,8 +407,14 @@ class Commander:
         why = self.fence.with_limits(c.fence_max_horizontal_m, c.fence_max_vertical_m).violation(
             state.position, self.home)
         if why is None:
-            self._fence_inside = True
+            # back inside: a new breach acts only after FENCE_REARM_S inside (a vehicle held at the
+            # fence's edge crosses it back and forth with its estimate's noise: one breach, not many)
+            if self._fence_inside_since is None:
+                self._fence_inside_since = t
+            if t - self._fence_inside_since >= FENCE_REARM_S:
+                self._fence_inside = True
             return
+        self._fence_inside_since = None
         if not self._fence_inside:
             return
         self._fence_inside = False
