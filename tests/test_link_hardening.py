@@ -9,8 +9,6 @@ has a wall-clock bound that fails the test, the figures come from the messages a
 import asyncio
 import json
 import math
-import os
-import signal
 import socket
 import subprocess
 import sys
@@ -21,6 +19,7 @@ import numpy as np
 import pytest
 
 from sitl_helpers import children_of_this_process, free_port, mavsdk_plugins
+from sitl_helpers import start_sitl as _sitl, stop_sitl as _stop
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 
@@ -32,23 +31,6 @@ def _ports(n: int) -> list[int]:
     """``n`` free ports of this worker's block, below the ephemeral range (so a socket bound to
     port 0 later, e.g. a proxy's, cannot take one of them): ``sitl_helpers.free_port``."""
     return [free_port() for _ in range(n)]
-
-
-def _sitl(*args, env=None) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "sim.cli", "run", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, env=dict(env or os.environ, PYTHONUNBUFFERED="1"),
-                            start_new_session=True)
-
-
-def _stop(proc: subprocess.Popen, timeout: float = 60) -> str:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-    try:
-        out, _ = proc.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        out, _ = proc.communicate()
-    return out or ""
 
 
 class Proxy:

@@ -187,14 +187,17 @@ class FtpServer:
             self._reply(addr, target, reply, session, ACK, opcode)
         elif opcode == LIST:
             self._list(addr, target, reply, session, data, offset)
-        elif opcode == OPEN_RO:
+        elif opcode in (OPEN_RO, CRC32):
             path = normalise(data)
             size = None if path is None else self.tree.size(path)
             if size is None:
                 self._nak(addr, target, reply, session, opcode, E_NOT_FOUND)
-                return
-            self._open = (path, size)
-            self._reply(addr, target, reply, 0, ACK, opcode, struct.pack("<I", size))
+            elif opcode == CRC32:
+                self._reply(addr, target, reply, session, ACK, opcode,
+                            struct.pack("<I", crc32(self.tree.read(path, 0, size))))
+            else:
+                self._open = (path, size)
+                self._reply(addr, target, reply, 0, ACK, opcode, struct.pack("<I", size))
         elif opcode in (READ, BURST):
             if self._open is None or session != 0:
                 self._nak(addr, target, reply, session, opcode, E_SESSION)
@@ -206,14 +209,6 @@ class FtpServer:
             else:
                 self._burst = (addr, target, reply, offset)
                 self.pump()
-        elif opcode == CRC32:
-            path = normalise(data)
-            size = None if path is None else self.tree.size(path)
-            if size is None:
-                self._nak(addr, target, reply, session, opcode, E_NOT_FOUND)
-                return
-            self._reply(addr, target, reply, session, ACK, opcode,
-                        struct.pack("<I", crc32(self.tree.read(path, 0, size))))
         elif opcode in WRITES:
             self._nak(addr, target, reply, session, opcode, E_PROTECTED)
         else:
