@@ -135,6 +135,8 @@ class FlightCore:
         self.faults: list[ActuatorFault] = []     #: the actuator faults announced, in order
         self.fault_schedule: list[ActuatorFault] = []   #: told in advance, not yet due (``schedule_faults``)
         self.injected: list[ActuatorFault] = []   #: injected, not yet forwarded to the physics (the shell's)
+        #: the GNSS receiver failed (MAV_CMD_INJECT_FAILURE GPS OFF, as PX4's simulated GPS): its fixes are dropped
+        self.gps_failed = False
         self.last_allocation: Allocation | None = None
         self._build_allocator()
         self.ctrl = self._make_law()
@@ -253,7 +255,7 @@ class FlightCore:
             self.commander.battery(t, battery.remaining)
         if self.nav.source == "gps":
             pos = None                       # flying on GNSS: a motion-capture sample is not used
-        if gps is not None:
+        if gps is not None and not self.gps_failed:
             from_gps = self.nav.fix(t, gps, None if self.state is None else self.state.position, baro_alt_m)
             if from_gps is not None:
                 pos = (from_gps.position, from_gps.velocity, from_gps.t)

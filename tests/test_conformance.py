@@ -1,7 +1,8 @@
 """The PX4 conformance suite: what MAVSDK's plugins (and MAVProxy) ask of a PX4 multicopter,
 against a ``tiltsitl run``: the version, MAVLink FTP (a directory listed), the component metadata (every
 served parameter with its unit and range), the log files (listed, downloaded byte for byte
-through a lossy link)."""
+through a lossy link), the health and arming checks (events) through an injected GPS failure
+(failure), and a flight of a QGC plan, position control and a geofence."""
 
 from __future__ import annotations
 
@@ -22,8 +23,9 @@ EXAMPLES = Path(__file__).resolve().parent.parent / "docs" / "examples" / "mavsd
 
 
 @pytest.mark.waits
-@pytest.mark.seconds(45)
+@pytest.mark.seconds(60)
 def test_mavsdk_lists_ftp_gets_the_parameter_metadata_and_downloads_the_last_ulog_through_lossy10(tmp_path):
+    """... and reads the health and arming checks (``events``) through a GPS failure (``failure``)."""
     from pyulog import ULog
 
     logs = tmp_path / "logs"
@@ -42,7 +44,8 @@ def test_mavsdk_lists_ftp_gets_the_parameter_metadata_and_downloads_the_last_ulo
     scripts = {"logs": ("logfile_download.py", api, str(dl)),           # first: this run's log still short
                "info": ("firmware_version.py", gcs, ""),
                "ftp": ("ftp_list_dir.py", gcs, "/logs/" + last_run.parent.parent.name),
-               "metadata": ("component_metadata.py", gcs, str(tmp_path / "parameters.json"))}
+               "metadata": ("component_metadata.py", gcs, str(tmp_path / "parameters.json")),
+               "health": ("health_and_arming_checks.py", gcs, "")}
     runs = {}
     try:
         for name, (script, port, arg) in scripts.items():
@@ -70,6 +73,12 @@ def test_mavsdk_lists_ftp_gets_the_parameter_metadata_and_downloads_the_last_ulo
     for name, s in served.items():
         assert (meta[name]["units"], meta[name]["min"], meta[name]["max"]) == (s.unit, s.min, s.max), name
     assert "-- {} parameters".format(len(served)) in runs["metadata"].stdout
+    # events: the health and arming checks (can arm, GPS fine), a GPS failure in them, then cleared
+    sections = runs["health"].stdout.split("\n-- ")
+    ready, off, back = (next(s for s in sections if s.startswith(k)) for k in ("ready:", "GPS off:", "GPS back:"))
+    assert "can arm or run: True" in ready and "component gps: present, ok" in ready
+    assert "component gps: present, error" in off and "component local_position_estimate: present, ok" in off
+    assert "component gps: present, ok" in back and "problem" not in ready + back
     got = runs["logs"]
     files = sorted(dl.glob("log-*.ulg"))
     assert [f.name.split("-")[1] for f in files] == ["0", "1"]          # the last run, then this one

@@ -15,6 +15,7 @@ from autopilot.core import FlightCore
 from autopilot.mavlink.dialect import mavlink as M, packer, parse_datagram, parser
 from autopilot.mavlink.ftp import DATA_LEN, VirtualTree, crc32, normalise
 from autopilot.mavlink.gcs_link import GcsLink
+from autopilot.mavlink.events import EVENTS_PATH
 from autopilot.mavlink.metadata import GENERAL_PATH, PARAMETERS_PATH, metadata_files
 from params import load_airframe
 
@@ -95,7 +96,8 @@ def test_the_tree_is_listed_as_mavsdk_and_px4_list_it(tmp_path):
     extras = c.listing("etc/extras")                     # a relative path, as an mftp:// URI gives it
     sizes = {e.split("\t")[0]: int(e.split("\t")[1]) for e in extras}
     assert sizes == {"Fcomponent_general.json": len(tree.files[GENERAL_PATH]),
-                     "Fparameters.json": len(tree.files[PARAMETERS_PATH])}
+                     "Fparameters.json": len(tree.files[PARAMETERS_PATH]),
+                     "Fall_events.json": len(tree.files[EVENTS_PATH])}
     assert c.listing("/logs/2026-12-25/03-10-52") == [f"Fflight.ulg\t{len(blob)}"]
     (r,) = c.request(3, b"/nowhere\0")
     assert (r[2], r[7][0]) == (129, 10)                  # FileNotFound
@@ -153,9 +155,11 @@ def test_component_metadata_points_at_a_parameter_file_with_every_served_paramet
     assert meta.uri == "mftp://etc/extras/component_general.json"
     assert meta.file_crc == crc32(tree.files[GENERAL_PATH])
     general = json.loads(tree.files[GENERAL_PATH])
-    (ptype,) = general["metadataTypes"]
+    ptype, etype = general["metadataTypes"]
     assert (general["version"], ptype["type"], ptype["uri"]) == (1, 1, "mftp://etc/extras/parameters.json")
     assert ptype["fileCrc"] == crc32(tree.files[PARAMETERS_PATH])
+    assert (etype["type"], etype["uri"], etype["fileCrc"]) == (4, "mftp://etc/extras/all_events.json",
+                                                              crc32(tree.files[EVENTS_PATH]))
     doc = json.loads(tree.files[PARAMETERS_PATH])
     by_name = {p["name"]: p for p in doc["parameters"]}
     assert set(by_name) == {s.name for s in out.specs}            # every served parameter, once

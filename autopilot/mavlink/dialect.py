@@ -4,7 +4,8 @@ pymavlink's ``MAVLink(file)`` object packs and parses bytes with no socket; the 
 own the sockets. Everything else of the project takes MAVLink names from here.
 
 pymavlink 2.4.50's ``common`` lacks messages of today's common.xml that PX4 and MAVSDK use
-(:data:`EXTRA_MESSAGES`: COMPONENT_METADATA 397); they are added to it here, from their
+(:data:`EXTRA_MESSAGES`: COMPONENT_METADATA 397, the events protocol's EVENT 410,
+CURRENT_EVENT_SEQUENCE 411, REQUEST_EVENT 412, RESPONSE_EVENT_ERROR 413); they are added to it here, from their
 definitions in common.xml (name, id, fields in declaration order), by :func:`message_class`,
 which lays them out as mavgen does (fields sorted by their type's size, largest first; the CRC
 extra over the name and the wire-order fields): packed by ``<name>_encode``, parsed by every
@@ -60,6 +61,15 @@ _STRUCT = {"uint8_t": "B", "int8_t": "b", "uint16_t": "H", "int16_t": "h", "uint
 #: messages of common.xml pymavlink 2.4.50 does not have: (name, id, [(field, type, array length)])
 EXTRA_MESSAGES = [
     ("COMPONENT_METADATA", 397, [("time_boot_ms", "uint32_t", 0), ("file_crc", "uint32_t", 0), ("uri", "char", 100)]),
+    ("EVENT", 410, [("destination_component", "uint8_t", 0), ("destination_system", "uint8_t", 0),
+                    ("id", "uint32_t", 0), ("event_time_boot_ms", "uint32_t", 0), ("sequence", "uint16_t", 0),
+                    ("log_levels", "uint8_t", 0), ("arguments", "uint8_t", 40)]),
+    ("CURRENT_EVENT_SEQUENCE", 411, [("sequence", "uint16_t", 0), ("flags", "uint8_t", 0)]),
+    ("REQUEST_EVENT", 412, [("target_system", "uint8_t", 0), ("target_component", "uint8_t", 0),
+                            ("first_sequence", "uint16_t", 0), ("last_sequence", "uint16_t", 0)]),
+    ("RESPONSE_EVENT_ERROR", 413, [("target_system", "uint8_t", 0), ("target_component", "uint8_t", 0),
+                                   ("sequence", "uint16_t", 0), ("sequence_oldest_available", "uint16_t", 0),
+                                   ("reason", "uint8_t", 0)]),
 ]
 
 

@@ -30,14 +30,19 @@ changes them, REQUEST_MESSAGE sends one now):
   the commanded rotor speeds in rad/s; ``active`` = 2R+T; common.xml has no ESC_STATUS);
 - on events: STATUSTEXT, COMMAND_ACK, PARAM_VALUE, MISSION_ITEM_REACHED; AUTOPILOT_VERSION on
   request; LOG_ENTRY and LOG_DATA of the log protocol (``autopilot.mavlink.logfiles``: the
-  run folders' ULogs the shell's :class:`~autopilot.mavlink.logfiles.LogStore` lists).
+  run folders' ULogs the shell's :class:`~autopilot.mavlink.logfiles.LogStore` lists); EVENT
+  (the health-and-arming-check report, ``autopilot.mavlink.events``), with CURRENT_EVENT_SEQUENCE
+  at 1 Hz and REQUEST_EVENT answered.
 
 Commands (COMMAND_LONG and COMMAND_INT, each answered by COMMAND_ACK, idempotent under
 re-sends): COMPONENT_ARM_DISARM (param2 21196 forces), NAV_TAKEOFF (param7: altitude above
 home, or AMSL when above the home's AMSL altitude as PX4/QGroundControl/MAVSDK send it; NaN ->
 MIS_TAKEOFF_ALT), NAV_LAND, DO_SET_MODE (param1 custom flag, param2 main, param3 sub),
 MISSION_START, REQUEST_MESSAGE, SET_MESSAGE_INTERVAL, PREFLIGHT_STORAGE (param1 0 = load, 1 =
-save the parameter file, written atomically). Anything else: UNSUPPORTED and a STATUSTEXT.
+save the parameter file, written atomically), RUN_PREARM_CHECKS (the events report at once),
+INJECT_FAILURE (behind SYS_FAILURE_EN: motors, servos, GPS off). Anything else: UNSUPPORTED and
+a STATUSTEXT. A parameter changed by PARAM_SET is answered and then sent to every ground
+station, as PX4 does (MAVSDK's ``failure`` plugin learns SYS_FAILURE_EN from that).
 
 MISSION, FENCE and RALLY lists (``autopilot.mavlink.missions``): uploads, downloads and clears
 of the mission, the geofence and the rally points.
@@ -59,6 +64,7 @@ from autopilot.mavlink.dialect import mavlink
 from autopilot.mavlink.hil import ActuatorMap, accuracy_cm, course_cdeg, encode_battery
 from autopilot.mavlink.logfiles import LogServer, LogStore
 from autopilot.mavlink.ftp import FtpServer, FtpTree, crc32
+from autopilot.mavlink.events import EventServer
 from autopilot.mavlink.metadata import GENERAL_PATH, general_uri
 from autopilot.mavlink.missions import MissionServer
 from autopilot.mavlink.px4 import FORCE_DISARM
@@ -85,7 +91,7 @@ DEFAULT_INTERVALS_US = {
     M.MAVLINK_MSG_ID_ATTITUDE_TARGET: 20_000, M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 20_000,
     M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: 20_000,
     M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 50_000, M.MAVLINK_MSG_ID_GPS_RAW_INT: 200_000,
-    M.MAVLINK_MSG_ID_BATTERY_STATUS: 500_000,
+    M.MAVLINK_MSG_ID_BATTERY_STATUS: 500_000, M.MAVLINK_MSG_ID_CURRENT_EVENT_SEQUENCE: 1_000_000,
 }
 _SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL | M.MAV_SYS_STATUS_SENSOR_3D_MAG
             | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | M.MAV_SYS_STATUS_SENSOR_VISION_POSITION
@@ -114,6 +120,7 @@ class VehicleCore(Protocol):
     af: object                 #: the belief airframe
     nav: object                #: ``autopilot.navigation.GlobalPosition``: GPS health, geodetic origin
     battery: object            #: the last ``autopilot.mavlink.hil.BatteryFrame`` or None
+    gps_failed: bool           #: a GPS OFF failure injected: fixes dropped
 
     def set_parameter(self, name: str, value) -> str: ...
 
@@ -144,6 +151,7 @@ class GcsLink:
         self.missions = MissionServer(fs, mav, self._to)
         self.rejected = 0
         self.dropped = 0
+        self._changed_params: list[str] = []        # set by PARAM_SET, to every ground station next
         self._text_id = 0                    # the id of the last chunked STATUSTEXT (1-65535)
         self._landed_sent = None
         self._status_builders = self._builders()
@@ -155,6 +163,8 @@ class GcsLink:
         self.logs = LogServer(logs, mav, self._to, lambda text: self.fs.commander.say(Severity.INFO, text))
         #: MAVLink FTP over the shell's read-only tree (``autopilot.mavlink.ftp``; None: every request NAKed)
         self.ftp = FtpServer(ftp, mav, self._to) if ftp is not None else None
+        #: the events protocol and the health-and-arming-check report (``autopilot.mavlink.events``)
+        self.events = EventServer(mav, self.broadcast, self._to)
         #: called with (severity, text) for each text said, before it is sent (the flight log's)
         self.on_text: Callable[[object, str], None] | None = None
 
@@ -252,6 +262,7 @@ class GcsLink:
                     _CAPABILITIES | (M.MAV_PROTOCOL_CAPABILITY_FTP if self.ftp is not None else 0), 0x01000000,
                     0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 1),
                 M.MAVLINK_MSG_ID_COMPONENT_METADATA: self._component_metadata,
+                M.MAVLINK_MSG_ID_CURRENT_EVENT_SEQUENCE: lambda t_us: self.events.current_sequence(),
                 M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN: self._gps_global_origin,
                 M.MAVLINK_MSG_ID_FLIGHT_INFORMATION: lambda t_us: self.mav.flight_information_encode(
                     (max(t_us, 0) // 1000) & 0xFFFFFFFF, 0, 0, self.fs.commander.arming_count)}
@@ -422,6 +433,11 @@ class GcsLink:
             if msg is not None:
                 self.broadcast(msg)
         self.statustexts()
+        while self._changed_params:
+            # a changed parameter to every ground station, as PX4 sends it (its setter too, after
+            # the answer: MAVSDK's failure plugin learns SYS_FAILURE_EN only so)
+            self.broadcast(self._param_value(self._changed_params.pop(0)))
+        self.events.update(t_us, self.fs)
         self.missions.retry(t_us * 1e-6)
         self.logs.pump()
         if self.ftp is not None:
@@ -555,6 +571,9 @@ class GcsLink:
             return Result(Outcome.ACCEPTED)
         if cmd == M.MAV_CMD_INJECT_FAILURE:
             return self._inject_failure(t, p)
+        if cmd == M.MAV_CMD_RUN_PREARM_CHECKS:         # the health-and-arming-check report, at once
+            self.events.asked = True
+            return Result(Outcome.ACCEPTED)
         if cmd == M.MAV_CMD_PREFLIGHT_STORAGE:
             if p[0] == 1.0:
                 return self.save_parameters()
@@ -570,6 +589,8 @@ class GcsLink:
         fs = self.fs
         if not fs.commander.cfg.failure_injection:
             return self._reject(Outcome.DENIED, "failure injection disabled: SYS_FAILURE_EN 0")
+        if p[0] == M.FAILURE_UNIT_SENSOR_GPS:
+            return self._gps_failure(p[1], p[2])
         try:
             faults = check_faults(hil.failure_faults(p[0], p[1], p[2], p[3], fs.af.n_rotors, fs.af.n_tilts, t, p[4]),
                                   fs.af)
@@ -578,6 +599,20 @@ class GcsLink:
                                 str(exc).removeprefix("inject failure: "))
         for fault in faults:
             fs.inject_fault(fault)
+        return Result(Outcome.ACCEPTED)
+
+    def _gps_failure(self, ftype: float, instance: float) -> Result:
+        """GPS OFF / OK (PX4's ``failure gps off``, MAVSDK's example): the receiver's fixes are
+        dropped by the flight stack, as PX4's simulated GPS stops publishing; instance 0 or 1."""
+        if instance not in (0.0, 1.0):
+            return self._reject(Outcome.DENIED, f"inject failure: GPS instance {instance:g} not 0 or 1")
+        if ftype not in (M.FAILURE_TYPE_OK, M.FAILURE_TYPE_OFF):
+            return self._reject(Outcome.UNSUPPORTED, f"inject failure: type {ftype:g} is not simulated for a GPS")
+        off = ftype == M.FAILURE_TYPE_OFF
+        if off != self.fs.gps_failed:
+            self.fs.gps_failed = off
+            self.fs.commander.say(Severity.CRITICAL if off else Severity.INFO,
+                                  "GPS failure injected: receiver off" if off else "GPS failure cleared")
         return Result(Outcome.ACCEPTED)
 
     def save_parameters(self) -> Result:
@@ -669,6 +704,8 @@ class GcsLink:
             err = self.fs.set_parameter(name, _bits_int(m.param_value) if integer else m.param_value)
             if err:
                 self._reject(Outcome.DENIED, err[:50])
+            elif name not in self._changed_params:
+                self._changed_params.append(name)
         self._to(self._param_value(name), addr)          # the stored value: new, or the old one
 
     # missions (``autopilot.mavlink.missions``: the mission, the fence, the rally points)
@@ -733,6 +770,9 @@ class GcsLink:
         def axis(v, centre):
             return centre if v == 32767 else v / 1000.0
         self.fs.commander.manual_input(t, axis(m.x, 0.0), axis(m.y, 0.0), axis(m.z, 0.5), axis(m.r, 0.0))
+
+    def _on_request_event(self, t, m, addr):
+        self.events.on_request(m, addr)
 
     def _on_ping(self, t, m, addr):
         """The PING protocol: answer a request (target 0) addressed to everyone or to us."""

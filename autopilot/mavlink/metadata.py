@@ -11,6 +11,8 @@ with MAV_CMD_REQUEST_MESSAGE).
   ``longDesc``, ``group``, ``decimalPlaces``, ``rebootRequired``; built from the one parameter
   declaration the PARAM protocol serves (``autopilot.parameters.Parameters``: the flight
   stack's table and the flying law's own), so the two never disagree.
+- :data:`autopilot.mavlink.events.EVENTS_PATH`: the events metadata (type 4), what the events
+  and the health-and-arming-check report mean (``autopilot.mavlink.events``).
 - COMPONENT_METADATA carries the general file's URI and its MAVLink CRC32. Plain JSON, not
   ``.xz``: MAVSDK and QGroundControl take both.
 """
@@ -20,11 +22,13 @@ from __future__ import annotations
 import json
 import math
 
+from autopilot.mavlink.events import EVENTS_PATH, events_metadata
 from autopilot.mavlink.ftp import crc32
 
 GENERAL_PATH = "/etc/extras/component_general.json"
 PARAMETERS_PATH = "/etc/extras/parameters.json"
 METADATA_TYPE_PARAMETER = 1
+METADATA_TYPE_EVENTS = 4
 #: the group of each kind of parameter (QGroundControl's parameter editor shows them so)
 _GROUPS = {"commander": "Commander", "controller": "Controller", "belief": "Belief airframe",
            "allocation": "Control allocation", "sim": "Simulator"}
@@ -51,11 +55,13 @@ def parameter_metadata(params) -> dict:
 
 
 def metadata_files(params) -> dict[str, bytes]:
-    """The files of the FTP tree: the parameter metadata and the general file pointing at it."""
-    param_json = json.dumps(parameter_metadata(params), indent=1).encode("utf-8")
+    """The files of the FTP tree: the parameter and events metadata and the general file pointing at them."""
+    files = {PARAMETERS_PATH: json.dumps(parameter_metadata(params), indent=1).encode("utf-8"),
+             EVENTS_PATH: json.dumps(events_metadata(), indent=1).encode("utf-8")}
     general = {"version": 1, "metadataTypes": [
-        {"type": METADATA_TYPE_PARAMETER, "uri": "mftp:/" + PARAMETERS_PATH, "fileCrc": crc32(param_json)}]}
-    return {PARAMETERS_PATH: param_json, GENERAL_PATH: json.dumps(general, indent=1).encode("utf-8")}
+        {"type": kind, "uri": "mftp:/" + path, "fileCrc": crc32(files[path])}
+        for kind, path in ((METADATA_TYPE_PARAMETER, PARAMETERS_PATH), (METADATA_TYPE_EVENTS, EVENTS_PATH))]}
+    return {**files, GENERAL_PATH: json.dumps(general, indent=1).encode("utf-8")}
 
 
 def general_uri() -> str:

@@ -34,6 +34,7 @@ import math
 import numpy as np
 
 from autopilot.geofence import Geofence, nearest
+from autopilot.modes.checks import Check, check, group_of, refusal
 from autopilot.messages import Setpoint, VehicleState
 from autopilot.modes.manual import ModeManual
 from autopilot.modes.base import (
@@ -151,17 +152,35 @@ class Commander:
 
     # -- commands --------------------------------------------------------------------------
     def arm(self, t: float, state: VehicleState | None) -> Result:
+        """Arm, unless a check of the group the vehicle arms in fails (:meth:`checks`)."""
         if self.armed:
             return Result(Outcome.ACCEPTED, "already armed")
-        if state is None:
-            return self._deny(Outcome.TEMPORARILY_REJECTED, "arming denied: estimator not ready")
-        if not self.landed(state):
-            return self._deny(Outcome.DENIED, "arming denied: not landed")
+        refused = refusal(self.checks(t, state), group_of(Mode.IDLE))
+        if refused is not None:
+            return self._deny(refused.kind.outcome, "arming denied: " + refused.reason)
         self.home = np.array(state.position, dtype=float)
         self.arming_count += 1
         self._enter(Mode.IDLE, t, state)
         self.say(Severity.INFO, "armed")
         return Result(Outcome.ACCEPTED)
+
+    def checks(self, t: float, state: VehicleState | None) -> list[Check]:
+        """The health and arming checks failing at ``t`` (``autopilot.modes.checks``): what refuses
+        an arm or a mode now, and the warnings."""
+        out = []
+        if state is None:
+            out.append(check("estimator_not_ready"))
+        elif not self.armed and not self.landed(state):
+            out.append(check("not_landed"))
+        if not self.sticks_fresh(t):
+            out.append(check("no_manual_control", ("manual",)))
+        if not self._offboard.stream_fresh(t):
+            out.append(check("no_offboard_setpoints", ("offboard",)))
+        if self.battery_level >= 2:
+            out.append(check("battery_critical"))
+        elif self.battery_level == 1:
+            out.append(check("battery_low"))
+        return out
 
     def disarm(self, t: float, force: bool = False) -> Result:
         if not self.armed:

@@ -156,12 +156,16 @@ class ModeOffboard(FlightMode):
         return Result(Outcome.ACCEPTED)
 
     # -- the mode -------------------------------------------------------------------------------
+    def stream_fresh(self, t: float) -> bool:
+        """A position target heard within the offboard loss time (the ``no_offboard_setpoints`` check)."""
+        pos = self.position_target
+        return pos is not None and t - pos.t_received <= self.com.cfg.offboard_loss_s
+
     def start(self, t: float) -> Result:
         """OFFBOARD selected: armed (on the ground too, as PX4: the MAVSDK example arms, streams a
         set-point and starts offboard on the ground), with a live position target stream."""
         com = self.com
-        pos = self.position_target
-        if pos is None or t - pos.t_received > com.cfg.offboard_loss_s:
+        if not self.stream_fresh(t):
             return com._deny(Outcome.TEMPORARILY_REJECTED, "offboard denied: no position setpoint stream")
         if com.mode in (Mode.DISARMED, Mode.FAILSAFE):
             return com._deny(Outcome.DENIED, f"offboard denied in {com.mode.value}: arm first"
