@@ -229,3 +229,49 @@ def topic_data(log, name: str) -> dict | None:
         if d.name == name and d.multi_id == 0:
             return d.data
     return None
+
+
+def last_timestamp(path: str, tail: int = 1 << 20) -> int | None:
+    """The latest sample time (us) of a ULog file, read from its last ``tail`` bytes only (from
+    the first sync marker in them whose messages walk cleanly to the end, or from the header when
+    the file is that short): what a run record needs of a long log without reading it. None when
+    no sample is there (or the file cannot be read)."""
+    try:
+        with open(path, "rb") as fh:
+            size = fh.seek(0, os.SEEK_END)
+            start = max(0, size - tail)
+            fh.seek(start)
+            blob = fh.read()
+    except OSError:
+        return None
+    if start == 0:
+        return _walk(blob, 16)[1] if blob.startswith(MAGIC) else None
+    pattern = _HEADER.pack(len(SYNC_MAGIC), ord("S")) + SYNC_MAGIC
+    marker = blob.find(pattern)
+    while marker >= 0:                       # the magic inside a sample's bytes misleads the walk: next one
+        clean, last = _walk(blob, marker + len(pattern))
+        if clean:
+            return last
+        marker = blob.find(pattern, marker + 1)
+    return None
+
+
+_KINDS = frozenset(b"ABDFILMOPQRS")
+
+
+def _walk(blob: bytes, at: int) -> tuple[bool, int | None]:
+    """(whether the messages from ``at`` walk to the end of ``blob`` with known types, the latest
+    data sample's time among them)."""
+    last = None
+    while at + _HEADER.size <= len(blob):
+        size, kind = _HEADER.unpack_from(blob, at)
+        if kind not in _KINDS:
+            return False, None
+        end = at + _HEADER.size + size
+        if end > len(blob):
+            break                                         # a message cut short: the file ends before it
+        if kind == 68 and size >= 10:                     # 'D': msg id (uint16), then the uint64 timestamp
+            t = struct.unpack_from("<Q", blob, at + _HEADER.size + 2)[0]
+            last = t if last is None else max(last, t)
+        at = end
+    return True, last

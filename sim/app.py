@@ -86,6 +86,9 @@ class PhysicsServer:
         self.lateness: list[float] = []
         self.clock: StageClock | None = None       #: ``--profile``: the loop's CPU by stage (:data:`STAGES`)
         self.run_wall_s = float("nan")
+        #: keep the truth log (and the lateness) in memory for :meth:`save_log` (``--log``); off, the
+        #: server's memory stays flat however long the run (``bench/memory.py``)
+        self.logging = False
         self.log_every = 1                         #: log every k-th sample (``--log-every``)
         self.log_t: list[float] = []
         self.log_x: list[np.ndarray] = []
@@ -299,7 +302,8 @@ class PhysicsServer:
                 if self.speed is not None:
                     deadline = wall0 + t_us * 1e-6 / self.speed
                     _wait_until(deadline, self.spin_s)
-                    self.lateness.append(max(0.0, time.monotonic() - deadline))   # wake-up overshoot included
+                    if self.logging:
+                        self.lateness.append(max(0.0, time.monotonic() - deadline))   # wake-up overshoot included
                 sample = self.sample_bytes()
                 self._send_sample(sample, t_us)
                 if clk is not None:
@@ -307,7 +311,7 @@ class PhysicsServer:
                 w.settle()      # the last period's battery drain, while the flight stack steps
                 if clk is not None:
                     clk.mark("battery")
-                logged = k % self.log_every == 0
+                logged = self.logging and k % self.log_every == 0
                 if logged:
                     self.log_t.append(t_us * 1e-6)
                     self.log_x.append(w.x.copy())

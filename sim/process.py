@@ -169,6 +169,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise BadInput(f"--log-every must be >= 1, got {args.log_every}")
         srv = PhysicsServer(world, link)
         srv.log_every = args.log_every
+        srv.logging = args.log is not None
         if args.profile:
             srv.clock = StageClock(STAGES)
     except (BadInput, OSError) as exc:         # the user's (AirframeError, TrimError, ...), a file, a port

@@ -39,17 +39,20 @@ def test_mavsdk_lists_ftp_gets_the_parameter_metadata_and_downloads_the_last_ulo
                       "--api", f"udpout:127.0.0.1:{api}", "--api-fault", "lossy10",
                       "--speed", "0.5")                                  # a short log of this run when listed
     dl = tmp_path / "downloaded"
-    dl.mkdir()
+    (dl / "ftp").mkdir(parents=True)
     env = dict(os.environ, HOME=str(tmp_path))                           # MAVSDK's metadata cache: this test's
     scripts = {"logs": ("logfile_download.py", api, str(dl)),           # first: this run's log still short
                "info": ("firmware_version.py", gcs, ""),
                "ftp": ("ftp_list_dir.py", gcs, "/logs/" + last_run.parent.parent.name),
+               "download": ("ftp_download_file.py", gcs, f"/logs/{last_run.parent.parent.name}/"
+                                                        f"{last_run.parent.name}/flight.ulg"),
                "metadata": ("component_metadata.py", gcs, str(tmp_path / "parameters.json")),
                "health": ("health_and_arming_checks.py", gcs, "")}
     runs = {}
     try:
         for name, (script, port, arg) in scripts.items():
-            runs[name] = subprocess.run([sys.executable, str(EXAMPLES / script), f"udpin://127.0.0.1:{port}", arg],
+            runs[name] = subprocess.run([sys.executable, str(EXAMPLES / script), f"udpin://127.0.0.1:{port}", arg]
+                                        + ([str(dl / "ftp")] if name == "download" else []),
                                         capture_output=True, text=True, timeout=240, env=env)
     finally:
         out = stop_sitl(sitl)
@@ -62,6 +65,7 @@ def test_mavsdk_lists_ftp_gets_the_parameter_metadata_and_downloads_the_last_ulo
     # FTP: the run folders of the day, as the vehicle's tree has them
     listed = [line.split()[1] for line in runs["ftp"].stdout.splitlines() if line[:2] in ("D ", "F ")]
     assert sorted(listed) == sorted(p.name for p in last_run.parent.parent.iterdir())
+    assert (dl / "ftp" / "flight.ulg").read_bytes() == last_run.read_bytes()     # ftp.download, burst reads
     # the parameter metadata: every parameter the vehicle serves, with its unit and range
     meta = {p["name"]: p for p in json.loads((tmp_path / "parameters.json").read_text())["parameters"]}
     from autopilot.control import load_law

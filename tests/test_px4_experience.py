@@ -152,7 +152,8 @@ def test_mavsdk_examples_fly_a_plain_tiltsitl_run_and_its_tlogs_replay(tmp_path)
     run = json.loads((folder / "run.json").read_text())
     assert (run["sysid"], run["speed"], run["links"]) == (1, 2.0, ["udpout:127.0.0.1:14550",
                                                                   "udpout:127.0.0.1:14540"])
-    assert {"gcs.tlog", "api.tlog", "sim.npz", "autopilot.npz", "run.json"} <= {p.name for p in folder.iterdir()}
+    names = {p.name for p in folder.iterdir()}
+    assert {"gcs.tlog", "api.tlog", "flight.ulg", "run.json"} <= names and not any(n.endswith(".npz") for n in names)
 
     # -- what the API link carried: the three flights, in numbers
     api = _tlog(folder / "api.tlog")

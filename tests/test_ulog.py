@@ -12,7 +12,7 @@ import pytest
 from pyulog import ULog
 
 from autopilot.logger import release_number
-from params.ulog import FLUSH_BYTES, MAGIC, Topic, UlogWriter, info_message
+from params.ulog import FLUSH_BYTES, MAGIC, SYNC_MAGIC, Topic, UlogWriter, info_message, last_timestamp
 
 POS = Topic("vehicle_local_position", (("float", "x"), ("float", "y"), ("double", "lat"), ("bool", "ok"),
                                        ("uint8_t", "n"), ("float", "q", 4)))
@@ -70,6 +70,26 @@ def test_a_file_cut_at_any_byte_reads_up_to_its_last_whole_message(tmp_path):
         ts = [] if not got.data_list else got.get_dataset("vehicle_local_position").data["timestamp"]
         np.testing.assert_array_equal(ts, whole[:len(ts)])          # a prefix, every sample whole
         assert len(raw) - cut > 400 or len(ts) >= len(whole) - 8
+
+
+def test_the_last_sample_time_is_read_from_the_tail_alone_and_from_a_cut_file(tmp_path):
+    """``last_timestamp`` (a run record's simulated seconds): the latest sample's time from the
+    tail's first sync marker on, or from the header for a short file; a cut file's last whole one."""
+    w, path = _log(tmp_path, n=5)
+    for k in range(200):                                    # after the sync: samples whose bytes hold no marker
+        w.data(STATUS, 100_000 + 1000 * k, k % 7)
+    w.close()
+    raw = open(path, "rb").read()
+    assert last_timestamp(path) == 100_000 + 199_000                  # the whole file
+    tail = len(raw) - raw.rindex(b"S" + SYNC_MAGIC) + 20
+    assert last_timestamp(path, tail=tail) == 299_000                # only the bytes from the last marker
+    assert last_timestamp(path, tail=tail - 30) is None              # no marker in the tail: nothing said
+    for cut in (len(raw) - 1, len(raw) - 6, len(raw) - 11):       # within the last sample (11 bytes)
+        part = tmp_path / "cut.ulg"
+        part.write_bytes(raw[:cut])
+        assert last_timestamp(str(part), tail=tail) == 298_000 and last_timestamp(str(part)) == 298_000
+    (tmp_path / "no.ulg").write_bytes(b"not a log at all")
+    assert last_timestamp(str(tmp_path / "no.ulg")) is None and last_timestamp(str(tmp_path / "gone.ulg")) is None
 
 
 def test_the_file_holds_whole_messages_whenever_the_buffer_is_handed_over(tmp_path):

@@ -36,7 +36,8 @@ def _folder(logs) -> "Path":  # noqa: F821
 def test_the_template_flies_the_sitl_eight_within_the_bounds(mylaw, tmp_path, capsys):
     logs = tmp_path / "logs"
     assert tiltsitl(["run", "--controller", mylaw, "--scenario", "eight", "--metrics", "--json",
-                     "--hil-port", str(free_port()), "--log-dir", str(logs)]) == 0
+                     "--hil-port", str(free_port()), "--log-dir", str(logs), "--log", str(tmp_path / "sim.npz"),
+                     "--autopilot-log", str(tmp_path / "autopilot.npz")]) == 0
     out = capsys.readouterr()
     m = json.loads(out.out)
     assert children_of_this_process() == []
@@ -62,7 +63,8 @@ def test_mavsdk_sets_a_declared_gain_mid_flight_and_the_vehicle_follows(mylaw, t
     logs = tmp_path / "logs"
     proc = subprocess.Popen([sys.executable, "-m", "sim.cli", "run", "--controller", mylaw, "--scenario",
                              "hover-attitude", "--speed", "4", "--hil-port", str(free_port()), "--no-gcs",
-                             "--api", f"udpout:127.0.0.1:{api}", "--log-dir", str(logs)],
+                             "--api", f"udpout:127.0.0.1:{api}", "--log-dir", str(logs), "--log",
+                             str(tmp_path / "sim.npz")],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     got = {}
 
@@ -90,7 +92,7 @@ def test_mavsdk_sets_a_declared_gain_mid_flight_and_the_vehicle_follows(mylaw, t
     assert proc.returncode == 0, out[-3000:]
     assert children_of_this_process() == []
     assert got["before"] == 0.0 and got["after"] == pytest.approx(-0.5)
-    sim = np.load(_folder(logs) / "sim.npz")
+    sim = np.load(tmp_path / "sim.npz")
     t, z = sim["t"], sim["x"][:, 2]
     assert np.abs(z[(t > 1.0) & (t < 2.0)] + 2.5).max() < 0.05                  # before: the reference's 2.5 m
     assert np.abs(z[t > t[-1] - 3.0] + 3.0).max() < 0.05                      # after: 0.5 m higher
@@ -100,15 +102,17 @@ def test_a_law_that_raises_is_replaced_by_the_hover_law_which_lands(tmp_path, ca
     spec, where = write_raiser(tmp_path)
     logs = tmp_path / "logs"
     assert tiltsitl(["run", "--controller", spec, "--scenario", "hover-attitude",
-                     "--hil-port", str(free_port()), "--log-dir", str(logs)]) == 0
+                     "--hil-port", str(free_port()), "--log-dir", str(logs), "--log", str(tmp_path / "sim.npz"),
+                     "--autopilot-log", str(tmp_path / "autopilot.npz")]) == 0
     out = capsys.readouterr().out
     assert (f"controller 'raiser' failed at t = 3.000 s: ZeroDivisionError: float division by zero ({where}); "
             "hover-hold flew from then on") in out, out
     folder = _folder(logs)
-    ap, sim = np.load(folder / "autopilot.npz"), np.load(folder / "sim.npz")
+    ap, sim = np.load(tmp_path / "autopilot.npz"), np.load(tmp_path / "sim.npz")
     modes = [str(m) for m in ap["mode"]]
     t_land = float(ap["t"][modes.index("land")])
     assert 3.0 <= t_land < 3.1 and modes[-1] == "disarmed"                   # landing from the fault on
     assert abs(sim["x"][-1, 2]) < 0.05 and np.all(np.isfinite(sim["x"]))     # on the ground
     assert len(sim["t"]) > 0 and (folder / "api.tlog").exists() is False     # every log of the run is there
-    assert {p.name for p in folder.iterdir()} >= {"sim.npz", "autopilot.npz", "run.json", "law.py"}
+    assert {p.name for p in folder.iterdir()} >= {"flight.ulg", "run.json", "law.py"}
+    assert json.loads((folder / "run.json").read_text())["simulated_s"] == pytest.approx(float(sim["t"][-1]), abs=0.03)

@@ -20,13 +20,14 @@ pytestmark = pytest.mark.e2e
 
 
 def _run(tmp_path, *args, rc: int = 0) -> tuple[dict, dict]:
-    """A lockstep `tiltsitl run` with its run folder under tmp_path: (sim log, autopilot log);
+    """A lockstep `tiltsitl run` with its run folder under tmp_path: (its --log, its --autopilot-log);
     ``rc`` its exit code (1: the flight's verdict is degraded or lost)."""
     logs = tmp_path / "logs"
-    assert tiltsitl(["run", "--hil-port", str(free_port()), "--log-dir", str(logs), *args]) == rc
-    folder = next(p for p in logs.glob("????-??-??/*") if p.is_dir())
+    sim, ap = tmp_path / "sim.npz", tmp_path / "autopilot.npz"          # the run folder's log is flight.ulg
+    assert tiltsitl(["run", "--hil-port", str(free_port()), "--log-dir", str(logs), "--log", str(sim),
+                     "--autopilot-log", str(ap), *args]) == rc
     assert children_of_this_process() == []
-    return dict(np.load(folder / "sim.npz")), dict(np.load(folder / "autopilot.npz"))
+    return dict(np.load(sim)), dict(np.load(ap))
 
 
 def _modes(ap) -> list[tuple[float, str]]:
@@ -117,7 +118,8 @@ def test_sim_wind_parameters_change_the_physics_wind_while_running(tmp_path):
     logs = tmp_path / "logs"
     proc = subprocess.Popen([sys.executable, "-m", "sim.cli", "run", "--hil-port", str(hil), "--gcs",
                              f"udpout:127.0.0.1:{gport}", "--no-api", "--speed", "4", "--wind", "1,0,0",
-                             "--log-dir", str(logs)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                             "--log-dir", str(logs), "--log", str(tmp_path / "sim.npz")],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     gcs, rx = packer(255, 190), parser()
     vehicle = None
 
@@ -162,8 +164,7 @@ def test_sim_wind_parameters_change_the_physics_wind_while_running(tmp_path):
         out, _ = proc.communicate(timeout=60)
         sock.close()
     assert "Traceback" not in out, out[-3000:]
-    folder = next(p for p in logs.glob("????-??-??/*") if p.is_dir())
-    sim = np.load(folder / "sim.npz")
+    sim = np.load(tmp_path / "sim.npz")
     t, w = sim["t"], sim["wind_ned_m_s"]
     before, after = w[t < t_set * 1e-3], w[t > t_set * 1e-3 + 1.0]
     assert t0 >= 0 and len(before) and len(after)

@@ -138,8 +138,8 @@ def _add_run(sub) -> None:
                                        "sends MAVLink to a ground station on udp 14550 and to an API (MAVSDK) on "
                                        "14540, with a GNSS receiver at PX4's default home; -i N is PX4's instance "
                                        "N, --count K starts K vehicles. With --scenario it flies the reference "
-                                       "in lockstep and exits. Every run writes its logs (a .tlog per link, the "
-                                       "physics and flight-stack logs) under --log-dir. Ctrl-C stops and reaps "
+                                       "in lockstep and exits. Every run writes its logs (flight.ulg, PX4's ULog, "
+                                       "and a .tlog per link) under --log-dir. Ctrl-C stops and reaps "
                                        "every process.")
 
     p_run.add_argument("--airframe", type=airframe, default="tiltarm",
@@ -204,19 +204,21 @@ def _add_run(sub) -> None:
 def _add_run_logs(p_run) -> None:
     """``tiltsitl run``'s run folder, logs and metrics."""
     p_run.add_argument("--log-dir", metavar="DIR", default=_log_root(),
-                       help="root of the run folders: DIR/YYYY-MM-DD/HH-MM-SS[-iN]/ holds the .tlog of each link "
-                            "and the physics and flight-stack logs (default $TILTSITL_LOG_DIR or ./logs; "
-                            "`tiltsitl logs` lists them)")
+                       help="root of the run folders: DIR/YYYY-MM-DD/HH-MM-SS[-iN]/ holds the flight log "
+                            "(flight.ulg, PX4's ULog, written as it flies) and the .tlog of each link (default "
+                            "$TILTSITL_LOG_DIR or ./logs; `tiltsitl logs` lists them)")
     p_run.add_argument("--no-logs", action="store_true", help="write no run folder")
     p_run.add_argument("--log-stamp", help=argparse.SUPPRESS)       # --count's children share the parent's
     p_run.add_argument("--log", type=output_file(".npz"), metavar="FILE.npz",
-                       help="the physics writes its truth states here (every sample; default: sim.npz in the run "
-                            "folder at 50 Hz)")
+                       help="the physics also writes its truth states here at the end (every sample, kept in "
+                            "memory: for runs of minutes; default: none, flight.ulg has the truth it sent)")
     p_run.add_argument("--autopilot-log", type=output_file(".npz"), metavar="FILE.npz",
-                       help="the flight stack writes estimate, truth, setpoints and commands here (every control "
-                            "tick; default: autopilot.npz in the run folder at 50 Hz)")
+                       help="the flight stack also writes estimate, truth, setpoints and commands here at the end "
+                            "(every control tick, kept in memory: for runs of minutes; default: none, flight.ulg "
+                            "has them)")
     p_run.add_argument("--metrics", action="store_true",
-                       help="after the run, print the tracking and estimator errors (from the two logs)")
+                       help="after the run, print the tracking and estimator errors (from the two .npz logs, "
+                            "kept for it: every sample and tick in memory)")
     p_run.add_argument("--metrics-from", type=number(0.0, 1e7), default=None, metavar="T",
                        help="with --metrics: count control ticks from T s on (default 0)")
 
@@ -302,8 +304,8 @@ def _add_logs(sub) -> None:
     """``tiltsitl logs``."""
     p = sub.add_parser("logs", help="list the run folders under --log-dir",
                        description="List the runs `tiltsitl run` wrote: date, time, instance, what flew, simulated "
-                                   "and wall seconds, exit code, and the files (a .tlog per link, sim.npz, "
-                                   "autopilot.npz) with their sizes.")
+                                   "and wall seconds, exit code, and the files (flight.ulg, a .tlog per link, "
+                                   "config.json) with their sizes.")
     p.add_argument("--log-dir", metavar="DIR", default=_log_root(),
                    help="root of the run folders (default $TILTSITL_LOG_DIR or ./logs)")
     p.add_argument("-n", "--last", type=number(1, 1e6, integer=True), default=None, metavar="N",

@@ -12,6 +12,7 @@ import time
 import numpy as np
 
 from autopilot.mavlink.logfiles import ULOG_NAME
+from params.ulog import last_timestamp
 from params.cli import OutputPathError, check_output_dir, emit_json, json_mode
 from params.errors import BadInput
 
@@ -19,7 +20,6 @@ from params.errors import BadInput
 GCS_PORT = 14550             #: PX4's ground-station port (shared by every instance)
 API_PORT = 14540             #: PX4's API / offboard port (instance N: 14540 + N)
 HIL_PORT = 4560              #: PX4's simulator port (instance N: 4560 + N)
-LOG_RATE_HZ = 50.0           #: the run folder's physics and flight-stack logs
 
 
 def _instance_of(args) -> int:
@@ -94,15 +94,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     folder = None if args.no_logs else run_folder(args.log_dir, args.log_stamp,
                                                   args.instance if args.instance is not None else None)
     with tempfile.TemporaryDirectory() as tmp:
-        log = args.log or (os.path.join(folder, "sim.npz") if folder else None) or (
-            os.path.join(tmp, "sim.npz") if args.metrics else None)
-        aplog = args.autopilot_log or (os.path.join(folder, "autopilot.npz") if folder else None) or (
-            os.path.join(tmp, "autopilot.npz") if args.metrics else None)
-        every = max(1, int(round(args.sensor_rate / LOG_RATE_HZ)))
-        if folder and not args.log and not args.metrics:            # --metrics: every sample and tick
-            extra_sim += ["--log-every", str(every)]
-        if folder and not args.autopilot_log and not args.metrics:
-            extra_ap += ["--log-every", str(max(1, int(round(args.rate / LOG_RATE_HZ))))]
+        # the run folder's flight log is flight.ulg (written as it flies); the .npz logs are kept
+        # in memory and written at the end: only when asked for (--log, --autopilot-log) and for
+        # --metrics (every sample and tick, in a temporary folder)
+        log = args.log or (os.path.join(tmp, "sim.npz") if args.metrics else None)
+        aplog = args.autopilot_log or (os.path.join(tmp, "autopilot.npz") if args.metrics else None)
         if folder:                              # a tlog per link, in the order of the --gcs URLs; the ULog
             extra_ap += [arg for name, _ in links for arg in ("--tlog", os.path.join(folder, f"{name}.tlog"))]
             extra_ap += ["--ulog", os.path.join(folder, ULOG_NAME), "--log-root", args.log_dir]
@@ -122,7 +118,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         finally:
             faults = stop_link_faults(proxies)
         if folder:
-            _write_run_record(folder, args, n, gcs, speed, rc, time.monotonic() - wall0, log, faults)
+            _write_run_record(folder, args, n, gcs, speed, rc, time.monotonic() - wall0, faults)
         if rc != 0 or not args.metrics:
             return rc
         from sim.inprocess.metrics import sitl_metrics
@@ -296,8 +292,8 @@ def rerun(args: argparse.Namespace) -> int:
     folder = None if args.no_logs else run_folder(args.log_dir, args.log_stamp, None)
     with tempfile.TemporaryDirectory() as tmp:
         where = folder or tmp
-        sim_log = os.path.join(where, "sim.npz") if folder or args.metrics else None
-        ap_log = os.path.join(where, "autopilot.npz") if folder or args.metrics else None
+        sim_log = os.path.join(tmp, "sim.npz") if args.metrics else None          # flight.ulg is the run's log
+        ap_log = os.path.join(tmp, "autopilot.npz") if args.metrics else None
         doc["physics"]["log"] = sim_log
         doc["flight_stack"] = _relogged(doc["flight_stack"], where, ap_log, args.log_dir if folder else None)
         if args.metrics:
@@ -310,7 +306,7 @@ def rerun(args: argparse.Namespace) -> int:
         wall0 = time.monotonic()
         rc = launcher.launch_config(doc, path)
         if folder:
-            _write_rerun_record(folder, args.config, doc, rc, time.monotonic() - wall0, sim_log)
+            _write_rerun_record(folder, args.config, doc, rc, time.monotonic() - wall0)
         if rc != 0 or not args.metrics:
             return rc
         from sim.inprocess.metrics import sitl_metrics
@@ -324,28 +320,25 @@ def rerun(args: argparse.Namespace) -> int:
     return _verdict_exit(m)
 
 
-def _law_and_time(folder, controller: str, sim_log):
-    """(the law flown, the simulated seconds of its log or None); a user's law file is copied
-    into the run folder (``law.py``)."""
+def _law_and_time(folder, controller: str):
+    """(the law flown, the simulated seconds of its flight log, ``flight.ulg``, or None); a user's
+    law file is copied into the run folder (``law.py``)."""
     from autopilot.control import load_law
     from params.files import atomic_write
 
     law = load_law(controller)
     if law.source.kind == "file":
         atomic_write(os.path.join(folder, "law.py"), lambda fh: fh.write(law.source.text))
-    try:
-        with np.load(sim_log) as z:
-            return law, (float(z["t"][-1]) if len(z["t"]) else 0.0)
-    except (OSError, KeyError, ValueError, TypeError):
-        return law, None
+    last = last_timestamp(os.path.join(folder, ULOG_NAME))
+    return law, (None if last is None else last * 1e-6)
 
 
-def _write_rerun_record(folder, source: str, doc: dict, rc: int, wall_s: float, sim_log) -> None:
+def _write_rerun_record(folder, source: str, doc: dict, rc: int, wall_s: float) -> None:
     """A re-run's ``run.json``: what the configuration flew (its ``run`` section), where it came
     from, how it ended; a user's law file copied beside it, as for a first run."""
     from params.cli import write_json_atomic
 
-    law, simulated = _law_and_time(folder, doc["run"]["controller"], sim_log)
+    law, simulated = _law_and_time(folder, doc["run"]["controller"])
     write_json_atomic(os.path.join(folder, "run.json"), {
         **doc["run"], "controller": law.name, "law": law.source.as_dict(), "config_of": os.path.abspath(source),
         "exit_code": rc, "simulated_s": simulated, "wall_s": round(wall_s, 3)})
@@ -393,12 +386,12 @@ def check_parameters(controller: str, params) -> None:
                              f"({', '.join(mine) or 'it declares none'})")
 
 
-def _write_run_record(folder, args, n, gcs, speed, rc, wall_s, sim_log, faults=None) -> None:
+def _write_run_record(folder, args, n, gcs, speed, rc, wall_s, faults=None) -> None:
     """``run.json``: what flew, how, how it ended (``tiltsitl logs`` reads it); a user's law file
     is copied beside it (``law.py``) and its source and SHA-256 recorded (``law``)."""
     from params.cli import write_json_atomic
 
-    law, simulated = _law_and_time(folder, args.controller, sim_log)
+    law, simulated = _law_and_time(folder, args.controller)
     write_json_atomic(os.path.join(folder, "run.json"), {
         "instance": n, "sysid": n + 1, "airframe": args.airframe, "controller": law.name,
         "law": law.source.as_dict(),
