@@ -30,6 +30,16 @@ An optional ``[battery]`` table describes the flight pack and the electrical loa
 in the rotor model (:class:`BatterySpec`); without it the loader uses ``BatterySpec()``'s defaults.
 Warning thresholds (low / critical / emergency) are flight-stack parameters, not airframe data.
 
+Optional aerodynamics (``sim.dynamics``; every coefficient 0 when absent, so an airframe without
+them flies the thesis' and the paper's model bit for bit): a top-level ``[aero]`` table with
+``parasitic_drag_n_s2_m2`` (the body's quadratic drag per body FRD axis, RotorPy's ``c_Dx, c_Dy,
+c_Dz``) and ``ground_effect`` (true: Cheeseman-Bennett, needs each rotor's ``radius_m``), and a
+``[rotors.aero]`` table under a rotor with ``rotor_drag_kg_rad`` (RotorPy ``k_d``, the in-plane
+H-force per rad/s and m/s of local airspeed), ``induced_inflow_kg_rad`` (``k_z``, the thrust lost per
+rad/s and m/s of axial airspeed), ``translational_lift_kg_m`` (``k_h``, the thrust gained per (m/s)^2
+of in-plane airspeed), ``flapping_kg_m_rad`` (``k_flap``, the flapping moment per rad/s and m/s of
+in-plane airspeed) and ``radius_m``; every key optional (:class:`RotorAero`, :class:`AeroSpec`).
+
 An optional ``[allocation]`` table chooses the airframe's allocation strategy
 (``autopilot.allocation``; the defaults of its ``CA_*`` parameters, which a ground station may
 still change): ``method`` (``"pseudo-inverse"`` or ``"desaturation"``), ``lateral_weight`` (the
@@ -135,6 +145,32 @@ class TiltSpec:
     servo: ServoModel
 
 
+@dataclass(frozen=True)
+class RotorAero:
+    """A rotor's aerodynamic coefficients beyond thrust and drag torque, RotorPy's names and units
+    (``rotorpy/vehicles/multirotor.py``, ``compute_body_wrench``): all 0, none (module docstring)."""
+
+    rotor_drag_kg_rad: float = 0.0            #: k_d: H-force = -k_d Omega v_inplane (N per rad/s per m/s)
+    induced_inflow_kg_rad: float = 0.0        #: k_z: axial force = -k_z Omega v_axial
+    translational_lift_kg_m: float = 0.0      #: k_h: extra thrust = k_h |v_inplane|^2 (N per (m/s)^2)
+    flapping_kg_m_rad: float = 0.0            #: k_flap: moment = -k_flap Omega (v x t) (N m per rad/s per m/s)
+    radius_m: float = 0.0                     #: the propeller's radius (ground effect)
+
+    @property
+    def active(self) -> bool:
+        return any((self.rotor_drag_kg_rad, self.induced_inflow_kg_rad, self.translational_lift_kg_m,
+                    self.flapping_kg_m_rad))
+
+
+@dataclass(frozen=True, eq=False)
+class AeroSpec:
+    """The body's aerodynamics: quadratic parasitic drag per body axis (RotorPy's ``c_D``), and
+    whether the rotors feel the ground (module docstring)."""
+
+    parasitic_drag_n_s2_m2: np.ndarray = field(default_factory=lambda: _frozen_array((0.0, 0.0, 0.0), (3,)))
+    ground_effect: bool = False
+
+
 @dataclass(frozen=True, eq=False)
 class RotorGroup:
     """One propeller group (motor + propeller), optionally on a tilting arm."""
@@ -149,6 +185,7 @@ class RotorGroup:
     motor: MotorModel
     tilt: TiltSpec | None = None
     hover_speed_rad_s: float | None = None
+    aero: RotorAero = RotorAero()
 
     @property
     def lateral_axis(self) -> np.ndarray | None:
@@ -251,6 +288,15 @@ class Airframe:
     battery: BatterySpec | None = None
     #: the ``[allocation]`` table: AllocationConfig field -> value (none: the defaults)
     allocation: dict[str, float] = field(default_factory=dict)
+    #: the ``[aero]`` table (none: no parasitic drag, no ground effect)
+    aero: AeroSpec = field(default_factory=AeroSpec)
+
+    @property
+    def aero_active(self) -> bool:
+        """Whether any aerodynamic term beyond thrust and drag torque acts (``sim.dynamics``): then
+        the wind acts through them, not through the world's own drag."""
+        return (bool(np.any(self.aero.parasitic_drag_n_s2_m2)) or self.aero.ground_effect
+                or any(r.aero.active for r in self.rotors))
 
     @property
     def n_rotors(self) -> int:
@@ -367,11 +413,48 @@ def _load_rotor(i: int, data: Any, file: str, motors: dict[str, MotorModel],
                      required=False)
     tilt_data = t.table("tilt", required=False)
     tilt = None if tilt_data is None else _load_tilt(tilt_data, f"{where}.tilt", file, thrust_axis, servos)
+    aero_data = t.table("aero", required=False)
+    aero = RotorAero() if aero_data is None else _load_rotor_aero(aero_data, f"{where}.aero", file)
     t.done()
     return RotorGroup(name=name, position_m=_frozen_array(position, (3,)),
                       thrust_axis=_frozen_array(thrust_axis, (3,)), spin=+1 if spin == "cw" else -1,
                       thrust_coef_n_s2=kt, drag_coef_n_m_s2=kq, prop_inertia_kg_m2=prop_inertia,
-                      motor=motor, tilt=tilt, hover_speed_rad_s=hover)
+                      motor=motor, tilt=tilt, hover_speed_rad_s=hover, aero=aero)
+
+
+#: ``[rotors.aero]`` keys: (unit, the largest value); each optional, 0 when absent
+ROTOR_AERO_KEYS = {"rotor_drag_kg_rad": ("kg/rad", 1.0), "induced_inflow_kg_rad": ("kg/rad", 1.0),
+                   "translational_lift_kg_m": ("kg/m", 10.0), "flapping_kg_m_rad": ("kg*m/rad", 1.0),
+                   "radius_m": ("m", 5.0)}
+
+
+def _load_rotor_aero(data: Any, where: str, file: str) -> RotorAero:
+    """A rotor's ``aero`` table: each coefficient optional (0), non-negative except the flapping
+    one (its sign is RotorPy's convention: ``sim.dynamics``)."""
+    t = TomlTable(data, where, file, AirframeError)
+    values = {}
+    for key, (unit, hi) in ROTOR_AERO_KEYS.items():
+        lo = -hi if key == "flapping_kg_m_rad" else 0.0
+        v = t.number(key, unit, lo, hi, required=False)
+        values[key] = 0.0 if v is None else v
+    t.done()
+    return RotorAero(**values)
+
+
+def _load_aero(data: Any, file: str, rotors) -> AeroSpec:
+    """The ``[aero]`` table: parasitic drag per body axis (N s^2/m^2, optional), ground effect
+    (optional, false; true needs every rotor's ``aero.radius_m``)."""
+    t = TomlTable(data, "aero", file, AirframeError)
+    drag = (t.vector("parasitic_drag_n_s2_m2", 3, "N*s^2/m^2", 0.0, 100.0) if t.has("parasitic_drag_n_s2_m2")
+            else np.zeros(3))
+    ground = t.boolean("ground_effect") if t.has("ground_effect") else False
+    if ground:
+        missing = [r.name for r in rotors if r.aero.radius_m <= 0.0]
+        if missing:
+            raise t.err("ground_effect", f"needs each rotor's aero.radius_m (the propeller radius): missing "
+                                         f"for {', '.join(missing)}")
+    t.done()
+    return AeroSpec(parasitic_drag_n_s2_m2=_frozen_array(drag, (3,)), ground_effect=ground)
 
 
 #: unit suffixes of the ``[battery]`` keys and their likely mistakes, longest first (for the hint
@@ -471,6 +554,8 @@ def parse_airframe(data: dict[str, Any], file: str) -> Airframe:
     battery = BatterySpec() if battery_data is None else _load_battery(battery_data, file)
     alloc_data = top.table("allocation", required=False)
     allocation = {} if alloc_data is None else _load_allocation(alloc_data, file)
+    aero_data = top.table("aero", required=False)
+    aero = AeroSpec() if aero_data is None else _load_aero(aero_data, file, rotors)
     top.done()
     for kind, defined, used in (("motors", motors, {r.motor.name for r in rotors}),
                                 ("servos", servos, {r.tilt.servo.name for r in rotors if r.tilt})):
@@ -482,7 +567,7 @@ def parse_airframe(data: dict[str, Any], file: str) -> Airframe:
                     inertia_kg_m2=_frozen_array(inertia, (3, 3)),
                     rate_damping_n_m_s=_frozen_array(damping, (3,)), gravity_m_s2=gravity,
                     gyroscopic=gyroscopic, rotor_reaction=rotor_reaction, rotors=rotors, motors=motors, servos=servos,
-                    battery=battery, allocation=allocation)
+                    battery=battery, allocation=allocation, aero=aero)
 
 
 def list_airframes() -> list[str]:

@@ -40,10 +40,10 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from sim.model import (BASE, R_AXIS, R_EFF, R_FAIL, R_IPROP, R_KQ, R_KT, R_LAT, R_OFF, R_OFFSET, R_POS,
-                       R_SLOPE, R_SPIN, R_STUCK, R_TAU, R_THR_MAX, R_THR_MIN, R_TILT, S_DAMP, S_G, S_GYRO,
-                       S_MASS, S_REACT, S_NR, S_NT, S_SERVO_OFF, SV_HOLD, SV_MAX, SV_MIN, SV_N, SV_OFF,
-                       SV_RATE, PlantParams)
+from sim.model import (BASE, R_AXIS, R_EFF, R_FAIL, R_IPROP, R_KD, R_KFLAP, R_KH, R_KQ, R_KT, R_KZ, R_LAT,
+                       R_OFF, R_OFFSET, R_POS, R_RADIUS, R_SLOPE, R_SPIN, R_STUCK, R_TAU, R_THR_MAX, R_THR_MIN,
+                       R_TILT, S_AERO, S_CD, S_DAMP, S_G, S_GE, S_GYRO, S_MASS, S_REACT, S_NR, S_NT,
+                       S_SERVO_OFF, SV_HOLD, SV_MAX, SV_MIN, SV_N, SV_OFF, SV_RATE, PlantParams)
 
 _JIT = dict(cache=True, fastmath=False, nogil=True)
 
@@ -76,6 +76,25 @@ def _deriv(x, u, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, out, contac
     fx = 0.0
     fy = 0.0
     fz = 0.0
+    e = n_r + n_t + 1
+    aero = scal[S_AERO] != 0.0
+    ground_effect = scal[S_GE] != 0.0
+    vbx = 0.0
+    vby = 0.0
+    vbz = 0.0
+    if aero:
+        # the body's airspeed (body FRD): R^T (v - wind)
+        vax = x[3] - u[e + 6]
+        vay = x[4] - u[e + 7]
+        vaz = x[5] - u[e + 8]
+        vbx = r00 * vax + r10 * vay + r20 * vaz
+        vby = r01 * vax + r11 * vay + r21 * vaz
+        vbz = r02 * vax + r12 * vay + r22 * vaz
+        speed = np.sqrt(vbx * vbx + vby * vby + vbz * vbz)
+        # parasitic drag at the CG, -|v| diag(c_D) v (RotorPy's D)
+        fx -= speed * scal[S_CD] * vbx
+        fy -= speed * scal[S_CD + 1] * vby
+        fz -= speed * scal[S_CD + 2] * vbz
     mx = scal[S_DAMP] * wx
     my = scal[S_DAMP + 1] * wy
     mz = scal[S_DAMP + 2] * wz
@@ -163,6 +182,8 @@ def _deriv(x, u, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, out, contac
         px = rot[i, R_POS]
         py = rot[i, R_POS + 1]
         pz = rot[i, R_POS + 2]
+        if ground_effect:
+            f *= _ground_effect(x[2] + r20 * px + r21 * py + r22 * pz, rot[i, R_RADIUS])
         fx += f * tx
         fy += f * ty
         fz += f * tz
@@ -170,6 +191,15 @@ def _deriv(x, u, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, out, contac
         mx += py * f * tz - pz * f * ty + dq * tx
         my += pz * f * tx - px * f * tz + dq * ty
         mz += px * f * ty - py * f * tx + dq * tz
+        if aero:
+            ax_, ay_, az_, flx, fly, flz = _rotor_aero(rot, i, om * eff, tx, ty, tz, vbx + wy * pz - wz * py,
+                                                       vby + wz * px - wx * pz, vbz + wx * py - wy * px)
+            fx += ax_
+            fy += ay_
+            fz += az_
+            mx += py * az_ - pz * ay_ + flx
+            my += pz * ax_ - px * az_ + fly
+            mz += px * ay_ - py * ax_ + flz
         # spin angular momentum h_i = -s I_R Omega t; the body feels -w x h (gyroscopic)
         # and -dh/dt (reaction to spin acceleration and to the tilt turning the spin axis)
         ir = -rot[i, R_SPIN] * rot[i, R_IPROP]
@@ -182,7 +212,6 @@ def _deriv(x, u, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, out, contac
             my -= ir * (om_dot * ty + om * tdy)
             mz -= ir * (om_dot * tz + om * tdz)
 
-    e = n_r + n_t + 1
     # external torque (body) and gyroscopic torque -w x h (paper Gamma_G)
     mx += u[e + 3] - (wy * hz - wz * hy)
     my += u[e + 4] - (wz * hx - wx * hz)
@@ -217,6 +246,45 @@ def _deriv(x, u, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, out, contac
     out[11] = inertia_inv[1, 0] * tx + inertia_inv[1, 1] * ty + inertia_inv[1, 2] * tz
     out[12] = inertia_inv[2, 0] * tx + inertia_inv[2, 1] * ty + inertia_inv[2, 2] * tz
     return az
+
+
+@nb.njit(**_JIT)
+def _rotor_aero(rot, i, om, tx, ty, tz, lx, ly, lz):
+    """A rotor's aerodynamic force and moment beyond thrust, RotorPy's ``compute_body_wrench``
+    terms with its thrust axis ``t`` (the tilted one) for RotorPy's body z: with ``l`` the local
+    airspeed at the hub (body FRD, ``v_body + w x p``), ``l_a = (l . t)`` its axial part and ``l_p =
+    l - l_a t`` the in-plane one, the force adds ``-om (k_d l_p + k_z l_a t)`` (rotor drag, the
+    H-force, and the induced inflow) and ``k_h |l_p|^2 t`` (translational lift, while the rotor
+    turns) to the thrust; the moment is ``-k_flap om (l x t)`` (blade flapping; the
+    sign is RotorPy's: with k_flap > 0 it pitches the nose down in forward flight). ``om`` is the
+    rotor speed times its effectiveness (a fault scales these terms as it scales the thrust).
+    Returns the extra force (at the hub) and the flapping moment."""
+    la = lx * tx + ly * ty + lz * tz
+    ipx = lx - la * tx
+    ipy = ly - la * ty
+    ipz = lz - la * tz
+    kd = rot[i, R_KD]
+    kz = rot[i, R_KZ]
+    lift = rot[i, R_KH] * (ipx * ipx + ipy * ipy + ipz * ipz) if om > 0.0 else 0.0
+    fx = -om * (kd * ipx + kz * la * tx) + lift * tx
+    fy = -om * (kd * ipy + kz * la * ty) + lift * ty
+    fz = -om * (kd * ipz + kz * la * tz) + lift * tz
+    kf = -rot[i, R_KFLAP] * om
+    return fx, fy, fz, kf * (ly * tz - lz * ty), kf * (lz * tx - lx * tz), kf * (lx * ty - ly * tx)
+
+
+@nb.njit(**_JIT)
+def _ground_effect(z_ned, radius):
+    """The thrust ratio in ground effect (Cheeseman and Bennett, 1955): ``1 / (1 - (R / 4h)^2)``
+    at a hub height h = -z above the flat ground at z = 0, h held at R/2 and above (the formula
+    is for h/R >= 0.5: the ratio is at most 4/3); 1 for a rotor of no radius."""
+    if radius <= 0.0:
+        return 1.0
+    h = -z_ned
+    if h < 0.5 * radius:
+        h = 0.5 * radius
+    q = radius / (4.0 * h)
+    return 1.0 / (1.0 - q * q)
 
 
 @nb.njit(**_JIT)

@@ -16,6 +16,8 @@ The input vector ``u`` is::
     [R+T]        armed flag (1.0 armed, 0.0 disarmed: motors spin down to 0)
     [R+T+1:+3]   external force, world NED (N)
     [R+T+4:+3]   external torque, body FRD (N*m)
+    [R+T+7:+3]   wind, world NED (m/s): the air's velocity, felt through the aerodynamic terms
+                 of an airframe that has them (``Airframe.aero_active``; ``sim.dynamics``)
 """
 
 from __future__ import annotations
@@ -34,11 +36,16 @@ R_KT, R_KQ, R_SPIN, R_IPROP, R_SLOPE, R_OFFSET, R_TAU, R_THR_MIN, R_THR_MAX, R_T
 # the actuator-fault columns (``sim.faults``): effectiveness (thrust and drag torque times it,
 # 1 = healthy) and the motor's failure (R_OK, R_OFF: commanded to 0 rad/s, R_STUCK: speed held)
 R_EFF, R_FAIL = 19, 20
-ROTOR_COLS = 21
+# the aerodynamic columns (``params.airframe.RotorAero``: RotorPy's k_d, k_z, k_h, k_flap) and
+# the propeller radius (ground effect)
+R_KD, R_KZ, R_KH, R_KFLAP, R_RADIUS = 21, 22, 23, 24, 25
+ROTOR_COLS = 26
 R_OK, R_OFF, R_STUCK = 0.0, 1.0, 2.0
 # entries of PlantParams.scalars
 S_MASS, S_G, S_GYRO, S_NR, S_NT, S_DAMP, S_REACT, S_SERVO_OFF = 0, 1, 2, 3, 4, 5, 8, 9
-N_SCALARS = 10
+# aerodynamics: any term on (1.0), the parasitic drag per body axis (3), ground effect on (1.0)
+S_AERO, S_CD, S_GE = 10, 11, 14
+N_SCALARS = 15
 # columns of PlantParams.servo_meta; SV_HOLD (1: the servo is frozen where it is) and SV_RATE
 # (the output's slew limit, rad/s; inf when healthy) are the actuator-fault columns (``sim.faults``)
 SV_OFF, SV_N, SV_MIN, SV_MAX, SV_HOLD, SV_RATE = 0, 1, 2, 3, 4, 5
@@ -150,6 +157,9 @@ def pack_params(airframe: Airframe, gyroscopic: bool | None = None,
         rot[i, R_TILT] = tilt_index.get(i, -1)
         rot[i, R_EFF] = 1.0
         rot[i, R_FAIL] = R_OK
+        a = r.aero
+        rot[i, R_KD:R_RADIUS + 1] = (a.rotor_drag_kg_rad, a.induced_inflow_kg_rad, a.translational_lift_kg_m,
+                                     a.flapping_kg_m_rad, a.radius_m)
     servos = tuple(servo_state_space(airframe.rotors[i].tilt.servo.numerator,
                                      airframe.rotors[i].tilt.servo.denominator)
                    for i in airframe.tilting_rotors)
@@ -178,11 +188,14 @@ def pack_params(airframe: Airframe, gyroscopic: bool | None = None,
     scal[S_DAMP:S_DAMP + 3] = airframe.rate_damping_n_m_s
     scal[S_REACT] = 1.0 if react else 0.0
     scal[S_SERVO_OFF] = BASE + n_r
+    scal[S_AERO] = 1.0 if airframe.aero_active else 0.0
+    scal[S_CD:S_CD + 3] = airframe.aero.parasitic_drag_n_s2_m2
+    scal[S_GE] = 1.0 if airframe.aero.ground_effect else 0.0
     inertia = np.array(airframe.inertia_kg_m2)
     return PlantParams(airframe=airframe, scalars=scal, rotor=rot, inertia=inertia,
                        inertia_inv=np.linalg.inv(inertia), servo_a=sa, servo_b=sb, servo_c=sc,
                        servo_meta=meta, servos=servos, n_state=BASE + n_r + off,
-                       n_input=n_r + n_t + 7)
+                       n_input=n_r + n_t + 10)
 
 
 def pack_input(p: PlantParams, throttle_pct, tilt_cmd_rad=(), armed: bool = True,
@@ -204,6 +217,12 @@ def set_commands(p: PlantParams, u: np.ndarray, commands, armed: bool) -> None:
     n = p.n_rotors + p.n_tilts
     u[:n] = commands
     u[n] = 1.0 if armed else 0.0
+
+
+def set_wind(p: PlantParams, u: np.ndarray, wind_ned) -> None:
+    """Write ``u``'s wind (world NED, m/s: the air's velocity over the ground) in place."""
+    n = p.n_rotors + p.n_tilts
+    u[n + 7:n + 10] = wind_ned
 
 
 def set_external(p: PlantParams, u: np.ndarray, force_ned, torque_frd) -> None:

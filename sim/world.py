@@ -20,7 +20,10 @@ object, so the three loops are equal by construction. One sample period:
 Models, one of each (docs/architecture.md §3): the wind is ``sim.wind.Wind`` (a mean plus Dryden gusts; a
 campaign's constant wind is its mean with no gust) acting through the quadratic drag
 ``sim.wind.drag_force_ned``; a calm world (no mean, no gust) has no drag at all (the thesis'
-model, and the calm logs bit for bit). The disturbance is :class:`StepDisturbance`: a constant
+model, and the calm logs bit for bit). A truth with aerodynamics (``[aero]`` in its airframe
+file, ``sim.dynamics``) feels the air through them instead: the period's wind goes into the
+input, the kernel forms the airspeed, and the world's own drag is not added (no double count).
+The disturbance is :class:`StepDisturbance`: a constant
 force (world NED) from one time and a constant torque (body FRD) from another (thesis §4.3's
 schedule is one; a campaign's ``force_n``/``torque_n_m`` another).
 
@@ -47,7 +50,7 @@ from sim.dynamics import f, integrate
 from sim.faults import PlantFaults
 from sim.gnss import Gnss, GnssFix, GnssSpec, check_home
 from sim.model import (BASE, SV_HOLD, PlantParams, StateView, initial_state, pack_params, set_commands,
-                       set_external)
+                       set_external, set_wind)
 from sim.sensors import NoiseSpec, Sensors
 from sim.trim import hover_trim
 from sim.wind import DEFAULT_DRAG_COEF_N_S2_M2, Wind, WindSpec, drag_force_ned
@@ -155,6 +158,9 @@ class World:
         # once a wind is set, at start or later (set_wind_mean)
         self.wind_on = wind is not None and (bool(np.any(wind.mean)) or wind.spec.gust_sigma_m_s > 0.0)
         self.air: np.ndarray | None = None        #: the wind sample of the last period (None: calm)
+        #: the truth has aerodynamics (``Airframe.aero_active``): the wind acts through them, in the
+        #: kernel, and the world's own quadratic drag (``drag_coef``) is not added
+        self.aero = p.airframe.aero_active
         self.faults = PlantFaults(p, faults)
         self.p_now = p                            #: the plant flown (faults' columns)
         self.sensors = sensors
@@ -216,7 +222,9 @@ class World:
         t = self.k * self.period_us * 1e-6
         if self.wind_on:
             self.air = self.wind.step()
-        if self.disturbance is not None or self.air is not None:
+            if self.aero:
+                set_wind(p, u, self.air)          # felt through the airframe's aerodynamics (sim.dynamics)
+        if self.disturbance is not None or (self.air is not None and not self.aero):
             set_external(p, u, *self.external(t))
         if self.faults.any:
             self.p_now = self.faults.apply(t, u, self.period_s)
@@ -229,7 +237,7 @@ class World:
         """The external force (world NED) and torque (body FRD) over the period from ``t``: the
         disturbance plus the drag of the air-relative velocity at x_k (the period's wind sample)."""
         force, torque = self.disturbance(t) if self.disturbance is not None else (_ZERO3, _ZERO3)
-        if self.air is not None:
+        if self.air is not None and not self.aero:
             force = force + drag_force_ned(self.x[3:6], self.air, self.drag_coef)
         return force, torque
 
