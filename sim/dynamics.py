@@ -31,6 +31,27 @@ Equations (state and input layouts in ``sim.model``):
   model): a vehicle that touches down tilted rests tilted, does not slide under a side force,
   and stays held until its thrust's vertical component exceeds its weight.
 
+Aerodynamics beyond the thesis' and the paper's model (off unless the airframe file has an
+``[aero]`` or a ``[rotors.aero]`` table, ``params.airframe``; then the kernel skips none of the
+above and adds), written as RotorPy's ``Multirotor.compute_body_wrench`` writes them so that a
+calibrated RotorPy parameter set moves over, each rotor's terms along its *tilted* thrust axis t
+where RotorPy has the body z: with the body airspeed ``v_b = R^T (v - wind)`` (the wind from the
+input vector, ``sim.model``) and each hub's local airspeed ``l_i = v_b + w x p_i`` split into its
+axial part ``(l_i . t_i) t_i`` and in-plane part ``l_p``:
+
+- parasitic drag at the CG, ``-|v_b| diag(c_Dx, c_Dy, c_Dz) v_b`` (N; c_D in N s^2/m^2);
+- rotor drag (the H-force), ``-Omega_i k_d l_p`` (k_d in kg/rad: N per rad/s per m/s);
+- induced inflow, ``-Omega_i k_z (l_i . t_i) t_i`` (k_z in kg/rad: the thrust lost climbing);
+- translational lift, ``k_h |l_p|^2 t_i`` (k_h in kg/m), while the rotor turns;
+- blade flapping, the moment ``-k_flap Omega_i (l_i x t_i)`` (k_flap in kg m/rad; RotorPy's sign:
+  positive pitches the nose down in forward flight);
+- ground effect (``ground_effect = true``, Cheeseman and Bennett 1955), the thrust times
+  ``1 / (1 - (r / 4h)^2)`` at hub height h (held at r/2 and above, a ratio of at most 4/3).
+
+The hub forces act at p_i (their moments about the CG are added); a fault's effectiveness scales
+a rotor's terms as it scales its thrust. With these terms the wind is felt through them and the
+world adds no drag of its own (``sim.world``).
+
 The kernels are compiled with numba: a step is on the hot path of the SITL, where a Python/numpy
 RK4 would cost many times the step's budget (``BENCHMARKS.md``).
 """

@@ -447,8 +447,8 @@ def test_inject_failure_during_an_offboard_hold(tmp_path):
         one = struct.unpack("<f", struct.pack("<i", 1))[0]                    # INT32 1, PX4's bytewise
         gcs.send(gcs.mav.param_set_encode(1, 1, b"SYS_FAILURE_EN", one, M.MAV_PARAM_TYPE_INT32))
         assert gcs.wait_for("PARAM_VALUE", lambda m: m.param_id == "SYS_FAILURE_EN", start=n).param_value == one
-        assert gcs.command(M.MAV_CMD_INJECT_FAILURE, M.FAILURE_UNIT_SENSOR_GPS, 1, 1) == \
-            M.MAV_RESULT_UNSUPPORTED                                          # not a simulated actuator
+        assert gcs.command(M.MAV_CMD_INJECT_FAILURE, M.FAILURE_UNIT_SENSOR_GYRO, 1, 1) == \
+            M.MAV_RESULT_UNSUPPORTED                                          # not a simulated failure
         assert gcs.command(M.MAV_CMD_INJECT_FAILURE, M.FAILURE_UNIT_SYSTEM_SERVO, 2, 9) == M.MAV_RESULT_DENIED
         assert gcs.command(M.MAV_CMD_INJECT_FAILURE, *stuck) == OK
         gcs.until(lambda: any("servo 3 stuck: servo 3 (stuck at" in t for t in gcs.texts), stream)

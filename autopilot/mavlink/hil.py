@@ -435,7 +435,7 @@ def failure_faults(unit: float, ftype: float, instance: float, param4: float, n_
         units = {MOTOR_UNIT: "motor", SERVO_UNIT: "servo"}
         if key[0] not in units:
             raise UnsupportedFault(f"inject failure: unit {key[0]} is not simulated (motors {MOTOR_UNIT}, "
-                             f"servos {SERVO_UNIT})")
+                             f"servos {SERVO_UNIT}, GPS {mavlink.FAILURE_UNIT_SENSOR_GPS} off/ok)")
         raise UnsupportedFault(f"inject failure: type {key[1]} is not simulated for a {units[key[0]]}")
     kind, scale, default = FAILURES[key]
     what = "motor" if key[0] == MOTOR_UNIT else "servo"
