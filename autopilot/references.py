@@ -17,6 +17,9 @@ MAVLink). Times in seconds, positions in metres NED, angles in radians.
 - ``poly``: thesis §2.2.3: take off from [0.5, 1, 0] at yaw 70 deg to [0, 0, -2.5] level over
   0-10 s; yaw +90 deg over 20-25 s; pitch +25 deg over 25-35 s; -180 deg about z_b over 45-55 s;
   back to level over 75-85 s; land at the origin over 85-95 s; 97 s.
+- ``leg``: hover at [0, 0, -2.5], then north at 8 m/s: the speed ramped in over 4 s, 20 s at
+  8 m/s (160 m), ramped out over 4 s, held; level attitude (a fully actuated vehicle tilts its
+  rotors; the others' laws pitch as they must); 40 s. The trims of ``tiltsitl analyze trim``.
 - ``disturbance``: hover at [0.5, 1, -1] for 120 s (the physics adds F = [1, 1, 0] N from 30 s
   and tau = [0, 0.1, 0] N m from 60 s).
 
@@ -41,7 +44,7 @@ import numpy as np
 from autopilot import jet as J
 from autopilot.rotation import euler_to_rot
 from params.errors import BadInput
-from autopilot.trajectory import (AttitudeSegments, EulerAttitude, Lemniscate, QuinticPath, Trajectory,
+from autopilot.trajectory import (AttitudeSegments, EulerAttitude, Leg, Lemniscate, QuinticPath, Trajectory,
                                   constant_attitude, quintic_profile)
 
 
@@ -142,6 +145,12 @@ def _poly() -> Reference:
                      bounds=Bounds(0.4, 10.0, 0.1))
 
 
+def _leg() -> Reference:
+    leg = Leg(speed=8.0, cruise=20.0, ramp=4.0, t_start=4.0)
+    return Reference("leg", "north at 8 m/s for 20 s, level", Trajectory(leg, constant_attitude(np.eye(3))), 40.0,
+                     leg.start, np.eye(3), True, bounds=Bounds(1.0, 45.0, 0.3))
+
+
 def _disturbance() -> Reference:
     ref = Trajectory(QuinticPath(((0.0, (0.5, 1.0, -1.0)),)), constant_attitude(np.eye(3)))
     return Reference("disturbance", "hover with a 1 N + 1 N force from 30 s and 0.1 N m pitch torque from 60 s",
@@ -158,6 +167,7 @@ REFERENCES: dict[str, Callable[[], Reference]] = {
                                  "lemniscate at 0.5 rad/s with roll 30 deg sin(2 w t), thrust cone 15 deg",
                                  Bounds(0.6, 30.0, 0.3), {"geometric-cone": {"theta_m": math.radians(15.0)}}),
     "poly": _poly,
+    "leg": _leg,
     "disturbance": _disturbance,
 }
 

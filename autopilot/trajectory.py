@@ -94,6 +94,35 @@ class QuinticPath:
 
 
 @dataclass(frozen=True)
+class Leg:
+    """A straight leg: from ``start`` (NED) along ``heading`` (rad from north) at ``speed`` (m/s),
+    the speed ramped in over ``ramp`` s from ``t_start`` (quintic) and out over ``ramp`` s after
+    ``cruise`` s at full speed; then the vehicle holds where it stopped. Forward flight at a
+    constant speed for the trims of ``sim.trim.flight_trim`` to be flown."""
+
+    speed: float = 8.0
+    cruise: float = 20.0
+    ramp: float = 4.0
+    heading: float = 0.0
+    start: tuple[float, float, float] = (0.0, 0.0, -2.5)
+    t_start: float = 0.0
+
+    @property
+    def t_end(self) -> float:
+        return self.t_start + 2.0 * self.ramp + self.cruise
+
+    def __call__(self, t: float) -> PositionSample:
+        t1 = self.t_start + self.ramp + self.cruise
+        up = quintic_profile(t, self.t_start, self.t_start + self.ramp)
+        down = quintic_profile(t, t1, t1 + self.ramp)
+        dist = self.speed * (quintic_integral(t, self.t_start, self.t_start + self.ramp)
+                             - quintic_integral(t, t1, t1 + self.ramp))
+        rate = [self.speed * (a - b) for a, b in zip(up, down)]
+        u = np.array([math.cos(self.heading), math.sin(self.heading), 0.0])
+        return (np.asarray(self.start, float) + dist * u, rate[0] * u, rate[1] * u, rate[2] * u, rate[3] * u)
+
+
+@dataclass(frozen=True)
 class Lemniscate:
     """Lemniscate of Bernoulli, thesis (2.40), with phase phi(t) and a smooth start and stop.
 

@@ -14,6 +14,7 @@ from params.cli import (Parser, Terminated, add_json, airframe, fault_text, hand
                         json_mode, number, output_file, parameter_assignment, port, resolve_json, seed, signing_key)
 from params.errors import BadInput, command_failed, run_command
 from sim.cli.analyze import register as register_analysis
+from sim.cli.envelope import register as register_envelope
 from sim.cli.airframe import cmd_airframe_list, cmd_airframe_show
 from sim.cli.campaign import register as register_campaign
 from sim.cli.controller import register as register_controller
@@ -353,6 +354,7 @@ def _add_analyze(sub) -> None:
     p_am.add_argument("--no-lag", action="store_true", help="with --controller: ideal actuators (no motor lag)")
     p_am.set_defaults(func=cmd_analyze_margins)
     register_analysis(an_sub)
+    register_envelope(an_sub)
 
 
 def _add_bench(sub) -> None:
