@@ -162,7 +162,8 @@ class FlightTrim:
                 "attitude": self.attitude, "roll_deg": math.degrees(self.roll_rad),
                 "pitch_deg": math.degrees(self.pitch_rad),
                 "rotor_speed_rad_s": {r.name: float(v) for r, v in zip(af.rotors, self.rotor_speed_rad_s)},
-                "tilt_deg": {af.rotors[i].name: math.degrees(float(v)) for i, v in zip(af.tilting_rotors, self.tilt_rad)},
+                "tilt_deg": {af.rotors[i].name: math.degrees(float(v))
+                             for i, v in zip(af.tilting_rotors, self.tilt_rad)},
                 "throttle_pct": {r.name: float(v) for r, v in zip(af.rotors, self.throttle_pct)},
                 "thrust_n": {r.name: float(v) for r, v in zip(af.rotors, self.thrust_n)},
                 "shaft_power_w": self.shaft_power_w, "residual": self.residual, "saturated": list(self.saturated)}

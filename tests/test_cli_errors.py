@@ -105,6 +105,8 @@ SITL_CASES = [
     (["analyze", "trim"], ["--speed", "fast"], "not a speed or START:STOP:STEP: 'fast'"),
     (["analyze", "trim"], ["--attitude", "banked"], "unknown attitude policy 'banked' (one of: pitch, level)"),
     (["analyze", "trim"], ["--plot", f"{NOWHERE}/t.png"], f"directory {NOWHERE} does not exist"),
+    (["analyze", "power"], ["--compare", "hexa"], "unknown airframe 'hexa'"),
+    (["analyze", "power"], ["--drag", "0.1,0.1"], "argument --drag"),
     (["bench", "sitl"], ["--seconds", "0"], "argument --seconds: must be in (0"),
     (["bench", "sitl"], ["--json-out", f"{NOWHERE}/b.json"], f"directory {NOWHERE} does not exist"),
     (["results"], ["-o", f"{NOWHERE}/r.md"], f"directory {NOWHERE} does not exist"),

@@ -107,7 +107,8 @@ def test_where_no_trim_exists_it_says_which_actuator_and_why():
 
 def test_analyze_trim_sweeps_prints_and_writes_json(tmp_path, capsys):
     af_file = tmp_path / "tandem_drag.toml"
-    af_file.write_text(open(load_airframe("tandem").source).read() + "\n[aero]\nparasitic_drag_n_s2_m2 = [0.05, 0.05, 0.05]\n")
+    af_file.write_text(open(load_airframe("tandem").source).read()
+                       + "\n[aero]\nparasitic_drag_n_s2_m2 = [0.05, 0.05, 0.05]\n")
     out = tmp_path / "trim.json"
     plot = tmp_path / "trim.png"
     assert tiltsitl(["analyze", "trim", "--airframe", str(af_file), "--speed", "0:20:5", "--attitude", "level",

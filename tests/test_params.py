@@ -10,7 +10,7 @@ from params import AIRFRAME_DIR, AirframeError, list_airframes, load_airframe
 
 
 def test_shipped_airframes_listed():
-    assert list_airframes() == ["tandem", "tiltarm"]
+    assert list_airframes() == ["quadx", "tandem", "tiltarm"]
 
 
 def test_tiltarm_matches_thesis_table_1_3(tiltarm):
@@ -103,7 +103,7 @@ def test_unknown_top_level_key(tmp_path):
 
 
 def test_unknown_name_lists_known():
-    with pytest.raises(AirframeError, match="unknown airframe 'hexa'; known airframes: tandem, tiltarm"):
+    with pytest.raises(AirframeError, match="unknown airframe 'hexa'; known airframes: quadx, tandem, tiltarm"):
         load_airframe("hexa")
 
 

@@ -1,5 +1,6 @@
-"""``tiltsitl analyze trim``: the truth's steady forward flight across speeds (``sim.trim.flight_trim``),
-as a table, JSON and a plot.
+"""``tiltsitl analyze trim`` and ``analyze power``: the truth's steady forward flight across speeds
+(``sim.trim.flight_trim``) and the power, endurance and range of airframes side by side
+(``sim.power``), as tables, JSON and plots.
 
 The maths is in ``sim.trim`` (pure); this module only sweeps, prints, writes and plots. A sweep
 stops being a table where a trim no longer exists: the first such speed and why are printed
@@ -16,7 +17,6 @@ import numpy as np
 
 from params import load_airframe
 from params.cli import add_json, airframe, choice, emit_json, number, output_file, vector3
-from params.errors import BadInput
 
 #: the most speeds one sweep solves
 MAX_SPEEDS = 1000
@@ -70,7 +70,8 @@ def cmd_analyze_trim(args) -> int:
     trims, missing = trim_sweep(p, args.speed, math.radians(args.heading), args.climb, wind, args.attitude)
     names = [r.name for r in af.rotors]
     tilted = [af.rotors[i].name for i in af.tilting_rotors]
-    print(f"steady flight of {af.name} (the truth{', with its aerodynamics' if af.aero_active else ', no aerodynamics'}),"
+    aero = ", with its aerodynamics" if af.aero_active else ", no aerodynamics"
+    print(f"steady flight of {af.name} (the truth{aero}),"
           f" heading {args.heading:g} deg, climb {args.climb:g} m/s, wind {tuple(wind)} m/s NED, attitude "
           f"policy {args.attitude}:")
     head = (f"  {'m/s':>6}{'roll':>8}{'pitch':>8}" + "".join(f"{'tilt ' + n[:9]:>16}" for n in tilted)
@@ -155,6 +156,122 @@ def register(an_sub) -> None:
     add_json(p, "the trims and the speeds without one")
     p.add_argument("--plot", type=output_file(".png"), metavar="FILE.png", help="also draw the sweep to FILE.png")
     p.set_defaults(func=cmd_analyze_trim)
+    register_power(an_sub)
 
 
-__all__ = ["cmd_analyze_trim", "register", "speed_range", "trim_sweep"]
+
+
+def _with_drag(af, drag):
+    """``af`` with the parasitic drag ``drag`` (N s^2/m^2 per body axis) instead of its own."""
+    import dataclasses
+
+    from params.airframe import AeroSpec
+
+    if drag is None:
+        return af
+    return dataclasses.replace(af, aero=AeroSpec(np.array(drag, float), af.aero.ground_effect))
+
+
+def power_table(af, speeds, attitude: str) -> dict:
+    """One airframe's hover and cruise power, endurance and range (``sim.power``) over ``speeds``."""
+    from sim.model import pack_params
+    from sim.power import figure_of_merit, flight_power
+    from sim.trim import hover_trim
+
+    p = pack_params(af)
+    hover = flight_power(af, hover_trim(p))
+    trims, missing = trim_sweep(p, speeds, 0.0, 0.0, (0.0, 0.0, 0.0), attitude)
+    cruise = [flight_power(af, t) for t in trims]
+    fm = {r.name: figure_of_merit(r.thrust_coef_n_s2, r.drag_coef_n_m_s2, r.aero.radius_m) for r in af.rotors}
+    best_e = max(cruise, key=lambda c: c.endurance_momentum_s, default=None)
+    best_r = max((c for c in cruise if c.speed_m_s > 0), key=lambda c: c.range_momentum_m, default=None)
+    return {"airframe": af.name, "mass_kg": af.mass_kg, "disk_area_m2": float(sum(math.pi * r.aero.radius_m ** 2
+                                                                                 for r in af.rotors)),
+            "drag_n_s2_m2": [float(v) for v in af.aero.parasitic_drag_n_s2_m2], "figure_of_merit": fm,
+            "pack_wh": af.battery.capacity_ah * af.battery.cells * 3.7, "hover": hover.as_dict(),
+            "cruise": [c.as_dict() for c in cruise], "no_trim": [{"speed_m_s": v, "why": w} for v, w in missing],
+            "best_endurance": None if best_e is None else best_e.as_dict(),
+            "best_range": None if best_r is None else best_r.as_dict()}
+
+
+def cmd_analyze_power(args) -> int:
+    afs = [_with_drag(load_airframe(a), args.drag) for a in [args.airframe, *(args.compare or [])]]
+    rows = [power_table(af, args.speed, args.attitude) for af in afs]
+    print(f"power and endurance (sim.power: the model's sum Kq Omega^3 beside momentum theory with the figure of "
+          f"merit Kt and Kq imply; rho 1.225 kg/m^3; {args.attitude} trims; parasitic drag "
+          f"{'of each file' if args.drag is None else tuple(args.drag)} N s^2/m^2):")
+    print(f"  {'airframe':<10}{'mass':>6}{'disc m2':>9}{'FM':>12}{'hover W':>9}{'ideal W':>9}{'elec W':>8}"
+          f"{'hover min':>10}{'best endurance':>20}{'best range':>20}")
+    for r in rows:
+        h, fm = r["hover"], list(r["figure_of_merit"].values())
+        fms = f"{min(fm):.2f}" if max(fm) - min(fm) < 5e-3 else f"{min(fm):.2f}-{max(fm):.2f}"
+        be, br = r["best_endurance"], r["best_range"]
+        print(f"  {r['airframe']:<10}{r['mass_kg']:>6.2f}{r['disk_area_m2']:>9.4f}{fms:>12}{h['model_shaft_w']:>9.2f}"
+              f"{h['ideal_w']:>9.2f}{h['electrical_model_w']:>8.1f}{h['endurance_model_min']:>10.1f}"
+              + (f"{be['endurance_momentum_min']:>10.1f} min {be['speed_m_s']:>4.1f}" if be else f"{'-':>20}")
+              + (f"{br['range_momentum_km']:>10.2f} km {br['speed_m_s']:>4.1f}" if br else f"{'-':>20}"))
+    print("  (hover: the model's shaft power and momentum theory's ideal; best endurance and range from the momentum "
+          "estimate, m/s)")
+    for r in rows:
+        print(f"{r['airframe']}: speed, shaft W (model / momentum), endurance min (momentum), range km (momentum)")
+        for c in r["cruise"]:
+            print(f"  {c['speed_m_s']:>6.2f}{c['model_shaft_w']:>9.2f}{c['momentum_shaft_w']:>9.2f}"
+                  f"{c['endurance_momentum_min']:>9.1f}{c['range_momentum_km']:>9.2f}")
+        if r["no_trim"]:
+            print(f"  no trim from {r['no_trim'][0]['speed_m_s']:g} m/s: {r['no_trim'][0]['why']}")
+    emit_json(args, {"attitude": args.attitude, "airframes": rows})
+    if args.plot:
+        plot_power(rows, args.plot)
+    return 0
+
+
+def plot_power(rows, path) -> None:
+    """Shaft power and range against speed, every airframe."""
+    from sim.inprocess.plot import pyplot, readable_ticks, save_figure
+
+    plt = pyplot()
+    fig, (a0, a1) = plt.subplots(2, 1, figsize=(9, 7), sharex=True)
+    for r in rows:
+        v = [c["speed_m_s"] for c in r["cruise"]]
+        line, = a0.plot(v, [c["momentum_shaft_w"] for c in r["cruise"]], "-o", ms=3, label=f"{r['airframe']} momentum")
+        a0.plot(v, [c["model_shaft_w"] for c in r["cruise"]], "--", color=line.get_color(),
+                label=f"{r['airframe']} model Kq W^3")
+        a1.plot(v, [c["range_momentum_km"] for c in r["cruise"]], "-o", ms=3, color=line.get_color(),
+                label=r["airframe"])
+    a0.set_ylabel("shaft power (W)")
+    a1.set_ylabel("range (km, momentum)")
+    a1.set_xlabel("speed (m/s)")
+    for ax in (a0, a1):
+        ax.grid(True, lw=0.3)
+        ax.legend(fontsize=8)
+        readable_ticks(ax)
+    fig.tight_layout()
+    save_figure(fig, path, 110)
+    print(f"wrote {path}")
+
+
+def register_power(an_sub) -> None:
+    """``tiltsitl analyze power``."""
+    from sim.trim import ATTITUDES
+
+    p = an_sub.add_parser("power", help="hover and cruise power, endurance and range; airframes side by side",
+                          description="Hover and cruise power of each airframe: the model's shaft power (sum Kq "
+                                      "Omega^3 at the trim of `analyze trim`) beside momentum theory (Glauert's "
+                                      "induced velocity, the figure of merit Kt and Kq imply, each rotor's "
+                                      "aero.radius_m), the pack's load, the endurance and range on the airframe's "
+                                      "battery, and the speeds of best endurance and best range.")
+    p.add_argument("--airframe", type=airframe, default="tandem", help="airframe name or file (default: tandem)")
+    p.add_argument("--compare", type=airframe, action="append", metavar="AIRFRAME",
+                   help="another airframe beside it (repeatable)")
+    p.add_argument("--speed", type=speed_range, default=speed_range("0:15:1"), metavar="V|START:STOP:STEP",
+                   help="cruise speeds, m/s (default 0:15:1)")
+    p.add_argument("--drag", type=vector3(100.0, "drag"), default=None, metavar="CX,CY,CZ",
+                   help="parasitic drag N s^2/m^2 per body axis for every airframe (default: each file's [aero])")
+    p.add_argument("--attitude", type=choice(ATTITUDES, "attitude policy"), default="pitch",
+                   help="the trims' policy: pitch (default) or level")
+    add_json(p, "the power tables")
+    p.add_argument("--plot", type=output_file(".png"), metavar="FILE.png", help="also draw power and range")
+    p.set_defaults(func=cmd_analyze_power)
+
+
+__all__ = ["cmd_analyze_power", "cmd_analyze_trim", "power_table", "register", "speed_range", "trim_sweep"]
