@@ -117,6 +117,13 @@ PARAMETERS: dict[str, ParameterSpec] = {p.name: p for p in (
     _p("wind_speed_m_s", 0.0, 0.0, 30.0, "constant horizontal wind speed, m/s"),
     _p("wind_from_deg", 0.0, -360.0, 360.0, "direction the wind blows from, deg (0 = from north)"),
     _p("drag_area_m2", 0.04, 0.0, 2.0, "the vehicle's drag area Cd*A for the wind force, m^2"),
+    _p("parasitic_drag_n_s2_m2", None, 0.0, 100.0, "truth parasitic drag per body axis, N s^2/m^2 "
+                                                    "(default: the airframe's [aero])", 3),
+    _p("rotor_drag_kg_rad", None, 0.0, 1.0, "truth rotor drag k_d of every rotor, kg/rad (default: the file's)"),
+    _p("induced_inflow_kg_rad", None, 0.0, 1.0, "truth induced inflow k_z of every rotor, kg/rad"),
+    _p("translational_lift_kg_m", None, 0.0, 10.0, "truth translational lift k_h of every rotor, kg/m"),
+    _p("flapping_kg_m_rad", None, -1.0, 1.0, "truth blade flapping k_flap of every rotor, kg m/rad"),
+    _p("aero_scale", 1.0, 0.0, 10.0, "every aerodynamic coefficient of the truth / its value (after the above)"),
     _p("delay_samples", 0, 0, 100, "extra control delay, samples"),
     _p("fault_aware", 1, 0, 1, "1: an actuator fault is announced to the flight stack, which re-solves the "
                                "allocation (CA_FAULT_AWARE); 0: announced, not re-solved"),

@@ -186,3 +186,17 @@ def test_in_a_wind_an_aero_airframe_feels_the_air_through_its_terms_not_the_worl
     acc = w.derivative()[3]
     assert acc == pytest.approx(0.05 * 16.0 / af.mass_kg, rel=0.02)
     assert BASE == 13
+
+
+def test_a_campaign_sets_and_scales_the_truths_aerodynamics():
+    from sim.campaign.flight import default_parameters, truth_airframe
+
+    af = load_airframe("tiltarm")
+    p = default_parameters()
+    assert truth_airframe(af, p).aero_active is False                        # none set: the file's (none)
+    p.update(parasitic_drag_n_s2_m2=(0.02, 0.02, 0.04), rotor_drag_kg_rad=1.9e-4, translational_lift_kg_m=5.5e-3,
+             aero_scale=0.5)
+    t = truth_airframe(af, p)
+    assert t.aero_active and tuple(t.aero.parasitic_drag_n_s2_m2) == (0.01, 0.01, 0.02)
+    assert all(r.aero == RotorAero(0.95e-4, 0.0, 2.75e-3, 0.0, 0.127) for r in t.rotors)   # radius kept
+    assert t.mass_kg == af.mass_kg

@@ -108,11 +108,12 @@ def test_unknown_campaign_and_missing_file_exit_2(tmp_path, capsys):
 # -- the built-ins and their expansion ---------------------------------------------------------------
 
 def test_builtin_campaigns_and_their_flight_counts(capsys):
-    assert set(builtin_campaigns()) == {"inertia", "noise", "disturbance", "montecarlo", "faults", "faults-hover"}
+    assert set(builtin_campaigns()) == {"inertia", "noise", "disturbance", "montecarlo", "faults", "faults-hover",
+                                        "aero-leg", "aero-leg-tandem"}
     assert tiltsitl(["campaign", "list", "--json"]) == 0
     counts = {r["name"]: r["flights"] for r in json.loads(capsys.readouterr().out)}
     assert counts == {"inertia": 180, "noise": 120, "disturbance": 45, "montecarlo": 300, "faults": 200,
-                      "faults-hover": 200}
+                      "faults-hover": 200, "aero-leg": 80, "aero-leg-tandem": 20}
     assert len(expand(load_campaign("inertia"), delays=[0, 1, 2], deep=False)) == 540
     assert len(expand(load_campaign("montecarlo"), n=7, deep=False)) == 21
 

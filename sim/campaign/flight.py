@@ -126,8 +126,29 @@ def truth_airframe(af: Airframe, p: dict) -> Airframe:
             thrust_coef_n_s2=r.thrust_coef_n_s2 * p["kt_scale"], drag_coef_n_m_s2=r.drag_coef_n_m_s2 * p["kq_scale"],
             motor=motors[r.motor.name], tilt=tilt,
             hover_speed_rad_s=None))
-    return dataclasses.replace(af, mass_kg=af.mass_kg * p["mass_scale"], inertia_kg_m2=inertia,
-                               rotors=tuple(rotors), motors=motors, servos=servos)
+    return _aero(dataclasses.replace(af, mass_kg=af.mass_kg * p["mass_scale"], inertia_kg_m2=inertia,
+                                     rotors=tuple(rotors), motors=motors, servos=servos), p)
+
+
+#: the campaign parameters of each rotor's aerodynamic coefficients (``params.airframe.RotorAero``)
+_ROTOR_AERO = ("rotor_drag_kg_rad", "induced_inflow_kg_rad", "translational_lift_kg_m", "flapping_kg_m_rad")
+
+
+def _aero(af: Airframe, p: dict) -> Airframe:
+    """The truth's aerodynamics (``sim.dynamics``): the coefficients a campaign sets (every rotor
+    the same), then all of them times ``aero_scale``; the airframe as it is when none is set."""
+    from params.airframe import AeroSpec
+
+    scale = p.get("aero_scale", 1.0)
+    given = {k: p.get(k) for k in ("parasitic_drag_n_s2_m2", *_ROTOR_AERO)}
+    if scale == 1.0 and all(v is None for v in given.values()):
+        return af
+    drag = np.asarray(given["parasitic_drag_n_s2_m2"] if given["parasitic_drag_n_s2_m2"] is not None
+                      else af.aero.parasitic_drag_n_s2_m2, float) * scale
+    rotors = tuple(dataclasses.replace(r, aero=dataclasses.replace(r.aero, **{
+        k: (given[k] if given[k] is not None else getattr(r.aero, k)) * scale for k in _ROTOR_AERO}))
+        for r in af.rotors)
+    return dataclasses.replace(af, rotors=rotors, aero=AeroSpec(drag, af.aero.ground_effect))
 
 
 def _wind_vector(p: dict) -> np.ndarray:
