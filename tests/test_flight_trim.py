@@ -126,3 +126,30 @@ def hover_power(af) -> float:
     p = pack_params(af)
     h = hover_trim(p)
     return float(sum(r.drag_coef_n_m_s2 * w ** 3 for r, w in zip(af.rotors, h.rotor_speed_rad_s)))
+
+
+@pytest.mark.e2e
+def test_the_sitl_flies_the_leg_with_the_truths_aerodynamics_at_the_level_trim(tmp_path):
+    """``tiltsitl run --scenario leg`` (lockstep, the estimator on the SITL's sensors) of a tilt-arm
+    with parasitic drag: stable, and in the cruise its truth's tilts are the level trim's at
+    8 m/s to 0.3 deg (the estimate's noise, not a model difference), the body level."""
+    from sitl_helpers import children_of_this_process, free_port
+
+    af_file = tmp_path / "tiltarm_drag.toml"
+    af_file.write_text(open(load_airframe("tiltarm").source).read().replace('name = "tiltarm"', 'name = "td"')
+                       + "\n[aero]\nparasitic_drag_n_s2_m2 = [0.06, 0.06, 0.1]\n")
+    log = tmp_path / "sim.npz"
+    assert tiltsitl(["run", "--scenario", "leg", "--airframe", str(af_file), "--lockstep", "--no-logs",
+                     "--hil-port", str(free_port()), "--log", str(log), "--metrics"]) == 0
+    assert children_of_this_process() == []
+    d = np.load(log)
+    p = pack_params(load_airframe(str(af_file)))
+    cruise = (d["t"] > 16.0) & (d["t"] < 24.0)                            # 8 m/s from 8 s to 28 s
+    xs = d["x"][cruise]
+    np.testing.assert_allclose(xs[:, 3], 8.0, atol=0.05)
+    trim = flight_trim(p, 8.0, attitude="level")
+    from sim.model import tilts
+
+    got = np.degrees(np.median(tilts(p, xs), axis=0))
+    np.testing.assert_allclose(got, np.degrees(trim.tilt_rad), atol=0.3)
+    assert abs(math.degrees(trim.tilt_rad[1])) > 10.0                    # the drag is felt: the arms tilt
