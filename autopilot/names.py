@@ -6,4 +6,4 @@ from __future__ import annotations
 
 #: the reference flights (scenarios), in ``autopilot.references.REFERENCES`` order
 REFERENCE_NAMES: tuple[str, ...] = ("hover", "hover-attitude", "eight", "eight-level", "eight-cone", "poly",
-                                    "leg", "disturbance")
+                                    "leg", "turn", "disturbance")

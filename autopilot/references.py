@@ -20,6 +20,10 @@ MAVLink). Times in seconds, positions in metres NED, angles in radians.
 - ``leg``: hover at [0, 0, -2.5], then north at 8 m/s: the speed ramped in over 4 s, 20 s at
   8 m/s (160 m), ramped out over 4 s, held; level attitude (a fully actuated vehicle tilts its
   rotors; the others' laws pitch as they must); 40 s. The trims of ``tiltsitl analyze trim``.
+- ``turn``: a level circle of 16 m radius at 8 m/s (4 m/s^2 of centripetal acceleration) about
+  [16, 0], a right turn (clockwise seen from above) entered from hover at the origin heading west:
+  the phase rate ramped in over 4 s from 2 s and out over 4 s, one lap in all, yaw along the
+  path; 21 s.
 - ``disturbance``: hover at [0.5, 1, -1] for 120 s (the physics adds F = [1, 1, 0] N from 30 s
   and tau = [0, 0.1, 0] N m from 60 s).
 
@@ -44,8 +48,8 @@ import numpy as np
 from autopilot import jet as J
 from autopilot.rotation import euler_to_rot
 from params.errors import BadInput
-from autopilot.trajectory import (AttitudeSegments, EulerAttitude, Leg, Lemniscate, QuinticPath, Trajectory,
-                                  constant_attitude, quintic_profile)
+from autopilot.trajectory import (AttitudeSegments, Circle, EulerAttitude, Leg, Lemniscate, QuinticPath,
+                                  Trajectory, constant_attitude, quintic_profile)
 
 
 @dataclass(frozen=True)
@@ -151,6 +155,14 @@ def _leg() -> Reference:
                      leg.start, np.eye(3), True, bounds=Bounds(1.0, 45.0, 0.3))
 
 
+def _turn() -> Reference:
+    circle = Circle(radius=16.0, speed=8.0, laps=1.0, ramp=4.0, t_start=2.0, centre=(16.0, 0.0))
+    att = EulerAttitude(lambda t: (J.Jet.const(0.0), J.Jet.const(0.0), circle.tangent_yaw(t)))
+    return Reference("turn", "a 16 m circle at 8 m/s, yaw along the path", Trajectory(circle, att),
+                     math.ceil(circle.t_end) + 2.0, (0.0, 0.0, -2.5), att(0.0)[0], True,
+                     bounds=Bounds(1.0, 45.0, 0.3))
+
+
 def _disturbance() -> Reference:
     ref = Trajectory(QuinticPath(((0.0, (0.5, 1.0, -1.0)),)), constant_attitude(np.eye(3)))
     return Reference("disturbance", "hover with a 1 N + 1 N force from 30 s and 0.1 N m pitch torque from 60 s",
@@ -168,6 +180,7 @@ REFERENCES: dict[str, Callable[[], Reference]] = {
                                  Bounds(0.6, 30.0, 0.3), {"geometric-cone": {"theta_m": math.radians(15.0)}}),
     "poly": _poly,
     "leg": _leg,
+    "turn": _turn,
     "disturbance": _disturbance,
 }
 

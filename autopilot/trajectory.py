@@ -123,6 +123,59 @@ class Leg:
 
 
 @dataclass(frozen=True)
+class Circle:
+    """A circle of ``radius`` (m) about ``centre`` (north, east) at ``height``, flown at ``speed``
+    (m/s), the phase (from north towards east) growing: clockwise seen from above, starting at
+    phase ``phase0``: the phase rate ramped in over ``ramp`` s from
+    ``t_start`` (quintic) and out over ``ramp`` s after ``laps`` turns' worth less the ramps; then
+    the vehicle holds. A steady turn: a constant centripetal acceleration ``speed^2 / radius``."""
+
+    radius: float = 16.0
+    speed: float = 8.0
+    laps: float = 1.0
+    ramp: float = 4.0
+    t_start: float = 0.0
+    height: float = -2.5
+    centre: tuple[float, float] = (0.0, 0.0)
+    phase0: float = math.pi
+
+    @property
+    def omega(self) -> float:
+        return self.speed / self.radius
+
+    @property
+    def cruise_time(self) -> float:
+        return (self.laps * 2.0 * math.pi - self.omega * self.ramp) / self.omega
+
+    @property
+    def t_end(self) -> float:
+        return self.t_start + 2.0 * self.ramp + self.cruise_time
+
+    def phase(self, t: float) -> J.Jet:
+        if self.cruise_time < 0.0:
+            raise ValueError("laps too short for the ramps")
+        t1 = self.t_start + self.ramp + self.cruise_time
+        up = quintic_profile(t, self.t_start, self.t_start + self.ramp)
+        down = quintic_profile(t, t1, t1 + self.ramp)
+        rate = [self.omega * (a - b) for a, b in zip(up, down)]
+        value = self.phase0 + self.omega * (quintic_integral(t, self.t_start, self.t_start + self.ramp)
+                                            - quintic_integral(t, t1, t1 + self.ramp))
+        return J.Jet.from_derivatives([value] + rate[:J.ORDER - 1])
+
+    def tangent_yaw(self, t: float) -> J.Jet:
+        """The heading along the path: the phase plus 90 deg."""
+        return self.phase(t) + 0.5 * math.pi
+
+    def __call__(self, t: float) -> PositionSample:
+        s, c = J.sincos(self.phase(t))
+        n, e = self.radius * c + self.centre[0], self.radius * s + self.centre[1]
+        dn, de = n.derivatives(), e.derivatives()
+        out = [np.array([dn[k], de[k], 0.0]) for k in range(J.ORDER)]
+        out[0][2] = self.height
+        return tuple(out)
+
+
+@dataclass(frozen=True)
 class Lemniscate:
     """Lemniscate of Bernoulli, thesis (2.40), with phase phi(t) and a smooth start and stop.
 

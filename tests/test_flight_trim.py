@@ -153,3 +153,26 @@ def test_the_sitl_flies_the_leg_with_the_truths_aerodynamics_at_the_level_trim(t
     got = np.degrees(np.median(tilts(p, xs), axis=0))
     np.testing.assert_allclose(got, np.degrees(trim.tilt_rad), atol=0.3)
     assert abs(math.degrees(trim.tilt_rad[1])) > 10.0                    # the drag is felt: the arms tilt
+
+
+def test_the_leg_and_the_turn_are_steady_forward_flight_and_are_flown():
+    from autopilot.references import build_reference
+    from sim.inprocess.fly import fly_scenario
+
+    leg = build_reference("leg").trajectory
+    turn = build_reference("turn").trajectory
+    for t in np.arange(8.5, 27.5, 1.7):                 # the leg's cruise: 8 m/s north, no acceleration
+        sp = leg(t)
+        np.testing.assert_allclose(sp.velocity, [8.0, 0.0, 0.0], atol=1e-12)
+        np.testing.assert_allclose(sp.acceleration, 0.0, atol=1e-12)
+    for t in np.arange(6.5, 14.5, 1.3):                 # the turn's cruise: 8 m/s on 16 m, 4 m/s^2 inwards
+        sp = turn(t)
+        assert np.linalg.norm(sp.velocity) == pytest.approx(8.0, abs=1e-9)
+        assert np.linalg.norm(sp.acceleration) == pytest.approx(64.0 / 16.0, abs=1e-9)
+        np.testing.assert_allclose(np.linalg.norm(sp.position[:2] - [16.0, 0.0]), 16.0, atol=1e-9)
+        heading = math.atan2(sp.velocity[1], sp.velocity[0])
+        yaw = math.atan2(sp.rotation[1, 0], sp.rotation[0, 0])            # yaw along the path
+        assert math.cos(yaw - heading) == pytest.approx(1.0, abs=1e-9)
+    for name in ("leg", "turn"):
+        m, _ = fly_scenario(name, "tiltarm", "geometric")
+        assert m["verdict"] == "stable" and m["pos_err_max_m"] < 0.1 and m["att_err_max_deg"] < 2.5
