@@ -152,7 +152,7 @@ def _poly() -> Reference:
 def _leg() -> Reference:
     leg = Leg(speed=8.0, cruise=20.0, ramp=4.0, t_start=4.0)
     return Reference("leg", "north at 8 m/s for 20 s, level", Trajectory(leg, constant_attitude(np.eye(3))), 40.0,
-                     leg.start, np.eye(3), True, bounds=Bounds(1.0, 45.0, 0.3))
+                     leg.start, np.eye(3), True, bounds=Bounds(0.3, 45.0, 0.1))
 
 
 def _turn() -> Reference:
@@ -160,7 +160,7 @@ def _turn() -> Reference:
     att = EulerAttitude(lambda t: (J.Jet.const(0.0), J.Jet.const(0.0), circle.tangent_yaw(t)))
     return Reference("turn", "a 16 m circle at 8 m/s, yaw along the path", Trajectory(circle, att),
                      math.ceil(circle.t_end) + 2.0, (0.0, 0.0, -2.5), att(0.0)[0], True,
-                     bounds=Bounds(1.0, 45.0, 0.3))
+                     bounds=Bounds(0.4, 45.0, 0.2))
 
 
 def _disturbance() -> Reference:

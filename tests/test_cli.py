@@ -56,7 +56,7 @@ def test_bad_file_exits_2(capsys, tmp_path):
 
 def test_airframe_list(capsys):
     rc, out, _ = run(capsys, "airframe", "list")
-    assert rc == 0 and out.splitlines()[0].startswith("tandem") and "tiltarm" in out
+    assert rc == 0 and [line.split()[0] for line in out.splitlines()[:3]] == ["quadx", "tandem", "tiltarm"]
 
 
 def test_demo_json(capsys, tmp_path):

@@ -131,7 +131,7 @@ def hover_power(af) -> float:
 @pytest.mark.e2e
 def test_the_sitl_flies_the_leg_with_the_truths_aerodynamics_at_the_level_trim(tmp_path):
     """``tiltsitl run --scenario leg`` (lockstep, the estimator on the SITL's sensors) of a tilt-arm
-    with parasitic drag: stable, and in the cruise its truth's tilts are the level trim's at
+    with parasitic drag: within 0.5 m of its setpoint, and in the cruise its truth's tilts are the level trim's at
     8 m/s to 0.3 deg (the estimate's noise, not a model difference), the body level."""
     from sitl_helpers import children_of_this_process, free_port
 
@@ -140,13 +140,18 @@ def test_the_sitl_flies_the_leg_with_the_truths_aerodynamics_at_the_level_trim(t
                        + "\n[aero]\nparasitic_drag_n_s2_m2 = [0.06, 0.06, 0.1]\n")
     log = tmp_path / "sim.npz"
     assert tiltsitl(["run", "--scenario", "leg", "--airframe", str(af_file), "--lockstep", "--no-logs",
-                     "--hil-port", str(free_port()), "--log", str(log), "--metrics"]) == 0
+                     "--hil-port", str(free_port()), "--log", str(log)]) == 0
     assert children_of_this_process() == []
     d = np.load(log)
     p = pack_params(load_airframe(str(af_file)))
     cruise = (d["t"] > 16.0) & (d["t"] < 24.0)                            # 8 m/s from 8 s to 28 s
     xs = d["x"][cruise]
     np.testing.assert_allclose(xs[:, 3], 8.0, atol=0.05)
+    from autopilot.references import build_reference
+
+    ref = build_reference("leg").trajectory
+    err = [np.linalg.norm(x[:3] - ref(t).position) for t, x in zip(d["t"][::50], d["x"][::50])]
+    assert max(err) < 0.5
     trim = flight_trim(p, 8.0, attitude="level")
     from sim.model import tilts
 
