@@ -59,6 +59,17 @@ def quintic_integral(t: float, t0: float, t1: float) -> float:
     return d * x ** 4 * (2.5 - 3.0 * x + x * x)
 
 
+def ramped_integral(t: float, rate: float, t_start: float, ramp: float, cruise: float) -> list[float]:
+    """A rate ramped from 0 to ``rate`` over ``ramp`` s from ``t_start`` (quintic), held for
+    ``cruise`` s and ramped back to 0 over ``ramp`` s: [its integral from t_start, the rate and its
+    first three derivatives] at ``t`` (the phase of a lemniscate or a circle, a leg's distance)."""
+    t1 = t_start + ramp + cruise
+    up = quintic_profile(t, t_start, t_start + ramp)
+    down = quintic_profile(t, t1, t1 + ramp)
+    value = rate * (quintic_integral(t, t_start, t_start + ramp) - quintic_integral(t, t1, t1 + ramp))
+    return [value] + [rate * (a - b) for a, b in zip(up, down)][:4]
+
+
 # -- position ---------------------------------------------------------------------------------
 
 PositionSample = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]
@@ -112,12 +123,7 @@ class Leg:
         return self.t_start + 2.0 * self.ramp + self.cruise
 
     def __call__(self, t: float) -> PositionSample:
-        t1 = self.t_start + self.ramp + self.cruise
-        up = quintic_profile(t, self.t_start, self.t_start + self.ramp)
-        down = quintic_profile(t, t1, t1 + self.ramp)
-        dist = self.speed * (quintic_integral(t, self.t_start, self.t_start + self.ramp)
-                             - quintic_integral(t, t1, t1 + self.ramp))
-        rate = [self.speed * (a - b) for a, b in zip(up, down)]
+        dist, *rate = ramped_integral(t, self.speed, self.t_start, self.ramp, self.cruise)
         u = np.array([math.cos(self.heading), math.sin(self.heading), 0.0])
         return (np.asarray(self.start, float) + dist * u, rate[0] * u, rate[1] * u, rate[2] * u, rate[3] * u)
 
@@ -152,15 +158,11 @@ class Circle:
         return self.t_start + 2.0 * self.ramp + self.cruise_time
 
     def phase(self, t: float) -> J.Jet:
+        """phi(t) as a jet: the integral of omega * (ramp up - ramp down)."""
         if self.cruise_time < 0.0:
             raise ValueError("laps too short for the ramps")
-        t1 = self.t_start + self.ramp + self.cruise_time
-        up = quintic_profile(t, self.t_start, self.t_start + self.ramp)
-        down = quintic_profile(t, t1, t1 + self.ramp)
-        rate = [self.omega * (a - b) for a, b in zip(up, down)]
-        value = self.phase0 + self.omega * (quintic_integral(t, self.t_start, self.t_start + self.ramp)
-                                            - quintic_integral(t, t1, t1 + self.ramp))
-        return J.Jet.from_derivatives([value] + rate[:J.ORDER - 1])
+        value, *rate = ramped_integral(t, self.omega, self.t_start, self.ramp, self.cruise_time)
+        return J.Jet.from_derivatives([self.phase0 + value] + rate[:J.ORDER - 1])
 
     def tangent_yaw(self, t: float) -> J.Jet:
         """The heading along the path: the phase plus 90 deg."""
@@ -206,13 +208,8 @@ class Lemniscate:
         """phi(t) as a jet: the integral of omega * (ramp up - ramp down)."""
         if self.cruise_time < 0.0:
             raise ValueError("laps too short for the ramps")
-        t1 = self.t_start + self.ramp + self.cruise_time
-        up = quintic_profile(t, self.t_start, self.t_start + self.ramp)
-        down = quintic_profile(t, t1, t1 + self.ramp)
-        rate = [self.omega * (a - b) for a, b in zip(up, down)]
-        value = self.phase0 + self.omega * (quintic_integral(t, self.t_start, self.t_start + self.ramp)
-                                            - quintic_integral(t, t1, t1 + self.ramp))
-        return J.Jet.from_derivatives([value] + rate[:J.ORDER - 1])
+        value, *rate = ramped_integral(t, self.omega, self.t_start, self.ramp, self.cruise_time)
+        return J.Jet.from_derivatives([self.phase0 + value] + rate[:J.ORDER - 1])
 
     def _position(self, trig) -> tuple[J.Jet, J.Jet]:
         s1, c1, s2, c2 = trig

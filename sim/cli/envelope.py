@@ -103,7 +103,7 @@ def cmd_analyze_trim(args) -> int:
 
 def plot_trims(af, trims, attitude: str, path) -> None:
     """Pitch and tilts, rotor speeds and shaft power against speed."""
-    from sim.inprocess.plot import pyplot, readable_ticks, save_figure
+    from sim.inprocess.plot import pyplot
 
     plt = pyplot()
     fig, axes = plt.subplots(3, 1, figsize=(9, 9), sharex=True)
@@ -120,14 +120,7 @@ def plot_trims(af, trims, attitude: str, path) -> None:
     axes[2].set_ylabel("shaft power (W)")
     axes[2].set_xlabel("speed over the ground (m/s)")
     axes[0].set_title(f"{af.name}: steady flight, {attitude} policy")
-    for ax in axes:
-        ax.grid(True, lw=0.3)
-        readable_ticks(ax)
-    axes[0].legend(fontsize=8)
-    axes[1].legend(fontsize=8)
-    fig.tight_layout()
-    save_figure(fig, path, 110)
-    print(f"wrote {path}")
+    _finish(fig, axes, path, legends=2)
 
 
 def register(an_sub) -> None:
@@ -227,7 +220,7 @@ def cmd_analyze_power(args) -> int:
 
 def plot_power(rows, path) -> None:
     """Shaft power and range against speed, every airframe."""
-    from sim.inprocess.plot import pyplot, readable_ticks, save_figure
+    from sim.inprocess.plot import pyplot
 
     plt = pyplot()
     fig, (a0, a1) = plt.subplots(2, 1, figsize=(9, 7), sharex=True)
@@ -241,10 +234,18 @@ def plot_power(rows, path) -> None:
     a0.set_ylabel("shaft power (W)")
     a1.set_ylabel("range (km, momentum)")
     a1.set_xlabel("speed (m/s)")
-    for ax in (a0, a1):
+    _finish(fig, (a0, a1), path, legends=2)
+
+
+def _finish(fig, axes, path, legends: int) -> None:
+    """Grids and readable ticks on every axis, legends on the first ``legends``, written to ``path``."""
+    from sim.inprocess.plot import readable_ticks, save_figure
+
+    for k, ax in enumerate(axes):
         ax.grid(True, lw=0.3)
-        ax.legend(fontsize=8)
         readable_ticks(ax)
+        if k < legends:
+            ax.legend(fontsize=8)
     fig.tight_layout()
     save_figure(fig, path, 110)
     print(f"wrote {path}")
