@@ -303,3 +303,52 @@ def test_skewed_grid_gives_the_full_bound_minimum_whatever_the_checks_return():
     calls.clear()
     ks, warm = skewed_grid(bounds, full, rest)
     assert ks.min() == 1.9 and warm == ("DG", 6) and calls[-1] == ((6,), None)
+
+
+def test_the_actuators_between_t_u_and_b1_and_what_they_do_to_the_papers_design(tandem):
+    """The paper's loop with the rotor-speed and tilt-servo dynamics of the airframe file in it
+    (``actuator_dynamics``, its §6 open item): with actuators of vanishing time constants the
+    closed loop's eigenvalues tend to the ideal loop's; the LFT of the actuated loop matches
+    the directly built one at random delta; and with the file's actuators the paper's T_u,
+    which puts pitch on the tilts (in (w^2, alpha) units their pitch column is 150x the rotors'),
+    crosses over at 2 Hz through the 3 Hz servo: the nominal loop is unstable, which the mu
+    sweep says instead of a margin."""
+    import dataclasses
+
+    from autopilot.analysis.robustness import mu_sweep
+    from autopilot.analysis.uncertain import actuator_dynamics
+    from params.errors import BadInput
+
+    af = load_airframe("tandem")
+    fast_servo = dataclasses.replace(af.rotors[1].tilt.servo, numerator=(1e12,), denominator=(1.0, 3e4, 3e8, 1e12))
+    fast = dataclasses.replace(af, rotors=tuple(
+        dataclasses.replace(r, motor=dataclasses.replace(r.motor, time_constant_s=1e-4),
+                            tilt=None if r.tilt is None else dataclasses.replace(r.tilt, servo=fast_servo))
+        for r in af.rotors))
+    ideal = np.sort_complex(np.linalg.eigvals(tandem.loop().a0))
+    quick = tandem.loop(actuators=actuator_dynamics(fast))
+    assert quick.a0.shape == (16 + 4 + 6, 16 + 4 + 6)
+    slow = np.linalg.eigvals(quick.a0)
+    kept = slow[np.abs(slow) < 100.0]                                     # the actuators' own poles are far out
+    np.testing.assert_allclose(np.sort_complex(kept), ideal, rtol=1e-2)    # (a double pole splits by sqrt(eps))
+    from autopilot.analysis import uncertain as U
+    from autopilot.analysis.lft import StaticLft, close_loop_actuated
+
+    rng = np.random.default_rng(3)
+    act = actuator_dynamics(af)
+    real = tandem.loop(actuators=act)
+    k = tandem.controller
+    for _ in range(5):                                                    # the LFT against the loop built at delta
+        d = rng.uniform(-1.0, 1.0, 13)
+        g = np.diag(1.0 / tandem.parameters(d)[:4]) @ tandem.b1(d, exact=False)       # B2 B1(delta), 4 x 6
+        direct = close_loop_actuated(U._PLANT_A, U._ACCEL_ROWS, U._C_PLANT, k.a, k.b, k.c, k.d, tandem.t_u,
+                                     act.a, act.b, act.c,
+                                     StaticLft(np.zeros((0, 0)), np.zeros((0, 6)), np.zeros((4, 0)), g, (), ())).a0
+        e1, e2 = np.linalg.eigvals(direct), np.linalg.eigvals(real.a_of(d))
+        c = np.abs(e1[:, None] - e2[None, :])
+        r, cc = linear_sum_assignment(c)
+        assert c[r, cc].max() < 1e-8
+    worst = float(np.max(np.linalg.eigvals(real.a0).real))
+    assert worst == pytest.approx(2.884, abs=0.01)
+    with pytest.raises(BadInput, match=r"nominal closed loop is unstable \(an eigenvalue with real part \+2.88"):
+        mu_sweep(real, np.array([0.0, 1.0]), rng)

@@ -214,6 +214,33 @@ class UncertainLoop:
         return UncertainLoop(self.a0, self.bw, s[:, None] * self.cz, s[:, None] * self.dzw, self.params, self.sizes)
 
 
+def close_loop_actuated(plant_a: np.ndarray, accel_rows: np.ndarray, c_plant: np.ndarray, k_a: np.ndarray,
+                        k_b: np.ndarray, k_c: np.ndarray, k_d: np.ndarray, mixing: np.ndarray,
+                        act_a: np.ndarray, act_b: np.ndarray, act_c: np.ndarray, gain: StaticLft) -> UncertainLoop:
+    """:func:`close_loop` with actuator dynamics between the controller and the uncertain gain:
+    the controller's u' goes through the fixed ``mixing`` (T_u) into the actuators
+    x_a' = A_a x_a + B_a T_u u', whose outputs y_a = C_a x_a drive x_p' = A_p x_p + E G(Delta) y_a.
+    The state is [x_p; x_a; x_k]; with no actuator state (A_a empty) it is :func:`close_loop` of
+    the gain G T_u."""
+    npl, na, nk = plant_a.shape[0], act_a.shape[0], k_a.shape[0]
+    n = npl + na + nk
+    kx = np.zeros((k_c.shape[0], n))                            # u' = kx z, z = [x_p; x_a; x_k]
+    kx[:, :npl] = -k_d @ c_plant
+    kx[:, npl + na:] = k_c
+    base = np.zeros((n, n))
+    base[:npl, :npl] = plant_a
+    base[npl:npl + na, npl:npl + na] = act_a
+    base[npl:npl + na] += act_b @ mixing @ kx
+    base[npl + na:, :npl] = -k_b @ c_plant
+    base[npl + na:, npl + na:] = k_a
+    ya = np.zeros((act_c.shape[0], n))
+    ya[:, npl:npl + na] = act_c
+    e = np.zeros((n, accel_rows.shape[1]))
+    e[:npl] = accel_rows
+    a0 = base + e @ gain.s22 @ ya
+    return UncertainLoop(a0, e @ gain.s21, gain.s12 @ ya, gain.s11, gain.params, gain.sizes)
+
+
 def close_loop(plant_a: np.ndarray, accel_rows: np.ndarray, c_plant: np.ndarray, k_a: np.ndarray, k_b: np.ndarray,
                k_c: np.ndarray, k_d: np.ndarray, gain: StaticLft) -> UncertainLoop:
     """Close x_p' = A_p x_p + E G(Delta) u', y = C_p x_p with the controller

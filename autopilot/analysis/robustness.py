@@ -33,6 +33,7 @@ from scipy.optimize import linear_sum_assignment, minimize, minimize_scalar
 
 from autopilot.analysis.lft import UncertainLoop
 from autopilot.analysis.mu import MuProblem, mu_lower, real_blocks
+from params.errors import BadInput
 
 #: Table 2: the fixed set Delta_f of each model (1-based parameter numbers); the rest vary
 PAPER_MODELS = {
@@ -201,6 +202,11 @@ def mu_sweep(loop: UncertainLoop, freqs: np.ndarray, rng: np.random.Generator, l
     ``len(freqs) * (2 if lower else 1)`` calls."""
     tick = progress or (lambda: None)
     t0 = time.perf_counter()
+    worst = float(np.max(np.linalg.eigvals(loop.a0).real))
+    if worst >= 0.0:
+        # mu measures how far the loop is from instability; a loop unstable at delta = 0 has k = 0
+        raise BadInput(f"the nominal closed loop is unstable (an eigenvalue with real part {worst:+.3g} 1/s): "
+                       "no robustness margin to measure")
     blocks = real_blocks(loop.sizes)
     pr = MuProblem(blocks, tol=tol)
     sols = []

@@ -39,7 +39,7 @@ import numpy as np
 from scipy.signal import tf2ss
 
 from autopilot.allocation import Allocator, input_decoupling_matrix
-from autopilot.analysis.lft import LftBuilder, StaticLft, UncertainLoop, close_loop, stack
+from autopilot.analysis.lft import LftBuilder, StaticLft, UncertainLoop, close_loop, close_loop_actuated, stack
 from params import Airframe, BadInput
 
 #: the paper's delta_1 .. delta_13 (§4.1)
@@ -92,6 +92,39 @@ def paper_parameters(airframe: Airframe, allocator: Allocator) -> np.ndarray:
     return np.array([j[0, 0], j[1, 1], j[2, 2], airframe.mass_kg, r[1].thrust_coef_n_s2, abs(r[1].position_m[1]),
                      w2[1], w2[3], r[1].drag_coef_n_m_s2, r[0].thrust_coef_n_s2, abs(r[0].position_m[0]),
                      -r[1].position_m[2], r[0].drag_coef_n_m_s2])
+
+
+@dataclass(frozen=True)
+class Actuators:
+    """Block-diagonal state space (A, B, C) of the tandem's six actuator channels, from the
+    command to what B1 (17) takes: (w_1^2 .. w_4^2, alpha_2, alpha_4)."""
+
+    a: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+
+
+def actuator_dynamics(airframe: Airframe) -> Actuators:
+    """The airframe's actuators in the order of (17)'s inputs: each rotor's first-order motor lag
+    (1.2), 1 / (tau s + 1), on its squared speed (the linearization of a lag on Omega: d(Omega^2)
+    = 2 Omega_eq dOmega has the same pole), and each tilt servo's transfer function (1.3) as
+    the file gives it (its DC gain, 1.0043 for the thesis' servo, included)."""
+    if airframe.n_rotors != 4 or airframe.n_tilts != 2:
+        raise BadInput(f"the paper's model has 4 rotors and 2 tilts; {airframe.name!r} has {airframe.n_rotors} and "
+                       f"{airframe.n_tilts}")
+    blocks = [tf2ss([1.0], [r.motor.time_constant_s, 1.0]) for r in airframe.rotors]
+    blocks += [tf2ss(np.asarray(airframe.rotors[i].tilt.servo.numerator, float),
+                     np.asarray(airframe.rotors[i].tilt.servo.denominator, float)) for i in airframe.tilting_rotors]
+    n = sum(b[0].shape[0] for b in blocks)
+    a, bb, c = np.zeros((n, n)), np.zeros((n, 6)), np.zeros((6, n))
+    o = 0
+    for i, (ai, bi, ci, _) in enumerate(blocks):
+        k = ai.shape[0]
+        a[o:o + k, o:o + k] = ai
+        bb[o:o + k, i] = bi[:, 0]
+        c[i, o:o + k] = ci[0]
+        o += k
+    return Actuators(a, bb, c)
 
 
 @dataclass(frozen=True)
@@ -177,10 +210,11 @@ class UncertainTandem:
         gain = StaticLft(np.zeros((0, 0)), np.zeros((0, 4)), np.zeros((4, 0)), g, (), ())
         return close_loop(_PLANT_A, _ACCEL_ROWS, _C_PLANT, k.a, k.b, k.c, k.d, gain).a0
 
-    def gain_lft(self, exact: bool = False) -> StaticLft:
-        """The uncertain B2 B1 T_u as an LFT with minimal repeated real blocks (module docstring)."""
-        bld = LftBuilder(4, PARAMS, self.p_bar, self.sigma)
-        u = bld.inputs().times(self.t_u)                         # (w1..w4, alpha2, alpha4)
+    def gain_lft(self, exact: bool = False, mixed: bool = True) -> StaticLft:
+        """The uncertain B2 B1 T_u as an LFT with minimal repeated real blocks (module docstring);
+        ``mixed`` False: B2 B1 alone, from (w1..w4, alpha2, alpha4) (the actuators' outputs)."""
+        bld = LftBuilder(4 if mixed else 6, PARAMS, self.p_bar, self.sigma)
+        u = bld.inputs().times(self.t_u) if mixed else bld.inputs()      # (w1..w4, alpha2, alpha4)
         if not exact:
             rows = bld.affine(self.b1_bar, b1_hat(self.p_bar), u)
         else:
@@ -197,7 +231,12 @@ class UncertainTandem:
         acc = stack(*(bld.inverse(i, rows[i]) for i in range(4)))
         return bld.build(acc)
 
-    def loop(self, exact: bool = False) -> UncertainLoop:
-        """The closed loop as M - Delta: x' = A0 x + Bw w, z = Cz x + Dzw w, w = Delta z, (23)."""
+    def loop(self, exact: bool = False, actuators: "Actuators | None" = None) -> UncertainLoop:
+        """The closed loop as M - Delta: x' = A0 x + Bw w, z = Cz x + Dzw w, w = Delta z, (23);
+        with ``actuators`` (:func:`actuator_dynamics`) their states between T_u and B1 (the
+        paper's §6 "dynamics of rotor speed and tilt angle control")."""
         k = self.controller
-        return close_loop(_PLANT_A, _ACCEL_ROWS, _C_PLANT, k.a, k.b, k.c, k.d, self.gain_lft(exact))
+        if actuators is None:
+            return close_loop(_PLANT_A, _ACCEL_ROWS, _C_PLANT, k.a, k.b, k.c, k.d, self.gain_lft(exact))
+        return close_loop_actuated(_PLANT_A, _ACCEL_ROWS, _C_PLANT, k.a, k.b, k.c, k.d, self.t_u, actuators.a,
+                                   actuators.b, actuators.c, self.gain_lft(exact, mixed=False))
