@@ -247,16 +247,19 @@ def home(text: str) -> tuple[float, ...]:
     return tuple(values) if len(values) == 4 else (*values, 0.0)
 
 
-def vector3(limit: float, what: str) -> Callable[[str], tuple[float, float, float]]:
-    """Argument type: ``N,E,D`` three finite numbers, each within +-``limit``."""
+def vector3(limit: float, what: str, axes: str = "N,E,D") -> Callable[[str], tuple[float, float, float]]:
+    """Argument type: three finite numbers (``axes`` names them: ``N,E,D`` world, ``X,Y,Z`` body),
+    each within +-``limit``."""
+    names = axes.split(",")
+
     def parse(text: str) -> tuple[float, float, float]:
         try:
             values = tuple(float(v) for v in text.split(","))
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{what}: not N,E,D numbers: {text!r}") from None
+            raise argparse.ArgumentTypeError(f"{what}: not {axes} numbers: {text!r}") from None
         if len(values) != 3:
-            raise argparse.ArgumentTypeError(f"{what}: needs three values N,E,D, got {text!r}")
-        for axis, v in zip("NED", values):
+            raise argparse.ArgumentTypeError(f"{what}: needs three values {axes}, got {text!r}")
+        for axis, v in zip(names, values):
             if not (math.isfinite(v) and abs(v) <= limit):
                 raise argparse.ArgumentTypeError(f"{what} {axis} must be finite and within +-{limit:g}, got {v!r}")
         return values

@@ -106,7 +106,7 @@ SITL_CASES = [
     (["analyze", "trim"], ["--attitude", "banked"], "unknown attitude policy 'banked' (one of: pitch, level)"),
     (["analyze", "trim"], ["--plot", f"{NOWHERE}/t.png"], f"directory {NOWHERE} does not exist"),
     (["analyze", "power"], ["--compare", "hexa"], "unknown airframe 'hexa'"),
-    (["analyze", "power"], ["--drag", "0.1,0.1"], "argument --drag"),
+    (["analyze", "power"], ["--drag", "0.1,0.1"], "argument --drag: drag: needs three values X,Y,Z, got '0.1,0.1'"),
     (["bench", "sitl"], ["--seconds", "0"], "argument --seconds: must be in (0"),
     (["bench", "sitl"], ["--json-out", f"{NOWHERE}/b.json"], f"directory {NOWHERE} does not exist"),
     (["results"], ["-o", f"{NOWHERE}/r.md"], f"directory {NOWHERE} does not exist"),

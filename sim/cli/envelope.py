@@ -266,7 +266,7 @@ def register_power(an_sub) -> None:
                    help="another airframe beside it (repeatable)")
     p.add_argument("--speed", type=speed_range, default=speed_range("0:15:1"), metavar="V|START:STOP:STEP",
                    help="cruise speeds, m/s (default 0:15:1)")
-    p.add_argument("--drag", type=vector3(100.0, "drag"), default=None, metavar="CX,CY,CZ",
+    p.add_argument("--drag", type=vector3(100.0, "drag", "X,Y,Z"), default=None, metavar="CX,CY,CZ",
                    help="parasitic drag N s^2/m^2 per body axis for every airframe (default: each file's [aero])")
     p.add_argument("--attitude", type=choice(ATTITUDES, "attitude policy"), default="pitch",
                    help="the trims' policy: pitch (default) or level")
