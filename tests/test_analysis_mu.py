@@ -3,6 +3,8 @@ directly built closed loop, and destabilizing perturbations that really destabil
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from scipy.optimize import linear_sum_assignment, minimize_scalar
@@ -352,3 +354,51 @@ def test_the_actuators_between_t_u_and_b1_and_what_they_do_to_the_papers_design(
     assert worst == pytest.approx(2.884, abs=0.01)
     with pytest.raises(BadInput, match=r"nominal closed loop is unstable \(an eigenvalue with real part \+2.88"):
         mu_sweep(real, np.array([0.0, 1.0]), rng)
+
+
+def test_the_uncertain_plant_at_a_trim_is_the_papers_at_hover_and_feels_the_flight_away_from_it(tandem):
+    """``sim.inprocess.envelope.uncertain_plant``: the numerical linearization of the truth at a
+    trim in (17)'s states and inputs, its first-order B1 and B1_hat_i by central differences. At
+    hover it is the paper's analytic A, B1 (to 1e-8 of B1's largest entry) and B1_hat_i (1e-5);
+    at 8 m/s with a quadratic drag c it damps the vertical speed by c V / m and the pitched body
+    gives the small rotors' forward force a vertical share, k_fs w_eq sin(theta) per radian of
+    tilt; the hover design flown on it as an UncertainTandem (mu: ``analyze envelope``)."""
+    import dataclasses
+
+    from autopilot.allocation import Allocator
+    from autopilot.analysis.uncertain import _PLANT_A, paper_parameters
+    from autopilot.control.loopshaping import LoopShaping
+    from params.airframe import AeroSpec
+    from sim.inprocess.envelope import uncertain_plant
+    from sim.model import pack_params
+    from sim.trim import flight_trim
+
+    af = load_airframe("tandem")
+    p_bar = paper_parameters(af, Allocator(af))
+    a, b1, hats, p = uncertain_plant(af, flight_trim(pack_params(af), 0.0), p_bar)
+    np.testing.assert_array_equal(a, _PLANT_A)
+    scale = np.abs(b1_matrix(p_bar)).max()
+    assert np.abs(b1 - b1_matrix(p_bar)).max() < 1e-8 * scale
+    assert max(np.abs(hats[i] - h).max() for i, h in b1_hat(p_bar).items()) < 1e-5 * scale
+    np.testing.assert_allclose(p, p_bar, rtol=1e-12)
+    c = 0.02
+    drag = dataclasses.replace(af, aero=AeroSpec(np.array([c, c, c])))
+    trim = flight_trim(pack_params(drag), 8.0)
+    a8, b8, hats8, p8 = uncertain_plant(drag, trim, p_bar)
+    assert a8[7, 7] == pytest.approx(-c * 8.0 / af.mass_kg, rel=1e-5)
+    w2 = trim.rotor_speed_rad_s[1] ** 2
+    assert p8[6] == pytest.approx(w2, rel=1e-12)
+    assert abs(b8[3, 4]) == pytest.approx(p8[4] * w2 * abs(math.sin(trim.pitch_rad)), rel=1e-5)
+    assert abs(b1_matrix(p_bar)[3, 4]) == 0.0                             # none at hover
+    ut = UncertainTandem(p8, LoopShaping(af).designs, 0.1, plant=(a8, b8, hats8), t_u=tandem.t_u)
+    lp = ut.loop()
+    assert lp.sizes == tandem.loop().sizes                               # the same blocks, another plant
+    rng = np.random.default_rng(5)
+    for _ in range(5):                                                    # the LFT against the loop built at delta
+        d = rng.uniform(-1.0, 1.0, 13)
+        e1, e2 = np.linalg.eigvals(ut.closed_loop(d)), np.linalg.eigvals(lp.a_of(d))
+        cc = np.abs(e1[:, None] - e2[None, :])
+        r, k = linear_sum_assignment(cc)
+        assert cc[r, k].max() < 1e-8
+    with pytest.raises(Exception, match="first-order form"):
+        ut.loop(exact=True)

@@ -114,7 +114,8 @@ def test_mavsdk_flies_a_qgc_plan_position_control_and_a_geofence(tmp_path):
     api, gcs = free_port(), free_port()
     sitl = start_sitl("--log-dir", logs, "--hil-port", free_port(), "--gcs", f"udpout:127.0.0.1:{gcs}",
                       "--api", f"udpout:127.0.0.1:{api}",
-                      "--speed", "2", "--param", "COM_RC_LOSS_T=2")        # a starved script's sticks: late, not lost
+                      "--speed", "2", "--param", "COM_RC_LOSS_T=2",        # a starved script's sticks: late, not lost
+                      "--param", "COM_DISARM_PRFLT=60")    # tiltgcs arm, then takeoff: two process starts apart
     runs = {}
     tiltgcs = [sys.executable, "-m", "gcs", "--url", f"udpin:127.0.0.1:{gcs}", "--timeout", "20", "mission"]
     plan = EXAMPLES / "tiltsitl-mission.plan"

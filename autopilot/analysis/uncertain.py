@@ -167,7 +167,11 @@ _C_PLANT[[0, 1, 2, 3], [0, 1, 2, 6]] = 1.0
 class UncertainTandem:
     """The closed loop of §4.5 over the 13 parameters: direct (at a given delta) and as an LFT."""
 
-    def __init__(self, p_bar, designs, sigma_c: float = 0.1):
+    def __init__(self, p_bar, designs, sigma_c: float = 0.1, plant=None, t_u=None):
+        """``plant``: (A, B1_bar, {i: B1_hat_i}) of a linearization away from hover (the 8 x 8 state
+        matrix, and the first-order B1 of the same 13 parameters, paper frame; ``sim.inprocess.
+        envelope``), else the paper's hover model (17); ``t_u``: the fixed mixing (default: the
+        nominal B1's, §4.4; away from hover the hover design's is kept)."""
         self.p_bar = np.asarray(p_bar, float)
         if self.p_bar.shape != (13,):
             raise ValueError("need 13 nominal parameters (paper order)")
@@ -177,8 +181,12 @@ class UncertainTandem:
         if not 0.0 < sigma_c < 1.0:
             raise BadInput(f"sigma_c must be in (0, 1), got {sigma_c!r}")
         self.sigma = float(sigma_c)
-        self.b1_bar = b1_matrix(self.p_bar)
-        self.t_u = input_decoupling_matrix(self.b1_bar)      # fixed, nominal (§4.4)
+        if plant is None:
+            self.plant_a, self.b1_bar, self.b1_hats = _PLANT_A, b1_matrix(self.p_bar), b1_hat(self.p_bar)
+        else:
+            self.plant_a, self.b1_bar, self.b1_hats = (np.asarray(plant[0], float), np.asarray(plant[1], float),
+                                                      dict(plant[2]))
+        self.t_u = input_decoupling_matrix(self.b1_bar) if t_u is None else np.asarray(t_u, float)  # fixed (§4.4)
         self.controller = controller_state_space(designs)
 
     @classmethod
@@ -194,9 +202,14 @@ class UncertainTandem:
 
     def b1(self, delta, exact: bool) -> np.ndarray:
         if exact:
+            self._hover_only("the exact form")
             return b1_matrix(self.parameters(delta))
         d = np.asarray(delta, float)
-        return self.b1_bar + sum(self.sigma * d[i] * h for i, h in b1_hat(self.p_bar).items())
+        return self.b1_bar + sum(self.sigma * d[i] * h for i, h in self.b1_hats.items())
+
+    def _hover_only(self, what: str) -> None:
+        if self.plant_a is not _PLANT_A:
+            raise BadInput(f"{what} is the paper's hover model's; away from hover the first-order form is used")
 
     def plant_gain(self, delta, exact: bool = False) -> np.ndarray:
         """B2(delta) B1(delta) T_u: u' -> (p', q', r', v_z'); diag(1/I, 1/m) when delta = 0, (24)."""
@@ -208,7 +221,7 @@ class UncertainTandem:
         g = self.plant_gain(delta, exact)
         k = self.controller
         gain = StaticLft(np.zeros((0, 0)), np.zeros((0, 4)), np.zeros((4, 0)), g, (), ())
-        return close_loop(_PLANT_A, _ACCEL_ROWS, _C_PLANT, k.a, k.b, k.c, k.d, gain).a0
+        return close_loop(self.plant_a, _ACCEL_ROWS, _C_PLANT, k.a, k.b, k.c, k.d, gain).a0
 
     def gain_lft(self, exact: bool = False, mixed: bool = True) -> StaticLft:
         """The uncertain B2 B1 T_u as an LFT with minimal repeated real blocks (module docstring);
@@ -216,8 +229,9 @@ class UncertainTandem:
         bld = LftBuilder(4 if mixed else 6, PARAMS, self.p_bar, self.sigma)
         u = bld.inputs().times(self.t_u) if mixed else bld.inputs()      # (w1..w4, alpha2, alpha4)
         if not exact:
-            rows = bld.affine(self.b1_bar, b1_hat(self.p_bar), u)
+            rows = bld.affine(self.b1_bar, self.b1_hats, u)
         else:
+            self._hover_only("the exact form")
             t2 = bld.scale(W_EQ2, u[4])
             t4 = bld.scale(W_EQ4, u[5])
             g = bld.scale(K_FS, stack(u[1], u[3], t2, t4))       # k_fs (w2, w4, w_eq2 a2, w_eq4 a4)
@@ -237,6 +251,6 @@ class UncertainTandem:
         paper's §6 "dynamics of rotor speed and tilt angle control")."""
         k = self.controller
         if actuators is None:
-            return close_loop(_PLANT_A, _ACCEL_ROWS, _C_PLANT, k.a, k.b, k.c, k.d, self.gain_lft(exact))
-        return close_loop_actuated(_PLANT_A, _ACCEL_ROWS, _C_PLANT, k.a, k.b, k.c, k.d, self.t_u, actuators.a,
+            return close_loop(self.plant_a, _ACCEL_ROWS, _C_PLANT, k.a, k.b, k.c, k.d, self.gain_lft(exact))
+        return close_loop_actuated(self.plant_a, _ACCEL_ROWS, _C_PLANT, k.a, k.b, k.c, k.d, self.t_u, actuators.a,
                                    actuators.b, actuators.c, self.gain_lft(exact, mixed=False))
