@@ -333,20 +333,12 @@ def test_the_actuators_between_t_u_and_b1_and_what_they_do_to_the_papers_design(
     slow = np.linalg.eigvals(quick.a0)
     kept = slow[np.abs(slow) < 100.0]                                     # the actuators' own poles are far out
     np.testing.assert_allclose(np.sort_complex(kept), ideal, rtol=1e-2)    # (a double pole splits by sqrt(eps))
-    from autopilot.analysis import uncertain as U
-    from autopilot.analysis.lft import StaticLft, close_loop_actuated
-
     rng = np.random.default_rng(3)
     act = actuator_dynamics(af)
     real = tandem.loop(actuators=act)
-    k = tandem.controller
     for _ in range(5):                                                    # the LFT against the loop built at delta
         d = rng.uniform(-1.0, 1.0, 13)
-        g = np.diag(1.0 / tandem.parameters(d)[:4]) @ tandem.b1(d, exact=False)       # B2 B1(delta), 4 x 6
-        direct = close_loop_actuated(U._PLANT_A, U._ACCEL_ROWS, U._C_PLANT, k.a, k.b, k.c, k.d, tandem.t_u,
-                                     act.a, act.b, act.c,
-                                     StaticLft(np.zeros((0, 0)), np.zeros((0, 6)), np.zeros((4, 0)), g, (), ())).a0
-        e1, e2 = np.linalg.eigvals(direct), np.linalg.eigvals(real.a_of(d))
+        e1, e2 = np.linalg.eigvals(tandem.closed_loop(d, actuators=act)), np.linalg.eigvals(real.a_of(d))
         c = np.abs(e1[:, None] - e2[None, :])
         r, cc = linear_sum_assignment(c)
         assert c[r, cc].max() < 1e-8
@@ -366,7 +358,7 @@ def test_the_uncertain_plant_at_a_trim_is_the_papers_at_hover_and_feels_the_flig
     import dataclasses
 
     from autopilot.allocation import Allocator
-    from autopilot.analysis.uncertain import _PLANT_A, paper_parameters
+    from autopilot.analysis.uncertain import paper_parameters
     from autopilot.control.loopshaping import LoopShaping
     from params.airframe import AeroSpec
     from sim.inprocess.envelope import uncertain_plant
@@ -376,7 +368,7 @@ def test_the_uncertain_plant_at_a_trim_is_the_papers_at_hover_and_feels_the_flig
     af = load_airframe("tandem")
     p_bar = paper_parameters(af, Allocator(af))
     a, b1, hats, p = uncertain_plant(af, flight_trim(pack_params(af), 0.0), p_bar)
-    np.testing.assert_array_equal(a, _PLANT_A)
+    np.testing.assert_array_equal(a, tandem.plant_a)                      # the hover's integrators
     scale = np.abs(b1_matrix(p_bar)).max()
     assert np.abs(b1 - b1_matrix(p_bar)).max() < 1e-8 * scale
     assert max(np.abs(hats[i] - h).max() for i, h in b1_hat(p_bar).items()) < 1e-5 * scale

@@ -216,12 +216,18 @@ class UncertainTandem:
         p = self.parameters(delta)
         return np.diag(1.0 / p[:4]) @ self.b1(delta, exact) @ self.t_u
 
-    def closed_loop(self, delta, exact: bool = False) -> np.ndarray:
-        """The 16 x 16 closed-loop A built directly from the parametric plant at delta."""
-        g = self.plant_gain(delta, exact)
+    def closed_loop(self, delta, exact: bool = False, actuators: "Actuators | None" = None) -> np.ndarray:
+        """The closed-loop A built directly from the parametric plant at delta (16 x 16; with
+        ``actuators`` their states too)."""
         k = self.controller
-        gain = StaticLft(np.zeros((0, 0)), np.zeros((0, 4)), np.zeros((4, 0)), g, (), ())
-        return close_loop(self.plant_a, _ACCEL_ROWS, _C_PLANT, k.a, k.b, k.c, k.d, gain).a0
+        if actuators is None:
+            g = self.plant_gain(delta, exact)
+            gain = StaticLft(np.zeros((0, 0)), np.zeros((0, 4)), np.zeros((4, 0)), g, (), ())
+            return close_loop(self.plant_a, _ACCEL_ROWS, _C_PLANT, k.a, k.b, k.c, k.d, gain).a0
+        g = np.diag(1.0 / self.parameters(delta)[:4]) @ self.b1(delta, exact)          # B2 B1(delta), 4 x 6
+        gain = StaticLft(np.zeros((0, 0)), np.zeros((0, 6)), np.zeros((4, 0)), g, (), ())
+        return close_loop_actuated(self.plant_a, _ACCEL_ROWS, _C_PLANT, k.a, k.b, k.c, k.d, self.t_u, actuators.a,
+                                   actuators.b, actuators.c, gain).a0
 
     def gain_lft(self, exact: bool = False, mixed: bool = True) -> StaticLft:
         """The uncertain B2 B1 T_u as an LFT with minimal repeated real blocks (module docstring);
