@@ -130,8 +130,9 @@ def test_a_fence_and_rally_points_upload_download_and_are_refused_when_they_are_
 
 
 def test_a_vehicle_held_at_the_edge_breaches_once_not_at_each_crossing():
-    """Held at the fence (its estimate's noise crossing the edge back and forth): one breach; a
-    second only after FENCE_REARM_S back inside."""
+    """Held at the fence (its estimate's noise crossing the edge back and forth, for seconds at a
+    time): one breach; a second only after FENCE_REARM_S back inside and FENCE_REARM_M from where
+    it breached."""
     from autopilot.messages import VehicleState
     from autopilot.modes.commander import FENCE_REARM_S
 
@@ -150,7 +151,11 @@ def test_a_vehicle_held_at_the_edge_breaches_once_not_at_each_crossing():
         at(5.0 + (0.01 if k % 2 else -0.01), t)
     assert [x for _, x in com.messages if "geofence" in x] == ["geofence breached: outside the fence's inclusion "
                                                               "circle of 5 m, holding"]
-    for _ in range(int(FENCE_REARM_S / 0.01) + 2):               # back inside long enough: re-armed
+    for k in range(600):                                        # 3 s just inside, 3 s just outside, 2 cm off
+        t += 0.01
+        at(4.99 if k < 300 else 5.01, t)
+    assert len([x for _, x in com.messages if "geofence" in x]) == 1      # still the one breach
+    for _ in range(int(FENCE_REARM_S / 0.01) + 2):               # back inside long enough, 1 m in: re-armed
         t += 0.01
         at(4.0, t)
     t += 0.01

@@ -61,6 +61,7 @@ from autopilot.modes.trajectory import ModeTrajectory
 from autopilot.rotation import euler_to_rot, rot_to_euler
 
 FENCE_REARM_S = 1.0           #: s inside the geofence again before a new breach acts (``Commander._fence_check``)
+FENCE_REARM_M = 1.0           #: m from where it breached, inside, before a new breach acts (the same check)
 
 #: the settings of a commander made without any (the defaults of :class:`CommanderConfig`)
 DEFAULT_CONFIG = CommanderConfig()
@@ -97,6 +98,7 @@ class Commander:
         self.fence = Geofence()                      # the uploaded shapes (``set_fence``; limits: the config)
         self._fence_inside = True                    # inside at the last check (a breach acts once)
         self._fence_inside_since: float | None = None  # since when inside again after a breach
+        self._fence_breach_at: np.ndarray | None = None   # where the last breach acted
         self.rally: tuple[np.ndarray, ...] = ()      # rally points, NED m (``set_rally``)
         # the mode objects (LAND and FAILSAFE share one, DISARMED and IDLE too)
         self._idle = ModeIdle(self)
@@ -416,7 +418,8 @@ class Commander:
             self.say(Severity.CRITICAL, "manual control lost: landing")
 
     def _fence_check(self, t: float, state: VehicleState) -> None:
-        """A geofence breach acts once (``GF_ACTION``), in flight; again after coming back inside."""
+        """A geofence breach acts once (``GF_ACTION``), in flight; again after coming back inside
+        (:data:`FENCE_REARM_S`, :data:`FENCE_REARM_M`)."""
         c = self.cfg
         if not (self.fence.shapes or c.fence_max_horizontal_m > 0 or c.fence_max_vertical_m > 0):
             return
@@ -426,8 +429,14 @@ class Commander:
         why = self.fence.with_limits(c.fence_max_horizontal_m, c.fence_max_vertical_m).violation(
             state.position, self.home)
         if why is None:
-            # back inside: a new breach acts only after FENCE_REARM_S inside (a vehicle held at the
-            # fence's edge crosses it back and forth with its estimate's noise: one breach, not many)
+            # back inside: a new breach acts only after FENCE_REARM_S inside and FENCE_REARM_M from
+            # where it breached (a vehicle held at the fence's edge crosses it back and forth with
+            # its estimate's noise, for seconds at a time: one breach, not many)
+            near = (self._fence_breach_at is not None
+                    and float(np.linalg.norm(np.asarray(state.position) - self._fence_breach_at)) < FENCE_REARM_M)
+            if near:
+                self._fence_inside_since = None
+                return
             if self._fence_inside_since is None:
                 self._fence_inside_since = t
             if t - self._fence_inside_since >= FENCE_REARM_S:
@@ -437,6 +446,7 @@ class Commander:
         if not self._fence_inside:
             return
         self._fence_inside = False
+        self._fence_breach_at = np.array(state.position, dtype=float)
         act = c.fence_action
         if act == 0:
             return
