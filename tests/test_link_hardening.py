@@ -224,8 +224,18 @@ def test_tiltgcs_flies_the_mission_through_the_launchers_lossy30_proxy(tmp_path)
         with Vehicle.connect(f"udpin:127.0.0.1:{gcs_port}", timeout=20.0) as v:
             _again(lambda: v.param_set("COM_DISARM_PRFLT", 60.0), fig)   # a starved worker's slow take-off
             v.wait_ready()
+            z0 = float(v.position[2])                                  # on the ground, before the take-off
+
+            def take_off():
+                # an earlier send flies it, all of its ACKs lost: wait for its hold at 1.5 m (a second
+                # NAV_TAKEOFF is a repeat, accepted, and would measure 1.5 m from where it is now)
+                if v.mode == "takeoff" or (v.mode == "hold" and v.position[2] < z0 - 0.3):
+                    v.wait_until(lambda: v.mode == "hold" and abs(v.position[2] - (z0 - 1.5)) <= 0.1, "take-off",
+                                 30.0)
+                else:
+                    v.takeoff(1.5, max_time=30.0)
             _again(v.arm, fig)
-            _again(lambda: v.takeoff(1.5, max_time=30.0), fig)
+            _again(take_off, fig)
             _again(lambda: v.mission_upload([Waypoint(2.0, 0.0, -1.5), Waypoint(2.0, 2.0, -1.5),
                                              Waypoint(0.0, 2.0, -1.5)]), fig)
             _again(lambda: v.mission_start(wait=True, max_time=60.0), fig)
