@@ -128,8 +128,29 @@ class Leg:
         return (np.asarray(self.start, float) + dist * u, rate[0] * u, rate[1] * u, rate[2] * u, rate[3] * u)
 
 
+class _RampedPhase:
+    """The phase of a closed path flown ``laps`` times at the phase rate ``omega``, ramped in over
+    ``ramp`` s from ``t_start`` and out over the last ``ramp`` s (the lemniscate's, the circle's)."""
+
+    @property
+    def cruise_time(self) -> float:
+        """Seconds at full phase rate, between the two ramps."""
+        return (self.laps * 2.0 * math.pi - self.omega * self.ramp) / self.omega
+
+    @property
+    def t_end(self) -> float:
+        return self.t_start + 2.0 * self.ramp + self.cruise_time
+
+    def phase(self, t: float) -> J.Jet:
+        """phi(t) as a jet: the integral of omega * (ramp up - ramp down)."""
+        if self.cruise_time < 0.0:
+            raise ValueError("laps too short for the ramps")
+        value, *rate = ramped_integral(t, self.omega, self.t_start, self.ramp, self.cruise_time)
+        return J.Jet.from_derivatives([self.phase0 + value] + rate[:J.ORDER - 1])
+
+
 @dataclass(frozen=True)
-class Circle:
+class Circle(_RampedPhase):
     """A circle of ``radius`` (m) about ``centre`` (north, east) at ``height``, flown at ``speed``
     (m/s), the phase (from north towards east) growing: clockwise seen from above, starting at
     phase ``phase0``: the phase rate ramped in over ``ramp`` s from
@@ -149,21 +170,6 @@ class Circle:
     def omega(self) -> float:
         return self.speed / self.radius
 
-    @property
-    def cruise_time(self) -> float:
-        return (self.laps * 2.0 * math.pi - self.omega * self.ramp) / self.omega
-
-    @property
-    def t_end(self) -> float:
-        return self.t_start + 2.0 * self.ramp + self.cruise_time
-
-    def phase(self, t: float) -> J.Jet:
-        """phi(t) as a jet: the integral of omega * (ramp up - ramp down)."""
-        if self.cruise_time < 0.0:
-            raise ValueError("laps too short for the ramps")
-        value, *rate = ramped_integral(t, self.omega, self.t_start, self.ramp, self.cruise_time)
-        return J.Jet.from_derivatives([self.phase0 + value] + rate[:J.ORDER - 1])
-
     def tangent_yaw(self, t: float) -> J.Jet:
         """The heading along the path: the phase plus 90 deg."""
         return self.phase(t) + 0.5 * math.pi
@@ -178,7 +184,7 @@ class Circle:
 
 
 @dataclass(frozen=True)
-class Lemniscate:
+class Lemniscate(_RampedPhase):
     """Lemniscate of Bernoulli, thesis (2.40), with phase phi(t) and a smooth start and stop.
 
     ``p = [sin(2 phi) / (3 - cos(2 phi)), 2 cos(phi) / (3 - cos(2 phi)), height]`` (+ centre).
@@ -194,22 +200,6 @@ class Lemniscate:
     height: float = -2.5
     phase0: float = math.pi / 2
     centre: tuple[float, float] = (0.0, 0.0)
-
-    @property
-    def cruise_time(self) -> float:
-        """Seconds at full phase rate, between the two ramps."""
-        return (self.laps * 2.0 * math.pi - self.omega * self.ramp) / self.omega
-
-    @property
-    def t_end(self) -> float:
-        return self.t_start + 2.0 * self.ramp + self.cruise_time
-
-    def phase(self, t: float) -> J.Jet:
-        """phi(t) as a jet: the integral of omega * (ramp up - ramp down)."""
-        if self.cruise_time < 0.0:
-            raise ValueError("laps too short for the ramps")
-        value, *rate = ramped_integral(t, self.omega, self.t_start, self.ramp, self.cruise_time)
-        return J.Jet.from_derivatives([self.phase0 + value] + rate[:J.ORDER - 1])
 
     def _position(self, trig) -> tuple[J.Jet, J.Jet]:
         s1, c1, s2, c2 = trig
