@@ -39,12 +39,16 @@ def _json_status(url, capsys):
 # -- the real SITL ------------------------------------------------------------------------------
 
 @pytest.mark.waits
-@pytest.mark.seconds(63)
+@pytest.mark.seconds(40)
 def test_cli_flies_the_sitl_status_arm_takeoff_goto_roll_fly_land_disarm(capsys, tmp_path):
     gport, hil = free_port(), free_port()
     url = f"udpin:127.0.0.1:{gport}"
+    # paced at 4x, not lockstep: the ground station is not in the lockstep, and a lockstep vehicle
+    # on a loaded machine outran its starved stream (0.1 s of wall time was a second of the eight
+    # without setpoints, 0.24 m off; at 4x the same stalls leave it within 0.08 m, as
+    # the closing note of issue 29 measured)
     proc = subprocess.Popen([sys.executable, "-m", "sim.cli", "run", "--hil-port", str(hil), "--gcs",
-                             f"udpout:127.0.0.1:{gport}", "--no-api", "--duration", "300", "--lockstep"],
+                             f"udpout:127.0.0.1:{gport}", "--no-api", "--duration", "900", "--speed", "4"],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         with Vehicle.connect(url, timeout=120.0) as v:       # the SITL's start-up: a generous bound

@@ -490,6 +490,16 @@ class SignedClient:
                 out.append(m)
         return out
 
+    def wait_for(self, match, timeout: float = 20.0):
+        """The first message ``match`` accepts, whatever the wall clock takes to bring it (a loaded
+        machine slows the vehicle's time): an AssertionError after ``timeout`` seconds."""
+        t_end = time.monotonic() + timeout
+        while time.monotonic() < t_end:
+            for m in self.recv(0.2):
+                if match(m):
+                    return m
+        raise AssertionError(f"no matching message within {timeout:g} s")
+
     def send(self, data: bytes) -> None:
         self.sock.sendto(data, self.peer)
 
@@ -547,11 +557,13 @@ def test_signing_accepts_signed_commands_and_refuses_unsigned_other_key_and_repl
                 wrong.sock.close()
                 check = SignedClient(port, key)
                 check.wait_peer()
-                check.recv(0.5)
                 said = good.texts + plain.texts + wrong.texts + check.texts       # to every client
+                if not any(t.startswith("signing refused") for t in said):
+                    check.wait_for(lambda m: m.get_type() == "STATUSTEXT" and m.text.startswith("signing refused"))
+                    said += check.texts
                 r["texts"] = [t for t in said if t.startswith("signing refused")]
-                heartbeat = [m for m in check.recv(0.8) if m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 1]
-                r["armed"] = bool(heartbeat[-1].base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+                heartbeat = check.wait_for(lambda m: m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 1)
+                r["armed"] = bool(heartbeat.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
                 check.close()
                 results[name] = r
             finally:
