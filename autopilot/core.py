@@ -74,6 +74,16 @@ def scenario_table(scenario: str, period_us: int) -> SampledTrajectory:
     return SampledTrajectory(ref.trajectory, (k * period_us for k in range(n)))
 
 
+#: m: a landed, disarmed vehicle this far from home (horizontally, or vertically) has been moved, and
+#: home follows it (PX4's hasMovedFromCurrentHomeLocation: twice the position's eph/epv, ~0.5 m for
+#: its GNSS: 1 m here, above the estimate's noise)
+HOME_MOVED_M = 1.0
+
+
+def _moved_from(home, position) -> bool:
+    dn, de, dd = float(position[0] - home[0]), float(position[1] - home[1]), float(position[2] - home[2])
+    return dn * dn + de * de > HOME_MOVED_M * HOME_MOVED_M or abs(dd) > HOME_MOVED_M
+
 class ActuatorOutputs(NamedTuple):
     """What the core commands after a sample (held between control ticks)."""
 
@@ -283,8 +293,12 @@ class FlightCore:
             if pos is not None and self.state is not None:
                 self.commander.position_received(t)
         com = self.commander
-        if com.home is None and self.state is not None and not com.armed:
-            com.home = np.array(self.state.position)          # home once the estimate exists (PX4 too)
+        if self.state is not None and not com.armed and (com.home is None or (
+                _moved_from(com.home, self.state.position) and com.landed(self.state))):
+            # home once the estimate exists, and again where the vehicle stands when it has been moved
+            # (landed and disarmed elsewhere): PX4's HomePosition::update, so that a ground station
+            # reading home before it arms (MAVSDK's geofence example) gets where the vehicle is
+            com.home = np.array(self.state.position)
         if t_us >= self.next_control_us and self.state is not None:
             self._control(t, self.state)
             self.next_control_us = t_us + self.period_us

@@ -399,4 +399,17 @@ def _limits(p: PlantParams, speed: np.ndarray, tilt: np.ndarray, v: float) -> tu
     return tuple(at)
 
 
-__all__ = ["ATTITUDES", "FlightTrim", "PhysicsTrim", "TrimError", "flight_trim", "hover_trim"]
+def trim_sweep(p, speeds, heading_rad: float, climb: float, wind, attitude: str) -> tuple[list, list]:
+    """(the trims, the speeds without one as (speed, why)), each speed started from the last trim."""
+    trims, missing, last = [], [], None
+    for v in speeds:
+        try:
+            last = flight_trim(p, v, heading_rad, climb, wind, attitude, start=last)
+            trims.append(last)
+        except TrimError as exc:
+            missing.append((v, str(exc)))
+            last = None
+    return trims, missing
+
+
+__all__ = ["ATTITUDES", "FlightTrim", "PhysicsTrim", "TrimError", "flight_trim", "hover_trim", "trim_sweep"]

@@ -14,6 +14,7 @@ from autopilot.analysis.lft import LftBuilder, rank_factor
 from autopilot.analysis.mu import Block, MuProblem, certificate_holds, mu_lower, mu_upper, real_blocks, skewed_upper
 from autopilot.analysis.robustness import (default_frequencies, destabilize, eigen_sensitivity,
                                            spectral_abscissa, vertex_scan)
+from autopilot.allocation import input_decoupling_matrix
 from autopilot.analysis.uncertain import PARAMS, UncertainTandem, b1_hat, b1_matrix
 from params import load_airframe
 from test_allocation import PAPER_B1
@@ -394,3 +395,113 @@ def test_the_uncertain_plant_at_a_trim_is_the_papers_at_hover_and_feels_the_flig
         assert cc[r, k].max() < 1e-8
     with pytest.raises(Exception, match="first-order form"):
         ut.loop(exact=True)
+
+
+def test_the_allocation_mixing_inverts_b1_at_hover_and_follows_the_trim():
+    """``allocation_mixing``: the flight stack's force-unit allocation linearized at a trim, in the
+    paper's units (squared speeds, radians; L, M, N, F_z z up): a right inverse of the truth's B1
+    at hover to the central differences' round-off, and, unlike the paper's T_u, pitch on the big
+    rotors (their squared-speed column carries M) with the tilts nearly out of it."""
+    from autopilot.allocation import Allocator
+    from autopilot.analysis.uncertain import paper_parameters
+    from sim.inprocess.envelope import allocation_mixing, uncertain_plant
+    from sim.model import pack_params
+    from sim.trim import flight_trim
+
+    af = load_airframe("tandem")
+    trim = flight_trim(pack_params(af), 0.0)
+    p_bar = paper_parameters(af, Allocator(af))
+    _, b1, _, _ = uncertain_plant(af, trim, p_bar)
+    t = allocation_mixing(af, trim, command=False)
+    np.testing.assert_allclose(b1 @ t, np.eye(4), atol=1e-6)
+    t_paper = input_decoupling_matrix(b1_matrix(p_bar))
+    # pitch (column M): the big rotors' differential squared speed against the tilts', per N m
+    assert abs(t[0, 1]) > 1e4 and abs(t[4, 1]) < 0.3 and abs(t_paper[4, 1]) > 70.0 and abs(t_paper[0, 1]) < 1.0
+    cmd = allocation_mixing(af, trim, command=True)                       # the servo's DC gain taken out
+    dc = af.rotors[1].tilt.servo.dc_gain
+    np.testing.assert_allclose(cmd[4:] * dc, t[4:], rtol=1e-9)
+    np.testing.assert_allclose(cmd[:4], t[:4], rtol=1e-9)
+
+
+@pytest.mark.slow
+def test_the_envelope_hover_row_is_todays_mu_and_its_delta_is_verified_by_the_direct_loop():
+    """``analyze envelope``'s hover row with ideal actuators and the paper's mixing: the figures of
+    ``analyze mu`` (k = 2.4454 there, 2.4462 here: the same peak at 4.4 rad/s, here balanced per
+    channel and so converged further, within the bound's 1e-3 tolerance; a destabilizing delta of
+    size 2.5658 crossing at 0.723 rad/s), the delta verified by the eigenvalues of the closed loop
+    built directly at it (not the LFT); the mu-sensitivities at the peak frequency within 25 % of
+    (29)'s search around the peak (``peak_mu``, as ``analyze sensitivity``) for the first two and
+    a negligible one; the modelled actuators under the paper's T_u: unstable at delta = 0, k = 0."""
+    from autopilot.analysis.robustness import peak_mu
+    from sim.inprocess.envelope import envelope_point
+    from sim.model import pack_params
+    from sim.trim import flight_trim
+
+    af = load_airframe("tandem")
+    trim = flight_trim(pack_params(af), 0.0)
+    with threadpool_limits(1):
+        r = envelope_point(af, trim, "ideal", "paper", 0.1, default_frequencies(12), 0)
+    assert r["k_certified"] == pytest.approx(2.4454, abs=1e-3)
+    assert r["peak_frequency_rad_s"] == pytest.approx(4.44, abs=0.05)
+    assert r["k_unstable"] == pytest.approx(2.5658, abs=1e-3)
+    assert r["eig_direct"][0] >= -1e-9 and abs(r["eig_direct"][1]) == pytest.approx(0.723, abs=2e-3)
+    assert r["ranking_mu"][:3] == [5, 12, 6]
+    lp = tandem_loop_balanced(af)
+    w = r["peak_frequency_rad_s"]
+    base, _ = peak_mu(lp, w, w / 1.6, w * 1.6)
+    for j in (4, 11, 12):                                  # k_fs, l_sh, k_db (0-based)
+        a = np.ones(13)
+        a[j] = 1.5
+        v, _ = peak_mu(lp.scaled(a), w, w / 1.6, w * 1.6)
+        # the first order of the envelope theorem: the narrow 4.4 rad/s peak moves with l_sh by a
+        # few per cent of w, which the search follows (0.88 against 0.69 at the peak for l_sh)
+        assert r["mu_sensitivity"][j] == pytest.approx((v - base) / 0.05, rel=0.25, abs=0.01), j
+    m = envelope_point(af, trim, "modelled", "paper", 0.1, default_frequencies(12), 0)
+    assert m["k_certified"] == 0.0 and m["nominal_unstable"][0] == pytest.approx(2.884, abs=0.01)
+
+
+def tandem_loop_balanced(af):
+    from autopilot.control.loopshaping import LoopShaping
+    from autopilot.allocation import Allocator
+    from autopilot.analysis.uncertain import paper_parameters
+
+    ut = UncertainTandem(paper_parameters(af, Allocator(af)), LoopShaping(af).designs, 0.1)
+    return ut.loop().channel_balanced(default_frequencies(12))
+
+
+def test_channel_balancing_changes_neither_the_loop_nor_mu_and_unsticks_the_bound():
+    """``UncertainLoop.channel_balanced``: a diagonal scaling per channel commutes with the repeated
+    real blocks, so A(delta) is the same loop and mu the same number; with the flight stack's
+    allocation as the mixing (columns 1e5 apart in the paper's units) the per-block balancing
+    alone left the method of centers stalled well above the bound it reaches balanced."""
+    from autopilot.allocation import Allocator
+    from autopilot.analysis.uncertain import paper_parameters
+    from autopilot.control.loopshaping import LoopShaping
+    from sim.inprocess.envelope import allocation_mixing, uncertain_plant
+    from sim.model import pack_params
+    from sim.trim import flight_trim
+
+    af = load_airframe("tandem")
+    trim = flight_trim(pack_params(af), 0.0)
+    p_bar = paper_parameters(af, Allocator(af))
+    a, b1, hats, p = uncertain_plant(af, trim, p_bar)
+    ut = UncertainTandem(p, LoopShaping(af).designs, 0.1, plant=(a, b1, hats), t_u=allocation_mixing(af, trim, False))
+    raw = ut.loop()
+    freqs = default_frequencies(12)
+    bal = raw.channel_balanced(freqs)
+    rng = np.random.default_rng(11)
+    for _ in range(5):
+        d = rng.uniform(-2.0, 2.0, 13)
+        np.testing.assert_allclose(bal.a_of(d), raw.a_of(d), atol=1e-9 * np.abs(raw.a_of(d)).max())
+    w = 0.4856
+    with threadpool_limits(1):
+        tight = MuProblem(real_blocks(raw.sizes), tol=1e-5)
+        v_bal, v_raw = tight.upper(bal.m11(w)).value, tight.upper(raw.m11(w)).value
+        # the sweep's warm-started grid before balancing: a stalled 0.53 here (k 1.88)
+        sweep_raw = MuProblem(real_blocks(raw.sizes), tol=1e-3)
+        warm = None
+        for wk in freqs[freqs <= w]:
+            warm = sweep_raw.upper(raw.m11(wk), warm=warm)
+        stalled = sweep_raw.upper(raw.m11(w), warm=warm).value
+    print(stalled, v_raw, v_bal)
+    assert v_bal == pytest.approx(0.2221, abs=2e-4) and v_raw >= v_bal - 1e-4

@@ -22,6 +22,7 @@ LFT is well posed while every 1 + sigma delta_i of an inverted parameter is non-
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -212,6 +213,29 @@ class UncertainLoop:
         M11 multiplied by the scales, the a M11 of (29) and the Delta_v scaling of skewed mu)."""
         s = np.repeat(np.asarray(scale, float), self.sizes)
         return UncertainLoop(self.a0, self.bw, s[:, None] * self.cz, s[:, None] * self.dzw, self.params, self.sizes)
+
+    def channel_balanced(self, freqs, sweeps: int = 30) -> "UncertainLoop":
+        """The same loop with each channel scaled, z' = S z, w = S^-1 w' (S diagonal, one entry per
+        channel: it commutes with a repeated scalar delta_i I, so Delta, A(delta) and mu are
+        unchanged), S balancing sum_w |M11(jw)| over ``freqs`` (Osborne's iteration on the
+        channels). Within a repeated block the channels can differ by orders of magnitude when
+        the mixing's columns do (the flight stack's allocation in the paper's units: 1e5 between
+        a squared speed's and a tilt's); the per-block balancing of ``mu.MuProblem`` cannot see
+        that, and its method of centers stalls on such a problem."""
+        am = sum(np.abs(self.m11(float(w))) for w in freqs)
+        np.fill_diagonal(am, 0.0)                      # a diagonal entry is unchanged by S
+        n = am.shape[0]
+        s = np.zeros(n)
+        for _ in range(sweeps):
+            for i in range(n):
+                sc = np.exp(s)
+                r = np.linalg.norm(am[i, :] / sc) * sc[i]       # row i of S M S^-1
+                c = np.linalg.norm(am[:, i] * sc) / sc[i]       # column i
+                if r > 1e-300 and c > 1e-300:
+                    s[i] += 0.5 * math.log(c / r)
+        t = np.exp(s - s.mean())
+        return UncertainLoop(self.a0, self.bw / t[None, :], t[:, None] * self.cz, t[:, None] * self.dzw / t[None, :],
+                             self.params, self.sizes)
 
 
 def close_loop_actuated(plant_a: np.ndarray, accel_rows: np.ndarray, c_plant: np.ndarray, k_a: np.ndarray,

@@ -194,12 +194,23 @@ def _refine_peak(fun, w_lo: float, w_hi: float, xtol: float = 0.01):
     return math.exp(r.x), -r.fun
 
 
+def _local_maxima(ups: np.ndarray, n: int) -> list[int]:
+    """The grid indices of the ``n`` largest local maxima of ``ups`` (ends included), largest first."""
+    idx = [j for j in range(len(ups))
+           if (j == 0 or ups[j] >= ups[j - 1]) and (j + 1 == len(ups) or ups[j] >= ups[j + 1])]
+    return sorted(idx, key=lambda j: -ups[j])[:n]
+
+
 def mu_sweep(loop: UncertainLoop, freqs: np.ndarray, rng: np.random.Generator, lower: bool = True,
-             tol: float = 1e-3, k_max: float = math.inf, progress: Callable[[], None] | None = None) -> MuSweep:
+             tol: float = 1e-3, k_max: float = math.inf, progress: Callable[[], None] | None = None,
+             refine: int = 1, lower_starts: int = 6) -> MuSweep:
     """``k_max``: the largest size that still means a physical parameter set (1/sigma for
     p = p_bar (1 + sigma delta) > 0): no destabilizing delta is sought beyond it. ``progress``
     is called after each grid frequency's upper bound, and after each lower bound (``lower``):
-    ``len(freqs) * (2 if lower else 1)`` calls."""
+    ``len(freqs) * (2 if lower else 1)`` calls. ``refine``: how many of the grid's local maxima
+    (largest first) are refined between their neighbours (the upper bound can have narrow peaks
+    a coarse grid steps over; 1: the grid's maximum only). ``lower_starts``: the random starts of
+    the lower bound at the peak that seeds the destabilizing delta (the vertex scan seeds one too)."""
     tick = progress or (lambda: None)
     t0 = time.perf_counter()
     worst = float(np.max(np.linalg.eigvals(loop.a0).real))
@@ -215,20 +226,18 @@ def mu_sweep(loop: UncertainLoop, freqs: np.ndarray, rng: np.random.Generator, l
         tick()
     ups = np.array([u.value for u in sols])
     i = int(np.argmax(ups))
-
-    def f(w):
-        return pr.upper(loop.m11(w), warm=sols[i]).value
     w_pk, v_pk = float(freqs[i]), float(ups[i])
-    br = _neighbours(np.asarray(freqs, float), i)
-    if br is not None:
-        w_r, v_r = _refine_peak(f, *br)
-        if v_r > v_pk:
-            w_pk, v_pk = w_r, v_r
+    for j in _local_maxima(ups, refine):
+        br = _neighbours(np.asarray(freqs, float), j)
+        if br is not None:
+            w_r, v_r = _refine_peak(lambda w, j=j: pr.upper(loop.m11(w), warm=sols[j]).value, *br)
+            if v_r > v_pk:
+                w_pk, v_pk = w_r, v_r
     # a destabilizing delta: the frequency-domain lower bound at the peak, made marginal in the
     # state space
     des = None
     if v_pk > 0.0 and 1.0 / v_pk < k_max:
-        lb = mu_lower(loop.m11(w_pk), blocks, rng, upper=v_pk, n_starts=6)
+        lb = mu_lower(loop.m11(w_pk), blocks, rng, upper=v_pk, n_starts=lower_starts)
         seeds = [] if lb.delta is None else [_deltas_from_matrix(lb.delta, loop.sizes)]
         des = smallest_destabilizing(loop, np.ones(len(loop.sizes), bool), 1.0 / v_pk, seeds, k_max=k_max)
         if des is not None:

@@ -46,22 +46,8 @@ def speed_range(text: str) -> list[float]:
     return [round(v, 9) for v in speeds]
 
 
-def trim_sweep(p, speeds, heading_rad: float, climb: float, wind, attitude: str) -> tuple[list, list]:
-    """(the trims, the speeds without one as (speed, why)), each speed started from the last trim."""
-    from sim.trim import TrimError, flight_trim
-
-    trims, missing, last = [], [], None
-    for v in speeds:
-        try:
-            last = flight_trim(p, v, heading_rad, climb, wind, attitude, start=last)
-            trims.append(last)
-        except TrimError as exc:
-            missing.append((v, str(exc)))
-            last = None
-    return trims, missing
-
-
 def cmd_analyze_trim(args) -> int:
+    from sim.trim import trim_sweep
     from sim.model import pack_params
 
     af = load_airframe(args.airframe)
@@ -150,6 +136,7 @@ def register(an_sub) -> None:
     p.add_argument("--plot", type=output_file(".png"), metavar="FILE.png", help="also draw the sweep to FILE.png")
     p.set_defaults(func=cmd_analyze_trim)
     register_power(an_sub)
+    register_envelope(an_sub)
 
 
 
@@ -169,7 +156,7 @@ def power_table(af, speeds, attitude: str) -> dict:
     """One airframe's hover and cruise power, endurance and range (``sim.power``) over ``speeds``."""
     from sim.model import pack_params
     from sim.power import figure_of_merit, flight_power
-    from sim.trim import hover_trim
+    from sim.trim import hover_trim, trim_sweep
 
     p = pack_params(af)
     hover = flight_power(af, hover_trim(p))
@@ -275,4 +262,95 @@ def register_power(an_sub) -> None:
     p.set_defaults(func=cmd_analyze_power)
 
 
-__all__ = ["cmd_analyze_power", "cmd_analyze_trim", "power_table", "register", "speed_range", "trim_sweep"]
+def cmd_analyze_envelope(args) -> int:
+    from sim.inprocess.envelope import envelope
+
+    af = _with_drag(load_airframe(args.airframe), args.drag)
+    acts = ("ideal", "modelled") if args.actuators == "both" else (args.actuators,)
+    doc = envelope(af, args.speed, args.attitude, acts, args.mixing, args.sigma, args.points, args.jobs, args.seed)
+    aero = ("no aerodynamics: every speed flies the hover's plant (--drag or an [aero] file)" if not af.aero_active
+            else f"parasitic drag {tuple(round(float(v), 6) for v in af.aero.parasitic_drag_n_s2_m2)} N s^2/m^2"
+            + (" and rotor terms" if any(r.aero.active for r in af.rotors) else ""))
+    print(f"mu across the envelope of {af.name} ({aero}; {args.attitude} trims, still air): the hover design "
+          f"(K(s) (25), the {args.mixing} mixing) flown at each trim, sigma_c {args.sigma:g}, "
+          f"{len(doc['frequencies_rad_s'])} frequencies (the peak refined):")
+    print(f"  {'m/s':>5}{'pitch':>7}  {'actuators':<9}{'k':>8}{'at rad/s':>9}{'|delta|':>9}{'eig at delta':>20}"
+          f"  mu-sensitivity ranking")
+    for r in doc["rows"]:
+        head = f"  {r['speed_m_s']:>5.1f}{r['pitch_deg']:>7.2f}  {r['actuators']:<9}"
+        if r["nominal_unstable"] is not None:
+            ev = r["nominal_unstable"]
+            print(head + f"{0.0:>8.3f}{'-':>9}{0.0:>9.3f}{ev[0]:>+9.3f}{ev[1]:>+9.3f}j  unstable at delta = 0")
+            continue
+        ev = r["eig_direct"]
+        des = (f"{r['k_unstable']:>9.3f}{ev[0]:>+9.1e}{ev[1]:>+10.3f}j" if ev is not None else f"{'none':>9}{'':>20}")
+        print(head + f"{r['k_certified']:>8.3f}{r['peak_frequency_rad_s']:>9.3f}" + des
+              + "  " + " ".join(str(i) for i in r["ranking_mu"][:6]))
+    for m in doc["no_trim"][:1]:
+        print(f"no trim from {m['speed_m_s']:g} m/s: {m['why']}")
+    print("  (k: every |delta_i| < k certified stable; |delta|: a destabilizing delta's size, its eigenvalue from the "
+          "closed loop built at it; ranking: parameters 1-13 by mu-sensitivity (29), the first six)")
+    emit_json(args, doc)
+    if args.plot:
+        plot_envelope(doc, args.plot)
+    return 0 if doc["rows"] else 1
+
+
+def plot_envelope(doc, path) -> None:
+    """k (certified) and the destabilizing size against speed, one line per actuator setting."""
+    from sim.inprocess.plot import pyplot
+
+    plt = pyplot()
+    fig, ax = plt.subplots(1, 1, figsize=(9, 5))
+    for act in ("ideal", "modelled"):
+        rows = [r for r in doc["rows"] if r["actuators"] == act]
+        if not rows:
+            continue
+        v = [r["speed_m_s"] for r in rows]
+        line, = ax.plot(v, [r["k_certified"] for r in rows], "-o", ms=4, label=f"k certified, {act} actuators")
+        ax.plot(v, [r["k_unstable"] if r["k_unstable"] is not None else np.nan for r in rows], "--x",
+                color=line.get_color(), label=f"destabilizing delta, {act} actuators")
+    ax.axhline(1.0, color="k", lw=0.6)
+    ax.set_xlabel("speed (m/s)")
+    ax.set_ylabel("perturbation size (max |delta_i|)")
+    ax.set_title(f"{doc['airframe']}: robust stability of the hover design, {doc['mixing']} mixing, "
+                 f"sigma_c {doc['sigma_c']:g}")
+    _finish(fig, (ax,), path, legends=1)
+
+
+def register_envelope(an_sub) -> None:
+    """``tiltsitl analyze envelope``."""
+    from sim.inprocess.envelope import MIXINGS
+    from sim.trim import ATTITUDES
+
+    p = an_sub.add_parser("envelope", help="mu across forward speed, ideal or modelled actuators (tandem)",
+                          description="The paper's 13-parameter uncertain model at each trim speed of the truth "
+                                      "(`analyze trim`), the hover design (K(s) (25) and its mixing) flown on it, "
+                                      "with ideal actuators or the airframe file's motor lags and tilt servos "
+                                      "between the mixing and the rotors: per speed the certified k (1/peak of "
+                                      "mu's upper bound), a destabilizing delta verified by the eigenvalues of "
+                                      "the closed loop built at it, and the mu-sensitivity ranking (29).")
+    p.add_argument("--airframe", type=airframe, default="tandem", help="a tandem-layout airframe (default: tandem)")
+    p.add_argument("--speeds", "--speed", dest="speed", type=speed_range, default=speed_range("0:12:1"),
+                   metavar="V|START:STOP:STEP", help="trim speeds, m/s (default 0:12:1, 13 speeds)")
+    p.add_argument("--actuators", type=choice(("ideal", "modelled", "both"), "actuators"), default="both",
+                   help="ideal, modelled (the file's motors and servos) or both (default)")
+    p.add_argument("--mixing", type=choice(MIXINGS, "mixing"), default="paper",
+                   help="paper (T_u of §4.4, default) or allocation (the flight stack's, linearized at each trim)")
+    p.add_argument("--drag", type=vector3(100.0, "drag", "X,Y,Z"), default=None, metavar="CX,CY,CZ",
+                   help="parasitic drag N s^2/m^2 per body axis (default: the file's [aero])")
+    p.add_argument("--attitude", type=choice(ATTITUDES, "attitude policy"), default="pitch",
+                   help="the trims' policy: pitch (default) or level")
+    p.add_argument("--sigma", type=number(0.0, 0.99, lo_open=True), default=0.1,
+                   help="relative uncertainty sigma_c of every parameter (default 0.1, the paper's)")
+    p.add_argument("--points", type=number(4, 200, integer=True), default=12,
+                   help="log-spaced frequencies besides w = 0 (default 12; the peak is refined between them)")
+    p.add_argument("--jobs", type=number(1, 256, integer=True), default=2, help="worker processes (default 2)")
+    p.add_argument("--seed", type=number(0, 2 ** 32 - 1, integer=True), default=0,
+                   help="seed of the lower-bound searches (default 0)")
+    add_json(p, "every row")
+    p.add_argument("--plot", type=output_file(".png"), metavar="FILE.png", help="also draw k against speed")
+    p.set_defaults(func=cmd_analyze_envelope)
+
+
+__all__ = ["cmd_analyze_envelope", "cmd_analyze_power", "cmd_analyze_trim", "power_table", "register", "speed_range"]

@@ -30,7 +30,7 @@ class NotATandemError(BadInput):
     """Table 2's models are defined on the tandem's 13 parameters only."""
 
 
-def _single_thread():
+def single_thread():
     """One BLAS thread in a worker process: two workers with OpenBLAS's own threads each would
     oversubscribe the two cores (on one process alone the default threads are as fast:
     bench/mu.py measures both)."""
@@ -153,7 +153,7 @@ def _plain_worker(job):
     """The plain upper bound on a chunk of the grid, in a worker process."""
     airframe, sigma, exact, freqs = job
     from autopilot.analysis.robustness import plain_grid
-    with _single_thread():
+    with single_thread():
         return plain_grid(_tandem_loop(airframe, sigma, exact), np.asarray(freqs))
 
 
@@ -161,7 +161,7 @@ def _grid_worker(job):
     """A model's skewed bound at some grid frequencies, in a worker process."""
     airframe, sigma, exact, freqs, plain, fixed, js, k_check = job
     from autopilot.analysis.robustness import skewed_at
-    with _single_thread():
+    with single_thread():
         return skewed_at(_tandem_loop(airframe, sigma, exact), fixed, np.asarray(freqs), plain, js, k_check)
 
 
@@ -169,7 +169,7 @@ def _finish_worker(job):
     """A model's refinement and destabilizing delta from its grid, in a worker process."""
     airframe, sigma, exact, freqs, plain, model, fixed, ks, warm, seed = job
     from autopilot.analysis.robustness import skewed_finish
-    with _single_thread():
+    with single_thread():
         return skewed_finish(_tandem_loop(airframe, sigma, exact), model, fixed, np.asarray(freqs), plain, ks, warm,
                              np.random.default_rng([seed, model]))
 

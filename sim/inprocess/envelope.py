@@ -20,13 +20,24 @@ moments M, N and the force F_z too). Then:
   point), entries below :data:`NOISE` of B1's largest set to 0; 1-4 (the inertias and the mass)
   stay B2's inverses, exact through (20), as the paper's.
 
-The loop keeps the hover design: the controller K(s) (25) and the mixing T_u of the nominal hover
-B1, fixed; what changes with speed is the plant it flies.
+The loop keeps the hover design: the controller K(s) (25) and the mixing of the nominal hover,
+fixed; what changes with speed is the plant it flies. Two mixings: the paper's T_u (§4.4, the
+minimum-norm inverse of B1 in its mixed units, squared speeds and radians) and the flight stack's
+allocation (``autopilot.allocation``, the thesis' mixer (1.65)-(1.69) in force units) linearized
+at the trim (:func:`allocation_mixing`).
+
+:func:`envelope` sweeps the speeds: per speed and actuator setting (ideal, or the file's motor lags
+and servos, ``actuator_dynamics``) the certified k (1 / the peak of mu's upper bound), a
+destabilizing delta (``robustness.mu_sweep``) verified by the eigenvalues of the closed loop built
+directly at it (not through the LFT), and the mu-sensitivities (29) at the peak frequency.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
+import math
+from concurrent.futures import ProcessPoolExecutor, as_completed
 
 import numpy as np
 
@@ -130,4 +141,146 @@ def uncertain_plant(af: Airframe, trim, p_bar, rel_step: float = 1e-6) -> tuple:
     return a, b_bar, hats, p
 
 
-__all__ = ["ROW_FLIP", "STATE_FLIP", "linear_model", "uncertain_plant", "with_parameters"]
+#: the mixings of :func:`envelope`: the paper's T_u, or the flight stack's allocation linearized
+MIXINGS = ("paper", "allocation")
+#: the actuator settings: none between the mixing and B1, or the airframe file's
+ACTUATORS = ("ideal", "modelled")
+
+
+def allocation_mixing(af: Airframe, trim, command: bool) -> np.ndarray:
+    """T (6 x 4, paper frame): the flight stack's allocation (``autopilot.allocation.Allocator`` of
+    the file's airframe, the thesis' mixer (1.65)-(1.69): a minimum-norm solve in force units)
+    linearized at the trim's wrench by central differences, d(w_1^2 .. w_4^2, alpha_2, alpha_4) /
+    d(L, M, N, F_z), the force (F_x, F_y) held. ``command``: the tilts as the servos are commanded
+    (the allocation divides by their DC gain, which the modelled servo multiplies back), else as
+    achieved. At hover B1 T = I to the differences' round-off (``tests``)."""
+    from autopilot.allocation import Allocator
+
+    alloc = Allocator(af)
+    w0 = alloc.wrench_from_actuators(np.asarray(trim.rotor_speed_rad_s, float), np.asarray(trim.tilt_rad, float))
+
+    def u(w):
+        a = alloc.allocate(w)
+        return np.concatenate([a.rotor_speed_rad_s ** 2, a.servo_command_rad if command else a.tilt_rad])
+    t = np.zeros((6, 4))
+    for col, k in enumerate((3, 4, 5, 2)):                   # L, M, N, F_z of the body wrench
+        h = 1e-4 * max(1.0, abs(w0[k]))
+        d = np.zeros(6)
+        d[k] = h
+        t[:, col] = (u(w0 + d) - u(w0 - d)) / (2.0 * h)
+    return t @ ROW_FLIP                                     # the paper's (L, M, N, F_z) z up
+
+
+@functools.lru_cache(maxsize=2)
+def _designs(af: Airframe):
+    """The hover design K(s) (25) of ``af``, once per worker."""
+    from autopilot.control.loopshaping import LoopShaping
+    return LoopShaping(af).designs
+
+
+def _hover(af: Airframe):
+    """(the 13 nominal parameters at hover, the paper's T_u of their B1)."""
+    from autopilot.allocation import Allocator, input_decoupling_matrix
+    from autopilot.analysis.uncertain import b1_matrix, paper_parameters
+
+    p_bar = paper_parameters(af, Allocator(af))
+    return p_bar, input_decoupling_matrix(b1_matrix(p_bar))
+
+
+def _sensitivity(lp, w_peak: float, sigma: float, eps: float = 0.5) -> np.ndarray:
+    """(29) at the peak frequency: (mu(a M11(j w_peak)) - mu(M11(j w_peak))) / (eps sigma), a = 1 + eps
+    on each block's rows. The paper's (29) takes the peak over frequency of each; by the envelope
+    theorem the peak's change is the change at the peak frequency to first order: one bound per
+    parameter instead of a search (``analyze sensitivity`` does the search). At eps = 0.5 on the
+    paper's narrow 4.4 rad/s peak the two differ by up to 25 % (l_sh: 0.69 here, 0.88 searched;
+    ``tests``); where two peaks are close (the paper's mixing at hover: 4.4 and 0.87 rad/s within
+    1 %), the ranking is that of the higher one."""
+    from autopilot.analysis.mu import MuProblem, real_blocks
+
+    pr = MuProblem(real_blocks(lp.sizes), tol=1e-3)
+    base = pr.upper(lp.m11(w_peak))
+    out = []
+    for j in range(len(lp.sizes)):
+        a = np.ones(len(lp.sizes))
+        a[j] = 1.0 + eps
+        out.append((pr.upper(lp.scaled(a).m11(w_peak), warm=base).value - base.value) / (eps * sigma))
+    return np.array(out)
+
+
+def envelope_point(af: Airframe, trim, actuators: str, mixing: str, sigma: float, freqs, seed: int) -> dict:
+    """One row of :func:`envelope`: the hover design flown at ``trim`` (module docstring)."""
+    from autopilot.analysis.robustness import mu_sweep, spectral_abscissa
+    from autopilot.analysis.uncertain import UncertainTandem, actuator_dynamics
+
+    p_bar, t_paper = _hover(af)
+    a, b1, hats, p = uncertain_plant(af, trim, p_bar)
+    t_u = t_paper if mixing == "paper" else allocation_mixing(af, trim, command=actuators == "modelled")
+    ut = UncertainTandem(p, _designs(af), sigma, plant=(a, b1, hats), t_u=t_u)
+    act = actuator_dynamics(af) if actuators == "modelled" else None
+    freqs = np.asarray(freqs, float)
+    lp = ut.loop(actuators=act).channel_balanced(freqs)        # the same mu, a better-posed problem
+    row = {"speed_m_s": trim.speed_m_s, "actuators": actuators, "mixing": mixing, "pitch_deg":
+           math.degrees(trim.pitch_rad), "tilt_deg": [math.degrees(x) for x in trim.tilt_rad],
+           "n_states": int(lp.a0.shape[0])}
+    worst, ev = spectral_abscissa(lp.a0)
+    if worst >= 0.0:
+        # no margin to measure: delta = 0 is already destabilizing (k = 0)
+        return dict(row, nominal_unstable=[ev.real, ev.imag], k_certified=0.0, peak_frequency_rad_s=None,
+                    k_unstable=0.0, delta=[0.0] * 13, eig_at_delta=[ev.real, ev.imag], eig_direct=[ev.real, ev.imag],
+                    mu_sensitivity=None, ranking_mu=None)
+    sw = mu_sweep(lp, freqs, np.random.default_rng(seed), lower=False, k_max=(1.0 - 1e-9) / sigma, refine=3,
+                  lower_starts=2)
+    des = sw.destabilizing
+    row.update(nominal_unstable=None, k_certified=sw.k_certified, peak_frequency_rad_s=sw.peak_freq)
+    if des is None:
+        row.update(k_unstable=None, delta=None, eig_at_delta=None, eig_direct=None)
+    else:
+        # the verification: the closed loop built from the plant at delta, not the LFT's
+        _, ev_d = spectral_abscissa(ut.closed_loop(des.delta, actuators=act))
+        row.update(k_unstable=des.k, delta=des.delta.tolist(), eig_at_delta=[des.eig.real, des.eig.imag],
+                   eig_direct=[ev_d.real, ev_d.imag])
+    sen = _sensitivity(lp, sw.peak_freq, sigma)
+    return dict(row, mu_sensitivity=sen.tolist(), ranking_mu=[int(i) + 1 for i in np.argsort(-sen)])
+
+
+def _point_worker(job) -> dict:
+    from sim.inprocess.analysis import single_thread
+
+    with single_thread():
+        return envelope_point(*job)
+
+
+def envelope(af: Airframe, speeds, attitude: str = "pitch", actuators=ACTUATORS, mixing: str = "paper",
+             sigma: float = 0.1, points: int = 12, jobs: int = 2, seed: int = 0, progress: bool = True) -> dict:
+    """mu across the envelope (module docstring): the trims at ``speeds`` (``sim.trim.flight_trim``,
+    ``attitude`` policy, still air), then one :func:`envelope_point` per speed and actuator setting,
+    on ``jobs`` worker processes (1: in this one). A JSON-ready dict: the rows (speed-major), the
+    speeds without a trim and why."""
+    from autopilot.analysis.robustness import default_frequencies
+    from sim.trim import trim_sweep
+    from sim.model import pack_params
+    from sim.progress import Progress
+
+    _hover(af)                                   # a BadInput for an airframe that is not the tandem's layout
+    trims, missing = trim_sweep(pack_params(af), speeds, 0.0, 0.0, (0.0, 0.0, 0.0), attitude)
+    freqs = default_frequencies(points)
+    tasks = [(af, t, a, mixing, sigma, freqs, seed) for t in trims for a in actuators]
+    rows = [None] * len(tasks)
+    with Progress("mu envelope", len(tasks), "point", enabled=progress) as bar:
+        if jobs <= 1:
+            for i, job in enumerate(tasks):
+                rows[i] = envelope_point(*job)
+                bar.update()
+        else:
+            with ProcessPoolExecutor(max_workers=jobs) as ex:
+                futures = {ex.submit(_point_worker, job): i for i, job in enumerate(tasks)}
+                for fut in as_completed(futures):
+                    rows[futures[fut]] = fut.result()
+                    bar.update()
+    return {"airframe": af.name, "attitude": attitude, "mixing": mixing, "sigma_c": sigma,
+            "frequencies_rad_s": freqs.tolist(), "drag_n_s2_m2": [float(v) for v in af.aero.parasitic_drag_n_s2_m2],
+            "aero": af.aero_active, "rows": rows, "no_trim": [{"speed_m_s": v, "why": w} for v, w in missing]}
+
+
+__all__ = ["ACTUATORS", "MIXINGS", "ROW_FLIP", "STATE_FLIP", "allocation_mixing", "envelope", "envelope_point",
+           "linear_model", "uncertain_plant", "with_parameters"]
