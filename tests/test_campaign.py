@@ -109,11 +109,12 @@ def test_unknown_campaign_and_missing_file_exit_2(tmp_path, capsys):
 
 def test_builtin_campaigns_and_their_flight_counts(capsys):
     assert set(builtin_campaigns()) == {"inertia", "noise", "disturbance", "montecarlo", "faults", "faults-hover",
-                                        "aero-leg", "aero-leg-tandem"}
+                                        "aero-leg", "aero-leg-tandem", "aero-turn", "aero-turn-tandem"}
     assert tiltsitl(["campaign", "list", "--json"]) == 0
     counts = {r["name"]: r["flights"] for r in json.loads(capsys.readouterr().out)}
     assert counts == {"inertia": 180, "noise": 120, "disturbance": 45, "montecarlo": 300, "faults": 200,
-                      "faults-hover": 200, "aero-leg": 80, "aero-leg-tandem": 20}
+                      "faults-hover": 200, "aero-leg": 80, "aero-leg-tandem": 20, "aero-turn": 80,
+                      "aero-turn-tandem": 20}
     assert len(expand(load_campaign("inertia"), delays=[0, 1, 2], deep=False)) == 540
     assert len(expand(load_campaign("montecarlo"), n=7, deep=False)) == 21
 

@@ -47,7 +47,7 @@ def test_the_homes_in_the_table_are_the_code_s():
     from sim.world import WORLD_OPTIONS
 
     text = DOC.read_text()
-    assert ENTRY_POINT_GROUP in text and "BUILTIN_LAWS" in text and len(BUILTIN_LAWS) == 7
+    assert ENTRY_POINT_GROUP in text and "BUILTIN_LAWS" in text and len(BUILTIN_LAWS) == 8
     assert "TRAITS" in text and len(TRAITS) == 12 and "--world KEY=VALUE" in text and "gusts" in WORLD_OPTIONS
     with pytest.raises(SystemExit):
         build_parser().parse_args(["run", "--world", "no_such_option=1"])

@@ -181,3 +181,29 @@ def test_the_leg_and_the_turn_are_steady_forward_flight_and_are_flown():
     for name in ("leg", "turn"):
         m, _ = fly_scenario(name, "tiltarm", "geometric")
         assert m["verdict"] == "stable" and m["pos_err_max_m"] < 0.1 and m["att_err_max_deg"] < 2.5
+
+
+def test_the_quad_x_flies_the_leg_and_the_turn_with_the_under_actuated_geometric_law():
+    """``geometric-quad`` (Lee et al.) on ``quadx``: gains from the file's mass and inertia
+    (K_p = m w_p^2, K_R = J w_R^2, ...); the leg and the turn within 0.1 m, the body banking and
+    pitching into them as an under-actuated vehicle must: in the turn's cruise its tilt is the
+    coordinated turn's atan(a/g) = atan(4/9.81) = 22.2 deg (the level setpoint's attitude is not
+    flown); the thesis' fully actuated laws refuse the airframe."""
+    from autopilot.control import load_law
+    from autopilot.control.geometric_quad import GeometricQuad
+    from sim.inprocess.fly import fly_scenario
+
+    af = load_airframe("quadx")
+    law = GeometricQuad(af)
+    assert law.kp == pytest.approx(0.8 * 2.5 ** 2) and law.kv == pytest.approx(2 * 0.9 * 2.5 * 0.8)
+    np.testing.assert_allclose(law.kr, [0.0128 * 225.0, 0.0128 * 225.0, 0.0246 * 225.0])
+    for name, bound in (("leg", 0.06), ("turn", 0.1)):
+        m, log = fly_scenario(name, "quadx", "geometric-quad")
+        assert m["verdict"] == "stable" and m["pos_err_max_m"] < bound, (name, m["pos_err_max_m"])
+    q = log.x[:, 6:10][(log.t > 7.0) & (log.t < 14.0)]                   # (w, x, y, z)
+    r22 = 1.0 - 2.0 * (q[:, 1] ** 2 + q[:, 2] ** 2)                         # the body z axis against down
+    tilt = np.degrees(np.arccos(np.clip(r22, -1.0, 1.0)))
+    assert np.median(tilt) == pytest.approx(math.degrees(math.atan(4.0 / 9.81)), abs=0.5)
+    with pytest.raises(Exception, match="fully actuated"):
+        fly_scenario("leg", "quadx", "geometric")
+    assert load_law("geometric-quad").name == "geometric-quad"

@@ -53,6 +53,7 @@ BUILTIN_LAWS: tuple[str, ...] = (
     "autopilot.control.fl_dynext:FeedbackLinearizationDynExt",
     "autopilot.control.fl:FeedbackLinearization",
     "autopilot.control.loopshaping:LoopShaping",
+    "autopilot.control.geometric_quad:GeometricQuad",
     "autopilot.control.hover_hold:HoverHold",
 )
 
