@@ -115,7 +115,9 @@ def test_mavsdk_flies_a_qgc_plan_position_control_and_a_geofence(tmp_path):
     sitl = start_sitl("--log-dir", logs, "--hil-port", free_port(), "--gcs", f"udpout:127.0.0.1:{gcs}",
                       "--api", f"udpout:127.0.0.1:{api}",
                       "--speed", "2", "--param", "COM_RC_LOSS_T=2",        # a starved script's sticks: late, not lost
-                      "--param", "COM_DISARM_PRFLT=60")    # tiltgcs arm, then takeoff: two process starts apart
+                      "--param", "COM_DISARM_PRFLT=60",    # tiltgcs arm, then takeoff: two process starts apart
+                      # goto.py's 7 m from the rally point (home follows the landed vehicle) within its 12 s
+                      "--param", "MPC_XY_CRUISE=2")
     runs = {}
     tiltgcs = [sys.executable, "-m", "gcs", "--url", f"udpin:127.0.0.1:{gcs}", "--timeout", "20", "mission"]
     plan = EXAMPLES / "tiltsitl-mission.plan"

@@ -178,7 +178,7 @@ def _designs(af: Airframe):
     return LoopShaping(af).designs
 
 
-def _hover(af: Airframe):
+def _hover_design(af: Airframe):
     """(the 13 nominal parameters at hover, the paper's T_u of their B1)."""
     from autopilot.allocation import Allocator, input_decoupling_matrix
     from autopilot.analysis.uncertain import b1_matrix, paper_parameters
@@ -212,7 +212,7 @@ def envelope_point(af: Airframe, trim, actuators: str, mixing: str, sigma: float
     from autopilot.analysis.robustness import mu_sweep, spectral_abscissa
     from autopilot.analysis.uncertain import UncertainTandem, actuator_dynamics
 
-    p_bar, t_paper = _hover(af)
+    p_bar, t_paper = _hover_design(af)
     a, b1, hats, p = uncertain_plant(af, trim, p_bar)
     t_u = t_paper if mixing == "paper" else allocation_mixing(af, trim, command=actuators == "modelled")
     ut = UncertainTandem(p, _designs(af), sigma, plant=(a, b1, hats), t_u=t_u)
@@ -261,7 +261,7 @@ def envelope(af: Airframe, speeds, attitude: str = "pitch", actuators=ACTUATORS,
     from sim.model import pack_params
     from sim.progress import Progress
 
-    _hover(af)                                   # a BadInput for an airframe that is not the tandem's layout
+    _hover_design(af)                                   # a BadInput for an airframe that is not the tandem's layout
     trims, missing = trim_sweep(pack_params(af), speeds, 0.0, 0.0, (0.0, 0.0, 0.0), attitude)
     freqs = default_frequencies(points)
     tasks = [(af, t, a, mixing, sigma, freqs, seed) for t in trims for a in actuators]

@@ -51,8 +51,11 @@ async def run(url: str) -> None:
         await action.set_takeoff_altitude(2.5)
         await action.takeoff()
         await asyncio.sleep(6)
+        async for position in telemetry.subscribe_position_velocity_ned():
+            north, east = position.position.north_m, position.position.east_m     # where it took off
+            break
         offboard = OffboardAsync(drone)
-        target = PositionNedYaw(25.0, 0.0, -2.5, 0.0)           # 25 m north: the fence is 11 m away
+        target = PositionNedYaw(north + 25.0, east, -2.5, 0.0)  # 25 m north: the fence is 11 m away
         await offboard.set_position_ned(target)
         await offboard.start()
         print("-- Flying north, out of the fence")
