@@ -142,13 +142,19 @@ def vertex_scan(loop: UncertainLoop, varying: np.ndarray, k: float, chunk: int =
 
 
 def smallest_destabilizing(loop: UncertainLoop, varying: np.ndarray, k_lo: float, seeds=(), rel_tol: float = 2e-3,
-                           k_max: float = math.inf) -> Destabilizing | None:
+                           k_max: float = math.inf, below: float = 1.0) -> Destabilizing | None:
     """A destabilizing delta of small size: bisection on k for a destabilizing vertex (from k_lo,
-    a certified size: nothing smaller destabilizes), then ``destabilize`` from that vertex and
-    from the frequency-domain ``seeds``; the smallest verified one."""
+    a certified size: nothing smaller destabilizes; from ``below`` k_lo when ``below`` < 1), then
+    ``destabilize`` from that vertex and from the frequency-domain ``seeds``; the smallest verified one."""
     var = np.asarray(varying, bool)
     k_hi, d_hi = None, None
-    k = min(k_lo * 1.05, k_max)
+    if below < 1.0:
+        # k_lo is a grid's certificate, which a narrow peak between its frequencies can undercut:
+        # the scan starts below it and climbs in finer steps
+        k, step = min(below * k_lo, k_max), 1.1
+        k_lo = 0.5 * k
+    else:
+        k, step = min(k_lo * 1.05, k_max), 1.25
     for _ in range(40):
         a, d = vertex_scan(loop, var, k)
         if a >= 0.0:
@@ -156,7 +162,7 @@ def smallest_destabilizing(loop: UncertainLoop, varying: np.ndarray, k_lo: float
             break
         if k >= k_max:
             break
-        k_lo, k = k, min(k * 1.25, k_max)
+        k_lo, k = k, min(k * step, k_max)
     cands = []
     if k_hi is not None:
         while k_hi - k_lo > rel_tol * k_hi:
@@ -194,23 +200,56 @@ def _refine_peak(fun, w_lo: float, w_hi: float, xtol: float = 0.01):
     return math.exp(r.x), -r.fun
 
 
-def _local_maxima(ups: np.ndarray, n: int) -> list[int]:
-    """The grid indices of the ``n`` largest local maxima of ``ups`` (ends included), largest first."""
+def _local_maxima(ups: np.ndarray, n: int, within: float = 0.9) -> list[int]:
+    """The grid indices of the ``n`` largest local maxima of ``ups`` (ends included), largest first,
+    those at least ``within`` of the largest (the others' neighbourhoods hide no peak above it
+    unless the peak is over 10 % above its grid points: the grid's spacing is chosen for that)."""
     idx = [j for j in range(len(ups))
            if (j == 0 or ups[j] >= ups[j - 1]) and (j + 1 == len(ups) or ups[j] >= ups[j + 1])]
-    return sorted(idx, key=lambda j: -ups[j])[:n]
+    top = float(np.max(ups))
+    return [j for j in sorted(idx, key=lambda j: -ups[j])[:n] if ups[j] >= within * top]
+
+
+def _grid_bounds(loop: UncertainLoop, freqs, pr: MuProblem, loose: MuProblem | None, refine: int, tick):
+    """(the upper bounds on the grid, their values): each warm-started from the last, by ``loose``
+    if given and then again by ``pr`` at the grid's maximum and the local maxima to refine (until
+    the maximum is one of ``pr``'s)."""
+    pg = pr if loose is None else loose
+    sols = []
+    for w in freqs:
+        sols.append(pg.upper(loop.m11(w), warm=sols[-1] if sols else None))
+        tick()
+    ups = np.array([u.value for u in sols])
+    if loose is not None:
+        tight: set[int] = set()
+        while True:
+            todo = ({int(np.argmax(ups))} | set(_local_maxima(ups, refine))) - tight
+            if not todo:
+                break
+            for j in todo:
+                sols[j] = pr.upper(loop.m11(freqs[j]), warm=sols[j])
+                ups[j] = sols[j].value
+            tight |= todo
+    return sols, ups
 
 
 def mu_sweep(loop: UncertainLoop, freqs: np.ndarray, rng: np.random.Generator, lower: bool = True,
              tol: float = 1e-3, k_max: float = math.inf, progress: Callable[[], None] | None = None,
-             refine: int = 1, lower_starts: int = 6) -> MuSweep:
+             refine: int = 1, lower_starts: int = 6, vertex_tol: float = 2e-3,
+             grid_tol: float | None = None, vertex_below: float = 1.0) -> MuSweep:
     """``k_max``: the largest size that still means a physical parameter set (1/sigma for
     p = p_bar (1 + sigma delta) > 0): no destabilizing delta is sought beyond it. ``progress``
     is called after each grid frequency's upper bound, and after each lower bound (``lower``):
     ``len(freqs) * (2 if lower else 1)`` calls. ``refine``: how many of the grid's local maxima
     (largest first) are refined between their neighbours (the upper bound can have narrow peaks
     a coarse grid steps over; 1: the grid's maximum only). ``lower_starts``: the random starts of
-    the lower bound at the peak that seeds the destabilizing delta (the vertex scan seeds one too)."""
+    the lower bound at the peak that seeds the destabilizing delta (the vertex scan seeds one too);
+    ``vertex_tol``: the relative width the vertex scan's bisection stops at (the state-space search
+    then shrinks the delta it found); ``grid_tol``: a looser tolerance for the grid's bounds (they
+    only locate the peaks: the local maxima refined and the grid's maximum are bounded again at
+    ``tol``, so the peak and k are never a looser bound's; the other grid values stay looser upper
+    bounds); ``vertex_below``: the vertex scan starts at this fraction of 1/peak (< 1: a narrow peak
+    the grid stepped over is found through the delta, whose crossing frequency is then certified)."""
     tick = progress or (lambda: None)
     t0 = time.perf_counter()
     worst = float(np.max(np.linalg.eigvals(loop.a0).real))
@@ -220,11 +259,8 @@ def mu_sweep(loop: UncertainLoop, freqs: np.ndarray, rng: np.random.Generator, l
                        "no robustness margin to measure")
     blocks = real_blocks(loop.sizes)
     pr = MuProblem(blocks, tol=tol)
-    sols = []
-    for w in freqs:
-        sols.append(pr.upper(loop.m11(w), warm=sols[-1] if sols else None))
-        tick()
-    ups = np.array([u.value for u in sols])
+    sols, ups = _grid_bounds(loop, freqs, pr, None if grid_tol is None else MuProblem(blocks, tol=grid_tol),
+                             refine, tick)
     i = int(np.argmax(ups))
     w_pk, v_pk = float(freqs[i]), float(ups[i])
     for j in _local_maxima(ups, refine):
@@ -239,7 +275,8 @@ def mu_sweep(loop: UncertainLoop, freqs: np.ndarray, rng: np.random.Generator, l
     if v_pk > 0.0 and 1.0 / v_pk < k_max:
         lb = mu_lower(loop.m11(w_pk), blocks, rng, upper=v_pk, n_starts=lower_starts)
         seeds = [] if lb.delta is None else [_deltas_from_matrix(lb.delta, loop.sizes)]
-        des = smallest_destabilizing(loop, np.ones(len(loop.sizes), bool), 1.0 / v_pk, seeds, k_max=k_max)
+        des = smallest_destabilizing(loop, np.ones(len(loop.sizes), bool), 1.0 / v_pk, seeds, rel_tol=vertex_tol,
+                                     k_max=k_max, below=vertex_below)
         if des is not None:
             # certify the crossing frequency of the delta found as well (the grid may miss it)
             w_c = abs(des.eig.imag)

@@ -229,7 +229,7 @@ def envelope_point(af: Airframe, trim, actuators: str, mixing: str, sigma: float
                     k_unstable=0.0, delta=[0.0] * 13, eig_at_delta=[ev.real, ev.imag], eig_direct=[ev.real, ev.imag],
                     mu_sensitivity=None, ranking_mu=None)
     sw = mu_sweep(lp, freqs, np.random.default_rng(seed), lower=False, k_max=(1.0 - 1e-9) / sigma, refine=3,
-                  lower_starts=2)
+                  lower_starts=2, vertex_tol=2e-2, grid_tol=1e-2, vertex_below=0.7)
     des = sw.destabilizing
     row.update(nominal_unstable=None, k_certified=sw.k_certified, peak_frequency_rad_s=sw.peak_freq)
     if des is None:
@@ -272,8 +272,10 @@ def envelope(af: Airframe, speeds, attitude: str = "pitch", actuators=ACTUATORS,
                 rows[i] = envelope_point(*job)
                 bar.update()
         else:
+            # the modelled points (more states: the longer problems) first, so no long one is last
+            order = sorted(range(len(tasks)), key=lambda i: tasks[i][2] != "modelled")
             with ProcessPoolExecutor(max_workers=jobs) as ex:
-                futures = {ex.submit(_point_worker, job): i for i, job in enumerate(tasks)}
+                futures = {ex.submit(_point_worker, tasks[i]): i for i in order}
                 for fut in as_completed(futures):
                     rows[futures[fut]] = fut.result()
                     bar.update()
