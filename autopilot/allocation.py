@@ -45,6 +45,7 @@ from typing import NamedTuple, Protocol
 import numba as nb
 import numpy as np
 
+from autopilot.rotation import JIT
 from params import Airframe
 from params.errors import BadInput
 
@@ -237,6 +238,7 @@ class Allocator:
         self._slope = np.array([r.motor.map_slope_rad_s_per_pct for r in rotors])
         self._offset = np.array([r.motor.map_offset_rad_s for r in rotors])
         self._tilting = np.array(airframe.tilting_rotors, dtype=int)
+        self._n_r, self._n_t = len(rotors), len(self._tilting)
         self._tilt_lo = np.array([rotors[i].tilt.min_rad for i in self._tilting])
         self._tilt_hi = np.array([rotors[i].tilt.max_rad for i in self._tilting])
         self._vi = np.ascontiguousarray(self.eff.vertical_index)
@@ -249,7 +251,7 @@ class Allocator:
         self._v0 = self.trim.virtual
         self._w0 = self.trim.wrench
         self._tilt_f = np.ascontiguousarray(
-            np.vstack([self._tilt_lo, self._tilt_hi, self.trim.tilt_rad]).reshape(3, -1))
+            np.vstack([self._tilt_lo, self._tilt_hi, self.trim.tilt_rad, self._servo_dc]).reshape(4, -1))
         self.weights = self._virtual_weights(weights)
         #: the solve of every allocation: ``pinv`` (1.66), or ``W^+_Q`` with :attr:`weights`
         self.solver = self.pinv if np.all(self.weights == 1.0) else weighted_pinv(e, self.weights)
@@ -260,6 +262,7 @@ class Allocator:
         self.null_projector = np.ascontiguousarray(np.eye(k) - self.solver @ e)
         self._null_p = self.null_projector if self._null_kind else np.zeros((1, 1))
         self._null_c = np.array([r.drag_coef_n_m_s2 / r.thrust_coef_n_s2 ** 1.5 for r in rotors])
+        self._packed: tuple[np.ndarray, np.ndarray] | None = None      #: :meth:`_pack`, at the first solve
 
     def _virtual_weights(self, weights) -> np.ndarray:
         """The weights of the virtual inputs: given, or from the config (CA_W_LAT on the lateral
@@ -369,16 +372,38 @@ class Allocator:
         if w.shape != (6,):
             raise AllocationError(f"wrench request must be 6 finite numbers (Fx Fy Fz L M N), got {w!r}")
         r = self._solve(w)
-        if not r[0]:
+        if r[0] == 0:
             raise AllocationError(f"wrench request must be 6 finite numbers (Fx Fy Fz L M N), got {w!r}")
-        if self.config.method == 1 and (r[5].any() or r[6].any()):
+        if self.config.method == 1 and r[0] == 2:
             r = self._desaturate(w, r)
-        _, speed, thr, tilt, ach, rsat, tsat = r
-        return Allocation(speed, thr, tilt, tilt / self._servo_dc, ach, w.copy(), rsat, tsat)
+            r[1][-6:] = w                 # the request as asked, not as desaturated
+        _, out, flags = r
+        n_r, n_t = self._n_r, self._n_t
+        return Allocation(out[:n_r], out[n_r:2 * n_r], out[2 * n_r:2 * n_r + n_t],
+                          out[2 * n_r + n_t:2 * n_r + 2 * n_t], out[2 * n_r + 2 * n_t:2 * n_r + 2 * n_t + 6],
+                          out[2 * n_r + 2 * n_t + 6:], flags[:n_r], flags[n_r:])
 
     def _solve(self, w: np.ndarray):
-        return _allocate(w, self._v0, self._w0, self.solver, self.matrix, self._vi, self._tilt_idx, self._rotor_f,
-                         self._tilt_f, self._null_p, self._null_kind, self._null_c)
+        """(0 for a non-finite request, 1 allocated, 2 allocated with an actuator saturated; the
+        outputs, the saturation flags) of the compiled :func:`_allocate`, into new buffers."""
+        out = np.empty(2 * self._n_r + 2 * self._n_t + 12)
+        flags = np.empty(self._n_r + self._n_t, dtype=np.bool_)
+        if self._packed is None:
+            self._packed = self._pack()
+        fb, ib = self._packed
+        return _allocate(w, fb, ib, self._null_kind, out, flags), out, flags
+
+    def _pack(self) -> tuple[np.ndarray, np.ndarray]:
+        """The kernel's constant arrays in one float and one integer array (:func:`_allocate`
+        unpacks them: an array argument costs its unboxing on every call)."""
+        n_k = self._v0.shape[0]
+        fb = np.concatenate([self._v0, self._w0, self.solver.ravel(), self.matrix.ravel(), self._rotor_f.ravel(),
+                             self._tilt_f.ravel(), self._null_p.ravel(), self._null_c])
+        ib = np.concatenate([[n_k, self._n_r, self._n_t, *self._null_p.shape], self._vi,
+                             self._tilt_idx.ravel()]).astype(np.int64)
+        fb.flags.writeable = False
+        ib.flags.writeable = False
+        return fb, ib
 
     def _desaturate(self, w: np.ndarray, r):
         """Sequential desaturation (CA_METHOD 1): the lateral force, then the thrust, then the
@@ -394,14 +419,14 @@ class Allocator:
                     c[a] = w0[a] + lam * (target[a] - w0[a])
                 return c
             low = self._solve(at(0.0))
-            if g < len(groups) - 1 and (low[5].any() or low[6].any()):
+            if g < len(groups) - 1 and low[0] == 2:
                 target = at(0.0)              # this group at the trim's is not enough: the next too
                 continue
             lo, hi, best = 0.0, 1.0, low
             for _ in range(DESAT_STEPS):
                 mid = 0.5 * (lo + hi)
                 cand = self._solve(at(mid))
-                if cand[5].any() or cand[6].any():
+                if cand[0] == 2:
                     hi = mid
                 else:
                     lo, best = mid, cand
@@ -461,7 +486,7 @@ class Allocator:
                                    self._li, self._kt)[1]
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(**JIT, nogil=True)
 def _null_cost(v, kind, vi, tilt_idx, kt, null_c, tilt_f):
     """H(v) of the null-space objective ``kind`` (1: rotor power, 2: tilts from their limits)."""
     h = 0.0
@@ -481,7 +506,7 @@ def _null_cost(v, kind, vi, tilt_idx, kt, null_c, tilt_f):
     return h
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(**JIT, nogil=True)
 def _null_descent(v, null_p, kind, vi, tilt_idx, kt, null_c, tilt_f):
     """v moved inside the null space (v + N z) by NULL_STEPS projected-gradient steps on H, each
     with a backtracking (Armijo) line search; the wrench W v does not change (W N = 0)."""
@@ -523,15 +548,44 @@ def _null_descent(v, null_p, kind, vi, tilt_idx, kt, null_c, tilt_f):
     return v
 
 
-@nb.njit(cache=True, nogil=True)
-def _allocate(w, v0, w0, pinv, e, vi, tilt_idx, rotor_f, tilt_f, null_p, null_kind, null_c):
-    """Compiled core of :meth:`Allocator.allocate`; returns ok=False for a non-finite request.
+@nb.njit(**JIT, nogil=True)
+def _allocate(w, fb, ib, null_kind, out, flags):
+    """:func:`_allocate_arrays` on the arrays of ``Allocator._pack`` (their views)."""
+    n_k, n_r, n_t, q0, q1 = ib[0], ib[1], ib[2], ib[3], ib[4]
+    vi = ib[5:5 + n_r]
+    tilt_idx = ib[5 + n_r:5 + n_r + 2 * n_t].reshape((2, n_t))
+    o = 0
+    v0 = fb[o:o + n_k]
+    o += n_k
+    w0 = fb[o:o + 6]
+    o += 6
+    pinv = fb[o:o + 6 * n_k].reshape((n_k, 6))
+    o += 6 * n_k
+    e = fb[o:o + 6 * n_k].reshape((6, n_k))
+    o += 6 * n_k
+    rotor_f = fb[o:o + 5 * n_r].reshape((5, n_r))
+    o += 5 * n_r
+    tilt_f = fb[o:o + 4 * n_t].reshape((4, n_t))
+    o += 4 * n_t
+    null_p = fb[o:o + q0 * q1].reshape((q0, q1))
+    o += q0 * q1
+    null_c = fb[o:o + n_r]
+    return _allocate_arrays(w, v0, w0, pinv, e, vi, tilt_idx, rotor_f, tilt_f, null_p, null_kind, null_c, out, flags)
+
+
+@nb.njit(**JIT, nogil=True)
+def _allocate_arrays(w, v0, w0, pinv, e, vi, tilt_idx, rotor_f, tilt_f, null_p, null_kind, null_c, out, flags):
+    """Compiled core of :meth:`Allocator.allocate`: writes the rotor speeds, throttles, tilts,
+    servo commands, the wrench achieved and the request (``out``, in that order) and the rotors'
+    then the tilts' saturation (``flags``); returns 0 for a non-finite request (nothing written),
+    1 when allocated, 2 when allocated with an actuator saturated. (Into the caller's buffers: a
+    returned array costs its boxing.)
 
     ``pinv`` is the solve (the pinv of (1.66) or W^+_Q); ``null_kind`` > 0 moves the solution in
     the null space ``null_p`` (the CA_NULL objective, ``null_c`` the rotors' Kq / Kt^(3/2)).
 
     ``tilt_idx`` rows: tilting rotor index, its lateral column. ``rotor_f`` rows: Kt, speed
-    min, speed max, map slope, map offset. ``tilt_f`` rows: tilt min, tilt max, trim tilt.
+    min, speed max, map slope, map offset. ``tilt_f`` rows: tilt min, tilt max, trim tilt, servo DC gain.
 
     A tilting rotor whose requested force has no positive component along any reachable
     direction (e.g. a downward request, whose atan2 is near +-180 deg and would flip sign with
@@ -539,7 +593,7 @@ def _allocate(w, v0, w0, pinv, e, vi, tilt_idx, rotor_f, tilt_f, null_p, null_ki
     """
     for m in range(6):
         if not np.isfinite(w[m]):
-            return False, v0[:0], v0[:0], v0[:0], v0[:0], vi[:0] > 0, vi[:0] > 0
+            return 0
     tilting = tilt_idx[0]
     li = tilt_idx[1]
     kt = rotor_f[0]
@@ -599,16 +653,30 @@ def _allocate(w, v0, w0, pinv, e, vi, tilt_idx, rotor_f, tilt_f, null_p, null_ki
         i = tilting[j]
         va[vi[i]] = f[i] * cs[j]
         va[li[j]] = f[i] * sn[j]
-    ach = np.zeros(6)
+    sat = 1
+    for i in range(n_r):
+        out[i] = speed[i]
+        out[n_r + i] = thr[i]
+        flags[i] = rsat[i]
+        if rsat[i]:
+            sat = 2
+    for j in range(n_t):
+        out[2 * n_r + j] = tilt[j]
+        out[2 * n_r + n_t + j] = tilt[j] / tilt_f[3, j]
+        flags[n_r + j] = tsat[j]
+        if tsat[j]:
+            sat = 2
+    o = 2 * n_r + 2 * n_t
     for m in range(6):
         acc = 0.0
         for k in range(n_k):
             acc += e[m, k] * va[k]
-        ach[m] = acc
-    return True, speed, thr, tilt, ach, rsat, tsat
+        out[o + m] = acc
+        out[o + 6 + m] = w[m]
+    return sat
 
 
-@nb.njit(cache=True)
+@nb.njit(**JIT)
 def wrench_and_jacobian(u, e, vi, tilt_rotor, li, kt):
     """Body wrench of u = (Omega_1^2..Omega_R^2, alpha_1..alpha_T), (1.53)-(1.58) in general
     form (the vertical/lateral decomposition of (1.61)), and d wrench / d u (at the tandem's

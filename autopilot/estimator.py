@@ -75,7 +75,7 @@ import numpy as np
 
 from autopilot.messages import VehicleState
 from params.noise import TABLE_4_1
-from autopilot.rotation import euler_to_quat, quat_exp, quat_mul, quat_to_rot, quat_to_rot_nb
+from autopilot.rotation import JIT, euler_to_quat, quat_exp, quat_mul, quat_to_rot, quat_to_rot_nb
 from params.errors import TiltsitlError
 
 #: public names only the tests use: inspections of the filter's state (docs/architecture.md §4)
@@ -205,7 +205,7 @@ class EstimatorConfig:
 
 # -- kernels --------------------------------------------------------------------------------
 
-@nb.njit(cache=True)
+@nb.njit(**JIT)
 def _normalize_into(q, x):
     n = 1.0 / math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
     if q[0] < 0.0:
@@ -214,7 +214,7 @@ def _normalize_into(q, x):
         x[6 + i] = q[i] * n
 
 
-@nb.njit(cache=True)
+@nb.njit(**JIT)
 def _symmetrize(P):
     for i in range(N_ERR):
         for j in range(i + 1, N_ERR):
@@ -223,7 +223,7 @@ def _symmetrize(P):
             P[j, i] = s
 
 
-@nb.njit(cache=True)
+@nb.njit(**JIT)
 def _propagate(x, P, last, f, w, dt, prm):
     """Nominal-state integration (trapezoid) and ``P <- F P F^T + Q`` over ``dt``."""
     r0 = quat_to_rot_nb(x[6:10])
@@ -298,7 +298,7 @@ def _propagate(x, P, last, f, w, dt, prm):
     _symmetrize(P)
 
 
-@nb.njit(cache=True)
+@nb.njit(**JIT)
 def _inject(x, P, dx):
     """Add the error estimate to the nominal state and reset it (Solà §7.2, G = I - [dth/2]x)."""
     for i in range(6):
@@ -325,7 +325,7 @@ def _inject(x, P, dx):
     _symmetrize(P)
 
 
-@nb.njit(cache=True)
+@nb.njit(**JIT)
 def _joseph_theta(P, U, K, Hth, rvar):
     """Joseph update for an m-row H that is non-zero only on the attitude block (``Hth``,
     m x 3), with ``U = P H^T`` (15 x m), gain ``K`` (15 x m) and ``R = rvar I``."""
@@ -349,7 +349,7 @@ def _joseph_theta(P, U, K, Hth, rvar):
             P[i, j] = s
 
 
-@nb.njit(cache=True)
+@nb.njit(**JIT)
 def _mag_update(x, P, mag, prm):
     r = quat_to_rot_nb(x[6:10])
     if prm[_MODE] == 0.0:
@@ -424,7 +424,7 @@ def _mag_update(x, P, mag, prm):
     _inject(x, P, dx)
 
 
-@nb.njit(cache=True)
+@nb.njit(**JIT)
 def _pos_update(x, P, pos, vel, prm):
     """Position + velocity update, H = [I_6 0], Joseph form, R = diag(prm[_RPOS:_RPOS+6])."""
     y = np.empty(6)
@@ -479,7 +479,7 @@ def _pos_update(x, P, pos, vel, prm):
     _inject(x, P, dx)
 
 
-@nb.njit(cache=True)
+@nb.njit(**JIT)
 def _output(x, last, out, g):
     """out = [p, v, q, w - b_g, R (f - b_a) + g e3] (16) for :meth:`Estimator.state`."""
     r = quat_to_rot_nb(x[6:10])
@@ -493,12 +493,12 @@ def _output(x, last, out, g):
     out[15] += g
 
 
-@nb.njit(cache=True)
+@nb.njit(**JIT)
 def _finite3(v):
     return math.isfinite(v[0]) and math.isfinite(v[1]) and math.isfinite(v[2])
 
 
-@nb.njit(cache=True)
+@nb.njit(**JIT)
 def _step(x, P, last, out, f, w, mag, dt, has_pos, pos, vel, prm):
     """One filter step; returns 0, or an error code with nothing changed."""
     if not (_finite3(f) and _finite3(w) and _finite3(mag)):

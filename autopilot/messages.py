@@ -36,10 +36,14 @@ class VehicleState:
         views of one fresh copy of the estimator's output): the same object as the constructor
         builds, without its conversions (the flight core's per-tick path)."""
         s = object.__new__(cls)
-        for name, v in (("t", float(t)), ("position", position), ("velocity", velocity), ("quaternion", quaternion),
-                        ("angular_velocity", angular_velocity), ("acceleration", acceleration),
-                        ("angular_acceleration", None)):
-            object.__setattr__(s, name, v)
+        d = s.__dict__                 # the fields set as the frozen constructor sets them, 3x cheaper
+        d["t"] = float(t)
+        d["position"] = position
+        d["velocity"] = velocity
+        d["quaternion"] = quaternion
+        d["angular_velocity"] = angular_velocity
+        d["acceleration"] = acceleration
+        d["angular_acceleration"] = None
         return s
 
     @property
@@ -97,10 +101,23 @@ class WrenchSetpoint:
     force: np.ndarray
     torque: np.ndarray
 
+    @classmethod
+    def of_vector(cls, t: float, vector: np.ndarray) -> "WrenchSetpoint":
+        """A request from one float64 6-vector the caller gives away (a compiled law's output):
+        ``force`` and ``torque`` are its views, :attr:`vector` is it (no copy per tick)."""
+        s = object.__new__(cls)
+        d = s.__dict__
+        d["t"] = t
+        d["force"] = vector[0:3]
+        d["torque"] = vector[3:6]
+        d["_vector"] = vector
+        return s
+
     @property
     def vector(self) -> np.ndarray:
         """(Fx, Fy, Fz, L, M, N), the allocation's row order."""
-        return np.concatenate([self.force, self.torque])
+        v = self.__dict__.get("_vector")
+        return np.concatenate([self.force, self.torque]) if v is None else v
 
 
 @dataclass(frozen=True, eq=False)

@@ -9,7 +9,7 @@ Three kinds of function:
 
 - compiled kernels (``numba.njit``) for other kernels and hot paths: :func:`cross`,
   :func:`quat_to_rot_nb`, :func:`quat_mul`, :func:`quat_exp`, :func:`hat`, :func:`vee`,
-  :func:`rotvec_to_rot_nb`;
+  :func:`rotvec_to_rot_nb`, the 3x3 products :func:`mat3_mul` and :func:`mat3_vec`;
 - per-sample numpy functions: :func:`quat_to_rot`, :func:`rot_to_quat`, :func:`euler_to_rot`,
   :func:`euler_to_quat`, :func:`rot_to_euler`, :func:`rotation_angle`, :func:`rotvec_to_rot`,
   :func:`yaw_only`;
@@ -24,8 +24,15 @@ import math
 import numba as nb
 import numpy as np
 
+#: the project's options for every compiled kernel (``nb.njit(**JIT)``): cached on disk, and
+#: numpy's error model: a float division by zero gives inf or nan as the IEEE arithmetic does
+#: instead of a per-division check that raises ZeroDivisionError, the same results bit for bit
+#: otherwise, and the checks were most of a small kernel's time (the physics' 10 RK4 steps 1.7x
+#: faster, ``bench/physics.py``). A kernel that must refuse a zero divisor tests it itself.
+JIT = dict(cache=True, error_model="numpy")
 
-@nb.njit(cache=True)
+
+@nb.njit(**JIT)
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a x b for 3-vectors (compiled: on small arrays ``np.cross``'s per-call overhead is the cost)."""
     out = np.empty(3)
@@ -35,7 +42,7 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
-@nb.njit(cache=True)
+@nb.njit(**JIT)
 def quat_to_rot_nb(q: np.ndarray) -> np.ndarray:
     """Rotation matrix of the unit quaternion (w, x, y, z) (compiled; ``q`` float64)."""
     w, x, y, z = q[0], q[1], q[2], q[3]
@@ -52,7 +59,7 @@ def quat_to_rot_nb(q: np.ndarray) -> np.ndarray:
     return r
 
 
-@nb.njit(cache=True)
+@nb.njit(**JIT)
 def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product ``a (x) b`` of quaternions (w, x, y, z) (compiled)."""
     out = np.empty(4)
@@ -63,7 +70,7 @@ def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
-@nb.njit(cache=True)
+@nb.njit(**JIT)
 def quat_exp(v0: float, v1: float, v2: float) -> np.ndarray:
     """Unit quaternion of the rotation vector (v0, v1, v2) (compiled; the exponential map)."""
     out = np.empty(4)
@@ -80,7 +87,7 @@ def quat_exp(v0: float, v1: float, v2: float) -> np.ndarray:
     return out
 
 
-@nb.njit(cache=True)
+@nb.njit(**JIT)
 def hat(a: np.ndarray) -> np.ndarray:
     """Skew-symmetric matrix of a 3-vector, thesis (1.16): ``hat(a) @ b == a x b``."""
     m = np.zeros((3, 3))
@@ -93,7 +100,31 @@ def hat(a: np.ndarray) -> np.ndarray:
     return m
 
 
-@nb.njit(cache=True)
+@nb.njit(**JIT)
+def mat3_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a @ b`` of 3x3 matrices in plain loops (compiled): a kernel's ``@`` calls BLAS, whose
+    call costs more than the product, and whose summation order differs in the last bit."""
+    out = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = a[i, 0] * b[0, j] + a[i, 1] * b[1, j] + a[i, 2] * b[2, j]
+    return out
+
+
+@nb.njit(**JIT)
+def mat3_vec(a: np.ndarray, v: np.ndarray, transpose: bool = False) -> np.ndarray:
+    """``a @ v`` (or ``a.T @ v``) of a 3x3 matrix and a 3-vector in plain loops (compiled; see
+    :func:`mat3_mul`)."""
+    out = np.empty(3)
+    for i in range(3):
+        if transpose:
+            out[i] = a[0, i] * v[0] + a[1, i] * v[1] + a[2, i] * v[2]
+        else:
+            out[i] = a[i, 0] * v[0] + a[i, 1] * v[1] + a[i, 2] * v[2]
+    return out
+
+
+@nb.njit(**JIT)
 def vee(m: np.ndarray) -> np.ndarray:
     """Inverse of :func:`hat` (takes the skew part of ``m``)."""
     out = np.empty(3)
@@ -103,7 +134,7 @@ def vee(m: np.ndarray) -> np.ndarray:
     return out
 
 
-@nb.njit(cache=True)
+@nb.njit(**JIT)
 def rotvec_to_rot_nb(w: np.ndarray) -> np.ndarray:
     """``exp(hat(w))`` (compiled; Rodrigues' formula, :func:`rotvec_to_rot` for kernels)."""
     th = np.sqrt(w @ w)

@@ -13,8 +13,9 @@ of ``bench/physics.py``: one 6x8 @ 8 numpy matmul, so that the figure can be com
 machines of different speed.
 
 ``--profile``: one more flight with the core's stages accounted
-(``autopilot.mavlink.shell.StageClock``: estimator, modes, controller, allocation, and the rest of
-the loop: physics, sensors, recording), in microseconds per sample.
+(``autopilot.mavlink.shell.StageClock``: the sensors' sample, the estimator, the modes, the
+controller, the allocation, the physics' 1 kHz steps over the sample, and the rest of the loop:
+the recording, the command queue), in microseconds per sample.
 
 Target: >= 100x real time per core (at the campaigns' 100 Hz).
 """
@@ -38,7 +39,7 @@ from autopilot.references import Bounds  # noqa: E402
 from params import load_airframe  # noqa: E402
 from sim.campaign.flight import FlightPlan, Lockstep, default_parameters, flight_metrics  # noqa: E402
 
-STAGES = ("estimator", "modes", "controller", "allocation", "other")
+STAGES = ("sensors", "estimator", "modes", "controller", "allocation", "physics", "other")
 
 
 def plan(law: str, rate_hz: float) -> FlightPlan:

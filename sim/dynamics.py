@@ -61,17 +61,20 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from autopilot.rotation import JIT
 from sim.model import (BASE, R_AXIS, R_EFF, R_FAIL, R_IPROP, R_KD, R_KFLAP, R_KH, R_KQ, R_KT, R_KZ, R_LAT,
                        R_OFF, R_OFFSET, R_POS, R_RADIUS, R_SLOPE, R_SPIN, R_STUCK, R_TAU, R_THR_MAX, R_THR_MIN,
                        R_TILT, S_AERO, S_CD, S_DAMP, S_G, S_GE, S_GYRO, S_MASS, S_REACT, S_NR, S_NT,
                        S_SERVO_OFF, SV_HOLD, SV_MAX, SV_MIN, SV_N, SV_OFF, SV_RATE, PlantParams)
 
-_JIT = dict(cache=True, fastmath=False, nogil=True)
+_JIT = dict(JIT, nogil=True)
 
 
 @nb.njit(**_JIT)
-def _deriv(x, u, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, out, contact):
-    """Write xdot into ``out``; returns the world-frame acceleration's z component before contact."""
+def _deriv(x, u, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, out, contact, servo):
+    """Write xdot into ``out``; returns the world-frame acceleration's z component before contact.
+    ``servo``: scratch of shape (2, max(n_tilts, 1)), the servo angles and rates (no allocation
+    on the per-step path)."""
     n_r = int(scal[S_NR])
     n_t = int(scal[S_NT])
     mass = scal[S_MASS]
@@ -120,8 +123,8 @@ def _deriv(x, u, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, out, contac
     my = scal[S_DAMP + 1] * wy
     mz = scal[S_DAMP + 2] * wz
     # servos (1.3): state derivative, output angle alpha (mechanical stops) and its rate
-    alphas = np.zeros(max(n_t, 1))
-    alpha_rates = np.zeros(max(n_t, 1))
+    alphas = servo[0]
+    alpha_rates = servo[1]
     for j in range(n_t):
         off = soff + int(smeta[j, SV_OFF])
         n = int(smeta[j, SV_N])
@@ -309,57 +312,105 @@ def _ground_effect(z_ned, radius):
 
 
 @nb.njit(**_JIT)
-def _rk4(x, u, dt, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, ground):
+def _integrate(x, u, dt, n_steps, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, ground,
+               record):
+    """``n_steps`` RK4 steps (:func:`_steps`) from a copy of ``x``; returns the final state and
+    the recorded states (every step's when ``record``, else none)."""
+    hist = np.empty((n_steps if record else 0, x.shape[0]))
+    x = x.copy()
+    _steps(x, u, dt, n_steps, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, ground, hist, record)
+    return x, hist
+
+
+@nb.njit(**_JIT)
+def unpack(blob):
+    """The eight kernel arrays of ``PlantParams.blob`` as views (compiled): (scalars, rotor,
+    inertia, inertia_inv, servo_a, servo_b, servo_c, servo_meta)."""
+    o = 24
+    shapes = np.empty((8, 3), dtype=np.int64)
+    sizes = np.empty(8, dtype=np.int64)
+    for k in range(8):
+        n = 1
+        for d in range(3):
+            shapes[k, d] = int(blob[3 * k + d])
+            n *= shapes[k, d]
+        sizes[k] = n
+    scal = blob[o:o + sizes[0]]
+    o += sizes[0]
+    rot = blob[o:o + sizes[1]].reshape((shapes[1, 0], shapes[1, 1]))
+    o += sizes[1]
+    inertia = blob[o:o + 9].reshape((3, 3))
+    o += 9
+    inertia_inv = blob[o:o + 9].reshape((3, 3))
+    o += 9
+    sa = blob[o:o + sizes[4]].reshape((shapes[4, 0], shapes[4, 1], shapes[4, 2]))
+    o += sizes[4]
+    sb = blob[o:o + sizes[5]].reshape((shapes[5, 0], shapes[5, 1]))
+    o += sizes[5]
+    sc = blob[o:o + sizes[6]].reshape((shapes[6, 0], shapes[6, 1]))
+    o += sizes[6]
+    smeta = blob[o:o + sizes[7]].reshape((shapes[7, 0], shapes[7, 1]))
+    return scal, rot, inertia, inertia_inv, sa, sb, sc, smeta
+
+
+@nb.njit(**_JIT)
+def _advance(x, out, u, dt, n_steps, blob):
+    """``n_steps`` RK4 steps with the ground from ``x`` into ``out`` (a new array of x's size):
+    the world's per-sample call, on the plant's one array (``PlantParams.blob``), which returns
+    nothing (a returned array costs its boxing)."""
+    scal, rot, inertia, inertia_inv, sa, sb, sc, smeta = unpack(blob)
+    for i in range(x.shape[0]):
+        out[i] = x[i]
+    _steps(out, u, dt, n_steps, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, True, np.empty((0, 0)), False)
+
+
+@nb.njit(**_JIT)
+def _steps(x, u, dt, n_steps, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, ground, hist, record):
+    """``n_steps`` classical RK4 steps of ``x`` in place with u held (zero-order hold), the
+    quaternion renormalised and the ground contact applied after each; records every state in
+    ``hist`` when ``record``. One compiled loop with its scratch allocated once (a step per
+    function call, or the stages in rows of one work array, measured 1.3-1.8x slower)."""
     n = x.shape[0]
     k1 = np.empty(n)
     k2 = np.empty(n)
     k3 = np.empty(n)
     k4 = np.empty(n)
     tmp = np.empty(n)
-    _deriv(x, u, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, k1, ground)
-    for i in range(n):
-        tmp[i] = x[i] + 0.5 * dt * k1[i]
-    _deriv(tmp, u, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, k2, ground)
-    for i in range(n):
-        tmp[i] = x[i] + 0.5 * dt * k2[i]
-    _deriv(tmp, u, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, k3, ground)
-    for i in range(n):
-        tmp[i] = x[i] + dt * k3[i]
-    _deriv(tmp, u, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, k4, ground)
-    xn = np.empty(n)
-    for i in range(n):
-        xn[i] = x[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-    qn = np.sqrt(xn[6] * xn[6] + xn[7] * xn[7] + xn[8] * xn[8] + xn[9] * xn[9])
-    for i in range(6, 10):
-        xn[i] /= qn
-    if ground and xn[2] >= 0.0:
-        # touchdown (inelastic) or resting: put back on the ground; held if pushed into it
-        xn[2] = 0.0
-        if xn[5] > 0.0:
-            xn[5] = 0.0
-        az = _deriv(xn, u, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, tmp, False)
-        if az >= 0.0:
-            for i in range(3, 6):
-                xn[i] = 0.0
-            for i in range(10, 13):
-                xn[i] = 0.0
-    return xn
-
-
-@nb.njit(**_JIT)
-def _integrate(x, u, dt, n_steps, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, ground,
-               record):
-    """``n_steps`` RK4 steps with u held (zero-order hold); optionally records every state."""
-    hist = np.empty((n_steps if record else 0, x.shape[0]))
-    for k in range(n_steps):
-        x = _rk4(x, u, dt, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, ground)
+    servo = np.empty((2, max(int(scal[S_NT]), 1)))
+    for step in range(n_steps):
+        _deriv(x, u, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, k1, ground, servo)
+        for i in range(n):
+            tmp[i] = x[i] + 0.5 * dt * k1[i]
+        _deriv(tmp, u, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, k2, ground, servo)
+        for i in range(n):
+            tmp[i] = x[i] + 0.5 * dt * k2[i]
+        _deriv(tmp, u, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, k3, ground, servo)
+        for i in range(n):
+            tmp[i] = x[i] + dt * k3[i]
+        _deriv(tmp, u, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, k4, ground, servo)
+        for i in range(n):
+            x[i] = x[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        qn = np.sqrt(x[6] * x[6] + x[7] * x[7] + x[8] * x[8] + x[9] * x[9])
+        for i in range(6, 10):
+            x[i] /= qn
+        if ground and x[2] >= 0.0:
+            # touchdown (inelastic) or resting: put back on the ground; held if pushed into it
+            x[2] = 0.0
+            if x[5] > 0.0:
+                x[5] = 0.0
+            az = _deriv(x, u, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, tmp, False, servo)
+            if az >= 0.0:
+                for i in range(3, 6):
+                    x[i] = 0.0
+                for i in range(10, 13):
+                    x[i] = 0.0
         if record:
-            hist[k] = x
-    return x, hist
+            hist[step] = x
 
 
 #: the compiled state derivative, for other compiled kernels (``sim.sensors``' one-pass sample):
-#: ``deriv_nb(x, u, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, out, contact)``
+#: ``deriv_nb(x, u, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, out, contact, servo)``
+#: (``servo``: a (2, max(n_tilts, 1)) scratch array)
 deriv_nb = _deriv
 
 
@@ -379,15 +430,24 @@ def f(t: float, x: np.ndarray, u: np.ndarray, p: PlantParams, ground: bool = Tru
     out = np.empty(x.shape)
     _deriv(x, u, p.scalars,
            p.rotor, p.inertia, p.inertia_inv, p.servo_a, p.servo_b, p.servo_c, p.servo_meta, out,
-           ground)
+           ground, np.empty((2, max(p.n_tilts, 1))))
     return out
 
 
 def rk4_step(x: np.ndarray, u: np.ndarray, dt: float, p: PlantParams, ground: bool = True) -> np.ndarray:
     """One classical RK4 step of length ``dt`` (s) with ``u`` held; returns the new state."""
     x, u = _checked(x, u, p)
-    return _rk4(x, u, float(dt), p.scalars, p.rotor, p.inertia, p.inertia_inv, p.servo_a, p.servo_b,
-                p.servo_c, p.servo_meta, ground)
+    return _integrate(x, u, float(dt), 1, p.scalars, p.rotor, p.inertia, p.inertia_inv, p.servo_a, p.servo_b,
+                      p.servo_c, p.servo_meta, ground, False)[0]
+
+
+def advance(x: np.ndarray, u: np.ndarray, dt: float, n_steps: int, p: PlantParams) -> np.ndarray:
+    """:func:`integrate` with the ground and without a record, for a caller that owns well-formed
+    arrays (``sim.world``: float64, contiguous, the airframe's sizes; not checked here): the
+    state after ``n_steps`` RK4 steps, a new array."""
+    out = np.empty(x.shape[0])
+    _advance(x, out, u, dt, n_steps, p.blob)
+    return out
 
 
 def integrate(x: np.ndarray, u: np.ndarray, dt: float, n_steps: int, p: PlantParams,

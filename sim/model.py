@@ -22,6 +22,7 @@ The input vector ``u`` is::
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -116,6 +117,20 @@ class PlantParams:
     servos: tuple[ServoStateSpace, ...]
     n_state: int
     n_input: int
+
+    @functools.cached_property
+    def blob(self) -> np.ndarray:
+        """The eight kernel arrays (scalars, rotor, inertia, its inverse, servo A, B, C, meta) in
+        one read-only float64 array, the per-sample kernels' one argument (``sim.dynamics.unpack``
+        gives the views back): unboxing an array argument costs 0.1-0.2 us a call. The header is
+        the shapes, three entries per array (unused dimensions 1), then the data in that order.
+        Built once per parameter set (a fault's set is a new one, ``sim.faults``)."""
+        arrays = (self.scalars, self.rotor, self.inertia, self.inertia_inv, self.servo_a, self.servo_b,
+                  self.servo_c, self.servo_meta)
+        head = [float(d) for a in arrays for d in (a.shape + (1, 1))[:3]]
+        out = np.concatenate([np.array(head)] + [np.ascontiguousarray(a, dtype=np.float64).ravel() for a in arrays])
+        out.flags.writeable = False
+        return out
 
     @property
     def n_rotors(self) -> int:

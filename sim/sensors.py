@@ -29,9 +29,9 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from autopilot.rotation import quat_to_rot_nb
-from sim.dynamics import deriv_nb
-from sim.model import PlantParams
+from autopilot.rotation import JIT, quat_to_rot_nb
+from sim.dynamics import deriv_nb, unpack
+from sim.model import S_NT, PlantParams
 from params.errors import BadInput
 from params.noise import TABLE_4_1
 
@@ -40,6 +40,10 @@ from params.noise import TABLE_4_1
 MAG_NED = 0.47 * np.array([np.cos(np.radians(63)) * np.cos(np.radians(2.5)),
                            np.cos(np.radians(63)) * np.sin(np.radians(2.5)),
                            np.sin(np.radians(63))])
+
+
+#: how many standard normals :class:`Sensors` draws at once (a block is 32 kB)
+NORMAL_BLOCK = 4096
 
 
 @dataclass(frozen=True)
@@ -72,7 +76,7 @@ class ImuReading:
     baro_alt_m: float      #: pressure altitude above the local origin, m (up)
 
 
-@nb.njit(cache=True)
+@nb.njit(**JIT)
 def _measure(x, xdot, g, noise, sigma, gyro_bias, accel_bias, mag_ned):
     """One compiled pass: [true specific force (3), accel, gyro, mag (3 each), baro alt] =
     13 values; the truth's specific force comes out too (HIL_STATE_QUATERNION reports it)."""
@@ -91,13 +95,16 @@ def _measure(x, xdot, g, noise, sigma, gyro_bias, accel_bias, mag_ned):
 
 
 
-@nb.njit(cache=True)
-def _measure_plant(x, u, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, contact, g, noise, sigma, gyro_bias,
-                   accel_bias, mag_ned):
-    """:func:`_measure` of the derivative f(x, u) (``sim.dynamics``), in the same compiled call."""
+@nb.njit(**JIT)
+def _measure_plant(x, u, blob, contact, g, noise, sigma, gyro_bias, accel_bias, mag_ned):
+    """:func:`_measure` of the derivative f(x, u) (``sim.dynamics``; the plant's one array
+    ``PlantParams.blob``), in the same compiled call."""
+    scal, rot, inertia, inertia_inv, sa, sb, sc, smeta = unpack(blob)
     xdot = np.empty(x.shape[0])
-    deriv_nb(x, u, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, xdot, contact)
+    deriv_nb(x, u, scal, rot, inertia, inertia_inv, sa, sb, sc, smeta, xdot, contact,
+             np.empty((2, max(int(scal[S_NT]), 1))))
     return _measure(x, xdot, g, noise, sigma, gyro_bias, accel_bias, mag_ned)
+
 
 class Sensors:
     """Noisy measurements of a state ``x`` (layout of ``sim.model``) and its derivative."""
@@ -106,13 +113,27 @@ class Sensors:
         if not isinstance(rng, np.random.Generator):
             raise TypeError("Sensors needs a numpy.random.Generator (seeded by the caller)")
         self.spec = spec
-        self.rng = rng
+        self.rng = rng                  #: the sensors' own: every draw of it goes through :meth:`_normals`
         self.g = gravity
         self.gyro_bias = spec.gyro_bias_rad_s * rng.standard_normal(3)
         self.accel_bias = spec.accel_bias_m_s2 * rng.standard_normal(3)
+        self._block = np.empty(0)
+        self._k = 0
         self._pos_sigma = np.concatenate([spec.position_m, spec.velocity_m_s])
         self._imu_sigma = np.concatenate([np.full(3, spec.accel_m_s2), np.full(3, spec.gyro_rad_s),
                                           np.full(3, spec.mag_gauss), [spec.baro_alt_m]])
+
+    def _normals(self, n: int) -> np.ndarray:
+        """The generator's next ``n`` standard normals, from blocks of :data:`NORMAL_BLOCK` drawn at
+        once: ``standard_normal`` fills its array one draw after the other, so the numbers and
+        their order are those of ``n`` at a time (tests/test_speed_paths.py), at a tenth of the
+        per-call cost."""
+        k = self._k
+        if k + n > self._block.shape[0]:
+            self._block = np.concatenate([self._block[k:], self.rng.standard_normal(NORMAL_BLOCK)])
+            k = 0
+        self._k = k + n
+        return self._block[k:k + n]
 
     def imu(self, x: np.ndarray, xdot: np.ndarray) -> ImuReading:
         """Accelerometer R^T (a - g e3) + bias + noise; gyro omega + bias + noise; mag R^T m + noise."""
@@ -127,7 +148,7 @@ class Sensors:
         """:meth:`measure` as one array (no reading object, for per-sample loops): the true
         specific force [0:3], accelerometer [3:6], gyro [6:9], magnetometer [9:12], barometric
         altitude [12]; the same draws."""
-        return _measure(x, xdot, self.g, self.rng.standard_normal(10), self._imu_sigma, self.gyro_bias,
+        return _measure(x, xdot, self.g, self._normals(10), self._imu_sigma, self.gyro_bias,
                         self.accel_bias, MAG_NED)
 
     def measure_plant(self, x: np.ndarray, u: np.ndarray, p: PlantParams, ground: bool = True) -> np.ndarray:
@@ -135,11 +156,10 @@ class Sensors:
         ``sim.dynamics.f(x, u, p, ground)`` is formed in the same compiled call: the physics'
         per-sample path); ``x`` and ``u`` must be float64 arrays of the airframe's sizes, as the
         physics' own are (not checked here: see ``sim.dynamics.f``)."""
-        return _measure_plant(x, u, p.scalars, p.rotor, p.inertia, p.inertia_inv, p.servo_a, p.servo_b, p.servo_c,
-                              p.servo_meta, ground, self.g, self.rng.standard_normal(10), self._imu_sigma,
-                              self.gyro_bias, self.accel_bias, MAG_NED)
+        return _measure_plant(x, u, p.blob, ground, self.g, self._normals(10), self._imu_sigma, self.gyro_bias,
+                              self.accel_bias, MAG_NED)
 
     def position(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(position NED m, velocity NED m/s) of the position source, Table 4.1 noise."""
-        n = self._pos_sigma * self.rng.standard_normal(6)
+        n = self._pos_sigma * self._normals(6)
         return x[0:3] + n[0:3], x[3:6] + n[3:6]

@@ -46,7 +46,7 @@ from params.errors import BadInput, InternalError
 from params.faults import ActuatorFault, check_faults
 from params.flightfile import is_number
 from sim.battery import Battery, electrical_power_w
-from sim.dynamics import f, integrate
+from sim.dynamics import advance, f, integrate
 from sim.faults import PlantFaults
 from sim.gnss import Gnss, GnssFix, GnssSpec, check_home
 from sim.model import (BASE, SV_HOLD, PlantParams, StateView, initial_state, pack_params, set_commands,
@@ -171,6 +171,8 @@ class World:
         self._drain_due = False
         self._tilt_rows, self._tilt_lo, self._tilt_hi = _servo_outputs(p)
         self._tilt_prev = StateView(p, self.x).tilt.tolist()
+        self._no_record = np.empty((0, p.n_state))      #: what :meth:`fly` returns without a record
+        self._no_record.flags.writeable = False
         self.k = 0
 
     # -- time ----------------------------------------------------------------------------------
@@ -228,7 +230,10 @@ class World:
             set_external(p, u, *self.external(t))
         if self.faults.any:
             self.p_now = self.faults.apply(t, u, self.period_s)
-        self.x, hist = integrate(self.x, u, self.dt, self.sub, self.p_now, True, record)
+        if record:
+            self.x, hist = integrate(self.x, u, self.dt, self.sub, self.p_now, True, True)
+        else:
+            self.x, hist = advance(self.x, u, self.dt, self.sub, self.p_now), self._no_record
         self._drain_due = self.battery is not None
         self.k += 1
         return hist

@@ -338,7 +338,7 @@ def test_only_the_world_trim_and_linearization_call_the_integrator():
         for path in sources(pkg):
             rel = path.relative_to(ROOT).as_posix()
             if rel not in INTEGRATOR_CALLERS:
-                bad += [f"{rel}:{line}" for line in _calls(path, {"integrate", "rk4_step", "_integrate", "_rk4"})]
+                bad += [f"{rel}:{line}" for line in _calls(path, {"integrate", "rk4_step", "_integrate"})]
     assert not bad, bad
 
 

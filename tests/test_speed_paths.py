@@ -163,3 +163,90 @@ def test_run_spin_us_sets_both_processes_receive(tmp_path, capsys):
     assert len(spins) == 2                             # the physics and the flight stack
     assert all(0 <= a <= b and b >= 250 for a, b in spins), spins    # 1 s at 250 Hz: a spin per step
     assert children_of_this_process() == []
+
+
+# -- the compiled kernels' cheaper calls (issue 31) ------------------------------------------------
+
+def test_sensor_noise_blocks_are_the_generators_draws_in_order():
+    """``Sensors`` draws its normals in blocks: the readings are those of drawing 10 for each
+    IMU sample and 6 for each position sample from the generator as they come, across blocks."""
+    from sim.sensors import NORMAL_BLOCK, NoiseSpec, Sensors
+    from sim.model import initial_state, pack_params
+
+    p = pack_params(load_airframe("tiltarm"))
+    x = initial_state(p, position=(1.0, -2.0, -3.0))
+    x[10:13] = (0.1, -0.2, 0.3)
+    u = np.zeros(p.n_input)
+    spec = NoiseSpec()
+    sensors = Sensors(spec, np.random.default_rng(11), 9.81)
+    ref = np.random.default_rng(11)
+    gyro_bias = spec.gyro_bias_rad_s * ref.standard_normal(3)
+    ref.standard_normal(3)                                    # the accelerometer's bias
+    pos_sigma = np.concatenate([spec.position_m, spec.velocity_m_s])
+    n = NORMAL_BLOCK // 16 * 3                                # three blocks' worth
+    for k in range(n):
+        gyro = sensors.measure_plant(x, u, p)[6:9]
+        expected = x[10:13] + gyro_bias + spec.gyro_rad_s * ref.standard_normal(10)[3:6]
+        assert np.array_equal(gyro, expected), k
+        pos, vel = sensors.position(x)
+        noise = pos_sigma * ref.standard_normal(6)
+        assert np.array_equal(pos, x[0:3] + noise[0:3]) and np.array_equal(vel, x[3:6] + noise[3:6]), k
+
+
+@pytest.mark.parametrize("name", ["tiltarm", "tandem", "quadx"])
+def test_plant_blob_holds_the_kernel_arrays(name):
+    """``PlantParams.blob``, the physics kernels' one argument, unpacks to the eight arrays
+    exactly, read-only; ``advance`` (the world's step on it) is ``integrate`` bit for bit."""
+    from sim.dynamics import advance, integrate, unpack
+    from sim.model import initial_state, pack_params, set_commands
+    from sim.world import start_state
+
+    p = pack_params(load_airframe(name))
+    views = unpack(p.blob)
+    for a, b in zip(views, (p.scalars, p.rotor, p.inertia, p.inertia_inv, p.servo_a, p.servo_b, p.servo_c,
+                            p.servo_meta)):
+        assert a.shape == b.shape and np.array_equal(a, b)
+    assert not p.blob.flags.writeable
+    x, thr, tilt, _ = start_state(p, np.array([0.0, 0.0, -2.0]), np.array([1.0, 0.0, 0.0, 0.0]), True)
+    u = np.zeros(p.n_input)
+    set_commands(p, u, np.concatenate([thr * 1.1, tilt + 0.05]), True)
+    x[10:13] = (0.2, -0.1, 0.05)
+    ref, _ = integrate(x, u, 1e-3, 10, p)
+    assert np.array_equal(advance(x, u, 1e-3, 10, p), ref)
+    assert not np.array_equal(ref, x)                 # it moved
+    on_ground = initial_state(p)                      # and the ground holds a disarmed vehicle
+    assert np.array_equal(advance(on_ground, np.zeros(p.n_input), 1e-3, 10, p)[0:3], on_ground[0:3])
+
+
+def test_three_by_three_products_match_numpy():
+    from autopilot.rotation import mat3_mul, mat3_vec
+
+    rng = np.random.default_rng(4)
+    for _ in range(50):
+        a, b, v = rng.normal(size=(3, 3)), rng.normal(size=(3, 3)), rng.normal(size=3)
+        np.testing.assert_allclose(mat3_mul(a, b), a @ b, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(mat3_vec(a, v), a @ v, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(mat3_vec(a, v, True), a.T @ v, rtol=0, atol=1e-14)
+
+
+def test_wrench_setpoint_of_vector_is_its_views():
+    from autopilot.messages import WrenchSetpoint
+
+    v = np.arange(6.0)
+    w = WrenchSetpoint.of_vector(0.5, v)
+    assert w.vector is v and np.array_equal(w.force, [0, 1, 2]) and np.array_equal(w.torque, [3, 4, 5])
+    assert np.array_equal(WrenchSetpoint(t=0.5, force=v[:3], torque=v[3:]).vector, v)
+
+
+def test_compiled_kernels_divide_by_zero_as_ieee():
+    """The project's kernels use numpy's error model (``autopilot.rotation.JIT``): a division by
+    zero is inf, not a ZeroDivisionError, and costs no check."""
+    import numba as nb
+
+    from autopilot.rotation import JIT
+
+    @nb.njit(**dict(JIT, cache=False))
+    def div(a, b):
+        return a / b
+
+    assert div(1.0, 0.0) == np.inf

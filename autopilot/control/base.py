@@ -15,6 +15,7 @@ import numba as nb
 import numpy as np
 
 from autopilot.messages import Setpoint, VehicleState, WrenchSetpoint
+from autopilot.rotation import JIT
 from params.errors import BadInput
 
 
@@ -41,7 +42,7 @@ def gains_from_roots(roots: Sequence[float]) -> tuple[float, ...]:
     return tuple(float(c) for c in coeffs[1:])
 
 
-@nb.njit(cache=True)
+@nb.njit(**JIT)
 def _integrate_clamped(value, x, dt, limit):
     out = np.empty(3)
     for i in range(3):

@@ -27,11 +27,11 @@ import numpy as np
 from autopilot.control.base import Integrator, SaturationAware, gains_from_roots
 from autopilot.control.registry import Param, control_law
 from autopilot.messages import Setpoint, VehicleState, WrenchSetpoint
-from autopilot.rotation import vee
+from autopilot.rotation import JIT, vee
 from params import Airframe
 
 
-@nb.njit(cache=True)
+@nb.njit(**JIT)
 def _fl(r, w, e_p, e_v, acc_d, rd, wd, wdd, int_p, int_r, kp, kw, m, g, inertia):
     """(2.45)-(2.48): the wrench request; returns (F, M, e_R)."""
     e_r = 0.5 * vee(r.T @ rd - rd.T @ r)                            # (2.23), desired - actual

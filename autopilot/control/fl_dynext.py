@@ -41,14 +41,14 @@ from autopilot.allocation import Allocator, wrench_and_jacobian
 from autopilot.control.base import gains_from_roots
 from autopilot.control.registry import Param, control_law
 from autopilot.messages import ActuatorSetpoint, Setpoint, VehicleState
-from autopilot.rotation import vee
+from autopilot.rotation import JIT, vee
 from params import Airframe, BadInput
 
 
 __all__ = ["ActuatorSetpoint", "FeedbackLinearizationDynExt", "energy_gradient"]
 
 
-@nb.njit(cache=True)
+@nb.njit(**JIT)
 def energy_gradient(w: np.ndarray, om_min2: float, om_hover2: float, kh1: float, kh2: float) -> np.ndarray:
     """d/dw of H(w) = sum h(|w_i|), (2.24)-(2.27); below Omega_min^2 the barrier is capped."""
     g1 = math.pi / (2.0 * (om_hover2 - om_min2))          # (2.26)
@@ -65,7 +65,7 @@ def energy_gradient(w: np.ndarray, om_min2: float, om_hover2: float, kh1: float,
     return out
 
 
-@nb.njit(cache=True)
+@nb.njit(**JIT)
 def _rates(u, r, w, acc, wdot, have_acc, p_err, v_err, acc_d, jerk_d, e_r, w_err, wd_d, wdd_d,
            e, vi, tilt_rotor, li, kt, mass, g, inertia_inv, kp, kw, kh, om_min2, om_hover2, kh1, kh2):
     """udot of (2.17) with (2.21)-(2.22) and the null-space term (2.29)."""

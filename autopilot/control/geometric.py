@@ -27,23 +27,33 @@ import numpy as np
 from autopilot.control.base import Integrator, SaturationAware
 from autopilot.control.registry import Param, control_law
 from autopilot.messages import Setpoint, VehicleState, WrenchSetpoint
-from autopilot.rotation import quat_to_rot_nb, vee
+from autopilot.rotation import JIT, cross, mat3_mul, mat3_vec, quat_to_rot_nb, vee
 from params import Airframe
 
 
-@nb.njit(cache=True)
-def _geometric(q, p, v, w, p_d, v_d, acc_d, rd, wd, wdd, m, g, kp, kv, kr, kw, inertia, int_p, int_r, ki_p, ki_r):
+@nb.njit(**JIT)
+def _geometric(q, p, v, w, p_d, v_d, acc_d, rd, wd, wdd, m, g, kp, kv, mats, int_p, int_r, ki_p, ki_r, out):
     """(3.16)-(3.18) (+ the integral terms of geometric-int) from the state (quaternion,
-    position, velocity, body rates) and the setpoint; returns (f_c, tau_c, R_d^T e_R). The
+    position, velocity, body rates) and the setpoint; ``mats`` holds K_R, K_w and J. Writes
+    f_c, tau_c and R_d^T e_R into ``out`` (9 numbers; a returned array costs its boxing). The
     errors and R are formed in here: one compiled call per tick."""
+    kr = mats[0]
+    kw = mats[1]
+    inertia = mats[2]
     r = quat_to_rot_nb(q)
     e_p = p - p_d
     e_v = v - v_d
     f_d = -kp * e_p - kv * e_v + m * (acc_d - np.array([0.0, 0.0, g])) - ki_p * int_p   # (3.18)
-    e_r = vee(kr @ (r @ rd.T))                                      # (3.3), (3.9)
-    e_rb = rd.T @ e_r
-    tau = -e_rb - kw @ (w - wd) + inertia @ wdd + np.cross(wd, inertia @ w) - ki_r * int_r   # (3.17)
-    return r.T @ f_d, tau, e_rb                                      # (3.16)
+    rd_t = rd.T
+    e_r = vee(mat3_mul(kr, mat3_mul(r, rd_t)))                      # (3.3), (3.9)
+    e_rb = mat3_vec(rd, e_r, True)
+    tau = (-e_rb - mat3_vec(kw, w - wd) + mat3_vec(inertia, wdd) + cross(wd, mat3_vec(inertia, w))
+           - ki_r * int_r)                                                                     # (3.17)
+    f_c = mat3_vec(r, f_d, True)                                     # (3.16)
+    for i in range(3):
+        out[i] = f_c[i]
+        out[3 + i] = tau[i]
+        out[6 + i] = e_rb[i]
 
 
 #: the gains of (3.16)-(3.18), thesis Table 3.1 (per unit mass for k_x, k_v)
@@ -70,17 +80,18 @@ class Geometric:
         self.kp, self.kv = kp, kv
         self.kr = np.eye(3) * kr
         self.kw = np.eye(3) * kw
+        self._mats = np.ascontiguousarray(np.stack([self.kr, self.kw, self.inertia]))   # one kernel argument
         self._zero = np.zeros(3)
 
     def reset(self) -> None:
         pass
 
     def _wrench(self, state: VehicleState, sp: Setpoint, int_p, int_r, ki_p: float, ki_r: float):
-        f, tau, e_rb = _geometric(
-            state.quaternion, state.position, state.velocity, state.angular_velocity, sp.position, sp.velocity,
-            sp.acceleration, sp.rotation, sp.angular_velocity, sp.angular_acceleration,
-            self.mass, self.g, self.kp, self.kv, self.kr, self.kw, self.inertia, int_p, int_r, ki_p, ki_r)
-        return WrenchSetpoint(t=state.t, force=f, torque=tau), e_rb
+        out = np.empty(9)
+        _geometric(state.quaternion, state.position, state.velocity, state.angular_velocity, sp.position, sp.velocity,
+                   sp.acceleration, sp.rotation, sp.angular_velocity, sp.angular_acceleration,
+                   self.mass, self.g, self.kp, self.kv, self._mats, int_p, int_r, ki_p, ki_r, out)
+        return WrenchSetpoint.of_vector(state.t, out[0:6]), out[6:9]
 
     def update(self, state: VehicleState, sp: Setpoint) -> WrenchSetpoint:
         return self._wrench(state, sp, self._zero, self._zero, 0.0, 0.0)[0]

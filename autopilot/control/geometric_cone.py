@@ -42,11 +42,11 @@ import numpy as np
 
 from autopilot.control.registry import Param, control_law
 from autopilot.messages import Setpoint, VehicleState, WrenchSetpoint
-from autopilot.rotation import hat, rotvec_to_rot_nb, vee
+from autopilot.rotation import JIT, hat, rotvec_to_rot_nb, vee
 from params import Airframe, BadInput
 
 
-@nb.njit(cache=True)
+@nb.njit(**JIT)
 def unit_derivatives(x, xd, xdd):
     """n = x/|x| and its first two derivatives, (A.3)/(A.6) (also (A.4)/(A.7))."""
     nx = np.sqrt(x @ x)
@@ -58,7 +58,7 @@ def unit_derivatives(x, xd, xdd):
     return n, nd, ndd
 
 
-@nb.njit(cache=True)
+@nb.njit(**JIT)
 def projection(theta: np.ndarray, y: np.ndarray, delta: float, eps: float, gamma: np.ndarray) -> np.ndarray:
     """Projection operator (3.60) with f of (3.61): removes the outward part of y near the bound."""
     f = ((1.0 + eps) * (theta @ theta) - delta ** 2) / (eps * delta ** 2)
@@ -68,13 +68,13 @@ def projection(theta: np.ndarray, y: np.ndarray, delta: float, eps: float, gamma
     return y.copy()
 
 
-@nb.njit(cache=True)
+@nb.njit(**JIT)
 def _orthonormalize(r: np.ndarray) -> np.ndarray:
     u, _, vt = np.linalg.svd(r)
     return u @ vt
 
 
-@nb.njit(cache=True)
+@nb.njit(**JIT)
 def _clamp_cone(r_r: np.ndarray, delta: float, theta_m: float) -> np.ndarray:
     """Rotate R_r minimally so that its third axis is within theta_M of e3."""
     b = r_r[:, 2].copy()
@@ -93,7 +93,7 @@ def _clamp_cone(r_r: np.ndarray, delta: float, theta_m: float) -> np.ndarray:
     return rotvec_to_rot_nb(axis / s * ang) @ r_r
 
 
-@nb.njit(cache=True)
+@nb.njit(**JIT)
 def _reference(e_x, e_v, acc_d, jerk_d, snap_d, rd, wd, wdd, m, g, kx, kv):
     """f_c^d (3.41), R_c (3.39)-(3.43) and omega_c, omega_c' (3.49)-(3.50) via (A.3)-(A.14)."""
     e3 = np.array([0.0, 0.0, 1.0])
@@ -127,7 +127,7 @@ def _reference(e_x, e_v, acc_d, jerk_d, snap_d, rd, wd, wdd, m, g, kx, kv):
     return f_d, r_c, w_c, w_cd
 
 
-@nb.njit(cache=True)
+@nb.njit(**JIT)
 def _control_tick(r, e_x, e_v, w, acc_d, jerk_d, snap_d, rd, wd, wdd, r_dc_prev, w_rel_prev, dt, first,
                   m, g, kx, kv, kr, krdc, kw, inertia, psi_m, eps, theta_m, delta, gamma):
     """One control tick: returns (f_c, tau_c, R_dc, omega_dc)."""

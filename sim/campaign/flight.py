@@ -224,6 +224,8 @@ class Lockstep:
             truth = vehicle_state(t_us * 1e-6, w.x, xdot, copy=False)      # the world never writes into x
             return self.core.step(t_us, None, None, truth if self.noise is None else self.noise(truth))
         m = w.measure()
+        if self.core.clock is not None:
+            self.core.clock.mark("sensors")
         pn, vn = m.position if m.position is not None else (None, None)
         o = m.imu
         return self.core.step_arrays(t_us, o[3:6], o[6:9], o[9:12], float(o[12]), pn, vn)
@@ -233,6 +235,7 @@ class Lockstep:
         w = self.world
         rec = _Recorder(n, self.truth, self.core)
         self.law_fault = None
+        clk = self.core.clock     # profiling (bench/flightcore.py --profile): the world's stages too
         for k in range(n):
             t_us = k * self.period_us
             t = t_us * 1e-6
@@ -246,11 +249,15 @@ class Lockstep:
                 self.queue.append((cmd, armed))
                 cmd, armed = self.queue.popleft()
             rec.row(k, t, w.x, (cmd, armed))
+            if clk is not None:
+                clk.mark("other")
             w.fly(cmd, armed)
+            if clk is not None:
+                clk.mark("physics")
             if k % DIVERGENCE_CHECK == 0 and not math.isfinite(float(w.x.sum())):
                 break                           # diverged: the rows left stay NaN
         else:
-            rec.x[n] = w.x
+            rec.last_x = w.x
         log = rec.log(self.period_us * 1e-6)
         # the faults that acted, at their times, as the harness' log has them (its plots mark them,
         # its metrics add the errors from the first on); the core was told each at its time
@@ -259,41 +266,55 @@ class Lockstep:
 
 
 class _Recorder:
-    """The flight's rows, one per sample (= control tick), as a harness ``FlightLog``."""
+    """The flight's rows, one per sample (= control tick), as a harness ``FlightLog``. A row keeps
+    references (the world's state, the core's setpoint and allocation are new objects each
+    sample, never written after): the arrays are built once, at the end."""
 
     def __init__(self, n: int, p, core: FlightCore):
         self.p, self.core, self.n = p, core, n
-        self.x = np.full((n + 1, p.n_state), np.nan)
+        self.xs: list = []
         self.rows: list = []
+        self.last_x = None
 
     def row(self, k: int, t: float, x: np.ndarray, cmd) -> None:
-        self.x[k] = x
+        self.xs.append(x)
         self.rows.append((self.core.last_setpoint, self.core.last_allocation, cmd))
 
     def log(self, dt: float) -> FlightLog:
         """The rows from the first control tick on (with the estimator, the core holds the trim
         during its 0.1 s of initialisation: there is no setpoint to measure errors against)."""
-        n, p = self.n, self.p
+        n, p, rows = self.n, self.p, self.rows
+        x = np.full((n + 1, p.n_state), np.nan)
+        if self.xs:
+            x[:len(self.xs)] = self.xs
+        if self.last_x is not None:
+            x[n] = self.last_x
         sp_pos = np.full((n, 3), np.nan)
         sp_rot = np.tile(np.eye(3), (n, 1, 1))
         w_req, w_ach = np.zeros((n, 6)), np.zeros((n, 6))
         thr, tilt = np.zeros((n, p.n_rotors)), np.zeros((n, p.n_tilts))
         armed, sat = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
-        last = first = None
-        n_r = p.n_rotors
-        for k, (sp, a, (cmd, on)) in enumerate(self.rows):
-            if sp is not None:
-                first = k if first is None else first
-                last = sp
-                sp_pos[k], sp_rot[k] = sp.position, sp.rotation
-            if a is not None:
-                w_req[k], w_ach[k], sat[k] = a.requested, a.wrench, a.saturated
-            thr[k], tilt[k], armed[k] = cmd[:n_r], cmd[n_r:], on
-        if len(self.rows) < n and last is not None:     # diverged: the rest keep the last setpoint
-            sp_pos[len(self.rows):], sp_rot[len(self.rows):] = last.position, last.rotation
+        with_sp = [k for k, r in enumerate(rows) if r[0] is not None]
+        if with_sp:
+            sp_pos[with_sp] = [rows[k][0].position for k in with_sp]
+            sp_rot[with_sp] = [rows[k][0].rotation for k in with_sp]
+        with_a = [k for k, r in enumerate(rows) if r[1] is not None]
+        if with_a:
+            w_req[with_a] = [rows[k][1].requested for k in with_a]
+            w_ach[with_a] = [rows[k][1].wrench for k in with_a]
+            sat[with_a] = (np.array([rows[k][1].rotor_saturated for k in with_a]).any(axis=1)
+                           | np.array([rows[k][1].tilt_saturated for k in with_a]).reshape(len(with_a), -1).any(axis=1))
+        if rows:
+            cmd = np.array([r[2][0] for r in rows])
+            thr[:len(rows)], tilt[:len(rows)] = cmd[:, :p.n_rotors], cmd[:, p.n_rotors:]
+            armed[:len(rows)] = [r[2][1] for r in rows]
+        first = with_sp[0] if with_sp else None
+        if len(rows) < n and with_sp:     # diverged: the rest keep the last setpoint
+            last = rows[with_sp[-1]][0]
+            sp_pos[len(rows):], sp_rot[len(rows):] = last.position, last.rotation
         k0 = first or 0
         t = np.arange(n + 1) * dt
-        return FlightLog(params=p, dt=dt, t=t[k0:], x=self.x[k0:], t_ctrl=t[k0:n], setpoint_position=sp_pos[k0:],
+        return FlightLog(params=p, dt=dt, t=t[k0:], x=x[k0:], t_ctrl=t[k0:n], setpoint_position=sp_pos[k0:],
                          setpoint_rotation=sp_rot[k0:], wrench_requested=w_req[k0:], wrench_allocated=w_ach[k0:],
                          throttle_pct=thr[k0:], tilt_cmd_rad=tilt[k0:], armed=armed[k0:], saturated=sat[k0:])
 
