@@ -31,7 +31,8 @@ class VehicleState:
 
     @classmethod
     def of_arrays(cls, t: float, position: np.ndarray, velocity: np.ndarray, quaternion: np.ndarray,
-                  angular_velocity: np.ndarray, acceleration: np.ndarray | None = None) -> "VehicleState":
+                  angular_velocity: np.ndarray, acceleration: np.ndarray | None = None,
+                  angular_acceleration: np.ndarray | None = None) -> "VehicleState":
         """A state from arrays the caller guarantees are C-contiguous float64 and its own (e.g.
         views of one fresh copy of the estimator's output): the same object as the constructor
         builds, without its conversions (the flight core's per-tick path)."""
@@ -43,7 +44,7 @@ class VehicleState:
         d["quaternion"] = quaternion
         d["angular_velocity"] = angular_velocity
         d["acceleration"] = acceleration
-        d["angular_acceleration"] = None
+        d["angular_acceleration"] = angular_acceleration
         return s
 
     @property

@@ -9,7 +9,8 @@ Three kinds of function:
 
 - compiled kernels (``numba.njit``) for other kernels and hot paths: :func:`cross`,
   :func:`quat_to_rot_nb`, :func:`quat_mul`, :func:`quat_exp`, :func:`hat`, :func:`vee`,
-  :func:`rotvec_to_rot_nb`, the 3x3 products :func:`mat3_mul` and :func:`mat3_vec`;
+  :func:`rotvec_to_rot_nb`, the 3x3 products :func:`mat3_mul` and :func:`mat3_vec`, and
+  ``euler_to_quat_nb``, ``rot_to_euler_nb`` (compiled twins of the numpy functions);
 - per-sample numpy functions: :func:`quat_to_rot`, :func:`rot_to_quat`, :func:`euler_to_rot`,
   :func:`euler_to_quat`, :func:`rot_to_euler`, :func:`rotation_angle`, :func:`rotvec_to_rot`,
   :func:`yaw_only`;
@@ -193,6 +194,11 @@ def rot_to_euler(r: np.ndarray) -> np.ndarray:
     """(roll, pitch, yaw) of ``R = Rz Ry Rx`` (pitch in [-pi/2, pi/2])."""
     pitch = -math.asin(max(-1.0, min(1.0, r[2, 0])))
     return np.array([math.atan2(r[2, 1], r[2, 2]), pitch, math.atan2(r[1, 0], r[0, 0])])
+
+
+#: compiled twins of :func:`euler_to_quat` and :func:`rot_to_euler` (the same source, for kernels)
+euler_to_quat_nb = nb.njit(**JIT)(euler_to_quat)
+rot_to_euler_nb = nb.njit(**JIT)(rot_to_euler)
 
 
 def rotation_angle(r_a: np.ndarray, r_b: np.ndarray) -> float:

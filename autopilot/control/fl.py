@@ -32,14 +32,18 @@ from params import Airframe
 
 
 @nb.njit(**JIT)
-def _fl(r, w, e_p, e_v, acc_d, rd, wd, wdd, int_p, int_r, kp, kw, m, g, inertia):
-    """(2.45)-(2.48): the wrench request; returns (F, M, e_R)."""
+def _fl(r, w, e_p, e_v, acc_d, rd, wd, wdd, int_p, int_r, kp, kw, m, g, inertia, out):
+    """(2.45)-(2.48): the wrench request; writes F, M and e_R into ``out`` (9 numbers: a
+    returned array costs its boxing)."""
     e_r = 0.5 * vee(r.T @ rd - rd.T @ r)                            # (2.23), desired - actual
     acc_r = acc_d + kp[0] * e_v + kp[1] * e_p + kp[2] * int_p       # (2.47)
     wdot_r = wdd + kw[0] * (wd - w) + kw[1] * e_r + kw[2] * int_r   # (2.48)
     force = m * (r.T @ (acc_r - np.array([0.0, 0.0, g])))
     torque = inertia @ wdot_r + np.cross(w, inertia @ w)
-    return force, torque, e_r
+    for i in range(3):
+        out[i] = force[i]
+        out[3 + i] = torque[i]
+        out[6 + i] = e_r[i]
 
 
 @control_law("fl", "feedback linearization with integral action, thesis §2.2 (2.45)-(2.58)", parameters=(
@@ -78,9 +82,10 @@ class FeedbackLinearization(SaturationAware):
         e_p = sp.position - state.position
         int_p = self._ip.step(state.t, e_p, self._saturated)
         int_r = self._ir.step(state.t, self._last_er, self._saturated)
-        force, torque, self._last_er = _fl(
-            state.rotation, np.ascontiguousarray(state.angular_velocity, dtype=float), e_p,
+        out = np.empty(9)
+        _fl(state.rotation, np.ascontiguousarray(state.angular_velocity, dtype=float), e_p,
             sp.velocity - state.velocity, sp.acceleration, np.ascontiguousarray(sp.rotation, dtype=float),
             sp.angular_velocity, sp.angular_acceleration, int_p, int_r, self._kp, self._kw,
-            self.mass, self.g, self.inertia)
-        return WrenchSetpoint(t=state.t, force=force, torque=torque)
+            self.mass, self.g, self.inertia, out)
+        self._last_er = out[6:9]
+        return WrenchSetpoint.of_vector(state.t, out[0:6])

@@ -129,8 +129,9 @@ def _reference(e_x, e_v, acc_d, jerk_d, snap_d, rd, wd, wdd, m, g, kx, kv):
 
 @nb.njit(**JIT)
 def _control_tick(r, e_x, e_v, w, acc_d, jerk_d, snap_d, rd, wd, wdd, r_dc_prev, w_rel_prev, dt, first,
-                  m, g, kx, kv, kr, krdc, kw, inertia, psi_m, eps, theta_m, delta, gamma):
-    """One control tick: returns (f_c, tau_c, R_dc, omega_dc)."""
+                  m, g, kx, kv, kr, krdc, kw, inertia, psi_m, eps, theta_m, delta, gamma, out):
+    """One control tick: writes f_c, tau_c (6), R_dc (9, row by row) and omega_dc (3) into ``out``
+    (18 numbers: a returned array costs its boxing)."""
     f_d, r_c, w_c, w_cd = _reference(e_x, e_v, acc_d, jerk_d, snap_d, rd, wd, wdd, m, g, kx, kv)
     if first:
         r_r = _clamp_cone(_orthonormalize(r_c.T @ rd), delta, theta_m)
@@ -162,7 +163,12 @@ def _control_tick(r, e_x, e_v, w, acc_d, jerk_d, snap_d, rd, wd, wdd, r_dc_prev,
     f_c = c * (r_dc.T @ f_d)
     e_w = w - w_dc
     tau = -r_dc.T @ e_r - kw @ e_w + inertia @ w_dcd + np.cross(w_dc, inertia @ w)
-    return f_c, tau, r_dc, w_dc
+    for i in range(3):
+        out[i] = f_c[i]
+        out[3 + i] = tau[i]
+        out[15 + i] = w_dc[i]
+        for j in range(3):
+            out[6 + 3 * i + j] = r_dc[i, j]
 
 
 @control_law("geometric-cone", "geometric control with dynamic reference attitude and thrust cone, thesis §3.2",
@@ -208,14 +214,16 @@ class GeometricCone:
         first = self._r_dc is None or self._t_last is None or state.t <= self._t_last
         dt = 0.0 if first else state.t - self._t_last
         self._t_last = state.t
-        f_c, tau, r_dc, w_dc = _control_tick(
+        out = np.empty(18)
+        _control_tick(
             state.rotation, state.position - sp.position, state.velocity - sp.velocity,
             np.ascontiguousarray(state.angular_velocity, dtype=float), sp.acceleration, sp.jerk, sp.snap,
             np.ascontiguousarray(sp.rotation, dtype=float), sp.angular_velocity, sp.angular_acceleration,
             self._r_dc if self._r_dc is not None else np.eye(3), self._w_rel, dt, first,
             self.mass, self.g, self.kx, self.kv, self.kr, self.krdc, self.kw, self.inertia,
-            self.psi_m, self.eps, self.theta_m, self.delta, self.gamma)
+            self.psi_m, self.eps, self.theta_m, self.delta, self.gamma, out)
+        r_dc = out[6:15].reshape(3, 3)
         self._r_dc = r_dc
-        self._w_rel = w_dc
+        self._w_rel = out[15:18]
         self.last_rdc = r_dc
-        return WrenchSetpoint(t=state.t, force=f_c, torque=tau)
+        return WrenchSetpoint.of_vector(state.t, out[0:6])

@@ -539,6 +539,9 @@ def cmd_bench_sitl(args: argparse.Namespace) -> int:
           f"({r['ceiling_unpinned_steps_per_s']:,.0f} on two); ratio {r['ratio_to_ceiling']:.2f}")
     print(f"  bare ping-pong on the SITL's struct codec: {r['ceiling_struct_steps_per_s']:,.0f} steps/s; "
           f"ratio {r['ratio_to_struct_ceiling']:.2f}")
+    print(f"  floor: the in-process flight core {r['core_us_per_sample']:.1f} us per sample + one exchange "
+          f"{r['exchange_us']:.1f} us = {r['floor_steps_per_s']:,.0f} steps/s; ratio to the floor "
+          f"{r['ratio_to_floor']:.2f}")
     print(f"real time --speed 1 ({r['realtime_sim_s']:g} s of `hover`): step lateness p50 "
           f"{r['lateness_p50_ms']:.3f} ms, p99 {r['lateness_p99_ms']:.3f} ms")
     if "profile" in r:

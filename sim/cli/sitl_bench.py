@@ -15,6 +15,13 @@ Three measurements, in the same run so that the ratio means something on a loade
    control steps per wall second of the physics' loop (start-up excluded).
 3. **Real time** at ``--speed 1``: ``hover`` for ``rt_seconds``; how late each sample left
    against its wall-clock deadline (p50, p99).
+4. **Floor**: what the lockstep's own parts cost, measured here: the in-process flight of the
+   same airframe, law, sensors and rates (``sim.campaign.flight.Lockstep``: sensors, estimator,
+   modes, law, allocation, 1 kHz physics; no sockets), CPU per 250 Hz sample (median of three
+   flights of ``seconds`` after a warm-up), plus one exchange of the struct ping-pong (the
+   second ceiling's 1 / steps per s). The floor is 1 / (their sum) steps/s: the lockstep SITL
+   runs its two processes one after the other on one CPU, so it cannot beat it; its ratio to
+   the floor is what the telemetry, logging and link layer cost on top.
 
 ``profile``: the lockstep run again with ``--profile`` in both processes
 (``autopilot.mavlink.shell.StageClock``): each process's CPU per step by stage (``flight_stack``:
@@ -58,6 +65,29 @@ def _sitl_run(scenario: str, seconds: float, speed: float | None, profile: bool 
         return run
 
 
+def core_seconds_per_sample(rate_hz: float, seconds: float, runs: int = 3) -> float:
+    """CPU seconds per sample of the in-process flight the lockstep SITL runs across its two
+    processes (the tilt-arm, geometric, the `eight`, the estimator on the default noise), median of
+    ``runs`` flights of ``seconds`` after one warm-up flight (compiled kernels, tables)."""
+    import statistics
+    import time
+
+    from params import load_airframe
+    from sim.campaign.flight import FlightPlan, Lockstep, default_parameters
+
+    plan = FlightPlan("bench-sitl", "tiltarm", "eight", "geometric", "estimator", rate_hz, seconds, (0.5, 30.0, 0.5),
+                      default_parameters(), {}, 0)
+    belief = load_airframe("tiltarm")
+    Lockstep(plan, belief).run()
+    cpus = []
+    for _ in range(runs):
+        flight = Lockstep(plan, belief)
+        t0 = time.process_time()
+        flight.run()
+        cpus.append(time.process_time() - t0)
+    return statistics.median(cpus) / (seconds * rate_hz)
+
+
 def bench_sitl(seconds: float = 20.0, rt_seconds: float = 10.0, ceiling_seconds: float = 3.0,
                profile: bool = False) -> dict:
     control_rate, physics_rate = 250.0, 1000.0
@@ -69,13 +99,16 @@ def bench_sitl(seconds: float = 20.0, rt_seconds: float = 10.0, ceiling_seconds:
     ceil_struct = ceiling(ceiling_seconds, pin=pin, codec="struct", spin_us=spin_us)
     run = _sitl_run("eight", seconds, None)
     steps = run["samples"] / run["wall_s"]
+    core_s = core_seconds_per_sample(control_rate, seconds)
+    floor = 1.0 / (core_s + 1.0 / ceil_struct)
     rt = _sitl_run("hover", rt_seconds, 1.0)
     late = rt["lateness_s"] * 1e3
     out = {"control_rate_hz": control_rate, "physics_rate_hz": physics_rate, "steps_per_s": steps,
            "real_time_factor": steps / control_rate, "ceiling_steps_per_s": ceil,
            "ratio_to_ceiling": steps / ceil, "ceiling_unpinned_steps_per_s": ceil_unpinned,
            "ceiling_struct_steps_per_s": ceil_struct, "ratio_to_struct_ceiling": steps / ceil_struct,
-           "lockstep_pinned": pin, "lockstep_spin_us": spin_us,
+           "core_us_per_sample": core_s * 1e6, "exchange_us": 1e6 / ceil_struct, "floor_steps_per_s": floor,
+           "ratio_to_floor": steps / floor, "lockstep_pinned": pin, "lockstep_spin_us": spin_us,
            "lateness_p50_ms": float(np.percentile(late, 50)),
            "lateness_p99_ms": float(np.percentile(late, 99)), "lockstep_sim_s": seconds,
            "lockstep_resends": run["resends"], "realtime_sim_s": rt_seconds}

@@ -10,14 +10,31 @@ from __future__ import annotations
 
 import dataclasses
 
+import numba as nb
 import numpy as np
 
 from autopilot.messages import VehicleState
-from autopilot.rotation import euler_to_quat, quat_to_rot, rot_to_euler
+from autopilot.rotation import JIT, euler_to_quat_nb, quat_to_rot_nb, rot_to_euler_nb
 from params.noise import TABLE_4_1 as _TABLE
 
 #: Table 4.1 as arrays, keyed by the ``params.noise.MeasurementNoise`` field names
 TABLE_4_1 = {k: np.array(v) for k, v in dataclasses.asdict(_TABLE).items()}
+
+
+@nb.njit(**JIT)
+def _noisy(p, v, q, w, n, sigma, out):
+    """The noisy state into ``out`` (position, velocity, quaternion, rates: 13): ``sigma`` and
+    ``n`` are the 12 standard deviations and draws (position, velocity, roll/pitch/yaw, rates);
+    the attitude's noise is added to its Z-Y-X Euler angles (one compiled call per sample)."""
+    e = rot_to_euler_nb(quat_to_rot_nb(q))
+    for i in range(3):
+        out[i] = p[i] + sigma[i] * n[i]
+        out[3 + i] = v[i] + sigma[3 + i] * n[3 + i]
+        e[i] = e[i] + sigma[6 + i] * n[6 + i]
+        out[10 + i] = w[i] + sigma[9 + i] * n[9 + i]
+    qn = euler_to_quat_nb(e[0], e[1], e[2])
+    for i in range(4):
+        out[6 + i] = qn[i]
 
 
 class ThesisNoise:
@@ -28,13 +45,13 @@ class ThesisNoise:
             raise TypeError("ThesisNoise needs a numpy.random.Generator (seeded by the caller)")
         self.rng = rng
         self.sigma = sigma
+        self._sigma = np.ascontiguousarray(np.concatenate([sigma["position_m"], sigma["velocity_m_s"],
+                                                           sigma["euler_rad"], sigma["rate_rad_s"]]), dtype=float)
 
     def __call__(self, s: VehicleState) -> VehicleState:
-        n = self.rng.standard_normal(12)
-        eul = rot_to_euler(quat_to_rot(s.quaternion)) + self.sigma["euler_rad"] * n[6:9]
+        out = np.empty(13)
+        _noisy(s.position, s.velocity, s.quaternion, s.angular_velocity, self.rng.standard_normal(12), self._sigma,
+               out)
         # Table 4.1 has no acceleration noise; the accelerations pass unchanged
-        return VehicleState(t=s.t, position=s.position + self.sigma["position_m"] * n[0:3],
-                            velocity=s.velocity + self.sigma["velocity_m_s"] * n[3:6],
-                            quaternion=euler_to_quat(*eul),
-                            angular_velocity=s.angular_velocity + self.sigma["rate_rad_s"] * n[9:12],
-                            acceleration=s.acceleration, angular_acceleration=s.angular_acceleration)
+        return VehicleState.of_arrays(s.t, out[0:3], out[3:6], out[6:10], out[10:13], s.acceleration,
+                                      s.angular_acceleration)
