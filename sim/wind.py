@@ -288,5 +288,13 @@ def drag_force_ned(velocity_ned: np.ndarray, wind_ned: np.ndarray, coef=DEFAULT_
     v_rel = velocity - wind (both world NED, m/s) and |v_rel| its full 3-D norm. ``coef`` (N s^2/m^2,
     = 0.5 rho Cd A) is a scalar or a per-axis (north, east, down) triple: F_i = -coef_i v_rel_i |v_rel|.
     Zero when moving with the air; opposite to v_rel for a scalar coefficient."""
+    if type(coef) is float and type(velocity_ned) is np.ndarray and type(wind_ned) is np.ndarray:
+        # the world's per-sample call: in floats, the same operations in the same order as below
+        # (numpy's 3-element dot sums left to right), a tenth of the numpy calls' cost
+        x, y, z = velocity_ned.tolist()
+        a, b, c = wind_ned.tolist()
+        x, y, z = x - a, y - b, z - c
+        s = math.sqrt(x * x + y * y + z * z)
+        return np.array([-coef * x * s, -coef * y * s, -coef * z * s])
     rel = np.asarray(velocity_ned, dtype=float) - np.asarray(wind_ned, dtype=float)
     return -np.asarray(coef, dtype=float) * rel * math.sqrt(float(rel @ rel))
