@@ -250,3 +250,14 @@ def test_compiled_kernels_divide_by_zero_as_ieee():
         return a / b
 
     assert div(1.0, 0.0) == np.inf
+
+
+def test_drag_in_floats_is_numpys_bit_for_bit():
+    from sim.wind import drag_force_ned
+
+    rng = np.random.default_rng(9)
+    for _ in range(2000):
+        v, w, c = rng.normal(size=3) * 5.0, rng.normal(size=3) * 3.0, float(rng.uniform(0.001, 0.05))
+        rel = v - w
+        assert np.array_equal(drag_force_ned(v, w, c), -np.asarray(c) * rel * np.sqrt(float(rel @ rel)))
+    np.testing.assert_allclose(drag_force_ned(np.array([3.0, 0.0, 0.0]), np.zeros(3), 0.02), [-0.18, 0.0, 0.0])
