@@ -17,7 +17,13 @@ machines of different speed.
 controller, the allocation, the physics' 1 kHz steps over the sample, and the rest of the loop:
 the recording, the command queue), in microseconds per sample.
 
-Target: >= 100x real time per core (at the campaigns' 100 Hz).
+``--against DIR``: the same flights of another checkout (a tree before a change, ``git worktree
+add DIR REV``), in two worker processes flown in turn, A B A B ..., and the ratio of their CPU
+per flight taken pair by pair (this machine's speed drifts within minutes: a pairwise ratio
+stays meaningful where two separate runs do not), and the position errors of both, which say
+whether the flights are the same.
+
+Target: <= 25 us per sample at 100 Hz and at 250 Hz, about 26 baseline matmuls (issue 31).
 """
 
 from __future__ import annotations
@@ -90,6 +96,47 @@ def measure(law: str, rate_hz: float, runs: int, profile: bool) -> dict:
     return out
 
 
+#: a worker flying one flight of a checkout per line read (``--against``): argv root, rate, law
+_WORKER = """
+import sys
+root, rate, law = sys.argv[1], float(sys.argv[2]), sys.argv[3]
+sys.path[:0] = [root + '/bench', root]
+import flightcore
+flightcore.one_flight(law, rate)
+for _ in sys.stdin:
+    cpu, m, _ = flightcore.one_flight(law, rate)
+    print(cpu, m['pos_err_max_m'], flush=True)
+"""
+
+
+def against(other: str, law: str, rate_hz: float, pairs: int) -> dict:
+    """The pairwise CPU ratio of this tree's flight to ``other``'s, flown in turn."""
+    import subprocess
+
+    here = str(Path(__file__).resolve().parents[1])
+    procs = {k: subprocess.Popen([sys.executable, "-c", _WORKER, root, str(rate_hz), law], stdin=subprocess.PIPE,
+                                 stdout=subprocess.PIPE, text=True) for k, root in (("this", here), ("other", other))}
+    cpu = {"this": [], "other": []}
+    err = {}
+    try:
+        for _ in range(pairs):
+            for k, proc in procs.items():
+                proc.stdin.write("go\n")
+                proc.stdin.flush()
+                c, e = proc.stdout.readline().split()
+                cpu[k].append(float(c))
+                err[k] = float(e)
+    finally:
+        for proc in procs.values():
+            proc.stdin.close()
+            proc.wait()
+    ratios = [a / b for a, b in zip(cpu["this"], cpu["other"])]
+    n = 45.0 * rate_hz
+    return {"rate_hz": rate_hz, "pairs": pairs, "this_us_median": statistics.median(cpu["this"]) / n * 1e6,
+            "other_us_median": statistics.median(cpu["other"]) / n * 1e6, "ratio_median": statistics.median(ratios),
+            "ratio_min": min(ratios), "ratio_max": max(ratios), "pos_err_max_m": err}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=5)
@@ -97,7 +144,19 @@ def main() -> int:
     ap.add_argument("--rate", type=float, action="append", help="sample and control rate, Hz (default 100 and 250)")
     ap.add_argument("--profile", action="store_true")
     ap.add_argument("--json", metavar="FILE")
+    ap.add_argument("--against", metavar="DIR", help="another checkout: the pairwise CPU ratio to its flights")
+    ap.add_argument("--pairs", type=int, default=10, help="flights of each tree with --against (default 10)")
     args = ap.parse_args()
+    if args.against:
+        rows = [against(args.against, args.law, r, args.pairs) for r in (args.rate or [100.0, 250.0])]
+        for r in rows:
+            print(f"{r['rate_hz']:g} Hz: this tree {r['this_us_median']:.1f} us per sample, {args.against} "
+                  f"{r['other_us_median']:.1f} us (medians of {r['pairs']}); this / that, pair by pair: median "
+                  f"{r['ratio_median']:.3f} (range {r['ratio_min']:.3f}-{r['ratio_max']:.3f}); pos err max "
+                  f"{r['pos_err_max_m']['this']:.9f} / {r['pos_err_max_m']['other']:.9f} m")
+        if args.json:
+            Path(args.json).write_text(json.dumps(rows, indent=2))
+        return 0
     results = [measure(args.law, r, args.runs, args.profile) for r in (args.rate or [100.0, 250.0])]
     base = matmul_us()
     for out in results:
