@@ -286,7 +286,7 @@ class _Recorder:
         n, p, rows = self.n, self.p, self.rows
         x = np.full((n + 1, p.n_state), np.nan)
         if self.xs:
-            x[:len(self.xs)] = self.xs
+            x[:len(self.xs)] = _stacked(self.xs, (p.n_state,))
         if self.last_x is not None:
             x[n] = self.last_x
         sp_pos = np.full((n, 3), np.nan)
@@ -296,16 +296,17 @@ class _Recorder:
         armed, sat = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
         with_sp = [k for k, r in enumerate(rows) if r[0] is not None]
         if with_sp:
-            sp_pos[with_sp] = [rows[k][0].position for k in with_sp]
-            sp_rot[with_sp] = [rows[k][0].rotation for k in with_sp]
+            sp_pos[with_sp] = _stacked([rows[k][0].position for k in with_sp], (3,))
+            sp_rot[with_sp] = _stacked([rows[k][0].rotation for k in with_sp], (3, 3))
         with_a = [k for k, r in enumerate(rows) if r[1] is not None]
         if with_a:
-            w_req[with_a] = [rows[k][1].requested for k in with_a]
-            w_ach[with_a] = [rows[k][1].wrench for k in with_a]
-            sat[with_a] = (np.array([rows[k][1].rotor_saturated for k in with_a]).any(axis=1)
-                           | np.array([rows[k][1].tilt_saturated for k in with_a]).reshape(len(with_a), -1).any(axis=1))
+            allocs = [rows[k][1] for k in with_a]
+            w_req[with_a] = _stacked([a.requested for a in allocs], (6,))
+            w_ach[with_a] = _stacked([a.wrench for a in allocs], (6,))
+            sat[with_a] = (_stacked([a.rotor_saturated for a in allocs], (p.n_rotors,)).any(axis=1)
+                           | _stacked([a.tilt_saturated for a in allocs], (p.n_tilts,)).any(axis=1))
         if rows:
-            cmd = np.array([r[2][0] for r in rows])
+            cmd = _stacked([r[2][0] for r in rows], (p.n_rotors + p.n_tilts,))
             thr[:len(rows)], tilt[:len(rows)] = cmd[:, :p.n_rotors], cmd[:, p.n_rotors:]
             armed[:len(rows)] = [r[2][1] for r in rows]
         first = with_sp[0] if with_sp else None
@@ -317,6 +318,14 @@ class _Recorder:
         return FlightLog(params=p, dt=dt, t=t[k0:], x=x[k0:], t_ctrl=t[k0:n], setpoint_position=sp_pos[k0:],
                          setpoint_rotation=sp_rot[k0:], wrench_requested=w_req[k0:], wrench_allocated=w_ach[k0:],
                          throttle_pct=thr[k0:], tilt_cmd_rad=tilt[k0:], armed=armed[k0:], saturated=sat[k0:])
+
+
+def _stacked(arrays: list, shape: tuple) -> np.ndarray:
+    """Same-shape arrays as one array of ``(len, *shape)``: one concatenation (a list of arrays
+    handed to ``np.array`` or to an assignment is converted element by element, 10x slower)."""
+    if not arrays:
+        return np.zeros((0, *shape))
+    return np.concatenate(arrays).reshape((len(arrays), *shape))
 
 
 def fly_plan(plan: FlightPlan) -> tuple[dict, FlightLog]:
