@@ -78,14 +78,21 @@ def matmul_us() -> float:
     return min(timeit.repeat(lambda: a @ b, number=20000, repeat=5)) / 20000 * 1e6
 
 
-def measure(law: str, rate_hz: float, runs: int, profile: bool) -> dict:
-    one_flight(law, rate_hz)                               # warm-up: compiled kernels, tables
+def timed_flights(law: str, rate_hz: float, runs: int, label: str) -> tuple[list[float], dict]:
+    """(CPU seconds of each of ``runs`` flights, the last one's metrics) after a warm-up flight
+    (compiled kernels, tables), each run printed after ``label``."""
+    one_flight(law, rate_hz)
     cpus, metrics = [], None
     for i in range(runs):
         cpu, metrics, _ = one_flight(law, rate_hz)
         cpus.append(cpu)
-        print(f"{rate_hz:g} Hz run {i + 1}: {cpu:.3f} s CPU = {45.0 / cpu:.1f}x real time "
+        print(f"{label} run {i + 1}: {cpu:.3f} s CPU = {45.0 / cpu:.1f}x real time "
               f"(pos err max {metrics['pos_err_max_m'] * 100:.1f} cm)", flush=True)
+    return cpus, metrics
+
+
+def measure(law: str, rate_hz: float, runs: int, profile: bool) -> dict:
+    cpus, metrics = timed_flights(law, rate_hz, runs, f"{rate_hz:g} Hz")
     med = statistics.median(cpus)
     out = {"law": law, "rate_hz": rate_hz, "cpu_s_median": med, "cpu_s_best": min(cpus),
            "real_time_factor_median": 45.0 / med, "real_time_factor_best": 45.0 / min(cpus),

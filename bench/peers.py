@@ -63,7 +63,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np  # noqa: E402
 
-from flightcore import matmul_us, one_flight, plan  # noqa: E402  (it puts the project on sys.path)
+from flightcore import matmul_us, plan, timed_flights  # noqa: E402  (it puts the project on sys.path)
 
 FLIGHT_S = 45.0                             #: the `eight`'s duration, s
 EIGHT = {"A": 0.354, "a": 1.0, "B": 1.0, "b": 0.5, "height": 2.5}    #: m, rad/s, m (z up)
@@ -77,13 +77,7 @@ def missing(*modules: str) -> list[str]:
 
 
 def project_single(law: str, rate_hz: float, runs: int) -> dict:
-    one_flight(law, rate_hz)                               # warm-up: compiled kernels, tables
-    cpus = []
-    for i in range(runs):
-        cpu, metrics, _ = one_flight(law, rate_hz)
-        cpus.append(cpu)
-        print(f"  project single flight, run {i + 1}: {cpu:.3f} s CPU = {FLIGHT_S / cpu:.1f}x real time "
-              f"(pos err max {metrics['pos_err_max_m'] * 100:.1f} cm)", flush=True)
+    cpus, metrics = timed_flights(law, rate_hz, runs, "  project single flight,")
     med = statistics.median(cpus)
     return {"law": law, "rate_hz": rate_hz, "cpu_s": cpus, "cpu_s_median": med,
             "real_time_factor": FLIGHT_S / med, "pos_err_max_m": metrics["pos_err_max_m"]}
