@@ -280,6 +280,8 @@ class FlightStackProcess:
 
     # -- the loop -------------------------------------------------------------------------------
     def handle(self, data: bytes, addr) -> None:
+        if not data:
+            return                            # a peer's liveness probe (``PeerProbe``): no message
         is_hil = addr == self.peer
         if not is_hil and addr not in self.gcs_peers:
             self.dropped += 1                 # not one of our links

@@ -261,6 +261,8 @@ class PhysicsServer:
         """One datagram received while waiting for the answer to sample ``t_us``: True when it
         held that answer (applied). Anything else changes nothing but the counters (or the wind,
         for a valid SIM_WIND_N/E/D PARAM_SET)."""
+        if not data:
+            return False                   # a peer's liveness probe (``PeerProbe``): no message
         if addr != self.peer:
             self.dropped += 1
             return False

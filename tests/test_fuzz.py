@@ -212,6 +212,22 @@ def test_random_bytes_at_the_physics(physics, data):
         assert list(srv.commands) == before[0] and np.array_equal(srv.wind.mean, before[1])
 
 
+def test_a_peers_liveness_probe_is_no_drop_on_either_side(flight_stack, physics):
+    """``PeerProbe``'s empty datagram (sent from its own socket when a reply is overdue, so
+    from an address that is no link) is neither a message nor a drop; one byte from there is
+    one drop (a resend under load added the probe to the junk test's count: 10,001 of 10,000)."""
+    fs, srv = flight_stack, physics
+    stranger = ("127.0.0.1", 4)
+    before = fs.dropped, srv.dropped
+    for _ in range(3):
+        fs.handle(b"", stranger)
+        assert srv.handle_datagram(b"", stranger, 0) is False
+    assert (fs.dropped, srv.dropped) == before
+    fs.handle(b"\x00", stranger)
+    srv.handle_datagram(b"\x00", stranger, 0)
+    assert (fs.dropped, srv.dropped) == (before[0] + 1, before[1] + 1)
+
+
 def test_every_message_class_of_the_dialect_five_times_each_at_both_flight_stack_entries(flight_stack):
     """A sweep that misses none of the dialect's messages (Hypothesis samples them): five random
     instances of each, from a seeded generator, at the GCS and the HIL entry."""
