@@ -43,6 +43,11 @@ from params.errors import BadInput
 from sim.campaign.flight import FlightPlan, fly_plan
 
 RETRIES = 2
+#: the local cluster's workers without Dask's statistical profiler and with its housekeeping
+#: timers slowed: each wakes a worker's event loop to take the GIL from the flight (the profiler
+#: every 10 ms, the tick every 20 ms; BENCHMARKS.md, Dask against the pool)
+DASK_QUIET = {"distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "1s",
+              "distributed.admin.system-monitor.interval": "2s", "distributed.worker.memory.monitor-interval": "1s"}
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
 
 
@@ -124,23 +129,36 @@ def worker_init() -> None:
     _quiet_single_thread()
 
 
+def kinds(plans: list[FlightPlan]) -> list[FlightPlan]:
+    """One plan of each (law, scenario, rate, feedback): what :func:`warm_up` flies."""
+    seen: dict = {}
+    for plan in plans:
+        seen.setdefault((plan.law, plan.scenario, plan.rate_hz, plan.feedback), plan)
+    return list(seen.values())
+
+
 def warm_up(plans: list[FlightPlan]) -> None:
     """Load every compiled kernel and build each scenario's reference table in this process by
     flying one sample of each law (what forked workers then inherit), and freeze the heap
-    (a forked worker's collector then leaves the inherited objects, and their pages, alone)."""
+    (a forked worker's collector then leaves the inherited objects, and their pages, alone; a
+    Dask worker, warmed up so before its first flight, leaves its own start-up's objects alone)."""
     import gc
 
-    seen = set()
-    for plan in plans:
-        key = (plan.law, plan.scenario, plan.rate_hz, plan.feedback)
-        if key not in seen:
-            seen.add(key)
-            try:
-                fly_plan(plan._replace(duration_s=1.0 / plan.rate_hz))
-            except Exception:       # noqa: BLE001  the flight itself will be recorded with its error
-                pass
+    for plan in kinds(plans):
+        try:
+            fly_plan(plan._replace(duration_s=1.0 / plan.rate_hz))
+        except Exception:       # noqa: BLE001  the flight itself will be recorded with its error
+            pass
     gc.collect()
     gc.freeze()
+
+
+def _dask_worker_ready(plans: list[FlightPlan], ours: bool) -> None:
+    """On each Dask worker before the flights: ours single-threaded and deaf to Ctrl-C, then
+    :func:`warm_up` (a user's cluster keeps its settings and is warmed up too)."""
+    if ours:
+        _quiet_single_thread()
+    warm_up(plans)
 
 
 def run_serial(plans: list[FlightPlan], done: Done, stop) -> int:
@@ -222,7 +240,7 @@ def run_dask(plans: list[FlightPlan], done: Done, stop, workers: int, address: s
         raise EngineError("the dask engine needs Dask distributed: pip install 'tiltsitl[dask]'") from None
     one_thread_each()
     cluster = None
-    with dask.config.set({"distributed.scheduler.allowed-failures": RETRIES}):
+    with dask.config.set({"distributed.scheduler.allowed-failures": RETRIES, **DASK_QUIET}):
         if address is None:
             cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
                                    worker_dashboard_address=None)
@@ -233,8 +251,11 @@ def run_dask(plans: list[FlightPlan], done: Done, stop, workers: int, address: s
                 cluster.close()
             raise EngineError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
     try:
-        if cluster is not None:
-            client.run(_quiet_single_thread)   # our own workers; a user's cluster keeps its settings
+        try:
+            client.run(_dask_worker_ready, kinds(plans), cluster is not None)
+        except Exception as exc:                # noqa: BLE001 - a user's workers: said in one line
+            raise EngineError(f"the Dask workers at {address or 'the local cluster'} cannot fly: "
+                              f"{type(exc).__name__}: {exc} (is tiltsitl installed on every worker?)") from None
         by_key = {}
         futures = []
         for plan in plans:
