@@ -108,29 +108,45 @@ def rotor_shaft_power_w(airframe: Airframe, rotor_speed_rad_s: Sequence[float] |
 def electrical_power_w(spec: BatterySpec, airframe: Airframe, rotor_speed_rad_s: Sequence[float] | np.ndarray,
                        tilt_rate_rad_s: Sequence[float] | np.ndarray) -> float:
     """Power drawn from the pack (W): ``sum_i Kq_i |Omega_i|^3 / eta`` + each tilt servo's
-    ``servo_power_w + servo_slope_w_per_rad_s |tilt rate|`` + ``avionics_power_w``.
+    ``servo_power_w + servo_slope_w_per_rad_s |tilt rate|`` + ``avionics_power_w``
+    (:class:`PowerModel`, which the world keeps for its sensor-rate loop).
 
     ``rotor_speed_rad_s``: one speed per rotor (rad/s, file order); ``tilt_rate_rad_s``: one
     servo output rate per tilting rotor (rad/s, the order of ``airframe.tilting_rotors``).
-    Plain floats (no array is allocated), for the sensor-rate loop.
     """
-    rotors = airframe.rotors
-    if len(rotor_speed_rad_s) != len(rotors):
-        raise ValueError(f"rotor_speed_rad_s must hold {len(rotors)} speeds (rad/s), got {len(rotor_speed_rad_s)}")
-    if len(tilt_rate_rad_s) != airframe.n_tilts:
-        raise ValueError(f"tilt_rate_rad_s must hold {airframe.n_tilts} rates (rad/s), got {len(tilt_rate_rad_s)}")
-    shaft = 0.0
-    for r, w in zip(rotors, rotor_speed_rad_s):
-        a = abs(float(w))
-        shaft += r.drag_coef_n_m_s2 * a * a * a
-    slew = 0.0
-    for rate in tilt_rate_rad_s:
-        slew += abs(float(rate))
-    total = (shaft / spec.motor_efficiency + spec.servo_power_w * airframe.n_tilts
-             + spec.servo_slope_w_per_rad_s * slew + spec.avionics_power_w)
-    if not math.isfinite(total):
-        raise ValueError(f"electrical power is not finite ({total!r} W): a rotor speed or tilt rate is NaN/inf")
-    return total
+    return PowerModel(spec, airframe)(rotor_speed_rad_s, tilt_rate_rad_s)
+
+
+class PowerModel:
+    """:func:`electrical_power_w` of one pack and airframe, its constants read once: a call on
+    plain floats allocates nothing (the world calls it at the sensor rate)."""
+
+    __slots__ = ("kq", "n_tilts", "eta", "servos_w", "slope", "avionics_w")
+
+    def __init__(self, spec: BatterySpec, airframe: Airframe):
+        self.kq = [r.drag_coef_n_m_s2 for r in airframe.rotors]
+        self.n_tilts = airframe.n_tilts
+        self.eta = spec.motor_efficiency
+        self.servos_w = spec.servo_power_w * airframe.n_tilts
+        self.slope = spec.servo_slope_w_per_rad_s
+        self.avionics_w = spec.avionics_power_w
+
+    def __call__(self, rotor_speed_rad_s, tilt_rate_rad_s) -> float:
+        if len(rotor_speed_rad_s) != len(self.kq):
+            raise ValueError(f"rotor_speed_rad_s must hold {len(self.kq)} speeds (rad/s), got {len(rotor_speed_rad_s)}")
+        if len(tilt_rate_rad_s) != self.n_tilts:
+            raise ValueError(f"tilt_rate_rad_s must hold {self.n_tilts} rates (rad/s), got {len(tilt_rate_rad_s)}")
+        shaft = 0.0
+        for kq, w in zip(self.kq, rotor_speed_rad_s):
+            a = abs(float(w))
+            shaft += kq * a * a * a
+        slew = 0.0
+        for rate in tilt_rate_rad_s:
+            slew += abs(float(rate))
+        total = shaft / self.eta + self.servos_w + self.slope * slew + self.avionics_w
+        if not math.isfinite(total):
+            raise ValueError(f"electrical power is not finite ({total!r} W): a rotor speed or tilt rate is NaN/inf")
+        return total
 
 
 class Battery:

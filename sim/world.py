@@ -45,7 +45,7 @@ from params import Airframe, load_airframe
 from params.errors import BadInput, InternalError
 from params.faults import ActuatorFault, check_faults
 from params.flightfile import is_number
-from sim.battery import Battery, electrical_power_w
+from sim.battery import Battery, PowerModel
 from sim.dynamics import advance, f, integrate
 from sim.faults import PlantFaults
 from sim.gnss import Gnss, GnssFix, GnssSpec, check_home
@@ -170,6 +170,8 @@ class World:
         self.battery_every = int(battery_every)
         self._drain_due = False
         self._tilt_rows, self._tilt_lo, self._tilt_hi = _servo_outputs(p)
+        self._tilt_terms = _single_terms(self._tilt_rows, self._tilt_lo, self._tilt_hi)
+        self._power = None if battery is None else PowerModel(self.af.battery, self.af)
         self._tilt_prev = StateView(p, self.x).tilt.tolist()
         self._no_record = np.empty((0, p.n_state))      #: what :meth:`fly` returns without a record
         self._no_record.flags.writeable = False
@@ -253,16 +255,22 @@ class World:
         if not self._drain_due:
             return
         self._drain_due = False
-        tilt = self._tilts()
+        xl = self.x.tolist()
+        tilt = self._tilts(xl)
         dt = self.period_s
         rates = [(a - b) / dt for a, b in zip(tilt, self._tilt_prev)]
         self._tilt_prev = tilt
-        speeds = self.x[BASE:BASE + self.p.n_rotors].tolist()
-        self.battery.step(dt, electrical_power_w(self.af.battery, self.af, speeds, rates))
+        self.battery.step(dt, self._power(xl[BASE:BASE + self.p.n_rotors], rates))
 
-    def _tilts(self) -> list[float]:
-        """The servo outputs of x: one product with the output rows (``StateView.tilt`` as a
-        matrix, cheaper on the per-sample path), clipped to the mechanical limits."""
+    def _tilts(self, xl: list[float] | None = None) -> list[float]:
+        """The servo outputs of x (``xl``: ``x.tolist()``), clipped to the mechanical limits:
+        ``StateView.tilt`` as one product with the output rows, or, when each row has one
+        coefficient (a servo's output is one state scaled, as in the seed airframes), as that
+        product in floats (the same values: the row's other terms are exact zeros)."""
+        if self._tilt_terms is not None:
+            if xl is None:
+                xl = self.x.tolist()
+            return [min(max(c * xl[i], lo), hi) for i, c, lo, hi in self._tilt_terms]
         raw = (self._tilt_rows @ self.x).tolist()
         return [min(max(v, lo), hi) for v, lo, hi in zip(raw, self._tilt_lo, self._tilt_hi)]
 
@@ -300,6 +308,18 @@ def _servo_outputs(p) -> tuple[np.ndarray, list[float], list[float]]:
         off, _, lo[j], hi[j] = p.servo_meta[j, :SV_HOLD]
         rows[j, base + int(off):base + int(off) + s.order] = s.c
     return rows, lo.tolist(), hi.tolist()
+
+
+def _single_terms(rows: np.ndarray, lo: list[float], hi: list[float]) -> list[tuple] | None:
+    """(state index, coefficient, lo, hi) of each servo output row with one non-zero
+    coefficient, or None when a row has more (``World._tilts`` then takes the product)."""
+    terms = []
+    for row, a, b in zip(rows, lo, hi):
+        nz = np.flatnonzero(row)
+        if len(nz) != 1:
+            return None
+        terms.append((int(nz[0]), float(row[nz[0]]), a, b))
+    return terms
 
 
 def whole_ratio(fast: float, slow: float, fast_name: str, slow_name: str) -> int:

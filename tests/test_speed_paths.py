@@ -261,3 +261,34 @@ def test_drag_in_floats_is_numpys_bit_for_bit():
         rel = v - w
         assert np.array_equal(drag_force_ned(v, w, c), -np.asarray(c) * rel * np.sqrt(float(rel @ rel)))
     np.testing.assert_allclose(drag_force_ned(np.array([3.0, 0.0, 0.0]), np.zeros(3), 0.02), [-0.18, 0.0, 0.0])
+
+
+@pytest.mark.parametrize("name", ["tiltarm", "tandem"])
+def test_servo_outputs_in_floats_are_the_products_bit_for_bit(name):
+    """The battery's per-sample servo outputs (``World._tilts``, one state times one coefficient
+    per servo in the seed airframes) are the output rows' product, clipped, on 3,000 states
+    (some past the mechanical limits); the pack's power model is its formula."""
+    from sim.battery import PowerModel
+    from sim.world import WorldConfig
+
+    w = WorldConfig(name).build()
+    assert w._tilt_terms is not None and len(w._tilt_terms) == w.p.n_tilts
+    rng = np.random.default_rng(5)
+    x0 = w.x.copy()
+    clipped = 0
+    for _ in range(3000):
+        w.x = x0 + rng.normal(size=x0.shape) * 3e-4
+        raw = (w._tilt_rows @ w.x).tolist()
+        expected = [min(max(v, lo), hi) for v, lo, hi in zip(raw, w._tilt_lo, w._tilt_hi)]
+        assert w._tilts() == expected
+        clipped += expected != raw
+    assert 100 < clipped < 3000                    # both sides of the limits were tried
+    b, af = w.af.battery, w.af
+    kq = np.array([r.drag_coef_n_m_s2 for r in af.rotors])
+    for _ in range(200):
+        speeds, rates = rng.uniform(0, 900, w.p.n_rotors), rng.normal(size=w.p.n_tilts)
+        expected = (float(kq @ speeds ** 3) / b.motor_efficiency + b.servo_power_w * af.n_tilts
+                    + b.servo_slope_w_per_rad_s * float(np.abs(rates).sum()) + b.avionics_power_w)
+        assert PowerModel(b, af)(speeds.tolist(), rates.tolist()) == pytest.approx(expected, rel=1e-13)
+    with pytest.raises(ValueError, match="speeds"):
+        PowerModel(b, af)([1.0], [0.0] * w.p.n_tilts)
