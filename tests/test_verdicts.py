@@ -4,6 +4,7 @@ impact, a failed law: when), in ``tiltsitl fly``'s line and JSON, and in a campa
 which counts what was flown (an interrupted campaign's flights not flown are not failures)."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -115,7 +116,7 @@ def test_fly_json_carries_the_verdict_and_its_reasons():
     assert math.isclose(e["by"], e["value"] - 15.0)
 
 
-def test_an_interrupted_campaign_counts_only_what_it_flew():
+def test_an_interrupted_campaign_counts_only_what_it_flew(capsys):
     from params.campaign import load_campaign
     from sim.campaign.plan import expand
     from sim.campaign.results import groups, progress_line, record_verdict, summary
@@ -132,6 +133,19 @@ def test_an_interrupted_campaign_counts_only_what_it_flew():
     g = groups(plans, records)[2]                              # 20 planned, 17 flown, one degraded
     assert (g["n"], g["done"], g["flown"], g["stable"], g["degraded"], g["lost"]) == (20, 17, 17, 16, 1, 0)
     assert g["stable_fraction"] == pytest.approx(16 / 17)        # over the flown ones, not 16 / 20
+    # a group none of whose flights was flown yet has no worst error (not "diverged"), nor plots
+    from sim.campaign.results import summary_markdown
+    from sim.cli.campaign import print_summary
+
+    g_none = groups(plans, records)[-1]
+    assert g_none["flown"] == 0 and g_none["pos_err_max_m"] is None
+    rows = [r for r in summary_markdown(spec, s).splitlines() if r.startswith("| ")][1:]
+    assert "diverged" not in "".join(rows) and rows[-1].endswith("| — | — | — | — | — | — |")
+    assert "| 0.100 | 0.100 | 30.00 | 2.00 | 0.0100 | 0.10 |" in rows[2]
+    print_summary(s, Path("/out"))
+    shown = capsys.readouterr().out.splitlines()
+    assert shown[-2].endswith("none flown yet") and "diverged" not in "".join(shown)
+    assert shown[-1] == "wrote /out/results.jsonl, /out/summary.json, /out/summary.md"
     old = {"id": "x", "stable": False, "pos_err_max_m": None}                     # a line of before verdicts
     assert record_verdict(old) == "lost" and record_verdict({**old, "pos_err_max_m": 3.0}) == "degraded"
 

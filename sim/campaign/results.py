@@ -227,8 +227,16 @@ def progress_line(s: dict) -> str:
     return f"interrupted: {s['done']} of {s['flights']} flown, {s['not_flown']} not flown"
 
 
-def _fmt(v, digits: int = 3) -> str:
+def _fmt(v, digits: int = 3, flown: bool = True) -> str:
+    """A worst or median error; "diverged" for None among flights, "—" when none was flown."""
+    if not flown:
+        return "—"
     return "diverged" if v is None else f"{v:.{digits}f}"
+
+
+#: summary.md's error columns: (group key, digits)
+_ERROR_COLUMNS = (("pos_err_max_m", 3), ("pos_err_median_m", 3), ("att_err_max_deg", 2), ("att_err_median_deg", 2),
+                  ("final_pos_err_max_m", 4), ("final_att_err_max_deg", 2))
 
 
 def summary_markdown(spec, s: dict) -> str:
@@ -255,10 +263,7 @@ def summary_markdown(spec, s: dict) -> str:
         note = ", ".join(x for x in rest if x)
         lines.append(f"| {g['law']} | {g['set']} | {g['delay_samples']} | {g['stable']}/{g['flown']}"
                      f"{' (' + note + ')' if note else ''} | {g['degraded']} | {g['lost']} | "
-                     f"{_fmt(g['pos_err_max_m'])} | "
-                     f"{_fmt(g['pos_err_median_m'])} | {_fmt(g['att_err_max_deg'], 2)} | "
-                     f"{_fmt(g['att_err_median_deg'], 2)} | {_fmt(g['final_pos_err_max_m'], 4)} | "
-                     f"{_fmt(g['final_att_err_max_deg'], 2)} |")
+                     + " | ".join(_fmt(g[k], d, g["flown"] > 0) for k, d in _ERROR_COLUMNS) + " |")
     if spec.claims:
         lines += ["", "## The thesis' claims", ""]
         for law, claim in spec.claims.items():

@@ -11,6 +11,7 @@ the run was interrupted (130 after Ctrl-C). ``results.jsonl`` is valid at every 
 from __future__ import annotations
 
 import time
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,6 +28,7 @@ class RunResult:
     summary: dict
     interrupted: bool
     out: Path
+    plots: list = dataclasses.field(default_factory=list)     #: the figures written (none with ``plots=False``)
 
 
 def run_campaign(spec, plans: list[FlightPlan], meta: dict, out: str | Path, engine: str = "local",
@@ -69,8 +71,9 @@ def run_campaign(spec, plans: list[FlightPlan], meta: dict, out: str | Path, eng
         write_summary(rd.dir, spec, s)
         if own_stop:
             stop.restore()
+    figures = []
     if plots and rd.records:
         from sim.campaign.plots import plot_campaign
 
-        plot_campaign(rd, spec, plans, s)
-    return RunResult(s, stop.is_set(), rd.dir)
+        figures = plot_campaign(rd, spec, plans, s)
+    return RunResult(s, stop.is_set(), rd.dir, figures)

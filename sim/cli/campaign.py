@@ -145,7 +145,7 @@ def cmd_campaign_run(args: argparse.Namespace) -> int:
     s = res.summary
     emit_json(args, s)
     if not json_mode(args):
-        _print_summary(s, res.out)
+        print_summary(s, res.out, len(res.plots))
     if res.interrupted:
         print(f"tiltsitl: campaign interrupted: {s['done']} of {s['flights']} flights in {res.out / 'results.jsonl'}; "
               f"`tiltsitl campaign resume {shlex.quote(str(res.out))}` continues it", file=sys.stderr)
@@ -153,7 +153,9 @@ def cmd_campaign_run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _print_summary(s: dict, out: Path) -> None:
+def print_summary(s: dict, out: Path, n_plots: int = 0) -> None:
+    """The run's summary as ``campaign run`` prints it: the verdicts, a line per group (no worst
+    error for a group none of whose flights was flown yet), the files written (``n_plots``)."""
     from sim.campaign.results import progress_line
 
     v = s["verdicts"]
@@ -163,10 +165,12 @@ def _print_summary(s: dict, out: Path) -> None:
     for g in s["groups"]:
         pos = "diverged" if g["pos_err_max_m"] is None else f"{g['pos_err_max_m']:.3f} m"
         att = "diverged" if g["att_err_max_deg"] is None else f"{g['att_err_max_deg']:.2f} deg"
+        worst = f"worst {pos}, {att}" if g["flown"] else "none flown yet"     # (no worst of no flight)
         missing = f", {g['n'] - g['done']} not flown" if g["done"] < g["n"] else ""
         print(f"  {g['law']:<15} {g['set']:<28} delay {g['delay_samples']}: {g['stable']:>3}/{g['flown']:<3} stable, "
-              f"{g['degraded']} degraded, {g['lost']} lost{missing}; worst {pos}, {att}")
-    print(f"wrote {out / 'results.jsonl'}, {out / 'summary.json'}, {out / 'summary.md'} and the plots")
+              f"{g['degraded']} degraded, {g['lost']} lost{missing}; {worst}")
+    figures = f" and {n_plots} plots" if n_plots else ""
+    print(f"wrote {out / 'results.jsonl'}, {out / 'summary.json'}, {out / 'summary.md'}{figures}")
 
 
 def cmd_campaign_replay(args: argparse.Namespace) -> int:
