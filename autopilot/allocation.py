@@ -240,11 +240,6 @@ class Allocator:
         self._offset = np.array([r.motor.map_offset_rad_s for r in rotors])
         self._tilting = np.array(airframe.tilting_rotors, dtype=int)
         self._n_r, self._n_t = len(rotors), len(self._tilting)
-        n_r, n_t = self._n_r, self._n_t
-        # where each Allocation field sits in the kernel's output buffer (see allocate)
-        ends = np.cumsum([0, n_r, n_r, n_t, n_t, 6, 6]).tolist()
-        self._fields = [slice(a, b) for a, b in zip(ends[:-1], ends[1:])]
-        self._flags = (slice(0, n_r), slice(n_r, n_r + n_t))
         self._tilt_lo = np.array([rotors[i].tilt.min_rad for i in self._tilting])
         self._tilt_hi = np.array([rotors[i].tilt.max_rad for i in self._tilting])
         self._vi = np.ascontiguousarray(self.eff.vertical_index)
@@ -384,9 +379,10 @@ class Allocator:
             r = self._desaturate(w, r)
             r[1][-6:] = w                 # the request as asked, not as desaturated
         _, out, flags = r
-        f = self._fields
-        return Allocation(out[f[0]], out[f[1]], out[f[2]], out[f[3]], out[f[4]], out[f[5]], flags[self._flags[0]],
-                          flags[self._flags[1]])
+        n_r, n_t = self._n_r, self._n_t
+        return Allocation(out[:n_r], out[n_r:2 * n_r], out[2 * n_r:2 * n_r + n_t],
+                          out[2 * n_r + n_t:2 * n_r + 2 * n_t], out[2 * n_r + 2 * n_t:2 * n_r + 2 * n_t + 6],
+                          out[2 * n_r + 2 * n_t + 6:], flags[:n_r], flags[n_r:])
 
     def _solve(self, w: np.ndarray):
         """(0 for a non-finite request, 1 allocated, 2 allocated with an actuator saturated; the

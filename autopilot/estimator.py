@@ -684,7 +684,7 @@ class Estimator:
             raise RuntimeError("Estimator.state(): not initialized yet (needs a first update "
                                "with both an IMU and a position sample)")
         o = self._out.copy()
-        return VehicleState.of_arrays(self._t, o[0:3], o[3:6], o[6:10], o[10:13], o[13:16], base=o)
+        return VehicleState.of_arrays(self._t, o[0:3], o[3:6], o[6:10], o[10:13], o[13:16])
 
     def covariance_diagonal(self) -> np.ndarray:
         """Variances of (dp, dv, dtheta, db_g, db_a), 15 values (diagnostics)."""

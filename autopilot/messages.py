@@ -6,7 +6,6 @@ time in seconds, never the wall clock.
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -33,15 +32,12 @@ class VehicleState:
     @classmethod
     def of_arrays(cls, t: float, position: np.ndarray, velocity: np.ndarray, quaternion: np.ndarray,
                   angular_velocity: np.ndarray, acceleration: np.ndarray | None = None,
-                  angular_acceleration: np.ndarray | None = None, base: np.ndarray | None = None) -> "VehicleState":
+                  angular_acceleration: np.ndarray | None = None) -> "VehicleState":
         """A state from arrays the caller guarantees are C-contiguous float64 and its own (e.g.
         views of one fresh copy of the estimator's output): the same object as the constructor
-        builds, without its conversions (the flight core's per-tick path). ``base``: the array
-        the first four are the views ``[0:3]``, ``[3:6]``, ``[6:10]``, ``[10:13]`` of, if they are
-        (what :meth:`packed` then gives as it is)."""
+        builds, without its conversions (the flight core's per-tick path)."""
         s = object.__new__(cls)
         d = s.__dict__                 # the fields set as the frozen constructor sets them, 3x cheaper
-        d["_base"] = base
         d["t"] = float(t)
         d["position"] = position
         d["velocity"] = velocity
@@ -55,14 +51,6 @@ class VehicleState:
     def rotation(self) -> np.ndarray:
         """Rotation matrix body FRD -> world NED."""
         return quat_to_rot(self.quaternion)
-
-    def packed(self) -> np.ndarray:
-        """Position, velocity, quaternion and angular velocity in one float64 array (its first
-        13 numbers, in that order): a compiled law's one argument for the state."""
-        base = self.__dict__.get("_base")
-        if base is not None:
-            return base
-        return np.concatenate((self.position, self.velocity, self.quaternion, self.angular_velocity))
 
 
 def _zeros3() -> np.ndarray:
@@ -104,15 +92,6 @@ class Setpoint:
     def __post_init__(self):
         _as_float_fields(self, ("position", "rotation", "velocity", "acceleration", "jerk", "snap",
                                 "angular_velocity", "angular_acceleration", "angular_jerk"))
-
-    @functools.cached_property
-    def packed(self) -> np.ndarray:
-        """Position, velocity, acceleration, rotation (row by row), angular velocity and angular
-        acceleration in one float64 24-vector, a compiled law's one argument for the setpoint;
-        built at first use (a setpoint is not written after it is built; a tabled reference's
-        samples are packed once for all the flights of a process)."""
-        return np.concatenate((self.position, self.velocity, self.acceleration, self.rotation.ravel(),
-                               self.angular_velocity, self.angular_acceleration))
 
 
 @dataclass(frozen=True, eq=False)

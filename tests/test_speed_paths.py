@@ -292,31 +292,3 @@ def test_servo_outputs_in_floats_are_the_products_bit_for_bit(name):
         assert PowerModel(b, af)(speeds.tolist(), rates.tolist()) == pytest.approx(expected, rel=1e-13)
     with pytest.raises(ValueError, match="speeds"):
         PowerModel(b, af)([1.0], [0.0] * w.p.n_tilts)
-
-
-def test_packed_state_and_setpoint_are_their_fields_in_order():
-    """The compiled geometric law's two arguments (``VehicleState.packed``, ``Setpoint.packed``)
-    hold the fields in the kernel's order; the estimator's state packs as its output buffer."""
-    from autopilot.messages import Setpoint, VehicleState
-    from autopilot.rotation import euler_to_quat, quat_to_rot
-
-    rng = np.random.default_rng(8)
-    r = quat_to_rot(euler_to_quat(0.1, -0.2, 0.7))
-    sp = Setpoint(t=1.0, position=rng.normal(size=3), rotation=r, velocity=rng.normal(size=3),
-                  acceleration=rng.normal(size=3), angular_velocity=rng.normal(size=3),
-                  angular_acceleration=rng.normal(size=3))
-    assert np.array_equal(sp.packed, np.concatenate([sp.position, sp.velocity, sp.acceleration, r[0], r[1], r[2],
-                                                     sp.angular_velocity, sp.angular_acceleration]))
-    assert sp.packed is sp.packed                                  # packed once
-    s = VehicleState(t=1.0, position=rng.normal(size=3), velocity=rng.normal(size=3),
-                     quaternion=euler_to_quat(0.3, 0.1, -1.0), angular_velocity=rng.normal(size=3))
-    assert np.array_equal(s.packed(), np.concatenate([s.position, s.velocity, s.quaternion, s.angular_velocity]))
-    est = Estimator(gravity=9.81)
-    imu = ImuSample(0.0, np.array([0.0, 0.0, -9.81]), np.zeros(3), np.array([0.2, 0.0, 0.4]))
-    for k in range(12):
-        t = k * 0.004
-        est.update(ImuSample(t, imu.accel, imu.gyro, imu.mag), PositionSample(t, np.ones(3), np.zeros(3)))
-    e = est.state()
-    assert np.shares_memory(e.packed(), e.position) and np.array_equal(e.packed()[0:13], VehicleState(
-        t=e.t, position=e.position, velocity=e.velocity, quaternion=e.quaternion,
-        angular_velocity=e.angular_velocity).packed())

@@ -32,16 +32,11 @@ from params import Airframe
 
 
 @nb.njit(**JIT)
-def _geometric(s, sp, m, g, kp, kv, mats, int_p, int_r, ki_p, ki_r, out):
-    """(3.16)-(3.18) (+ the integral terms of geometric-int) from the state ``s``
-    (``VehicleState.packed``: position, velocity, quaternion, body rates) and the setpoint ``sp``
-    (``Setpoint.packed``); ``mats`` holds K_R, K_w and J. Writes f_c, tau_c and R_d^T e_R into
-    ``out`` (9 numbers; a returned array costs its boxing). The errors and R are formed in here:
-    one compiled call per tick, on few array arguments (each costs its unboxing)."""
-    p, v, q, w = s[0:3], s[3:6], s[6:10], s[10:13]
-    p_d, v_d, acc_d = sp[0:3], sp[3:6], sp[6:9]
-    rd = sp[9:18].reshape((3, 3))
-    wd, wdd = sp[18:21], sp[21:24]
+def _geometric(q, p, v, w, p_d, v_d, acc_d, rd, wd, wdd, m, g, kp, kv, mats, int_p, int_r, ki_p, ki_r, out):
+    """(3.16)-(3.18) (+ the integral terms of geometric-int) from the state (quaternion,
+    position, velocity, body rates) and the setpoint; ``mats`` holds K_R, K_w and J. Writes
+    f_c, tau_c and R_d^T e_R into ``out`` (9 numbers; a returned array costs its boxing). The
+    errors and R are formed in here: one compiled call per tick."""
     kr = mats[0]
     kw = mats[1]
     inertia = mats[2]
@@ -93,8 +88,9 @@ class Geometric:
 
     def _wrench(self, state: VehicleState, sp: Setpoint, int_p, int_r, ki_p: float, ki_r: float):
         out = np.empty(9)
-        _geometric(state.packed(), sp.packed, self.mass, self.g, self.kp, self.kv, self._mats, int_p, int_r, ki_p,
-                   ki_r, out)
+        _geometric(state.quaternion, state.position, state.velocity, state.angular_velocity, sp.position, sp.velocity,
+                   sp.acceleration, sp.rotation, sp.angular_velocity, sp.angular_acceleration,
+                   self.mass, self.g, self.kp, self.kv, self._mats, int_p, int_r, ki_p, ki_r, out)
         return WrenchSetpoint.of_vector(state.t, out[0:6]), out[6:9]
 
     def update(self, state: VehicleState, sp: Setpoint) -> WrenchSetpoint:

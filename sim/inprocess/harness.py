@@ -78,7 +78,7 @@ def vehicle_state(t: float, x: np.ndarray, xdot: np.ndarray | None = None, copy:
     if not copy and x.dtype == np.float64 and x.flags.c_contiguous:
         # views of the physics' own state (float64, contiguous: no conversion needed)
         return VehicleState.of_arrays(t, x[0:3], x[3:6], x[6:10], x[10:13], None if xdot is None else xdot[3:6],
-                                      None if xdot is None else xdot[10:13], base=x)
+                                      None if xdot is None else xdot[10:13])
     c = (lambda a: a.copy()) if copy else (lambda a: a)
     return VehicleState(t=t, position=c(x[0:3]), velocity=c(x[3:6]), quaternion=c(x[6:10]),
                         angular_velocity=c(x[10:13]), acceleration=None if xdot is None else c(xdot[3:6]),

@@ -54,4 +54,4 @@ class ThesisNoise:
                out)
         # Table 4.1 has no acceleration noise; the accelerations pass unchanged
         return VehicleState.of_arrays(s.t, out[0:3], out[3:6], out[6:10], out[10:13], s.acceleration,
-                                      s.angular_acceleration, base=out)
+                                      s.angular_acceleration)
