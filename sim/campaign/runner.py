@@ -10,8 +10,8 @@ the run was interrupted (130 after Ctrl-C). ``results.jsonl`` is valid at every 
 
 from __future__ import annotations
 
-import time
 import dataclasses
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
