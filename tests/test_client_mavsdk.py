@@ -249,6 +249,14 @@ async def _fly(api_port: int, log: list, fig: dict) -> None:
             fig["mission_s"] = round(time.monotonic() - t, 2)
             fig["mission_final_err_m"] = round(math.dist(s[0], last), 3)
             assert await f.call("is_mission_finished", f.mission.is_mission_finished()) is True
+
+            async def last_recorded():
+                return progress[-1] if progress else None
+
+            # the watcher's own subscription may hand over the last item after the probe saw it
+            # (one fresh-clone run of four stopped at (2, 3)): wait for it on that stream
+            await f.until("the watcher's mission progress at its end", 5.0, last_recorded,
+                          lambda p: p == (len(WAYPOINTS), len(WAYPOINTS)))
         finally:
             watcher.cancel()
             await asyncio.gather(watcher, return_exceptions=True)
